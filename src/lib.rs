@@ -1,1 +1,11 @@
-pub fn _x() {}
+//! covsim: plans spray-painting coverage paths and checks them.
+//!
+//! The library is organised by stage of the data flow (see `docs/ARCHITECTURE.md`):
+//! [`geometry`] (meshes, point clouds, normalisation), [`trajectory`] (paths and their file
+//! formats), [`metrics`] (the paper's geometric metrics) and [`dataset`] (the benchmark's
+//! categories). Every length is in metres unless a name says otherwise.
+
+pub mod atomic_write;
+pub mod dataset;
+pub mod geometry;
+pub mod units;

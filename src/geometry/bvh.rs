@@ -1,0 +1,103 @@
+//! Spatial queries on a mesh through parry3d's BVH: closest surface point and ray casts.
+//!
+//! parry3d works in `f32` (glam); queries convert at this boundary, which is precise to about
+//! 1e-7 of the part's size.
+
+use nalgebra::{Point3, Unit, Vector3};
+use parry3d::math::Vector as PVector;
+use parry3d::query::{PointQuery, Ray, RayCast};
+use parry3d::shape::{TriMesh as ParryTriMesh, TriMeshFlags};
+
+use super::TriMesh;
+
+/// A mesh with a bounding-volume hierarchy for fast spatial queries.
+pub struct MeshBvh {
+    shape: ParryTriMesh,
+}
+
+/// The closest surface point to a query point.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SurfacePoint {
+    /// The closest point on the surface.
+    pub point: Point3<f64>,
+    /// Its distance from the query point.
+    pub distance: f64,
+    /// A face it lies on.
+    pub face: usize,
+}
+
+/// Where a ray first hits the surface.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RayHit {
+    /// Distance along the (unit) ray direction.
+    pub distance: f64,
+    /// The face hit.
+    pub face: usize,
+}
+
+fn to_parry(p: &Point3<f64>) -> PVector {
+    PVector::new(p.x as f32, p.y as f32, p.z as f32)
+}
+
+fn from_parry(v: PVector) -> Point3<f64> {
+    Point3::new(f64::from(v.x), f64::from(v.y), f64::from(v.z))
+}
+
+impl MeshBvh {
+    /// Builds the hierarchy over `mesh`.
+    pub fn new(mesh: &TriMesh) -> Self {
+        let vertices = mesh.vertices().iter().map(to_parry).collect();
+        let shape = ParryTriMesh::with_flags(vertices, mesh.faces().to_vec(), TriMeshFlags::empty())
+            .expect("a validated TriMesh is a valid parry mesh");
+        Self { shape }
+    }
+
+    /// Number of faces.
+    pub fn num_faces(&self) -> usize {
+        self.shape.num_triangles()
+    }
+
+    /// The surface point closest to `p`.
+    pub fn closest_point(&self, p: &Point3<f64>) -> SurfacePoint {
+        let (proj, _) = self.shape.project_local_point_and_get_feature(to_parry(p));
+        let point = from_parry(proj.point);
+        SurfacePoint { point, distance: (point - p).norm(), face: proj.subshape as usize }
+    }
+
+    /// The first face hit by the ray from `origin` along `direction` within `max_distance`.
+    pub fn cast_ray(
+        &self,
+        origin: &Point3<f64>,
+        direction: &Unit<Vector3<f64>>,
+        max_distance: f64,
+    ) -> Option<RayHit> {
+        let d = direction.into_inner();
+        let ray = Ray::new(to_parry(origin), PVector::new(d.x as f32, d.y as f32, d.z as f32));
+        let hit = self.shape.cast_local_ray_and_get_normal(&ray, max_distance as f32, false)?;
+        Some(RayHit { distance: f64::from(hit.time_of_impact), face: hit.subshape as usize })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::primitives::grid_plane;
+
+    #[test]
+    fn closest_point_and_ray_on_a_plane() {
+        let plane = grid_plane(2.0, 2.0, 10, 10);
+        let bvh = MeshBvh::new(&plane);
+        let q = bvh.closest_point(&Point3::new(0.33, -0.21, 0.5));
+        assert!((q.distance - 0.5).abs() < 1e-6);
+        assert!((q.point - Point3::new(0.33, -0.21, 0.0)).norm() < 1e-6);
+
+        let down = Unit::new_normalize(Vector3::new(0.0, 0.0, -1.0));
+        let hit = bvh.cast_ray(&Point3::new(0.05, 0.05, 2.0), &down, 10.0).unwrap();
+        assert!((hit.distance - 2.0).abs() < 1e-6);
+        let [a, b, c] = plane.triangle(hit.face);
+        let (lo, hi) = (a.inf(&b).inf(&c), a.sup(&b).sup(&c));
+        assert!(lo.x <= 0.05 && 0.05 <= hi.x && lo.y <= 0.05 && 0.05 <= hi.y, "the face under the ray");
+        assert!(bvh.cast_ray(&Point3::new(0.05, 0.05, 2.0), &down, 1.0).is_none(), "out of range");
+        assert!(bvh.cast_ray(&Point3::new(3.0, 0.0, 2.0), &down, 10.0).is_none(), "beside the plane");
+    }
+}

@@ -1,0 +1,273 @@
+//! The triangle mesh of a part, validated on construction, with per-face geometry.
+
+use nalgebra::{Point3, Unit, Vector3};
+
+/// What can be wrong with a mesh's vertices and faces (the file is named by [`MeshFileError`]).
+///
+/// [`MeshFileError`]: crate::geometry::MeshFileError
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MeshError {
+    /// The mesh has no triangles at all.
+    #[error("the mesh has no triangles")]
+    Empty,
+    /// A vertex coordinate is NaN or infinite.
+    #[error("vertex {vertex} has a non-finite coordinate ({x}, {y}, {z})")]
+    NonFiniteVertex {
+        /// Zero-based vertex index.
+        vertex: usize,
+        /// The coordinates as read.
+        x: f64,
+        /// The coordinates as read.
+        y: f64,
+        /// The coordinates as read.
+        z: f64,
+    },
+    /// A face refers to a vertex that does not exist.
+    #[error("face {face} refers to vertex {vertex}, but the mesh has {vertex_count} vertices")]
+    IndexOutOfRange {
+        /// Zero-based face index.
+        face: usize,
+        /// The offending (zero-based) vertex index.
+        vertex: u64,
+        /// How many vertices the mesh has.
+        vertex_count: usize,
+    },
+    /// Faces with (numerically) zero area or a repeated vertex.
+    #[error(
+        "{count} degenerate triangle(s) (zero area or a repeated vertex), the first is face {first}; \
+         repair the mesh or drop them (--drop-degenerate)"
+    )]
+    Degenerate {
+        /// How many faces are degenerate.
+        count: usize,
+        /// Zero-based index of the first one.
+        first: usize,
+    },
+    /// Every face was degenerate and dropping them left nothing.
+    #[error("all {count} triangles are degenerate")]
+    AllDegenerate {
+        /// How many faces there were.
+        count: usize,
+    },
+}
+
+/// What to do with degenerate triangles when building a mesh.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum DegenerateFaces {
+    /// Reject the mesh, naming the first degenerate face.
+    #[default]
+    Reject,
+    /// Drop them silently (their area is zero, so no area-weighted quantity changes).
+    Drop,
+}
+
+/// A triangle mesh in metres, in the part frame unless said otherwise.
+///
+/// Always non-empty, with finite vertices, in-range indices and no degenerate faces.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TriMesh {
+    vertices: Vec<Point3<f64>>,
+    faces: Vec<[u32; 3]>,
+}
+
+/// A triangle's area below this fraction of the squared bounding-box diagonal counts as zero.
+const DEGENERATE_RELATIVE_AREA: f64 = 1e-14;
+
+impl TriMesh {
+    /// Builds a mesh, rejecting empty, non-finite, out-of-range and degenerate input.
+    pub fn new(vertices: Vec<Point3<f64>>, faces: Vec<[u32; 3]>) -> Result<Self, MeshError> {
+        Self::with_degenerate_faces(vertices, faces, DegenerateFaces::Reject)
+    }
+
+    /// Builds a mesh with an explicit policy for degenerate faces.
+    pub fn with_degenerate_faces(
+        vertices: Vec<Point3<f64>>,
+        mut faces: Vec<[u32; 3]>,
+        policy: DegenerateFaces,
+    ) -> Result<Self, MeshError> {
+        if faces.is_empty() {
+            return Err(MeshError::Empty);
+        }
+        if let Some((vertex, p)) = vertices
+            .iter()
+            .enumerate()
+            .find(|(_, p)| !p.coords.iter().all(|c| c.is_finite()))
+        {
+            return Err(MeshError::NonFiniteVertex { vertex, x: p.x, y: p.y, z: p.z });
+        }
+        for (face, f) in faces.iter().enumerate() {
+            if let Some(&v) = f.iter().find(|&&v| v as usize >= vertices.len()) {
+                return Err(MeshError::IndexOutOfRange {
+                    face,
+                    vertex: u64::from(v),
+                    vertex_count: vertices.len(),
+                });
+            }
+        }
+        let (lo, hi) = bounds(&vertices);
+        let min_area = DEGENERATE_RELATIVE_AREA * (hi - lo).norm_squared();
+        let is_degenerate = |f: &[u32; 3]| {
+            f[0] == f[1]
+                || f[1] == f[2]
+                || f[0] == f[2]
+                || triangle_area(&triangle_of(&vertices, f)) <= min_area
+        };
+        let degenerate: Vec<usize> =
+            faces.iter().enumerate().filter(|(_, f)| is_degenerate(f)).map(|(i, _)| i).collect();
+        if !degenerate.is_empty() {
+            match policy {
+                DegenerateFaces::Reject => {
+                    return Err(MeshError::Degenerate { count: degenerate.len(), first: degenerate[0] });
+                }
+                DegenerateFaces::Drop => {
+                    let count = faces.len();
+                    faces.retain(|f| !is_degenerate(f));
+                    if faces.is_empty() {
+                        return Err(MeshError::AllDegenerate { count });
+                    }
+                }
+            }
+        }
+        Ok(Self { vertices, faces })
+    }
+
+    /// The vertices.
+    pub fn vertices(&self) -> &[Point3<f64>] {
+        &self.vertices
+    }
+
+    /// The faces, as counter-clockwise vertex index triples (the normal follows the right hand).
+    pub fn faces(&self) -> &[[u32; 3]] {
+        &self.faces
+    }
+
+    /// Number of triangles.
+    pub fn num_faces(&self) -> usize {
+        self.faces.len()
+    }
+
+    /// The three corners of face `i`.
+    pub fn triangle(&self, i: usize) -> [Point3<f64>; 3] {
+        triangle_of(&self.vertices, &self.faces[i])
+    }
+
+    /// Centroid of every face.
+    pub fn face_centroids(&self) -> Vec<Point3<f64>> {
+        (0..self.num_faces())
+            .map(|i| {
+                let [a, b, c] = self.triangle(i);
+                Point3::from((a.coords + b.coords + c.coords) / 3.0)
+            })
+            .collect()
+    }
+
+    /// Area of every face, in square metres.
+    pub fn face_areas(&self) -> Vec<f64> {
+        (0..self.num_faces()).map(|i| triangle_area(&self.triangle(i))).collect()
+    }
+
+    /// Unit normal of every face, by the right-hand rule on its vertex order.
+    pub fn face_normals(&self) -> Vec<Unit<Vector3<f64>>> {
+        (0..self.num_faces())
+            .map(|i| {
+                let [a, b, c] = self.triangle(i);
+                Unit::new_normalize((b - a).cross(&(c - a)))
+            })
+            .collect()
+    }
+
+    /// Total surface area, in square metres.
+    pub fn total_area(&self) -> f64 {
+        self.face_areas().iter().sum()
+    }
+
+    /// Mean of the vertices (the centre used by normalisation).
+    pub fn vertex_mean(&self) -> Point3<f64> {
+        let sum = self.vertices.iter().fold(Vector3::zeros(), |acc, p| acc + p.coords);
+        Point3::from(sum / self.vertices.len() as f64)
+    }
+
+    /// Axis-aligned bounds `(min, max)`.
+    pub fn bounds(&self) -> (Point3<f64>, Point3<f64>) {
+        bounds(&self.vertices)
+    }
+
+    /// The same mesh with every vertex mapped by `f` (which must keep it finite and non-degenerate,
+    /// as rigid motions and non-zero uniform scalings do).
+    pub fn map_vertices(&self, f: impl Fn(&Point3<f64>) -> Point3<f64>) -> Self {
+        Self { vertices: self.vertices.iter().map(f).collect(), faces: self.faces.clone() }
+    }
+}
+
+fn triangle_of(vertices: &[Point3<f64>], f: &[u32; 3]) -> [Point3<f64>; 3] {
+    [vertices[f[0] as usize], vertices[f[1] as usize], vertices[f[2] as usize]]
+}
+
+fn triangle_area([a, b, c]: &[Point3<f64>; 3]) -> f64 {
+    0.5 * (b - a).cross(&(c - a)).norm()
+}
+
+fn bounds(points: &[Point3<f64>]) -> (Point3<f64>, Point3<f64>) {
+    let inf = f64::INFINITY;
+    points.iter().fold(
+        (Point3::new(inf, inf, inf), Point3::new(-inf, -inf, -inf)),
+        |(lo, hi), p| (lo.inf(p), hi.sup(p)),
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn unit_square() -> TriMesh {
+        let v = vec![
+            Point3::new(0.0, 0.0, 0.0),
+            Point3::new(1.0, 0.0, 0.0),
+            Point3::new(1.0, 1.0, 0.0),
+            Point3::new(0.0, 1.0, 0.0),
+        ];
+        TriMesh::new(v, vec![[0, 1, 2], [0, 2, 3]]).unwrap()
+    }
+
+    #[test]
+    fn square_has_unit_area_and_up_normals() {
+        let m = unit_square();
+        assert!((m.total_area() - 1.0).abs() < 1e-12);
+        for n in m.face_normals() {
+            assert!((n.z - 1.0).abs() < 1e-12);
+        }
+        let c = m.face_centroids();
+        assert!((c[0] - Point3::new(2.0 / 3.0, 1.0 / 3.0, 0.0)).norm() < 1e-12);
+        assert_eq!(m.vertex_mean(), Point3::new(0.5, 0.5, 0.0));
+    }
+
+    #[test]
+    fn rejects_bad_meshes() {
+        let v = || vec![Point3::origin(), Point3::new(1.0, 0.0, 0.0), Point3::new(0.0, 1.0, 0.0)];
+        assert_eq!(TriMesh::new(v(), vec![]), Err(MeshError::Empty));
+        let mut nan = v();
+        nan[1].y = f64::NAN;
+        assert!(matches!(
+            TriMesh::new(nan, vec![[0, 1, 2]]),
+            Err(MeshError::NonFiniteVertex { vertex: 1, .. })
+        ));
+        assert!(matches!(
+            TriMesh::new(v(), vec![[0, 1, 3]]),
+            Err(MeshError::IndexOutOfRange { face: 0, vertex: 3, vertex_count: 3 })
+        ));
+        let mut collinear = v();
+        collinear[2] = Point3::new(2.0, 0.0, 0.0);
+        collinear.push(Point3::new(0.0, 1.0, 0.0));
+        assert_eq!(
+            TriMesh::new(collinear.clone(), vec![[0, 1, 3], [0, 1, 2], [1, 1, 3]]),
+            Err(MeshError::Degenerate { count: 2, first: 1 })
+        );
+        let dropped = TriMesh::with_degenerate_faces(
+            collinear,
+            vec![[0, 1, 3], [0, 1, 2]],
+            DegenerateFaces::Drop,
+        )
+        .unwrap();
+        assert_eq!(dropped.num_faces(), 1);
+    }
+}

@@ -1,0 +1,15 @@
+//! Part geometry: the triangle mesh, its file formats, surface point clouds, normalisation and
+//! BVH-backed spatial queries.
+
+pub mod bvh;
+mod mesh;
+pub mod mesh_io;
+pub mod normalization;
+pub mod primitives;
+pub mod sampling;
+
+pub use bvh::MeshBvh;
+pub use mesh::{DegenerateFaces, MeshError, TriMesh};
+pub use mesh_io::{MeshFileError, MeshReadOptions, read_mesh, save_obj};
+pub use normalization::{Normalization, ScaleSource};
+pub use sampling::{PointCloudOptions, sample_point_cloud};
