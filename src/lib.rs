@@ -8,4 +8,5 @@
 pub mod atomic_write;
 pub mod dataset;
 pub mod geometry;
+pub mod trajectory;
 pub mod units;

@@ -1,0 +1,11 @@
+//! Spray trajectories: ordered poses in strokes, PaintNet's orientation convention, resampling
+//! and file formats.
+
+pub mod euler;
+pub mod formats;
+mod path;
+mod resample;
+
+pub use formats::{PaintNetVariant, PathFileError, PathFormat, PathWriteOptions, read_path, write_path};
+pub use path::{Pose, StrokeJoin, Trajectory, TrajectoryError};
+pub use resample::resample_equal_arc_length;

@@ -1,0 +1,235 @@
+//! The trajectory: ordered spray poses, grouped in strokes.
+
+use std::ops::Range;
+
+use nalgebra::{Point3, Unit, Vector3};
+
+/// What can be wrong with a trajectory's poses (the file is named by [`PathFileError`]).
+///
+/// [`PathFileError`]: crate::trajectory::PathFileError
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TrajectoryError {
+    /// No poses at all.
+    #[error("the path has no poses")]
+    Empty,
+    /// A coordinate is NaN or infinite.
+    #[error("pose {pose} has a non-finite coordinate")]
+    NonFinitePoint {
+        /// Zero-based pose index.
+        pose: usize,
+    },
+    /// A spray direction is zero, NaN or infinite.
+    #[error("pose {pose} has a zero or non-finite spray direction")]
+    InvalidDirection {
+        /// Zero-based pose index.
+        pose: usize,
+    },
+    /// Per-pose arrays of different lengths.
+    #[error("{what} has {got} entries for {poses} poses")]
+    LengthMismatch {
+        /// Which array.
+        what: &'static str,
+        /// Its length.
+        got: usize,
+        /// The number of points.
+        poses: usize,
+    },
+    /// A metric needs more poses than the path has.
+    #[error("{what} needs at least {needed} poses, the path has {got}")]
+    TooFewPoses {
+        /// The quantity asked for.
+        what: &'static str,
+        /// The minimum.
+        needed: usize,
+        /// What the path has.
+        got: usize,
+    },
+}
+
+/// Whether consecutive poses of different strokes are joined by a segment.
+///
+/// Within a stroke the gun sprays continuously; between strokes real programs switch it off. The
+/// paper's coverage joins every pair of consecutive poses (its sequences carry no strokes).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StrokeJoin {
+    /// Segments only between consecutive poses of the same stroke.
+    WithinStrokes,
+    /// Segments between all consecutive poses, across stroke boundaries too.
+    AcrossStrokes,
+}
+
+/// One pose of a trajectory.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pose {
+    /// The paint deposit point.
+    pub point: Point3<f64>,
+    /// The unit spray direction, from the nozzle towards the deposit point, if known.
+    pub direction: Option<Unit<Vector3<f64>>>,
+    /// The stroke the pose belongs to.
+    pub stroke: u32,
+}
+
+/// An ordered spray path: deposit points (metres, part frame unless a caller says otherwise),
+/// optional unit spray directions, and a stroke id per pose.
+///
+/// Never empty; all coordinates finite. A stroke is a maximal run of consecutive poses with the
+/// same id.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trajectory {
+    points: Vec<Point3<f64>>,
+    directions: Option<Vec<Unit<Vector3<f64>>>>,
+    stroke_ids: Vec<u32>,
+}
+
+impl Trajectory {
+    /// Builds a trajectory, normalising the directions and validating everything.
+    pub fn new(
+        points: Vec<Point3<f64>>,
+        directions: Option<Vec<Vector3<f64>>>,
+        stroke_ids: Vec<u32>,
+    ) -> Result<Self, TrajectoryError> {
+        if points.is_empty() {
+            return Err(TrajectoryError::Empty);
+        }
+        if let Some(pose) = points.iter().position(|p| !p.coords.iter().all(|c| c.is_finite())) {
+            return Err(TrajectoryError::NonFinitePoint { pose });
+        }
+        if stroke_ids.len() != points.len() {
+            return Err(TrajectoryError::LengthMismatch {
+                what: "stroke ids",
+                got: stroke_ids.len(),
+                poses: points.len(),
+            });
+        }
+        let directions = match directions {
+            None => None,
+            Some(d) if d.len() != points.len() => {
+                return Err(TrajectoryError::LengthMismatch {
+                    what: "directions",
+                    got: d.len(),
+                    poses: points.len(),
+                });
+            }
+            Some(d) => Some(
+                d.into_iter()
+                    .enumerate()
+                    .map(|(pose, v)| {
+                        let n = v.norm();
+                        if n.is_finite() && n > 1e-12 {
+                            Ok(Unit::new_unchecked(v / n))
+                        } else {
+                            Err(TrajectoryError::InvalidDirection { pose })
+                        }
+                    })
+                    .collect::<Result<Vec<_>, _>>()?,
+            ),
+        };
+        Ok(Self { points, directions, stroke_ids })
+    }
+
+    /// Number of poses (at least one).
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    /// Always false: a trajectory has at least one pose.
+    pub fn is_empty(&self) -> bool {
+        false
+    }
+
+    /// The deposit points.
+    pub fn points(&self) -> &[Point3<f64>] {
+        &self.points
+    }
+
+    /// The unit spray directions, if the source had them.
+    pub fn directions(&self) -> Option<&[Unit<Vector3<f64>>]> {
+        self.directions.as_deref()
+    }
+
+    /// The stroke id of every pose.
+    pub fn stroke_ids(&self) -> &[u32] {
+        &self.stroke_ids
+    }
+
+    /// Pose `i`.
+    pub fn pose(&self, i: usize) -> Pose {
+        Pose {
+            point: self.points[i],
+            direction: self.directions.as_ref().map(|d| d[i]),
+            stroke: self.stroke_ids[i],
+        }
+    }
+
+    /// The index ranges of the strokes, in order.
+    pub fn strokes(&self) -> Vec<Range<usize>> {
+        let mut out = Vec::new();
+        let mut start = 0;
+        for i in 1..=self.len() {
+            if i == self.len() || self.stroke_ids[i] != self.stroke_ids[start] {
+                out.push(start..i);
+                start = i;
+            }
+        }
+        out
+    }
+
+    /// Index pairs `(i, i + 1)` of the segments between consecutive poses under `join`.
+    pub fn segments(&self, join: StrokeJoin) -> impl Iterator<Item = (usize, usize)> + '_ {
+        (1..self.len())
+            .filter(move |&i| {
+                join == StrokeJoin::AcrossStrokes || self.stroke_ids[i] == self.stroke_ids[i - 1]
+            })
+            .map(|i| (i - 1, i))
+    }
+
+    /// Length of the polyline through the points, under `join`, in the points' unit.
+    pub fn length(&self, join: StrokeJoin) -> f64 {
+        self.segments(join).map(|(a, b)| (self.points[b] - self.points[a]).norm()).sum()
+    }
+
+    /// The same trajectory with every point mapped by `f`; directions are unchanged, which is
+    /// right for translations and uniform scalings (normalisation).
+    pub fn map_points(&self, f: impl Fn(&Point3<f64>) -> Point3<f64>) -> Self {
+        Self {
+            points: self.points.iter().map(f).collect(),
+            directions: self.directions.clone(),
+            stroke_ids: self.stroke_ids.clone(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn line(n: usize, strokes: &[u32]) -> Trajectory {
+        let pts = (0..n).map(|i| Point3::new(i as f64, 0.0, 0.0)).collect();
+        Trajectory::new(pts, None, strokes.to_vec()).unwrap()
+    }
+
+    #[test]
+    fn strokes_segments_and_length() {
+        let t = line(5, &[0, 0, 1, 1, 0]);
+        assert_eq!(t.strokes(), vec![0..2, 2..4, 4..5]);
+        assert_eq!(t.segments(StrokeJoin::WithinStrokes).collect::<Vec<_>>(), vec![(0, 1), (2, 3)]);
+        assert_eq!(t.length(StrokeJoin::WithinStrokes), 2.0);
+        assert_eq!(t.length(StrokeJoin::AcrossStrokes), 4.0);
+    }
+
+    #[test]
+    fn validation() {
+        assert_eq!(Trajectory::new(vec![], None, vec![]), Err(TrajectoryError::Empty));
+        let p = vec![Point3::origin(), Point3::new(f64::INFINITY, 0.0, 0.0)];
+        assert_eq!(Trajectory::new(p, None, vec![0, 0]), Err(TrajectoryError::NonFinitePoint { pose: 1 }));
+        let p = vec![Point3::origin(), Point3::new(1.0, 0.0, 0.0)];
+        let d = vec![Vector3::new(0.0, 0.0, 2.0), Vector3::zeros()];
+        assert_eq!(
+            Trajectory::new(p.clone(), Some(d), vec![0, 0]),
+            Err(TrajectoryError::InvalidDirection { pose: 1 })
+        );
+        let t = Trajectory::new(p, Some(vec![Vector3::new(0.0, 0.0, 2.0); 2]), vec![0, 0]).unwrap();
+        assert_eq!(t.directions().unwrap()[0].z, 1.0, "directions are normalised");
+    }
+}
