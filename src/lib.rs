@@ -8,5 +8,6 @@
 pub mod atomic_write;
 pub mod dataset;
 pub mod geometry;
+pub mod metrics;
 pub mod trajectory;
 pub mod units;

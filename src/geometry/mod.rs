@@ -5,6 +5,7 @@ pub mod bvh;
 mod mesh;
 pub mod mesh_io;
 pub mod normalization;
+pub mod point_grid;
 pub mod primitives;
 pub mod sampling;
 
@@ -12,4 +13,5 @@ pub use bvh::MeshBvh;
 pub use mesh::{DegenerateFaces, MeshError, TriMesh};
 pub use mesh_io::{MeshFileError, MeshReadOptions, read_mesh, save_obj};
 pub use normalization::{Normalization, ScaleSource};
+pub use point_grid::PointGrid;
 pub use sampling::{PointCloudOptions, sample_point_cloud};

@@ -1,0 +1,219 @@
+//! A uniform grid over a fixed point set: all points near a segment (coverage) and nearest
+//! neighbours (Chamfer distance) without comparing every pair.
+
+use nalgebra::{Point3, Vector3};
+
+/// Points bucketed into cubic cells, stored cell by cell (compressed rows).
+pub struct PointGrid {
+    points: Vec<Point3<f64>>,
+    origin: Point3<f64>,
+    cell: f64,
+    dims: [usize; 3],
+    /// `cell_start[c]..cell_start[c + 1]` indexes `order` for cell `c`.
+    cell_start: Vec<u32>,
+    /// Point indices sorted by cell.
+    order: Vec<u32>,
+}
+
+/// At most this many cells per point, so sparse sets spread over a large box stay small.
+const MAX_CELLS_PER_POINT: f64 = 4.0;
+
+impl PointGrid {
+    /// Buckets `points` into cells of edge at least `min_cell` (enlarged when the box would need
+    /// more than a few cells per point). `min_cell` must be positive; `points` may be empty.
+    pub fn new(points: Vec<Point3<f64>>, min_cell: f64) -> Self {
+        assert!(min_cell > 0.0, "grid cell must be positive, got {min_cell}");
+        let inf = f64::INFINITY;
+        let (lo, hi) = points.iter().fold(
+            (Point3::new(inf, inf, inf), Point3::new(-inf, -inf, -inf)),
+            |(lo, hi), p| (lo.inf(p), hi.sup(p)),
+        );
+        let (origin, extent) = if points.is_empty() { (Point3::origin(), Vector3::zeros()) } else { (lo, hi - lo) };
+        let max_cells = (points.len() as f64 * MAX_CELLS_PER_POINT).max(1.0);
+        let mut cell = min_cell;
+        let count = |cell: f64| extent.iter().map(|e| (e / cell).floor() + 1.0).product::<f64>();
+        while count(cell) > max_cells {
+            cell *= 1.25;
+        }
+        let dims = [0, 1, 2].map(|k| (extent[k] / cell).floor() as usize + 1);
+        let mut grid = Self { points, origin, cell, dims, cell_start: Vec::new(), order: Vec::new() };
+        let n_cells = dims.iter().product::<usize>();
+        let mut counts = vec![0u32; n_cells + 1];
+        let cells: Vec<usize> = grid.points.iter().map(|p| grid.flat(grid.cell_of(p))).collect();
+        for &c in &cells {
+            counts[c + 1] += 1;
+        }
+        for c in 0..n_cells {
+            counts[c + 1] += counts[c];
+        }
+        let mut next = counts.clone();
+        let mut order = vec![0u32; grid.points.len()];
+        for (i, &c) in cells.iter().enumerate() {
+            order[next[c] as usize] = i as u32;
+            next[c] += 1;
+        }
+        grid.cell_start = counts;
+        grid.order = order;
+        grid
+    }
+
+    /// The points, in their original order.
+    pub fn points(&self) -> &[Point3<f64>] {
+        &self.points
+    }
+
+    /// Edge length of a cell.
+    pub fn cell_size(&self) -> f64 {
+        self.cell
+    }
+
+    fn cell_of(&self, p: &Point3<f64>) -> [usize; 3] {
+        [0, 1, 2].map(|k| {
+            let c = ((p[k] - self.origin[k]) / self.cell).floor();
+            c.clamp(0.0, (self.dims[k] - 1) as f64) as usize
+        })
+    }
+
+    fn flat(&self, [i, j, k]: [usize; 3]) -> usize {
+        (k * self.dims[1] + j) * self.dims[0] + i
+    }
+
+    fn cell_points(&self, c: [usize; 3]) -> &[u32] {
+        let f = self.flat(c);
+        &self.order[self.cell_start[f] as usize..self.cell_start[f + 1] as usize]
+    }
+
+    /// Calls `f(index)` for every point in a cell that meets the box `[lo, hi]` (a superset of
+    /// the points inside the box).
+    pub fn for_each_candidate(&self, lo: &Point3<f64>, hi: &Point3<f64>, mut f: impl FnMut(usize)) {
+        if self.points.is_empty() || (0..3).any(|k| hi[k] < self.origin[k] || lo[k] > self.origin[k] + self.dims[k] as f64 * self.cell) {
+            return;
+        }
+        let (a, b) = (self.cell_of(lo), self.cell_of(hi));
+        for k in a[2]..=b[2] {
+            for j in a[1]..=b[1] {
+                for i in a[0]..=b[0] {
+                    for &p in self.cell_points([i, j, k]) {
+                        f(p as usize);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Calls `f(index)` for every point within `radius` of the segment `a`–`b`, possibly more
+    /// than once for the same point.
+    pub fn for_each_near_segment(&self, a: &Point3<f64>, b: &Point3<f64>, radius: f64, mut f: impl FnMut(usize)) {
+        // Long segments are cut into pieces about a cell long, so the boxes searched stay thin.
+        let pieces = ((b - a).norm() / self.cell).ceil().max(1.0) as usize;
+        let r = Vector3::repeat(radius);
+        for s in 0..pieces {
+            let p = a + (b - a) * (s as f64 / pieces as f64);
+            let q = a + (b - a) * ((s + 1) as f64 / pieces as f64);
+            self.for_each_candidate(&(p.inf(&q) - r), &(p.sup(&q) + r), |i| {
+                if distance_to_segment(&self.points[i], &p, &q) <= radius {
+                    f(i);
+                }
+            });
+        }
+    }
+
+    /// The index of the point nearest to `q` and its squared distance; `None` if the grid is empty.
+    pub fn nearest(&self, q: &Point3<f64>) -> Option<(usize, f64)> {
+        if self.points.is_empty() {
+            return None;
+        }
+        let c = self.cell_of(q);
+        let mut best: Option<(usize, f64)> = None;
+        let max_ring = *self.dims.iter().max().unwrap();
+        for ring in 0..=max_ring {
+            let lo = [0, 1, 2].map(|k| c[k].saturating_sub(ring));
+            let hi = [0, 1, 2].map(|k| (c[k] + ring).min(self.dims[k] - 1));
+            for k in lo[2]..=hi[2] {
+                for j in lo[1]..=hi[1] {
+                    for i in lo[0]..=hi[0] {
+                        let on_shell = [i, j, k].iter().zip(&c).any(|(&x, &cx)| x.abs_diff(cx) == ring);
+                        if !on_shell {
+                            continue;
+                        }
+                        for &p in self.cell_points([i, j, k]) {
+                            let d = (self.points[p as usize] - q).norm_squared();
+                            if best.is_none_or(|(_, bd)| d < bd) {
+                                best = Some((p as usize, d));
+                            }
+                        }
+                    }
+                }
+            }
+            // Every point in a farther shell is at least `ring · cell` away from q (also when q
+            // lies outside the grid and `c` is its clamped cell).
+            if let Some((_, bd)) = best {
+                if bd.sqrt() <= ring as f64 * self.cell {
+                    break;
+                }
+            }
+        }
+        best
+    }
+}
+
+/// Euclidean distance from `p` to the segment `a`–`b` (to `a` when the segment is a point).
+pub fn distance_to_segment(p: &Point3<f64>, a: &Point3<f64>, b: &Point3<f64>) -> f64 {
+    let ab = b - a;
+    let len2 = ab.norm_squared();
+    let t = if len2 > 0.0 { ((p - a).dot(&ab) / len2).clamp(0.0, 1.0) } else { 0.0 };
+    (p - (a + ab * t)).norm()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    fn random_points(n: usize, seed: u64, flat: bool) -> Vec<Point3<f64>> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        (0..n)
+            .map(|_| {
+                let z = if flat { 0.0 } else { rng.random_range(-1.0..1.0) };
+                Point3::new(rng.random_range(-1.0..1.0), rng.random_range(-2.0..2.0), z)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn segment_distance() {
+        let (a, b) = (Point3::new(0.0, 0.0, 0.0), Point3::new(2.0, 0.0, 0.0));
+        assert_eq!(distance_to_segment(&Point3::new(1.0, 3.0, 0.0), &a, &b), 3.0);
+        assert_eq!(distance_to_segment(&Point3::new(-3.0, 4.0, 0.0), &a, &b), 5.0);
+        assert_eq!(distance_to_segment(&Point3::new(5.0, 4.0, 0.0), &a, &a), 41f64.sqrt());
+    }
+
+    #[test]
+    fn nearest_matches_brute_force() {
+        for flat in [false, true] {
+            let grid = PointGrid::new(random_points(2000, 1, flat), 0.05);
+            for q in random_points(300, 2, false).iter().chain(&[Point3::new(10.0, -7.0, 3.0)]) {
+                let (i, d) = grid.nearest(q).unwrap();
+                let brute = grid.points().iter().map(|p| (p - q).norm_squared()).fold(f64::INFINITY, f64::min);
+                assert_eq!(d, brute, "query {q}");
+                assert_eq!((grid.points()[i] - q).norm_squared(), d);
+            }
+        }
+        assert!(PointGrid::new(vec![], 1.0).nearest(&Point3::origin()).is_none());
+    }
+
+    #[test]
+    fn near_segment_matches_brute_force() {
+        let grid = PointGrid::new(random_points(5000, 3, false), 0.1);
+        let (a, b) = (Point3::new(-0.9, -1.9, -0.8), Point3::new(0.8, 1.7, 0.9));
+        let mut found = Vec::new();
+        grid.for_each_near_segment(&a, &b, 0.15, |i| found.push(i));
+        found.sort();
+        found.dedup();
+        let brute: Vec<usize> =
+            (0..5000).filter(|&i| distance_to_segment(&grid.points()[i], &a, &b) <= 0.15).collect();
+        assert!(!brute.is_empty());
+        assert_eq!(found, brute);
+    }
+}
