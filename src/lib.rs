@@ -6,6 +6,7 @@
 //! categories). Every length is in metres unless a name says otherwise.
 
 pub mod atomic_write;
+pub mod bench;
 pub mod dataset;
 pub mod geometry;
 pub mod metrics;

@@ -78,23 +78,55 @@ impl PointGrid {
         (k * self.dims[1] + j) * self.dims[0] + i
     }
 
-    fn cell_points(&self, c: [usize; 3]) -> &[u32] {
-        let f = self.flat(c);
-        &self.order[self.cell_start[f] as usize..self.cell_start[f + 1] as usize]
+    /// Number of cells.
+    pub fn num_cells(&self) -> usize {
+        self.cell_start.len() - 1
     }
 
-    /// Calls `f(index)` for every point in a cell that meets the box `[lo, hi]` (a superset of
-    /// the points inside the box).
-    pub fn for_each_candidate(&self, lo: &Point3<f64>, hi: &Point3<f64>, mut f: impl FnMut(usize)) {
-        if self.points.is_empty() || (0..3).any(|k| hi[k] < self.origin[k] || lo[k] > self.origin[k] + self.dims[k] as f64 * self.cell) {
+    /// The indices of the points in cell `cell` (a flat index below [`Self::num_cells`]).
+    pub fn points_in_cell(&self, cell: usize) -> &[u32] {
+        &self.order[self.cell_start[cell] as usize..self.cell_start[cell + 1] as usize]
+    }
+
+    /// Calls `f(cell, fully_inside)` for every non-empty cell that may hold points within
+    /// `radius` of the segment `a`–`b`; `fully_inside` says the whole cell is within `radius`.
+    /// A cell may be reported more than once.
+    pub fn for_each_cell_near_segment(
+        &self,
+        a: &Point3<f64>,
+        b: &Point3<f64>,
+        radius: f64,
+        mut f: impl FnMut(usize, bool),
+    ) {
+        if self.points.is_empty() {
             return;
         }
-        let (a, b) = (self.cell_of(lo), self.cell_of(hi));
-        for k in a[2]..=b[2] {
-            for j in a[1]..=b[1] {
-                for i in a[0]..=b[0] {
-                    for &p in self.cell_points([i, j, k]) {
-                        f(p as usize);
+        let half_diagonal = 0.5 * self.cell * 3f64.sqrt();
+        let r = Vector3::repeat(radius);
+        let grid_hi = self.origin + Vector3::repeat(self.cell).component_mul(&Vector3::from(self.dims.map(|d| d as f64)));
+        // Long segments are cut into pieces about a cell long, so the boxes searched stay thin.
+        let pieces = ((b - a).norm() / self.cell).ceil().max(1.0) as usize;
+        for s in 0..pieces {
+            let p = a + (b - a) * (s as f64 / pieces as f64);
+            let q = a + (b - a) * ((s + 1) as f64 / pieces as f64);
+            let (lo, hi) = (p.inf(&q) - r, p.sup(&q) + r);
+            if (0..3).any(|k| hi[k] < self.origin[k] || lo[k] > grid_hi[k]) {
+                continue;
+            }
+            let (ca, cb) = (self.cell_of(&lo), self.cell_of(&hi));
+            for k in ca[2]..=cb[2] {
+                for j in ca[1]..=cb[1] {
+                    for i in ca[0]..=cb[0] {
+                        let flat = self.flat([i, j, k]);
+                        if self.cell_start[flat] == self.cell_start[flat + 1] {
+                            continue;
+                        }
+                        let centre = self.origin
+                            + Vector3::new(i as f64 + 0.5, j as f64 + 0.5, k as f64 + 0.5) * self.cell;
+                        let d = distance_to_segment(&centre, &p, &q);
+                        if d <= radius + half_diagonal {
+                            f(flat, d + half_diagonal <= radius);
+                        }
                     }
                 }
             }
@@ -104,18 +136,13 @@ impl PointGrid {
     /// Calls `f(index)` for every point within `radius` of the segment `a`–`b`, possibly more
     /// than once for the same point.
     pub fn for_each_near_segment(&self, a: &Point3<f64>, b: &Point3<f64>, radius: f64, mut f: impl FnMut(usize)) {
-        // Long segments are cut into pieces about a cell long, so the boxes searched stay thin.
-        let pieces = ((b - a).norm() / self.cell).ceil().max(1.0) as usize;
-        let r = Vector3::repeat(radius);
-        for s in 0..pieces {
-            let p = a + (b - a) * (s as f64 / pieces as f64);
-            let q = a + (b - a) * ((s + 1) as f64 / pieces as f64);
-            self.for_each_candidate(&(p.inf(&q) - r), &(p.sup(&q) + r), |i| {
-                if distance_to_segment(&self.points[i], &p, &q) <= radius {
-                    f(i);
+        self.for_each_cell_near_segment(a, b, radius, |cell, inside| {
+            for &i in self.points_in_cell(cell) {
+                if inside || distance_to_segment(&self.points[i as usize], a, b) <= radius {
+                    f(i as usize);
                 }
-            });
-        }
+            }
+        });
     }
 
     /// The index of the point nearest to `q` and its squared distance; `None` if the grid is empty.
@@ -136,7 +163,7 @@ impl PointGrid {
                         if !on_shell {
                             continue;
                         }
-                        for &p in self.cell_points([i, j, k]) {
+                        for &p in self.points_in_cell(self.flat([i, j, k])) {
                             let d = (self.points[p as usize] - q).norm_squared();
                             if best.is_none_or(|(_, bd)| d < bd) {
                                 best = Some((p as usize, d));

@@ -30,11 +30,37 @@ pub fn painting_segments(path: &Trajectory, join: StrokeJoin) -> Vec<(Point3<f64
     segments
 }
 
+/// Grid cell edge per spray radius: small enough that many cells fall wholly inside a capsule,
+/// large enough that the cells stay few (measured with `covsim bench coverage`).
+const CELL_PER_RADIUS: f64 = 1.0 / 3.0;
+
+/// A grid over face centroids sized for coverage queries at `radius`.
+pub fn coverage_grid(centroids: Vec<Point3<f64>>, radius: f64) -> PointGrid {
+    PointGrid::new(centroids, CELL_PER_RADIUS * radius)
+}
+
 /// Which points of `grid` lie within `radius` of any segment.
+///
+/// Consecutive segments overlap heavily, so each cell keeps a count of its points not yet
+/// covered: a cell once covered is skipped, and a cell wholly inside the capsule is covered
+/// without testing its points.
 pub fn covered_points(grid: &PointGrid, segments: &[(Point3<f64>, Point3<f64>)], radius: f64) -> Vec<bool> {
-    let mut covered = vec![false; grid.points().len()];
+    let points = grid.points();
+    let mut covered = vec![false; points.len()];
+    let mut uncovered: Vec<u32> = (0..grid.num_cells()).map(|c| grid.points_in_cell(c).len() as u32).collect();
     for (a, b) in segments {
-        grid.for_each_near_segment(a, b, radius, |i| covered[i] = true);
+        grid.for_each_cell_near_segment(a, b, radius, |cell, inside| {
+            if uncovered[cell] == 0 {
+                return;
+            }
+            for &i in grid.points_in_cell(cell) {
+                let i = i as usize;
+                if !covered[i] && (inside || distance_to_segment(&points[i], a, b) <= radius) {
+                    covered[i] = true;
+                    uncovered[cell] -= 1;
+                }
+            }
+        });
     }
     covered
 }

@@ -9,11 +9,11 @@ use serde::Serialize;
 
 pub use chamfer::{ChamferDistance, chamfer_distance};
 pub use coverage::{
-    Coverage, coverage, coverage_from_flags, covered_points, covered_points_brute_force, painting_segments,
+    Coverage, coverage, coverage_from_flags, coverage_grid, covered_points, covered_points_brute_force, painting_segments,
 };
 pub use jerk::{jerk, jerk_within_strokes};
 
-use crate::geometry::{Normalization, PointGrid, TriMesh};
+use crate::geometry::{Normalization, TriMesh};
 use crate::trajectory::{StrokeJoin, Trajectory, TrajectoryError};
 
 /// Options of [`geometric_metrics`].
@@ -94,7 +94,7 @@ pub fn geometric_metrics(
 ) -> Result<GeometricMetrics, TrajectoryError> {
     let norm_mesh = normalization.normalize_mesh(mesh);
     let norm_path = path.map_points(|p| normalization.to_normalized(p));
-    let grid = PointGrid::new(norm_mesh.face_centroids(), options.spray_radius);
+    let grid = coverage_grid(norm_mesh.face_centroids(), options.spray_radius);
     let areas = norm_mesh.face_areas();
     let r = options.spray_radius;
     let cov = |join| coverage(&grid, &areas, &norm_path, r, join);

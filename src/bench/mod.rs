@@ -1,0 +1,4 @@
+//! Benchmarks run by `covsim bench`: each times covsim's implementation against a baseline
+//! measured in the same run and reports the ratio.
+
+pub mod coverage;

@@ -1,0 +1,59 @@
+//! `covsim bench`: benchmarks against baselines measured in the same run.
+
+use clap::{Args, Subcommand};
+use covsim::bench::coverage::{CoverageBenchOptions, run as run_coverage};
+
+#[derive(Debug, Subcommand)]
+pub enum BenchCommand {
+    /// Coverage on the point grid against brute force at the paper's scale.
+    Coverage(CoverageArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct CoverageArgs {
+    /// Faces of the test surface.
+    #[arg(long, default_value_t = CoverageBenchOptions::default().faces)]
+    faces: usize,
+    /// Poses of the test path.
+    #[arg(long, default_value_t = CoverageBenchOptions::default().poses)]
+    poses: usize,
+    /// Timed repetitions of covsim's implementation (the median is reported).
+    #[arg(long, default_value_t = CoverageBenchOptions::default().repeats)]
+    repeats: usize,
+    /// Skip the brute-force baseline.
+    #[arg(long)]
+    no_brute_force: bool,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(cmd: &BenchCommand) -> anyhow::Result<()> {
+    match cmd {
+        BenchCommand::Coverage(a) => {
+            let options = CoverageBenchOptions {
+                faces: a.faces,
+                poses: a.poses,
+                repeats: a.repeats,
+                brute_force: !a.no_brute_force,
+                ..Default::default()
+            };
+            if !a.json {
+                eprintln!("coverage benchmark: {} faces x {} poses, one thread ...", a.faces, a.poses);
+            }
+            let r = run_coverage(&options);
+            if a.json {
+                println!("{}", serde_json::to_string_pretty(&r)?);
+                return Ok(());
+            }
+            println!("faces {}, poses {}, segments {}, covered {:.1} %", r.faces, r.poses, r.segments, 100.0 * r.covered_share);
+            println!("point grid: build {:.1} ms + queries {:.1} ms = {:.1} ms (median of {})",
+                r.grid_build_s * 1e3, r.grid_query_s * 1e3, r.grid_total_s * 1e3, options.repeats);
+            if let (Some(b), Some(s), Some(agree)) = (r.brute_force_s, r.speedup, r.agree) {
+                println!("brute force: {:.2} s; speed-up {:.0}x; same faces covered: {}", b, s, if agree { "yes" } else { "NO" });
+                anyhow::ensure!(agree, "the grid and brute force disagree");
+            }
+            Ok(())
+        }
+    }
+}

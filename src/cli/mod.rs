@@ -1,0 +1,42 @@
+//! Command-line interface: clap definitions and one module per subcommand.
+
+mod bench;
+mod metrics;
+mod path;
+
+use clap::{Parser, Subcommand};
+
+/// covsim plans spray-painting coverage paths and checks them.
+#[derive(Debug, Parser)]
+#[command(name = "covsim", version, about, long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// The paper's geometric metrics of a path on a part: PCD, coverage, jerk, length.
+    Metrics(metrics::MetricsArgs),
+    /// Trajectory files: convert between formats, resample.
+    #[command(subcommand)]
+    Path(path::PathCommand),
+    /// Benchmarks, each against a baseline measured in the same run.
+    #[command(subcommand)]
+    Bench(bench::BenchCommand),
+}
+
+/// Runs the parsed command.
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Metrics(args) => metrics::run(&args),
+        Command::Path(cmd) => path::run(&cmd),
+        Command::Bench(cmd) => bench::run(&cmd),
+    }
+}
+
+/// Parses a positive, finite number (a clap value parser).
+fn positive_f64(s: &str) -> Result<f64, String> {
+    let v: f64 = s.parse().map_err(|_| format!("'{s}' is not a number"))?;
+    if v.is_finite() && v > 0.0 { Ok(v) } else { Err(format!("must be positive and finite, got {s}")) }
+}
