@@ -109,7 +109,7 @@ fn print_table(args: &MetricsArgs, m: &GeometricMetrics, scale_source: &str) {
     );
     println!("  spray radius {} normalised = {:.1} mm", m.spray_radius, m.spray_radius * n.scale_m * 1e3);
     println!();
-    let row = |name: &str, value: String, note: &str| println!("  {name:<36} {value:>14}  {note}");
+    let row = |name: &str, value: String, note: &str| println!("{}", format!("  {name:<36} {value:>14}  {note}").trim_end());
     row("metric", "value".into(), "");
     if let Some(p) = &m.pcd {
         row("PCD, release form (1e4 x mean)", format!("{:.4}", p.release_1e4_mean), "the paper's tables report this");

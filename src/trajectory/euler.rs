@@ -17,7 +17,8 @@ pub fn direction_from_euler_deg(a: f64, b: f64, c: f64) -> Unit<Vector3<f64>> {
 pub fn euler_deg_from_direction(d: &Unit<Vector3<f64>>) -> (f64, f64, f64) {
     let b = (-d.z).clamp(-1.0, 1.0).asin();
     let c = d.y.atan2(d.x);
-    (0.0, b.to_degrees(), c.to_degrees())
+    // Adding 0.0 turns −0.0 into 0.0, so files never show "-0".
+    (0.0, b.to_degrees() + 0.0, c.to_degrees() + 0.0)
 }
 
 #[cfg(test)]
