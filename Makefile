@@ -15,9 +15,10 @@ demo: setup
 	$(CARGO) run --release --quiet -- metrics --mesh $(DEMO)/panel.obj \
 		--path $(DEMO)/panel_raster.txt --reference $(DEMO)/panel_reference.txt --scale-mm 500
 
-## test: the whole test suite (what CI runs)
+## test: the whole test suite (what CI runs); examples are built, they have no tests
 test: setup
-	$(CARGO) test --all-targets
+	$(CARGO) build --examples
+	$(CARGO) test --lib --bins --tests --benches
 
 ## bench: the coverage benchmark at 400k faces × 5k poses against brute force
 bench: setup

@@ -166,3 +166,19 @@ fn failed_conversion_keeps_the_earlier_output() {
     fails_naming(&covsim(&["path", "convert", "--in", &bad, "--out", &out]), &["bad.txt:2"]);
     assert_eq!(std::fs::read_to_string(&out).unwrap(), "x,y,z\n1,2,3\n");
 }
+
+#[test]
+fn unreadable_files_are_named() {
+    let dir = tempfile::tempdir().unwrap();
+    // A folder where a file is expected cannot be read (permissions do not stop root).
+    let folder = dir.path().join("folder.obj");
+    std::fs::create_dir(&folder).unwrap();
+    let folder = folder.display().to_string();
+    fails_naming(&covsim(&["metrics", "--mesh", &folder, "--path", &demo("panel_raster.txt")]), &["folder.obj"]);
+    let as_path = dir.path().join("folder.txt");
+    std::fs::create_dir(&as_path).unwrap();
+    let as_path = as_path.display().to_string();
+    fails_naming(&covsim(&["metrics", "--mesh", &demo("panel.obj"), "--path", &as_path]), &["folder.txt"]);
+    let binary = write(&dir, "binary.txt", "\u{0}\u{1}X;Y");
+    fails_naming(&covsim(&["metrics", "--mesh", &demo("panel.obj"), "--path", &binary]), &["binary.txt"]);
+}

@@ -174,10 +174,8 @@ impl PointGrid {
             }
             // Every point in a farther shell is at least `ring · cell` away from q (also when q
             // lies outside the grid and `c` is its clamped cell).
-            if let Some((_, bd)) = best {
-                if bd.sqrt() <= ring as f64 * self.cell {
-                    break;
-                }
+            if best.is_some_and(|(_, bd)| bd.sqrt() <= ring as f64 * self.cell) {
+                break;
             }
         }
         best

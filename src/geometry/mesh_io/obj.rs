@@ -14,7 +14,6 @@ pub(super) fn parse(bytes: &[u8]) -> Result<RawMesh, ParseError> {
         single_index: false,
         ignore_points: true,
         ignore_lines: true,
-        ..Default::default()
     };
     let (models, _) = tobj::load_obj_buf(&mut &bytes[..], &options, |_| {
         Err(tobj::LoadError::OpenFileFailed)
