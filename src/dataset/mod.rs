@@ -1,5 +1,9 @@
-//! The benchmark: part categories (and, later, procedural parts, the expert planner and splits).
+//! The benchmark: part categories, procedural parts, the expert planner, datasets on disk and
+//! their splits.
 
 mod category;
+pub mod cell_grid;
+pub mod parts;
 
 pub use category::Category;
+pub use cell_grid::{CellGrid, PlanarRegion};
