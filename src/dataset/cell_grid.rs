@@ -8,6 +8,9 @@ use nalgebra::{Point3, Vector3};
 
 use crate::geometry::TriMesh;
 
+/// Points this close to a breakpoint count as on it (rounding of computed coordinates), m.
+const ON_BREAK_M: f64 = 1e-9;
+
 /// A solid made of the filled cells of a rectilinear grid (metres, part frame).
 #[derive(Debug, Clone, PartialEq)]
 pub struct CellGrid {
@@ -129,19 +132,22 @@ impl CellGrid {
     }
 
     /// Whether `p` lies strictly inside the solid: every cell whose closure holds `p` is filled
-    /// (so a point on the surface is outside).
+    /// (so a point on the surface, to within rounding, is outside).
     pub fn contains(&self, p: &Point3<f64>) -> bool {
         // Per axis, the one or two cell indices whose closed interval holds p[k].
         let mut candidates: [Vec<isize>; 3] = Default::default();
         for k in 0..3 {
             let b = &self.breaks[k];
-            if p[k] <= b[0] || p[k] >= b[b.len() - 1] {
+            if p[k] <= b[0] + ON_BREAK_M || p[k] >= b[b.len() - 1] - ON_BREAK_M {
                 return false;
             }
             let i = b.partition_point(|&x| x <= p[k]) - 1;
             candidates[k].push(i as isize);
-            if (p[k] - b[i]).abs() < 1e-12 {
+            if p[k] - b[i] < ON_BREAK_M {
                 candidates[k].push(i as isize - 1);
+            }
+            if b[i + 1] - p[k] < ON_BREAK_M {
+                candidates[k].push(i as isize + 1);
             }
         }
         candidates[0].iter().all(|&i| {

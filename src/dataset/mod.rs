@@ -3,6 +3,7 @@
 
 mod category;
 pub mod cell_grid;
+pub mod expert;
 pub mod parts;
 
 pub use category::Category;

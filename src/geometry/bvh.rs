@@ -78,6 +78,32 @@ impl MeshBvh {
     }
 }
 
+impl MeshBvh {
+    /// Whether `p` is inside the closed surface, by the parity of crossings along three skewed
+    /// rays (the majority decides, so a ray grazing an edge does not). Meaningful only for
+    /// watertight meshes; points within about 1e-6 of the surface may go either way.
+    pub fn contains(&self, p: &Point3<f64>) -> bool {
+        const DIRECTIONS: [[f64; 3]; 3] = [[0.5773, 0.5774, 0.5775], [-0.6123, 0.3536, 0.7071], [0.2673, -0.8018, 0.5345]];
+        let inside_votes = DIRECTIONS
+            .iter()
+            .filter(|d| {
+                let dir = Unit::new_normalize(Vector3::from(**d));
+                let mut origin = *p;
+                let mut crossings = 0;
+                while let Some(hit) = self.cast_ray(&origin, &dir, 1e6) {
+                    crossings += 1;
+                    origin += dir.into_inner() * (hit.distance + 1e-6);
+                    if crossings > 10_000 {
+                        break;
+                    }
+                }
+                crossings % 2 == 1
+            })
+            .count();
+        inside_votes >= 2
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -99,5 +125,20 @@ mod tests {
         assert!(lo.x <= 0.05 && 0.05 <= hi.x && lo.y <= 0.05 && 0.05 <= hi.y, "the face under the ray");
         assert!(bvh.cast_ray(&Point3::new(0.05, 0.05, 2.0), &down, 1.0).is_none(), "out of range");
         assert!(bvh.cast_ray(&Point3::new(3.0, 0.0, 2.0), &down, 10.0).is_none(), "beside the plane");
+    }
+
+    #[test]
+    fn contains_on_a_closed_box() {
+        let solid = crate::dataset::CellGrid::from_boxes(
+            &[(Point3::new(0.0, 0.0, 0.0), Point3::new(1.0, 0.5, 0.3))],
+            &[(Point3::new(0.2, 0.1, 0.1), Point3::new(0.8, 0.4, 0.5))],
+        );
+        let bvh = MeshBvh::new(&solid.to_mesh(0.1));
+        for p in [[0.1, 0.25, 0.15], [0.5, 0.25, 0.05], [0.9, 0.45, 0.25]] {
+            assert!(bvh.contains(&Point3::from(p)), "{p:?} is in the wall");
+        }
+        for p in [[0.5, 0.25, 0.2], [1.5, 0.25, 0.15], [0.5, 0.25, -0.1]] {
+            assert!(!bvh.contains(&Point3::from(p)), "{p:?} is outside");
+        }
     }
 }
