@@ -1,6 +1,7 @@
 //! Command-line interface: clap definitions and one module per subcommand.
 
 mod bench;
+mod dataset;
 mod metrics;
 mod path;
 
@@ -21,6 +22,9 @@ enum Command {
     /// Trajectory files: convert between formats, resample.
     #[command(subcommand)]
     Path(path::PathCommand),
+    /// Benchmark datasets: generate, summarise, check demonstrations.
+    #[command(subcommand)]
+    Dataset(dataset::DatasetCommand),
     /// Benchmarks, each against a baseline measured in the same run.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -31,6 +35,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Metrics(args) => metrics::run(&args),
         Command::Path(cmd) => path::run(&cmd),
+        Command::Dataset(cmd) => dataset::run(&cmd),
         Command::Bench(cmd) => bench::run(&cmd),
     }
 }

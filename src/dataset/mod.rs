@@ -4,7 +4,11 @@
 mod category;
 pub mod cell_grid;
 pub mod expert;
+pub mod generate;
+pub mod layout;
 pub mod parts;
+pub mod quality;
+pub mod splits;
 
 pub use category::Category;
 pub use cell_grid::{CellGrid, PlanarRegion};
