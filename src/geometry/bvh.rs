@@ -13,6 +13,7 @@ use super::TriMesh;
 /// A mesh with a bounding-volume hierarchy for fast spatial queries.
 pub struct MeshBvh {
     shape: ParryTriMesh,
+    mesh: TriMesh,
 }
 
 /// The closest surface point to a query point.
@@ -49,7 +50,7 @@ impl MeshBvh {
         let vertices = mesh.vertices().iter().map(to_parry).collect();
         let shape = ParryTriMesh::with_flags(vertices, mesh.faces().to_vec(), TriMeshFlags::empty())
             .expect("a validated TriMesh is a valid parry mesh");
-        Self { shape }
+        Self { shape, mesh: mesh.clone() }
     }
 
     /// Number of faces.
@@ -78,29 +79,52 @@ impl MeshBvh {
     }
 }
 
+/// Points this close to the surface are on it (parry works in f32), m.
+const ON_SURFACE_M: f64 = 1e-5;
+/// Winding number above which a point off the surface is inside (it is 1 inside, 0 outside).
+const STRICTLY_INSIDE_WINDING: f64 = 0.9;
+
 impl MeshBvh {
-    /// Whether `p` is inside the closed surface, by the parity of crossings along three skewed
-    /// rays (the majority decides, so a ray grazing an edge does not). Meaningful only for
-    /// watertight meshes; points within about 1e-6 of the surface may go either way.
+    /// Whether `p` is strictly inside the closed surface (a point on the surface is not).
+    ///
+    /// Three skewed rays count their crossings: all even is a quick "outside". Otherwise a point
+    /// within 10 µm of the surface is on it, and beyond that the generalised winding number
+    /// decides (1 inside, 0 outside), where ray parity is unreliable because a ray grazed an edge.
+    /// Meaningful for watertight meshes.
     pub fn contains(&self, p: &Point3<f64>) -> bool {
         const DIRECTIONS: [[f64; 3]; 3] = [[0.5773, 0.5774, 0.5775], [-0.6123, 0.3536, 0.7071], [0.2673, -0.8018, 0.5345]];
-        let inside_votes = DIRECTIONS
-            .iter()
-            .filter(|d| {
-                let dir = Unit::new_normalize(Vector3::from(**d));
-                let mut origin = *p;
-                let mut crossings = 0;
-                while let Some(hit) = self.cast_ray(&origin, &dir, 1e6) {
-                    crossings += 1;
-                    origin += dir.into_inner() * (hit.distance + 1e-6);
-                    if crossings > 10_000 {
-                        break;
-                    }
+        let odd = DIRECTIONS.map(|d| {
+            let dir = Unit::new_normalize(Vector3::from(d));
+            let mut origin = *p;
+            let mut crossings = 0u32;
+            while let Some(hit) = self.cast_ray(&origin, &dir, 1e6) {
+                crossings += 1;
+                origin += dir.into_inner() * (hit.distance + 1e-6);
+                if crossings > 100_000 {
+                    break;
                 }
-                crossings % 2 == 1
+            }
+            crossings % 2 == 1
+        });
+        odd.iter().any(|&o| o)
+            && self.closest_point(p).distance > ON_SURFACE_M
+            && self.winding_number(p) > STRICTLY_INSIDE_WINDING
+    }
+
+    /// The generalised winding number of the surface around `p`: the solid angle it subtends
+    /// over 4π (1 inside a closed outward-oriented surface, 0 outside). Linear in the faces.
+    pub fn winding_number(&self, p: &Point3<f64>) -> f64 {
+        // Van Oosterom and Strackee's solid angle of each triangle, in f64 on the original mesh.
+        let total: f64 = (0..self.mesh.num_faces())
+            .map(|i| {
+                let [a, b, c] = self.mesh.triangle(i).map(|v| v - p);
+                let (la, lb, lc) = (a.norm(), b.norm(), c.norm());
+                let det = a.dot(&b.cross(&c));
+                let den = la * lb * lc + a.dot(&b) * lc + b.dot(&c) * la + c.dot(&a) * lb;
+                2.0 * det.atan2(den)
             })
-            .count();
-        inside_votes >= 2
+            .sum();
+        total / (4.0 * std::f64::consts::PI)
     }
 }
 
@@ -140,5 +164,11 @@ mod tests {
         for p in [[0.5, 0.25, 0.2], [1.5, 0.25, 0.15], [0.5, 0.25, -0.1]] {
             assert!(!bvh.contains(&Point3::from(p)), "{p:?} is outside");
         }
+        assert!((bvh.winding_number(&Point3::new(0.1, 0.25, 0.15)) - 1.0).abs() < 1e-4);
+        assert!(bvh.winding_number(&Point3::new(0.5, 0.25, 0.2)).abs() < 1e-4);
+        // On the cavity floor, and on the floor next to the cavity wall (a concave edge): not inside.
+        assert!(!bvh.contains(&Point3::new(0.5, 0.25, 0.1)));
+        assert!(!bvh.contains(&Point3::new(0.2, 0.25, 0.1)));
+        assert!((bvh.winding_number(&Point3::new(0.5, 0.25, 0.1)) - 0.5).abs() < 1e-4);
     }
 }
