@@ -9,7 +9,12 @@ fn main() {
     let options = if full {
         CoverageBenchOptions::default()
     } else {
-        CoverageBenchOptions { faces: 20_000, poses: 500, repeats: 1, ..Default::default() }
+        CoverageBenchOptions {
+            faces: 20_000,
+            poses: 500,
+            repeats: 1,
+            ..Default::default()
+        }
     };
     let r = run(&options);
     println!(
@@ -21,5 +26,9 @@ fn main() {
         r.speedup.unwrap_or(f64::NAN),
         r.agree.unwrap_or(false)
     );
-    assert_eq!(r.agree, Some(true), "grid and brute force must mark the same faces");
+    assert_eq!(
+        r.agree,
+        Some(true),
+        "grid and brute force must mark the same faces"
+    );
 }

@@ -19,7 +19,14 @@ const HEIGHT_M: f64 = 0.6;
 fn panel_point(u: f64, v: f64) -> (Point3<f64>, Vector3<f64>) {
     let angle = u / BEND_RADIUS_M;
     let normal = Vector3::new(angle.sin(), 0.0, angle.cos());
-    (Point3::new(BEND_RADIUS_M * angle.sin(), v, BEND_RADIUS_M * (angle.cos() - 1.0)), normal)
+    (
+        Point3::new(
+            BEND_RADIUS_M * angle.sin(),
+            v,
+            BEND_RADIUS_M * (angle.cos() - 1.0),
+        ),
+        normal,
+    )
 }
 
 /// Horizontal passes `spacing_m` apart, poses every `step_m`, alternating direction, each pass
@@ -50,8 +57,16 @@ fn main() -> anyhow::Result<()> {
     let panel = flat.map_vertices(|p| panel_point(p.x, p.y).0);
     save_obj(&panel, &out.join("panel.obj"), LengthUnit::Millimetre)?;
     let opts = PathWriteOptions::default();
-    write_path(&raster(0.075, 0.025, 0.05), &out.join("panel_raster.txt"), &opts)?;
-    write_path(&raster(0.1, 0.025, 0.05), &out.join("panel_reference.txt"), &opts)?;
+    write_path(
+        &raster(0.075, 0.025, 0.05),
+        &out.join("panel_raster.txt"),
+        &opts,
+    )?;
+    write_path(
+        &raster(0.1, 0.025, 0.05),
+        &out.join("panel_reference.txt"),
+        &opts,
+    )?;
     println!("wrote {}", out.display());
     Ok(())
 }

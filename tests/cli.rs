@@ -5,11 +5,18 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 fn covsim(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_covsim")).args(args).output().expect("covsim runs")
+    Command::new(env!("CARGO_BIN_EXE_covsim"))
+        .args(args)
+        .output()
+        .expect("covsim runs")
 }
 
 fn demo(name: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/demo").join(name).display().to_string()
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("scenes/demo")
+        .join(name)
+        .display()
+        .to_string()
 }
 
 fn stderr(o: &Output) -> String {
@@ -36,7 +43,18 @@ fn write(dir: &tempfile::TempDir, name: &str, content: &str) -> String {
 fn metrics_on_the_demo_as_json() {
     let mesh = demo("panel.obj");
     let (path, reference) = (demo("panel_raster.txt"), demo("panel_reference.txt"));
-    let o = covsim(&["metrics", "--mesh", &mesh, "--path", &path, "--reference", &reference, "--scale-mm", "500", "--json"]);
+    let o = covsim(&[
+        "metrics",
+        "--mesh",
+        &mesh,
+        "--path",
+        &path,
+        "--reference",
+        &reference,
+        "--scale-mm",
+        "500",
+        "--json",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     // Passes 75 mm apart, 50 mm spray radius (0.1 × 500 mm), overshooting the edges: all covered.
@@ -46,19 +64,35 @@ fn metrics_on_the_demo_as_json() {
     assert_eq!(v["faces"], 12000);
     // Identical passes would give 0; these differ, and the release form is 1e4 × the sum of means.
     let pcd = &v["pcd"];
-    let sum_of_means = pcd["mean_path_to_reference"].as_f64().unwrap() + pcd["mean_reference_to_path"].as_f64().unwrap();
+    let sum_of_means = pcd["mean_path_to_reference"].as_f64().unwrap()
+        + pcd["mean_reference_to_path"].as_f64().unwrap();
     assert!(sum_of_means > 0.0);
     assert!((pcd["release_1e4_mean"].as_f64().unwrap() - 1e4 * sum_of_means).abs() < 1e-9);
     // Each pass is a smooth arc: jerk inside strokes is tiny next to the stroke-to-stroke jumps.
-    assert!(v["jerk"]["within_strokes"].as_f64().unwrap() < 1e-6 * v["jerk"]["paper"].as_f64().unwrap());
+    assert!(
+        v["jerk"]["within_strokes"].as_f64().unwrap() < 1e-6 * v["jerk"]["paper"].as_f64().unwrap()
+    );
 }
 
 #[test]
 fn metrics_table_says_how_segments_join() {
-    let o = covsim(&["metrics", "--mesh", &demo("panel.obj"), "--path", &demo("panel_raster.txt"), "--category", "windows"]);
+    let o = covsim(&[
+        "metrics",
+        "--mesh",
+        &demo("panel.obj"),
+        "--path",
+        &demo("panel_raster.txt"),
+        "--category",
+        "windows",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let out = String::from_utf8_lossy(&o.stdout);
-    assert!(out.contains("across strokes") && out.contains("within strokes") && out.contains("category windows"), "{out}");
+    assert!(
+        out.contains("across strokes")
+            && out.contains("within strokes")
+            && out.contains("category windows"),
+        "{out}"
+    );
     assert!(!out.contains("PCD"), "no reference, no PCD");
 }
 
@@ -68,16 +102,32 @@ fn path_convert_round_trip_through_csv_and_npy() {
     let csv = dir.path().join("p.csv").display().to_string();
     let npy = dir.path().join("p.npy").display().to_string();
     let txt = dir.path().join("back.txt").display().to_string();
-    for (i, o) in [(demo("panel_raster.txt"), &csv), (csv.clone(), &npy), (npy.clone(), &txt)] {
+    for (i, o) in [
+        (demo("panel_raster.txt"), &csv),
+        (csv.clone(), &npy),
+        (npy.clone(), &txt),
+    ] {
         let r = covsim(&["path", "convert", "--in", &i, "--out", o]);
         assert!(r.status.success(), "{}", stderr(&r));
     }
     let metrics = |p: &str| {
-        let o = covsim(&["metrics", "--mesh", &demo("panel.obj"), "--path", p, "--reference", &demo("panel_raster.txt"), "--json"]);
+        let o = covsim(&[
+            "metrics",
+            "--mesh",
+            &demo("panel.obj"),
+            "--path",
+            p,
+            "--reference",
+            &demo("panel_raster.txt"),
+            "--json",
+        ]);
         serde_json::from_slice::<serde_json::Value>(&o.stdout).unwrap()
     };
     let m = metrics(&txt);
-    assert!(m["pcd"]["paper_sum"].as_f64().unwrap() < 1e-20, "the path survives three conversions");
+    assert!(
+        m["pcd"]["paper_sum"].as_f64().unwrap() < 1e-20,
+        "the path survives three conversions"
+    );
     assert_eq!(m["strokes"], 8);
 }
 
@@ -85,15 +135,34 @@ fn path_convert_round_trip_through_csv_and_npy() {
 fn path_convert_resamples() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("r.csv").display().to_string();
-    let r = covsim(&["path", "convert", "--in", &demo("panel_raster.txt"), "--out", &out, "--resample-mm", "50"]);
+    let r = covsim(&[
+        "path",
+        "convert",
+        "--in",
+        &demo("panel_raster.txt"),
+        "--out",
+        &out,
+        "--resample-mm",
+        "50",
+    ]);
     assert!(r.status.success(), "{}", stderr(&r));
     // Each pass is 1.1 m of arc: 22 intervals of 50 mm, 23 poses, 8 passes.
-    assert!(stderr(&r).contains("184 poses, 8 strokes"), "{}", stderr(&r));
+    assert!(
+        stderr(&r).contains("184 poses, 8 strokes"),
+        "{}",
+        stderr(&r)
+    );
 }
 
 #[test]
 fn missing_mesh_is_named() {
-    let o = covsim(&["metrics", "--mesh", "/nonexistent/part.obj", "--path", &demo("panel_raster.txt")]);
+    let o = covsim(&[
+        "metrics",
+        "--mesh",
+        "/nonexistent/part.obj",
+        "--path",
+        &demo("panel_raster.txt"),
+    ]);
     fails_naming(&o, &["/nonexistent/part.obj"]);
 }
 
@@ -101,14 +170,32 @@ fn missing_mesh_is_named() {
 fn empty_mesh_is_named() {
     let dir = tempfile::tempdir().unwrap();
     let mesh = write(&dir, "empty.stl", "solid e\nendsolid e\n");
-    fails_naming(&covsim(&["metrics", "--mesh", &mesh, "--path", &demo("panel_raster.txt")]), &["empty.stl", "no triangles"]);
+    fails_naming(
+        &covsim(&[
+            "metrics",
+            "--mesh",
+            &mesh,
+            "--path",
+            &demo("panel_raster.txt"),
+        ]),
+        &["empty.stl", "no triangles"],
+    );
 }
 
 #[test]
 fn nan_vertex_is_named() {
     let dir = tempfile::tempdir().unwrap();
     let mesh = write(&dir, "nan.obj", "v 0 0 0\nv 1 0 NaN\nv 0 1 0\nf 1 2 3\n");
-    fails_naming(&covsim(&["metrics", "--mesh", &mesh, "--path", &demo("panel_raster.txt")]), &["nan.obj", "vertex 1"]);
+    fails_naming(
+        &covsim(&[
+            "metrics",
+            "--mesh",
+            &mesh,
+            "--path",
+            &demo("panel_raster.txt"),
+        ]),
+        &["nan.obj", "vertex 1"],
+    );
 }
 
 #[test]
@@ -117,44 +204,82 @@ fn degenerate_triangles_are_named_and_can_be_dropped() {
     let panel = std::fs::read_to_string(demo("panel.obj")).unwrap();
     let mesh = write(&dir, "deg.obj", &format!("{panel}f 1 1 2\n"));
     let path = demo("panel_raster.txt");
-    fails_naming(&covsim(&["metrics", "--mesh", &mesh, "--path", &path]), &["deg.obj", "degenerate", "face 12000"]);
-    let o = covsim(&["metrics", "--mesh", &mesh, "--path", &path, "--drop-degenerate"]);
+    fails_naming(
+        &covsim(&["metrics", "--mesh", &mesh, "--path", &path]),
+        &["deg.obj", "degenerate", "face 12000"],
+    );
+    let o = covsim(&[
+        "metrics",
+        "--mesh",
+        &mesh,
+        "--path",
+        &path,
+        "--drop-degenerate",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
 }
 
 #[test]
 fn wrong_column_count_names_file_and_line() {
     let dir = tempfile::tempdir().unwrap();
-    let path = write(&dir, "cols.txt", "X;Y;Z;A;B;C;strokeId\n0;0;0;0;90;0;0\n1;0;0;0;90;0\n");
-    fails_naming(&covsim(&["metrics", "--mesh", &demo("panel.obj"), "--path", &path]), &["cols.txt:3", "7"]);
+    let path = write(
+        &dir,
+        "cols.txt",
+        "X;Y;Z;A;B;C;strokeId\n0;0;0;0;90;0;0\n1;0;0;0;90;0\n",
+    );
+    fails_naming(
+        &covsim(&["metrics", "--mesh", &demo("panel.obj"), "--path", &path]),
+        &["cols.txt:3", "7"],
+    );
 }
 
 #[test]
 fn header_only_path_is_named() {
     let dir = tempfile::tempdir().unwrap();
     let path = write(&dir, "head.csv", "x,y,z\n");
-    fails_naming(&covsim(&["metrics", "--mesh", &demo("panel.obj"), "--path", &path]), &["head.csv", "no poses"]);
+    fails_naming(
+        &covsim(&["metrics", "--mesh", &demo("panel.obj"), "--path", &path]),
+        &["head.csv", "no poses"],
+    );
 }
 
 #[test]
 fn too_few_poses_for_jerk_is_named() {
     let dir = tempfile::tempdir().unwrap();
     let path = write(&dir, "three.csv", "x,y,z\n0,0,0\n0.1,0,0\n0.2,0,0\n");
-    fails_naming(&covsim(&["metrics", "--mesh", &demo("panel.obj"), "--path", &path]), &["three.csv", "jerk", "at least 4"]);
+    fails_naming(
+        &covsim(&["metrics", "--mesh", &demo("panel.obj"), "--path", &path]),
+        &["three.csv", "jerk", "at least 4"],
+    );
 }
 
 #[test]
 fn nan_in_path_is_named_with_line() {
     let dir = tempfile::tempdir().unwrap();
     let path = write(&dir, "nan.csv", "x,y,z\n0,0,0\n0.1,NaN,0\n");
-    fails_naming(&covsim(&["metrics", "--mesh", &demo("panel.obj"), "--path", &path]), &["nan.csv:3", "not finite"]);
+    fails_naming(
+        &covsim(&["metrics", "--mesh", &demo("panel.obj"), "--path", &path]),
+        &["nan.csv:3", "not finite"],
+    );
 }
 
 #[test]
 fn bad_flags_are_rejected_by_the_parser() {
-    let o = covsim(&["metrics", "--mesh", "m.obj", "--path", "p.txt", "--radius", "-1"]);
+    let o = covsim(&[
+        "metrics", "--mesh", "m.obj", "--path", "p.txt", "--radius", "-1",
+    ]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    let o = covsim(&["metrics", "--mesh", "m.obj", "--path", "p.txt", "--scale-mm", "500", "--category", "shelves"]);
+    let o = covsim(&[
+        "metrics",
+        "--mesh",
+        "m.obj",
+        "--path",
+        "p.txt",
+        "--scale-mm",
+        "500",
+        "--category",
+        "shelves",
+    ]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
 }
 
@@ -163,7 +288,10 @@ fn failed_conversion_keeps_the_earlier_output() {
     let dir = tempfile::tempdir().unwrap();
     let out = write(&dir, "keep.csv", "x,y,z\n1,2,3\n");
     let bad = write(&dir, "bad.txt", "X;Y;Z;A;B;C;strokeId\n1;2\n");
-    fails_naming(&covsim(&["path", "convert", "--in", &bad, "--out", &out]), &["bad.txt:2"]);
+    fails_naming(
+        &covsim(&["path", "convert", "--in", &bad, "--out", &out]),
+        &["bad.txt:2"],
+    );
     assert_eq!(std::fs::read_to_string(&out).unwrap(), "x,y,z\n1,2,3\n");
 }
 
@@ -174,11 +302,26 @@ fn unreadable_files_are_named() {
     let folder = dir.path().join("folder.obj");
     std::fs::create_dir(&folder).unwrap();
     let folder = folder.display().to_string();
-    fails_naming(&covsim(&["metrics", "--mesh", &folder, "--path", &demo("panel_raster.txt")]), &["folder.obj"]);
+    fails_naming(
+        &covsim(&[
+            "metrics",
+            "--mesh",
+            &folder,
+            "--path",
+            &demo("panel_raster.txt"),
+        ]),
+        &["folder.obj"],
+    );
     let as_path = dir.path().join("folder.txt");
     std::fs::create_dir(&as_path).unwrap();
     let as_path = as_path.display().to_string();
-    fails_naming(&covsim(&["metrics", "--mesh", &demo("panel.obj"), "--path", &as_path]), &["folder.txt"]);
+    fails_naming(
+        &covsim(&["metrics", "--mesh", &demo("panel.obj"), "--path", &as_path]),
+        &["folder.txt"],
+    );
     let binary = write(&dir, "binary.txt", "\u{0}\u{1}X;Y");
-    fails_naming(&covsim(&["metrics", "--mesh", &demo("panel.obj"), "--path", &binary]), &["binary.txt"]);
+    fails_naming(
+        &covsim(&["metrics", "--mesh", &demo("panel.obj"), "--path", &binary]),
+        &["binary.txt"],
+    );
 }

@@ -30,5 +30,8 @@ fn free_fall_matches_closed_form() {
     // Semi-implicit Euler over n steps of h falls by g h² n(n+1)/2, i.e. g·h·t/2 more than the
     // closed form: 4.9 mm at h = 1 ms, t = 1 s.
     let integrator_error = 0.5 * 9.81 * 0.001 * t;
-    assert!((z - (expected - integrator_error)).abs() < 1e-6, "z = {z}, closed form {expected}");
+    assert!(
+        (z - (expected - integrator_error)).abs() < 1e-6,
+        "z = {z}, closed form {expected}"
+    );
 }

@@ -5,9 +5,11 @@ use std::time::{Duration, Instant};
 use nalgebra::Point3;
 use serde::Serialize;
 
-use crate::geometry::primitives::grid_plane;
 use crate::geometry::TriMesh;
-use crate::metrics::geometric::{coverage_grid, covered_points, covered_points_brute_force, painting_segments};
+use crate::geometry::primitives::grid_plane;
+use crate::metrics::geometric::{
+    coverage_grid, covered_points, covered_points_brute_force, painting_segments,
+};
 use crate::trajectory::{StrokeJoin, Trajectory};
 
 /// Size of the coverage benchmark.
@@ -27,7 +29,13 @@ pub struct CoverageBenchOptions {
 
 impl Default for CoverageBenchOptions {
     fn default() -> Self {
-        Self { faces: 400_000, poses: 5_000, radius: 0.1, repeats: 5, brute_force: true }
+        Self {
+            faces: 400_000,
+            poses: 5_000,
+            radius: 0.1,
+            repeats: 5,
+            brute_force: true,
+        }
     }
 }
 
@@ -61,7 +69,8 @@ pub struct CoverageBenchReport {
 /// with brute force checks both answers.
 pub fn workload(faces: usize, poses: usize) -> (TriMesh, Trajectory) {
     let n = ((faces as f64 / 2.0).sqrt().ceil() as usize).max(1);
-    let wave = |p: &Point3<f64>| Point3::new(p.x, p.y, 0.15 * (2.0 * p.x).sin() * (3.0 * p.y).cos());
+    let wave =
+        |p: &Point3<f64>| Point3::new(p.x, p.y, 0.15 * (2.0 * p.x).sin() * (3.0 * p.y).cos());
     let mesh = grid_plane(2.0, 2.0, n, n).map_vertices(wave);
     let rows = 8;
     let per_row = (poses / rows).max(2);
@@ -76,7 +85,10 @@ pub fn workload(faces: usize, poses: usize) -> (TriMesh, Trajectory) {
             strokes.push(r as u32);
         }
     }
-    (mesh, Trajectory::new(pts, None, strokes).expect("finite raster"))
+    (
+        mesh,
+        Trajectory::new(pts, None, strokes).expect("finite raster"),
+    )
 }
 
 fn median(mut v: Vec<Duration>) -> f64 {

@@ -39,18 +39,37 @@ pub fn run(cmd: &BenchCommand) -> anyhow::Result<()> {
                 ..Default::default()
             };
             if !a.json {
-                eprintln!("coverage benchmark: {} faces x {} poses, one thread ...", a.faces, a.poses);
+                eprintln!(
+                    "coverage benchmark: {} faces x {} poses, one thread ...",
+                    a.faces, a.poses
+                );
             }
             let r = run_coverage(&options);
             if a.json {
                 println!("{}", serde_json::to_string_pretty(&r)?);
                 return Ok(());
             }
-            println!("faces {}, poses {}, segments {}, covered {:.1} %", r.faces, r.poses, r.segments, 100.0 * r.covered_share);
-            println!("point grid: build {:.1} ms + queries {:.1} ms = {:.1} ms (median of {})",
-                r.grid_build_s * 1e3, r.grid_query_s * 1e3, r.grid_total_s * 1e3, options.repeats);
+            println!(
+                "faces {}, poses {}, segments {}, covered {:.1} %",
+                r.faces,
+                r.poses,
+                r.segments,
+                100.0 * r.covered_share
+            );
+            println!(
+                "point grid: build {:.1} ms + queries {:.1} ms = {:.1} ms (median of {})",
+                r.grid_build_s * 1e3,
+                r.grid_query_s * 1e3,
+                r.grid_total_s * 1e3,
+                options.repeats
+            );
             if let (Some(b), Some(s), Some(agree)) = (r.brute_force_s, r.speedup, r.agree) {
-                println!("brute force: {:.2} s; speed-up {:.0}x; same faces covered: {}", b, s, if agree { "yes" } else { "NO" });
+                println!(
+                    "brute force: {:.2} s; speed-up {:.0}x; same faces covered: {}",
+                    b,
+                    s,
+                    if agree { "yes" } else { "NO" }
+                );
                 anyhow::ensure!(agree, "the grid and brute force disagree");
             }
             Ok(())

@@ -3,7 +3,6 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-
 use anyhow::Context;
 use clap::{Args, Subcommand};
 use covsim::atomic_write::write_atomically;
@@ -84,19 +83,41 @@ fn generate(a: &GenerateArgs) -> anyhow::Result<()> {
     anyhow::ensure!(a.per_category >= 1, "--per-category must be at least 1");
     let options = GenerateOptions {
         per_category: a.per_category,
-        categories: if a.categories.is_empty() { Category::ALL.to_vec() } else { a.categories.clone() },
+        categories: if a.categories.is_empty() {
+            Category::ALL.to_vec()
+        } else {
+            a.categories.clone()
+        },
         seed: a.seed,
         ..Default::default()
     };
-    let bar = progress_bar((options.per_category * options.categories.len()) as u64, "generating");
+    let bar = progress_bar(
+        (options.per_category * options.categories.len()) as u64,
+        "generating",
+    );
     let start = Instant::now();
     let summary = generate_dataset(&a.out, &options, Some(&bar))?;
     bar.finish_and_clear();
     let secs = start.elapsed().as_secs_f64();
-    println!("wrote {} in {:.1} s ({} threads)", a.out.display(), secs, rayon::current_num_threads());
-    println!("{:<11} {:>6} {:>6} {:>6} {:>8}", "category", "parts", "train", "test", "shifted");
+    println!(
+        "wrote {} in {:.1} s ({} threads)",
+        a.out.display(),
+        secs,
+        rayon::current_num_threads()
+    );
+    println!(
+        "{:<11} {:>6} {:>6} {:>6} {:>8}",
+        "category", "parts", "train", "test", "shifted"
+    );
     for s in &summary {
-        println!("{:<11} {:>6} {:>6} {:>6} {:>8}", s.category.name(), s.parts, s.train, s.test, s.shifted);
+        println!(
+            "{:<11} {:>6} {:>6} {:>6} {:>8}",
+            s.category.name(),
+            s.parts,
+            s.train,
+            s.test,
+            s.shifted
+        );
     }
     Ok(())
 }
@@ -105,8 +126,18 @@ fn info(a: &InfoArgs) -> anyhow::Result<()> {
     let categories = open_dataset(&a.dir)?;
     println!("dataset {}", a.dir.display());
     println!(
-        "{:<11} {:>6} {:>6} {:>8} {:>10} {:>10} {:>8} {:>8} {:>10} {:>10}",
-        "category", "train", "test", "shifted", "poses", "poses max", "strokes", "max", "length m", "scale mm"
+        "{:<11} {:>6} {:>6} {:>8} {:>10} {:>10} {:>8} {:>8} {:>10} {:>10} {:>14}",
+        "category",
+        "train",
+        "test",
+        "shifted",
+        "poses",
+        "poses max",
+        "strokes",
+        "max",
+        "length m",
+        "scale mm",
+        "mahal in/shift"
     );
     for c in &categories {
         let ids: Vec<&String> = c.ids().collect();
@@ -114,23 +145,45 @@ fn info(a: &InfoArgs) -> anyhow::Result<()> {
             .par_iter()
             .map(|id| {
                 let t = covsim::trajectory::read_path(&c.trajectory_path(id), None)?;
-                Ok((t.len(), t.strokes().len(), t.length(covsim::trajectory::StrokeJoin::WithinStrokes)))
+                Ok((
+                    t.len(),
+                    t.strokes().len(),
+                    t.length(covsim::trajectory::StrokeJoin::WithinStrokes),
+                ))
             })
             .collect::<anyhow::Result<_>>()?;
         let n = stats.len().max(1) as f64;
-        let scale = covsim::dataset::quality::category_from_name(&c.name).map_or("n/a".to_string(), |k| format!("{:.3}", k.scale_mm()));
+        let scale = covsim::dataset::quality::category_from_name(&c.name)
+            .map_or("n/a".to_string(), |k| format!("{:.3}", k.scale_mm()));
+        // Mean Mahalanobis distance of the in-domain and the shifted test parts.
+        let distances = c.geometry_shift.as_ref().map_or("n/a".to_string(), |s| {
+            let mean_of = |ids: &[String]| {
+                let d: Vec<f64> = s
+                    .test_ids
+                    .iter()
+                    .zip(&s.mahalanobis)
+                    .filter(|(i, _)| ids.contains(i))
+                    .map(|(_, d)| *d)
+                    .collect();
+                d.iter().sum::<f64>() / d.len().max(1) as f64
+            };
+            format!("{:.2}/{:.2}", mean_of(&s.in_domain), mean_of(&s.shifted))
+        });
         println!(
-            "{:<11} {:>6} {:>6} {:>8} {:>10.1} {:>10} {:>8.1} {:>8} {:>10.2} {:>10}",
+            "{:<11} {:>6} {:>6} {:>8} {:>10.1} {:>10} {:>8.1} {:>8} {:>10.2} {:>10} {:>14}",
             c.name,
             c.train.len(),
             c.test.len(),
-            c.geometry_shift.as_ref().map_or("n/a".to_string(), |s| s.shifted.len().to_string()),
+            c.geometry_shift
+                .as_ref()
+                .map_or("n/a".to_string(), |s| s.shifted.len().to_string()),
             stats.iter().map(|s| s.0 as f64).sum::<f64>() / n,
             stats.iter().map(|s| s.0).max().unwrap_or(0),
             stats.iter().map(|s| s.1 as f64).sum::<f64>() / n,
             stats.iter().map(|s| s.1).max().unwrap_or(0),
             stats.iter().map(|s| s.2).sum::<f64>() / n,
             scale,
+            distances,
         );
     }
     Ok(())
@@ -159,7 +212,8 @@ fn check(a: &CheckArgs) -> anyhow::Result<()> {
     let md = quality_markdown(&a.dir.display().to_string(), a.radius, &table);
     print!("{md}");
     if let Some(out) = &a.out {
-        write_atomically(out, |w| w.write_all(md.as_bytes())).with_context(|| out.display().to_string())?;
+        write_atomically(out, |w| w.write_all(md.as_bytes()))
+            .with_context(|| out.display().to_string())?;
     }
     if let Some(out) = &a.samples_out {
         write_atomically(out, |w| {

@@ -43,5 +43,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
 /// Parses a positive, finite number (a clap value parser).
 fn positive_f64(s: &str) -> Result<f64, String> {
     let v: f64 = s.parse().map_err(|_| format!("'{s}' is not a number"))?;
-    if v.is_finite() && v > 0.0 { Ok(v) } else { Err(format!("must be positive and finite, got {s}")) }
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        Err(format!("must be positive and finite, got {s}"))
+    }
 }

@@ -44,7 +44,10 @@ pub fn run(cmd: &PathCommand) -> anyhow::Result<()> {
             if let Some(mm) = args.resample_mm {
                 path = resample_equal_arc_length(&path, mm * 1e-3);
             }
-            let options = PathWriteOptions { format: args.to, paintnet_variant: args.paintnet_variant };
+            let options = PathWriteOptions {
+                format: args.to,
+                paintnet_variant: args.paintnet_variant,
+            };
             write_path(&path, &args.output, &options)?;
             eprintln!(
                 "wrote {} ({} poses, {} strokes)",

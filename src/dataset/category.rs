@@ -18,8 +18,12 @@ pub enum Category {
 
 impl Category {
     /// All categories, in the benchmark's order.
-    pub const ALL: [Category; 4] =
-        [Category::Windows, Category::Cuboids, Category::Shelves, Category::Containers];
+    pub const ALL: [Category; 4] = [
+        Category::Windows,
+        Category::Cuboids,
+        Category::Shelves,
+        Category::Containers,
+    ];
 
     /// The category scale of the authors' release: the mean over training meshes of the largest
     /// vertex distance from the centroid, in millimetres.

@@ -68,19 +68,31 @@ impl CellGrid {
     /// An all-empty grid on the given breakpoints (each strictly increasing, at least two).
     pub fn new(breaks: [Vec<f64>; 3]) -> Self {
         for b in &breaks {
-            assert!(b.len() >= 2 && b.windows(2).all(|w| w[0] < w[1]), "breakpoints must increase: {b:?}");
+            assert!(
+                b.len() >= 2 && b.windows(2).all(|w| w[0] < w[1]),
+                "breakpoints must increase: {b:?}"
+            );
         }
         let n = (breaks[0].len() - 1) * (breaks[1].len() - 1) * (breaks[2].len() - 1);
-        Self { breaks, filled: vec![false; n] }
+        Self {
+            breaks,
+            filled: vec![false; n],
+        }
     }
 
     /// A grid whose breakpoints are the sorted, de-duplicated union of the boxes' corners, with
     /// every cell inside one of `solid` filled and then every cell inside one of `holes` emptied.
     /// Boxes are `(min, max)` corners.
-    pub fn from_boxes(solid: &[(Point3<f64>, Point3<f64>)], holes: &[(Point3<f64>, Point3<f64>)]) -> Self {
+    pub fn from_boxes(
+        solid: &[(Point3<f64>, Point3<f64>)],
+        holes: &[(Point3<f64>, Point3<f64>)],
+    ) -> Self {
         let breaks = [0, 1, 2].map(|k| {
-            let mut v: Vec<f64> =
-                solid.iter().chain(holes).flat_map(|(lo, hi)| [lo[k], hi[k]]).collect();
+            let mut v: Vec<f64> = solid
+                .iter()
+                .chain(holes)
+                .flat_map(|(lo, hi)| [lo[k], hi[k]])
+                .collect();
             v.sort_by(f64::total_cmp);
             v.dedup_by(|a, b| (*a - *b).abs() < 1e-9);
             v
@@ -151,7 +163,9 @@ impl CellGrid {
             }
         }
         candidates[0].iter().all(|&i| {
-            candidates[1].iter().all(|&j| candidates[2].iter().all(|&k| self.is_filled([i, j, k])))
+            candidates[1]
+                .iter()
+                .all(|&j| candidates[2].iter().all(|&k| self.is_filled([i, j, k])))
         })
     }
 
@@ -163,7 +177,11 @@ impl CellGrid {
             for j in 0..d[1] {
                 for i in 0..d[0] {
                     if self.filled[self.index([i, j, k])] {
-                        v += (0..3).map(|a| self.breaks[a][[i, j, k][a] + 1] - self.breaks[a][[i, j, k][a]]).product::<f64>();
+                        v += (0..3)
+                            .map(|a| {
+                                self.breaks[a][[i, j, k][a] + 1] - self.breaks[a][[i, j, k][a]]
+                            })
+                            .product::<f64>();
                     }
                 }
             }
@@ -228,14 +246,20 @@ impl CellGrid {
                 .windows(2)
                 .map(|w| {
                     let n = ((w[1] - w[0]) / max_edge_m).ceil().max(1.0) as usize;
-                    (0..=n).map(|s| w[0] + (w[1] - w[0]) * s as f64 / n as f64).collect()
+                    (0..=n)
+                        .map(|s| w[0] + (w[1] - w[0]) * s as f64 / n as f64)
+                        .collect()
                 })
                 .collect()
         });
         // Vertices are keyed by (original interval, sub-index) per axis, normalised so that the
         // end of one interval and the start of the next are the same key.
         let key = |a: usize, interval: usize, sub: usize| -> (usize, usize) {
-            if sub == refined[a][interval].len() - 1 { (interval + 1, 0) } else { (interval, sub) }
+            if sub == refined[a][interval].len() - 1 {
+                (interval + 1, 0)
+            } else {
+                (interval, sub)
+            }
         };
         let mut vertex_ids: HashMap<[(usize, usize); 3], u32> = HashMap::new();
         let mut vertices = Vec::new();
@@ -244,7 +268,11 @@ impl CellGrid {
             *vertex_ids.entry(k).or_insert_with(|| {
                 let p = Point3::from([0, 1, 2].map(|a| {
                     let (iv, sub) = k[a];
-                    if iv == refined[a].len() { self.breaks[a][iv] } else { refined[a][iv][sub] }
+                    if iv == refined[a].len() {
+                        self.breaks[a][iv]
+                    } else {
+                        refined[a][iv][sub]
+                    }
                 }));
                 vertices.push(p);
                 (vertices.len() - 1) as u32
@@ -257,7 +285,11 @@ impl CellGrid {
                 _ => [0, 1],
             };
             // (u, v, axis) is right-handed, so u × v = +e_axis.
-            let plane = if sign > 0 { (c[axis] + 1, 0) } else { (c[axis], 0) };
+            let plane = if sign > 0 {
+                (c[axis] + 1, 0)
+            } else {
+                (c[axis], 0)
+            };
             let nu = refined[u][c[u]].len() - 1;
             let nv = refined[v][c[v]].len() - 1;
             for su in 0..nu {
@@ -269,7 +301,12 @@ impl CellGrid {
                         k[v] = key(v, c[v], sv + dv);
                         k
                     };
-                    let (a, b, cc, d) = (vertex(at(0, 0)), vertex(at(1, 0)), vertex(at(1, 1)), vertex(at(0, 1)));
+                    let (a, b, cc, d) = (
+                        vertex(at(0, 0)),
+                        vertex(at(1, 0)),
+                        vertex(at(1, 1)),
+                        vertex(at(0, 1)),
+                    );
                     if sign > 0 {
                         faces.push([a, b, cc]);
                         faces.push([a, cc, d]);
@@ -295,7 +332,10 @@ impl CellGrid {
                 1 => [0, 2],
                 _ => [0, 1],
             };
-            groups.entry((axis, sign, plane)).or_default().push([c[i], c[j]]);
+            groups
+                .entry((axis, sign, plane))
+                .or_default()
+                .push([c[i], c[j]]);
         });
         let mut keys: Vec<_> = groups.keys().copied().collect();
         keys.sort();
@@ -390,7 +430,10 @@ mod tests {
     #[test]
     fn open_box_is_watertight_with_the_right_volume_and_area() {
         // A 1 × 0.8 × 0.6 tub, walls 0.05 thick, open at +z.
-        let g = CellGrid::from_boxes(&[bx([0.0, 0.0, 0.0], [1.0, 0.8, 0.6])], &[bx([0.05, 0.05, 0.05], [0.95, 0.75, 0.7])]);
+        let g = CellGrid::from_boxes(
+            &[bx([0.0, 0.0, 0.0], [1.0, 0.8, 0.6])],
+            &[bx([0.05, 0.05, 0.05], [0.95, 0.75, 0.7])],
+        );
         let m = g.to_mesh(0.04);
         assert_watertight(&m);
         let expected_volume = 1.0 * 0.8 * 0.6 - 0.9 * 0.7 * 0.55;
@@ -401,7 +444,11 @@ mod tests {
         assert!((m.total_area() - outer - inner).abs() < 1e-9);
         let longest = m.faces().iter().flat_map(|f| {
             let v = f.map(|i| m.vertices()[i as usize]);
-            [(v[0] - v[1]).norm(), (v[1] - v[2]).norm(), (v[2] - v[0]).norm()]
+            [
+                (v[0] - v[1]).norm(),
+                (v[1] - v[2]).norm(),
+                (v[2] - v[0]).norm(),
+            ]
         });
         // Quads are at most 0.04 on a side, so the diagonals are at most 0.04·√2.
         assert!(longest.fold(0.0, f64::max) <= 0.04 * 2f64.sqrt() + 1e-12);
@@ -409,25 +456,43 @@ mod tests {
 
     #[test]
     fn contains_is_exact() {
-        let g = CellGrid::from_boxes(&[bx([0.0, 0.0, 0.0], [1.0, 1.0, 1.0])], &[bx([0.2, 0.2, 0.5], [0.8, 0.8, 1.5])]);
+        let g = CellGrid::from_boxes(
+            &[bx([0.0, 0.0, 0.0], [1.0, 1.0, 1.0])],
+            &[bx([0.2, 0.2, 0.5], [0.8, 0.8, 1.5])],
+        );
         assert!(g.contains(&Point3::new(0.1, 0.5, 0.5)));
         assert!(g.contains(&Point3::new(0.5, 0.5, 0.25)));
         assert!(!g.contains(&Point3::new(0.5, 0.5, 0.75)), "in the cavity");
-        assert!(!g.contains(&Point3::new(0.5, 0.5, 0.5)), "on the cavity floor");
-        assert!(!g.contains(&Point3::new(1.0, 0.5, 0.5)), "on the outer wall");
+        assert!(
+            !g.contains(&Point3::new(0.5, 0.5, 0.5)),
+            "on the cavity floor"
+        );
+        assert!(
+            !g.contains(&Point3::new(1.0, 0.5, 0.5)),
+            "on the outer wall"
+        );
         assert!(!g.contains(&Point3::new(2.0, 0.5, 0.5)));
-        assert!(g.contains(&Point3::new(0.2, 0.5, 0.25)), "on an internal breakpoint, filled both sides");
+        assert!(
+            g.contains(&Point3::new(0.2, 0.5, 0.25)),
+            "on an internal breakpoint, filled both sides"
+        );
     }
 
     #[test]
     fn planar_regions_of_an_open_box() {
-        let g = CellGrid::from_boxes(&[bx([0.0, 0.0, 0.0], [1.0, 0.8, 0.6])], &[bx([0.05, 0.05, 0.05], [0.95, 0.75, 0.7])]);
+        let g = CellGrid::from_boxes(
+            &[bx([0.0, 0.0, 0.0], [1.0, 0.8, 0.6])],
+            &[bx([0.05, 0.05, 0.05], [0.95, 0.75, 0.7])],
+        );
         let r = g.planar_regions();
         // 5 outer faces, 5 inner faces, and the rim at z = 0.6 (one ring).
         assert_eq!(r.len(), 11);
         let total: f64 = r.iter().map(|x| x.area).sum();
         assert!((total - g.to_mesh(1.0).total_area()).abs() < 1e-9);
-        let rim: Vec<_> = r.iter().filter(|x| x.axis == 2 && x.sign > 0 && x.offset == 0.6).collect();
+        let rim: Vec<_> = r
+            .iter()
+            .filter(|x| x.axis == 2 && x.sign > 0 && x.offset == 0.6)
+            .collect();
         assert_eq!(rim.len(), 1);
         assert_eq!(rim[0].bounds, [(0.0, 1.0), (0.0, 0.8)]);
         assert!((rim[0].area - (0.8 - 0.63)).abs() < 1e-12);

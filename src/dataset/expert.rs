@@ -34,7 +34,13 @@ pub struct ExpertOptions {
 
 impl Default for ExpertOptions {
     fn default() -> Self {
-        Self { standoff_m: 0.25, cone_half_angle_deg: 15.0, overlap: 0.5, overshoot_m: 0.05, pose_spacing_normalised: 0.05 }
+        Self {
+            standoff_m: 0.25,
+            cone_half_angle_deg: 15.0,
+            overlap: 0.5,
+            overshoot_m: 0.05,
+            pose_spacing_normalised: 0.05,
+        }
     }
 }
 
@@ -71,7 +77,12 @@ fn normal_rank(r: &PlanarRegion) -> u8 {
 
 /// The painting order of regions (see the module documentation).
 fn painting_order(a: &PlanarRegion, b: &PlanarRegion) -> Ordering {
-    let centre = |r: &PlanarRegion| r.point(0.5 * (r.bounds[0].0 + r.bounds[0].1), 0.5 * (r.bounds[1].0 + r.bounds[1].1));
+    let centre = |r: &PlanarRegion| {
+        r.point(
+            0.5 * (r.bounds[0].0 + r.bounds[0].1),
+            0.5 * (r.bounds[1].0 + r.bounds[1].1),
+        )
+    };
     let (ca, cb) = (centre(a), centre(b));
     normal_rank(a)
         .cmp(&normal_rank(b))
@@ -87,11 +98,19 @@ fn is_free(solid: &CellGrid, a: &Point3<f64>, b: &Point3<f64>) -> bool {
 }
 
 /// One region's stroke: its corner points (before resampling) and one spray direction.
-fn region_stroke(solid: &CellGrid, region: &PlanarRegion, options: &ExpertOptions) -> (Vec<Point3<f64>>, Vector3<f64>) {
+fn region_stroke(
+    solid: &CellGrid,
+    region: &PlanarRegion,
+    options: &ExpertOptions,
+) -> (Vec<Point3<f64>>, Vector3<f64>) {
     let n = region.normal();
     let lift = n * CLEARANCE_EPS_M;
     let extent = |k: usize| region.bounds[k].1 - region.bounds[k].0;
-    let (along, across) = if extent(0) >= extent(1) { (0, 1) } else { (1, 0) };
+    let (along, across) = if extent(0) >= extent(1) {
+        (0, 1)
+    } else {
+        (1, 0)
+    };
     let at = |u: f64, v: f64| {
         let mut c = [0.0; 2];
         c[along] = u;
@@ -104,7 +123,11 @@ fn region_stroke(solid: &CellGrid, region: &PlanarRegion, options: &ExpertOption
     // Overshoot beyond an edge only where the space beyond it, just off the plane, is free.
     let reach = |edge: f64, dir: f64, v: f64| {
         let beyond = edge + dir * options.overshoot_m;
-        if is_free(solid, &(at(edge, v) + lift), &(at(beyond, v) + lift)) { beyond } else { edge }
+        if is_free(solid, &(at(edge, v) + lift), &(at(beyond, v) + lift)) {
+            beyond
+        } else {
+            edge
+        }
     };
     let mut points = Vec::with_capacity(2 * passes);
     for k in 0..passes {
@@ -126,21 +149,39 @@ fn region_stroke(solid: &CellGrid, region: &PlanarRegion, options: &ExpertOption
     let spray_from = |tilt_deg: f64| {
         let t = tilt_deg.to_radians();
         let towards_nozzle = n * t.cos() + GUN_SIDE * t.sin();
-        if towards_nozzle.norm() < 1e-9 { n } else { towards_nozzle.normalize() }
+        if towards_nozzle.norm() < 1e-9 {
+            n
+        } else {
+            towards_nozzle.normalize()
+        }
     };
     let tilt_possible = n.dot(&GUN_SIDE).abs() < 1.0 - 1e-9;
     let towards_nozzle = TILTS_DEG
         .iter()
         .take(if tilt_possible { TILTS_DEG.len() } else { 1 })
         .map(|&t| spray_from(t))
-        .find(|w| probes.iter().all(|p| is_free(solid, p, &(p + w * options.standoff_m))))
-        .unwrap_or_else(|| spray_from(if tilt_possible { TILTS_DEG[TILTS_DEG.len() - 1] } else { 0.0 }));
+        .find(|w| {
+            probes
+                .iter()
+                .all(|p| is_free(solid, p, &(p + w * options.standoff_m)))
+        })
+        .unwrap_or_else(|| {
+            spray_from(if tilt_possible {
+                TILTS_DEG[TILTS_DEG.len() - 1]
+            } else {
+                0.0
+            })
+        });
     (points, -towards_nozzle)
 }
 
 /// The expert path for a part of `category` (its solid in metres, part frame): one stroke per
 /// planar region in painting order, resampled to equal spacing.
-pub fn plan_expert_path(solid: &CellGrid, category: Category, options: &ExpertOptions) -> Trajectory {
+pub fn plan_expert_path(
+    solid: &CellGrid,
+    category: Category,
+    options: &ExpertOptions,
+) -> Trajectory {
     let mut regions = solid.planar_regions();
     regions.sort_by(painting_order);
     let (mut points, mut directions, mut strokes) = (Vec::new(), Vec::new(), Vec::new());
@@ -150,7 +191,8 @@ pub fn plan_expert_path(solid: &CellGrid, category: Category, options: &ExpertOp
         strokes.extend(std::iter::repeat_n(id as u32, p.len()));
         points.extend(p);
     }
-    let raw = Trajectory::new(points, Some(directions), strokes).expect("finite raster of a finite solid");
+    let raw = Trajectory::new(points, Some(directions), strokes)
+        .expect("finite raster of a finite solid");
     resample_equal_arc_length(&raw, options.pose_spacing_normalised * category.scale_m())
 }
 
@@ -171,20 +213,37 @@ mod tests {
 
     #[test]
     fn cuboid_gets_six_strokes_front_first_covering_everything() {
-        let p = PartParams::Cuboids(CuboidParams { width_m: 1.2, height_m: 0.8, depth_m: 0.5 });
+        let p = PartParams::Cuboids(CuboidParams {
+            width_m: 1.2,
+            height_m: 0.8,
+            depth_m: 0.5,
+        });
         let solid = p.build();
         let path = plan_expert_path(&solid, Category::Cuboids, &ExpertOptions::default());
         assert_eq!(path.strokes().len(), 6);
         let first = path.directions().unwrap()[0];
-        assert!((first.z + 1.0).abs() < 1e-12, "the front (+z) face comes first, sprayed along −z");
-        assert!(path.points().iter().all(|q| !solid.contains(q)), "no deposit point inside the part");
+        assert!(
+            (first.z + 1.0).abs() < 1e-12,
+            "the front (+z) face comes first, sprayed along −z"
+        );
+        assert!(
+            path.points().iter().all(|q| !solid.contains(q)),
+            "no deposit point inside the part"
+        );
         let mesh = solid.to_mesh(0.035);
         let norm = Normalization::of_mesh(&mesh, ScaleSource::Category(Category::Cuboids));
         let m = geometric_metrics(&mesh, &path, None, &norm, &GeometricOptions::default()).unwrap();
-        assert!(m.coverage.within_strokes.overlap >= 0.99, "{:?}", m.coverage);
+        assert!(
+            m.coverage.within_strokes.overlap >= 0.99,
+            "{:?}",
+            m.coverage
+        );
         // Poses 0.05 normalised apart along the strokes.
         let step = 0.05 * Category::Cuboids.scale_m();
-        let (a, b) = path.segments(crate::trajectory::StrokeJoin::WithinStrokes).next().unwrap();
+        let (a, b) = path
+            .segments(crate::trajectory::StrokeJoin::WithinStrokes)
+            .next()
+            .unwrap();
         assert!(((path.points()[b] - path.points()[a]).norm() - step).abs() < 0.2 * step);
     }
 
@@ -205,6 +264,36 @@ mod tests {
             // Inside the tub (|x| < 0.48, |y| < 0.33, z below the rim) the gun must come from +z.
             if q.x.abs() < 0.47 && q.y.abs() < 0.32 && q.z < 0.29 && q.z > -0.27 {
                 assert!(d.z < -0.5, "interior pose at {q} sprayed along {d:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn nozzles_stay_outside_the_part_in_every_category() {
+        use rand::SeedableRng;
+        let options = ExpertOptions::default();
+        for category in Category::ALL {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+            for _ in 0..5 {
+                let solid = PartParams::sample(category, &mut rng).build();
+                let path = plan_expert_path(&solid, category, &options);
+                let dirs = path.directions().unwrap();
+                let blocked = path
+                    .points()
+                    .iter()
+                    .zip(dirs)
+                    .filter(|(p, d)| solid.contains(&(*p - d.into_inner() * options.standoff_m)))
+                    .count();
+                assert_eq!(
+                    blocked,
+                    0,
+                    "{category:?}: {blocked} of {} nozzles inside the part",
+                    path.len()
+                );
+                assert!(
+                    path.points().iter().all(|p| !solid.contains(p)),
+                    "{category:?}: deposit point inside"
+                );
             }
         }
     }

@@ -12,13 +12,15 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::Serialize;
 
+use super::Category;
 use super::expert::{ExpertOptions, plan_expert_path};
 use super::layout::DatasetError;
 use super::parts::PartParams;
 use super::splits::{GeometryShift, geometry_features, geometry_shift, train_test_split};
-use super::Category;
 use crate::atomic_write::write_atomically;
-use crate::geometry::{Normalization, PointCloudOptions, ScaleSource, TriMesh, sample_point_cloud, save_obj};
+use crate::geometry::{
+    Normalization, PointCloudOptions, ScaleSource, TriMesh, sample_point_cloud, save_obj,
+};
 use crate::trajectory::{PathWriteOptions, Trajectory, write_path};
 use crate::units::LengthUnit;
 
@@ -51,7 +53,11 @@ impl Default for GenerateOptions {
             seed: 0,
             expert: ExpertOptions::default(),
             mesh_edge_normalised: 0.04,
-            point_cloud: PointCloudOptions { num_points: 5120, oversampling: 2, seed: 0 },
+            point_cloud: PointCloudOptions {
+                num_points: 5120,
+                oversampling: 2,
+                seed: 0,
+            },
             train_share: 0.8,
             shifted_share: 0.2,
         }
@@ -87,7 +93,10 @@ pub struct CategorySummary {
 
 fn part_rng(seed: u64, category: Category, index: usize) -> ChaCha8Rng {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let cat = Category::ALL.iter().position(|c| *c == category).expect("a listed category") as u64;
+    let cat = Category::ALL
+        .iter()
+        .position(|c| *c == category)
+        .expect("a listed category") as u64;
     rng.set_stream((cat << 32) | index as u64);
     rng
 }
@@ -105,13 +114,24 @@ pub fn generate_part(category: Category, index: usize, options: &GenerateOptions
     let mesh = solid.to_mesh(options.mesh_edge_normalised * category.scale_m());
     let trajectory = plan_expert_path(&solid, category, &options.expert);
     let norm = Normalization::of_mesh(&mesh, ScaleSource::Category(category));
-    let cloud_options = PointCloudOptions { seed: rand::Rng::random(&mut rng), ..options.point_cloud };
+    let cloud_options = PointCloudOptions {
+        seed: rand::Rng::random(&mut rng),
+        ..options.point_cloud
+    };
     let point_cloud = sample_point_cloud(&norm.normalize_mesh(&mesh), &cloud_options);
-    GeneratedPart { params, mesh, trajectory, point_cloud }
+    GeneratedPart {
+        params,
+        mesh,
+        trajectory,
+        point_cloud,
+    }
 }
 
 fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> DatasetError + '_ {
-    move |source| DatasetError::Io { path: path.into(), source }
+    move |source| DatasetError::Io {
+        path: path.into(),
+        source,
+    }
 }
 
 /// Writes a JSON value atomically, pretty-printed with a final newline.
@@ -125,7 +145,11 @@ pub fn write_point_cloud(path: &Path, points: &[Point3<f64>]) -> Result<(), Data
     use npyz::WriterBuilder;
     let mut buf = std::io::Cursor::new(Vec::new());
     (|| -> std::io::Result<()> {
-        let mut w = npyz::WriteOptions::new().default_dtype().shape(&[points.len() as u64, 3]).writer(&mut buf).begin_nd()?;
+        let mut w = npyz::WriteOptions::new()
+            .default_dtype()
+            .shape(&[points.len() as u64, 3])
+            .writer(&mut buf)
+            .begin_nd()?;
         for p in points {
             w.extend(p.iter().map(|&c| c as f32))?;
         }
@@ -138,8 +162,16 @@ pub fn write_point_cloud(path: &Path, points: &[Point3<f64>]) -> Result<(), Data
 fn write_part(category_dir: &Path, id: &str, part: &GeneratedPart) -> Result<(), DatasetError> {
     let dir = category_dir.join(id);
     std::fs::create_dir_all(&dir).map_err(io_error(&dir))?;
-    save_obj(&part.mesh, &dir.join(format!("{id}.obj")), LengthUnit::Millimetre)?;
-    write_path(&part.trajectory, &dir.join("trajectory.txt"), &PathWriteOptions::default())?;
+    save_obj(
+        &part.mesh,
+        &dir.join(format!("{id}.obj")),
+        LengthUnit::Millimetre,
+    )?;
+    write_path(
+        &part.trajectory,
+        &dir.join("trajectory.txt"),
+        &PathWriteOptions::default(),
+    )?;
     write_point_cloud(&dir.join("pointcloud.npy"), &part.point_cloud)?;
     write_json(&dir.join("part.json"), &part.params)
 }
@@ -166,13 +198,21 @@ pub fn generate_dataset(
             })
             .collect::<Result<Vec<_>, DatasetError>>()?;
         let ids: Vec<String> = features.iter().map(|(id, _)| id.clone()).collect();
-        let split_seed = options.seed ^ (0x5eed_0000 + Category::ALL.iter().position(|c| *c == category).unwrap_or(0) as u64);
+        let split_seed = options.seed
+            ^ (0x5eed_0000
+                + Category::ALL
+                    .iter()
+                    .position(|c| *c == category)
+                    .unwrap_or(0) as u64);
         let (train, test) = train_test_split(&ids, options.train_share, split_seed);
-        let by_id: std::collections::HashMap<&String, [f64; 5]> = features.iter().map(|(i, f)| (i, *f)).collect();
+        let by_id: std::collections::HashMap<&String, [f64; 5]> =
+            features.iter().map(|(i, f)| (i, *f)).collect();
         let feature_of = |id: &String| by_id[id];
         let train_features: Vec<[f64; 5]> = train.iter().map(feature_of).collect();
-        let test_features: Vec<(String, [f64; 5])> = test.iter().map(|id| (id.clone(), feature_of(id))).collect();
-        let shift: GeometryShift = geometry_shift(&train_features, &test_features, options.shifted_share);
+        let test_features: Vec<(String, [f64; 5])> =
+            test.iter().map(|id| (id.clone(), feature_of(id))).collect();
+        let shift: GeometryShift =
+            geometry_shift(&train_features, &test_features, options.shifted_share);
         write_json(&dir.join("train_split.json"), &train)?;
         write_json(&dir.join("test_split.json"), &test)?;
         write_json(&dir.join("geometry_shift.json"), &shift)?;

@@ -101,7 +101,10 @@ impl CategoryDir {
 
     /// Loads sample `id` (mesh in millimetres, PaintNet trajectory).
     pub fn load(&self, id: &str) -> Result<Sample, DatasetError> {
-        let options = MeshReadOptions { unit: LengthUnit::Millimetre, ..Default::default() };
+        let options = MeshReadOptions {
+            unit: LengthUnit::Millimetre,
+            ..Default::default()
+        };
         Ok(Sample {
             id: id.to_string(),
             mesh: read_mesh(&self.mesh_path(id), &options)?,
@@ -111,13 +114,22 @@ impl CategoryDir {
 }
 
 fn read_json(path: &Path) -> Result<serde_json::Value, DatasetError> {
-    let text = std::fs::read_to_string(path).map_err(|source| DatasetError::Io { path: path.into(), source })?;
-    serde_json::from_str(&text).map_err(|e| DatasetError::Json { path: path.into(), message: e.to_string() })
+    let text = std::fs::read_to_string(path).map_err(|source| DatasetError::Io {
+        path: path.into(),
+        source,
+    })?;
+    serde_json::from_str(&text).map_err(|e| DatasetError::Json {
+        path: path.into(),
+        message: e.to_string(),
+    })
 }
 
 /// Reads a split file: a JSON array of ids, strings or integers.
 pub fn read_split(path: &Path) -> Result<Vec<String>, DatasetError> {
-    let bad = |message: String| DatasetError::Json { path: path.into(), message };
+    let bad = |message: String| DatasetError::Json {
+        path: path.into(),
+        message,
+    };
     let serde_json::Value::Array(items) = read_json(path)? else {
         return Err(bad("expected a JSON array of sample ids".into()));
     };
@@ -134,7 +146,10 @@ pub fn read_split(path: &Path) -> Result<Vec<String>, DatasetError> {
 
 /// Opens a dataset root: every sub-folder with a split file is a category, sorted by name.
 pub fn open_dataset(root: &Path) -> Result<Vec<CategoryDir>, DatasetError> {
-    let entries = std::fs::read_dir(root).map_err(|source| DatasetError::Io { path: root.into(), source })?;
+    let entries = std::fs::read_dir(root).map_err(|source| DatasetError::Io {
+        path: root.into(),
+        source,
+    })?;
     let mut dirs: Vec<PathBuf> = entries
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.join("train_split.json").is_file() || p.join("test_split.json").is_file())
@@ -147,17 +162,27 @@ pub fn open_dataset(root: &Path) -> Result<Vec<CategoryDir>, DatasetError> {
         .map(|dir| {
             let split = |name: &str| {
                 let p = dir.join(name);
-                if p.is_file() { read_split(&p) } else { Ok(Vec::new()) }
+                if p.is_file() {
+                    read_split(&p)
+                } else {
+                    Ok(Vec::new())
+                }
             };
             let shift_path = dir.join("geometry_shift.json");
             let geometry_shift = if shift_path.is_file() {
                 let v = read_json(&shift_path)?;
-                Some(serde_json::from_value(v).map_err(|e| DatasetError::Json { path: shift_path, message: e.to_string() })?)
+                Some(serde_json::from_value(v).map_err(|e| DatasetError::Json {
+                    path: shift_path,
+                    message: e.to_string(),
+                })?)
             } else {
                 None
             };
             Ok(CategoryDir {
-                name: dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
+                name: dir
+                    .file_name()
+                    .map(|n| n.to_string_lossy().into_owned())
+                    .unwrap_or_default(),
                 train: split("train_split.json")?,
                 test: split("test_split.json")?,
                 geometry_shift,
@@ -195,7 +220,10 @@ mod tests {
         let cats = open_dataset(dir.path()).unwrap();
         assert_eq!(cats.len(), 1);
         let c = &cats[0];
-        assert_eq!((c.name.as_str(), c.train.clone(), c.test.clone()), ("cuboids", vec!["7".to_string()], vec!["s2".to_string()]));
+        assert_eq!(
+            (c.name.as_str(), c.train.clone(), c.test.clone()),
+            ("cuboids", vec!["7".to_string()], vec!["s2".to_string()])
+        );
         assert!(c.geometry_shift.is_none());
         let s = c.load("7").unwrap();
         assert_eq!(s.mesh.num_faces(), 4);
@@ -203,7 +231,10 @@ mod tests {
         assert_eq!(s.trajectory.len(), 4);
         assert_eq!(s.trajectory.strokes().len(), 2);
         assert!((s.trajectory.points()[1].x - 0.05).abs() < 1e-12);
-        assert!((s.trajectory.directions().unwrap()[0].z + 1.0).abs() < 1e-12, "B = 90° sprays along −z");
+        assert!(
+            (s.trajectory.directions().unwrap()[0].z + 1.0).abs() < 1e-12,
+            "B = 90° sprays along −z"
+        );
     }
 
     #[test]

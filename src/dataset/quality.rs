@@ -43,12 +43,26 @@ pub struct SampleQuality {
 
 /// Measures sample `id` of `category_dir`, normalised by the category's scale when the folder is
 /// named after a category, else by the part's own radius.
-pub fn sample_quality(category_dir: &CategoryDir, id: &str, spray_radius: f64) -> Result<SampleQuality, DatasetError> {
+pub fn sample_quality(
+    category_dir: &CategoryDir,
+    id: &str,
+    spray_radius: f64,
+) -> Result<SampleQuality, DatasetError> {
     let sample = category_dir.load(id)?;
-    let source = category_from_name(&category_dir.name).map_or(ScaleSource::PartRadius, ScaleSource::Category);
+    let source = category_from_name(&category_dir.name)
+        .map_or(ScaleSource::PartRadius, ScaleSource::Category);
     let norm = Normalization::of_mesh(&sample.mesh, source);
-    let m = geometric_metrics(&sample.mesh, &sample.trajectory, None, &norm, &GeometricOptions { spray_radius })
-        .map_err(|source| crate::trajectory::PathFileError::Invalid { path: category_dir.trajectory_path(id), source })?;
+    let m = geometric_metrics(
+        &sample.mesh,
+        &sample.trajectory,
+        None,
+        &norm,
+        &GeometricOptions { spray_radius },
+    )
+    .map_err(|source| crate::trajectory::PathFileError::Invalid {
+        path: category_dir.trajectory_path(id),
+        source,
+    })?;
     let bvh = MeshBvh::new(&sample.mesh);
     let t = &sample.trajectory;
     let deposit_points_inside = (0..t.len())
@@ -119,7 +133,8 @@ pub struct CategoryQuality {
 pub fn aggregate(category: &str, samples: &[SampleQuality]) -> CategoryQuality {
     let n = samples.len().max(1) as f64;
     let mean = |f: &dyn Fn(&SampleQuality) -> f64| samples.iter().map(f).sum::<f64>() / n;
-    let min = |f: &dyn Fn(&SampleQuality) -> f64| samples.iter().map(f).fold(f64::INFINITY, f64::min);
+    let min =
+        |f: &dyn Fn(&SampleQuality) -> f64| samples.iter().map(f).fold(f64::INFINITY, f64::min);
     CategoryQuality {
         category: category.to_string(),
         parts: samples.len(),
@@ -134,6 +149,9 @@ pub fn aggregate(category: &str, samples: &[SampleQuality]) -> CategoryQuality {
         poses_max: samples.iter().map(|s| s.poses).max().unwrap_or(0),
         strokes_mean: mean(&|s| s.strokes as f64),
         strokes_max: samples.iter().map(|s| s.strokes).max().unwrap_or(0),
-        parts_with_inside_points: samples.iter().filter(|s| s.deposit_points_inside > 0).count(),
+        parts_with_inside_points: samples
+            .iter()
+            .filter(|s| s.deposit_points_inside > 0)
+            .count(),
     }
 }

@@ -24,7 +24,13 @@ pub fn geometry_features(mesh: &TriMesh) -> [f64; 5] {
             a.dot(&b.cross(&c)) / 6.0
         })
         .sum();
-    [hi.x - lo.x, hi.y - lo.y, hi.z - lo.z, mesh.total_area(), volume.abs()]
+    [
+        hi.x - lo.x,
+        hi.y - lo.y,
+        hi.z - lo.z,
+        mesh.total_area(),
+        volume.abs(),
+    ]
 }
 
 /// Splits `ids` into train and test at random (seeded): `train_share` of them, rounded, train.
@@ -89,8 +95,14 @@ pub fn geometry_shift(
     let mut order: Vec<usize> = (0..test.len()).collect();
     order.sort_by(|&a, &b| distances[b].total_cmp(&distances[a]).then(a.cmp(&b)));
     let n_shifted = ((test.len() as f64) * shifted_share).round() as usize;
-    let mut shifted: Vec<String> = order[..n_shifted].iter().map(|&i| test[i].0.clone()).collect();
-    let mut in_domain: Vec<String> = order[n_shifted..].iter().map(|&i| test[i].0.clone()).collect();
+    let mut shifted: Vec<String> = order[..n_shifted]
+        .iter()
+        .map(|&i| test[i].0.clone())
+        .collect();
+    let mut in_domain: Vec<String> = order[n_shifted..]
+        .iter()
+        .map(|&i| test[i].0.clone())
+        .collect();
     shifted.sort();
     in_domain.sort();
     GeometryShift {
@@ -113,16 +125,29 @@ mod tests {
         let (train, test) = train_test_split(&ids, 0.8, 1);
         assert_eq!((train.len(), test.len()), (40, 10));
         assert!(train.iter().all(|t| !test.contains(t)));
-        assert_eq!(train_test_split(&ids, 0.8, 1), (train.clone(), test.clone()));
+        assert_eq!(
+            train_test_split(&ids, 0.8, 1),
+            (train.clone(), test.clone())
+        );
         assert_ne!(train_test_split(&ids, 0.8, 2).1, test);
     }
 
     #[test]
     fn outliers_are_the_shifted_ones() {
         // Training features on a unit spread; one test part 10σ out along x, the rest central.
-        let train: Vec<[f64; 5]> =
-            (0..100).map(|i| [1.0 + 0.1 * ((i % 10) as f64 - 4.5), 2.0 + 0.01 * (i / 10) as f64, 0.5, 3.0 + 0.001 * i as f64, 0.1 + 0.002 * ((i * 7) % 13) as f64]).collect();
-        let mut test: Vec<(String, [f64; 5])> = (0..9).map(|i| (format!("in{i}"), train[i * 11])).collect();
+        let train: Vec<[f64; 5]> = (0..100)
+            .map(|i| {
+                [
+                    1.0 + 0.1 * ((i % 10) as f64 - 4.5),
+                    2.0 + 0.01 * (i / 10) as f64,
+                    0.5,
+                    3.0 + 0.001 * i as f64,
+                    0.1 + 0.002 * ((i * 7) % 13) as f64,
+                ]
+            })
+            .collect();
+        let mut test: Vec<(String, [f64; 5])> =
+            (0..9).map(|i| (format!("in{i}"), train[i * 11])).collect();
         test.push(("far".into(), [5.0, 2.05, 0.5, 3.05, 0.11]));
         let s = geometry_shift(&train, &test, 0.2);
         assert_eq!(s.shifted.len(), 2);

@@ -48,9 +48,13 @@ impl MeshBvh {
     /// Builds the hierarchy over `mesh`.
     pub fn new(mesh: &TriMesh) -> Self {
         let vertices = mesh.vertices().iter().map(to_parry).collect();
-        let shape = ParryTriMesh::with_flags(vertices, mesh.faces().to_vec(), TriMeshFlags::empty())
-            .expect("a validated TriMesh is a valid parry mesh");
-        Self { shape, mesh: mesh.clone() }
+        let shape =
+            ParryTriMesh::with_flags(vertices, mesh.faces().to_vec(), TriMeshFlags::empty())
+                .expect("a validated TriMesh is a valid parry mesh");
+        Self {
+            shape,
+            mesh: mesh.clone(),
+        }
     }
 
     /// Number of faces.
@@ -62,7 +66,11 @@ impl MeshBvh {
     pub fn closest_point(&self, p: &Point3<f64>) -> SurfacePoint {
         let (proj, _) = self.shape.project_local_point_and_get_feature(to_parry(p));
         let point = from_parry(proj.point);
-        SurfacePoint { point, distance: (point - p).norm(), face: proj.subshape as usize }
+        SurfacePoint {
+            point,
+            distance: (point - p).norm(),
+            face: proj.subshape as usize,
+        }
     }
 
     /// The first face hit by the ray from `origin` along `direction` within `max_distance`.
@@ -73,9 +81,17 @@ impl MeshBvh {
         max_distance: f64,
     ) -> Option<RayHit> {
         let d = direction.into_inner();
-        let ray = Ray::new(to_parry(origin), PVector::new(d.x as f32, d.y as f32, d.z as f32));
-        let hit = self.shape.cast_local_ray_and_get_normal(&ray, max_distance as f32, false)?;
-        Some(RayHit { distance: f64::from(hit.time_of_impact), face: hit.subshape as usize })
+        let ray = Ray::new(
+            to_parry(origin),
+            PVector::new(d.x as f32, d.y as f32, d.z as f32),
+        );
+        let hit = self
+            .shape
+            .cast_local_ray_and_get_normal(&ray, max_distance as f32, false)?;
+        Some(RayHit {
+            distance: f64::from(hit.time_of_impact),
+            face: hit.subshape as usize,
+        })
     }
 }
 
@@ -92,7 +108,12 @@ impl MeshBvh {
     /// decides (1 inside, 0 outside), where ray parity is unreliable because a ray grazed an edge.
     /// Meaningful for watertight meshes.
     pub fn contains(&self, p: &Point3<f64>) -> bool {
-        const DIRECTIONS: [[f64; 3]; 3] = [[0.5773, 0.5774, 0.5775], [-0.6123, 0.3536, 0.7071], [0.2673, -0.8018, 0.5345]];
+        // Skewed directions (normalised below), unlikely to graze the axis-aligned edges of parts.
+        const DIRECTIONS: [[f64; 3]; 3] = [
+            [0.5773, 0.5774, 0.5775],
+            [-0.6123, 0.3536, 0.7072],
+            [0.2673, -0.8018, 0.5345],
+        ];
         let odd = DIRECTIONS.map(|d| {
             let dir = Unit::new_normalize(Vector3::from(d));
             let mut origin = *p;
@@ -142,13 +163,26 @@ mod tests {
         assert!((q.point - Point3::new(0.33, -0.21, 0.0)).norm() < 1e-6);
 
         let down = Unit::new_normalize(Vector3::new(0.0, 0.0, -1.0));
-        let hit = bvh.cast_ray(&Point3::new(0.05, 0.05, 2.0), &down, 10.0).unwrap();
+        let hit = bvh
+            .cast_ray(&Point3::new(0.05, 0.05, 2.0), &down, 10.0)
+            .unwrap();
         assert!((hit.distance - 2.0).abs() < 1e-6);
         let [a, b, c] = plane.triangle(hit.face);
         let (lo, hi) = (a.inf(&b).inf(&c), a.sup(&b).sup(&c));
-        assert!(lo.x <= 0.05 && 0.05 <= hi.x && lo.y <= 0.05 && 0.05 <= hi.y, "the face under the ray");
-        assert!(bvh.cast_ray(&Point3::new(0.05, 0.05, 2.0), &down, 1.0).is_none(), "out of range");
-        assert!(bvh.cast_ray(&Point3::new(3.0, 0.0, 2.0), &down, 10.0).is_none(), "beside the plane");
+        assert!(
+            lo.x <= 0.05 && 0.05 <= hi.x && lo.y <= 0.05 && 0.05 <= hi.y,
+            "the face under the ray"
+        );
+        assert!(
+            bvh.cast_ray(&Point3::new(0.05, 0.05, 2.0), &down, 1.0)
+                .is_none(),
+            "out of range"
+        );
+        assert!(
+            bvh.cast_ray(&Point3::new(3.0, 0.0, 2.0), &down, 10.0)
+                .is_none(),
+            "beside the plane"
+        );
     }
 
     #[test]

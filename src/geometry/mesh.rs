@@ -93,7 +93,12 @@ impl TriMesh {
             .enumerate()
             .find(|(_, p)| !p.coords.iter().all(|c| c.is_finite()))
         {
-            return Err(MeshError::NonFiniteVertex { vertex, x: p.x, y: p.y, z: p.z });
+            return Err(MeshError::NonFiniteVertex {
+                vertex,
+                x: p.x,
+                y: p.y,
+                z: p.z,
+            });
         }
         for (face, f) in faces.iter().enumerate() {
             if let Some(&v) = f.iter().find(|&&v| v as usize >= vertices.len()) {
@@ -112,12 +117,19 @@ impl TriMesh {
                 || f[0] == f[2]
                 || triangle_area(&triangle_of(&vertices, f)) <= min_area
         };
-        let degenerate: Vec<usize> =
-            faces.iter().enumerate().filter(|(_, f)| is_degenerate(f)).map(|(i, _)| i).collect();
+        let degenerate: Vec<usize> = faces
+            .iter()
+            .enumerate()
+            .filter(|(_, f)| is_degenerate(f))
+            .map(|(i, _)| i)
+            .collect();
         if !degenerate.is_empty() {
             match policy {
                 DegenerateFaces::Reject => {
-                    return Err(MeshError::Degenerate { count: degenerate.len(), first: degenerate[0] });
+                    return Err(MeshError::Degenerate {
+                        count: degenerate.len(),
+                        first: degenerate[0],
+                    });
                 }
                 DegenerateFaces::Drop => {
                     let count = faces.len();
@@ -163,7 +175,9 @@ impl TriMesh {
 
     /// Area of every face, in square metres.
     pub fn face_areas(&self) -> Vec<f64> {
-        (0..self.num_faces()).map(|i| triangle_area(&self.triangle(i))).collect()
+        (0..self.num_faces())
+            .map(|i| triangle_area(&self.triangle(i)))
+            .collect()
     }
 
     /// Unit normal of every face, by the right-hand rule on its vertex order.
@@ -183,7 +197,10 @@ impl TriMesh {
 
     /// Mean of the vertices (the centre used by normalisation).
     pub fn vertex_mean(&self) -> Point3<f64> {
-        let sum = self.vertices.iter().fold(Vector3::zeros(), |acc, p| acc + p.coords);
+        let sum = self
+            .vertices
+            .iter()
+            .fold(Vector3::zeros(), |acc, p| acc + p.coords);
         Point3::from(sum / self.vertices.len() as f64)
     }
 
@@ -195,12 +212,19 @@ impl TriMesh {
     /// The same mesh with every vertex mapped by `f` (which must keep it finite and non-degenerate,
     /// as rigid motions and non-zero uniform scalings do).
     pub fn map_vertices(&self, f: impl Fn(&Point3<f64>) -> Point3<f64>) -> Self {
-        Self { vertices: self.vertices.iter().map(f).collect(), faces: self.faces.clone() }
+        Self {
+            vertices: self.vertices.iter().map(f).collect(),
+            faces: self.faces.clone(),
+        }
     }
 }
 
 fn triangle_of(vertices: &[Point3<f64>], f: &[u32; 3]) -> [Point3<f64>; 3] {
-    [vertices[f[0] as usize], vertices[f[1] as usize], vertices[f[2] as usize]]
+    [
+        vertices[f[0] as usize],
+        vertices[f[1] as usize],
+        vertices[f[2] as usize],
+    ]
 }
 
 fn triangle_area([a, b, c]: &[Point3<f64>; 3]) -> f64 {
@@ -243,7 +267,13 @@ mod tests {
 
     #[test]
     fn rejects_bad_meshes() {
-        let v = || vec![Point3::origin(), Point3::new(1.0, 0.0, 0.0), Point3::new(0.0, 1.0, 0.0)];
+        let v = || {
+            vec![
+                Point3::origin(),
+                Point3::new(1.0, 0.0, 0.0),
+                Point3::new(0.0, 1.0, 0.0),
+            ]
+        };
         assert_eq!(TriMesh::new(v(), vec![]), Err(MeshError::Empty));
         let mut nan = v();
         nan[1].y = f64::NAN;
@@ -253,7 +283,11 @@ mod tests {
         ));
         assert!(matches!(
             TriMesh::new(v(), vec![[0, 1, 3]]),
-            Err(MeshError::IndexOutOfRange { face: 0, vertex: 3, vertex_count: 3 })
+            Err(MeshError::IndexOutOfRange {
+                face: 0,
+                vertex: 3,
+                vertex_count: 3
+            })
         ));
         let mut collinear = v();
         collinear[2] = Point3::new(2.0, 0.0, 0.0);

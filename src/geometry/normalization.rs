@@ -39,11 +39,16 @@ impl Normalization {
         let scale_m = match source {
             ScaleSource::Category(cat) => cat.scale_m(),
             ScaleSource::Given { scale_m } => scale_m,
-            ScaleSource::PartRadius => {
-                mesh.vertices().iter().map(|v| (v - c).norm()).fold(0.0, f64::max)
-            }
+            ScaleSource::PartRadius => mesh
+                .vertices()
+                .iter()
+                .map(|v| (v - c).norm())
+                .fold(0.0, f64::max),
         };
-        Self { center_m: c.coords.into(), scale_m }
+        Self {
+            center_m: c.coords.into(),
+            scale_m,
+        }
     }
 
     /// A part-frame point (metres) in normalised space.
@@ -69,14 +74,22 @@ mod tests {
 
     #[test]
     fn round_trip_and_part_radius() {
-        let plane = grid_plane(6.0, 8.0, 1, 1).map_vertices(|p| p + nalgebra::Vector3::new(1.0, 2.0, 3.0));
+        let plane =
+            grid_plane(6.0, 8.0, 1, 1).map_vertices(|p| p + nalgebra::Vector3::new(1.0, 2.0, 3.0));
         let n = Normalization::of_mesh(&plane, ScaleSource::PartRadius);
         assert_eq!(n.center_m, [1.0, 2.0, 3.0]);
-        assert!((n.scale_m - 5.0).abs() < 1e-12, "half-diagonal of a 6×8 rectangle");
+        assert!(
+            (n.scale_m - 5.0).abs() < 1e-12,
+            "half-diagonal of a 6×8 rectangle"
+        );
         let p = Point3::new(4.0, -1.0, 3.0);
         assert!((n.to_part_frame(&n.to_normalized(&p)) - p).norm() < 1e-12);
         let m = n.normalize_mesh(&plane);
-        let far = m.vertices().iter().map(|v| v.coords.norm()).fold(0.0, f64::max);
+        let far = m
+            .vertices()
+            .iter()
+            .map(|v| v.coords.norm())
+            .fold(0.0, f64::max);
         assert!((far - 1.0).abs() < 1e-12);
         let c = Normalization::of_mesh(&plane, ScaleSource::Category(Category::Shelves));
         assert_eq!(c.scale_m, 0.424205);

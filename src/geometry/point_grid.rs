@@ -28,18 +28,38 @@ impl PointGrid {
             (Point3::new(inf, inf, inf), Point3::new(-inf, -inf, -inf)),
             |(lo, hi), p| (lo.inf(p), hi.sup(p)),
         );
-        let (origin, extent) = if points.is_empty() { (Point3::origin(), Vector3::zeros()) } else { (lo, hi - lo) };
+        let (origin, extent) = if points.is_empty() {
+            (Point3::origin(), Vector3::zeros())
+        } else {
+            (lo, hi - lo)
+        };
         let max_cells = (points.len() as f64 * MAX_CELLS_PER_POINT).max(1.0);
         let mut cell = min_cell;
-        let count = |cell: f64| extent.iter().map(|e| (e / cell).floor() + 1.0).product::<f64>();
+        let count = |cell: f64| {
+            extent
+                .iter()
+                .map(|e| (e / cell).floor() + 1.0)
+                .product::<f64>()
+        };
         while count(cell) > max_cells {
             cell *= 1.25;
         }
         let dims = [0, 1, 2].map(|k| (extent[k] / cell).floor() as usize + 1);
-        let mut grid = Self { points, origin, cell, dims, cell_start: Vec::new(), order: Vec::new() };
+        let mut grid = Self {
+            points,
+            origin,
+            cell,
+            dims,
+            cell_start: Vec::new(),
+            order: Vec::new(),
+        };
         let n_cells = dims.iter().product::<usize>();
         let mut counts = vec![0u32; n_cells + 1];
-        let cells: Vec<usize> = grid.points.iter().map(|p| grid.flat(grid.cell_of(p))).collect();
+        let cells: Vec<usize> = grid
+            .points
+            .iter()
+            .map(|p| grid.flat(grid.cell_of(p)))
+            .collect();
         for &c in &cells {
             counts[c + 1] += 1;
         }
@@ -103,7 +123,8 @@ impl PointGrid {
         }
         let half_diagonal = 0.5 * self.cell * 3f64.sqrt();
         let r = Vector3::repeat(radius);
-        let grid_hi = self.origin + Vector3::repeat(self.cell).component_mul(&Vector3::from(self.dims.map(|d| d as f64)));
+        let grid_hi = self.origin
+            + Vector3::repeat(self.cell).component_mul(&Vector3::from(self.dims.map(|d| d as f64)));
         // Long segments are cut into pieces about a cell long, so the boxes searched stay thin.
         let pieces = ((b - a).norm() / self.cell).ceil().max(1.0) as usize;
         for s in 0..pieces {
@@ -122,7 +143,8 @@ impl PointGrid {
                             continue;
                         }
                         let centre = self.origin
-                            + Vector3::new(i as f64 + 0.5, j as f64 + 0.5, k as f64 + 0.5) * self.cell;
+                            + Vector3::new(i as f64 + 0.5, j as f64 + 0.5, k as f64 + 0.5)
+                                * self.cell;
                         let d = distance_to_segment(&centre, &p, &q);
                         if d <= radius + half_diagonal {
                             f(flat, d + half_diagonal <= radius);
@@ -135,7 +157,13 @@ impl PointGrid {
 
     /// Calls `f(index)` for every point within `radius` of the segment `a`–`b`, possibly more
     /// than once for the same point.
-    pub fn for_each_near_segment(&self, a: &Point3<f64>, b: &Point3<f64>, radius: f64, mut f: impl FnMut(usize)) {
+    pub fn for_each_near_segment(
+        &self,
+        a: &Point3<f64>,
+        b: &Point3<f64>,
+        radius: f64,
+        mut f: impl FnMut(usize),
+    ) {
         self.for_each_cell_near_segment(a, b, radius, |cell, inside| {
             for &i in self.points_in_cell(cell) {
                 if inside || distance_to_segment(&self.points[i as usize], a, b) <= radius {
@@ -159,7 +187,10 @@ impl PointGrid {
             for k in lo[2]..=hi[2] {
                 for j in lo[1]..=hi[1] {
                     for i in lo[0]..=hi[0] {
-                        let on_shell = [i, j, k].iter().zip(&c).any(|(&x, &cx)| x.abs_diff(cx) == ring);
+                        let on_shell = [i, j, k]
+                            .iter()
+                            .zip(&c)
+                            .any(|(&x, &cx)| x.abs_diff(cx) == ring);
                         if !on_shell {
                             continue;
                         }
@@ -186,7 +217,11 @@ impl PointGrid {
 pub fn distance_to_segment(p: &Point3<f64>, a: &Point3<f64>, b: &Point3<f64>) -> f64 {
     let ab = b - a;
     let len2 = ab.norm_squared();
-    let t = if len2 > 0.0 { ((p - a).dot(&ab) / len2).clamp(0.0, 1.0) } else { 0.0 };
+    let t = if len2 > 0.0 {
+        ((p - a).dot(&ab) / len2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
     (p - (a + ab * t)).norm()
 }
 
@@ -200,7 +235,11 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         (0..n)
             .map(|_| {
-                let z = if flat { 0.0 } else { rng.random_range(-1.0..1.0) };
+                let z = if flat {
+                    0.0
+                } else {
+                    rng.random_range(-1.0..1.0)
+                };
                 Point3::new(rng.random_range(-1.0..1.0), rng.random_range(-2.0..2.0), z)
             })
             .collect()
@@ -209,23 +248,43 @@ mod tests {
     #[test]
     fn segment_distance() {
         let (a, b) = (Point3::new(0.0, 0.0, 0.0), Point3::new(2.0, 0.0, 0.0));
-        assert_eq!(distance_to_segment(&Point3::new(1.0, 3.0, 0.0), &a, &b), 3.0);
-        assert_eq!(distance_to_segment(&Point3::new(-3.0, 4.0, 0.0), &a, &b), 5.0);
-        assert_eq!(distance_to_segment(&Point3::new(5.0, 4.0, 0.0), &a, &a), 41f64.sqrt());
+        assert_eq!(
+            distance_to_segment(&Point3::new(1.0, 3.0, 0.0), &a, &b),
+            3.0
+        );
+        assert_eq!(
+            distance_to_segment(&Point3::new(-3.0, 4.0, 0.0), &a, &b),
+            5.0
+        );
+        assert_eq!(
+            distance_to_segment(&Point3::new(5.0, 4.0, 0.0), &a, &a),
+            41f64.sqrt()
+        );
     }
 
     #[test]
     fn nearest_matches_brute_force() {
         for flat in [false, true] {
             let grid = PointGrid::new(random_points(2000, 1, flat), 0.05);
-            for q in random_points(300, 2, false).iter().chain(&[Point3::new(10.0, -7.0, 3.0)]) {
+            for q in random_points(300, 2, false)
+                .iter()
+                .chain(&[Point3::new(10.0, -7.0, 3.0)])
+            {
                 let (i, d) = grid.nearest(q).unwrap();
-                let brute = grid.points().iter().map(|p| (p - q).norm_squared()).fold(f64::INFINITY, f64::min);
+                let brute = grid
+                    .points()
+                    .iter()
+                    .map(|p| (p - q).norm_squared())
+                    .fold(f64::INFINITY, f64::min);
                 assert_eq!(d, brute, "query {q}");
                 assert_eq!((grid.points()[i] - q).norm_squared(), d);
             }
         }
-        assert!(PointGrid::new(vec![], 1.0).nearest(&Point3::origin()).is_none());
+        assert!(
+            PointGrid::new(vec![], 1.0)
+                .nearest(&Point3::origin())
+                .is_none()
+        );
     }
 
     #[test]
@@ -236,8 +295,9 @@ mod tests {
         grid.for_each_near_segment(&a, &b, 0.15, |i| found.push(i));
         found.sort();
         found.dedup();
-        let brute: Vec<usize> =
-            (0..5000).filter(|&i| distance_to_segment(&grid.points()[i], &a, &b) <= 0.15).collect();
+        let brute: Vec<usize> = (0..5000)
+            .filter(|&i| distance_to_segment(&grid.points()[i], &a, &b) <= 0.15)
+            .collect();
         assert!(!brute.is_empty());
         assert_eq!(found, brute);
     }

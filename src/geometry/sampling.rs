@@ -21,7 +21,11 @@ pub struct PointCloudOptions {
 
 impl Default for PointCloudOptions {
     fn default() -> Self {
-        Self { num_points: 5120, oversampling: 4, seed: 0 }
+        Self {
+            num_points: 5120,
+            oversampling: 4,
+            seed: 0,
+        }
     }
 }
 
@@ -36,7 +40,9 @@ pub fn sample_uniform(mesh: &TriMesh, n: usize, rng: &mut impl Rng) -> Vec<(Poin
     (0..n)
         .map(|_| {
             let target = rng.random::<f64>() * total;
-            let face = cumulative.partition_point(|&c| c <= target).min(mesh.num_faces() - 1);
+            let face = cumulative
+                .partition_point(|&c| c <= target)
+                .min(mesh.num_faces() - 1);
             let [a, b, c] = mesh.triangle(face);
             // Uniform on the triangle: fold the unit square onto it.
             let (mut u, mut v) = (rng.random::<f64>(), rng.random::<f64>());
@@ -79,11 +85,14 @@ pub fn farthest_point_indices(points: &[Point3<f64>], k: usize, start: usize) ->
 /// A point cloud of `options.num_points` on the surface of `mesh`, evenly spread.
 pub fn sample_point_cloud(mesh: &TriMesh, options: &PointCloudOptions) -> Vec<Point3<f64>> {
     let mut rng = ChaCha8Rng::seed_from_u64(options.seed);
-    let candidates: Vec<Point3<f64>> =
-        sample_uniform(mesh, options.num_points * options.oversampling.max(1), &mut rng)
-            .into_iter()
-            .map(|(p, _)| p)
-            .collect();
+    let candidates: Vec<Point3<f64>> = sample_uniform(
+        mesh,
+        options.num_points * options.oversampling.max(1),
+        &mut rng,
+    )
+    .into_iter()
+    .map(|(p, _)| p)
+    .collect();
     let start = rng.random_range(0..candidates.len().max(1));
     farthest_point_indices(&candidates, options.num_points, start)
         .into_iter()
@@ -99,12 +108,21 @@ mod tests {
     #[test]
     fn cloud_lies_on_the_surface_and_is_seeded() {
         let plane = grid_plane(2.0, 1.0, 4, 2);
-        let opts = PointCloudOptions { num_points: 200, ..Default::default() };
+        let opts = PointCloudOptions {
+            num_points: 200,
+            ..Default::default()
+        };
         let a = sample_point_cloud(&plane, &opts);
         assert_eq!(a.len(), 200);
-        assert!(a.iter().all(|p| p.z == 0.0 && p.x.abs() <= 1.0 && p.y.abs() <= 0.5));
+        assert!(
+            a.iter()
+                .all(|p| p.z == 0.0 && p.x.abs() <= 1.0 && p.y.abs() <= 0.5)
+        );
         assert_eq!(a, sample_point_cloud(&plane, &opts));
-        assert_ne!(a, sample_point_cloud(&plane, &PointCloudOptions { seed: 1, ..opts }));
+        assert_ne!(
+            a,
+            sample_point_cloud(&plane, &PointCloudOptions { seed: 1, ..opts })
+        );
     }
 
     #[test]
@@ -123,7 +141,10 @@ mod tests {
         let s = sample_uniform(&mesh, n, &mut ChaCha8Rng::seed_from_u64(3));
         let share = s.iter().filter(|(_, f)| *f == 0).count() as f64 / n as f64;
         // Binomial standard deviation sqrt(0.25·0.75/n) ≈ 0.0022; allow 4σ.
-        assert!((share - 0.25).abs() < 0.009, "share on the small triangle {share}");
+        assert!(
+            (share - 0.25).abs() < 0.009,
+            "share on the small triangle {share}"
+        );
     }
 
     #[test]

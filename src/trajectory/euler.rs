@@ -31,17 +31,47 @@ mod tests {
 
     #[test]
     fn hand_worked_angles() {
-        assert!(close(direction_from_euler_deg(0.0, 0.0, 0.0), 1.0, 0.0, 0.0));
+        assert!(close(
+            direction_from_euler_deg(0.0, 0.0, 0.0),
+            1.0,
+            0.0,
+            0.0
+        ));
         // Ry(90°) turns e_x into −e_z.
-        assert!(close(direction_from_euler_deg(0.0, 90.0, 0.0), 0.0, 0.0, -1.0));
+        assert!(close(
+            direction_from_euler_deg(0.0, 90.0, 0.0),
+            0.0,
+            0.0,
+            -1.0
+        ));
         // Rz(90°) turns e_x into e_y.
-        assert!(close(direction_from_euler_deg(0.0, 0.0, 90.0), 0.0, 1.0, 0.0));
+        assert!(close(
+            direction_from_euler_deg(0.0, 0.0, 90.0),
+            0.0,
+            1.0,
+            0.0
+        ));
         // A roll alone leaves e_x where it is.
-        assert!(close(direction_from_euler_deg(90.0, 0.0, 0.0), 1.0, 0.0, 0.0));
+        assert!(close(
+            direction_from_euler_deg(90.0, 0.0, 0.0),
+            1.0,
+            0.0,
+            0.0
+        ));
         // e_x → (Ry) e_x → (Rz 90°) e_y → (Rx 90°) e_z: the order matters.
-        assert!(close(direction_from_euler_deg(90.0, 0.0, 90.0), 0.0, 0.0, 1.0));
+        assert!(close(
+            direction_from_euler_deg(90.0, 0.0, 90.0),
+            0.0,
+            0.0,
+            1.0
+        ));
         // B = 90° first gives −e_z, which Rz leaves alone and Rx(90°) turns into e_y.
-        assert!(close(direction_from_euler_deg(90.0, 90.0, 45.0), 0.0, 1.0, 0.0));
+        assert!(close(
+            direction_from_euler_deg(90.0, 90.0, 45.0),
+            0.0,
+            1.0,
+            0.0
+        ));
         let h = 0.5f64.sqrt();
         // B = −45°: (cos 45°, 0, sin 45°).
         assert!(close(direction_from_euler_deg(0.0, -45.0, 0.0), h, 0.0, h));
@@ -49,11 +79,17 @@ mod tests {
 
     #[test]
     fn inverse_reproduces_directions() {
-        for (a, b, c) in [(10.0, 20.0, 30.0), (-170.0, 80.0, -100.0), (45.0, -60.0, 179.0)] {
+        for (a, b, c) in [
+            (10.0, 20.0, 30.0),
+            (-170.0, 80.0, -100.0),
+            (45.0, -60.0, 179.0),
+        ] {
             let d = direction_from_euler_deg(a, b, c);
             let (a2, b2, c2) = euler_deg_from_direction(&d);
             assert_eq!(a2, 0.0);
-            assert!((direction_from_euler_deg(a2, b2, c2).into_inner() - d.into_inner()).norm() < 1e-12);
+            assert!(
+                (direction_from_euler_deg(a2, b2, c2).into_inner() - d.into_inner()).norm() < 1e-12
+            );
         }
     }
 }

@@ -6,6 +6,8 @@ pub mod formats;
 mod path;
 mod resample;
 
-pub use formats::{PaintNetVariant, PathFileError, PathFormat, PathWriteOptions, read_path, write_path};
+pub use formats::{
+    PaintNetVariant, PathFileError, PathFormat, PathWriteOptions, read_path, write_path,
+};
 pub use path::{Pose, StrokeJoin, Trajectory, TrajectoryError};
 pub use resample::resample_equal_arc_length;

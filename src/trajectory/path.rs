@@ -92,7 +92,10 @@ impl Trajectory {
         if points.is_empty() {
             return Err(TrajectoryError::Empty);
         }
-        if let Some(pose) = points.iter().position(|p| !p.coords.iter().all(|c| c.is_finite())) {
+        if let Some(pose) = points
+            .iter()
+            .position(|p| !p.coords.iter().all(|c| c.is_finite()))
+        {
             return Err(TrajectoryError::NonFinitePoint { pose });
         }
         if stroke_ids.len() != points.len() {
@@ -125,7 +128,11 @@ impl Trajectory {
                     .collect::<Result<Vec<_>, _>>()?,
             ),
         };
-        Ok(Self { points, directions, stroke_ids })
+        Ok(Self {
+            points,
+            directions,
+            stroke_ids,
+        })
     }
 
     /// Number of poses (at least one).
@@ -186,7 +193,9 @@ impl Trajectory {
 
     /// Length of the polyline through the points, under `join`, in the points' unit.
     pub fn length(&self, join: StrokeJoin) -> f64 {
-        self.segments(join).map(|(a, b)| (self.points[b] - self.points[a]).norm()).sum()
+        self.segments(join)
+            .map(|(a, b)| (self.points[b] - self.points[a]).norm())
+            .sum()
     }
 
     /// The same trajectory with every point mapped by `f`; directions are unchanged, which is
@@ -213,16 +222,25 @@ mod tests {
     fn strokes_segments_and_length() {
         let t = line(5, &[0, 0, 1, 1, 0]);
         assert_eq!(t.strokes(), vec![0..2, 2..4, 4..5]);
-        assert_eq!(t.segments(StrokeJoin::WithinStrokes).collect::<Vec<_>>(), vec![(0, 1), (2, 3)]);
+        assert_eq!(
+            t.segments(StrokeJoin::WithinStrokes).collect::<Vec<_>>(),
+            vec![(0, 1), (2, 3)]
+        );
         assert_eq!(t.length(StrokeJoin::WithinStrokes), 2.0);
         assert_eq!(t.length(StrokeJoin::AcrossStrokes), 4.0);
     }
 
     #[test]
     fn validation() {
-        assert_eq!(Trajectory::new(vec![], None, vec![]), Err(TrajectoryError::Empty));
+        assert_eq!(
+            Trajectory::new(vec![], None, vec![]),
+            Err(TrajectoryError::Empty)
+        );
         let p = vec![Point3::origin(), Point3::new(f64::INFINITY, 0.0, 0.0)];
-        assert_eq!(Trajectory::new(p, None, vec![0, 0]), Err(TrajectoryError::NonFinitePoint { pose: 1 }));
+        assert_eq!(
+            Trajectory::new(p, None, vec![0, 0]),
+            Err(TrajectoryError::NonFinitePoint { pose: 1 })
+        );
         let p = vec![Point3::origin(), Point3::new(1.0, 0.0, 0.0)];
         let d = vec![Vector3::new(0.0, 0.0, 2.0), Vector3::zeros()];
         assert_eq!(
@@ -230,6 +248,10 @@ mod tests {
             Err(TrajectoryError::InvalidDirection { pose: 1 })
         );
         let t = Trajectory::new(p, Some(vec![Vector3::new(0.0, 0.0, 2.0); 2]), vec![0, 0]).unwrap();
-        assert_eq!(t.directions().unwrap()[0].z, 1.0, "directions are normalised");
+        assert_eq!(
+            t.directions().unwrap()[0].z,
+            1.0,
+            "directions are normalised"
+        );
     }
 }

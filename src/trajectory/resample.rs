@@ -10,7 +10,10 @@ use super::Trajectory;
 ///
 /// `spacing` is in the trajectory's unit and must be positive.
 pub fn resample_equal_arc_length(path: &Trajectory, spacing: f64) -> Trajectory {
-    assert!(spacing > 0.0, "resampling spacing must be positive, got {spacing}");
+    assert!(
+        spacing > 0.0,
+        "resampling spacing must be positive, got {spacing}"
+    );
     let pts = path.points();
     let dirs = path.directions();
     let mut points = Vec::new();
@@ -26,13 +29,21 @@ pub fn resample_equal_arc_length(path: &Trajectory, spacing: f64) -> Trajectory 
         let intervals = (total / spacing).round() as usize;
         let mut k = 0; // segment index within the stroke
         for j in 0..=intervals {
-            let s = if intervals == 0 { 0.0 } else { total * j as f64 / intervals as f64 };
+            let s = if intervals == 0 {
+                0.0
+            } else {
+                total * j as f64 / intervals as f64
+            };
             while k + 2 < arc.len() && arc[k + 1] < s {
                 k += 1;
             }
             let (i0, i1) = (range.start + k, (range.start + k + 1).min(range.end - 1));
             let len = arc.get(k + 1).map_or(0.0, |a1| a1 - arc[k]);
-            let t = if len > 0.0 { ((s - arc[k]) / len).clamp(0.0, 1.0) } else { 0.0 };
+            let t = if len > 0.0 {
+                ((s - arc[k]) / len).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
             points.push(Point3::from(pts[i0].coords.lerp(&pts[i1].coords, t)));
             if let (Some(out), Some(d)) = (directions.as_mut(), dirs) {
                 out.push(interpolate_direction(&d[i0], &d[i1], t));
@@ -47,7 +58,13 @@ pub fn resample_equal_arc_length(path: &Trajectory, spacing: f64) -> Trajectory 
 /// Normalised linear interpolation; for (nearly) opposite directions, the nearer end.
 fn interpolate_direction(a: &Unit<Vector3<f64>>, b: &Unit<Vector3<f64>>, t: f64) -> Vector3<f64> {
     let v = a.into_inner().lerp(&b.into_inner(), t);
-    if v.norm() > 1e-9 { v } else if t < 0.5 { a.into_inner() } else { b.into_inner() }
+    if v.norm() > 1e-9 {
+        v
+    } else if t < 0.5 {
+        a.into_inner()
+    } else {
+        b.into_inner()
+    }
 }
 
 #[cfg(test)]
@@ -81,6 +98,11 @@ mod tests {
         assert!((r.points()[8] - Point3::new(2.0, 0.0, 0.0)).norm() < 1e-12);
         assert_eq!(r.points()[12], Point3::new(2.0, 1.0, 0.0), "end kept");
         assert!((r.length(StrokeJoin::WithinStrokes) - 4.0).abs() < 1e-12);
-        assert!(r.directions().unwrap().iter().all(|d| (d.z + 1.0).abs() < 1e-12));
+        assert!(
+            r.directions()
+                .unwrap()
+                .iter()
+                .all(|d| (d.z + 1.0).abs() < 1e-12)
+        );
     }
 }

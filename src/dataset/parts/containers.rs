@@ -35,10 +35,16 @@ impl ContainerParams {
 
     pub(super) fn build(&self) -> CellGrid {
         let solid = centred_box([0.0; 3], [self.width_m, self.length_m, self.depth_m]);
-        let (w, l) = (self.width_m - 2.0 * self.wall_m, self.length_m - 2.0 * self.wall_m);
+        let (w, l) = (
+            self.width_m - 2.0 * self.wall_m,
+            self.length_m - 2.0 * self.wall_m,
+        );
         let bottom_inner = -self.depth_m / 2.0 + self.bottom_m;
         let top_out = self.depth_m;
-        let inside = centred_box([0.0, 0.0, (bottom_inner + top_out) / 2.0], [w, l, top_out - bottom_inner]);
+        let inside = centred_box(
+            [0.0, 0.0, (bottom_inner + top_out) / 2.0],
+            [w, l, top_out - bottom_inner],
+        );
         CellGrid::from_boxes(&[solid], &[inside])
     }
 }

@@ -27,6 +27,12 @@ impl CuboidParams {
     }
 
     pub(super) fn build(&self) -> CellGrid {
-        CellGrid::from_boxes(&[centred_box([0.0; 3], [self.width_m, self.height_m, self.depth_m])], &[])
+        CellGrid::from_boxes(
+            &[centred_box(
+                [0.0; 3],
+                [self.width_m, self.height_m, self.depth_m],
+            )],
+            &[],
+        )
     }
 }

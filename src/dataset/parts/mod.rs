@@ -77,7 +77,9 @@ fn centred_box(centre: [f64; 3], size: [f64; 3]) -> (Point3<f64>, Point3<f64>) {
 /// opening width: the layout of panes, cavities and compartments.
 fn openings(span: f64, n: usize, bar: f64) -> (Vec<f64>, f64) {
     let width = (span - bar * (n as f64 - 1.0)) / n as f64;
-    let centres = (0..n).map(|i| -span / 2.0 + width / 2.0 + i as f64 * (width + bar)).collect();
+    let centres = (0..n)
+        .map(|i| -span / 2.0 + width / 2.0 + i as f64 * (width + bar))
+        .collect();
     (centres, width)
 }
 
@@ -104,12 +106,20 @@ mod tests {
                 assert!(solid.volume() > 0.0);
                 let mesh = solid.to_mesh(0.05);
                 let c = mesh.vertex_mean();
-                radii.push(mesh.vertices().iter().map(|v| (v - c).norm()).fold(0.0, f64::max));
+                radii.push(
+                    mesh.vertices()
+                        .iter()
+                        .map(|v| (v - c).norm())
+                        .fold(0.0, f64::max),
+                );
             }
             // The mean part radius lands within 20 % of the real datasets' category scale.
             let mean = radii.iter().sum::<f64>() / radii.len() as f64;
             let scale = category.scale_m();
-            assert!((mean / scale - 1.0).abs() < 0.2, "{category:?}: mean radius {mean:.3} m vs scale {scale:.3} m");
+            assert!(
+                (mean / scale - 1.0).abs() < 0.2,
+                "{category:?}: mean radius {mean:.3} m vs scale {scale:.3} m"
+            );
         }
     }
 

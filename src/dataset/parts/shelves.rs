@@ -33,7 +33,9 @@ impl ShelfParams {
         let width_m = uniform_mm(rng, 0.35, 0.8);
         let height_m = uniform_mm(rng, 0.3, 0.9);
         let panel_m = uniform_mm(rng, 0.012, 0.025);
-        let fits = |span: f64, n: usize| (span - (n + 2) as f64 * panel_m) / (n + 1) as f64 >= MIN_COMPARTMENT_M;
+        let fits = |span: f64, n: usize| {
+            (span - (n + 2) as f64 * panel_m) / (n + 1) as f64 >= MIN_COMPARTMENT_M
+        };
         let mut boards = rng.random_range(0..=3);
         while boards > 0 && !fits(height_m, boards) {
             boards -= 1;
@@ -42,7 +44,14 @@ impl ShelfParams {
         while dividers > 0 && !fits(width_m, dividers) {
             dividers -= 1;
         }
-        Self { width_m, height_m, depth_m: uniform_mm(rng, 0.2, 0.4), panel_m, boards, dividers }
+        Self {
+            width_m,
+            height_m,
+            depth_m: uniform_mm(rng, 0.2, 0.4),
+            panel_m,
+            boards,
+            dividers,
+        }
     }
 
     pub(super) fn build(&self) -> CellGrid {
@@ -54,8 +63,10 @@ impl ShelfParams {
         let back_inner = -self.depth_m / 2.0 + p;
         let front_out = self.depth_m;
         let (zc, zd) = ((back_inner + front_out) / 2.0, front_out - back_inner);
-        let cavities: Vec<_> =
-            ys.iter().flat_map(|&y| xs.iter().map(move |&x| centred_box([x, y, zc], [w, h, zd]))).collect();
+        let cavities: Vec<_> = ys
+            .iter()
+            .flat_map(|&y| xs.iter().map(move |&x| centred_box([x, y, zc], [w, h, zd])))
+            .collect();
         CellGrid::from_boxes(&[solid], &cavities)
     }
 }

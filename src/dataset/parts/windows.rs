@@ -47,16 +47,37 @@ impl WindowParams {
         while transoms > 0 && !fits(height_m, transoms) {
             transoms -= 1;
         }
-        Self { width_m, height_m, depth_m: uniform_mm(rng, 0.05, 0.12), frame_bar_m, inner_bar_m, mullions, transoms }
+        Self {
+            width_m,
+            height_m,
+            depth_m: uniform_mm(rng, 0.05, 0.12),
+            frame_bar_m,
+            inner_bar_m,
+            mullions,
+            transoms,
+        }
     }
 
     pub(super) fn build(&self) -> CellGrid {
         let solid = centred_box([0.0; 3], [self.width_m, self.height_m, self.depth_m]);
-        let (xs, pane_w) = openings(self.width_m - 2.0 * self.frame_bar_m, self.mullions + 1, self.inner_bar_m);
-        let (ys, pane_h) = openings(self.height_m - 2.0 * self.frame_bar_m, self.transoms + 1, self.inner_bar_m);
+        let (xs, pane_w) = openings(
+            self.width_m - 2.0 * self.frame_bar_m,
+            self.mullions + 1,
+            self.inner_bar_m,
+        );
+        let (ys, pane_h) = openings(
+            self.height_m - 2.0 * self.frame_bar_m,
+            self.transoms + 1,
+            self.inner_bar_m,
+        );
         let through = 2.0 * self.depth_m;
-        let panes: Vec<_> =
-            ys.iter().flat_map(|&y| xs.iter().map(move |&x| centred_box([x, y, 0.0], [pane_w, pane_h, through]))).collect();
+        let panes: Vec<_> = ys
+            .iter()
+            .flat_map(|&y| {
+                xs.iter()
+                    .map(move |&x| centred_box([x, y, 0.0], [pane_w, pane_h, through]))
+            })
+            .collect();
         CellGrid::from_boxes(&[solid], &panes)
     }
 }

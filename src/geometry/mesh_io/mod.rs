@@ -66,7 +66,10 @@ pub struct MeshReadOptions {
 
 impl Default for MeshReadOptions {
     fn default() -> Self {
-        Self { unit: LengthUnit::Millimetre, degenerate_faces: DegenerateFaces::Reject }
+        Self {
+            unit: LengthUnit::Millimetre,
+            degenerate_faces: DegenerateFaces::Reject,
+        }
     }
 }
 
@@ -84,22 +87,38 @@ struct ParseError {
 
 impl ParseError {
     fn new(message: impl Into<String>) -> Self {
-        Self { line: None, message: message.into() }
+        Self {
+            line: None,
+            message: message.into(),
+        }
     }
 }
 
 /// Reads a mesh (format by extension: `.obj`, `.stl`, `.ply`) into metres.
 pub fn read_mesh(path: &Path, options: &MeshReadOptions) -> Result<TriMesh, MeshFileError> {
-    let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
-    let bytes = std::fs::read(path).map_err(|source| MeshFileError::Io { path: path.into(), source })?;
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
+    let bytes = std::fs::read(path).map_err(|source| MeshFileError::Io {
+        path: path.into(),
+        source,
+    })?;
     let raw = match ext.as_deref() {
         Some("obj") => obj::parse(&bytes),
         Some("stl") => stl::parse(&bytes),
         Some("ply") => ply::parse(&bytes),
         _ => return Err(MeshFileError::UnsupportedFormat { path: path.into() }),
     }
-    .map_err(|e| MeshFileError::Parse { path: path.into(), line: e.line, message: e.message })?;
-    let invalid = |source| MeshFileError::Invalid { path: path.into(), source };
+    .map_err(|e| MeshFileError::Parse {
+        path: path.into(),
+        line: e.line,
+        message: e.message,
+    })?;
+    let invalid = |source| MeshFileError::Invalid {
+        path: path.into(),
+        source,
+    };
     let vertex_count = raw.vertices.len();
     let faces = raw
         .faces
@@ -111,7 +130,11 @@ pub fn read_mesh(path: &Path, options: &MeshReadOptions) -> Result<TriMesh, Mesh
                 *o = u32::try_from(v)
                     .ok()
                     .filter(|&v| (v as usize) < vertex_count)
-                    .ok_or(MeshError::IndexOutOfRange { face, vertex: v, vertex_count })?;
+                    .ok_or(MeshError::IndexOutOfRange {
+                        face,
+                        vertex: v,
+                        vertex_count,
+                    })?;
             }
             Ok(out)
         })
@@ -124,8 +147,10 @@ pub fn read_mesh(path: &Path, options: &MeshReadOptions) -> Result<TriMesh, Mesh
 
 /// Writes a mesh as OBJ in the given unit, atomically.
 pub fn save_obj(mesh: &TriMesh, path: &Path, unit: LengthUnit) -> Result<(), MeshFileError> {
-    write_atomically(path, |w| write_obj(mesh, unit, w))
-        .map_err(|source| MeshFileError::Io { path: path.into(), source })
+    write_atomically(path, |w| write_obj(mesh, unit, w)).map_err(|source| MeshFileError::Io {
+        path: path.into(),
+        source,
+    })
 }
 
 #[cfg(test)]
@@ -135,7 +160,10 @@ mod tests {
 
     fn write(dir: &Path, name: &str, content: &[u8]) -> PathBuf {
         let p = dir.join(name);
-        std::fs::File::create(&p).unwrap().write_all(content).unwrap();
+        std::fs::File::create(&p)
+            .unwrap()
+            .write_all(content)
+            .unwrap();
         p
     }
 
@@ -167,14 +195,22 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let text = "o a\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\no b\nv 0 0 1\nv 1 0 1\nv 0 1 1\nf 5 6 7\n";
         let p = write(dir.path(), "q.obj", text.as_bytes());
-        let opts = MeshReadOptions { unit: LengthUnit::Metre, ..Default::default() };
+        let opts = MeshReadOptions {
+            unit: LengthUnit::Metre,
+            ..Default::default()
+        };
         let m = read_mesh(&p, &opts).unwrap();
         assert_eq!(m.num_faces(), 3);
         assert!((m.total_area() - 1.5).abs() < 1e-12);
     }
 
     fn tetra_stl_binary() -> Vec<u8> {
-        let v = [[0.0f32, 0.0, 0.0], [1000.0, 0.0, 0.0], [0.0, 1000.0, 0.0], [0.0, 0.0, 1000.0]];
+        let v = [
+            [0.0f32, 0.0, 0.0],
+            [1000.0, 0.0, 0.0],
+            [0.0, 1000.0, 0.0],
+            [0.0, 0.0, 1000.0],
+        ];
         let faces = [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]];
         let mut b = vec![0u8; 80];
         b.extend_from_slice(&(faces.len() as u32).to_le_bytes());
@@ -202,7 +238,10 @@ mod tests {
         let ascii = "solid t\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\nvertex 0 1 0\n\
                      endloop\nendfacet\nendsolid t\n";
         let p = write(dir.path(), "a.stl", ascii.as_bytes());
-        let opts = MeshReadOptions { unit: LengthUnit::Metre, ..Default::default() };
+        let opts = MeshReadOptions {
+            unit: LengthUnit::Metre,
+            ..Default::default()
+        };
         let m = read_mesh(&p, &opts).unwrap();
         assert_eq!(m.num_faces(), 1);
         assert!((m.total_area() - 0.5).abs() < 1e-12);
@@ -215,15 +254,19 @@ mod tests {
                      property float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n\
                      0 0 0\n1 0 0\n1 1 0\n0 1 0\n4 0 1 2 3\n";
         let p = write(dir.path(), "s.ply", ascii.as_bytes());
-        let opts = MeshReadOptions { unit: LengthUnit::Metre, ..Default::default() };
+        let opts = MeshReadOptions {
+            unit: LengthUnit::Metre,
+            ..Default::default()
+        };
         let m = read_mesh(&p, &opts).unwrap();
         assert_eq!(m.num_faces(), 2, "a quad becomes two triangles");
         assert!((m.total_area() - 1.0).abs() < 1e-12);
 
-        let mut bin = b"ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty double x\n\
+        let mut bin =
+            b"ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty double x\n\
                         property double y\nproperty double z\nelement face 1\n\
                         property list uchar uint vertex_index\nend_header\n"
-            .to_vec();
+                .to_vec();
         for c in [0.0f64, 0.0, 0.0, 2.0, 0.0, 0.0, 0.0, 2.0, 0.0] {
             bin.extend_from_slice(&c.to_le_bytes());
         }
@@ -239,29 +282,48 @@ mod tests {
     fn error_text(name: &str, content: &[u8]) -> String {
         let dir = tempfile::tempdir().unwrap();
         let p = write(dir.path(), name, content);
-        let e = read_mesh(&p, &MeshReadOptions::default()).unwrap_err().to_string();
+        let e = read_mesh(&p, &MeshReadOptions::default())
+            .unwrap_err()
+            .to_string();
         assert!(e.contains(name), "error names the file: {e}");
         e
     }
 
     #[test]
     fn missing_file_is_named() {
-        let e = read_mesh(Path::new("/nonexistent/part.obj"), &MeshReadOptions::default())
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("/nonexistent/part.obj") && e.contains("No such file"), "{e}");
+        let e = read_mesh(
+            Path::new("/nonexistent/part.obj"),
+            &MeshReadOptions::default(),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("/nonexistent/part.obj") && e.contains("No such file"),
+            "{e}"
+        );
     }
 
     #[test]
     fn bad_meshes_give_named_errors() {
         assert!(error_text("empty.obj", b"# nothing\n").contains("no triangles"));
-        assert!(error_text("nan.obj", b"v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n").contains("non-finite"));
-        assert!(error_text("inf.obj", b"v 0 0 0\nv inf 0 0\nv 0 1 0\nf 1 2 3\n").contains("non-finite"));
-        assert!(error_text("deg.obj", b"v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n").contains("degenerate"));
-        assert!(error_text("range.obj", b"v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 9\n").contains("vertex"));
+        assert!(
+            error_text("nan.obj", b"v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n").contains("non-finite")
+        );
+        assert!(
+            error_text("inf.obj", b"v 0 0 0\nv inf 0 0\nv 0 1 0\nf 1 2 3\n").contains("non-finite")
+        );
+        assert!(
+            error_text("deg.obj", b"v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n").contains("degenerate")
+        );
+        assert!(
+            error_text("range.obj", b"v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 9\n").contains("vertex")
+        );
         assert!(error_text("part.step", b"ISO-10303-21;").contains("unsupported mesh format"));
         assert!(error_text("junk.stl", b"not an stl").contains("junk.stl"));
-        let e = error_text("bad.ply", b"ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nend_header\nabc\n");
+        let e = error_text(
+            "bad.ply",
+            b"ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nend_header\nabc\n",
+        );
         assert!(e.contains("bad.ply"), "{e}");
     }
 }

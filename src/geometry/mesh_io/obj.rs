@@ -19,7 +19,10 @@ pub(super) fn parse(bytes: &[u8]) -> Result<RawMesh, ParseError> {
         Err(tobj::LoadError::OpenFileFailed)
     })
     .map_err(|e| ParseError::new(format!("invalid OBJ: {e}")))?;
-    let mut raw = RawMesh { vertices: Vec::new(), faces: Vec::new() };
+    let mut raw = RawMesh {
+        vertices: Vec::new(),
+        faces: Vec::new(),
+    };
     for model in models {
         let offset = raw.vertices.len() as u64;
         let m = model.mesh;
@@ -29,7 +32,11 @@ pub(super) fn parse(bytes: &[u8]) -> Result<RawMesh, ParseError> {
                 .map(|c| Point3::new(c[0], c[1], c[2])),
         );
         raw.faces.extend(m.indices.chunks_exact(3).map(|f| {
-            [offset + u64::from(f[0]), offset + u64::from(f[1]), offset + u64::from(f[2])]
+            [
+                offset + u64::from(f[0]),
+                offset + u64::from(f[1]),
+                offset + u64::from(f[2]),
+            ]
         }));
     }
     Ok(raw)
@@ -38,7 +45,12 @@ pub(super) fn parse(bytes: &[u8]) -> Result<RawMesh, ParseError> {
 /// Writes `mesh` as OBJ text (`v` and `f` lines) with coordinates in `unit`.
 pub fn write_obj(mesh: &TriMesh, unit: LengthUnit, w: &mut dyn Write) -> io::Result<()> {
     let k = 1.0 / unit.metres_per_unit();
-    writeln!(w, "# written by covsim {}; unit: {:?}", env!("CARGO_PKG_VERSION"), unit)?;
+    writeln!(
+        w,
+        "# written by covsim {}; unit: {:?}",
+        env!("CARGO_PKG_VERSION"),
+        unit
+    )?;
     for p in mesh.vertices() {
         writeln!(w, "v {} {} {}", p.x * k, p.y * k, p.z * k)?;
     }

@@ -8,20 +8,34 @@ use ply_rs_bw::ply::{DefaultElement, Property};
 use super::{ParseError, RawMesh};
 
 pub(super) fn parse(bytes: &[u8]) -> Result<RawMesh, ParseError> {
-    let ply = Parser::<DefaultElement>::new().read_ply(&mut &bytes[..]).map_err(|e| ParseError {
-        line: e.line(),
-        message: format!("invalid PLY: {e}"),
-    })?;
-    let vertices = ply.payload.get("vertex").map(Vec::as_slice).unwrap_or_default();
-    let faces = ply.payload.get("face").map(Vec::as_slice).unwrap_or_default();
-    let mut raw = RawMesh { vertices: Vec::with_capacity(vertices.len()), faces: Vec::new() };
+    let ply = Parser::<DefaultElement>::new()
+        .read_ply(&mut &bytes[..])
+        .map_err(|e| ParseError {
+            line: e.line(),
+            message: format!("invalid PLY: {e}"),
+        })?;
+    let vertices = ply
+        .payload
+        .get("vertex")
+        .map(Vec::as_slice)
+        .unwrap_or_default();
+    let faces = ply
+        .payload
+        .get("face")
+        .map(Vec::as_slice)
+        .unwrap_or_default();
+    let mut raw = RawMesh {
+        vertices: Vec::with_capacity(vertices.len()),
+        faces: Vec::new(),
+    };
     for (i, v) in vertices.iter().enumerate() {
         let coord = |name: &str| {
             v.get(name).and_then(scalar).ok_or_else(|| {
                 ParseError::new(format!("vertex {i} has no numeric property '{name}'"))
             })
         };
-        raw.vertices.push(Point3::new(coord("x")?, coord("y")?, coord("z")?));
+        raw.vertices
+            .push(Point3::new(coord("x")?, coord("y")?, coord("z")?));
     }
     for (i, f) in faces.iter().enumerate() {
         let list = f
@@ -32,7 +46,10 @@ pub(super) fn parse(bytes: &[u8]) -> Result<RawMesh, ParseError> {
                 ParseError::new(format!("face {i} has no integer list 'vertex_indices'"))
             })?;
         if list.len() < 3 {
-            return Err(ParseError::new(format!("face {i} has {} vertices, at least 3 needed", list.len())));
+            return Err(ParseError::new(format!(
+                "face {i} has {} vertices, at least 3 needed",
+                list.len()
+            )));
         }
         for k in 1..list.len() - 1 {
             raw.faces.push([list[0], list[k], list[k + 1]]);

@@ -13,6 +13,10 @@ pub(super) fn parse(bytes: &[u8]) -> Result<RawMesh, ParseError> {
             .iter()
             .map(|v| Point3::new(f64::from(v[0]), f64::from(v[1]), f64::from(v[2])))
             .collect(),
-        faces: mesh.faces.iter().map(|f| f.vertices.map(|i| i as u64)).collect(),
+        faces: mesh
+            .faces
+            .iter()
+            .map(|f| f.vertices.map(|i| i as u64))
+            .collect(),
     })
 }

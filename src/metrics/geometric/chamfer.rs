@@ -21,22 +21,28 @@ pub struct ChamferDistance {
 
 /// Sum of squared nearest distances from each of `from` to the set `to` (non-empty).
 fn directed_sum(from: &[Point3<f64>], to: &PointGrid) -> f64 {
-    from.iter().map(|p| to.nearest(p).expect("non-empty target").1).sum()
+    from.iter()
+        .map(|p| to.nearest(p).expect("non-empty target").1)
+        .sum()
 }
 
 /// Grid cell for nearest-neighbour search: about one point per cell on a surface-like set.
 fn nearest_cell(points: &[Point3<f64>]) -> f64 {
     let inf = f64::INFINITY;
-    let (lo, hi) = points
-        .iter()
-        .fold((Point3::new(inf, inf, inf), Point3::new(-inf, -inf, -inf)), |(lo, hi), p| (lo.inf(p), hi.sup(p)));
+    let (lo, hi) = points.iter().fold(
+        (Point3::new(inf, inf, inf), Point3::new(-inf, -inf, -inf)),
+        |(lo, hi), p| (lo.inf(p), hi.sup(p)),
+    );
     let diag = (hi - lo).norm();
     (diag / (points.len() as f64).sqrt()).max(1e-9)
 }
 
 /// The Chamfer distance between two non-empty point sets (in whatever space they share).
 pub fn chamfer_distance(path: &[Point3<f64>], reference: &[Point3<f64>]) -> ChamferDistance {
-    assert!(!path.is_empty() && !reference.is_empty(), "Chamfer distance of an empty set");
+    assert!(
+        !path.is_empty() && !reference.is_empty(),
+        "Chamfer distance of an empty set"
+    );
     let ref_grid = PointGrid::new(reference.to_vec(), nearest_cell(reference));
     let path_grid = PointGrid::new(path.to_vec(), nearest_cell(path));
     let to_ref = directed_sum(path, &ref_grid);

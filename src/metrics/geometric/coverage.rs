@@ -25,8 +25,15 @@ pub struct Coverage {
 pub fn painting_segments(path: &Trajectory, join: StrokeJoin) -> Vec<(Point3<f64>, Point3<f64>)> {
     let p = path.points();
     let mut segments: Vec<_> = path.segments(join).map(|(a, b)| (p[a], p[b])).collect();
-    let lone = |r: &std::ops::Range<usize>| r.len() == 1 && (join == StrokeJoin::WithinStrokes || path.len() == 1);
-    segments.extend(path.strokes().iter().filter(|r| lone(r)).map(|r| (p[r.start], p[r.start])));
+    let lone = |r: &std::ops::Range<usize>| {
+        r.len() == 1 && (join == StrokeJoin::WithinStrokes || path.len() == 1)
+    };
+    segments.extend(
+        path.strokes()
+            .iter()
+            .filter(|r| lone(r))
+            .map(|r| (p[r.start], p[r.start])),
+    );
     segments
 }
 
@@ -44,10 +51,16 @@ pub fn coverage_grid(centroids: Vec<Point3<f64>>, radius: f64) -> PointGrid {
 /// Consecutive segments overlap heavily, so each cell keeps a count of its points not yet
 /// covered: a cell once covered is skipped, and a cell wholly inside the capsule is covered
 /// without testing its points.
-pub fn covered_points(grid: &PointGrid, segments: &[(Point3<f64>, Point3<f64>)], radius: f64) -> Vec<bool> {
+pub fn covered_points(
+    grid: &PointGrid,
+    segments: &[(Point3<f64>, Point3<f64>)],
+    radius: f64,
+) -> Vec<bool> {
     let points = grid.points();
     let mut covered = vec![false; points.len()];
-    let mut uncovered: Vec<u32> = (0..grid.num_cells()).map(|c| grid.points_in_cell(c).len() as u32).collect();
+    let mut uncovered: Vec<u32> = (0..grid.num_cells())
+        .map(|c| grid.points_in_cell(c).len() as u32)
+        .collect();
     for (a, b) in segments {
         grid.for_each_cell_near_segment(a, b, radius, |cell, inside| {
             if uncovered[cell] == 0 {
@@ -71,14 +84,26 @@ pub fn covered_points_brute_force(
     segments: &[(Point3<f64>, Point3<f64>)],
     radius: f64,
 ) -> Vec<bool> {
-    points.iter().map(|c| segments.iter().any(|(a, b)| distance_to_segment(c, a, b) <= radius)).collect()
+    points
+        .iter()
+        .map(|c| {
+            segments
+                .iter()
+                .any(|(a, b)| distance_to_segment(c, a, b) <= radius)
+        })
+        .collect()
 }
 
 /// Overlap and area coverage from per-face flags and areas.
 pub fn coverage_from_flags(covered: &[bool], areas: &[f64]) -> Coverage {
     let covered_faces = covered.iter().filter(|&&c| c).count();
     let total_area: f64 = areas.iter().sum();
-    let covered_area: f64 = covered.iter().zip(areas).filter(|(c, _)| **c).map(|(_, a)| a).sum();
+    let covered_area: f64 = covered
+        .iter()
+        .zip(areas)
+        .filter(|(c, _)| **c)
+        .map(|(_, a)| a)
+        .sum();
     Coverage {
         overlap: covered_faces as f64 / covered.len() as f64,
         area: covered_area / total_area,
@@ -87,7 +112,13 @@ pub fn coverage_from_flags(covered: &[bool], areas: &[f64]) -> Coverage {
 }
 
 /// Coverage of `path` on the faces whose centroids `grid` holds (with `areas`), at `radius`.
-pub fn coverage(grid: &PointGrid, areas: &[f64], path: &Trajectory, radius: f64, join: StrokeJoin) -> Coverage {
+pub fn coverage(
+    grid: &PointGrid,
+    areas: &[f64],
+    path: &Trajectory,
+    radius: f64,
+    join: StrokeJoin,
+) -> Coverage {
     let covered = covered_points(grid, &painting_segments(path, join), radius);
     coverage_from_flags(&covered, areas)
 }
@@ -128,7 +159,11 @@ mod tests {
         // Below half the spacing, bands of width 2r around 5 lines remain: covered share of y
         // is 5 · 2r = 0.8 for r = 0.08 (the bands do not overlap and stay inside the plane).
         let partial = coverage(&grid, &areas, &path, 0.08, StrokeJoin::WithinStrokes);
-        assert!((partial.area - 0.8).abs() < 0.01, "area coverage {}", partial.area);
+        assert!(
+            (partial.area - 0.8).abs() < 0.01,
+            "area coverage {}",
+            partial.area
+        );
         assert!(partial.overlap < 1.0);
     }
 
@@ -147,7 +182,8 @@ mod tests {
 
     #[test]
     fn grid_agrees_with_brute_force() {
-        let plane = grid_plane(2.0, 1.0, 60, 30).map_vertices(|p| Point3::new(p.x, p.y, 0.3 * (3.0 * p.x).sin()));
+        let plane = grid_plane(2.0, 1.0, 60, 30)
+            .map_vertices(|p| Point3::new(p.x, p.y, 0.3 * (3.0 * p.x).sin()));
         let centroids = plane.face_centroids();
         let path = raster(4, 0.27, 1.1).map_points(|p| Point3::new(p.x, p.y, 0.2 * p.x));
         for join in [StrokeJoin::WithinStrokes, StrokeJoin::AcrossStrokes] {

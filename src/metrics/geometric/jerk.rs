@@ -17,7 +17,11 @@ fn third_differences(points: &[Point3<f64>]) -> (f64, usize) {
 /// The paper's jerk over the whole sequence (across strokes). Needs at least 4 poses.
 pub fn jerk(points: &[Point3<f64>]) -> Result<f64, TrajectoryError> {
     if points.len() < 4 {
-        return Err(TrajectoryError::TooFewPoses { what: "jerk", needed: 4, got: points.len() });
+        return Err(TrajectoryError::TooFewPoses {
+            what: "jerk",
+            needed: 4,
+            got: points.len(),
+        });
     }
     let (sum, n) = third_differences(points);
     Ok(sum / n as f64)
@@ -40,10 +44,14 @@ mod tests {
 
     #[test]
     fn straight_line_has_zero_jerk() {
-        let p: Vec<_> = (0..20).map(|i| Point3::new(0.1 * i as f64, -0.05 * i as f64, 1.0)).collect();
+        let p: Vec<_> = (0..20)
+            .map(|i| Point3::new(0.1 * i as f64, -0.05 * i as f64, 1.0))
+            .collect();
         assert!(jerk(&p).unwrap().abs() < 1e-24);
         // Constant acceleration has zero third difference too.
-        let q: Vec<_> = (0..20).map(|i| Point3::new((i * i) as f64, 0.0, 0.0)).collect();
+        let q: Vec<_> = (0..20)
+            .map(|i| Point3::new((i * i) as f64, 0.0, 0.0))
+            .collect();
         assert_eq!(jerk(&q).unwrap(), 0.0);
     }
 
@@ -51,7 +59,9 @@ mod tests {
     fn cubic_has_closed_form_jerk() {
         // x(t) = a·(h t)³: the third difference is 6 a h³ at every t, so J = 36 a² h⁶.
         let (a, h) = (2.0, 0.1);
-        let p: Vec<_> = (0..50).map(|t| Point3::new(a * (h * t as f64).powi(3), 0.0, 0.0)).collect();
+        let p: Vec<_> = (0..50)
+            .map(|t| Point3::new(a * (h * t as f64).powi(3), 0.0, 0.0))
+            .collect();
         let expected = 36.0 * a * a * h.powi(6);
         assert!((jerk(&p).unwrap() - expected).abs() < 1e-9 * expected);
     }
@@ -59,12 +69,21 @@ mod tests {
     #[test]
     fn needs_four_poses() {
         let p = vec![Point3::origin(); 3];
-        assert_eq!(jerk(&p), Err(TrajectoryError::TooFewPoses { what: "jerk", needed: 4, got: 3 }));
+        assert_eq!(
+            jerk(&p),
+            Err(TrajectoryError::TooFewPoses {
+                what: "jerk",
+                needed: 4,
+                got: 3
+            })
+        );
     }
 
     #[test]
     fn within_strokes_ignores_the_jump() {
-        let pts: Vec<_> = (0..8).map(|i| Point3::new(i as f64 + if i >= 4 { 10.0 } else { 0.0 }, 0.0, 0.0)).collect();
+        let pts: Vec<_> = (0..8)
+            .map(|i| Point3::new(i as f64 + if i >= 4 { 10.0 } else { 0.0 }, 0.0, 0.0))
+            .collect();
         let t = Trajectory::new(pts.clone(), None, vec![0, 0, 0, 0, 1, 1, 1, 1]).unwrap();
         assert_eq!(jerk_within_strokes(&t), Some(0.0));
         assert!(jerk(&pts).unwrap() > 0.0);

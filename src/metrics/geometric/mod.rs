@@ -9,7 +9,8 @@ use serde::Serialize;
 
 pub use chamfer::{ChamferDistance, chamfer_distance};
 pub use coverage::{
-    Coverage, coverage, coverage_from_flags, coverage_grid, covered_points, covered_points_brute_force, painting_segments,
+    Coverage, coverage, coverage_from_flags, coverage_grid, covered_points,
+    covered_points_brute_force, painting_segments,
 };
 pub use jerk::{jerk, jerk_within_strokes};
 
@@ -100,7 +101,11 @@ pub fn geometric_metrics(
     let cov = |join| coverage(&grid, &areas, &norm_path, r, join);
     let length = |t: &Trajectory, join| t.length(join);
     let pcd = reference.map(|reference| {
-        let norm_ref: Vec<_> = reference.points().iter().map(|p| normalization.to_normalized(p)).collect();
+        let norm_ref: Vec<_> = reference
+            .points()
+            .iter()
+            .map(|p| normalization.to_normalized(p))
+            .collect();
         chamfer_distance(norm_path.points(), &norm_ref)
     });
     Ok(GeometricMetrics {
@@ -119,7 +124,10 @@ pub fn geometric_metrics(
             within_strokes: cov(StrokeJoin::WithinStrokes),
             across_strokes: cov(StrokeJoin::AcrossStrokes),
         },
-        jerk: Jerk { paper: jerk(norm_path.points())?, within_strokes: jerk_within_strokes(&norm_path) },
+        jerk: Jerk {
+            paper: jerk(norm_path.points())?,
+            within_strokes: jerk_within_strokes(&norm_path),
+        },
         pcd,
     })
 }

@@ -13,40 +13,77 @@ const KNOWN: [&str; 7] = ["x", "y", "z", "dx", "dy", "dz", "stroke"];
 pub(super) fn parse(text: &str) -> Result<RawPath, ParseError> {
     let mut lines = text.lines().enumerate().map(|(i, l)| (i + 1, l.trim()));
     let Some((header_line, header)) = lines.by_ref().find(|(_, l)| !l.is_empty()) else {
-        return Err(ParseError::whole("the file is empty (expected a header x,y,z[,dx,dy,dz][,stroke])"));
+        return Err(ParseError::whole(
+            "the file is empty (expected a header x,y,z[,dx,dy,dz][,stroke])",
+        ));
     };
-    let names: Vec<String> = header.split(',').map(|s| s.trim().to_ascii_lowercase()).collect();
+    let names: Vec<String> = header
+        .split(',')
+        .map(|s| s.trim().to_ascii_lowercase())
+        .collect();
     let mut column = [None; 7];
     for (i, name) in names.iter().enumerate() {
         let k = KNOWN.iter().position(|k| k == name).ok_or_else(|| {
-            ParseError::at(header_line, format!("unknown column '{name}' (known: {})", KNOWN.join(",")))
+            ParseError::at(
+                header_line,
+                format!("unknown column '{name}' (known: {})", KNOWN.join(",")),
+            )
         })?;
         if column[k].replace(i).is_some() {
-            return Err(ParseError::at(header_line, format!("column '{name}' appears twice")));
+            return Err(ParseError::at(
+                header_line,
+                format!("column '{name}' appears twice"),
+            ));
         }
     }
     let [Some(x), Some(y), Some(z), dx, dy, dz, stroke] = column else {
-        return Err(ParseError::at(header_line, "the header needs columns x, y and z"));
+        return Err(ParseError::at(
+            header_line,
+            "the header needs columns x, y and z",
+        ));
     };
     let direction = match (dx, dy, dz) {
         (Some(a), Some(b), Some(c)) => Some([a, b, c]),
         (None, None, None) => None,
-        _ => return Err(ParseError::at(header_line, "give all of dx, dy, dz or none")),
+        _ => {
+            return Err(ParseError::at(
+                header_line,
+                "give all of dx, dy, dz or none",
+            ));
+        }
     };
-    let mut raw = RawPath { points: Vec::new(), directions: direction.map(|_| Vec::new()), strokes: Vec::new() };
+    let mut raw = RawPath {
+        points: Vec::new(),
+        directions: direction.map(|_| Vec::new()),
+        strokes: Vec::new(),
+    };
     for (n, line) in lines.filter(|(_, l)| !l.is_empty()) {
         let fields: Vec<&str> = line.split(',').map(str::trim).collect();
         if fields.len() != names.len() {
             return Err(ParseError::at(
                 n,
-                format!("expected {} columns as in the header, found {}", names.len(), fields.len()),
+                format!(
+                    "expected {} columns as in the header, found {}",
+                    names.len(),
+                    fields.len()
+                ),
             ));
         }
         let num = |i: usize| -> Result<f64, ParseError> {
-            let v: f64 = fields[i]
-                .parse()
-                .map_err(|_| ParseError::at(n, format!("column '{}' is not a number: '{}'", names[i], fields[i])))?;
-            if v.is_finite() { Ok(v) } else { Err(ParseError::at(n, format!("column '{}' is not finite", names[i]))) }
+            let v: f64 = fields[i].parse().map_err(|_| {
+                ParseError::at(
+                    n,
+                    format!("column '{}' is not a number: '{}'", names[i], fields[i]),
+                )
+            })?;
+            if v.is_finite() {
+                Ok(v)
+            } else {
+                Err(ParseError::at(
+                    n,
+                    format!("column '{}' is not finite", names[i]),
+                ))
+            }
         };
         raw.points.push(Point3::new(num(x)?, num(y)?, num(z)?));
         if let (Some([a, b, c]), Some(out)) = (direction, raw.directions.as_mut()) {

@@ -108,11 +108,17 @@ struct ParseError {
 
 impl ParseError {
     fn at(line: usize, message: impl Into<String>) -> Self {
-        Self { line: Some(line), message: message.into() }
+        Self {
+            line: Some(line),
+            message: message.into(),
+        }
     }
 
     fn whole(message: impl Into<String>) -> Self {
-        Self { line: None, message: message.into() }
+        Self {
+            line: None,
+            message: message.into(),
+        }
     }
 }
 
@@ -125,7 +131,10 @@ struct RawPath {
 
 /// Parses a stroke id that may be written as a float (`3` or `3.0`).
 fn parse_stroke(field: &str) -> Result<u32, String> {
-    let v: f64 = field.trim().parse().map_err(|_| format!("stroke id '{field}' is not a number"))?;
+    let v: f64 = field
+        .trim()
+        .parse()
+        .map_err(|_| format!("stroke id '{field}' is not a number"))?;
     if v.fract() != 0.0 || !(0.0..=f64::from(u32::MAX)).contains(&v) {
         return Err(format!("stroke id '{field}' is not a non-negative integer"));
     }
@@ -137,20 +146,34 @@ pub fn read_path(path: &Path, format: Option<PathFormat>) -> Result<Trajectory, 
     let format = format
         .or_else(|| PathFormat::from_extension(path))
         .ok_or_else(|| PathFileError::UnknownFormat { path: path.into() })?;
-    let bytes = std::fs::read(path).map_err(|source| PathFileError::Io { path: path.into(), source })?;
-    let parse_error =
-        |e: ParseError| PathFileError::Parse { path: path.into(), line: e.line, message: e.message };
+    let bytes = std::fs::read(path).map_err(|source| PathFileError::Io {
+        path: path.into(),
+        source,
+    })?;
+    let parse_error = |e: ParseError| PathFileError::Parse {
+        path: path.into(),
+        line: e.line,
+        message: e.message,
+    };
     let raw = match format {
         PathFormat::PaintNet | PathFormat::Csv => {
             let text = std::str::from_utf8(&bytes)
                 .map_err(|_| parse_error(ParseError::whole("not UTF-8 text")))?;
-            if format == PathFormat::PaintNet { paintnet::parse(text) } else { csv::parse(text) }
+            if format == PathFormat::PaintNet {
+                paintnet::parse(text)
+            } else {
+                csv::parse(text)
+            }
         }
         PathFormat::Npy => npy::parse(&bytes),
     }
     .map_err(parse_error)?;
-    Trajectory::new(raw.points, raw.directions, raw.strokes)
-        .map_err(|source| PathFileError::Invalid { path: path.into(), source })
+    Trajectory::new(raw.points, raw.directions, raw.strokes).map_err(|source| {
+        PathFileError::Invalid {
+            path: path.into(),
+            source,
+        }
+    })
 }
 
 /// Writes a trajectory atomically.
@@ -171,7 +194,10 @@ pub fn write_path(
         PathFormat::Csv => csv::write(trajectory, w),
         PathFormat::Npy => npy::write(trajectory, w),
     })
-    .map_err(|source| PathFileError::Io { path: path.into(), source })
+    .map_err(|source| PathFileError::Io {
+        path: path.into(),
+        source,
+    })
 }
 
 #[cfg(test)]

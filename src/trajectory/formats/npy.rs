@@ -14,10 +14,14 @@ pub(super) fn parse(bytes: &[u8]) -> Result<RawPath, ParseError> {
     let npy = npyz::NpyFile::new(bytes).map_err(bad)?;
     let shape = npy.shape().to_vec();
     if npy.order() != npyz::Order::C {
-        return Err(ParseError::whole("Fortran-order arrays are not supported; save in C order"));
+        return Err(ParseError::whole(
+            "Fortran-order arrays are not supported; save in C order",
+        ));
     }
     let [rows, cols] = shape[..] else {
-        return Err(ParseError::whole(format!("expected a 2-D array, found shape {shape:?}")));
+        return Err(ParseError::whole(format!(
+            "expected a 2-D array, found shape {shape:?}"
+        )));
     };
     if ![3, 4, 6, 7].contains(&cols) {
         return Err(ParseError::whole(format!(
@@ -26,12 +30,22 @@ pub(super) fn parse(bytes: &[u8]) -> Result<RawPath, ParseError> {
     }
     let data: Vec<f64> = match npy.dtype() {
         npyz::DType::Plain(t) if t.size_field() == 4 && t.type_char() == npyz::TypeChar::Float => {
-            npyz::NpyFile::new(bytes).and_then(|f| f.into_vec::<f32>()).map_err(bad)?.into_iter().map(f64::from).collect()
+            npyz::NpyFile::new(bytes)
+                .and_then(|f| f.into_vec::<f32>())
+                .map_err(bad)?
+                .into_iter()
+                .map(f64::from)
+                .collect()
         }
         npyz::DType::Plain(t) if t.size_field() == 8 && t.type_char() == npyz::TypeChar::Float => {
             npy.into_vec::<f64>().map_err(bad)?
         }
-        other => return Err(ParseError::whole(format!("expected float32 or float64 data, found {}", other.descr()))),
+        other => {
+            return Err(ParseError::whole(format!(
+                "expected float32 or float64 data, found {}",
+                other.descr()
+            )));
+        }
     };
     let (rows, cols) = (rows as usize, cols as usize);
     let has_dir = cols >= 6;
@@ -42,14 +56,17 @@ pub(super) fn parse(bytes: &[u8]) -> Result<RawPath, ParseError> {
     };
     for (r, row) in data.chunks_exact(cols).enumerate() {
         if let Some(c) = row.iter().position(|v| !v.is_finite()) {
-            return Err(ParseError::whole(format!("row {r}, column {c} is not finite")));
+            return Err(ParseError::whole(format!(
+                "row {r}, column {c} is not finite"
+            )));
         }
         raw.points.push(Point3::new(row[0], row[1], row[2]));
         if let Some(d) = raw.directions.as_mut() {
             d.push(Vector3::new(row[3], row[4], row[5]));
         }
         raw.strokes.push(match cols {
-            4 | 7 => parse_stroke(&row[cols - 1].to_string()).map_err(|m| ParseError::whole(format!("row {r}: {m}")))?,
+            4 | 7 => parse_stroke(&row[cols - 1].to_string())
+                .map_err(|m| ParseError::whole(format!("row {r}: {m}")))?,
             _ => 0,
         });
     }

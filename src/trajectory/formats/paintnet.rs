@@ -16,10 +16,14 @@ const MM: f64 = 1e-3;
 pub(super) fn parse(text: &str) -> Result<RawPath, ParseError> {
     let mut lines = text.lines().enumerate().map(|(i, l)| (i + 1, l.trim()));
     let Some((header_line, header)) = lines.by_ref().find(|(_, l)| !l.is_empty()) else {
-        return Err(ParseError::whole("the file is empty (expected a header and poses)"));
+        return Err(ParseError::whole(
+            "the file is empty (expected a header and poses)",
+        ));
     };
     let names: Vec<&str> = header.split(';').map(str::trim).collect();
-    let matches = |h: &[&str; 7]| names.len() == 7 && names.iter().zip(h).all(|(a, b)| a.eq_ignore_ascii_case(b));
+    let matches = |h: &[&str; 7]| {
+        names.len() == 7 && names.iter().zip(h).all(|(a, b)| a.eq_ignore_ascii_case(b))
+    };
     let variant = if matches(&EULER_HEADER) {
         PaintNetVariant::Euler
     } else if matches(&DIRECTION_HEADER) {
@@ -27,22 +31,42 @@ pub(super) fn parse(text: &str) -> Result<RawPath, ParseError> {
     } else {
         return Err(ParseError::at(
             header_line,
-            format!("header '{header}' is neither X;Y;Z;A;B;C;strokeId nor X;Y;Z;W1;W2;W3;strokeId"),
+            format!(
+                "header '{header}' is neither X;Y;Z;A;B;C;strokeId nor X;Y;Z;W1;W2;W3;strokeId"
+            ),
         ));
     };
-    let mut raw = RawPath { points: Vec::new(), directions: Some(Vec::new()), strokes: Vec::new() };
+    let mut raw = RawPath {
+        points: Vec::new(),
+        directions: Some(Vec::new()),
+        strokes: Vec::new(),
+    };
     for (n, line) in lines.filter(|(_, l)| !l.is_empty()) {
         let fields: Vec<&str> = line.split(';').collect();
         if fields.len() != 7 {
-            return Err(ParseError::at(n, format!("expected 7 ';'-separated columns, found {}", fields.len())));
+            return Err(ParseError::at(
+                n,
+                format!("expected 7 ';'-separated columns, found {}", fields.len()),
+            ));
         }
         let mut v = [0.0f64; 6];
         for (k, (slot, f)) in v.iter_mut().zip(&fields).enumerate() {
             *slot = f.trim().parse().map_err(|_| {
-                ParseError::at(n, format!("column {} ('{}') is not a number: '{}'", k + 1, names[k], f.trim()))
+                ParseError::at(
+                    n,
+                    format!(
+                        "column {} ('{}') is not a number: '{}'",
+                        k + 1,
+                        names[k],
+                        f.trim()
+                    ),
+                )
             })?;
             if !slot.is_finite() {
-                return Err(ParseError::at(n, format!("column {} ('{}') is not finite", k + 1, names[k])));
+                return Err(ParseError::at(
+                    n,
+                    format!("column {} ('{}') is not finite", k + 1, names[k]),
+                ));
             }
         }
         let direction = match variant {
@@ -50,8 +74,12 @@ pub(super) fn parse(text: &str) -> Result<RawPath, ParseError> {
             PaintNetVariant::Direction => Vector3::new(v[3], v[4], v[5]),
         };
         raw.points.push(Point3::new(v[0], v[1], v[2]) * MM);
-        raw.directions.as_mut().expect("PaintNet always has directions").push(direction);
-        raw.strokes.push(parse_stroke(fields[6]).map_err(|m| ParseError::at(n, m))?);
+        raw.directions
+            .as_mut()
+            .expect("PaintNet always has directions")
+            .push(direction);
+        raw.strokes
+            .push(parse_stroke(fields[6]).map_err(|m| ParseError::at(n, m))?);
     }
     if raw.points.is_empty() {
         return Err(ParseError::whole("the file has a header but no poses"));
@@ -72,7 +100,11 @@ pub(super) fn write(t: &Trajectory, variant: PaintNetVariant, w: &mut dyn Write)
             PaintNetVariant::Direction => [d.x, d.y, d.z],
         };
         let p = p / MM;
-        writeln!(w, "{};{};{};{};{};{};{}", p.x, p.y, p.z, o[0], o[1], o[2], s)?;
+        writeln!(
+            w,
+            "{};{};{};{};{};{};{}",
+            p.x, p.y, p.z, o[0], o[1], o[2], s
+        )?;
     }
     Ok(())
 }

@@ -5,8 +5,16 @@ use nalgebra::{Point3, Vector3};
 use super::*;
 
 fn sample() -> Trajectory {
-    let pts = vec![Point3::new(0.1, -0.2, 0.3), Point3::new(0.15, -0.2, 0.3), Point3::new(0.5, 0.25, -0.125)];
-    let dirs = vec![Vector3::new(0.0, 0.0, -1.0), Vector3::new(0.3, -0.4, -0.5), Vector3::new(-1.0, 0.0, 0.0)];
+    let pts = vec![
+        Point3::new(0.1, -0.2, 0.3),
+        Point3::new(0.15, -0.2, 0.3),
+        Point3::new(0.5, 0.25, -0.125),
+    ];
+    let dirs = vec![
+        Vector3::new(0.0, 0.0, -1.0),
+        Vector3::new(0.3, -0.4, -0.5),
+        Vector3::new(-1.0, 0.0, 0.0),
+    ];
     Trajectory::new(pts, Some(dirs), vec![0, 0, 3]).unwrap()
 }
 
@@ -44,7 +52,15 @@ fn round_trips_in_every_format() {
         ("p.npy", PaintNetVariant::Euler),
     ] {
         let p = dir.path().join(name);
-        write_path(&t, &p, &PathWriteOptions { format: None, paintnet_variant: variant }).unwrap();
+        write_path(
+            &t,
+            &p,
+            &PathWriteOptions {
+                format: None,
+                paintnet_variant: variant,
+            },
+        )
+        .unwrap();
         assert_close(&read_path(&p, None).unwrap(), &t);
     }
     let no_dirs = Trajectory::new(t.points().to_vec(), None, t.stroke_ids().to_vec()).unwrap();
@@ -53,14 +69,23 @@ fn round_trips_in_every_format() {
         write_path(&no_dirs, &p, &PathWriteOptions::default()).unwrap();
         assert_close(&read_path(&p, None).unwrap(), &no_dirs);
     }
-    let e = write_path(&no_dirs, &dir.path().join("nd.txt"), &PathWriteOptions::default()).unwrap_err();
+    let e = write_path(
+        &no_dirs,
+        &dir.path().join("nd.txt"),
+        &PathWriteOptions::default(),
+    )
+    .unwrap_err();
     assert!(e.to_string().contains("needs spray directions"), "{e}");
 }
 
 #[test]
 fn paintnet_euler_file_in_millimetres() {
     let dir = tempfile::tempdir().unwrap();
-    let p = file(&dir, "trajectory.txt", b"X;Y;Z;A;B;C;strokeId\n1000;0;-500;0;90;0;0\n1100;0;-500;90;0;90;1\n");
+    let p = file(
+        &dir,
+        "trajectory.txt",
+        b"X;Y;Z;A;B;C;strokeId\n1000;0;-500;0;90;0;0\n1100;0;-500;90;0;90;1\n",
+    );
     let t = read_path(&p, None).unwrap();
     assert_eq!(t.points()[0], Point3::new(1.0, 0.0, -0.5));
     let d = t.directions().unwrap();
@@ -89,7 +114,10 @@ fn error(name: &str, content: &[u8]) -> String {
 
 #[test]
 fn bad_paths_give_located_errors() {
-    let e = error("cols.txt", b"X;Y;Z;A;B;C;strokeId\n1;2;3;0;0;0;0\n1;2;3;0;0;0\n");
+    let e = error(
+        "cols.txt",
+        b"X;Y;Z;A;B;C;strokeId\n1;2;3;0;0;0;0\n1;2;3;0;0;0\n",
+    );
     assert!(e.contains("cols.txt:3") && e.contains("found 6"), "{e}");
     let e = error("cols.csv", b"x,y,z\n1,2,3\n1,2\n");
     assert!(e.contains("cols.csv:3") && e.contains("found 2"), "{e}");
@@ -104,10 +132,14 @@ fn bad_paths_give_located_errors() {
     let e = error("inf.csv", b"x,y,z\n1,inf,3\n");
     assert!(e.contains("inf.csv:2") && e.contains("not finite"), "{e}");
     assert!(error("stroke.txt", b"X;Y;Z;A;B;C;strokeId\n1;2;3;0;0;0;-1\n").contains("stroke id"));
-    assert!(error("zero.txt", b"X;Y;Z;W1;W2;W3;strokeId\n1;2;3;0;0;0;0\n").contains("spray direction"));
+    assert!(
+        error("zero.txt", b"X;Y;Z;W1;W2;W3;strokeId\n1;2;3;0;0;0;0\n").contains("spray direction")
+    );
     assert!(error("partial.csv", b"x,y,z,dx\n1,2,3,4\n").contains("dx, dy, dz"));
     assert!(error("bad.npy", b"\x93NUMPY garbage").contains("invalid NPY"));
     assert!(error("path.json", b"{}").contains("unknown path format"));
-    let e = read_path(std::path::Path::new("/nonexistent/trajectory.txt"), None).unwrap_err().to_string();
+    let e = read_path(std::path::Path::new("/nonexistent/trajectory.txt"), None)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("/nonexistent/trajectory.txt"), "{e}");
 }
