@@ -10,5 +10,6 @@ pub mod bench;
 pub mod dataset;
 pub mod geometry;
 pub mod metrics;
+pub mod robot;
 pub mod trajectory;
 pub mod units;

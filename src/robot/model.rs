@@ -1,0 +1,212 @@
+//! The kinematic chain of an arm, read from URDF: the movable joints from the root link to the
+//! tool frame, with their limits.
+
+use std::path::{Path, PathBuf};
+
+use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
+
+/// An error loading a robot.
+#[derive(Debug, thiserror::Error)]
+pub enum RobotError {
+    /// The URDF could not be read or parsed.
+    #[error("{path}: {message}", path = path.display())]
+    Urdf {
+        /// The file.
+        path: PathBuf,
+        /// What went wrong.
+        message: String,
+    },
+    /// The tool link is not in the URDF.
+    #[error("{path}: no link named '{link}'", path = path.display())]
+    MissingLink {
+        /// The file.
+        path: PathBuf,
+        /// The link asked for.
+        link: String,
+    },
+    /// A joint type the chain cannot hold.
+    #[error("{path}: joint '{joint}' is of type {kind}; only revolute, continuous, prismatic and fixed are supported",
+            path = path.display())]
+    UnsupportedJoint {
+        /// The file.
+        path: PathBuf,
+        /// The joint.
+        joint: String,
+        /// Its type.
+        kind: String,
+    },
+}
+
+/// How a joint moves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum JointKind {
+    /// Rotation about the axis, radians.
+    Revolute,
+    /// Translation along the axis, metres.
+    Prismatic,
+}
+
+/// One movable joint of the chain.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Joint {
+    /// URDF name.
+    pub name: String,
+    /// Revolute or prismatic.
+    pub kind: JointKind,
+    /// Pose of the joint frame in the previous joint's (moved) frame, including any fixed joints
+    /// in between.
+    pub origin: Isometry3<f64>,
+    /// Unit axis in the joint frame.
+    pub axis: Unit<Vector3<f64>>,
+    /// Lower position limit (rad or m).
+    pub lower: f64,
+    /// Upper position limit (rad or m).
+    pub upper: f64,
+    /// Speed limit (rad/s or m/s).
+    pub max_velocity: f64,
+}
+
+/// A serial arm: the movable joints from the root to the tool frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RobotModel {
+    /// The robot's name.
+    pub name: String,
+    /// The root link.
+    pub root_link: String,
+    /// The tool link (the nozzle TCP).
+    pub tool_link: String,
+    /// The movable joints, root first.
+    pub joints: Vec<Joint>,
+    /// Pose of the tool frame in the last joint's frame (the fixed joints after it).
+    pub tool_offset: Isometry3<f64>,
+    /// The links moved by each joint, in chain order: `links[i]` rides on joint `i`
+    /// (`links[0]`... are after joint 0); the root link is fixed.
+    pub links: Vec<String>,
+}
+
+fn pose_of(origin: &urdf_rs::Pose) -> Isometry3<f64> {
+    let [x, y, z] = *origin.xyz;
+    let [r, p, yaw] = *origin.rpy;
+    Isometry3::from_parts(Translation3::new(x, y, z), UnitQuaternion::from_euler_angles(r, p, yaw))
+}
+
+impl RobotModel {
+    /// Reads the chain from `path` ending at link `tool_link`.
+    pub fn from_urdf(path: &Path, tool_link: &str) -> Result<Self, RobotError> {
+        let robot = urdf_rs::read_file(path)
+            .map_err(|e| RobotError::Urdf { path: path.into(), message: e.to_string() })?;
+        if !robot.links.iter().any(|l| l.name == tool_link) {
+            return Err(RobotError::MissingLink { path: path.into(), link: tool_link.into() });
+        }
+        // Walk from the tool up to the root through each link's parent joint.
+        let mut chain = Vec::new();
+        let mut link = tool_link.to_string();
+        while let Some(j) = robot.joints.iter().find(|j| j.child.link == link) {
+            chain.push(j.clone());
+            link = j.parent.link.clone();
+        }
+        chain.reverse();
+        let root_link = link;
+        let mut joints = Vec::new();
+        let mut links = Vec::new();
+        let mut pending = Isometry3::identity();
+        for j in &chain {
+            let origin = pending * pose_of(&j.origin);
+            let kind = match j.joint_type {
+                urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => JointKind::Revolute,
+                urdf_rs::JointType::Prismatic => JointKind::Prismatic,
+                urdf_rs::JointType::Fixed => {
+                    pending = origin;
+                    links.push(j.child.link.clone());
+                    continue;
+                }
+                ref other => {
+                    return Err(RobotError::UnsupportedJoint {
+                        path: path.into(),
+                        joint: j.name.clone(),
+                        kind: format!("{other:?}"),
+                    });
+                }
+            };
+            let continuous = matches!(j.joint_type, urdf_rs::JointType::Continuous);
+            let [ax, ay, az] = *j.axis.xyz;
+            joints.push(Joint {
+                name: j.name.clone(),
+                kind,
+                origin,
+                axis: Unit::new_normalize(Vector3::new(ax, ay, az)),
+                lower: if continuous { -f64::INFINITY } else { j.limit.lower },
+                upper: if continuous { f64::INFINITY } else { j.limit.upper },
+                max_velocity: j.limit.velocity,
+            });
+            links.push(j.child.link.clone());
+            pending = Isometry3::identity();
+        }
+        Ok(Self {
+            name: robot.name,
+            root_link,
+            tool_link: tool_link.into(),
+            joints,
+            tool_offset: pending,
+            links,
+        })
+    }
+
+    /// Number of movable joints.
+    pub fn dof(&self) -> usize {
+        self.joints.len()
+    }
+
+    /// Whether `q` respects every position limit.
+    pub fn within_limits(&self, q: &[f64]) -> bool {
+        self.joints.iter().zip(q).all(|(j, &v)| j.lower <= v && v <= j.upper)
+    }
+
+    /// The tool pose (root frame) at joint positions `q`.
+    pub fn tool_pose(&self, q: &[f64]) -> Isometry3<f64> {
+        self.joint_frames(q).last().copied().unwrap_or_else(Isometry3::identity) * self.tool_offset
+    }
+
+    /// The frame of every joint after it has moved by `q` (root frame): `frames[i]` is the pose
+    /// of joint `i`'s child link origin.
+    pub fn joint_frames(&self, q: &[f64]) -> Vec<Isometry3<f64>> {
+        assert_eq!(q.len(), self.dof(), "{} joint positions for {} joints", q.len(), self.dof());
+        let mut t = Isometry3::identity();
+        self.joints
+            .iter()
+            .zip(q)
+            .map(|(j, &v)| {
+                let motion = match j.kind {
+                    JointKind::Revolute => Isometry3::from_parts(
+                        Translation3::identity(),
+                        UnitQuaternion::from_axis_angle(&j.axis, v),
+                    ),
+                    JointKind::Prismatic => {
+                        Isometry3::from_parts(Translation3::from(j.axis.into_inner() * v), UnitQuaternion::identity())
+                    }
+                };
+                t = t * j.origin * motion;
+                t
+            })
+            .collect()
+    }
+
+    /// The geometric Jacobian of the tool frame origin (root frame), 6 × dof: rows 0–2 linear,
+    /// rows 3–5 angular velocity.
+    pub fn jacobian(&self, q: &[f64]) -> nalgebra::Matrix6xX<f64> {
+        let frames = self.joint_frames(q);
+        let tool = frames.last().copied().unwrap_or_else(Isometry3::identity) * self.tool_offset;
+        let p = tool.translation.vector;
+        let mut jac = nalgebra::Matrix6xX::zeros(self.dof());
+        for (i, (j, f)) in self.joints.iter().zip(&frames).enumerate() {
+            let axis = f.rotation * j.axis.into_inner();
+            let (lin, ang) = match j.kind {
+                JointKind::Revolute => (axis.cross(&(p - f.translation.vector)), axis),
+                JointKind::Prismatic => (axis, Vector3::zeros()),
+            };
+            jac.fixed_view_mut::<3, 1>(0, i).copy_from(&lin);
+            jac.fixed_view_mut::<3, 1>(3, i).copy_from(&ang);
+        }
+        jac
+    }
+}
