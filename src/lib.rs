@@ -11,5 +11,6 @@ pub mod dataset;
 pub mod geometry;
 pub mod metrics;
 pub mod robot;
+pub mod scene;
 pub mod trajectory;
 pub mod units;

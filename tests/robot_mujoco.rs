@@ -1,0 +1,37 @@
+//! covsim's forward kinematics against MuJoCo's kinematics of the same URDF file.
+
+use std::path::Path;
+
+use covsim::robot::RobotModel;
+use mujoco_rs::prelude::*;
+use mujoco_rs::wrappers::mj_model::MjtObjBase;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+#[test]
+fn fk_agrees_with_mujoco_on_random_configurations() {
+    let urdf = Path::new(env!("CARGO_MANIFEST_DIR")).join("robots/irb6700_205_280.urdf");
+    let arm = RobotModel::from_urdf(&urdf, "nozzle").unwrap();
+    let model = MjModel::from_xml(&urdf).expect("MuJoCo loads the URDF");
+    assert_eq!(model.ffi().nq as usize, arm.dof(), "MuJoCo sees the same movable joints");
+    let nozzle = model.name_to_id(MjtObjBase::mjOBJ_BODY, "nozzle").expect("the nozzle body is kept");
+    let mut data = MjData::new(&model);
+    let mut rng = ChaCha8Rng::seed_from_u64(42);
+    let mut worst: f64 = 0.0;
+    for _ in 0..200 {
+        let q: Vec<f64> = arm.joints.iter().map(|j| rng.random_range(j.lower..=j.upper)).collect();
+        data.qpos_mut().copy_from_slice(&q);
+        data.forward();
+        let ours = arm.tool_pose(&q);
+        let theirs = data.xpos()[nozzle];
+        let dp = (ours.translation.vector - nalgebra::Vector3::from(theirs)).norm();
+        // Orientation: MuJoCo's xmat is row-major.
+        let m = data.xmat()[nozzle];
+        let r = nalgebra::Matrix3::new(m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7], m[8]);
+        let dr = (ours.rotation.to_rotation_matrix().matrix() - r).norm();
+        assert!(dr < 1e-9, "orientation differs by {dr} at {q:?}");
+        worst = worst.max(dp);
+    }
+    eprintln!("largest nozzle position difference over 200 configurations: {worst:e} m");
+    assert!(worst < 1e-6, "nozzle position differs by up to {worst} m");
+}
