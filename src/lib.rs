@@ -12,5 +12,6 @@ pub mod geometry;
 pub mod metrics;
 pub mod robot;
 pub mod scene;
+pub mod sim;
 pub mod trajectory;
 pub mod units;

@@ -1,7 +1,10 @@
-//! The robot: its kinematic model from URDF, forward kinematics and inverse kinematics.
+//! The robot: its kinematic model from URDF, forward and inverse kinematics, and the
+//! time-parameterisation of joint paths.
 
 mod ik;
 mod model;
+mod timing;
 
 pub use ik::{IkError, IkOptions, JointPath, solve_path, solve_pose};
 pub use model::{Joint, JointKind, RobotError, RobotModel};
+pub use timing::{TimedPath, TimingOptions, time_parameterise};
