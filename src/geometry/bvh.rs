@@ -44,7 +44,24 @@ fn from_parry(v: PVector) -> Point3<f64> {
     Point3::new(f64::from(v.x), f64::from(v.y), f64::from(v.z))
 }
 
+/// A parry pose from an nalgebra isometry.
+pub fn to_parry_pose(iso: &nalgebra::Isometry3<f64>) -> parry3d::math::Pose {
+    let t = iso.translation.vector;
+    let q = iso.rotation.quaternion();
+    parry3d::math::Pose::from_parts(
+        PVector::new(t.x as f32, t.y as f32, t.z as f32),
+        parry3d::math::Rot3::from_xyzw(q.i as f32, q.j as f32, q.k as f32, q.w as f32),
+    )
+}
+
 impl MeshBvh {
+    /// Whether `shape` at `pose` (mesh frame) touches the surface.
+    pub fn intersects(&self, shape: &dyn parry3d::shape::Shape, pose: &nalgebra::Isometry3<f64>) -> bool {
+        parry3d::query::intersection_test(&parry3d::math::Pose::IDENTITY, &self.shape, &to_parry_pose(pose), shape)
+            .map(|i| i.intersecting)
+            .unwrap_or(false)
+    }
+
     /// Builds the hierarchy over `mesh`.
     pub fn new(mesh: &TriMesh) -> Self {
         let vertices = mesh.vertices().iter().map(to_parry).collect();

@@ -1,10 +1,12 @@
 //! The robot: its kinematic model from URDF, forward and inverse kinematics, and the
 //! time-parameterisation of joint paths.
 
+mod collision;
 mod ik;
 mod model;
 mod timing;
 
 pub use ik::{IkError, IkOptions, JointPath, solve_path, solve_pose};
-pub use model::{Joint, JointKind, RobotError, RobotModel};
+pub use collision::RobotCollider;
+pub use model::{Joint, JointKind, LinkShape, RobotError, RobotModel, ShapeKind};
 pub use timing::{TimedPath, TimingOptions, time_parameterise};

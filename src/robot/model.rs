@@ -66,6 +66,48 @@ pub struct Joint {
     pub max_velocity: f64,
 }
 
+/// A primitive collision shape of a link (URDF `<collision>`; meshes are not supported).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ShapeKind {
+    /// A box with these half-extents, m.
+    Box {
+        /// Half-extents along the shape's x, y, z.
+        half_extents: [f64; 3],
+    },
+    /// A cylinder along the shape's z axis.
+    Cylinder {
+        /// Radius, m.
+        radius: f64,
+        /// Half of the length, m.
+        half_length: f64,
+    },
+    /// A capsule along the shape's z axis.
+    Capsule {
+        /// Radius, m.
+        radius: f64,
+        /// Half of the cylinder part's length, m.
+        half_length: f64,
+    },
+    /// A sphere.
+    Sphere {
+        /// Radius, m.
+        radius: f64,
+    },
+}
+
+/// A collision shape and where it rides.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LinkShape {
+    /// The link it belongs to.
+    pub link: String,
+    /// The movable joint whose frame carries it (`None`: the root link).
+    pub joint: Option<usize>,
+    /// Pose of the shape in that frame.
+    pub offset: Isometry3<f64>,
+    /// The shape.
+    pub kind: ShapeKind,
+}
+
 /// A serial arm: the movable joints from the root to the tool frame.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RobotModel {
@@ -79,9 +121,24 @@ pub struct RobotModel {
     pub joints: Vec<Joint>,
     /// Pose of the tool frame in the last joint's frame (the fixed joints after it).
     pub tool_offset: Isometry3<f64>,
-    /// The links moved by each joint, in chain order: `links[i]` rides on joint `i`
-    /// (`links[0]`... are after joint 0); the root link is fixed.
-    pub links: Vec<String>,
+    /// The collision shapes of the chain's links.
+    pub shapes: Vec<LinkShape>,
+}
+
+fn shapes_of(link: &urdf_rs::Link, joint: Option<usize>, frame: Isometry3<f64>) -> Vec<LinkShape> {
+    link.collision
+        .iter()
+        .filter_map(|c| {
+            let kind = match c.geometry {
+                urdf_rs::Geometry::Box { ref size } => ShapeKind::Box { half_extents: [size[0] / 2.0, size[1] / 2.0, size[2] / 2.0] },
+                urdf_rs::Geometry::Cylinder { radius, length } => ShapeKind::Cylinder { radius, half_length: length / 2.0 },
+                urdf_rs::Geometry::Capsule { radius, length } => ShapeKind::Capsule { radius, half_length: length / 2.0 },
+                urdf_rs::Geometry::Sphere { radius } => ShapeKind::Sphere { radius },
+                urdf_rs::Geometry::Mesh { .. } => return None,
+            };
+            Some(LinkShape { link: link.name.clone(), joint, offset: frame * pose_of(&c.origin), kind })
+        })
+        .collect()
 }
 
 fn pose_of(origin: &urdf_rs::Pose) -> Isometry3<f64> {
@@ -107,8 +164,9 @@ impl RobotModel {
         }
         chain.reverse();
         let root_link = link;
-        let mut joints = Vec::new();
-        let mut links = Vec::new();
+        let link_named = |name: &str| robot.links.iter().find(|l| l.name == name);
+        let mut joints: Vec<Joint> = Vec::new();
+        let mut shapes = link_named(&root_link).map_or_else(Vec::new, |l| shapes_of(l, None, Isometry3::identity()));
         let mut pending = Isometry3::identity();
         for j in &chain {
             let origin = pending * pose_of(&j.origin);
@@ -117,7 +175,10 @@ impl RobotModel {
                 urdf_rs::JointType::Prismatic => JointKind::Prismatic,
                 urdf_rs::JointType::Fixed => {
                     pending = origin;
-                    links.push(j.child.link.clone());
+                    let carrier = joints.len().checked_sub(1);
+                    if let Some(l) = link_named(&j.child.link) {
+                        shapes.extend(shapes_of(l, carrier, pending));
+                    }
                     continue;
                 }
                 ref other => {
@@ -139,7 +200,9 @@ impl RobotModel {
                 upper: if continuous { f64::INFINITY } else { j.limit.upper },
                 max_velocity: j.limit.velocity,
             });
-            links.push(j.child.link.clone());
+            if let Some(l) = link_named(&j.child.link) {
+                shapes.extend(shapes_of(l, Some(joints.len() - 1), Isometry3::identity()));
+            }
             pending = Isometry3::identity();
         }
         Ok(Self {
@@ -148,7 +211,7 @@ impl RobotModel {
             tool_link: tool_link.into(),
             joints,
             tool_offset: pending,
-            links,
+            shapes,
         })
     }
 
@@ -188,6 +251,15 @@ impl RobotModel {
                 t = t * j.origin * motion;
                 t
             })
+            .collect()
+    }
+
+    /// The pose of every collision shape (root frame) at joint positions `q`.
+    pub fn shape_poses(&self, q: &[f64]) -> Vec<Isometry3<f64>> {
+        let frames = self.joint_frames(q);
+        self.shapes
+            .iter()
+            .map(|s| s.joint.map_or(Isometry3::identity(), |j| frames[j]) * s.offset)
             .collect()
     }
 
