@@ -1,5 +1,5 @@
 //! Execution in MuJoCo: a straight stroke over a plate is tracked within a stated bound
-//! (5 mm at most, 1 mm rms).
+//! (2 mm at most, 0.5 mm rms).
 
 use std::path::Path;
 
@@ -8,7 +8,7 @@ use covsim::sim::{ServoOptions, build_cell, execute};
 use nalgebra::{Point3, Unit, Vector3};
 
 #[test]
-fn straight_stroke_is_tracked_within_five_millimetres() {
+fn straight_stroke_is_tracked_within_two_millimetres() {
     let urdf = Path::new(env!("CARGO_MANIFEST_DIR")).join("robots/irb6700_205_280.urdf");
     let robot = RobotModel::from_urdf(&urdf, "nozzle").unwrap();
     let down = Unit::new_normalize(Vector3::new(0.0, 0.0, -1.0));
@@ -30,10 +30,10 @@ fn straight_stroke_is_tracked_within_five_millimetres() {
         run.wall_s
     );
     assert!(run.limit_events.is_empty());
-    // Servos at 12 Hz with gravity and velocity feed-forward lag most where the reference speeds up
-    // from rest (joint accelerations up to 5 rad/s²): a few millimetres at 2 m from the base.
-    assert!(run.max_tracking_error_m < 5e-3, "max tracking error {} m", run.max_tracking_error_m);
-    assert!(run.rms_tracking_error_m < 1e-3, "rms tracking error {} m", run.rms_tracking_error_m);
+    // Computed torque at 12 Hz: the error stays small except where the piecewise-linear reference
+    // changes speed (from rest at the start), measured 1.3 mm at most and 0.2 mm rms.
+    assert!(run.max_tracking_error_m < 2e-3, "max tracking error {} m", run.max_tracking_error_m);
+    assert!(run.rms_tracking_error_m < 0.5e-3, "rms tracking error {} m", run.rms_tracking_error_m);
     // The executed nozzle ends where the stroke ends.
     let last = run.steps.last().unwrap().nozzle.translation.vector;
     assert!((last - tcp[200].coords).norm() < 1e-3);

@@ -2,8 +2,10 @@
 
 mod bench;
 mod dataset;
+mod execute;
 mod metrics;
 mod path;
+mod scene;
 
 use clap::{Parser, Subcommand};
 
@@ -25,6 +27,11 @@ enum Command {
     /// Benchmark datasets: generate, summarise, check demonstrations.
     #[command(subcommand)]
     Dataset(dataset::DatasetCommand),
+    /// Scene files: print a documented default.
+    #[command(subcommand)]
+    Scene(scene::SceneCommand),
+    /// Execute a path on a scene's robot in MuJoCo: IK, timing, tracking, collisions.
+    Execute(execute::ExecuteArgs),
     /// Benchmarks, each against a baseline measured in the same run.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -36,6 +43,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Metrics(args) => metrics::run(&args),
         Command::Path(cmd) => path::run(&cmd),
         Command::Dataset(cmd) => dataset::run(&cmd),
+        Command::Scene(cmd) => scene::run(&cmd),
+        Command::Execute(args) => execute::run(&args),
         Command::Bench(cmd) => bench::run(&cmd),
     }
 }

@@ -152,10 +152,10 @@ pub struct MotionConfig {
 pub struct SimConfig {
     /// MuJoCo timestep, s.
     pub timestep_s: f64,
-    /// Position-actuator stiffness, N·m/rad.
-    pub kp: f64,
-    /// Joint damping, N·m·s/rad.
-    pub damping: f64,
+    /// Closed-loop bandwidth of every joint servo, Hz.
+    pub servo_bandwidth_hz: f64,
+    /// Damping ratio of every joint servo.
+    pub servo_damping_ratio: f64,
 }
 
 /// A scene.
@@ -195,7 +195,7 @@ impl Default for Scene {
                 joint_speed_share: 0.8,
                 joint_acceleration_deg_s2: 300.0,
             },
-            sim: SimConfig { timestep_s: 0.002, kp: 50_000.0, damping: 2_000.0 },
+            sim: SimConfig { timestep_s: 0.002, servo_bandwidth_hz: 12.0, servo_damping_ratio: 1.0 },
         }
     }
 }
@@ -231,7 +231,8 @@ impl Scene {
             ("motion.transition_speed_mm_s", self.motion.transition_speed_mm_s),
             ("motion.joint_acceleration_deg_s2", self.motion.joint_acceleration_deg_s2),
             ("sim.timestep_s", self.sim.timestep_s),
-            ("sim.kp", self.sim.kp),
+            ("sim.servo_bandwidth_hz", self.sim.servo_bandwidth_hz),
+            ("sim.servo_damping_ratio", self.sim.servo_damping_ratio),
         ];
         for (key, v) in positive {
             if !(v.is_finite() && v > 0.0) {
@@ -283,8 +284,8 @@ joint_acceleration_deg_s2 = {acc:?}  # joint acceleration limit, every joint
 
 [sim]
 timestep_s = {dt:?}             # MuJoCo timestep
-kp = {kp:?}                  # position-actuator stiffness, N m/rad
-damping = {damping:?}              # joint damping, N m s/rad
+servo_bandwidth_hz = {bw:?}     # closed-loop bandwidth of every joint servo
+servo_damping_ratio = {zeta:?}     # damping ratio of every joint servo
 "#,
         urdf = s.robot.urdf.display(),
         tool = s.robot.tool_link,
@@ -302,8 +303,8 @@ damping = {damping:?}              # joint damping, N m s/rad
         share = s.motion.joint_speed_share,
         acc = s.motion.joint_acceleration_deg_s2,
         dt = s.sim.timestep_s,
-        kp = s.sim.kp,
-        damping = s.sim.damping,
+        bw = s.sim.servo_bandwidth_hz,
+        zeta = s.sim.servo_damping_ratio,
     )
 }
 

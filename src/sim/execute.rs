@@ -1,6 +1,8 @@
-//! The servo loop: MuJoCo tracks a timed joint path at its timestep; every step records the
-//! executed joints and nozzle pose, the tracking error against the planned nozzle position, and
-//! joint-limit events.
+//! The servo loop: MuJoCo tracks a timed joint path at its timestep under a computed-torque
+//! controller, τ = M(q)·(kp·(q_ref − q) + kv·(q̇_ref − q̇)) + bias(q, q̇), with kp = ω² and
+//! kv = 2ζω from the servo bandwidth and damping ratio, so every joint's error obeys the same
+//! critically damped second-order law whatever its inertia. Every step records the executed joints
+//! and nozzle pose, the tracking error against the planned nozzle position, and joint-limit events.
 
 use std::time::Instant;
 
@@ -75,32 +77,42 @@ pub fn execute(cell: &Cell, robot: &RobotModel, positions: &[Vec<f64>], times: &
     let mut limit_events = Vec::new();
     let mut cursor = 0;
     let (mut max_err, mut sum_sq) = (0.0f64, 0.0);
+    let omega = std::f64::consts::TAU * cell.servo.bandwidth_hz;
+    let (kp, kv) = (omega * omega, 2.0 * cell.servo.damping_ratio * omega);
+    let nv = cell.model.ffi().nv as usize;
+    let mut mass = vec![0.0; nv * nv];
     for _ in 0..steps_total {
-        let t_next = data.time() + dt;
-        let (q_ref, v_ref) = reference(positions, times, t_next, &mut cursor);
-        // Feed-forward: gravity and Coriolis forces, and the servo's damping on the planned speed.
-        let bias: Vec<f64> = cell.dof_address.iter().map(|&d| data.qfrc_bias()[d]).collect();
-        for (k, &d) in cell.dof_address.iter().enumerate() {
-            data.ctrl_mut()[k] = q_ref[k];
-            data.qfrc_applied_mut()[d] = bias[k] + cell.kv[k] * v_ref[k];
-        }
-        data.step();
+        // step1 computes kinematics, M and the bias forces of the current state; the record and
+        // the torques use them; step2 integrates.
+        data.step1();
+        let t = data.time();
+        let (q_ref, v_ref) = reference(positions, times, t, &mut cursor);
         let joints: Vec<f64> = cell.qpos_address.iter().map(|&a| data.qpos()[a]).collect();
         for (k, (j, &q)) in robot.joints.iter().zip(&joints).enumerate() {
             if q < j.lower - 1e-6 || q > j.upper + 1e-6 {
-                limit_events.push((data.time(), k));
+                limit_events.push((t, k));
             }
         }
         let p = data.xpos()[cell.nozzle_body];
         let m = data.xmat()[cell.nozzle_body];
         let rotation = Rotation3::from_matrix_unchecked(Matrix3::new(m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7], m[8]));
         let nozzle = Isometry3::from_parts(Translation3::new(p[0], p[1], p[2]), UnitQuaternion::from_rotation_matrix(&rotation));
-        let (q_now, _) = reference(positions, times, data.time(), &mut cursor);
-        let planned = Point3::from(robot.tool_pose(&q_now).translation.vector);
+        let planned = Point3::from(robot.tool_pose(&q_ref).translation.vector);
         let err = (Point3::from(Vector3::from(p)) - planned).norm();
         max_err = max_err.max(err);
         sum_sq += err * err;
-        steps.push(ExecutedStep { time_s: data.time(), joints, nozzle, tracking_error_m: err });
+        steps.push(ExecutedStep { time_s: t, joints, nozzle, tracking_error_m: err });
+
+        data.full_m(&mut mass).expect("an nv × nv buffer");
+        let mut wanted = vec![0.0; nv];
+        for (k, (&a, &d)) in cell.qpos_address.iter().zip(&cell.dof_address).enumerate() {
+            wanted[d] = kp * (q_ref[k] - data.qpos()[a]) + kv * (v_ref[k] - data.qvel()[d]);
+        }
+        for r in 0..nv {
+            let torque: f64 = (0..nv).map(|c| mass[r * nv + c] * wanted[c]).sum();
+            data.qfrc_applied_mut()[r] = torque + data.qfrc_bias()[r];
+        }
+        data.step2();
     }
     let n = steps.len().max(1) as f64;
     Execution {

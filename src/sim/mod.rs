@@ -1,7 +1,9 @@
-//! MuJoCo execution: the cell model and the servo loop that tracks a timed joint path.
+//! MuJoCo execution: the cell model, the servo loop that tracks a timed joint path, and the
+//! whole painting program in a scene.
 
 mod cell;
 mod execute;
+pub mod program;
 
 use std::path::PathBuf;
 
@@ -11,6 +13,34 @@ pub use execute::{ExecutedStep, Execution, execute};
 /// An error building or running the simulation.
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
+    /// The robot could not be loaded.
+    #[error(transparent)]
+    Robot(#[from] crate::robot::RobotError),
+    /// The part could not be loaded from its dataset.
+    #[error(transparent)]
+    Dataset(#[from] crate::dataset::layout::DatasetError),
+    /// The part's mesh could not be read.
+    #[error(transparent)]
+    Mesh(#[from] crate::geometry::MeshFileError),
+    /// The dataset has no such category or sample.
+    #[error("{root}: no {what}", root = root.display())]
+    MissingSample {
+        /// The dataset root.
+        root: PathBuf,
+        /// What is missing.
+        what: String,
+    },
+    /// The path has no spray directions, which execution needs.
+    #[error("the path has no spray directions (give dx,dy,dz columns)")]
+    NoDirections,
+    /// The scene's home pose has the wrong length.
+    #[error("robot.home_deg has {got} values for {dof} joints")]
+    HomeLength {
+        /// Values given.
+        got: usize,
+        /// Joints of the robot.
+        dof: usize,
+    },
     /// MuJoCo could not build the model.
     #[error("{path}: MuJoCo: {message}", path = path.display())]
     Model {

@@ -1,0 +1,167 @@
+//! A painting program in a scene, end to end: the part and its path, nozzle targets in the
+//! robot's frame, IK, time-parameterisation, MuJoCo execution and collision checks, summarised
+//! in an [`ExecutionReport`].
+
+use nalgebra::{Isometry3, Point3, Unit};
+use serde::Serialize;
+
+use super::{Execution, ServoOptions, SimError, build_cell, execute};
+use crate::dataset::Category;
+use crate::dataset::generate::{GenerateOptions, generate_part};
+use crate::dataset::layout::open_dataset;
+use crate::geometry::{MeshBvh, MeshReadOptions, TriMesh, read_mesh};
+use crate::robot::{IkOptions, RobotCollider, RobotModel, TimingOptions, solve_path, time_parameterise};
+use crate::scene::{PartSource, Scene};
+use crate::trajectory::Trajectory;
+
+/// The scene's part: its mesh (part frame, metres), its category and, where the source has one,
+/// the expert path.
+pub struct ScenePart {
+    /// The mesh.
+    pub mesh: TriMesh,
+    /// The category.
+    pub category: Category,
+    /// The expert (or dataset) demonstration.
+    pub expert: Option<Trajectory>,
+}
+
+/// Loads the scene's part.
+pub fn load_part(scene: &Scene) -> Result<ScenePart, SimError> {
+    Ok(match &scene.part.source {
+        PartSource::Procedural { category, seed, index } => {
+            let options = GenerateOptions { seed: *seed, ..Default::default() };
+            let part = generate_part(*category, *index, &options);
+            ScenePart { mesh: part.mesh, category: *category, expert: Some(part.trajectory) }
+        }
+        PartSource::Dataset { root, category, id } => {
+            let dirs = open_dataset(root)?;
+            let dir = dirs
+                .iter()
+                .find(|d| d.name == category.name())
+                .ok_or_else(|| SimError::MissingSample { root: root.clone(), what: category.name().to_string() })?;
+            let sample = dir.load(id)?;
+            ScenePart { mesh: sample.mesh, category: *category, expert: Some(sample.trajectory) }
+        }
+        PartSource::Mesh { file, unit, category } => {
+            let mesh = read_mesh(file, &MeshReadOptions { unit: *unit, ..Default::default() })?;
+            ScenePart { mesh, category: *category, expert: None }
+        }
+    })
+}
+
+/// What `covsim execute` reports.
+#[derive(Debug, Clone, Serialize)]
+pub struct ExecutionReport {
+    /// Poses in the path.
+    pub poses: usize,
+    /// Share of poses with an IK solution.
+    pub ik_success_rate: f64,
+    /// How many poses had none.
+    pub unreachable_poses: usize,
+    /// The first unreachable poses (indices), at most 20.
+    pub first_unreachable: Vec<usize>,
+    /// Poses where a joint jumped more than the IK's threshold.
+    pub ik_jumps: usize,
+    /// Programmed duration, s.
+    pub cycle_time_s: f64,
+    /// Segments slowed below the programmed speed by joint limits.
+    pub slowed_segments: usize,
+    /// Lowest speed as a share of the programmed one.
+    pub min_speed_share: f64,
+    /// Largest nozzle tracking error, m.
+    pub max_tracking_error_m: f64,
+    /// RMS nozzle tracking error, m.
+    pub rms_tracking_error_m: f64,
+    /// Simulation steps checked for collisions that had one.
+    pub collision_steps: usize,
+    /// Links that touched the part.
+    pub colliding_links: Vec<String>,
+    /// Steps with a joint outside its range.
+    pub joint_limit_events: usize,
+    /// Simulation steps.
+    pub sim_steps: usize,
+    /// Wall time of the simulation loop, s.
+    pub sim_wall_s: f64,
+    /// Simulated seconds per wall-clock second.
+    pub real_time_factor: f64,
+}
+
+/// The executed program: the report, the per-step record and the frame change to the world.
+pub struct ProgramRun {
+    /// The summary.
+    pub report: ExecutionReport,
+    /// Every simulation step (robot root frame).
+    pub execution: Execution,
+    /// The robot root frame in the world.
+    pub base: Isometry3<f64>,
+}
+
+/// Collision checks run on every this many simulation steps.
+const COLLISION_STRIDE: usize = 10;
+
+/// Executes `path` (part frame, metres, with spray directions) on `part` in `scene`.
+pub fn run_program(scene: &Scene, part: &ScenePart, path: &Trajectory) -> Result<ProgramRun, SimError> {
+    let dirs = path.directions().ok_or(SimError::NoDirections)?;
+    let robot = RobotModel::from_urdf(&scene.robot.urdf, &scene.robot.tool_link)?;
+    if scene.robot.home_deg.len() != robot.dof() {
+        return Err(SimError::HomeLength { got: scene.robot.home_deg.len(), dof: robot.dof() });
+    }
+    let base = scene.robot.base.isometry();
+    let part_in_root = base.inverse() * scene.part.pose.isometry();
+    // Nozzle targets in the robot's root frame: back from the deposit point along the spray axis.
+    let standoff = scene.gun.standoff_m;
+    let targets: Vec<(Point3<f64>, Unit<nalgebra::Vector3<f64>>)> = path
+        .points()
+        .iter()
+        .zip(dirs)
+        .map(|(p, d)| {
+            let nozzle = part_in_root * (p - d.into_inner() * standoff);
+            (nozzle, Unit::new_normalize(part_in_root.rotation * d.into_inner()))
+        })
+        .collect();
+    let home: Vec<f64> = scene.robot.home_deg.iter().map(|d| d.to_radians()).collect();
+    let joints = solve_path(&robot, &targets, &home, &IkOptions::default());
+    let transitions: Vec<bool> = path.stroke_ids().windows(2).map(|w| w[0] != w[1]).collect();
+    let tcp: Vec<Point3<f64>> = targets.iter().map(|(p, _)| *p).collect();
+    let m = &scene.motion;
+    let timing = TimingOptions {
+        tcp_speed_m_s: m.tcp_speed_mm_s * 1e-3,
+        transition_speed_m_s: m.transition_speed_mm_s * 1e-3,
+        joint_speed_share: m.joint_speed_share,
+        joint_acceleration_rad_s2: m.joint_acceleration_deg_s2.to_radians(),
+    };
+    let timed = time_parameterise(&robot, &joints.positions, &tcp, &transitions, &timing);
+    let servo = ServoOptions { timestep_s: scene.sim.timestep_s, bandwidth_hz: scene.sim.servo_bandwidth_hz, damping_ratio: scene.sim.servo_damping_ratio };
+    let cell = build_cell(&scene.robot.urdf, &robot, &servo)?;
+    let execution = execute(&cell, &robot, &joints.positions, &timed.times_s, 0.5);
+    let part_mesh = MeshBvh::new(&part.mesh.map_vertices(|p| part_in_root * p));
+    let collider = RobotCollider::new(&robot);
+    let mut colliding = std::collections::BTreeSet::new();
+    let mut collision_steps = 0;
+    for step in execution.steps.iter().step_by(COLLISION_STRIDE) {
+        let hits = collider.colliding_shapes(&robot, &step.joints, &part_mesh);
+        if !hits.is_empty() {
+            collision_steps += 1;
+            colliding.extend(hits.into_iter().map(|i| robot.shapes[i].link.clone()));
+        }
+    }
+    let report = ExecutionReport {
+        poses: path.len(),
+        ik_success_rate: joints.success_rate(),
+        unreachable_poses: joints.failures.len(),
+        first_unreachable: joints.failures.iter().take(20).map(|(i, _)| *i).collect(),
+        ik_jumps: joints.jumps.len(),
+        cycle_time_s: timed.cycle_time_s(),
+        slowed_segments: timed.slowed.len(),
+        min_speed_share: timed.slowed.iter().map(|(_, s)| *s).fold(1.0, f64::min),
+        max_tracking_error_m: execution.max_tracking_error_m,
+        rms_tracking_error_m: execution.rms_tracking_error_m,
+        collision_steps,
+        colliding_links: colliding.into_iter().collect(),
+        joint_limit_events: execution.limit_events.len(),
+        sim_steps: execution.steps.len(),
+        sim_wall_s: execution.wall_s,
+        real_time_factor: execution.sim_duration_s / execution.wall_s.max(1e-9),
+    };
+    Ok(ProgramRun { report, execution, base })
+}
