@@ -118,6 +118,18 @@ pub struct PartConfig {
     pub source: PartSource,
     /// Pose of the part frame in the world (the part's +z is the side the gun comes from).
     pub pose: PoseConfig,
+    /// A turntable under the part (vertical axis through the part's centre), if the cell has one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub turntable: Option<TurntableConfig>,
+}
+
+/// A turntable that turns the part between strokes, in steps of 90°, so that each stroke's
+/// surface faces the robot.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TurntableConfig {
+    /// Turning speed, degrees per second (the robot waits while it turns).
+    pub speed_deg_s: f64,
 }
 
 /// The spray gun.
@@ -187,6 +199,7 @@ impl Default for Scene {
                 source: PartSource::Procedural { category: Category::Cuboids, seed: 0, index: 0 },
                 // Part +z (its front) towards the robot, part +y up.
                 pose: PoseConfig { xyz_m: [2.3, 0.0, 1.3], rpy_deg: [90.0, 0.0, -90.0] },
+                turntable: Some(TurntableConfig { speed_deg_s: 60.0 }),
             },
             gun: GunConfig { standoff_m: 0.25, cone_half_angle_deg: 15.0, flow_cc_min: 300.0 },
             motion: MotionConfig {
@@ -239,6 +252,11 @@ impl Scene {
                 return invalid(key, format!("must be positive, got {v}"));
             }
         }
+        if let Some(t) = self.part.turntable {
+            if !(t.speed_deg_s.is_finite() && t.speed_deg_s > 0.0) {
+                return invalid("part.turntable.speed_deg_s", format!("must be positive, got {}", t.speed_deg_s));
+            }
+        }
         if !(self.motion.joint_speed_share > 0.0 && self.motion.joint_speed_share <= 1.0) {
             return invalid("motion.joint_speed_share", format!("must be in (0, 1], got {}", self.motion.joint_speed_share));
         }
@@ -270,6 +288,7 @@ base = {{ xyz_m = {bx:?}, rpy_deg = {br:?} }}   # root link pose in the world (r
 # kind = "mesh":       file = "part.obj", unit = "mm", category = "cuboids" (a path must then be given)
 source = {{ kind = "procedural", category = "{cat}", seed = {seed}, index = {index} }}
 pose = {{ xyz_m = {px:?}, rpy_deg = {pr:?} }}   # part frame in the world; part +z faces the gun
+turntable = {{ speed_deg_s = {tt:?} }}       # optional: turns the part in 90° steps between strokes
 
 [gun]
 standoff_m = {standoff:?}            # nozzle to deposit point along the spray axis
@@ -295,6 +314,7 @@ servo_damping_ratio = {zeta:?}     # damping ratio of every joint servo
         cat = category.name(),
         px = p.xyz_m,
         pr = p.rpy_deg,
+        tt = s.part.turntable.map_or(0.0, |t| t.speed_deg_s),
         standoff = s.gun.standoff_m,
         cone = s.gun.cone_half_angle_deg,
         flow = s.gun.flow_cc_min,

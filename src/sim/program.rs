@@ -2,7 +2,7 @@
 //! robot's frame, IK, time-parameterisation, MuJoCo execution and collision checks, summarised
 //! in an [`ExecutionReport`].
 
-use nalgebra::{Isometry3, Point3, Unit};
+use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
 use serde::Serialize;
 
 use super::{Execution, ServoOptions, SimError, build_cell, execute};
@@ -60,10 +60,16 @@ pub struct ExecutionReport {
     pub unreachable_poses: usize,
     /// The first unreachable poses (indices), at most 20.
     pub first_unreachable: Vec<usize>,
+    /// Unreachable poses in each stroke.
+    pub unreachable_per_stroke: Vec<usize>,
     /// Poses where a joint jumped more than the IK's threshold.
     pub ik_jumps: usize,
-    /// Programmed duration, s.
+    /// Programmed duration, s (including turntable moves).
     pub cycle_time_s: f64,
+    /// Time spent waiting for the turntable, s.
+    pub turntable_wait_s: f64,
+    /// Turntable angle of every stroke, degrees.
+    pub turntable_angles_deg: Vec<f64>,
     /// Segments slowed below the programmed speed by joint limits.
     pub slowed_segments: usize,
     /// Lowest speed as a share of the programmed one.
@@ -96,6 +102,42 @@ pub struct ProgramRun {
     pub base: Isometry3<f64>,
 }
 
+/// The turntable angle of every stroke: the multiple of 90° that turns the stroke's mean spray
+/// direction most nearly away from the robot (so the surface faces it); with no turntable, 0.
+/// Strokes sprayed vertically keep the previous angle.
+fn turntable_angles(path: &Trajectory, part_world: &Isometry3<f64>, base: &Isometry3<f64>, turntable: bool) -> Vec<f64> {
+    let strokes = path.strokes();
+    if !turntable {
+        return vec![0.0; strokes.len()];
+    }
+    let dirs = path.directions().expect("checked by the caller");
+    // Horizontal direction from the robot's base towards the part.
+    let away = (part_world.translation.vector - base.translation.vector).xy();
+    let away = if away.norm() > 1e-9 { away.normalize() } else { nalgebra::Vector2::x() };
+    let mut previous = 0.0;
+    strokes
+        .iter()
+        .map(|r| {
+            let mean: Vector3<f64> = r.clone().map(|i| part_world.rotation * dirs[i].into_inner()).sum();
+            let horizontal = mean.xy();
+            if horizontal.norm() < 0.3 * r.len() as f64 {
+                return previous;
+            }
+            let best = (0..4)
+                .map(|k| f64::from(k) * std::f64::consts::FRAC_PI_2)
+                .max_by(|a, b| {
+                    let score = |t: f64| (nalgebra::Rotation2::new(t) * horizontal).normalize().dot(&away);
+                    score(*a).total_cmp(&score(*b))
+                })
+                .unwrap_or(0.0);
+            // Turn the short way: −90° rather than +270°.
+            let best = if best > std::f64::consts::PI { best - std::f64::consts::TAU } else { best };
+            previous = best;
+            best
+        })
+        .collect()
+}
+
 /// Collision checks run on every this many simulation steps.
 const COLLISION_STRIDE: usize = 10;
 
@@ -107,18 +149,28 @@ pub fn run_program(scene: &Scene, part: &ScenePart, path: &Trajectory) -> Result
         return Err(SimError::HomeLength { got: scene.robot.home_deg.len(), dof: robot.dof() });
     }
     let base = scene.robot.base.isometry();
-    let part_in_root = base.inverse() * scene.part.pose.isometry();
+    let part_world = scene.part.pose.isometry();
+    let strokes = path.strokes();
+    let angles = turntable_angles(path, &part_world, &base, scene.part.turntable.is_some());
+    // The part in the robot's root frame at each turntable angle (about the vertical through its centre).
+    let pivot = part_world * part.mesh.vertex_mean();
+    let part_in_root_at = |angle: f64| {
+        let turn = Isometry3::from_parts(
+            Translation3::from(pivot.coords),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), angle),
+        ) * Translation3::from(-pivot.coords);
+        base.inverse() * turn * part_world
+    };
     // Nozzle targets in the robot's root frame: back from the deposit point along the spray axis.
     let standoff = scene.gun.standoff_m;
-    let targets: Vec<(Point3<f64>, Unit<nalgebra::Vector3<f64>>)> = path
-        .points()
-        .iter()
-        .zip(dirs)
-        .map(|(p, d)| {
-            let nozzle = part_in_root * (p - d.into_inner() * standoff);
-            (nozzle, Unit::new_normalize(part_in_root.rotation * d.into_inner()))
-        })
-        .collect();
+    let mut targets: Vec<(Point3<f64>, Unit<Vector3<f64>>)> = Vec::with_capacity(path.len());
+    for (range, &angle) in strokes.iter().zip(&angles) {
+        let frame = part_in_root_at(angle);
+        for i in range.clone() {
+            let (p, d) = (path.points()[i], dirs[i].into_inner());
+            targets.push((frame * (p - d * standoff), Unit::new_normalize(frame.rotation * d)));
+        }
+    }
     let home: Vec<f64> = scene.robot.home_deg.iter().map(|d| d.to_radians()).collect();
     let joints = solve_path(&robot, &targets, &home, &IkOptions::default());
     let transitions: Vec<bool> = path.stroke_ids().windows(2).map(|w| w[0] != w[1]).collect();
@@ -130,16 +182,42 @@ pub fn run_program(scene: &Scene, part: &ScenePart, path: &Trajectory) -> Result
         joint_speed_share: m.joint_speed_share,
         joint_acceleration_rad_s2: m.joint_acceleration_deg_s2.to_radians(),
     };
-    let timed = time_parameterise(&robot, &joints.positions, &tcp, &transitions, &timing);
+    let mut timed = time_parameterise(&robot, &joints.positions, &tcp, &transitions, &timing);
+    // The robot waits at the end of a stroke while the turntable turns to the next stroke's angle.
+    let mut turntable_s = 0.0;
+    if let Some(t) = scene.part.turntable {
+        for (k, pair) in angles.windows(2).enumerate() {
+            let turn_s = (pair[1] - pair[0]).abs().to_degrees() / t.speed_deg_s;
+            let seg = strokes[k].end - 1;
+            let have = timed.times_s[seg + 1] - timed.times_s[seg];
+            if turn_s > have {
+                for time in &mut timed.times_s[seg + 1..] {
+                    *time += turn_s - have;
+                }
+                turntable_s += turn_s - have;
+            }
+        }
+    }
     let servo = ServoOptions { timestep_s: scene.sim.timestep_s, bandwidth_hz: scene.sim.servo_bandwidth_hz, damping_ratio: scene.sim.servo_damping_ratio };
     let cell = build_cell(&scene.robot.urdf, &robot, &servo)?;
     let execution = execute(&cell, &robot, &joints.positions, &timed.times_s, 0.5);
-    let part_mesh = MeshBvh::new(&part.mesh.map_vertices(|p| part_in_root * p));
+    // One BVH per turntable angle used; each step is checked against the part as it stands then.
+    let mut meshes: Vec<(f64, MeshBvh)> = Vec::new();
+    for &a in &angles {
+        if !meshes.iter().any(|(b, _)| *b == a) {
+            let frame = part_in_root_at(a);
+            meshes.push((a, MeshBvh::new(&part.mesh.map_vertices(|p| frame * p))));
+        }
+    }
+    let stroke_start_times: Vec<f64> = strokes.iter().map(|r| timed.times_s[r.start]).collect();
     let collider = RobotCollider::new(&robot);
     let mut colliding = std::collections::BTreeSet::new();
     let mut collision_steps = 0;
     for step in execution.steps.iter().step_by(COLLISION_STRIDE) {
-        let hits = collider.colliding_shapes(&robot, &step.joints, &part_mesh);
+        let stroke = stroke_start_times.partition_point(|&t| t <= step.time_s).saturating_sub(1);
+        let angle = angles[stroke];
+        let part_mesh = &meshes.iter().find(|(b, _)| *b == angle).expect("a BVH per angle").1;
+        let hits = collider.colliding_shapes(&robot, &step.joints, part_mesh);
         if !hits.is_empty() {
             collision_steps += 1;
             colliding.extend(hits.into_iter().map(|i| robot.shapes[i].link.clone()));
@@ -150,8 +228,11 @@ pub fn run_program(scene: &Scene, part: &ScenePart, path: &Trajectory) -> Result
         ik_success_rate: joints.success_rate(),
         unreachable_poses: joints.failures.len(),
         first_unreachable: joints.failures.iter().take(20).map(|(i, _)| *i).collect(),
+        unreachable_per_stroke: strokes.iter().map(|r| joints.failures.iter().filter(|(i, _)| r.contains(i)).count()).collect(),
         ik_jumps: joints.jumps.len(),
         cycle_time_s: timed.cycle_time_s(),
+        turntable_wait_s: turntable_s,
+        turntable_angles_deg: angles.iter().map(|a| a.to_degrees()).collect(),
         slowed_segments: timed.slowed.len(),
         min_speed_share: timed.slowed.iter().map(|(_, s)| *s).fold(1.0, f64::min),
         max_tracking_error_m: execution.max_tracking_error_m,
