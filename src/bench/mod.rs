@@ -2,3 +2,4 @@
 //! measured in the same run and reports the ratio.
 
 pub mod coverage;
+pub mod execute;

@@ -7,6 +7,21 @@ use covsim::bench::coverage::{CoverageBenchOptions, run as run_coverage};
 pub enum BenchCommand {
     /// Coverage on the point grid against brute force at the paper's scale.
     Coverage(CoverageArgs),
+    /// A 60 s program through covsim's MuJoCo servo loop against bare MuJoCo stepping.
+    Execute(ExecuteArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct ExecuteArgs {
+    /// The arm.
+    #[arg(long, default_value = "robots/irb6700_205_280.urdf")]
+    urdf: std::path::PathBuf,
+    /// Length of the program, s.
+    #[arg(long, default_value_t = 60.0)]
+    seconds: f64,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Debug, Args)]
@@ -30,6 +45,18 @@ pub struct CoverageArgs {
 
 pub fn run(cmd: &BenchCommand) -> anyhow::Result<()> {
     match cmd {
+        BenchCommand::Execute(a) => {
+            let r = covsim::bench::execute::run(&a.urdf, a.seconds)?;
+            if a.json {
+                println!("{}", serde_json::to_string_pretty(&r)?);
+            } else {
+                println!("program {:.1} s, {} steps of MuJoCo", r.program_s, r.steps);
+                println!("covsim loop: {:.3} s, {:.0} steps/s, {:.0}x real time", r.covsim_wall_s, r.covsim_steps_per_s, r.real_time_factor);
+                println!("bare mj_step: {:.0} steps/s; covsim's loop takes {:.2}x the bare time", r.bare_steps_per_s, r.overhead_ratio);
+                println!("max tracking error {:.2} mm", r.max_tracking_error_m * 1e3);
+            }
+            Ok(())
+        }
         BenchCommand::Coverage(a) => {
             let options = CoverageBenchOptions {
                 faces: a.faces,
