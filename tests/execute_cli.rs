@@ -5,7 +5,10 @@ use std::path::Path;
 use std::process::{Command, Output};
 
 fn covsim(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_covsim")).args(args).output().expect("covsim runs")
+    Command::new(env!("CARGO_BIN_EXE_covsim"))
+        .args(args)
+        .output()
+        .expect("covsim runs")
 }
 
 /// Runs a CSV path (part frame, metres) on the cuboid scene and returns report.json.
@@ -15,10 +18,21 @@ fn execute(csv: &str) -> serde_json::Value {
     std::fs::write(&path, csv).unwrap();
     let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cuboids.toml");
     let out = dir.path().join("run");
-    let o = covsim(&["execute", "--scene", scene.to_str().unwrap(), "--path", path.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    let o = covsim(&[
+        "execute",
+        "--scene",
+        scene.to_str().unwrap(),
+        "--path",
+        path.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let csv = std::fs::read_to_string(out.join("executed.csv")).unwrap();
-    assert!(csv.starts_with("time_s,q1_rad"), "executed.csv has a header");
+    assert!(
+        csv.starts_with("time_s,q1_rad"),
+        "executed.csv has a header"
+    );
     serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap()
 }
 
@@ -59,5 +73,12 @@ fn driving_the_gun_into_the_part_is_a_collision() {
     let csv = front_stroke("").replace(",0.30,0,0,-1", ",-0.20,0,0,-1");
     let r = execute(&csv);
     assert!(r["collision_steps"].as_u64().unwrap() > 0, "{r}");
-    assert!(r["colliding_links"].as_array().unwrap().iter().any(|l| l == "gun"), "{r}");
+    assert!(
+        r["colliding_links"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|l| l == "gun"),
+        "{r}"
+    );
 }

@@ -13,13 +13,23 @@ fn fk_agrees_with_mujoco_on_random_configurations() {
     let urdf = Path::new(env!("CARGO_MANIFEST_DIR")).join("robots/irb6700_205_280.urdf");
     let arm = RobotModel::from_urdf(&urdf, "nozzle").unwrap();
     let model = MjModel::from_xml(&urdf).expect("MuJoCo loads the URDF");
-    assert_eq!(model.ffi().nq as usize, arm.dof(), "MuJoCo sees the same movable joints");
-    let nozzle = model.name_to_id(MjtObjBase::mjOBJ_BODY, "nozzle").expect("the nozzle body is kept");
+    assert_eq!(
+        model.ffi().nq as usize,
+        arm.dof(),
+        "MuJoCo sees the same movable joints"
+    );
+    let nozzle = model
+        .name_to_id(MjtObjBase::mjOBJ_BODY, "nozzle")
+        .expect("the nozzle body is kept");
     let mut data = MjData::new(&model);
     let mut rng = ChaCha8Rng::seed_from_u64(42);
     let mut worst: f64 = 0.0;
     for _ in 0..200 {
-        let q: Vec<f64> = arm.joints.iter().map(|j| rng.random_range(j.lower..=j.upper)).collect();
+        let q: Vec<f64> = arm
+            .joints
+            .iter()
+            .map(|j| rng.random_range(j.lower..=j.upper))
+            .collect();
         data.qpos_mut().copy_from_slice(&q);
         data.forward();
         let ours = arm.tool_pose(&q);

@@ -43,14 +43,27 @@ pub fn run(urdf: &Path, program_s: f64) -> Result<ExecuteBenchReport, SimError> 
     for k in 0..passes {
         for i in 0..=100 {
             let s = if k % 2 == 0 { i } else { 100 - i };
-            targets.push((Point3::new(1.9 - 0.02 * (k % 5) as f64, -0.5 + 0.01 * s as f64, 1.05), down));
+            targets.push((
+                Point3::new(1.9 - 0.02 * (k % 5) as f64, -0.5 + 0.01 * s as f64, 1.05),
+                down,
+            ));
             transitions.push(i == 0 && k > 0);
         }
     }
     transitions.remove(0);
-    let joints = solve_path(&robot, &targets, &[0.0, 0.0, 0.0, 0.0, -0.5, 0.0], &IkOptions::default());
+    let joints = solve_path(
+        &robot,
+        &targets,
+        &[0.0, 0.0, 0.0, 0.0, -0.5, 0.0],
+        &IkOptions::default(),
+    );
     let tcp: Vec<Point3<f64>> = targets.iter().map(|(p, _)| *p).collect();
-    let timing = TimingOptions { tcp_speed_m_s: 0.4, transition_speed_m_s: 0.4, joint_speed_share: 0.8, joint_acceleration_rad_s2: 5.0 };
+    let timing = TimingOptions {
+        tcp_speed_m_s: 0.4,
+        transition_speed_m_s: 0.4,
+        joint_speed_share: 0.8,
+        joint_acceleration_rad_s2: 5.0,
+    };
     let timed = time_parameterise(&robot, &joints.positions, &tcp, &transitions, &timing);
     let cell = build_cell(urdf, &robot, &ServoOptions::default())?;
     let run = execute(&cell, &robot, &joints.positions, &timed.times_s, 0.0);

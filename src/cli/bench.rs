@@ -51,8 +51,14 @@ pub fn run(cmd: &BenchCommand) -> anyhow::Result<()> {
                 println!("{}", serde_json::to_string_pretty(&r)?);
             } else {
                 println!("program {:.1} s, {} steps of MuJoCo", r.program_s, r.steps);
-                println!("covsim loop: {:.3} s, {:.0} steps/s, {:.0}x real time", r.covsim_wall_s, r.covsim_steps_per_s, r.real_time_factor);
-                println!("bare mj_step: {:.0} steps/s; covsim's loop takes {:.2}x the bare time", r.bare_steps_per_s, r.overhead_ratio);
+                println!(
+                    "covsim loop: {:.3} s, {:.0} steps/s, {:.0}x real time",
+                    r.covsim_wall_s, r.covsim_steps_per_s, r.real_time_factor
+                );
+                println!(
+                    "bare mj_step: {:.0} steps/s; covsim's loop takes {:.2}x the bare time",
+                    r.bare_steps_per_s, r.overhead_ratio
+                );
                 println!("max tracking error {:.2} mm", r.max_tracking_error_m * 1e3);
             }
             Ok(())

@@ -32,17 +32,25 @@ pub fn run(a: &ExecuteArgs) -> anyhow::Result<()> {
     let path = match &a.path {
         Some(p) => read_path(p, a.path_format)?,
         None => part.expert.clone().with_context(|| {
-            format!("{}: the part is a mesh file, so there is no expert path; give --path", a.scene.display())
+            format!(
+                "{}: the part is a mesh file, so there is no expert path; give --path",
+                a.scene.display()
+            )
         })?,
     };
-    eprintln!("executing {} poses on {} ...", path.len(), a.scene.display());
+    eprintln!(
+        "executing {} poses on {} ...",
+        path.len(),
+        a.scene.display()
+    );
     let run = run_program(&scene, &part, &path).with_context(|| a.scene.display().to_string())?;
     std::fs::create_dir_all(&a.out).with_context(|| a.out.display().to_string())?;
     let csv = a.out.join("executed.csv");
     write_executed_csv(&csv, &run).with_context(|| csv.display().to_string())?;
     let json = a.out.join("report.json");
     let text = serde_json::to_string_pretty(&run.report)?;
-    write_atomically(&json, |w| writeln!(w, "{text}")).with_context(|| json.display().to_string())?;
+    write_atomically(&json, |w| writeln!(w, "{text}"))
+        .with_context(|| json.display().to_string())?;
     print_report(&run.report);
     println!("wrote {} and {}", csv.display(), json.display());
     Ok(())
@@ -52,7 +60,11 @@ fn write_executed_csv(path: &std::path::Path, run: &ProgramRun) -> std::io::Resu
     let dof = run.execution.steps.first().map_or(0, |s| s.joints.len());
     write_atomically(path, |w| {
         let joints: Vec<String> = (1..=dof).map(|i| format!("q{i}_rad")).collect();
-        writeln!(w, "time_s,{},x_m,y_m,z_m,dx,dy,dz,tracking_error_m", joints.join(","))?;
+        writeln!(
+            w,
+            "time_s,{},x_m,y_m,z_m,dx,dy,dz,tracking_error_m",
+            joints.join(",")
+        )?;
         for s in &run.execution.steps {
             let pose = run.base * s.nozzle;
             let p = pose.translation.vector;
@@ -80,12 +92,45 @@ fn print_report(r: &ExecutionReport) {
     let row = |k: &str, v: String| println!("  {k:<28} {v}");
     println!("execution report");
     row("poses", r.poses.to_string());
-    row("IK success", format!("{:.2} % ({} unreachable)", 100.0 * r.ik_success_rate, r.unreachable_poses));
+    row(
+        "IK success",
+        format!(
+            "{:.2} % ({} unreachable)",
+            100.0 * r.ik_success_rate,
+            r.unreachable_poses
+        ),
+    );
     row("IK jumps", r.ik_jumps.to_string());
     row("cycle time", format!("{:.1} s", r.cycle_time_s));
-    row("slowed segments", format!("{} (down to {:.0} % of the programmed speed)", r.slowed_segments, 100.0 * r.min_speed_share));
-    row("tracking error max / rms", format!("{:.2} / {:.2} mm", r.max_tracking_error_m * 1e3, r.rms_tracking_error_m * 1e3));
-    row("collisions", format!("{} checked steps, links {:?}", r.collision_steps, r.colliding_links));
+    row(
+        "slowed segments",
+        format!(
+            "{} (down to {:.0} % of the programmed speed)",
+            r.slowed_segments,
+            100.0 * r.min_speed_share
+        ),
+    );
+    row(
+        "tracking error max / rms",
+        format!(
+            "{:.2} / {:.2} mm",
+            r.max_tracking_error_m * 1e3,
+            r.rms_tracking_error_m * 1e3
+        ),
+    );
+    row(
+        "collisions",
+        format!(
+            "{} checked steps, links {:?}",
+            r.collision_steps, r.colliding_links
+        ),
+    );
     row("joint-limit events", r.joint_limit_events.to_string());
-    row("simulation", format!("{} steps in {:.2} s ({:.0}x real time)", r.sim_steps, r.sim_wall_s, r.real_time_factor));
+    row(
+        "simulation",
+        format!(
+            "{} steps in {:.2} s ({:.0}x real time)",
+            r.sim_steps, r.sim_wall_s, r.real_time_factor
+        ),
+    );
 }

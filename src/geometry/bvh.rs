@@ -56,10 +56,19 @@ pub fn to_parry_pose(iso: &nalgebra::Isometry3<f64>) -> parry3d::math::Pose {
 
 impl MeshBvh {
     /// Whether `shape` at `pose` (mesh frame) touches the surface.
-    pub fn intersects(&self, shape: &dyn parry3d::shape::Shape, pose: &nalgebra::Isometry3<f64>) -> bool {
-        parry3d::query::intersection_test(&parry3d::math::Pose::IDENTITY, &self.shape, &to_parry_pose(pose), shape)
-            .map(|i| i.intersecting)
-            .unwrap_or(false)
+    pub fn intersects(
+        &self,
+        shape: &dyn parry3d::shape::Shape,
+        pose: &nalgebra::Isometry3<f64>,
+    ) -> bool {
+        parry3d::query::intersection_test(
+            &parry3d::math::Pose::IDENTITY,
+            &self.shape,
+            &to_parry_pose(pose),
+            shape,
+        )
+        .map(|i| i.intersecting)
+        .unwrap_or(false)
     }
 
     /// Builds the hierarchy over `mesh`.

@@ -27,16 +27,31 @@ impl RobotCollider {
             .iter()
             .map(|s| -> (Box<dyn Shape>, Isometry3<f64>) {
                 match s.kind {
-                    ShapeKind::Box { half_extents: [x, y, z] } => {
-                        (Box::new(Cuboid::new(parry3d::math::Vector::new(x as f32, y as f32, z as f32))), Isometry3::identity())
+                    ShapeKind::Box {
+                        half_extents: [x, y, z],
+                    } => (
+                        Box::new(Cuboid::new(parry3d::math::Vector::new(
+                            x as f32, y as f32, z as f32,
+                        ))),
+                        Isometry3::identity(),
+                    ),
+                    ShapeKind::Cylinder {
+                        radius,
+                        half_length,
+                    } => (
+                        Box::new(Cylinder::new(half_length as f32, radius as f32)),
+                        quarter,
+                    ),
+                    ShapeKind::Capsule {
+                        radius,
+                        half_length,
+                    } => (
+                        Box::new(Capsule::new_y(half_length as f32, radius as f32)),
+                        quarter,
+                    ),
+                    ShapeKind::Sphere { radius } => {
+                        (Box::new(Ball::new(radius as f32)), Isometry3::identity())
                     }
-                    ShapeKind::Cylinder { radius, half_length } => {
-                        (Box::new(Cylinder::new(half_length as f32, radius as f32)), quarter)
-                    }
-                    ShapeKind::Capsule { radius, half_length } => {
-                        (Box::new(Capsule::new_y(half_length as f32, radius as f32)), quarter)
-                    }
-                    ShapeKind::Sphere { radius } => (Box::new(Ball::new(radius as f32)), Isometry3::identity()),
                 }
             })
             .unzip();
@@ -52,7 +67,8 @@ impl RobotCollider {
             .enumerate()
             .filter(|(i, pose)| {
                 let p = **pose * self.z_to_y[*i];
-                part.intersects(self.shapes[*i].as_ref(), &p) || part.contains(&nalgebra::Point3::from(p.translation.vector))
+                part.intersects(self.shapes[*i].as_ref(), &p)
+                    || part.contains(&nalgebra::Point3::from(p.translation.vector))
             })
             .map(|(i, _)| i)
             .collect()
@@ -68,19 +84,41 @@ mod tests {
 
     #[test]
     fn a_gun_driven_into_a_block_collides() {
-        let model = RobotModel::from_urdf(&Path::new(env!("CARGO_MANIFEST_DIR")).join("robots/irb6700_205_280.urdf"), "nozzle").unwrap();
+        let model = RobotModel::from_urdf(
+            &Path::new(env!("CARGO_MANIFEST_DIR")).join("robots/irb6700_205_280.urdf"),
+            "nozzle",
+        )
+        .unwrap();
         let collider = RobotCollider::new(&model);
-        assert_eq!(model.shapes.len(), 8, "base, six links and the gun each have a primitive");
+        assert_eq!(
+            model.shapes.len(),
+            8,
+            "base, six links and the gun each have a primitive"
+        );
         // At zero the gun's cylinder spans x 1.7225–2.0225 m at z = 2.26 m (flange at x = 1.7025).
         let block = |near_x: f64| {
-            let solid = CellGrid::from_boxes(&[(Point3::new(near_x, -0.5, 1.5), Point3::new(3.0, 0.5, 3.0))], &[]);
+            let solid = CellGrid::from_boxes(
+                &[(Point3::new(near_x, -0.5, 1.5), Point3::new(3.0, 0.5, 3.0))],
+                &[],
+            );
             MeshBvh::new(&solid.to_mesh(0.1))
         };
-        assert!(collider.colliding_shapes(&model, &[0.0; 6], &block(2.1)).is_empty(), "8 cm clear");
+        assert!(
+            collider
+                .colliding_shapes(&model, &[0.0; 6], &block(2.1))
+                .is_empty(),
+            "8 cm clear"
+        );
         let hits = collider.colliding_shapes(&model, &[0.0; 6], &block(1.95));
-        assert!(!hits.is_empty() && hits.iter().all(|&i| model.shapes[i].link == "gun"), "{hits:?}");
+        assert!(
+            !hits.is_empty() && hits.iter().all(|&i| model.shapes[i].link == "gun"),
+            "{hits:?}"
+        );
         // Buried deep inside a large block, the wrist counts too (no surface contact needed).
         let buried = collider.colliding_shapes(&model, &[0.0; 6], &block(1.0));
-        assert!(buried.iter().any(|&i| model.shapes[i].link == "link_5"), "{buried:?}");
+        assert!(
+            buried.iter().any(|&i| model.shapes[i].link == "link_5"),
+            "{buried:?}"
+        );
     }
 }

@@ -48,7 +48,9 @@ impl Default for IkOptions {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum IkError {
     /// The solver did not reach the tolerances (out of reach, or blocked by joint limits).
-    #[error("unreachable: {position_error_m:.4} m and {angle_error_rad:.4} rad short after {iterations} iterations")]
+    #[error(
+        "unreachable: {position_error_m:.4} m and {angle_error_rad:.4} rad short after {iterations} iterations"
+    )]
     Unreachable {
         /// Remaining position error, m.
         position_error_m: f64,
@@ -65,7 +67,10 @@ const FADE_ERROR: f64 = 1e-2;
 /// The spray axis of the tool frame: its x axis.
 fn spray_axis(model: &RobotModel, q: &[f64]) -> (Point3<f64>, Vector3<f64>) {
     let t = model.tool_pose(q);
-    (Point3::from(t.translation.vector), t.rotation * Vector3::x())
+    (
+        Point3::from(t.translation.vector),
+        t.rotation * Vector3::x(),
+    )
 }
 
 /// Rotation vector taking unit `a` onto unit `b` (perpendicular to `a`).
@@ -79,7 +84,11 @@ fn rotation_error(a: &Vector3<f64>, b: &Vector3<f64>) -> Vector3<f64> {
         Vector3::zeros()
     } else {
         // Opposite: any perpendicular axis will do.
-        let p = if a.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+        let p = if a.x.abs() < 0.9 {
+            Vector3::x()
+        } else {
+            Vector3::y()
+        };
         a.cross(&p).normalize() * std::f64::consts::PI
     }
 }
@@ -97,11 +106,19 @@ pub fn solve_pose(
     let seed_v = q.clone();
     let mid = DVector::from_fn(n, |i, _| {
         let j = &model.joints[i];
-        if j.lower.is_finite() && j.upper.is_finite() { 0.5 * (j.lower + j.upper) } else { 0.0 }
+        if j.lower.is_finite() && j.upper.is_finite() {
+            0.5 * (j.lower + j.upper)
+        } else {
+            0.0
+        }
     });
     let range = DVector::from_fn(n, |i, _| {
         let j = &model.joints[i];
-        if j.lower.is_finite() && j.upper.is_finite() { (j.upper - j.lower).max(1e-6) } else { 2.0 * std::f64::consts::TAU }
+        if j.lower.is_finite() && j.upper.is_finite() {
+            (j.upper - j.lower).max(1e-6)
+        } else {
+            2.0 * std::f64::consts::TAU
+        }
     });
     let mut errors = (f64::INFINITY, f64::INFINITY);
     for iteration in 0..options.max_iterations {
@@ -117,7 +134,8 @@ pub fn solve_pose(
         let roll_free = nalgebra::Matrix3::identity() - a * a.transpose();
         let mut jac = DMatrix::zeros(6, n);
         jac.view_mut((0, 0), (3, n)).copy_from(&full.rows(0, 3));
-        jac.view_mut((3, 0), (3, n)).copy_from(&(roll_free * full.rows(3, 3)));
+        jac.view_mut((3, 0), (3, n))
+            .copy_from(&(roll_free * full.rows(3, 3)));
         let err = DVector::from_iterator(6, e_p.iter().chain(e_r.iter()).copied());
         // Damping and the secondary objectives fade out near the solution: damped steps leave a
         // residual error proportional to them, and the last iterations should be Gauss–Newton.
@@ -128,7 +146,8 @@ pub fn solve_pose(
         let pinv = jac.transpose() * inv;
         let mut dq = &pinv * err;
         // Null space: towards mid-range and towards the seed, without disturbing the task.
-        let gradient = (-(q.clone() - &mid).component_div(&range.component_mul(&range)) * options.centring_gain
+        let gradient = (-(q.clone() - &mid).component_div(&range.component_mul(&range))
+            * options.centring_gain
             - (q.clone() - &seed_v) * options.seed_gain)
             * fade;
         let null = DMatrix::identity(n, n) - &pinv * &jac;
@@ -146,7 +165,11 @@ pub fn solve_pose(
             errors = ((position - p).norm(), rotation_error(&a, direction).norm());
         }
     }
-    Err(IkError::Unreachable { position_error_m: errors.0, angle_error_rad: errors.1, iterations: options.max_iterations })
+    Err(IkError::Unreachable {
+        position_error_m: errors.0,
+        angle_error_rad: errors.1,
+        iterations: options.max_iterations,
+    })
 }
 
 /// Joint positions along a path, with what went wrong where.
@@ -182,7 +205,11 @@ pub fn solve_path(
     for (i, (p, d)) in targets.iter().enumerate() {
         match solve_pose(model, p, d, &seed, options) {
             Ok(q) => {
-                if i > 0 && q.iter().zip(&seed).any(|(a, b)| (a - b).abs() > options.jump_threshold_rad) {
+                if i > 0
+                    && q.iter()
+                        .zip(&seed)
+                        .any(|(a, b)| (a - b).abs() > options.jump_threshold_rad)
+                {
                     jumps.push(i);
                 }
                 seed = q;
@@ -191,7 +218,11 @@ pub fn solve_path(
         }
         positions.push(seed.clone());
     }
-    JointPath { positions, failures, jumps }
+    JointPath {
+        positions,
+        failures,
+        jumps,
+    }
 }
 
 #[cfg(test)]
@@ -223,7 +254,10 @@ mod tests {
             let mut qp = q;
             qp[i] += h;
             let dp = (m.tool_pose(&qp).translation.vector - m.tool_pose(&q).translation.vector) / h;
-            assert!((dp - jac.fixed_view::<3, 1>(0, i)).norm() < 1e-5, "joint {i}");
+            assert!(
+                (dp - jac.fixed_view::<3, 1>(0, i)).norm() < 1e-5,
+                "joint {i}"
+            );
         }
     }
 
@@ -239,7 +273,10 @@ mod tests {
         assert!((Point3::from(t.translation.vector) - target).norm() < 1e-5);
         assert!((t.rotation * Vector3::x() - down.into_inner()).norm() < 2e-4);
         let far = Point3::new(6.0, 0.0, 1.0);
-        assert!(matches!(solve_pose(&m, &far, &down, &home, &IkOptions::default()), Err(IkError::Unreachable { .. })));
+        assert!(matches!(
+            solve_pose(&m, &far, &down, &home, &IkOptions::default()),
+            Err(IkError::Unreachable { .. })
+        ));
     }
 
     #[test]
@@ -247,16 +284,31 @@ mod tests {
         let m = arm();
         let down = Unit::new_normalize(Vector3::new(0.0, 0.0, -1.0));
         // A 1 m pass at 4 mm steps, 0.25 m above a table at z = 0.8.
-        let targets: Vec<_> = (0..=250).map(|i| (Point3::new(1.9, -0.5 + 0.004 * i as f64, 1.05), down)).collect();
-        let path = solve_path(&m, &targets, &[0.0, 0.0, 0.0, 0.0, -0.5, 0.0], &IkOptions::default());
+        let targets: Vec<_> = (0..=250)
+            .map(|i| (Point3::new(1.9, -0.5 + 0.004 * i as f64, 1.05), down))
+            .collect();
+        let path = solve_path(
+            &m,
+            &targets,
+            &[0.0, 0.0, 0.0, 0.0, -0.5, 0.0],
+            &IkOptions::default(),
+        );
         assert!(path.failures.is_empty(), "{:?}", path.failures.first());
         assert!(path.jumps.is_empty(), "jumps at {:?}", path.jumps);
         let largest_step = path
             .positions
             .windows(2)
             .skip(1)
-            .flat_map(|w| w[0].iter().zip(&w[1]).map(|(a, b)| (a - b).abs()).collect::<Vec<_>>())
+            .flat_map(|w| {
+                w[0].iter()
+                    .zip(&w[1])
+                    .map(|(a, b)| (a - b).abs())
+                    .collect::<Vec<_>>()
+            })
             .fold(0.0, f64::max);
-        assert!(largest_step < 0.02, "largest joint step between 4 mm poses: {largest_step} rad");
+        assert!(
+            largest_step < 0.02,
+            "largest joint step between 4 mm poses: {largest_step} rad"
+        );
     }
 }

@@ -6,7 +6,7 @@ mod ik;
 mod model;
 mod timing;
 
-pub use ik::{IkError, IkOptions, JointPath, solve_path, solve_pose};
 pub use collision::RobotCollider;
+pub use ik::{IkError, IkOptions, JointPath, solve_path, solve_pose};
 pub use model::{Joint, JointKind, LinkShape, RobotError, RobotModel, ShapeKind};
 pub use timing::{TimedPath, TimingOptions, time_parameterise};

@@ -130,13 +130,26 @@ fn shapes_of(link: &urdf_rs::Link, joint: Option<usize>, frame: Isometry3<f64>) 
         .iter()
         .filter_map(|c| {
             let kind = match c.geometry {
-                urdf_rs::Geometry::Box { ref size } => ShapeKind::Box { half_extents: [size[0] / 2.0, size[1] / 2.0, size[2] / 2.0] },
-                urdf_rs::Geometry::Cylinder { radius, length } => ShapeKind::Cylinder { radius, half_length: length / 2.0 },
-                urdf_rs::Geometry::Capsule { radius, length } => ShapeKind::Capsule { radius, half_length: length / 2.0 },
+                urdf_rs::Geometry::Box { ref size } => ShapeKind::Box {
+                    half_extents: [size[0] / 2.0, size[1] / 2.0, size[2] / 2.0],
+                },
+                urdf_rs::Geometry::Cylinder { radius, length } => ShapeKind::Cylinder {
+                    radius,
+                    half_length: length / 2.0,
+                },
+                urdf_rs::Geometry::Capsule { radius, length } => ShapeKind::Capsule {
+                    radius,
+                    half_length: length / 2.0,
+                },
                 urdf_rs::Geometry::Sphere { radius } => ShapeKind::Sphere { radius },
                 urdf_rs::Geometry::Mesh { .. } => return None,
             };
-            Some(LinkShape { link: link.name.clone(), joint, offset: frame * pose_of(&c.origin), kind })
+            Some(LinkShape {
+                link: link.name.clone(),
+                joint,
+                offset: frame * pose_of(&c.origin),
+                kind,
+            })
         })
         .collect()
 }
@@ -144,16 +157,24 @@ fn shapes_of(link: &urdf_rs::Link, joint: Option<usize>, frame: Isometry3<f64>) 
 fn pose_of(origin: &urdf_rs::Pose) -> Isometry3<f64> {
     let [x, y, z] = *origin.xyz;
     let [r, p, yaw] = *origin.rpy;
-    Isometry3::from_parts(Translation3::new(x, y, z), UnitQuaternion::from_euler_angles(r, p, yaw))
+    Isometry3::from_parts(
+        Translation3::new(x, y, z),
+        UnitQuaternion::from_euler_angles(r, p, yaw),
+    )
 }
 
 impl RobotModel {
     /// Reads the chain from `path` ending at link `tool_link`.
     pub fn from_urdf(path: &Path, tool_link: &str) -> Result<Self, RobotError> {
-        let robot = urdf_rs::read_file(path)
-            .map_err(|e| RobotError::Urdf { path: path.into(), message: e.to_string() })?;
+        let robot = urdf_rs::read_file(path).map_err(|e| RobotError::Urdf {
+            path: path.into(),
+            message: e.to_string(),
+        })?;
         if !robot.links.iter().any(|l| l.name == tool_link) {
-            return Err(RobotError::MissingLink { path: path.into(), link: tool_link.into() });
+            return Err(RobotError::MissingLink {
+                path: path.into(),
+                link: tool_link.into(),
+            });
         }
         // Walk from the tool up to the root through each link's parent joint.
         let mut chain = Vec::new();
@@ -166,12 +187,15 @@ impl RobotModel {
         let root_link = link;
         let link_named = |name: &str| robot.links.iter().find(|l| l.name == name);
         let mut joints: Vec<Joint> = Vec::new();
-        let mut shapes = link_named(&root_link).map_or_else(Vec::new, |l| shapes_of(l, None, Isometry3::identity()));
+        let mut shapes = link_named(&root_link)
+            .map_or_else(Vec::new, |l| shapes_of(l, None, Isometry3::identity()));
         let mut pending = Isometry3::identity();
         for j in &chain {
             let origin = pending * pose_of(&j.origin);
             let kind = match j.joint_type {
-                urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => JointKind::Revolute,
+                urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => {
+                    JointKind::Revolute
+                }
                 urdf_rs::JointType::Prismatic => JointKind::Prismatic,
                 urdf_rs::JointType::Fixed => {
                     pending = origin;
@@ -196,8 +220,16 @@ impl RobotModel {
                 kind,
                 origin,
                 axis: Unit::new_normalize(Vector3::new(ax, ay, az)),
-                lower: if continuous { -f64::INFINITY } else { j.limit.lower },
-                upper: if continuous { f64::INFINITY } else { j.limit.upper },
+                lower: if continuous {
+                    -f64::INFINITY
+                } else {
+                    j.limit.lower
+                },
+                upper: if continuous {
+                    f64::INFINITY
+                } else {
+                    j.limit.upper
+                },
                 max_velocity: j.limit.velocity,
             });
             if let Some(l) = link_named(&j.child.link) {
@@ -222,18 +254,31 @@ impl RobotModel {
 
     /// Whether `q` respects every position limit.
     pub fn within_limits(&self, q: &[f64]) -> bool {
-        self.joints.iter().zip(q).all(|(j, &v)| j.lower <= v && v <= j.upper)
+        self.joints
+            .iter()
+            .zip(q)
+            .all(|(j, &v)| j.lower <= v && v <= j.upper)
     }
 
     /// The tool pose (root frame) at joint positions `q`.
     pub fn tool_pose(&self, q: &[f64]) -> Isometry3<f64> {
-        self.joint_frames(q).last().copied().unwrap_or_else(Isometry3::identity) * self.tool_offset
+        self.joint_frames(q)
+            .last()
+            .copied()
+            .unwrap_or_else(Isometry3::identity)
+            * self.tool_offset
     }
 
     /// The frame of every joint after it has moved by `q` (root frame): `frames[i]` is the pose
     /// of joint `i`'s child link origin.
     pub fn joint_frames(&self, q: &[f64]) -> Vec<Isometry3<f64>> {
-        assert_eq!(q.len(), self.dof(), "{} joint positions for {} joints", q.len(), self.dof());
+        assert_eq!(
+            q.len(),
+            self.dof(),
+            "{} joint positions for {} joints",
+            q.len(),
+            self.dof()
+        );
         let mut t = Isometry3::identity();
         self.joints
             .iter()
@@ -244,9 +289,10 @@ impl RobotModel {
                         Translation3::identity(),
                         UnitQuaternion::from_axis_angle(&j.axis, v),
                     ),
-                    JointKind::Prismatic => {
-                        Isometry3::from_parts(Translation3::from(j.axis.into_inner() * v), UnitQuaternion::identity())
-                    }
+                    JointKind::Prismatic => Isometry3::from_parts(
+                        Translation3::from(j.axis.into_inner() * v),
+                        UnitQuaternion::identity(),
+                    ),
                 };
                 t = t * j.origin * motion;
                 t

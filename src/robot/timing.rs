@@ -43,7 +43,10 @@ const MAX_PASSES: usize = 500;
 
 /// Per-joint velocities of every segment for durations `dt`.
 fn velocities(q: &[Vec<f64>], dt: &[f64]) -> Vec<Vec<f64>> {
-    q.windows(2).zip(dt).map(|(w, &t)| w[1].iter().zip(&w[0]).map(|(b, a)| (b - a) / t).collect()).collect()
+    q.windows(2)
+        .zip(dt)
+        .map(|(w, &t)| w[1].iter().zip(&w[0]).map(|(b, a)| (b - a) / t).collect())
+        .collect()
 }
 
 /// Times `positions` (joint configurations) whose nozzle points are `tcp` (same length);
@@ -57,12 +60,23 @@ pub fn time_parameterise(
 ) -> TimedPath {
     let n = positions.len();
     if n < 2 {
-        return TimedPath { times_s: vec![0.0; n], slowed: Vec::new() };
+        return TimedPath {
+            times_s: vec![0.0; n],
+            slowed: Vec::new(),
+        };
     }
-    let vmax: Vec<f64> = model.joints.iter().map(|j| j.max_velocity * options.joint_speed_share).collect();
+    let vmax: Vec<f64> = model
+        .joints
+        .iter()
+        .map(|j| j.max_velocity * options.joint_speed_share)
+        .collect();
     let nominal: Vec<f64> = (0..n - 1)
         .map(|i| {
-            let v = if transition[i] { options.transition_speed_m_s } else { options.tcp_speed_m_s };
+            let v = if transition[i] {
+                options.transition_speed_m_s
+            } else {
+                options.tcp_speed_m_s
+            };
             ((tcp[i + 1] - tcp[i]).norm() / v).max(MIN_SEGMENT_S)
         })
         .collect();
@@ -132,7 +146,11 @@ mod tests {
     use std::path::Path;
 
     fn arm() -> RobotModel {
-        RobotModel::from_urdf(&Path::new(env!("CARGO_MANIFEST_DIR")).join("robots/irb6700_205_280.urdf"), "nozzle").unwrap()
+        RobotModel::from_urdf(
+            &Path::new(env!("CARGO_MANIFEST_DIR")).join("robots/irb6700_205_280.urdf"),
+            "nozzle",
+        )
+        .unwrap()
     }
 
     #[test]
@@ -142,11 +160,18 @@ mod tests {
         let positions: Vec<Vec<f64>> = (0..400)
             .map(|i| {
                 let s = i as f64 / 399.0;
-                let swing = if (150..250).contains(&i) { 2.0 * ((s - 0.375) * 40.0).sin() } else { 0.0 };
+                let swing = if (150..250).contains(&i) {
+                    2.0 * ((s - 0.375) * 40.0).sin()
+                } else {
+                    0.0
+                };
                 vec![0.5 * s, 0.2 * s, -0.3 * s, swing, -0.5, 0.1 * s]
             })
             .collect();
-        let tcp: Vec<Point3<f64>> = positions.iter().map(|q| Point3::from(m.tool_pose(q).translation.vector)).collect();
+        let tcp: Vec<Point3<f64>> = positions
+            .iter()
+            .map(|q| Point3::from(m.tool_pose(q).translation.vector))
+            .collect();
         let transition = vec![false; 399];
         let options = TimingOptions {
             tcp_speed_m_s: 0.4,
@@ -159,16 +184,25 @@ mod tests {
         let v = velocities(&positions, &dt);
         for seg in &v {
             for (j, vj) in seg.iter().enumerate() {
-                assert!(vj.abs() <= m.joints[j].max_velocity * 0.8 * (1.0 + 1e-9), "joint {j} at {vj} rad/s");
+                assert!(
+                    vj.abs() <= m.joints[j].max_velocity * 0.8 * (1.0 + 1e-9),
+                    "joint {j} at {vj} rad/s"
+                );
             }
         }
         for k in 1..v.len() {
-            for j in 0..6 {
-                let a = (v[k][j] - v[k - 1][j]).abs() / (0.5 * (dt[k] + dt[k - 1]));
-                assert!(a <= 5.0 * (1.0 + 1e-6), "joint {j} accelerates at {a} rad/s² at {k}");
+            for (j, (now, before)) in v[k].iter().zip(&v[k - 1]).enumerate() {
+                let a = (now - before).abs() / (0.5 * (dt[k] + dt[k - 1]));
+                assert!(
+                    a <= 5.0 * (1.0 + 1e-6),
+                    "joint {j} accelerates at {a} rad/s² at {k}"
+                );
             }
         }
-        assert!(timed.slowed.iter().any(|(i, _)| (150..250).contains(i)), "the wrist swing is slowed down");
+        assert!(
+            timed.slowed.iter().any(|(i, _)| (150..250).contains(i)),
+            "the wrist swing is slowed down"
+        );
         // Elsewhere the nozzle keeps close to 400 mm/s.
         let steady = (tcp[320] - tcp[300]).norm() / (timed.times_s[320] - timed.times_s[300]);
         assert!((steady - 0.4).abs() < 0.02, "steady speed {steady} m/s");

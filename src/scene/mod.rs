@@ -192,23 +192,41 @@ impl Default for Scene {
             robot: RobotConfig {
                 urdf: PathBuf::from("../robots/irb6700_205_280.urdf"),
                 tool_link: "nozzle".into(),
-                base: PoseConfig { xyz_m: [0.0; 3], rpy_deg: [0.0; 3] },
+                base: PoseConfig {
+                    xyz_m: [0.0; 3],
+                    rpy_deg: [0.0; 3],
+                },
                 home_deg: vec![0.0, 0.0, 0.0, 0.0, -30.0, 0.0],
             },
             part: PartConfig {
-                source: PartSource::Procedural { category: Category::Cuboids, seed: 0, index: 0 },
+                source: PartSource::Procedural {
+                    category: Category::Cuboids,
+                    seed: 0,
+                    index: 0,
+                },
                 // Part +z (its front) towards the robot, part +y up.
-                pose: PoseConfig { xyz_m: [2.3, 0.0, 1.3], rpy_deg: [90.0, 0.0, -90.0] },
+                pose: PoseConfig {
+                    xyz_m: [2.3, 0.0, 1.3],
+                    rpy_deg: [90.0, 0.0, -90.0],
+                },
                 turntable: Some(TurntableConfig { speed_deg_s: 60.0 }),
             },
-            gun: GunConfig { standoff_m: 0.25, cone_half_angle_deg: 15.0, flow_cc_min: 300.0 },
+            gun: GunConfig {
+                standoff_m: 0.25,
+                cone_half_angle_deg: 15.0,
+                flow_cc_min: 300.0,
+            },
             motion: MotionConfig {
                 tcp_speed_mm_s: 400.0,
                 transition_speed_mm_s: 800.0,
                 joint_speed_share: 0.8,
                 joint_acceleration_deg_s2: 300.0,
             },
-            sim: SimConfig { timestep_s: 0.002, servo_bandwidth_hz: 12.0, servo_damping_ratio: 1.0 },
+            sim: SimConfig {
+                timestep_s: 0.002,
+                servo_bandwidth_hz: 12.0,
+                servo_damping_ratio: 1.0,
+            },
         }
     }
 }
@@ -216,9 +234,14 @@ impl Default for Scene {
 impl Scene {
     /// Reads and validates a scene; relative paths become relative to the file's folder.
     pub fn load(path: &Path) -> Result<Self, SceneError> {
-        let text = std::fs::read_to_string(path).map_err(|source| SceneError::Io { path: path.into(), source })?;
-        let mut scene: Scene =
-            toml::from_str(&text).map_err(|e| SceneError::Toml { path: path.into(), message: e.to_string() })?;
+        let text = std::fs::read_to_string(path).map_err(|source| SceneError::Io {
+            path: path.into(),
+            source,
+        })?;
+        let mut scene: Scene = toml::from_str(&text).map_err(|e| SceneError::Toml {
+            path: path.into(),
+            message: e.to_string(),
+        })?;
         let dir = path.parent().unwrap_or(Path::new("."));
         let resolve = |p: &mut PathBuf| {
             if p.is_relative() {
@@ -236,32 +259,49 @@ impl Scene {
     }
 
     fn validate(&self, path: &Path) -> Result<(), SceneError> {
-        let invalid = |key, message: String| Err(SceneError::Invalid { path: path.into(), key, message });
+        let invalid = |key, message: String| {
+            Err(SceneError::Invalid {
+                path: path.into(),
+                key,
+                message,
+            })
+        };
+        let turntable = self
+            .part
+            .turntable
+            .map(|t| ("part.turntable.speed_deg_s", t.speed_deg_s));
         let positive = [
             ("gun.standoff_m", self.gun.standoff_m),
             ("gun.cone_half_angle_deg", self.gun.cone_half_angle_deg),
             ("motion.tcp_speed_mm_s", self.motion.tcp_speed_mm_s),
-            ("motion.transition_speed_mm_s", self.motion.transition_speed_mm_s),
-            ("motion.joint_acceleration_deg_s2", self.motion.joint_acceleration_deg_s2),
+            (
+                "motion.transition_speed_mm_s",
+                self.motion.transition_speed_mm_s,
+            ),
+            (
+                "motion.joint_acceleration_deg_s2",
+                self.motion.joint_acceleration_deg_s2,
+            ),
             ("sim.timestep_s", self.sim.timestep_s),
             ("sim.servo_bandwidth_hz", self.sim.servo_bandwidth_hz),
             ("sim.servo_damping_ratio", self.sim.servo_damping_ratio),
         ];
-        for (key, v) in positive {
+        for (key, v) in positive.into_iter().chain(turntable) {
             if !(v.is_finite() && v > 0.0) {
                 return invalid(key, format!("must be positive, got {v}"));
             }
         }
-        if let Some(t) = self.part.turntable {
-            if !(t.speed_deg_s.is_finite() && t.speed_deg_s > 0.0) {
-                return invalid("part.turntable.speed_deg_s", format!("must be positive, got {}", t.speed_deg_s));
-            }
-        }
         if !(self.motion.joint_speed_share > 0.0 && self.motion.joint_speed_share <= 1.0) {
-            return invalid("motion.joint_speed_share", format!("must be in (0, 1], got {}", self.motion.joint_speed_share));
+            return invalid(
+                "motion.joint_speed_share",
+                format!("must be in (0, 1], got {}", self.motion.joint_speed_share),
+            );
         }
         if self.gun.cone_half_angle_deg >= 90.0 {
-            return invalid("gun.cone_half_angle_deg", format!("must be below 90, got {}", self.gun.cone_half_angle_deg));
+            return invalid(
+                "gun.cone_half_angle_deg",
+                format!("must be below 90, got {}", self.gun.cone_half_angle_deg),
+            );
         }
         Ok(())
     }
@@ -271,7 +311,14 @@ impl Scene {
 pub fn defaults_toml() -> String {
     let s = Scene::default();
     let (b, p) = (s.robot.base, s.part.pose);
-    let PartSource::Procedural { category, seed, index } = s.part.source else { unreachable!("the default part is procedural") };
+    let PartSource::Procedural {
+        category,
+        seed,
+        index,
+    } = s.part.source
+    else {
+        unreachable!("the default part is procedural")
+    };
     format!(
         r#"# covsim scene. Lengths in metres unless a key says otherwise; relative paths are relative
 # to this file.
@@ -345,12 +392,20 @@ mod tests {
         std::fs::write(&p, defaults_toml().replace("flow_cc_min", "flow_l_min")).unwrap();
         let e = Scene::load(&p).unwrap_err().to_string();
         assert!(e.contains("s.toml") && e.contains("flow_l_min"), "{e}");
-        std::fs::write(&p, defaults_toml().replace("tcp_speed_mm_s = 400.0", "tcp_speed_mm_s = -1.0")).unwrap();
+        std::fs::write(
+            &p,
+            defaults_toml().replace("tcp_speed_mm_s = 400.0", "tcp_speed_mm_s = -1.0"),
+        )
+        .unwrap();
         let e = Scene::load(&p).unwrap_err().to_string();
         assert!(e.contains("motion.tcp_speed_mm_s"), "{e}");
         std::fs::write(&p, defaults_toml()).unwrap();
         let s = Scene::load(&p).unwrap();
-        assert_eq!(s.robot.urdf, dir.path().join("../robots/irb6700_205_280.urdf"), "relative to the file");
+        assert_eq!(
+            s.robot.urdf,
+            dir.path().join("../robots/irb6700_205_280.urdf"),
+            "relative to the file"
+        );
     }
 
     #[test]

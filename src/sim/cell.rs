@@ -27,7 +27,11 @@ pub struct ServoOptions {
 
 impl Default for ServoOptions {
     fn default() -> Self {
-        Self { timestep_s: 0.002, bandwidth_hz: 12.0, damping_ratio: 1.0 }
+        Self {
+            timestep_s: 0.002,
+            bandwidth_hz: 12.0,
+            damping_ratio: 1.0,
+        }
     }
 }
 
@@ -46,14 +50,23 @@ pub struct Cell {
 }
 
 fn model_error(e: impl std::fmt::Display, urdf: &Path) -> SimError {
-    SimError::Model { path: urdf.into(), message: e.to_string() }
+    SimError::Model {
+        path: urdf.into(),
+        message: e.to_string(),
+    }
 }
 
 /// Compiles the cell for `robot` (read from `urdf`) with `options`.
-pub fn build_cell(urdf: &Path, robot: &RobotModel, options: &ServoOptions) -> Result<Cell, SimError> {
+pub fn build_cell(
+    urdf: &Path,
+    robot: &RobotModel,
+    options: &ServoOptions,
+) -> Result<Cell, SimError> {
     let mut spec = MjSpec::from_xml(urdf).map_err(|e| model_error(e, urdf))?;
     spec.compile().map_err(|e| model_error(e, urdf))?;
-    let xml = spec.save_xml_string(1 << 22).map_err(|e| model_error(e, urdf))?;
+    let xml = spec
+        .save_xml_string(1 << 22)
+        .map_err(|e| model_error(e, urdf))?;
     let option = format!(
         "<option timestep=\"{}\" integrator=\"implicitfast\"><flag contact=\"disable\"/></option>",
         options.timestep_s
@@ -68,14 +81,27 @@ pub fn build_cell(urdf: &Path, robot: &RobotModel, options: &ServoOptions) -> Re
         .joints
         .iter()
         .map(|j| {
-            model.name_to_id(MjtObjBase::mjOBJ_JOINT, &j.name)
+            model
+                .name_to_id(MjtObjBase::mjOBJ_JOINT, &j.name)
                 .ok_or_else(|| model_error(format!("MuJoCo has no joint '{}'", j.name), urdf))
         })
         .collect::<Result<_, _>>()?;
-    let qpos_address = joint_ids.iter().map(|&j| model.jnt_qposadr()[j] as usize).collect();
-    let dof_address = joint_ids.iter().map(|&j| model.jnt_dofadr()[j] as usize).collect();
+    let qpos_address = joint_ids
+        .iter()
+        .map(|&j| model.jnt_qposadr()[j] as usize)
+        .collect();
+    let dof_address = joint_ids
+        .iter()
+        .map(|&j| model.jnt_dofadr()[j] as usize)
+        .collect();
     let nozzle_body = model
         .name_to_id(MjtObjBase::mjOBJ_BODY, &robot.tool_link)
         .ok_or_else(|| model_error(format!("MuJoCo has no body '{}'", robot.tool_link), urdf))?;
-    Ok(Cell { model, qpos_address, dof_address, nozzle_body, servo: *options })
+    Ok(Cell {
+        model,
+        qpos_address,
+        dof_address,
+        nozzle_body,
+        servo: *options,
+    })
 }

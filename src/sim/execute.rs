@@ -43,7 +43,12 @@ pub struct Execution {
 }
 
 /// The planned joint positions and velocities at time `t` (piecewise linear; held at the ends).
-fn reference(positions: &[Vec<f64>], times: &[f64], t: f64, cursor: &mut usize) -> (Vec<f64>, Vec<f64>) {
+fn reference(
+    positions: &[Vec<f64>],
+    times: &[f64],
+    t: f64,
+    cursor: &mut usize,
+) -> (Vec<f64>, Vec<f64>) {
     let last = times.len() - 1;
     while *cursor + 1 < last && times[*cursor + 1] <= t {
         *cursor += 1;
@@ -57,13 +62,27 @@ fn reference(positions: &[Vec<f64>], times: &[f64], t: f64, cursor: &mut usize) 
     }
     let span = (times[i + 1] - times[i]).max(1e-12);
     let s = ((t - times[i]) / span).clamp(0.0, 1.0);
-    let q = positions[i].iter().zip(&positions[i + 1]).map(|(a, b)| a + (b - a) * s).collect();
-    let v = positions[i].iter().zip(&positions[i + 1]).map(|(a, b)| (b - a) / span).collect();
+    let q = positions[i]
+        .iter()
+        .zip(&positions[i + 1])
+        .map(|(a, b)| a + (b - a) * s)
+        .collect();
+    let v = positions[i]
+        .iter()
+        .zip(&positions[i + 1])
+        .map(|(a, b)| (b - a) / span)
+        .collect();
     (q, v)
 }
 
 /// Executes `positions` timed by `times` (same length, increasing), plus `settle_s` at the end.
-pub fn execute(cell: &Cell, robot: &RobotModel, positions: &[Vec<f64>], times: &[f64], settle_s: f64) -> Execution {
+pub fn execute(
+    cell: &Cell,
+    robot: &RobotModel,
+    positions: &[Vec<f64>],
+    times: &[f64],
+    settle_s: f64,
+) -> Execution {
     let start = Instant::now();
     let mut data = MjData::new(&cell.model);
     for (k, &adr) in cell.qpos_address.iter().enumerate() {
@@ -95,13 +114,23 @@ pub fn execute(cell: &Cell, robot: &RobotModel, positions: &[Vec<f64>], times: &
         }
         let p = data.xpos()[cell.nozzle_body];
         let m = data.xmat()[cell.nozzle_body];
-        let rotation = Rotation3::from_matrix_unchecked(Matrix3::new(m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7], m[8]));
-        let nozzle = Isometry3::from_parts(Translation3::new(p[0], p[1], p[2]), UnitQuaternion::from_rotation_matrix(&rotation));
+        let rotation = Rotation3::from_matrix_unchecked(Matrix3::new(
+            m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7], m[8],
+        ));
+        let nozzle = Isometry3::from_parts(
+            Translation3::new(p[0], p[1], p[2]),
+            UnitQuaternion::from_rotation_matrix(&rotation),
+        );
         let planned = Point3::from(robot.tool_pose(&q_ref).translation.vector);
         let err = (Point3::from(Vector3::from(p)) - planned).norm();
         max_err = max_err.max(err);
         sum_sq += err * err;
-        steps.push(ExecutedStep { time_s: t, joints, nozzle, tracking_error_m: err });
+        steps.push(ExecutedStep {
+            time_s: t,
+            joints,
+            nozzle,
+            tracking_error_m: err,
+        });
 
         data.full_m(&mut mass).expect("an nv × nv buffer");
         let mut wanted = vec![0.0; nv];

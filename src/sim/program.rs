@@ -10,7 +10,9 @@ use crate::dataset::Category;
 use crate::dataset::generate::{GenerateOptions, generate_part};
 use crate::dataset::layout::open_dataset;
 use crate::geometry::{MeshBvh, MeshReadOptions, TriMesh, read_mesh};
-use crate::robot::{IkOptions, RobotCollider, RobotModel, TimingOptions, solve_path, time_parameterise};
+use crate::robot::{
+    IkOptions, RobotCollider, RobotModel, TimingOptions, solve_path, time_parameterise,
+};
 use crate::scene::{PartSource, Scene};
 use crate::trajectory::Trajectory;
 
@@ -28,23 +30,55 @@ pub struct ScenePart {
 /// Loads the scene's part.
 pub fn load_part(scene: &Scene) -> Result<ScenePart, SimError> {
     Ok(match &scene.part.source {
-        PartSource::Procedural { category, seed, index } => {
-            let options = GenerateOptions { seed: *seed, ..Default::default() };
+        PartSource::Procedural {
+            category,
+            seed,
+            index,
+        } => {
+            let options = GenerateOptions {
+                seed: *seed,
+                ..Default::default()
+            };
             let part = generate_part(*category, *index, &options);
-            ScenePart { mesh: part.mesh, category: *category, expert: Some(part.trajectory) }
+            ScenePart {
+                mesh: part.mesh,
+                category: *category,
+                expert: Some(part.trajectory),
+            }
         }
         PartSource::Dataset { root, category, id } => {
             let dirs = open_dataset(root)?;
             let dir = dirs
                 .iter()
                 .find(|d| d.name == category.name())
-                .ok_or_else(|| SimError::MissingSample { root: root.clone(), what: category.name().to_string() })?;
+                .ok_or_else(|| SimError::MissingSample {
+                    root: root.clone(),
+                    what: category.name().to_string(),
+                })?;
             let sample = dir.load(id)?;
-            ScenePart { mesh: sample.mesh, category: *category, expert: Some(sample.trajectory) }
+            ScenePart {
+                mesh: sample.mesh,
+                category: *category,
+                expert: Some(sample.trajectory),
+            }
         }
-        PartSource::Mesh { file, unit, category } => {
-            let mesh = read_mesh(file, &MeshReadOptions { unit: *unit, ..Default::default() })?;
-            ScenePart { mesh, category: *category, expert: None }
+        PartSource::Mesh {
+            file,
+            unit,
+            category,
+        } => {
+            let mesh = read_mesh(
+                file,
+                &MeshReadOptions {
+                    unit: *unit,
+                    ..Default::default()
+                },
+            )?;
+            ScenePart {
+                mesh,
+                category: *category,
+                expert: None,
+            }
         }
     })
 }
@@ -105,7 +139,12 @@ pub struct ProgramRun {
 /// The turntable angle of every stroke: the multiple of 90° that turns the stroke's mean spray
 /// direction most nearly away from the robot (so the surface faces it); with no turntable, 0.
 /// Strokes sprayed vertically keep the previous angle.
-fn turntable_angles(path: &Trajectory, part_world: &Isometry3<f64>, base: &Isometry3<f64>, turntable: bool) -> Vec<f64> {
+fn turntable_angles(
+    path: &Trajectory,
+    part_world: &Isometry3<f64>,
+    base: &Isometry3<f64>,
+    turntable: bool,
+) -> Vec<f64> {
     let strokes = path.strokes();
     if !turntable {
         return vec![0.0; strokes.len()];
@@ -113,12 +152,19 @@ fn turntable_angles(path: &Trajectory, part_world: &Isometry3<f64>, base: &Isome
     let dirs = path.directions().expect("checked by the caller");
     // Horizontal direction from the robot's base towards the part.
     let away = (part_world.translation.vector - base.translation.vector).xy();
-    let away = if away.norm() > 1e-9 { away.normalize() } else { nalgebra::Vector2::x() };
+    let away = if away.norm() > 1e-9 {
+        away.normalize()
+    } else {
+        nalgebra::Vector2::x()
+    };
     let mut previous = 0.0;
     strokes
         .iter()
         .map(|r| {
-            let mean: Vector3<f64> = r.clone().map(|i| part_world.rotation * dirs[i].into_inner()).sum();
+            let mean: Vector3<f64> = r
+                .clone()
+                .map(|i| part_world.rotation * dirs[i].into_inner())
+                .sum();
             let horizontal = mean.xy();
             if horizontal.norm() < 0.3 * r.len() as f64 {
                 return previous;
@@ -126,12 +172,20 @@ fn turntable_angles(path: &Trajectory, part_world: &Isometry3<f64>, base: &Isome
             let best = (0..4)
                 .map(|k| f64::from(k) * std::f64::consts::FRAC_PI_2)
                 .max_by(|a, b| {
-                    let score = |t: f64| (nalgebra::Rotation2::new(t) * horizontal).normalize().dot(&away);
+                    let score = |t: f64| {
+                        (nalgebra::Rotation2::new(t) * horizontal)
+                            .normalize()
+                            .dot(&away)
+                    };
                     score(*a).total_cmp(&score(*b))
                 })
                 .unwrap_or(0.0);
             // Turn the short way: −90° rather than +270°.
-            let best = if best > std::f64::consts::PI { best - std::f64::consts::TAU } else { best };
+            let best = if best > std::f64::consts::PI {
+                best - std::f64::consts::TAU
+            } else {
+                best
+            };
             previous = best;
             best
         })
@@ -142,11 +196,18 @@ fn turntable_angles(path: &Trajectory, part_world: &Isometry3<f64>, base: &Isome
 const COLLISION_STRIDE: usize = 10;
 
 /// Executes `path` (part frame, metres, with spray directions) on `part` in `scene`.
-pub fn run_program(scene: &Scene, part: &ScenePart, path: &Trajectory) -> Result<ProgramRun, SimError> {
+pub fn run_program(
+    scene: &Scene,
+    part: &ScenePart,
+    path: &Trajectory,
+) -> Result<ProgramRun, SimError> {
     let dirs = path.directions().ok_or(SimError::NoDirections)?;
     let robot = RobotModel::from_urdf(&scene.robot.urdf, &scene.robot.tool_link)?;
     if scene.robot.home_deg.len() != robot.dof() {
-        return Err(SimError::HomeLength { got: scene.robot.home_deg.len(), dof: robot.dof() });
+        return Err(SimError::HomeLength {
+            got: scene.robot.home_deg.len(),
+            dof: robot.dof(),
+        });
     }
     let base = scene.robot.base.isometry();
     let part_world = scene.part.pose.isometry();
@@ -168,10 +229,18 @@ pub fn run_program(scene: &Scene, part: &ScenePart, path: &Trajectory) -> Result
         let frame = part_in_root_at(angle);
         for i in range.clone() {
             let (p, d) = (path.points()[i], dirs[i].into_inner());
-            targets.push((frame * (p - d * standoff), Unit::new_normalize(frame.rotation * d)));
+            targets.push((
+                frame * (p - d * standoff),
+                Unit::new_normalize(frame.rotation * d),
+            ));
         }
     }
-    let home: Vec<f64> = scene.robot.home_deg.iter().map(|d| d.to_radians()).collect();
+    let home: Vec<f64> = scene
+        .robot
+        .home_deg
+        .iter()
+        .map(|d| d.to_radians())
+        .collect();
     let joints = solve_path(&robot, &targets, &home, &IkOptions::default());
     let transitions: Vec<bool> = path.stroke_ids().windows(2).map(|w| w[0] != w[1]).collect();
     let tcp: Vec<Point3<f64>> = targets.iter().map(|(p, _)| *p).collect();
@@ -198,7 +267,11 @@ pub fn run_program(scene: &Scene, part: &ScenePart, path: &Trajectory) -> Result
             }
         }
     }
-    let servo = ServoOptions { timestep_s: scene.sim.timestep_s, bandwidth_hz: scene.sim.servo_bandwidth_hz, damping_ratio: scene.sim.servo_damping_ratio };
+    let servo = ServoOptions {
+        timestep_s: scene.sim.timestep_s,
+        bandwidth_hz: scene.sim.servo_bandwidth_hz,
+        damping_ratio: scene.sim.servo_damping_ratio,
+    };
     let cell = build_cell(&scene.robot.urdf, &robot, &servo)?;
     let execution = execute(&cell, &robot, &joints.positions, &timed.times_s, 0.5);
     // One BVH per turntable angle used; each step is checked against the part as it stands then.
@@ -214,9 +287,15 @@ pub fn run_program(scene: &Scene, part: &ScenePart, path: &Trajectory) -> Result
     let mut colliding = std::collections::BTreeSet::new();
     let mut collision_steps = 0;
     for step in execution.steps.iter().step_by(COLLISION_STRIDE) {
-        let stroke = stroke_start_times.partition_point(|&t| t <= step.time_s).saturating_sub(1);
+        let stroke = stroke_start_times
+            .partition_point(|&t| t <= step.time_s)
+            .saturating_sub(1);
         let angle = angles[stroke];
-        let part_mesh = &meshes.iter().find(|(b, _)| *b == angle).expect("a BVH per angle").1;
+        let part_mesh = &meshes
+            .iter()
+            .find(|(b, _)| *b == angle)
+            .expect("a BVH per angle")
+            .1;
         let hits = collider.colliding_shapes(&robot, &step.joints, part_mesh);
         if !hits.is_empty() {
             collision_steps += 1;
@@ -228,7 +307,16 @@ pub fn run_program(scene: &Scene, part: &ScenePart, path: &Trajectory) -> Result
         ik_success_rate: joints.success_rate(),
         unreachable_poses: joints.failures.len(),
         first_unreachable: joints.failures.iter().take(20).map(|(i, _)| *i).collect(),
-        unreachable_per_stroke: strokes.iter().map(|r| joints.failures.iter().filter(|(i, _)| r.contains(i)).count()).collect(),
+        unreachable_per_stroke: strokes
+            .iter()
+            .map(|r| {
+                joints
+                    .failures
+                    .iter()
+                    .filter(|(i, _)| r.contains(i))
+                    .count()
+            })
+            .collect(),
         ik_jumps: joints.jumps.len(),
         cycle_time_s: timed.cycle_time_s(),
         turntable_wait_s: turntable_s,
@@ -244,5 +332,9 @@ pub fn run_program(scene: &Scene, part: &ScenePart, path: &Trajectory) -> Result
         sim_wall_s: execution.wall_s,
         real_time_factor: execution.sim_duration_s / execution.wall_s.max(1e-9),
     };
-    Ok(ProgramRun { report, execution, base })
+    Ok(ProgramRun {
+        report,
+        execution,
+        base,
+    })
 }
