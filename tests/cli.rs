@@ -39,6 +39,16 @@ fn write(dir: &tempfile::TempDir, name: &str, content: &str) -> String {
     p.display().to_string()
 }
 
+/// `covsim metrics` on the demo mesh with a path file of `content` fails naming the file and `needles`.
+fn rejects_path(name: &str, content: &str, needles: &[&str]) {
+    let dir = tempfile::tempdir().unwrap();
+    let path = write(&dir, name, content);
+    fails_naming(
+        &covsim(&["metrics", "--mesh", &demo("panel.obj"), "--path", &path]),
+        needles,
+    );
+}
+
 #[test]
 fn metrics_on_the_demo_as_json() {
     let mesh = demo("panel.obj");
@@ -221,44 +231,32 @@ fn degenerate_triangles_are_named_and_can_be_dropped() {
 
 #[test]
 fn wrong_column_count_names_file_and_line() {
-    let dir = tempfile::tempdir().unwrap();
-    let path = write(
-        &dir,
+    rejects_path(
         "cols.txt",
         "X;Y;Z;A;B;C;strokeId\n0;0;0;0;90;0;0\n1;0;0;0;90;0\n",
-    );
-    fails_naming(
-        &covsim(&["metrics", "--mesh", &demo("panel.obj"), "--path", &path]),
         &["cols.txt:3", "7"],
     );
 }
 
 #[test]
 fn header_only_path_is_named() {
-    let dir = tempfile::tempdir().unwrap();
-    let path = write(&dir, "head.csv", "x,y,z\n");
-    fails_naming(
-        &covsim(&["metrics", "--mesh", &demo("panel.obj"), "--path", &path]),
-        &["head.csv", "no poses"],
-    );
+    rejects_path("head.csv", "x,y,z\n", &["head.csv", "no poses"]);
 }
 
 #[test]
 fn too_few_poses_for_jerk_is_named() {
-    let dir = tempfile::tempdir().unwrap();
-    let path = write(&dir, "three.csv", "x,y,z\n0,0,0\n0.1,0,0\n0.2,0,0\n");
-    fails_naming(
-        &covsim(&["metrics", "--mesh", &demo("panel.obj"), "--path", &path]),
+    rejects_path(
+        "three.csv",
+        "x,y,z\n0,0,0\n0.1,0,0\n0.2,0,0\n",
         &["three.csv", "jerk", "at least 4"],
     );
 }
 
 #[test]
 fn nan_in_path_is_named_with_line() {
-    let dir = tempfile::tempdir().unwrap();
-    let path = write(&dir, "nan.csv", "x,y,z\n0,0,0\n0.1,NaN,0\n");
-    fails_naming(
-        &covsim(&["metrics", "--mesh", &demo("panel.obj"), "--path", &path]),
+    rejects_path(
+        "nan.csv",
+        "x,y,z\n0,0,0\n0.1,NaN,0\n",
         &["nan.csv:3", "not finite"],
     );
 }
