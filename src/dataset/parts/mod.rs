@@ -83,6 +83,12 @@ fn openings(span: f64, n: usize, bar: f64) -> (Vec<f64>, f64) {
     (centres, width)
 }
 
+/// `drawn` reduced until `fits` accepts it (0 always fits): bar and board counts that leave no
+/// opening too small.
+fn largest_fitting(drawn: usize, fits: impl Fn(usize) -> bool) -> usize {
+    (1..=drawn).rev().find(|&n| fits(n)).unwrap_or(0)
+}
+
 /// A value drawn uniformly from `[lo, hi]`, rounded to the millimetre so files stay short.
 fn uniform_mm(rng: &mut impl Rng, lo: f64, hi: f64) -> f64 {
     (rng.random_range(lo..=hi) * 1000.0).round() / 1000.0

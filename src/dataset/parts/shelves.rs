@@ -3,7 +3,7 @@
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use super::{centred_box, openings, uniform_mm};
+use super::{centred_box, largest_fitting, openings, uniform_mm};
 use crate::dataset::CellGrid;
 
 /// An open-front cabinet, front at +z. Ranges: width 0.35–0.8 m, height 0.3–0.9 m, depth 0.2–0.4 m,
@@ -36,14 +36,8 @@ impl ShelfParams {
         let fits = |span: f64, n: usize| {
             (span - (n + 2) as f64 * panel_m) / (n + 1) as f64 >= MIN_COMPARTMENT_M
         };
-        let mut boards = rng.random_range(0..=3);
-        while boards > 0 && !fits(height_m, boards) {
-            boards -= 1;
-        }
-        let mut dividers = rng.random_range(0..=2);
-        while dividers > 0 && !fits(width_m, dividers) {
-            dividers -= 1;
-        }
+        let boards = largest_fitting(rng.random_range(0..=3), |n| fits(height_m, n));
+        let dividers = largest_fitting(rng.random_range(0..=2), |n| fits(width_m, n));
         Self {
             width_m,
             height_m,

@@ -3,7 +3,7 @@
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use super::{centred_box, openings, uniform_mm};
+use super::{centred_box, largest_fitting, openings, uniform_mm};
 use crate::dataset::CellGrid;
 
 /// A window frame in the x–y plane. Ranges: width 0.9–2.0 m, height 0.8–1.8 m, depth 0.05–0.12 m,
@@ -39,14 +39,8 @@ impl WindowParams {
         let fits = |span: f64, bars: usize| {
             (span - 2.0 * frame_bar_m - bars as f64 * inner_bar_m) / (bars + 1) as f64 >= MIN_PANE_M
         };
-        let mut mullions = rng.random_range(0..=3);
-        while mullions > 0 && !fits(width_m, mullions) {
-            mullions -= 1;
-        }
-        let mut transoms = rng.random_range(0..=2);
-        while transoms > 0 && !fits(height_m, transoms) {
-            transoms -= 1;
-        }
+        let mullions = largest_fitting(rng.random_range(0..=3), |n| fits(width_m, n));
+        let transoms = largest_fitting(rng.random_range(0..=2), |n| fits(height_m, n));
         Self {
             width_m,
             height_m,
