@@ -15,7 +15,7 @@ use super::positive_f64;
 
 #[derive(Debug, Args)]
 pub struct MetricsArgs {
-    /// Part mesh (.obj, .stl or .ply).
+    /// Part mesh (.obj, .stl, .ply, or the authors' .npz with mesh_vertices/mesh_faces).
     #[arg(long)]
     mesh: PathBuf,
     /// Path to evaluate (.txt PaintNet in mm, .csv or .npy in m).

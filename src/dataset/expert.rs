@@ -6,7 +6,9 @@
 //! spray width and the overlap), joined by turnarounds beyond the region's edges wherever that
 //! space is free (outside the part). Deposit points lie on the surface; the spray direction is
 //! against the surface normal, tilted towards the gun side (+z) when the nozzle would otherwise
-//! sit inside the part (narrow cavities, pane edges). Regions are painted in a fixed order
+//! sit inside the part (narrow cavities, pane edges), and on horizontal faces (tops, bottoms) by
+//! at least `horizontal_tilt_deg` so that an arm in front can reach over and under. Regions are
+//! painted in a fixed order
 //! (front, top, right, bottom, left, back; outermost plane first; then top to bottom, left to
 //! right), so the order is consistent across the parts of a category.
 
@@ -30,6 +32,9 @@ pub struct ExpertOptions {
     pub overshoot_m: f64,
     /// Pose spacing after resampling, in normalised units (the datasets' 0.05).
     pub pose_spacing_normalised: f64,
+    /// Least tilt of the spray towards the gun side on horizontal faces (tops and bottoms, normal
+    /// ±y), degrees: a painter reaches over or under a hung part at an angle, not straight down.
+    pub horizontal_tilt_deg: f64,
 }
 
 impl Default for ExpertOptions {
@@ -40,6 +45,7 @@ impl Default for ExpertOptions {
             overlap: 0.5,
             overshoot_m: 0.05,
             pose_spacing_normalised: 0.05,
+            horizontal_tilt_deg: 45.0,
         }
     }
 }
@@ -156,10 +162,15 @@ fn region_stroke(
         }
     };
     let tilt_possible = n.dot(&GUN_SIDE).abs() < 1.0 - 1e-9;
+    let least_tilt = if region.axis == 1 {
+        options.horizontal_tilt_deg
+    } else {
+        0.0
+    };
     let towards_nozzle = TILTS_DEG
         .iter()
         .take(if tilt_possible { TILTS_DEG.len() } else { 1 })
-        .map(|&t| spray_from(t))
+        .map(|&t| spray_from(t.max(least_tilt)))
         .find(|w| {
             probes
                 .iter()

@@ -1,8 +1,10 @@
-//! Reading part meshes from OBJ, STL (ASCII and binary) and PLY (ASCII and binary), and writing OBJ.
+//! Reading part meshes from OBJ, STL (ASCII and binary), PLY (ASCII and binary) and the authors'
+//! NPZ (`mesh_vertices`, `mesh_faces`), and writing OBJ.
 //!
 //! The format follows the file extension. Readers return raw vertices and faces; [`read_mesh`]
 //! converts them to metres and validates them into a [`TriMesh`], naming the file in every error.
 
+mod npz;
 mod obj;
 mod ply;
 mod stl;
@@ -29,7 +31,7 @@ pub enum MeshFileError {
         source: std::io::Error,
     },
     /// The extension names no supported format.
-    #[error("{path}: unsupported mesh format (expected .obj, .stl or .ply)", path = path.display())]
+    #[error("{path}: unsupported mesh format (expected .obj, .stl, .ply or .npz)", path = path.display())]
     UnsupportedFormat {
         /// The file.
         path: PathBuf,
@@ -108,6 +110,7 @@ pub fn read_mesh(path: &Path, options: &MeshReadOptions) -> Result<TriMesh, Mesh
         Some("obj") => obj::parse(&bytes),
         Some("stl") => stl::parse(&bytes),
         Some("ply") => ply::parse(&bytes),
+        Some("npz") => npz::parse(&bytes),
         _ => return Err(MeshFileError::UnsupportedFormat { path: path.into() }),
     }
     .map_err(|e| MeshFileError::Parse {
@@ -277,6 +280,57 @@ mod tests {
         let p = write(dir.path(), "b.ply", &bin);
         let m = read_mesh(&p, &opts).unwrap();
         assert!((m.total_area() - 2.0).abs() < 1e-12);
+    }
+
+    /// An NPY file written by hand: magic, version 1.0, a padded header dict, little-endian data.
+    fn npy(descr: &str, shape: (usize, usize), data: &[u8]) -> Vec<u8> {
+        let mut header = format!(
+            "{{'descr': '{descr}', 'fortran_order': False, 'shape': ({}, {}), }}",
+            shape.0, shape.1
+        );
+        while (10 + header.len() + 1) % 64 != 0 {
+            header.push(' ');
+        }
+        header.push('\n');
+        let mut out = b"\x93NUMPY\x01\x00".to_vec();
+        out.extend_from_slice(&(header.len() as u16).to_le_bytes());
+        out.extend_from_slice(header.as_bytes());
+        out.extend_from_slice(data);
+        out
+    }
+
+    fn npz(arrays: &[(&str, Vec<u8>)]) -> Vec<u8> {
+        let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
+        let options = zip::write::SimpleFileOptions::default()
+            .compression_method(zip::CompressionMethod::Deflated);
+        for (name, bytes) in arrays {
+            zip.start_file(*name, options).unwrap();
+            zip.write_all(bytes).unwrap();
+        }
+        zip.finish().unwrap().into_inner()
+    }
+
+    #[test]
+    fn npz_with_mesh_arrays() {
+        let dir = tempfile::tempdir().unwrap();
+        let vertices: Vec<u8> = [0.0f32, 0.0, 0.0, 100.0, 0.0, 0.0, 0.0, 100.0, 0.0]
+            .iter()
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
+        let faces: Vec<u8> = [0i64, 1, 2].iter().flat_map(|v| v.to_le_bytes()).collect();
+        let bytes = npz(&[
+            ("mesh_vertices.npy", npy("<f4", (3, 3), &vertices)),
+            ("mesh_faces.npy", npy("<i8", (1, 3), &faces)),
+        ]);
+        let p = write(dir.path(), "sample.npz", &bytes);
+        let mesh = read_mesh(&p, &MeshReadOptions::default()).unwrap();
+        assert_eq!(mesh.num_faces(), 1);
+        assert!(
+            (mesh.total_area() - 0.005).abs() < 1e-12,
+            "half of 0.1 m × 0.1 m"
+        );
+        let e = error_text("other.npz", &npz(&[("traj.npy", npy("<f8", (0, 3), &[]))]));
+        assert!(e.contains("mesh_vertices"), "{e}");
     }
 
     fn error_text(name: &str, content: &[u8]) -> String {
