@@ -39,6 +39,12 @@ pub fn write_atomically(
     }
 }
 
+/// Writes `value` as pretty-printed JSON with a final newline, atomically.
+pub fn write_json_atomically(path: &Path, value: &impl serde::Serialize) -> io::Result<()> {
+    let text = serde_json::to_string_pretty(value).map_err(io::Error::other)?;
+    write_atomically(path, |w| writeln!(w, "{text}"))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

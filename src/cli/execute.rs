@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::Args;
-use covsim::atomic_write::write_atomically;
+use covsim::atomic_write::{write_atomically, write_json_atomically};
 use covsim::scene::Scene;
 use covsim::sim::program::{ExecutionReport, ProgramRun, load_part, run_program};
 use covsim::trajectory::{PathFormat, read_path};
@@ -48,9 +48,7 @@ pub fn run(a: &ExecuteArgs) -> anyhow::Result<()> {
     let csv = a.out.join("executed.csv");
     write_executed_csv(&csv, &run).with_context(|| csv.display().to_string())?;
     let json = a.out.join("report.json");
-    let text = serde_json::to_string_pretty(&run.report)?;
-    write_atomically(&json, |w| writeln!(w, "{text}"))
-        .with_context(|| json.display().to_string())?;
+    write_json_atomically(&json, &run.report).with_context(|| json.display().to_string())?;
     print_report(&run.report);
     println!("wrote {} and {}", csv.display(), json.display());
     Ok(())

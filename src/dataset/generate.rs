@@ -17,7 +17,7 @@ use super::expert::{ExpertOptions, plan_expert_path};
 use super::layout::DatasetError;
 use super::parts::PartParams;
 use super::splits::{GeometryShift, geometry_features, geometry_shift, train_test_split};
-use crate::atomic_write::write_atomically;
+use crate::atomic_write::{write_atomically, write_json_atomically};
 use crate::geometry::{
     Normalization, PointCloudOptions, ScaleSource, TriMesh, sample_point_cloud, save_obj,
 };
@@ -134,10 +134,9 @@ fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> DatasetError + '_ {
     }
 }
 
-/// Writes a JSON value atomically, pretty-printed with a final newline.
+/// Writes a JSON value atomically.
 fn write_json(path: &Path, value: &impl Serialize) -> Result<(), DatasetError> {
-    let text = serde_json::to_string_pretty(value).expect("serialisable");
-    write_atomically(path, |w| writeln!(w, "{text}")).map_err(io_error(path))
+    write_json_atomically(path, value).map_err(io_error(path))
 }
 
 /// Writes a float32 `(N, 3)` NPY point cloud atomically.
