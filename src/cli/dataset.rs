@@ -153,7 +153,7 @@ fn info(a: &InfoArgs) -> anyhow::Result<()> {
             })
             .collect::<anyhow::Result<_>>()?;
         let n = stats.len().max(1) as f64;
-        let scale = covsim::dataset::quality::category_from_name(&c.name)
+        let scale = Category::from_name(&c.name)
             .map_or("n/a".to_string(), |k| format!("{:.3}", k.scale_mm()));
         // Mean Mahalanobis distance of the in-domain and the shifted test parts.
         let distances = c.geometry_shift.as_ref().map_or("n/a".to_string(), |s| {

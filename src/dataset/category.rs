@@ -41,6 +41,11 @@ impl Category {
         self.scale_mm() * 1e-3
     }
 
+    /// The category a (folder) name stands for, if any.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|c| c.name() == name)
+    }
+
     /// Lower-case name, as used in folder names.
     pub fn name(self) -> &'static str {
         match self {

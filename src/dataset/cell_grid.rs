@@ -416,17 +416,6 @@ mod tests {
         }
     }
 
-    /// Volume by the divergence theorem: positive only if the normals point outwards.
-    fn signed_volume(m: &TriMesh) -> f64 {
-        m.faces()
-            .iter()
-            .map(|f| {
-                let [a, b, c] = f.map(|i| m.vertices()[i as usize].coords);
-                a.dot(&b.cross(&c)) / 6.0
-            })
-            .sum()
-    }
-
     #[test]
     fn open_box_is_watertight_with_the_right_volume_and_area() {
         // A 1 × 0.8 × 0.6 tub, walls 0.05 thick, open at +z.
@@ -438,7 +427,7 @@ mod tests {
         assert_watertight(&m);
         let expected_volume = 1.0 * 0.8 * 0.6 - 0.9 * 0.7 * 0.55;
         assert!((g.volume() - expected_volume).abs() < 1e-12);
-        assert!((signed_volume(&m) - expected_volume).abs() < 1e-9);
+        assert!((m.signed_volume() - expected_volume).abs() < 1e-9);
         let outer = 2.0 * (1.0 * 0.8 + 1.0 * 0.6 + 0.8 * 0.6) - 0.9 * 0.7;
         let inner = 0.9 * 0.7 + 2.0 * 0.55 * (0.9 + 0.7);
         assert!((m.total_area() - outer - inner).abs() < 1e-9);

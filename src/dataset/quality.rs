@@ -49,7 +49,7 @@ pub fn sample_quality(
     spray_radius: f64,
 ) -> Result<SampleQuality, DatasetError> {
     let sample = category_dir.load(id)?;
-    let source = category_from_name(&category_dir.name)
+    let source = Category::from_name(&category_dir.name)
         .map_or(ScaleSource::PartRadius, ScaleSource::Category);
     let norm = Normalization::of_mesh(&sample.mesh, source);
     let m = geometric_metrics(
@@ -89,11 +89,6 @@ pub fn sample_quality(
         length_m: m.length.within_strokes_m,
         deposit_points_inside,
     })
-}
-
-/// The category a folder name stands for, if any.
-pub fn category_from_name(name: &str) -> Option<Category> {
-    Category::ALL.into_iter().find(|c| c.name() == name)
 }
 
 /// Per-category aggregate of [`SampleQuality`].

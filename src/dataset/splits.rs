@@ -16,14 +16,7 @@ pub const FEATURE_NAMES: [&str; 5] = ["size_x_m", "size_y_m", "size_z_m", "area_
 /// (divergence theorem; meaningful for closed meshes).
 pub fn geometry_features(mesh: &TriMesh) -> [f64; 5] {
     let (lo, hi) = mesh.bounds();
-    let volume: f64 = mesh
-        .faces()
-        .iter()
-        .map(|f| {
-            let [a, b, c] = f.map(|i| mesh.vertices()[i as usize].coords);
-            a.dot(&b.cross(&c)) / 6.0
-        })
-        .sum();
+    let volume = mesh.signed_volume();
     [
         hi.x - lo.x,
         hi.y - lo.y,

@@ -109,7 +109,7 @@ impl TriMesh {
                 });
             }
         }
-        let (lo, hi) = bounds(&vertices);
+        let (lo, hi) = point_bounds(&vertices);
         let min_area = DEGENERATE_RELATIVE_AREA * (hi - lo).norm_squared();
         let is_degenerate = |f: &[u32; 3]| {
             f[0] == f[1]
@@ -206,7 +206,18 @@ impl TriMesh {
 
     /// Axis-aligned bounds `(min, max)`.
     pub fn bounds(&self) -> (Point3<f64>, Point3<f64>) {
-        bounds(&self.vertices)
+        point_bounds(&self.vertices)
+    }
+
+    /// Enclosed volume by the divergence theorem, m³: positive when the normals point outwards,
+    /// meaningful for closed meshes.
+    pub fn signed_volume(&self) -> f64 {
+        (0..self.num_faces())
+            .map(|i| {
+                let [a, b, c] = self.triangle(i).map(|v| v.coords);
+                a.dot(&b.cross(&c)) / 6.0
+            })
+            .sum()
     }
 
     /// The same mesh with every vertex mapped by `f` (which must keep it finite and non-degenerate,
@@ -231,7 +242,8 @@ fn triangle_area([a, b, c]: &[Point3<f64>; 3]) -> f64 {
     0.5 * (b - a).cross(&(c - a)).norm()
 }
 
-fn bounds(points: &[Point3<f64>]) -> (Point3<f64>, Point3<f64>) {
+/// Axis-aligned bounds `(min, max)` of a point set (infinite, inverted bounds when it is empty).
+pub fn point_bounds(points: &[Point3<f64>]) -> (Point3<f64>, Point3<f64>) {
     let inf = f64::INFINITY;
     points.iter().fold(
         (Point3::new(inf, inf, inf), Point3::new(-inf, -inf, -inf)),

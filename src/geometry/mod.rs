@@ -10,7 +10,7 @@ pub mod primitives;
 pub mod sampling;
 
 pub use bvh::MeshBvh;
-pub use mesh::{DegenerateFaces, MeshError, TriMesh};
+pub use mesh::{DegenerateFaces, MeshError, TriMesh, point_bounds};
 pub use mesh_io::{MeshFileError, MeshReadOptions, read_mesh, save_obj};
 pub use normalization::{Normalization, ScaleSource};
 pub use point_grid::PointGrid;

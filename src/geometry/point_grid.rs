@@ -3,6 +3,8 @@
 
 use nalgebra::{Point3, Vector3};
 
+use super::point_bounds;
+
 /// Points bucketed into cubic cells, stored cell by cell (compressed rows).
 pub struct PointGrid {
     points: Vec<Point3<f64>>,
@@ -23,11 +25,7 @@ impl PointGrid {
     /// more than a few cells per point). `min_cell` must be positive; `points` may be empty.
     pub fn new(points: Vec<Point3<f64>>, min_cell: f64) -> Self {
         assert!(min_cell > 0.0, "grid cell must be positive, got {min_cell}");
-        let inf = f64::INFINITY;
-        let (lo, hi) = points.iter().fold(
-            (Point3::new(inf, inf, inf), Point3::new(-inf, -inf, -inf)),
-            |(lo, hi), p| (lo.inf(p), hi.sup(p)),
-        );
+        let (lo, hi) = point_bounds(&points);
         let (origin, extent) = if points.is_empty() {
             (Point3::origin(), Vector3::zeros())
         } else {

@@ -3,7 +3,7 @@
 use nalgebra::Point3;
 use serde::Serialize;
 
-use crate::geometry::PointGrid;
+use crate::geometry::{PointGrid, point_bounds};
 
 /// Both forms of the PCD, plus the two directed means they are built from.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -28,11 +28,7 @@ fn directed_sum(from: &[Point3<f64>], to: &PointGrid) -> f64 {
 
 /// Grid cell for nearest-neighbour search: about one point per cell on a surface-like set.
 fn nearest_cell(points: &[Point3<f64>]) -> f64 {
-    let inf = f64::INFINITY;
-    let (lo, hi) = points.iter().fold(
-        (Point3::new(inf, inf, inf), Point3::new(-inf, -inf, -inf)),
-        |(lo, hi), p| (lo.inf(p), hi.sup(p)),
-    );
+    let (lo, hi) = point_bounds(points);
     let diag = (hi - lo).norm();
     (diag / (points.len() as f64).sqrt()).max(1e-9)
 }
