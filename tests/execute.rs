@@ -19,6 +19,7 @@ fn straight_stroke_is_tracked_within_two_millimetres() {
     let joints = solve_path(
         &robot,
         &targets,
+        &[0..targets.len()],
         &[0.0, 0.0, 0.0, 0.0, -0.5, 0.0],
         &IkOptions::default(),
     );
@@ -29,6 +30,7 @@ fn straight_stroke_is_tracked_within_two_millimetres() {
         transition_speed_m_s: 0.8,
         joint_speed_share: 0.8,
         joint_acceleration_rad_s2: 5.0,
+        prismatic_acceleration_m_s2: 1.0,
     };
     let timed = time_parameterise(&robot, &joints.positions, &tcp, &[false; 200], &options);
     let cell = build_cell(&urdf, &robot, &ServoOptions::default()).unwrap();

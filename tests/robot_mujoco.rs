@@ -8,9 +8,9 @@ use mujoco_rs::wrappers::mj_model::MjtObjBase;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-#[test]
-fn fk_agrees_with_mujoco_on_random_configurations() {
-    let urdf = Path::new(env!("CARGO_MANIFEST_DIR")).join("robots/irb6700_205_280.urdf");
+/// Compares the nozzle pose of covsim's FK with MuJoCo's on 200 random configurations of `file`.
+fn fk_agrees_with_mujoco(file: &str) {
+    let urdf = Path::new(env!("CARGO_MANIFEST_DIR")).join("robots").join(file);
     let arm = RobotModel::from_urdf(&urdf, "nozzle").unwrap();
     let model = MjModel::from_xml(&urdf).expect("MuJoCo loads the URDF");
     assert_eq!(
@@ -42,6 +42,16 @@ fn fk_agrees_with_mujoco_on_random_configurations() {
         assert!(dr < 1e-9, "orientation differs by {dr} at {q:?}");
         worst = worst.max(dp);
     }
-    eprintln!("largest nozzle position difference over 200 configurations: {worst:e} m");
+    eprintln!("{file}: largest nozzle position difference over 200 configurations: {worst:e} m");
     assert!(worst < 1e-6, "nozzle position differs by up to {worst} m");
+}
+
+#[test]
+fn fk_agrees_with_mujoco_on_random_configurations() {
+    fk_agrees_with_mujoco("irb6700_205_280.urdf");
+}
+
+#[test]
+fn fk_of_the_arm_on_its_rail_agrees_with_mujoco() {
+    fk_agrees_with_mujoco("irb6700_205_280_rail.urdf");
 }

@@ -54,6 +54,7 @@ pub fn run(urdf: &Path, program_s: f64) -> Result<ExecuteBenchReport, SimError> 
     let joints = solve_path(
         &robot,
         &targets,
+        &[0..targets.len()],
         &[0.0, 0.0, 0.0, 0.0, -0.5, 0.0],
         &IkOptions::default(),
     );
@@ -63,6 +64,7 @@ pub fn run(urdf: &Path, program_s: f64) -> Result<ExecuteBenchReport, SimError> 
         transition_speed_m_s: 0.4,
         joint_speed_share: 0.8,
         joint_acceleration_rad_s2: 5.0,
+        prismatic_acceleration_m_s2: 1.0,
     };
     let timed = time_parameterise(&robot, &joints.positions, &tcp, &transitions, &timing);
     let cell = build_cell(urdf, &robot, &ServoOptions::default())?;

@@ -119,11 +119,23 @@ fn print_report(r: &ExecutionReport) {
     row(
         "collisions",
         format!(
-            "{} checked steps, links {:?}",
-            r.collision_steps, r.colliding_links
+            "{} checked steps ({} while painting), links {:?}",
+            r.collision_steps, r.collision_steps_painting, r.colliding_links
         ),
     );
-    row("joint-limit events", r.joint_limit_events.to_string());
+    row(
+        "joint-limit events",
+        if r.joint_limit_excursions.is_empty() {
+            r.joint_limit_events.to_string()
+        } else {
+            let joints: Vec<String> = r
+                .joint_limit_excursions
+                .iter()
+                .map(|(name, e)| format!("{name} by {e:.2e}"))
+                .collect();
+            format!("{} steps ({})", r.joint_limit_events, joints.join(", "))
+        },
+    );
     row(
         "simulation",
         format!(

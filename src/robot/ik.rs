@@ -25,8 +25,17 @@ pub struct IkOptions {
     pub seed_gain: f64,
     /// Largest change of one joint per iteration, rad.
     pub max_step_rad: f64,
+    /// Solutions keep this far inside every joint range (rad, or m for prismatic joints), so
+    /// that a servo tracking a path along a limit does not overshoot it.
+    pub limit_margin: f64,
     /// A change of any joint larger than this between consecutive poses is reported as a jump, rad.
     pub jump_threshold_rad: f64,
+    /// Extra starting configurations tried for a stroke whose continuation from the previous
+    /// stroke leaves poses unsolved (the seeded solver can end in a local minimum, typically a
+    /// wrist pinned at a limit, where another branch reaches every pose).
+    pub stroke_restarts: usize,
+    /// Seed of the restart configurations (drawn uniformly inside the joint ranges).
+    pub restart_seed: u64,
 }
 
 impl Default for IkOptions {
@@ -39,7 +48,10 @@ impl Default for IkOptions {
             centring_gain: 0.02,
             seed_gain: 0.05,
             max_step_rad: 0.2,
+            limit_margin: 2e-3,
             jump_threshold_rad: 0.35,
+            stroke_restarts: 12,
+            restart_seed: 0,
         }
     }
 }
@@ -158,7 +170,8 @@ pub fn solve_pose(
         }
         q += dq;
         for (i, j) in model.joints.iter().enumerate() {
-            q[i] = q[i].clamp(j.lower, j.upper);
+            let margin = options.limit_margin.min(0.25 * (j.upper - j.lower));
+            q[i] = q[i].clamp(j.lower + margin, j.upper - margin);
         }
         if iteration + 1 == options.max_iterations {
             let (p, a) = spray_axis(model, q.as_slice());
@@ -190,39 +203,123 @@ impl JointPath {
     }
 }
 
-/// Solves a sequence of nozzle poses (root frame), each seeded from the previous solution; the
-/// first from `start`.
-pub fn solve_path(
+/// One stroke solved from one starting configuration.
+struct StrokeSolution {
+    positions: Vec<Vec<f64>>,
+    failures: Vec<(usize, IkError)>,
+    jumps: Vec<usize>,
+}
+
+/// Solves the poses `range` of `targets` in order, each seeded from the previous solution and
+/// the first from `seed`; gives up once more than `give_up_after` poses failed.
+fn solve_stroke(
     model: &RobotModel,
     targets: &[(Point3<f64>, Unit<Vector3<f64>>)],
-    start: &[f64],
+    range: std::ops::Range<usize>,
+    seed: &[f64],
+    give_up_after: usize,
     options: &IkOptions,
-) -> JointPath {
-    let mut positions = Vec::with_capacity(targets.len());
-    let mut failures = Vec::new();
-    let mut jumps = Vec::new();
-    let mut seed = start.to_vec();
-    for (i, (p, d)) in targets.iter().enumerate() {
+) -> Option<StrokeSolution> {
+    let mut out = StrokeSolution {
+        positions: Vec::with_capacity(range.len()),
+        failures: Vec::new(),
+        jumps: Vec::new(),
+    };
+    let mut seed = seed.to_vec();
+    let first = range.start;
+    for i in range {
+        let (p, d) = &targets[i];
         match solve_pose(model, p, d, &seed, options) {
             Ok(q) => {
-                if i > 0
+                if i > first
                     && q.iter()
                         .zip(&seed)
                         .any(|(a, b)| (a - b).abs() > options.jump_threshold_rad)
                 {
-                    jumps.push(i);
+                    out.jumps.push(i);
                 }
                 seed = q;
             }
-            Err(e) => failures.push((i, e)),
+            Err(e) => {
+                out.failures.push((i, e));
+                if out.failures.len() > give_up_after {
+                    return None;
+                }
+            }
         }
-        positions.push(seed.clone());
+        out.positions.push(seed.clone());
     }
-    JointPath {
-        positions,
-        failures,
-        jumps,
+    Some(out)
+}
+
+/// Solves a sequence of nozzle poses (root frame) stroke by stroke. Within a stroke every pose
+/// is seeded from the previous solution (continuity); a stroke starts from the end of the
+/// previous one, and where that leaves poses unsolved, from up to
+/// [`IkOptions::stroke_restarts`] other configurations, keeping the start that solves the most
+/// poses (ties: the one nearest the previous configuration). `strokes` are consecutive ranges
+/// covering `targets`; the first stroke is seeded from `start`.
+pub fn solve_path(
+    model: &RobotModel,
+    targets: &[(Point3<f64>, Unit<Vector3<f64>>)],
+    strokes: &[std::ops::Range<usize>],
+    start: &[f64],
+    options: &IkOptions,
+) -> JointPath {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(options.restart_seed);
+    let mut path = JointPath {
+        positions: Vec::with_capacity(targets.len()),
+        failures: Vec::new(),
+        jumps: Vec::new(),
+    };
+    let mut previous = start.to_vec();
+    for range in strokes {
+        let distance = |q: &[f64]| -> f64 {
+            q.iter()
+                .zip(&previous)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max)
+        };
+        let mut best = solve_stroke(model, targets, range.clone(), &previous, usize::MAX, options)
+            .expect("no give-up limit");
+        let mut best_distance = best.positions.first().map_or(0.0, |q| distance(q));
+        for _ in 0..options.stroke_restarts {
+            if best.failures.is_empty() {
+                break;
+            }
+            let seed: Vec<f64> = model
+                .joints
+                .iter()
+                .map(|j| {
+                    let (lo, hi) = (j.lower.max(-std::f64::consts::PI), j.upper.min(std::f64::consts::PI));
+                    rng.random_range(lo..hi)
+                })
+                .collect();
+            // The start pose alone first: most random configurations fail it.
+            let Ok(first) = solve_pose(model, &targets[range.start].0, &targets[range.start].1, &seed, options)
+            else {
+                continue;
+            };
+            if let Some(candidate) =
+                solve_stroke(model, targets, range.clone(), &first, best.failures.len(), options)
+            {
+                let d = distance(&candidate.positions[0]);
+                if candidate.failures.len() < best.failures.len()
+                    || (candidate.failures.len() == best.failures.len() && d < best_distance)
+                {
+                    best = candidate;
+                    best_distance = d;
+                }
+            }
+        }
+        if let Some(last) = best.positions.last() {
+            previous = last.clone();
+        }
+        path.positions.extend(best.positions);
+        path.failures.extend(best.failures);
+        path.jumps.extend(best.jumps);
     }
+    path
 }
 
 #[cfg(test)]
@@ -290,6 +387,7 @@ mod tests {
         let path = solve_path(
             &m,
             &targets,
+            &[0..targets.len()],
             &[0.0, 0.0, 0.0, 0.0, -0.5, 0.0],
             &IkOptions::default(),
         );
@@ -310,5 +408,39 @@ mod tests {
             largest_step < 0.02,
             "largest joint step between 4 mm poses: {largest_step} rad"
         );
+    }
+
+    #[test]
+    fn a_stroke_stuck_at_a_joint_limit_is_restarted_from_another_configuration() {
+        let m = arm();
+        // Seeded at joint 1 = −160°, the short way to a stroke at +160° crosses ±180°, where
+        // joint 1 stops at −170°: the continuation is stuck, another start is not.
+        let seed = [(-160f64).to_radians(), 0.0, 0.0, 0.0, -0.5, 0.0];
+        let (c, s) = (160f64.to_radians().cos(), 160f64.to_radians().sin());
+        let down = Unit::new_normalize(Vector3::new(0.0, 0.0, -1.0));
+        let targets: Vec<_> = (0..20)
+            .map(|i| {
+                let r = 1.8 + 0.01 * i as f64;
+                (Point3::new(r * c, r * s, 1.2), down)
+            })
+            .collect();
+        let strokes = [0..targets.len()];
+        let stuck = solve_path(
+            &m,
+            &targets,
+            &strokes,
+            &seed,
+            &IkOptions {
+                stroke_restarts: 0,
+                ..Default::default()
+            },
+        );
+        assert_eq!(stuck.failures.len(), targets.len(), "continuation alone is stuck");
+        let restarted = solve_path(&m, &targets, &strokes, &seed, &IkOptions::default());
+        assert!(restarted.failures.is_empty(), "{:?}", restarted.failures.first());
+        assert!(restarted.jumps.is_empty(), "jumps at {:?}", restarted.jumps);
+        for q in &restarted.positions {
+            assert!(m.within_limits(q));
+        }
     }
 }

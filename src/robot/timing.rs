@@ -15,8 +15,10 @@ pub struct TimingOptions {
     pub transition_speed_m_s: f64,
     /// Share of each joint's speed limit that may be used.
     pub joint_speed_share: f64,
-    /// Joint acceleration limit, rad/s² (every joint).
+    /// Acceleration limit of every revolute joint, rad/s².
     pub joint_acceleration_rad_s2: f64,
+    /// Acceleration limit of every prismatic joint (a rail), m/s².
+    pub prismatic_acceleration_m_s2: f64,
 }
 
 /// A timed joint path.
@@ -95,7 +97,14 @@ pub fn time_parameterise(
     // Acceleration limits: where the velocity change between neighbouring segments (or from and to
     // rest at the ends) is too fast, stretch both segments; stretching only slows joints down, so
     // the velocity limits stay satisfied.
-    let amax = options.joint_acceleration_rad_s2;
+    let amax: Vec<f64> = model
+        .joints
+        .iter()
+        .map(|j| match j.kind {
+            super::JointKind::Revolute => options.joint_acceleration_rad_s2,
+            super::JointKind::Prismatic => options.prismatic_acceleration_m_s2,
+        })
+        .collect();
     for _ in 0..MAX_PASSES {
         let v = velocities(positions, &dt);
         let mut changed = false;
@@ -104,15 +113,16 @@ pub fn time_parameterise(
             let (before, after) = (k.checked_sub(1), (k < n - 1).then_some(k));
             let span = 0.5 * (before.map_or(0.0, |i| dt[i]) + after.map_or(0.0, |i| dt[i]));
             let dof = positions[0].len();
+            // The largest acceleration as a share of its joint's limit.
             let worst = (0..dof)
                 .map(|j| {
                     let vb = before.map_or(0.0, |i| v[i][j]);
                     let va = after.map_or(0.0, |i| v[i][j]);
-                    (va - vb).abs() / span
+                    (va - vb).abs() / span / amax[j]
                 })
                 .fold(0.0, f64::max);
-            if worst > amax * (1.0 + 1e-9) {
-                let stretch = (worst / amax).sqrt().min(1.5);
+            if worst > 1.0 + 1e-9 {
+                let stretch = worst.sqrt().min(1.5);
                 for i in [before, after].into_iter().flatten() {
                     dt[i] *= stretch;
                 }
@@ -178,6 +188,7 @@ mod tests {
             transition_speed_m_s: 0.8,
             joint_speed_share: 0.8,
             joint_acceleration_rad_s2: 5.0,
+            prismatic_acceleration_m_s2: 1.0,
         };
         let timed = time_parameterise(&m, &positions, &tcp, &transition, &options);
         let dt: Vec<f64> = timed.times_s.windows(2).map(|w| w[1] - w[0]).collect();

@@ -73,8 +73,11 @@ pub struct RobotConfig {
     pub tool_link: String,
     /// Pose of the robot's root link in the world.
     pub base: PoseConfig,
-    /// Joint positions before the program starts, degrees (or mm for prismatic joints).
+    /// Revolute joint positions before the program starts, in joint order, degrees.
     pub home_deg: Vec<f64>,
+    /// Prismatic joint positions (a rail) before the program starts, in joint order, mm.
+    #[serde(default)]
+    pub home_mm: Vec<f64>,
 }
 
 /// Where the part comes from.
@@ -154,8 +157,15 @@ pub struct MotionConfig {
     pub transition_speed_mm_s: f64,
     /// Share of the URDF's joint speed limits the program may use (0–1].
     pub joint_speed_share: f64,
-    /// Joint acceleration limit, deg/s² (the same for every joint).
+    /// Joint acceleration limit, deg/s² (the same for every revolute joint).
     pub joint_acceleration_deg_s2: f64,
+    /// Acceleration limit of prismatic joints (a rail), mm/s².
+    #[serde(default = "default_prismatic_acceleration")]
+    pub prismatic_acceleration_mm_s2: f64,
+}
+
+fn default_prismatic_acceleration() -> f64 {
+    1000.0
 }
 
 /// Simulation settings.
@@ -197,6 +207,7 @@ impl Default for Scene {
                     rpy_deg: [0.0; 3],
                 },
                 home_deg: vec![0.0, 0.0, 0.0, 0.0, -30.0, 0.0],
+                home_mm: Vec::new(),
             },
             part: PartConfig {
                 source: PartSource::Procedural {
@@ -221,6 +232,7 @@ impl Default for Scene {
                 transition_speed_mm_s: 800.0,
                 joint_speed_share: 0.8,
                 joint_acceleration_deg_s2: 300.0,
+                prismatic_acceleration_mm_s2: default_prismatic_acceleration(),
             },
             sim: SimConfig {
                 timestep_s: 0.002,
@@ -282,6 +294,10 @@ impl Scene {
                 "motion.joint_acceleration_deg_s2",
                 self.motion.joint_acceleration_deg_s2,
             ),
+            (
+                "motion.prismatic_acceleration_mm_s2",
+                self.motion.prismatic_acceleration_mm_s2,
+            ),
             ("sim.timestep_s", self.sim.timestep_s),
             ("sim.servo_bandwidth_hz", self.sim.servo_bandwidth_hz),
             ("sim.servo_damping_ratio", self.sim.servo_damping_ratio),
@@ -326,7 +342,8 @@ pub fn defaults_toml() -> String {
 [robot]
 urdf = "{urdf}"            # the arm (URDF)
 tool_link = "{tool}"                                   # nozzle TCP link; its x axis is the spray axis
-home_deg = {home:?}              # joint positions before the program starts, degrees
+home_deg = {home:?}              # revolute joint positions before the program starts, degrees
+# home_mm = [0.0]                 # prismatic joints (a rail, see robots/README.md), mm
 base = {{ xyz_m = {bx:?}, rpy_deg = {br:?} }}   # root link pose in the world (rpy: URDF convention)
 
 [part]
@@ -346,7 +363,8 @@ flow_cc_min = {flow:?}             # paint flow, cm^3/min
 tcp_speed_mm_s = {tcp:?}            # nozzle speed along strokes
 transition_speed_mm_s = {trans:?}     # nozzle speed between strokes
 joint_speed_share = {share:?}          # share of the URDF joint speed limits the program may use
-joint_acceleration_deg_s2 = {acc:?}  # joint acceleration limit, every joint
+joint_acceleration_deg_s2 = {acc:?}  # acceleration limit, every revolute joint
+prismatic_acceleration_mm_s2 = {lin_acc:?}  # acceleration limit of prismatic joints (a rail)
 
 [sim]
 timestep_s = {dt:?}             # MuJoCo timestep
@@ -369,6 +387,7 @@ servo_damping_ratio = {zeta:?}     # damping ratio of every joint servo
         trans = s.motion.transition_speed_mm_s,
         share = s.motion.joint_speed_share,
         acc = s.motion.joint_acceleration_deg_s2,
+        lin_acc = s.motion.prismatic_acceleration_mm_s2,
         dt = s.sim.timestep_s,
         bw = s.sim.servo_bandwidth_hz,
         zeta = s.sim.servo_damping_ratio,

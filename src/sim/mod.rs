@@ -34,12 +34,18 @@ pub enum SimError {
     #[error("the path has no spray directions (give dx,dy,dz columns)")]
     NoDirections,
     /// The scene's home pose has the wrong length.
-    #[error("robot.home_deg has {got} values for {dof} joints")]
+    #[error(
+        "robot.home_deg has {got_deg} values for {revolute} revolute joints and robot.home_mm {got_mm} for {prismatic} prismatic joints"
+    )]
     HomeLength {
-        /// Values given.
-        got: usize,
-        /// Joints of the robot.
-        dof: usize,
+        /// Values in `home_deg`.
+        got_deg: usize,
+        /// Revolute joints of the robot.
+        revolute: usize,
+        /// Values in `home_mm`.
+        got_mm: usize,
+        /// Prismatic joints of the robot.
+        prismatic: usize,
     },
     /// MuJoCo could not build the model.
     #[error("{path}: MuJoCo: {message}", path = path.display())]

@@ -11,7 +11,7 @@ use crate::dataset::generate::{GenerateOptions, generate_part};
 use crate::dataset::layout::open_dataset;
 use crate::geometry::{MeshBvh, MeshReadOptions, TriMesh, read_mesh};
 use crate::robot::{
-    IkOptions, RobotCollider, RobotModel, TimingOptions, solve_path, time_parameterise,
+    IkOptions, JointKind, RobotCollider, RobotModel, TimingOptions, solve_path, time_parameterise,
 };
 use crate::scene::{PartSource, Scene};
 use crate::trajectory::Trajectory;
@@ -114,10 +114,15 @@ pub struct ExecutionReport {
     pub rms_tracking_error_m: f64,
     /// Simulation steps checked for collisions that had one.
     pub collision_steps: usize,
+    /// Of those, the steps while a stroke was painted (the rest are transitions between strokes).
+    pub collision_steps_painting: usize,
     /// Links that touched the part.
     pub colliding_links: Vec<String>,
     /// Steps with a joint outside its range.
     pub joint_limit_events: usize,
+    /// The joints that left their range, with the largest excursion beyond it (rad, or m for
+    /// prismatic joints).
+    pub joint_limit_excursions: Vec<(String, f64)>,
     /// Simulation steps.
     pub sim_steps: usize,
     /// Wall time of the simulation loop, s.
@@ -192,6 +197,108 @@ fn turntable_angles(
         .collect()
 }
 
+/// Where the nozzle must be for every pose of a path: the turntable angle of every stroke and
+/// the nozzle targets (position and spray axis) in the robot's root frame.
+pub struct NozzleTargets {
+    /// The robot root frame in the world.
+    pub base: Isometry3<f64>,
+    /// Turntable angle of every stroke, rad.
+    pub angles: Vec<f64>,
+    /// Nozzle position and spray axis of every pose, root frame.
+    pub targets: Vec<(Point3<f64>, Unit<Vector3<f64>>)>,
+    /// The part in the root frame at a turntable angle: pivot about the vertical through the
+    /// part's vertex mean.
+    pivot_world: Point3<f64>,
+    part_world: Isometry3<f64>,
+}
+
+impl NozzleTargets {
+    /// Computes the targets of `path` (part frame, with spray directions) on `part` in `scene`.
+    pub fn new(scene: &Scene, part: &ScenePart, path: &Trajectory) -> Result<Self, SimError> {
+        let dirs = path.directions().ok_or(SimError::NoDirections)?;
+        let base = scene.robot.base.isometry();
+        let part_world = scene.part.pose.isometry();
+        let angles = turntable_angles(path, &part_world, &base, scene.part.turntable.is_some());
+        let pivot_world = part_world * part.mesh.vertex_mean();
+        let mut this = Self {
+            base,
+            angles,
+            targets: Vec::with_capacity(path.len()),
+            pivot_world,
+            part_world,
+        };
+        // Back from the deposit point along the spray axis.
+        let standoff = scene.gun.standoff_m;
+        for (range, &angle) in path.strokes().iter().zip(&this.angles) {
+            let frame = this.part_in_root_at(angle);
+            for i in range.clone() {
+                let (p, d) = (path.points()[i], dirs[i].into_inner());
+                this.targets.push((
+                    frame * (p - d * standoff),
+                    Unit::new_normalize(frame.rotation * d),
+                ));
+            }
+        }
+        Ok(this)
+    }
+
+    /// The part frame in the robot's root frame with the turntable at `angle` (rad).
+    pub fn part_in_root_at(&self, angle: f64) -> Isometry3<f64> {
+        let pivot = self.pivot_world.coords;
+        let turn = Isometry3::from_parts(
+            Translation3::from(pivot),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), angle),
+        ) * Translation3::from(-pivot);
+        self.base.inverse() * turn * self.part_world
+    }
+}
+
+/// The scene's home configuration in the robot's joint order and units (rad, m): revolute joints
+/// from `robot.home_deg`, prismatic ones from `robot.home_mm`.
+pub fn home_configuration(scene: &Scene, robot: &RobotModel) -> Result<Vec<f64>, SimError> {
+    let revolute = robot
+        .joints
+        .iter()
+        .filter(|j| j.kind == JointKind::Revolute)
+        .count();
+    let prismatic = robot.dof() - revolute;
+    let (deg, mm) = (&scene.robot.home_deg, &scene.robot.home_mm);
+    if deg.len() != revolute || mm.len() != prismatic {
+        return Err(SimError::HomeLength {
+            got_deg: deg.len(),
+            revolute,
+            got_mm: mm.len(),
+            prismatic,
+        });
+    }
+    let (mut deg, mut mm) = (deg.iter(), mm.iter());
+    Ok(robot
+        .joints
+        .iter()
+        .map(|j| match j.kind {
+            JointKind::Revolute => deg.next().expect("counted").to_radians(),
+            JointKind::Prismatic => mm.next().expect("counted") * 1e-3,
+        })
+        .collect())
+}
+
+/// The largest excursion beyond its range of every joint that left it.
+fn limit_excursions(robot: &RobotModel, execution: &Execution) -> Vec<(String, f64)> {
+    let mut worst = vec![0.0f64; robot.dof()];
+    for step in &execution.steps {
+        for (w, (j, &q)) in worst.iter_mut().zip(robot.joints.iter().zip(&step.joints)) {
+            *w = w.max(j.lower - q).max(q - j.upper);
+        }
+    }
+    robot
+        .joints
+        .iter()
+        .zip(worst)
+        .filter(|(_, w)| *w > 1e-6)
+        .map(|(j, w)| (j.name.clone(), w))
+        .collect()
+}
+
 /// Collision checks run on every this many simulation steps.
 const COLLISION_STRIDE: usize = 10;
 
@@ -201,47 +308,13 @@ pub fn run_program(
     part: &ScenePart,
     path: &Trajectory,
 ) -> Result<ProgramRun, SimError> {
-    let dirs = path.directions().ok_or(SimError::NoDirections)?;
     let robot = RobotModel::from_urdf(&scene.robot.urdf, &scene.robot.tool_link)?;
-    if scene.robot.home_deg.len() != robot.dof() {
-        return Err(SimError::HomeLength {
-            got: scene.robot.home_deg.len(),
-            dof: robot.dof(),
-        });
-    }
-    let base = scene.robot.base.isometry();
-    let part_world = scene.part.pose.isometry();
+    let home = home_configuration(scene, &robot)?;
+    let nozzle = NozzleTargets::new(scene, part, path)?;
+    let (base, angles, targets) = (nozzle.base, &nozzle.angles, &nozzle.targets);
     let strokes = path.strokes();
-    let angles = turntable_angles(path, &part_world, &base, scene.part.turntable.is_some());
-    // The part in the robot's root frame at each turntable angle (about the vertical through its centre).
-    let pivot = part_world * part.mesh.vertex_mean();
-    let part_in_root_at = |angle: f64| {
-        let turn = Isometry3::from_parts(
-            Translation3::from(pivot.coords),
-            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), angle),
-        ) * Translation3::from(-pivot.coords);
-        base.inverse() * turn * part_world
-    };
-    // Nozzle targets in the robot's root frame: back from the deposit point along the spray axis.
-    let standoff = scene.gun.standoff_m;
-    let mut targets: Vec<(Point3<f64>, Unit<Vector3<f64>>)> = Vec::with_capacity(path.len());
-    for (range, &angle) in strokes.iter().zip(&angles) {
-        let frame = part_in_root_at(angle);
-        for i in range.clone() {
-            let (p, d) = (path.points()[i], dirs[i].into_inner());
-            targets.push((
-                frame * (p - d * standoff),
-                Unit::new_normalize(frame.rotation * d),
-            ));
-        }
-    }
-    let home: Vec<f64> = scene
-        .robot
-        .home_deg
-        .iter()
-        .map(|d| d.to_radians())
-        .collect();
-    let joints = solve_path(&robot, &targets, &home, &IkOptions::default());
+    let part_in_root_at = |angle: f64| nozzle.part_in_root_at(angle);
+    let joints = solve_path(&robot, targets, &strokes, &home, &IkOptions::default());
     let transitions: Vec<bool> = path.stroke_ids().windows(2).map(|w| w[0] != w[1]).collect();
     let tcp: Vec<Point3<f64>> = targets.iter().map(|(p, _)| *p).collect();
     let m = &scene.motion;
@@ -250,6 +323,7 @@ pub fn run_program(
         transition_speed_m_s: m.transition_speed_mm_s * 1e-3,
         joint_speed_share: m.joint_speed_share,
         joint_acceleration_rad_s2: m.joint_acceleration_deg_s2.to_radians(),
+        prismatic_acceleration_m_s2: m.prismatic_acceleration_mm_s2 * 1e-3,
     };
     let mut timed = time_parameterise(&robot, &joints.positions, &tcp, &transitions, &timing);
     // The robot waits at the end of a stroke while the turntable turns to the next stroke's angle.
@@ -276,7 +350,7 @@ pub fn run_program(
     let execution = execute(&cell, &robot, &joints.positions, &timed.times_s, 0.5);
     // One BVH per turntable angle used; each step is checked against the part as it stands then.
     let mut meshes: Vec<(f64, MeshBvh)> = Vec::new();
-    for &a in &angles {
+    for &a in angles {
         if !meshes.iter().any(|(b, _)| *b == a) {
             let frame = part_in_root_at(a);
             meshes.push((a, MeshBvh::new(&part.mesh.map_vertices(|p| frame * p))));
@@ -286,6 +360,7 @@ pub fn run_program(
     let collider = RobotCollider::new(&robot);
     let mut colliding = std::collections::BTreeSet::new();
     let mut collision_steps = 0;
+    let mut collision_steps_painting = 0;
     for step in execution.steps.iter().step_by(COLLISION_STRIDE) {
         let stroke = stroke_start_times
             .partition_point(|&t| t <= step.time_s)
@@ -299,6 +374,9 @@ pub fn run_program(
         let hits = collider.colliding_shapes(&robot, &step.joints, part_mesh);
         if !hits.is_empty() {
             collision_steps += 1;
+            if step.time_s <= timed.times_s[strokes[stroke].end - 1] {
+                collision_steps_painting += 1;
+            }
             colliding.extend(hits.into_iter().map(|i| robot.shapes[i].link.clone()));
         }
     }
@@ -326,8 +404,10 @@ pub fn run_program(
         max_tracking_error_m: execution.max_tracking_error_m,
         rms_tracking_error_m: execution.rms_tracking_error_m,
         collision_steps,
+        collision_steps_painting,
         colliding_links: colliding.into_iter().collect(),
         joint_limit_events: execution.limit_events.len(),
+        joint_limit_excursions: limit_excursions(&robot, &execution),
         sim_steps: execution.steps.len(),
         sim_wall_s: execution.wall_s,
         real_time_factor: execution.sim_duration_s / execution.wall_s.max(1e-9),
