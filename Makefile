@@ -2,7 +2,6 @@
 # `make setup` first, so a fresh clone needs nothing else.
 
 CARGO ?= cargo
-DEMO := scenes/demo
 
 .PHONY: setup demo test bench
 
@@ -10,10 +9,9 @@ DEMO := scenes/demo
 setup:
 	@tools/fetch-mujoco.sh
 
-## demo: the main job: the paper's geometric metrics of the shipped demo path against its reference
+## demo: the main job: covsim eval of the expert path on the shipped cuboid scene (results/demo)
 demo: setup
-	$(CARGO) run --release --quiet -- metrics --mesh $(DEMO)/panel.obj \
-		--path $(DEMO)/panel_raster.txt --reference $(DEMO)/panel_reference.txt --scale-mm 500
+	$(CARGO) run --release --quiet -- eval --scene scenes/cuboids.toml --out results/demo
 
 ## test: the whole test suite (what CI runs); examples are built, they have no tests
 test: setup

@@ -8,10 +8,14 @@
 pub mod atomic_write;
 pub mod bench;
 pub mod dataset;
+pub mod eval;
 pub mod geometry;
 pub mod metrics;
+pub mod policy;
+pub mod report;
 pub mod robot;
 pub mod scene;
 pub mod sim;
+pub mod spray;
 pub mod trajectory;
 pub mod units;

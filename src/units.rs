@@ -5,13 +5,14 @@ use serde::{Deserialize, Serialize};
 
 /// The unit a file stores its lengths in.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "lowercase")]
 pub enum LengthUnit {
     /// Metres.
     #[value(name = "m")]
+    #[serde(rename = "m", alias = "metre")]
     Metre,
     /// Millimetres.
     #[value(name = "mm")]
+    #[serde(rename = "mm", alias = "millimetre")]
     Millimetre,
 }
 

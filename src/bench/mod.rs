@@ -2,4 +2,5 @@
 //! measured in the same run and reports the ratio.
 
 pub mod coverage;
+pub mod deposition;
 pub mod execute;

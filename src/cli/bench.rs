@@ -9,6 +9,22 @@ pub enum BenchCommand {
     Coverage(CoverageArgs),
     /// A 60 s program through covsim's MuJoCo servo loop against bare MuJoCo stepping.
     Execute(ExecuteArgs),
+    /// Paint deposition throughput against testing every face, and whole-eval wall time
+    /// against the program's real duration, on scenes.
+    Deposition(DepositionArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct DepositionArgs {
+    /// Scenes to run [default: the four shipped category scenes].
+    #[arg(long, num_args = 1..)]
+    scenes: Vec<std::path::PathBuf>,
+    /// Spray samples timed for throughput (spread over the program).
+    #[arg(long, default_value_t = 100)]
+    samples: usize,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Debug, Args)]
@@ -45,6 +61,45 @@ pub struct CoverageArgs {
 
 pub fn run(cmd: &BenchCommand) -> anyhow::Result<()> {
     match cmd {
+        BenchCommand::Deposition(a) => {
+            let scenes = if a.scenes.is_empty() {
+                ["windows", "cuboids", "shelves", "containers"]
+                    .iter()
+                    .map(|c| std::path::PathBuf::from(format!("scenes/{c}.toml")))
+                    .collect()
+            } else {
+                a.scenes.clone()
+            };
+            let scratch = std::env::temp_dir().join(format!("covsim-bench-{}", std::process::id()));
+            let mut results = Vec::new();
+            for scene in &scenes {
+                eprintln!("deposition benchmark: {} ...", scene.display());
+                let r = covsim::bench::deposition::run_scene(scene, a.samples, &scratch)?;
+                if !a.json {
+                    println!(
+                        "{}: {} faces, {} samples; cone query {:.3e} face-samples/s vs every face {:.3e}: {:.0}x, same film: {}; whole eval {:.1} s for a {:.1} s program ({:.1}x faster than real time)",
+                        r.scene.display(),
+                        r.faces,
+                        r.samples,
+                        r.grid_face_samples_per_s,
+                        r.brute_force_face_samples_per_s,
+                        r.speedup,
+                        if r.agree { "yes" } else { "NO" },
+                        r.eval_wall_s,
+                        r.program_s,
+                        r.faster_than_real_time
+                    );
+                }
+                anyhow::ensure!(r.agree, "{}: the cone query and the full scan disagree", scene.display());
+                results.push(r);
+            }
+            // Best effort: the scratch outputs are only there to be timed.
+            let _ = std::fs::remove_dir_all(&scratch);
+            if a.json {
+                println!("{}", serde_json::to_string_pretty(&results)?);
+            }
+            Ok(())
+        }
         BenchCommand::Execute(a) => {
             let r = covsim::bench::execute::run(&a.urdf, a.seconds)?;
             if a.json {

@@ -2,10 +2,14 @@
 
 mod bench;
 mod dataset;
+mod eval;
 mod execute;
 mod metrics;
 mod path;
+mod plan;
 mod scene;
+mod train;
+mod view;
 
 use clap::{Parser, Subcommand};
 
@@ -30,6 +34,15 @@ enum Command {
     /// Scene files: print a documented default.
     #[command(subcommand)]
     Scene(scene::SceneCommand),
+    /// Evaluate a path on a scene: execution, paint deposition, geometric beside
+    /// execution-aware metrics; writes metrics.json, report.md, eval.rrd, thickness.png.
+    Eval(eval::EvalArgs),
+    /// Plan paths with the trained diffusion policy: a mesh, a scene's part, or a test split.
+    Plan(plan::PlanArgs),
+    /// Train the diffusion policy on a dataset.
+    Train(train::TrainArgs),
+    /// Open an evaluation's rerun log in the rerun viewer.
+    View(view::ViewArgs),
     /// Execute a path on a scene's robot in MuJoCo: IK, timing, tracking, collisions.
     Execute(execute::ExecuteArgs),
     /// Benchmarks, each against a baseline measured in the same run.
@@ -44,6 +57,10 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Path(cmd) => path::run(&cmd),
         Command::Dataset(cmd) => dataset::run(&cmd),
         Command::Scene(cmd) => scene::run(&cmd),
+        Command::Eval(args) => eval::run(&args),
+        Command::View(args) => view::run(&args),
+        Command::Train(args) => train::run(&args),
+        Command::Plan(args) => plan::run(&args),
         Command::Execute(args) => execute::run(&args),
         Command::Bench(cmd) => bench::run(&cmd),
     }

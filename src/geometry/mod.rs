@@ -7,6 +7,7 @@ pub mod mesh_io;
 pub mod normalization;
 pub mod point_grid;
 pub mod primitives;
+pub mod refine;
 pub mod sampling;
 
 pub use bvh::MeshBvh;
@@ -14,4 +15,5 @@ pub use mesh::{DegenerateFaces, MeshError, TriMesh, point_bounds};
 pub use mesh_io::{MeshFileError, MeshReadOptions, read_mesh, save_obj};
 pub use normalization::{Normalization, ScaleSource};
 pub use point_grid::PointGrid;
+pub use refine::refine_to_max_edge;
 pub use sampling::{PointCloudOptions, sample_point_cloud};

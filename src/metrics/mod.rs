@@ -1,3 +1,4 @@
-//! Metrics of a path: the paper's geometric ones (and, later, the execution-aware ones).
+//! Metrics of a path: the paper's geometric ones and the execution-aware ones.
 
+pub mod execution;
 pub mod geometric;

@@ -8,6 +8,8 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use serde::{Deserialize, Serialize};
 
 use crate::dataset::Category;
+use crate::metrics::execution::FilmSpec;
+use crate::spray::{FluxProfile, SprayGun};
 use crate::units::LengthUnit;
 
 /// An error loading a scene.
@@ -145,6 +147,93 @@ pub struct GunConfig {
     pub cone_half_angle_deg: f64,
     /// Paint flow, cm³/min.
     pub flow_cc_min: f64,
+    /// Footprint profile on a plane at the standoff.
+    #[serde(default = "default_profile")]
+    pub profile: FluxProfile,
+    /// Volume share of solids in the paint.
+    #[serde(default = "default_solids")]
+    pub solids_share: f64,
+    /// Share of the solids that stays on a surface filling the cone.
+    #[serde(default = "default_transfer_efficiency")]
+    pub transfer_efficiency: f64,
+    /// Paint farther than this from the nozzle is lost, m.
+    #[serde(default = "default_max_range")]
+    pub max_range_m: f64,
+}
+
+fn default_profile() -> FluxProfile {
+    SprayGun::default().profile
+}
+fn default_solids() -> f64 {
+    SprayGun::default().solids_share
+}
+fn default_transfer_efficiency() -> f64 {
+    SprayGun::default().transfer_efficiency
+}
+fn default_max_range() -> f64 {
+    SprayGun::default().max_range_m
+}
+
+impl GunConfig {
+    /// The gun model of these settings.
+    pub fn spray_gun(&self) -> SprayGun {
+        SprayGun {
+            standoff_m: self.standoff_m,
+            cone_half_angle_deg: self.cone_half_angle_deg,
+            profile: self.profile,
+            flow_cc_min: self.flow_cc_min,
+            solids_share: self.solids_share,
+            transfer_efficiency: self.transfer_efficiency,
+            max_range_m: self.max_range_m,
+        }
+    }
+}
+
+/// The film specification and how finely deposition is resolved.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FilmConfig {
+    /// Target dry film thickness, µm.
+    pub target_um: f64,
+    /// Allowed deviation either way, µm.
+    pub tolerance_um: f64,
+    /// A face counts as painted from this film on, µm.
+    pub threshold_um: f64,
+    /// Relative coverage threshold, share of the target.
+    pub relative_threshold: f64,
+    /// The part is refined until no edge is longer than this for deposition, mm.
+    pub max_edge_mm: f64,
+    /// Paint is deposited from the executed nozzle pose once per this interval, s.
+    pub deposition_interval_s: f64,
+    /// Film snapshots kept for the log.
+    pub snapshots: usize,
+}
+
+impl Default for FilmConfig {
+    fn default() -> Self {
+        let spec = FilmSpec::default();
+        Self {
+            target_um: spec.target_um,
+            tolerance_um: spec.tolerance_um,
+            threshold_um: spec.threshold_um,
+            relative_threshold: spec.relative_threshold,
+            max_edge_mm: 15.0,
+            deposition_interval_s: 0.01,
+            snapshots: 60,
+        }
+    }
+}
+
+impl FilmConfig {
+    /// The specification part.
+    pub fn spec(&self) -> FilmSpec {
+        FilmSpec {
+            target_um: self.target_um,
+            tolerance_um: self.tolerance_um,
+            threshold_um: self.threshold_um,
+            relative_threshold: self.relative_threshold,
+        }
+    }
 }
 
 /// Motion limits and speeds.
@@ -190,6 +279,9 @@ pub struct Scene {
     pub part: PartConfig,
     /// The gun.
     pub gun: GunConfig,
+    /// The film specification and deposition resolution.
+    #[serde(default)]
+    pub film: FilmConfig,
     /// Motion limits.
     pub motion: MotionConfig,
     /// Simulation settings.
@@ -200,14 +292,14 @@ impl Default for Scene {
     fn default() -> Self {
         Self {
             robot: RobotConfig {
-                urdf: PathBuf::from("../robots/irb6700_205_280.urdf"),
+                urdf: PathBuf::from("../robots/irb6700_205_280_rail.urdf"),
                 tool_link: "nozzle".into(),
                 base: PoseConfig {
                     xyz_m: [0.0; 3],
                     rpy_deg: [0.0; 3],
                 },
                 home_deg: vec![0.0, 0.0, 0.0, 0.0, -30.0, 0.0],
-                home_mm: Vec::new(),
+                home_mm: vec![0.0],
             },
             part: PartConfig {
                 source: PartSource::Procedural {
@@ -226,7 +318,12 @@ impl Default for Scene {
                 standoff_m: 0.25,
                 cone_half_angle_deg: 15.0,
                 flow_cc_min: 300.0,
+                profile: default_profile(),
+                solids_share: default_solids(),
+                transfer_efficiency: default_transfer_efficiency(),
+                max_range_m: default_max_range(),
             },
+            film: FilmConfig::default(),
             motion: MotionConfig {
                 tcp_speed_mm_s: 400.0,
                 transition_speed_mm_s: 800.0,
@@ -298,6 +395,9 @@ impl Scene {
                 "motion.prismatic_acceleration_mm_s2",
                 self.motion.prismatic_acceleration_mm_s2,
             ),
+            ("film.target_um", self.film.target_um),
+            ("film.max_edge_mm", self.film.max_edge_mm),
+            ("film.deposition_interval_s", self.film.deposition_interval_s),
             ("sim.timestep_s", self.sim.timestep_s),
             ("sim.servo_bandwidth_hz", self.sim.servo_bandwidth_hz),
             ("sim.servo_damping_ratio", self.sim.servo_damping_ratio),
@@ -313,6 +413,9 @@ impl Scene {
                 format!("must be in (0, 1], got {}", self.motion.joint_speed_share),
             );
         }
+        if let Err((key, message)) = self.gun.spray_gun().validate() {
+            return invalid(gun_key(key), message);
+        }
         if self.gun.cone_half_angle_deg >= 90.0 {
             return invalid(
                 "gun.cone_half_angle_deg",
@@ -320,6 +423,20 @@ impl Scene {
             );
         }
         Ok(())
+    }
+}
+
+/// The scene key of a [`SprayGun`] parameter.
+fn gun_key(parameter: &str) -> &'static str {
+    match parameter {
+        "standoff_m" => "gun.standoff_m",
+        "flow_cc_min" => "gun.flow_cc_min",
+        "max_range_m" => "gun.max_range_m",
+        "cone_half_angle_deg" => "gun.cone_half_angle_deg",
+        "solids_share" => "gun.solids_share",
+        "transfer_efficiency" => "gun.transfer_efficiency",
+        "profile.beta" => "gun.profile.beta",
+        _ => "gun.profile.sigma_share",
     }
 }
 
@@ -343,7 +460,7 @@ pub fn defaults_toml() -> String {
 urdf = "{urdf}"            # the arm (URDF)
 tool_link = "{tool}"                                   # nozzle TCP link; its x axis is the spray axis
 home_deg = {home:?}              # revolute joint positions before the program starts, degrees
-# home_mm = [0.0]                 # prismatic joints (a rail, see robots/README.md), mm
+home_mm = {home_mm:?}                 # prismatic joints (the rail, see robots/README.md), mm
 base = {{ xyz_m = {bx:?}, rpy_deg = {br:?} }}   # root link pose in the world (rpy: URDF convention)
 
 [part]
@@ -358,6 +475,19 @@ turntable = {{ speed_deg_s = {tt:?} }}       # optional: turns the part in 90° 
 standoff_m = {standoff:?}            # nozzle to deposit point along the spray axis
 cone_half_angle_deg = {cone:?}
 flow_cc_min = {flow:?}             # paint flow, cm^3/min
+profile = {{ kind = "beta", beta = {beta:?} }}   # footprint at the standoff: beta (1 - r²/R²)^(beta-1), or {{ kind = "gaussian", sigma_share = 0.4 }}
+solids_share = {solids:?}           # volume solids of the paint (the dry film)
+transfer_efficiency = {te:?}    # share of the solids that stays on a surface filling the cone
+max_range_m = {range:?}            # paint farther than this from the nozzle is lost
+
+[film]
+target_um = {target:?}             # target dry film thickness
+tolerance_um = {tol:?}          # in spec: target ± tolerance
+threshold_um = {thr:?}          # a face counts as painted from this film on
+relative_threshold = {rel:?}     # relative coverage threshold, share of the target
+max_edge_mm = {edge:?}           # the part is refined to this edge length for deposition
+deposition_interval_s = {interval:?}  # paint is deposited from the executed nozzle pose this often
+snapshots = {snapshots}               # film snapshots in the rerun log
 
 [motion]
 tcp_speed_mm_s = {tcp:?}            # nozzle speed along strokes
@@ -374,6 +504,7 @@ servo_damping_ratio = {zeta:?}     # damping ratio of every joint servo
         urdf = s.robot.urdf.display(),
         tool = s.robot.tool_link,
         home = s.robot.home_deg,
+        home_mm = s.robot.home_mm,
         bx = b.xyz_m,
         br = b.rpy_deg,
         cat = category.name(),
@@ -383,6 +514,20 @@ servo_damping_ratio = {zeta:?}     # damping ratio of every joint servo
         standoff = s.gun.standoff_m,
         cone = s.gun.cone_half_angle_deg,
         flow = s.gun.flow_cc_min,
+        beta = match s.gun.profile {
+            FluxProfile::Beta { beta } => beta,
+            FluxProfile::Gaussian { .. } => unreachable!("the default profile is beta"),
+        },
+        solids = s.gun.solids_share,
+        te = s.gun.transfer_efficiency,
+        range = s.gun.max_range_m,
+        target = s.film.target_um,
+        tol = s.film.tolerance_um,
+        thr = s.film.threshold_um,
+        rel = s.film.relative_threshold,
+        edge = s.film.max_edge_mm,
+        interval = s.film.deposition_interval_s,
+        snapshots = s.film.snapshots,
         tcp = s.motion.tcp_speed_mm_s,
         trans = s.motion.transition_speed_mm_s,
         share = s.motion.joint_speed_share,
@@ -422,7 +567,7 @@ mod tests {
         let s = Scene::load(&p).unwrap();
         assert_eq!(
             s.robot.urdf,
-            dir.path().join("../robots/irb6700_205_280.urdf"),
+            dir.path().join("../robots/irb6700_205_280_rail.urdf"),
             "relative to the file"
         );
     }

@@ -84,7 +84,7 @@ pub fn load_part(scene: &Scene) -> Result<ScenePart, SimError> {
 }
 
 /// What `covsim execute` reports.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ExecutionReport {
     /// Poses in the path.
     pub poses: usize,
@@ -131,7 +131,8 @@ pub struct ExecutionReport {
     pub real_time_factor: f64,
 }
 
-/// The executed program: the report, the per-step record and the frame change to the world.
+/// The executed program: the report, the per-step record and what is needed to place it in the
+/// part's frame.
 pub struct ProgramRun {
     /// The summary.
     pub report: ExecutionReport,
@@ -139,6 +140,24 @@ pub struct ProgramRun {
     pub execution: Execution,
     /// The robot root frame in the world.
     pub base: Isometry3<f64>,
+    /// The robot.
+    pub robot: RobotModel,
+    /// The nozzle targets, turntable angles and part placement.
+    pub nozzle: NozzleTargets,
+    /// Planned time of every pose, s.
+    pub pose_times_s: Vec<f64>,
+    /// Planned joint positions of every pose.
+    pub joint_path: Vec<Vec<f64>>,
+}
+
+impl ProgramRun {
+    /// The stroke being painted at time `t_s`, if any (the gun is off between strokes).
+    pub fn painting_stroke(&self, strokes: &[std::ops::Range<usize>], t_s: f64) -> Option<usize> {
+        let k = strokes
+            .partition_point(|r| self.pose_times_s[r.start] <= t_s)
+            .checked_sub(1)?;
+        (t_s <= self.pose_times_s[strokes[k].end - 1]).then_some(k)
+    }
 }
 
 /// The turntable angle of every stroke: the multiple of 90° that turns the stroke's mean spray
@@ -412,9 +431,14 @@ pub fn run_program(
         sim_wall_s: execution.wall_s,
         real_time_factor: execution.sim_duration_s / execution.wall_s.max(1e-9),
     };
+    let joint_path = joints.positions;
     Ok(ProgramRun {
         report,
         execution,
         base,
+        robot,
+        pose_times_s: timed.times_s,
+        joint_path,
+        nozzle,
     })
 }

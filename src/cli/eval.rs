@@ -1,0 +1,179 @@
+//! `covsim eval`: the main job. A path executed on a scene's robot, the paint it deposits, and
+//! the paper's geometric metrics beside the execution-aware ones; writes metrics.json, report.md,
+//! eval.rrd and thickness.png.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::Context;
+use clap::{Args, ValueEnum};
+use covsim::atomic_write::{write_atomically, write_json_atomically};
+use covsim::eval::{EvalMetrics, PathEvaluation, eval_metrics, evaluate_path};
+use covsim::report::{comparison_rows, markdown_table, write_rrd, write_thickness_png};
+use covsim::scene::Scene;
+use covsim::sim::program::{ScenePart, load_part};
+use covsim::spray::face_to_vertex;
+use covsim::trajectory::{PathFormat, Trajectory, read_path};
+
+/// Where the path comes from when no file is given.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Planner {
+    /// The expert raster planner (the scene part's demonstration).
+    Expert,
+    /// The shipped diffusion policy.
+    Policy,
+}
+
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// Scene file (TOML; `covsim scene defaults` prints one).
+    #[arg(long)]
+    scene: PathBuf,
+    /// Path to evaluate, in the part frame.
+    #[arg(long, conflicts_with = "planner")]
+    path: Option<PathBuf>,
+    /// Format of --path and --reference [default: from the extension].
+    #[arg(long, value_enum)]
+    path_format: Option<PathFormat>,
+    /// Plan the path instead of reading one [default: expert, when no --path].
+    #[arg(long, value_enum)]
+    planner: Option<Planner>,
+    /// Reference path for PCD and MaskPlanner's coverage rule: a file, or `expert` for the
+    /// scene part's expert path. It is executed and painted too.
+    #[arg(long)]
+    reference: Option<String>,
+    /// Output folder (created): metrics.json, report.md, eval.rrd, thickness.png.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+fn expert(part: &ScenePart, scene: &Path) -> anyhow::Result<Trajectory> {
+    part.expert.clone().with_context(|| {
+        format!(
+            "{}: the part is a mesh file, so there is no expert path; give --path",
+            scene.display()
+        )
+    })
+}
+
+/// Executes and paints `path`, saying how long it took.
+fn evaluate(
+    scene: &Scene,
+    part: &ScenePart,
+    path: &Trajectory,
+    what: &str,
+    scene_file: &Path,
+) -> anyhow::Result<PathEvaluation> {
+    let started = Instant::now();
+    eprintln!("{what}: executing {} poses and depositing paint ...", path.len());
+    let eval = evaluate_path(scene, part, path).with_context(|| scene_file.display().to_string())?;
+    eprintln!(
+        "{what}: {:.1} s program, {} sim steps, {} spray samples on {} faces, {:.1} s wall",
+        eval.run.report.cycle_time_s,
+        eval.run.report.sim_steps,
+        eval.samples.len(),
+        eval.surface.areas().len(),
+        started.elapsed().as_secs_f64()
+    );
+    Ok(eval)
+}
+
+pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
+    let scene = Scene::load(&a.scene)?;
+    let part = load_part(&scene)?;
+    let (path, source) = match (&a.path, a.planner.unwrap_or(Planner::Expert)) {
+        (Some(p), _) => (read_path(p, a.path_format)?, p.display().to_string()),
+        (None, Planner::Expert) => (expert(&part, &a.scene)?, "expert".to_string()),
+        (None, Planner::Policy) => {
+            let policy = covsim::policy::Policy::load(Path::new(super::plan::DEFAULT_MODEL))
+                .with_context(|| format!("--planner policy: the shipped model {}", super::plan::DEFAULT_MODEL))?;
+            let path = covsim::policy::plan_meshes(
+                &policy,
+                &[(&part.mesh, part.category)],
+                &covsim::policy::PlanOptions::default(),
+            )?
+            .pop()
+            .flatten()
+            .context("--planner policy: the policy produced no path")?;
+            (path, format!("policy {}", super::plan::DEFAULT_MODEL))
+        }
+    };
+    let reference = match a.reference.as_deref() {
+        None => None,
+        Some("expert") => Some(expert(&part, &a.scene)?),
+        Some(file) => Some(read_path(Path::new(file), a.path_format)?),
+    };
+    std::fs::create_dir_all(&a.out).with_context(|| a.out.display().to_string())?;
+    let eval = evaluate(&scene, &part, &path, "path", &a.scene)?;
+    let reference_eval = reference
+        .as_ref()
+        .map(|r| evaluate(&scene, &part, r, "reference", &a.scene))
+        .transpose()?;
+    let spec = scene.film.spec();
+    let metrics = eval_metrics(
+        &part,
+        &source,
+        &path,
+        &eval,
+        reference.as_ref().zip(reference_eval.as_ref()),
+        &spec,
+        scene.film.max_edge_mm,
+    )
+    .with_context(|| source.clone())?;
+    let json = a.out.join("metrics.json");
+    write_json_atomically(&json, &metrics).with_context(|| json.display().to_string())?;
+    let png = a.out.join("thickness.png");
+    let face_um: Vec<f64> = eval.deposition.thickness_m.iter().map(|t| t * 1e6).collect();
+    let vertex_um = face_to_vertex(eval.surface.mesh(), eval.surface.areas(), &face_um);
+    write_thickness_png(&png, eval.surface.mesh(), &vertex_um, 2.0 * spec.target_um)?;
+    let rrd = a.out.join("eval.rrd");
+    eprintln!("writing {} ...", rrd.display());
+    write_rrd(&rrd, &eval, &path, reference.as_ref(), &spec)?;
+    let table = markdown_table(&comparison_rows(&metrics));
+    let md = a.out.join("report.md");
+    write_atomically(&md, |w| write!(w, "{}", report_markdown(&a.scene, &metrics, &table, 2.0 * spec.target_um)))
+        .with_context(|| md.display().to_string())?;
+    println!("{table}");
+    println!(
+        "wrote {}, {}, {} and {}",
+        json.display(),
+        md.display(),
+        rrd.display(),
+        png.display()
+    );
+    Ok(())
+}
+
+fn report_markdown(scene: &Path, m: &EvalMetrics, table: &str, scale_max_um: f64) -> String {
+    let p = &m.paint;
+    format!(
+        "# covsim eval\n\n\
+         - scene: `{scene}`\n\
+         - part: {category}, path: {source} ({poses} poses, {strokes} strokes)\n\
+         - film: {faces} faces (edges ≤ {edge} mm), {samples} spray samples\n\n\
+         {table}\n\
+         Planned = the paper's geometric metrics of the path as given; executed = the same metrics of the\n\
+         executed deposit points (nozzle + standoff along the executed spray axis) at the planned times,\n\
+         and everything measured on the film. Geometric coverage: faces within r = 0.1 (normalised by the\n\
+         category scale) of a segment, across strokes (the paper's protocol).\n\n\
+         Paint (dry film): sprayed {sprayed:.2} cm³ = landed {landed:.2} + missed {missed:.2} + lost to the air\n\
+         {lost:.2} (balance error {balance:.2e}).\n\n\
+         ![thickness](thickness.png)\n\n\
+         Thickness map: front, back, top and an oblique view of the part frame; colour 0 … {max:.0} µm,\n\
+         grey = no paint. The rerun log `eval.rrd` replays the film building up (`covsim view <this folder>`).\n",
+        scene = scene.display(),
+        category = m.category,
+        source = m.path_source,
+        poses = m.planned.poses,
+        strokes = m.planned.strokes,
+        faces = p.faces,
+        edge = p.max_edge_mm,
+        samples = p.samples,
+        sprayed = p.sprayed_cc,
+        landed = p.landed_cc,
+        missed = p.missed_cc,
+        lost = p.lost_cc,
+        balance = p.balance_error,
+        max = scale_max_um,
+    )
+}

@@ -1,0 +1,128 @@
+//! The numbers of one evaluation: the paper's geometric metrics of the planned and of the
+//! executed path, the film's, and the execution's.
+
+use serde::Serialize;
+
+use super::PathEvaluation;
+use crate::geometry::{Normalization, ScaleSource};
+use crate::metrics::execution::{
+    FilmSpec, ThicknessCoverage, ThicknessStats, thickness_coverage, thickness_stats,
+};
+use crate::metrics::geometric::{GeometricMetrics, GeometricOptions, geometric_metrics};
+use crate::sim::program::{ExecutionReport, ScenePart};
+use crate::trajectory::{Trajectory, TrajectoryError};
+
+/// What the film says.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PaintMetrics {
+    /// Faces of the refined part.
+    pub faces: usize,
+    /// Refinement edge limit, mm.
+    pub max_edge_mm: f64,
+    /// Spraying instants deposited.
+    pub samples: usize,
+    /// Area-weighted film statistics over the whole part.
+    pub thickness: ThicknessStats,
+    /// Thickness-based coverage.
+    pub coverage: ThicknessCoverage,
+    /// Dry-film volume sprayed, cm³.
+    pub sprayed_cc: f64,
+    /// Landed on the part, cm³.
+    pub landed_cc: f64,
+    /// Missed the part, cm³.
+    pub missed_cc: f64,
+    /// Lost to the air (the gun's transfer efficiency), cm³.
+    pub lost_cc: f64,
+    /// Landed / sprayed.
+    pub transfer_efficiency: f64,
+    /// Missed / sprayed.
+    pub overspray_share: f64,
+    /// (landed + missed + lost − sprayed) / sprayed (discretisation check).
+    pub balance_error: f64,
+}
+
+/// What the execution says.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ExecutionMetrics {
+    /// The execution report (IK, timing, tracking, collisions, limits).
+    pub report: ExecutionReport,
+}
+
+/// Everything `covsim eval` writes to metrics.json.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EvalMetrics {
+    /// Schema version of this file.
+    pub schema: u32,
+    /// The part's category.
+    pub category: String,
+    /// Where the path came from.
+    pub path_source: String,
+    /// Geometric metrics of the planned path (PCD against the reference when given).
+    pub planned: GeometricMetrics,
+    /// The same metrics of the executed path (executed deposit points at the planned times).
+    pub executed: GeometricMetrics,
+    /// The film.
+    pub paint: PaintMetrics,
+    /// The execution.
+    pub execution: ExecutionMetrics,
+    /// The reference's film metrics, when a reference was given.
+    pub reference_paint: Option<PaintMetrics>,
+}
+
+/// Film metrics of `eval` against `spec`, with the reference's film for MaskPlanner's rule.
+pub fn paint_metrics(
+    eval: &PathEvaluation,
+    spec: &FilmSpec,
+    max_edge_mm: f64,
+    reference_um: Option<&[f64]>,
+) -> PaintMetrics {
+    let d = &eval.deposition;
+    let um: Vec<f64> = d.thickness_m.iter().map(|t| t * 1e6).collect();
+    let areas = eval.surface.areas();
+    let sprayed = d.sprayed_m3.max(1e-30);
+    PaintMetrics {
+        faces: areas.len(),
+        max_edge_mm,
+        samples: eval.samples.len(),
+        thickness: thickness_stats(&um, areas),
+        coverage: thickness_coverage(&um, areas, spec, reference_um),
+        sprayed_cc: d.sprayed_m3 * 1e6,
+        landed_cc: d.landed_m3 * 1e6,
+        missed_cc: d.missed_m3 * 1e6,
+        lost_cc: d.lost_m3 * 1e6,
+        transfer_efficiency: d.landed_m3 / sprayed,
+        overspray_share: d.missed_m3 / sprayed,
+        balance_error: d.balance_error(),
+    }
+}
+
+/// All metrics of `eval` (and of `reference_eval`, the reference path's evaluation, when given).
+pub fn eval_metrics(
+    part: &ScenePart,
+    path_source: &str,
+    path: &Trajectory,
+    eval: &PathEvaluation,
+    reference: Option<(&Trajectory, &PathEvaluation)>,
+    spec: &FilmSpec,
+    max_edge_mm: f64,
+) -> Result<EvalMetrics, TrajectoryError> {
+    let normalization = Normalization::of_mesh(&part.mesh, ScaleSource::Category(part.category));
+    let options = GeometricOptions::default();
+    let ref_path = reference.map(|(p, _)| p);
+    let planned = geometric_metrics(&part.mesh, path, ref_path, &normalization, &options)?;
+    let executed = geometric_metrics(&part.mesh, &eval.executed, ref_path, &normalization, &options)?;
+    let reference_um: Option<Vec<f64>> =
+        reference.map(|(_, r)| r.deposition.thickness_m.iter().map(|t| t * 1e6).collect());
+    Ok(EvalMetrics {
+        schema: 1,
+        category: part.category.name().to_string(),
+        path_source: path_source.to_string(),
+        planned,
+        executed,
+        paint: paint_metrics(eval, spec, max_edge_mm, reference_um.as_deref()),
+        execution: ExecutionMetrics {
+            report: eval.run.report.clone(),
+        },
+        reference_paint: reference.map(|(_, r)| paint_metrics(r, spec, max_edge_mm, None)),
+    })
+}

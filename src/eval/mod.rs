@@ -1,0 +1,110 @@
+//! `covsim eval`: a path executed in a scene, the paint it deposits, and the geometric and
+//! execution-aware metrics side by side.
+
+mod metrics;
+
+use nalgebra::{Isometry3, Point3, Unit, Vector3};
+
+pub use metrics::{EvalMetrics, ExecutionMetrics, PaintMetrics, eval_metrics};
+
+use crate::geometry::refine_to_max_edge;
+use crate::sim::SimError;
+use crate::sim::program::{ProgramRun, ScenePart, run_program};
+use crate::scene::Scene;
+use crate::spray::{ConeQuadrature, Deposition, PaintSurface, SprayGun, SpraySample, deposit};
+use crate::trajectory::Trajectory;
+
+/// A path run through the whole harness.
+pub struct PathEvaluation {
+    /// The execution.
+    pub run: ProgramRun,
+    /// The part refined for deposition.
+    pub surface: PaintSurface,
+    /// The gun.
+    pub gun: SprayGun,
+    /// The film.
+    pub deposition: Deposition,
+    /// The spray samples the film came from (part frame).
+    pub samples: Vec<SpraySample>,
+    /// The executed path: the executed deposit point and spray axis at each pose's planned time
+    /// (part frame), with the planned strokes.
+    pub executed: Trajectory,
+}
+
+/// The part frame in the robot's root frame while stroke `k` is painted.
+fn part_frame(run: &ProgramRun, stroke: usize) -> Isometry3<f64> {
+    run.nozzle.part_in_root_at(run.nozzle.angles[stroke])
+}
+
+/// Spray samples from the executed steps: one per `scene.film.deposition_interval_s`, only while a
+/// stroke is painted, nozzle pose in the part frame.
+pub fn spray_samples(scene: &Scene, path: &Trajectory, run: &ProgramRun) -> Vec<SpraySample> {
+    let strokes = path.strokes();
+    let stride = ((scene.film.deposition_interval_s / scene.sim.timestep_s).round() as usize).max(1);
+    let duration_s = stride as f64 * scene.sim.timestep_s;
+    let frames: Vec<Isometry3<f64>> = (0..strokes.len()).map(|k| part_frame(run, k).inverse()).collect();
+    run.execution
+        .steps
+        .iter()
+        .step_by(stride)
+        .filter_map(|step| {
+            let k = run.painting_stroke(&strokes, step.time_s)?;
+            let nozzle = frames[k] * step.nozzle;
+            Some(SpraySample {
+                time_s: step.time_s,
+                nozzle: Point3::from(nozzle.translation.vector),
+                axis: Unit::new_normalize(nozzle.rotation * Vector3::x()),
+                duration_s,
+            })
+        })
+        .collect()
+}
+
+/// The executed deposit point and spray axis at every pose's planned time, part frame.
+fn executed_path(scene: &Scene, path: &Trajectory, run: &ProgramRun) -> Trajectory {
+    let steps = &run.execution.steps;
+    let stroke_of_pose = path.stroke_ids();
+    let mut stroke_index = Vec::with_capacity(path.len());
+    for (k, r) in path.strokes().iter().enumerate() {
+        stroke_index.extend(std::iter::repeat_n(k, r.len()));
+    }
+    let mut points = Vec::with_capacity(path.len());
+    let mut dirs = Vec::with_capacity(path.len());
+    for (i, &t) in run.pose_times_s.iter().enumerate() {
+        let s = steps.partition_point(|s| s.time_s < t).min(steps.len() - 1);
+        let nozzle = part_frame(run, stroke_index[i]).inverse() * steps[s].nozzle;
+        let axis = nozzle.rotation * Vector3::x();
+        points.push(Point3::from(nozzle.translation.vector) + axis * scene.gun.standoff_m);
+        dirs.push(axis);
+    }
+    Trajectory::new(points, Some(dirs), stroke_of_pose.to_vec())
+        .expect("executed poses are finite and match the planned strokes")
+}
+
+/// Executes `path` on `part` in `scene` and deposits its paint.
+pub fn evaluate_path(
+    scene: &Scene,
+    part: &ScenePart,
+    path: &Trajectory,
+) -> Result<PathEvaluation, SimError> {
+    let run = run_program(scene, part, path)?;
+    let surface = PaintSurface::new(refine_to_max_edge(&part.mesh, scene.film.max_edge_mm * 1e-3));
+    let gun = scene.gun.spray_gun();
+    let samples = spray_samples(scene, path, &run);
+    let deposition = deposit(
+        &surface,
+        &gun,
+        &samples,
+        scene.film.snapshots,
+        &ConeQuadrature::new(&gun, 16, 32),
+    );
+    let executed = executed_path(scene, path, &run);
+    Ok(PathEvaluation {
+        run,
+        surface,
+        gun,
+        deposition,
+        samples,
+        executed,
+    })
+}

@@ -1,0 +1,9 @@
+//! Execution-aware metrics: what the film on the part and the executed motion say about a path,
+//! beside the paper's geometric metrics of the same path.
+
+mod thickness;
+
+pub use thickness::{
+    FilmSpec, ThicknessCoverage, ThicknessStats, thickness_coverage, thickness_stats,
+    weighted_quantile,
+};

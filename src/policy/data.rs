@@ -1,0 +1,212 @@
+//! Training data: every part of a dataset split as its point cloud and its expert path's tokens,
+//! both in the part's normalised space (vertex mean, category scale), held in memory; and the
+//! batches drawn from them.
+
+use std::path::Path;
+
+use indicatif::{ParallelProgressIterator, ProgressBar, ProgressStyle};
+use rand::Rng;
+use rayon::prelude::*;
+
+use super::tokens::{TOKEN_DIM, Token, TokenNormalizer, path_tokens};
+use crate::dataset::Category;
+use crate::dataset::layout::{CategoryDir, DatasetError, open_dataset};
+use crate::geometry::{Normalization, ScaleSource};
+
+/// One part ready for training or planning.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PolicyPart {
+    /// The category.
+    pub category: Category,
+    /// The sample id.
+    pub id: String,
+    /// The first `points` points of its farthest-point cloud (normalised).
+    pub points: Vec<[f32; 3]>,
+    /// Its expert path's tokens (normalised space, not yet min-max mapped).
+    pub tokens: Vec<Token>,
+    /// Its normalisation.
+    pub normalization: Normalization,
+}
+
+/// Which split to load.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Split {
+    /// The training split.
+    Train,
+    /// The test split.
+    Test,
+}
+
+/// Errors loading the data.
+#[derive(Debug, thiserror::Error)]
+pub enum PolicyDataError {
+    /// The dataset could not be read.
+    #[error(transparent)]
+    Dataset(#[from] DatasetError),
+    /// A point cloud file is missing or unreadable.
+    #[error("{path}: {message}", path = path.display())]
+    PointCloud {
+        /// The file.
+        path: std::path::PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// A cloud has fewer points than the model needs.
+    #[error("{path}: {got} points, the model needs {need}", path = path.display())]
+    TooFewPoints {
+        /// The file.
+        path: std::path::PathBuf,
+        /// Points in it.
+        got: usize,
+        /// Points needed.
+        need: usize,
+    },
+    /// No parts matched.
+    #[error("{root}: no parts in the requested categories and split", root = root.display())]
+    Empty {
+        /// The dataset root.
+        root: std::path::PathBuf,
+    },
+}
+
+/// Reads a float32 `(N, 3)` point cloud.
+pub fn read_point_cloud(path: &Path) -> Result<Vec<[f32; 3]>, PolicyDataError> {
+    let err = |message: String| PolicyDataError::PointCloud {
+        path: path.into(),
+        message,
+    };
+    let bytes = std::fs::read(path).map_err(|e| err(e.to_string()))?;
+    let npy = npyz::NpyFile::new(&bytes[..]).map_err(|e| err(e.to_string()))?;
+    let shape = npy.shape().to_vec();
+    if shape.len() != 2 || shape[1] != 3 {
+        return Err(err(format!("shape {shape:?}, expected (N, 3)")));
+    }
+    let values: Vec<f32> = npy.into_vec().map_err(|e| err(e.to_string()))?;
+    Ok(values.chunks(3).map(|c| [c[0], c[1], c[2]]).collect())
+}
+
+fn load_part(
+    dir: &CategoryDir,
+    category: Category,
+    id: &str,
+    points: usize,
+    spacing: f64,
+) -> Result<Option<PolicyPart>, PolicyDataError> {
+    let sample = dir.load(id)?;
+    let cloud_path = dir.sample_dir(id).join("pointcloud.npy");
+    let cloud = read_point_cloud(&cloud_path)?;
+    if cloud.len() < points {
+        return Err(PolicyDataError::TooFewPoints {
+            path: cloud_path,
+            got: cloud.len(),
+            need: points,
+        });
+    }
+    let normalization = Normalization::of_mesh(&sample.mesh, ScaleSource::Category(category));
+    Ok(path_tokens(&sample.trajectory, &normalization, spacing).map(|tokens| PolicyPart {
+        category,
+        id: id.to_string(),
+        points: cloud[..points].to_vec(),
+        tokens,
+        normalization,
+    }))
+}
+
+/// Loads `split` of the categories `categories` (all when empty) of the dataset at `root`, with a
+/// progress bar. Parts whose path has no directions are skipped.
+pub fn load_parts(
+    root: &Path,
+    split: Split,
+    categories: &[Category],
+    points: usize,
+    spacing: f64,
+    limit_per_category: Option<usize>,
+) -> Result<Vec<PolicyPart>, PolicyDataError> {
+    let mut jobs = Vec::new();
+    for dir in open_dataset(root)? {
+        let Some(category) = Category::from_name(&dir.name) else {
+            continue;
+        };
+        if !categories.is_empty() && !categories.contains(&category) {
+            continue;
+        }
+        let ids = match split {
+            Split::Train => dir.train.clone(),
+            Split::Test => dir.test.clone(),
+        };
+        let take = limit_per_category.unwrap_or(ids.len());
+        for id in ids.into_iter().take(take) {
+            jobs.push((dir.clone(), category, id));
+        }
+    }
+    if jobs.is_empty() {
+        return Err(PolicyDataError::Empty { root: root.into() });
+    }
+    let bar = ProgressBar::new(jobs.len() as u64).with_style(
+        ProgressStyle::with_template("loading parts {bar:30} {pos}/{len} {eta}")
+            .expect("a valid template"),
+    );
+    let parts: Result<Vec<Option<PolicyPart>>, PolicyDataError> = jobs
+        .par_iter()
+        .progress_with(bar)
+        .map(|(dir, category, id)| load_part(dir, *category, id, points, spacing))
+        .collect();
+    Ok(parts?.into_iter().flatten().collect())
+}
+
+/// A training batch in plain arrays: clouds of the parts drawn, and per chunk its part, history
+/// and target (all min-max normalised, channels first).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Batch {
+    /// (parts, points, 3) flattened.
+    pub points: Vec<f32>,
+    /// Parts in the batch.
+    pub parts: usize,
+    /// For every chunk, the index of its part in the batch.
+    pub part_of_chunk: Vec<u32>,
+    /// (chunks, 28) flattened: the token before the chunk, zeros at the start of a path.
+    pub history: Vec<f32>,
+    /// (chunks, 28, H) flattened: the chunk's tokens, channels first; past the end of the path
+    /// the last token repeats.
+    pub target: Vec<f32>,
+}
+
+/// Draws `parts_per_batch` parts and `chunks_per_part` chunks of `chunk_tokens` tokens from each.
+pub fn draw_batch(
+    parts: &[PolicyPart],
+    normalizer: &TokenNormalizer,
+    parts_per_batch: usize,
+    chunks_per_part: usize,
+    chunk_tokens: usize,
+    rng: &mut impl Rng,
+) -> Batch {
+    let n_points = parts[0].points.len();
+    let mut batch = Batch {
+        points: Vec::with_capacity(parts_per_batch * n_points * 3),
+        parts: parts_per_batch,
+        part_of_chunk: Vec::new(),
+        history: Vec::new(),
+        target: Vec::new(),
+    };
+    for p in 0..parts_per_batch {
+        let part = &parts[rng.random_range(0..parts.len())];
+        batch.points.extend(part.points.iter().flatten());
+        let n = part.tokens.len();
+        for _ in 0..chunks_per_part {
+            let start = rng.random_range(0..n);
+            batch.part_of_chunk.push(p as u32);
+            if start == 0 {
+                batch.history.extend([0.0; TOKEN_DIM]);
+            } else {
+                batch.history.extend(normalizer.normalize(&part.tokens[start - 1]));
+            }
+            let tokens: Vec<Token> = (0..chunk_tokens)
+                .map(|k| normalizer.normalize(&part.tokens[(start + k).min(n - 1)]))
+                .collect();
+            for c in 0..TOKEN_DIM {
+                batch.target.extend(tokens.iter().map(|t| t[c]));
+            }
+        }
+    }
+    batch
+}

@@ -1,0 +1,19 @@
+//! The 3D-CovDiffusion policy in candle: tokens of ordered poses, a geometry- and
+//! history-conditioned denoiser, DDPM training with EMA, and chunked DDIM planning.
+
+pub mod config;
+pub mod data;
+pub mod model;
+pub mod network;
+pub mod planner;
+pub mod sample;
+pub mod schedule;
+pub mod tokens;
+pub mod train;
+
+pub use config::PolicyConfig;
+pub use model::{Policy, PolicyError, PolicyMeta};
+pub use planner::{plan_meshes, plan_parts};
+pub use sample::{Oracle, PlanOptions, plan_tokens};
+pub use schedule::{NoiseSchedule, Prediction};
+pub use train::{TrainOptions, TrainReport, train};

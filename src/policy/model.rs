@@ -1,0 +1,116 @@
+//! A trained policy on disk: `config.json`, `normalizer.json`, `meta.json` and the EMA weights
+//! in `model.safetensors`.
+
+use std::path::{Path, PathBuf};
+
+use candle_core::{DType, Device};
+use candle_nn::VarBuilder;
+use serde::{Deserialize, Serialize};
+
+use super::config::PolicyConfig;
+use super::network::Denoiser;
+use super::schedule::NoiseSchedule;
+use super::tokens::TokenNormalizer;
+
+/// What training recorded about the model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PolicyMeta {
+    /// Categories trained on.
+    pub categories: Vec<String>,
+    /// Training parts.
+    pub parts: usize,
+    /// Optimiser steps taken.
+    pub steps: usize,
+    /// Tokens of the longest training path (the rollout cap is twice this).
+    pub max_tokens: usize,
+}
+
+/// Errors loading or saving a policy.
+#[derive(Debug, thiserror::Error)]
+pub enum PolicyError {
+    /// A file could not be read or written.
+    #[error("{path}: {message}", path = path.display())]
+    File {
+        /// The file.
+        path: PathBuf,
+        /// What went wrong.
+        message: String,
+    },
+    /// candle failed.
+    #[error("{context}: {source}")]
+    Candle {
+        /// What was being done.
+        context: String,
+        /// The error.
+        source: candle_core::Error,
+    },
+}
+
+impl PolicyError {
+    pub(crate) fn candle(context: impl Into<String>) -> impl FnOnce(candle_core::Error) -> Self {
+        let context = context.into();
+        move |source| Self::Candle { context, source }
+    }
+}
+
+pub(crate) fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, PolicyError> {
+    let err = |message: String| PolicyError::File {
+        path: path.into(),
+        message,
+    };
+    let text = std::fs::read_to_string(path).map_err(|e| err(e.to_string()))?;
+    serde_json::from_str(&text).map_err(|e| err(e.to_string()))
+}
+
+pub(crate) fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), PolicyError> {
+    crate::atomic_write::write_json_atomically(path, value).map_err(|e| PolicyError::File {
+        path: path.into(),
+        message: e.to_string(),
+    })
+}
+
+/// A loaded policy, ready to plan.
+pub struct Policy {
+    /// Its settings.
+    pub config: PolicyConfig,
+    /// Its token normaliser.
+    pub normalizer: TokenNormalizer,
+    /// What training recorded.
+    pub meta: PolicyMeta,
+    /// The network (EMA weights).
+    pub denoiser: Denoiser,
+    /// The noise schedule.
+    pub schedule: NoiseSchedule,
+    /// The device (CPU).
+    pub device: Device,
+}
+
+impl Policy {
+    /// Loads the policy in `dir`.
+    pub fn load(dir: &Path) -> Result<Self, PolicyError> {
+        let config: PolicyConfig = read_json(&dir.join("config.json"))?;
+        let normalizer: TokenNormalizer = read_json(&dir.join("normalizer.json"))?;
+        let meta: PolicyMeta = read_json(&dir.join("meta.json"))?;
+        let weights = dir.join("model.safetensors");
+        if !weights.is_file() {
+            return Err(PolicyError::File {
+                path: weights,
+                message: "no weights (train a model with `covsim train`)".into(),
+            });
+        }
+        let device = Device::Cpu;
+        // SAFETY: the file is mapped read-only and not modified while the policy lives.
+        let vb = unsafe { VarBuilder::from_mmaped_safetensors(&[&weights], DType::F32, &device) }
+            .map_err(PolicyError::candle(weights.display().to_string()))?;
+        let denoiser =
+            Denoiser::new(&config, vb).map_err(PolicyError::candle(weights.display().to_string()))?;
+        Ok(Self {
+            schedule: NoiseSchedule::cosine(config.diffusion_steps),
+            config,
+            normalizer,
+            meta,
+            denoiser,
+            device,
+        })
+    }
+}

@@ -1,0 +1,372 @@
+//! The denoiser: a PointNet geometry encoder, a history MLP, a sinusoidal diffusion-step
+//! embedding, and a 1-D temporal conditional U-Net (Diffusion Policy's ConditionalUnet1D) whose
+//! every residual block is modulated by FiLM (per-channel scale and bias) from the condition.
+//!
+//! Shapes: points (B, N, 3); history (B, 28); noisy chunk (B, 28, H) with H tokens along time;
+//! output (B, 28, H). Upsampling is nearest ×2 followed by a convolution (candle 0.11 has no
+//! backward pass for ConvTranspose1d).
+
+use candle_core::{D, DType, Module, Result, Tensor};
+use candle_nn::{GroupNorm, Linear, VarBuilder};
+
+use super::config::PolicyConfig;
+use super::tokens::TOKEN_DIM;
+
+/// A 1-D convolution written as shifted slices and one matrix product ("im2col"), so that its
+/// backward pass is built from primitive operations (candle's conv1d backward diverged on a
+/// fixed-batch regression test).
+pub struct Conv1d {
+    weight: Tensor,
+    bias: Tensor,
+    kernel: usize,
+    stride: usize,
+}
+
+impl Conv1d {
+    fn new(input: usize, output: usize, kernel: usize, stride: usize, vb: VarBuilder) -> Result<Self> {
+        let bound = 1.0 / ((input * kernel) as f64).sqrt();
+        Ok(Self {
+            weight: vb.get_with_hints(
+                (output, input, kernel),
+                "weight",
+                candle_nn::Init::Uniform { lo: -bound, up: bound },
+            )?,
+            bias: vb.get_with_hints(output, "bias", candle_nn::Init::Const(0.0))?,
+            kernel,
+            stride,
+        })
+    }
+
+    /// (B, C_in, T) → (B, C_out, T / stride), zero padding of kernel / 2 on both sides.
+    pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        let (b, c, t) = x.dims3()?;
+        let pad = self.kernel / 2;
+        let padded = if pad > 0 { x.pad_with_zeros(2, pad, pad)? } else { x.clone() };
+        let columns: Vec<Tensor> = (0..self.kernel)
+            .map(|j| padded.narrow(2, j, t))
+            .collect::<Result<_>>()?;
+        let unfolded = Tensor::stack(&columns, 2)?.reshape((b, c * self.kernel, t))?;
+        let (out, _, _) = self.weight.dims3()?;
+        let w = self.weight.reshape((out, c * self.kernel))?;
+        let y = unfolded.transpose(1, 2)?.broadcast_matmul(&w.t()?)?.transpose(1, 2)?;
+        let y = y.broadcast_add(&self.bias.reshape((1, out, 1))?)?;
+        if self.stride == 1 {
+            return Ok(y);
+        }
+        let keep: Vec<u32> = (0..t).step_by(self.stride).map(|i| i as u32).collect();
+        let n = keep.len();
+        y.index_select(&Tensor::from_vec(keep, n, x.device())?, 2)
+    }
+}
+
+/// LayerNorm over the last dimension from primitive operations (candle's fused layer_norm has
+/// no backward pass, so the encoder before it would not train).
+pub struct LayerNorm {
+    weight: Tensor,
+    bias: Tensor,
+}
+
+impl LayerNorm {
+    fn new(dim: usize, vb: VarBuilder) -> Result<Self> {
+        Ok(Self {
+            weight: vb.get_with_hints(dim, "weight", candle_nn::Init::Const(1.0))?,
+            bias: vb.get_with_hints(dim, "bias", candle_nn::Init::Const(0.0))?,
+        })
+    }
+
+    fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        let mean = x.mean_keepdim(D::Minus1)?;
+        let centred = x.broadcast_sub(&mean)?;
+        let var = centred.sqr()?.mean_keepdim(D::Minus1)?;
+        centred
+            .broadcast_div(&(var + 1e-5)?.sqrt()?)?
+            .broadcast_mul(&self.weight)?
+            .broadcast_add(&self.bias)
+    }
+}
+
+/// Mish: x · tanh(softplus(x)), softplus computed stably.
+fn mish(x: &Tensor) -> Result<Tensor> {
+    let softplus = (x.relu()? + (x.abs()?.neg()?.exp()? + 1.0)?.log()?)?;
+    x * softplus.tanh()?
+}
+
+/// DP3-style PointNet: per-point Linear–LayerNorm–ReLU layers, max over points, a projection and
+/// a LayerNorm.
+pub struct PointNetEncoder {
+    layers: Vec<(Linear, LayerNorm)>,
+    projection: Linear,
+    norm: LayerNorm,
+}
+
+impl PointNetEncoder {
+    fn new(config: &PolicyConfig, vb: VarBuilder) -> Result<Self> {
+        let mut layers = Vec::new();
+        let mut width = 3;
+        for (i, &w) in config.pointnet_widths.iter().enumerate() {
+            layers.push((
+                candle_nn::linear(width, w, vb.pp(format!("layer{i}")))?,
+                LayerNorm::new(w, vb.pp(format!("norm{i}")))?,
+            ));
+            width = w;
+        }
+        Ok(Self {
+            layers,
+            projection: candle_nn::linear(width, config.geometry_dim, vb.pp("projection"))?,
+            norm: LayerNorm::new(config.geometry_dim, vb.pp("out_norm"))?,
+        })
+    }
+
+    /// (B, N, 3) → (B, geometry_dim).
+    pub fn forward(&self, points: &Tensor) -> Result<Tensor> {
+        let mut x = points.clone();
+        for (linear, norm) in &self.layers {
+            x = norm.forward(&linear.forward(&x)?)?.relu()?;
+        }
+        let pooled = x.max(D::Minus2)?;
+        self.norm.forward(&self.projection.forward(&pooled)?)
+    }
+}
+
+/// Two-layer MLP on the last generated token.
+pub struct HistoryEncoder {
+    hidden: Linear,
+    out: Linear,
+}
+
+impl HistoryEncoder {
+    fn new(config: &PolicyConfig, vb: VarBuilder) -> Result<Self> {
+        Ok(Self {
+            hidden: candle_nn::linear(TOKEN_DIM, config.history_hidden, vb.pp("hidden"))?,
+            out: candle_nn::linear(config.history_hidden, config.history_dim, vb.pp("out"))?,
+        })
+    }
+
+    /// (B, 28) → (B, history_dim).
+    pub fn forward(&self, history: &Tensor) -> Result<Tensor> {
+        self.out.forward(&self.hidden.forward(history)?.relu()?)
+    }
+}
+
+/// Sinusoidal embedding of the diffusion step followed by Linear–Mish–Linear.
+struct StepEmbedding {
+    dim: usize,
+    first: Linear,
+    second: Linear,
+}
+
+impl StepEmbedding {
+    fn new(dim: usize, vb: VarBuilder) -> Result<Self> {
+        Ok(Self {
+            dim,
+            first: candle_nn::linear(dim, 4 * dim, vb.pp("first"))?,
+            second: candle_nn::linear(4 * dim, dim, vb.pp("second"))?,
+        })
+    }
+
+    /// (B,) float steps → (B, dim).
+    fn forward(&self, steps: &Tensor) -> Result<Tensor> {
+        let half = self.dim / 2;
+        let scale = (10000f64).ln() / (half as f64 - 1.0).max(1.0);
+        let freqs: Vec<f32> = (0..half).map(|i| (-(i as f64) * scale).exp() as f32).collect();
+        let freqs = Tensor::from_vec(freqs, (1, half), steps.device())?;
+        let args = steps.unsqueeze(1)?.broadcast_mul(&freqs)?;
+        let embedding = Tensor::cat(&[args.sin()?, args.cos()?], 1)?;
+        self.second.forward(&mish(&self.first.forward(&embedding)?)?)
+    }
+}
+
+/// Conv1d – GroupNorm – Mish.
+struct ConvBlock {
+    conv: Conv1d,
+    norm: GroupNorm,
+}
+
+impl ConvBlock {
+    fn new(input: usize, output: usize, kernel: usize, groups: usize, vb: VarBuilder) -> Result<Self> {
+        Ok(Self {
+            conv: Conv1d::new(input, output, kernel, 1, vb.pp("conv"))?,
+            norm: candle_nn::group_norm(groups, output, 1e-5, vb.pp("norm"))?,
+        })
+    }
+
+    fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        mish(&self.norm.forward(&self.conv.forward(x)?)?)
+    }
+}
+
+/// Two conv blocks with FiLM between them and a residual connection.
+struct ResidualBlock {
+    first: ConvBlock,
+    second: ConvBlock,
+    film: Linear,
+    residual: Option<Conv1d>,
+    channels: usize,
+}
+
+impl ResidualBlock {
+    fn new(input: usize, output: usize, cond_dim: usize, config: &PolicyConfig, vb: VarBuilder) -> Result<Self> {
+        Ok(Self {
+            first: ConvBlock::new(input, output, config.kernel, config.groups, vb.pp("first"))?,
+            second: ConvBlock::new(output, output, config.kernel, config.groups, vb.pp("second"))?,
+            film: candle_nn::linear(cond_dim, 2 * output, vb.pp("film"))?,
+            residual: if input == output {
+                None
+            } else {
+                Some(Conv1d::new(input, output, 1, 1, vb.pp("residual"))?)
+            },
+            channels: output,
+        })
+    }
+
+    /// x (B, C_in, T), cond (B, cond_dim) → (B, C_out, T).
+    fn forward(&self, x: &Tensor, cond: &Tensor) -> Result<Tensor> {
+        let h = self.first.forward(x)?;
+        let film = self.film.forward(&mish(cond)?)?.unsqueeze(2)?;
+        let scale = film.narrow(1, 0, self.channels)?;
+        let bias = film.narrow(1, self.channels, self.channels)?;
+        let h = self.second.forward(&h.broadcast_mul(&scale)?.broadcast_add(&bias)?)?;
+        let skip = match &self.residual {
+            Some(conv) => conv.forward(x)?,
+            None => x.clone(),
+        };
+        h + skip
+    }
+}
+
+/// One U-Net level: two residual blocks and the resampling after them (if any).
+struct Level {
+    blocks: [ResidualBlock; 2],
+    resample: Option<Conv1d>,
+}
+
+/// The conditional U-Net over the token axis.
+pub struct ConditionalUnet1d {
+    down: Vec<Level>,
+    mid: [ResidualBlock; 2],
+    up: Vec<Level>,
+    head: ConvBlock,
+    out: Conv1d,
+}
+
+impl ConditionalUnet1d {
+    fn new(config: &PolicyConfig, cond_dim: usize, vb: VarBuilder) -> Result<Self> {
+        let widths = &config.unet_widths;
+        let levels = widths.len();
+        let mut down = Vec::new();
+        let mut input = TOKEN_DIM;
+        for (i, &w) in widths.iter().enumerate() {
+            let vb = vb.pp(format!("down{i}"));
+            down.push(Level {
+                blocks: [
+                    ResidualBlock::new(input, w, cond_dim, config, vb.pp("block0"))?,
+                    ResidualBlock::new(w, w, cond_dim, config, vb.pp("block1"))?,
+                ],
+                resample: if i + 1 < levels {
+                    Some(Conv1d::new(w, w, 3, 2, vb.pp("downsample"))?)
+                } else {
+                    None
+                },
+            });
+            input = w;
+        }
+        let top = *widths.last().expect("at least one level");
+        let mid = [
+            ResidualBlock::new(top, top, cond_dim, config, vb.pp("mid0"))?,
+            ResidualBlock::new(top, top, cond_dim, config, vb.pp("mid1"))?,
+        ];
+        let mut up = Vec::new();
+        for i in (0..levels - 1).rev() {
+            let (w, above) = (widths[i], widths[i + 1]);
+            let vb = vb.pp(format!("up{i}"));
+            up.push(Level {
+                blocks: [
+                    ResidualBlock::new(2 * above, w, cond_dim, config, vb.pp("block0"))?,
+                    ResidualBlock::new(w, w, cond_dim, config, vb.pp("block1"))?,
+                ],
+                resample: Some(Conv1d::new(w, w, 3, 1, vb.pp("upsample"))?),
+            });
+        }
+        let first = widths[0];
+        Ok(Self {
+            down,
+            mid,
+            up,
+            head: ConvBlock::new(first, first, config.kernel, config.groups, vb.pp("head"))?,
+            out: Conv1d::new(first, TOKEN_DIM, 1, 1, vb.pp("out"))?,
+        })
+    }
+
+    /// x (B, 28, H), cond (B, cond_dim) → (B, 28, H). H must be divisible by 2^(levels − 1).
+    fn forward(&self, x: &Tensor, cond: &Tensor) -> Result<Tensor> {
+        let mut h = x.clone();
+        let mut skips = Vec::new();
+        for level in &self.down {
+            h = level.blocks[0].forward(&h, cond)?;
+            h = level.blocks[1].forward(&h, cond)?;
+            skips.push(h.clone());
+            if let Some(down) = &level.resample {
+                h = down.forward(&h)?;
+            }
+        }
+        for block in &self.mid {
+            h = block.forward(&h, cond)?;
+        }
+        // As in Diffusion Policy, each up level joins the skip of the level it mirrors, from the
+        // deepest up; the shallowest skip is not used.
+        for level in &self.up {
+            let skip = skips.pop().expect("one skip per up level");
+            h = Tensor::cat(&[&h, &skip], 1)?;
+            h = level.blocks[0].forward(&h, cond)?;
+            h = level.blocks[1].forward(&h, cond)?;
+            if let Some(conv) = &level.resample {
+                let (_, _, t) = h.dims3()?;
+                h = conv.forward(&h.upsample_nearest1d(2 * t)?)?;
+            }
+        }
+        self.out.forward(&self.head.forward(&h)?)
+    }
+}
+
+/// The whole denoiser.
+pub struct Denoiser {
+    geometry: PointNetEncoder,
+    history: Option<HistoryEncoder>,
+    step: StepEmbedding,
+    unet: ConditionalUnet1d,
+}
+
+impl Denoiser {
+    /// Builds the network from `config`, its variables under `vb`.
+    pub fn new(config: &PolicyConfig, vb: VarBuilder) -> Result<Self> {
+        let history_dim = if config.use_history { config.history_dim } else { 0 };
+        let cond_dim = config.geometry_dim + history_dim + config.step_embed_dim;
+        Ok(Self {
+            geometry: PointNetEncoder::new(config, vb.pp("geometry"))?,
+            history: if config.use_history {
+                Some(HistoryEncoder::new(config, vb.pp("history"))?)
+            } else {
+                None
+            },
+            step: StepEmbedding::new(config.step_embed_dim, vb.pp("step"))?,
+            unet: ConditionalUnet1d::new(config, cond_dim, vb.pp("unet"))?,
+        })
+    }
+
+    /// The geometry embedding of a batch of point clouds (B, N, 3) → (B, geometry_dim); computed
+    /// once per part and reused for every chunk and every denoising step.
+    pub fn encode_geometry(&self, points: &Tensor) -> Result<Tensor> {
+        self.geometry.forward(points)
+    }
+
+    /// The network output for noisy chunks `x` (B, 28, H) at diffusion steps `steps` (B,), with
+    /// geometry embeddings (B, geometry_dim) and history tokens (B, 28).
+    pub fn forward(&self, x: &Tensor, steps: &Tensor, geometry: &Tensor, history: &Tensor) -> Result<Tensor> {
+        let mut parts = vec![self.step.forward(&steps.to_dtype(DType::F32)?)?, geometry.clone()];
+        if let Some(h) = &self.history {
+            parts.push(h.forward(history)?);
+        }
+        let cond = Tensor::cat(&parts, 1)?;
+        self.unet.forward(x, &cond)
+    }
+}

@@ -1,0 +1,76 @@
+//! Whole paths from meshes or dataset parts: point clouds, batched rollouts, tokens back to
+//! part-frame trajectories.
+
+use super::data::PolicyPart;
+use super::model::{Policy, PolicyError};
+use super::sample::{Oracle, PlanOptions, plan_tokens};
+use super::tokens::tokens_to_path;
+use crate::dataset::Category;
+use crate::geometry::{Normalization, PointCloudOptions, ScaleSource, TriMesh, sample_point_cloud};
+use crate::trajectory::Trajectory;
+
+/// Plans a path for each mesh (part frame, metres) of its category. The point cloud is the
+/// farthest-point cloud of the normalised mesh, seeded by `options.seed`. `None` where the policy
+/// produced nothing usable.
+pub fn plan_meshes(
+    policy: &Policy,
+    meshes: &[(&TriMesh, Category)],
+    options: &PlanOptions,
+) -> Result<Vec<Option<Trajectory>>, PolicyError> {
+    let normalizations: Vec<Normalization> = meshes
+        .iter()
+        .map(|(m, c)| Normalization::of_mesh(m, ScaleSource::Category(*c)))
+        .collect();
+    let clouds: Vec<Vec<[f32; 3]>> = meshes
+        .iter()
+        .zip(&normalizations)
+        .map(|((m, _), n)| {
+            sample_point_cloud(
+                &n.normalize_mesh(m),
+                &PointCloudOptions {
+                    num_points: policy.config.points,
+                    seed: options.seed,
+                    ..Default::default()
+                },
+            )
+            .iter()
+            .map(|p| [p.x as f32, p.y as f32, p.z as f32])
+            .collect()
+        })
+        .collect();
+    let tokens = plan_tokens(policy, &clouds, None, options)?;
+    Ok(tokens
+        .iter()
+        .zip(&normalizations)
+        .map(|(t, n)| tokens_to_path(t, n, policy.config.spacing))
+        .collect())
+}
+
+/// Plans dataset parts from their cached clouds; with `oracle`, the authors' evaluation
+/// shortcuts (first token and length from the ground truth).
+pub fn plan_parts(
+    policy: &Policy,
+    parts: &[PolicyPart],
+    options: &PlanOptions,
+    oracle: bool,
+) -> Result<Vec<Option<Trajectory>>, PolicyError> {
+    let clouds: Vec<Vec<[f32; 3]>> = parts
+        .iter()
+        .map(|p| p.points[..policy.config.points.min(p.points.len())].to_vec())
+        .collect();
+    let oracles: Option<Vec<Oracle>> = oracle.then(|| {
+        parts
+            .iter()
+            .map(|p| Oracle {
+                first_token: p.tokens[0],
+                tokens: p.tokens.len(),
+            })
+            .collect()
+    });
+    let tokens = plan_tokens(policy, &clouds, oracles.as_deref(), options)?;
+    Ok(tokens
+        .iter()
+        .zip(parts)
+        .map(|(t, p)| tokens_to_path(t, &p.normalization, policy.config.spacing))
+        .collect())
+}

@@ -1,0 +1,141 @@
+//! Planning: chunk after chunk of deterministic DDIM (η = 0), batched across parts, each chunk
+//! conditioned on the part's geometry and the last token generated, concatenated until the
+//! progress channel says the path has ended (or a cap of twice the longest training path).
+
+use candle_core::{DType, Tensor};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use super::model::{Policy, PolicyError};
+use super::schedule::ddim_update;
+use super::tokens::{TOKEN_DIM, Token, reaches_end};
+
+/// Options of [`plan_tokens`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlanOptions {
+    /// DDIM steps K (the paper: 100).
+    pub ddim_steps: usize,
+    /// Seed of the initial noise (each part and chunk draws from its own stream, so a part's
+    /// path does not depend on which parts share its batch).
+    pub seed: u64,
+}
+
+impl Default for PlanOptions {
+    fn default() -> Self {
+        Self {
+            ddim_steps: 100,
+            seed: 0,
+        }
+    }
+}
+
+/// The authors' evaluation shortcuts, for comparison only: the ground truth's first token as the
+/// first history, and the ground truth's length as the stopping rule.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Oracle {
+    /// The ground truth's first token (normalised space, not min-max mapped).
+    pub first_token: Token,
+    /// The ground truth's number of tokens.
+    pub tokens: usize,
+}
+
+fn noise(part: usize, chunk: usize, seed: u64, len: usize) -> Vec<f32> {
+    use rand::Rng;
+    let mut rng = ChaCha8Rng::seed_from_u64(
+        seed ^ ((part as u64) << 32) ^ (chunk as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15),
+    );
+    (0..len)
+        .map(|_| {
+            let u1: f64 = rng.random_range(f64::EPSILON..1.0);
+            let u2: f64 = rng.random();
+            ((-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()) as f32
+        })
+        .collect()
+}
+
+/// Plans every cloud (normalised, `config.points` points each); returns each part's tokens
+/// (normalised space). `oracles`, when given, holds one per cloud.
+pub fn plan_tokens(
+    policy: &Policy,
+    clouds: &[Vec<[f32; 3]>],
+    oracles: Option<&[Oracle]>,
+    options: &PlanOptions,
+) -> Result<Vec<Vec<Token>>, PolicyError> {
+    let ctx = |what: &str| PolicyError::candle(format!("planning: {what}"));
+    let device = &policy.device;
+    let config = &policy.config;
+    let h = config.chunk_tokens;
+    let n = clouds.len();
+    if n == 0 {
+        return Ok(Vec::new());
+    }
+    let flat: Vec<f32> = clouds.iter().flatten().flatten().copied().collect();
+    let points = Tensor::from_vec(flat, (n, config.points, 3), device).map_err(ctx("clouds"))?;
+    let geometry_all = policy.denoiser.encode_geometry(&points).map_err(ctx("geometry"))?;
+    let cap = 2 * policy.meta.max_tokens.max(h);
+    let mut paths: Vec<Vec<Token>> = vec![Vec::new(); n];
+    let mut history: Vec<Token> = (0..n)
+        .map(|i| match oracles {
+            Some(o) => policy.normalizer.normalize(&o[i].first_token),
+            None => [0.0; TOKEN_DIM],
+        })
+        .collect();
+    let mut active: Vec<usize> = (0..n).collect();
+    let timesteps = policy.schedule.ddim_timesteps(options.ddim_steps);
+    let mut chunk = 0;
+    while !active.is_empty() {
+        let b = active.len();
+        let index = Tensor::from_vec(active.iter().map(|&i| i as u32).collect::<Vec<_>>(), b, device)
+            .map_err(ctx("index"))?;
+        let geometry = geometry_all.index_select(&index, 0).map_err(ctx("geometry"))?;
+        let hist: Vec<f32> = active.iter().flat_map(|&i| history[i]).collect();
+        let hist = Tensor::from_vec(hist, (b, TOKEN_DIM), device).map_err(ctx("history"))?;
+        let x: Vec<f32> = active
+            .iter()
+            .flat_map(|&i| noise(i, chunk, options.seed, TOKEN_DIM * h))
+            .collect();
+        let mut x = Tensor::from_vec(x, (b, TOKEN_DIM, h), device).map_err(ctx("noise"))?;
+        for (k, &t) in timesteps.iter().enumerate() {
+            let steps = Tensor::full(t as f32, b, device).map_err(ctx("steps"))?;
+            let output = policy
+                .denoiser
+                .forward(&x, &steps, &geometry, &hist)
+                .map_err(ctx("denoiser"))?;
+            let prev = timesteps.get(k + 1).map_or(-1, |&p| p as isize);
+            x = ddim_update(
+                config.prediction,
+                &x,
+                &output,
+                policy.schedule.alpha_bar(t as isize),
+                policy.schedule.alpha_bar(prev),
+            )
+            .map_err(ctx("DDIM"))?;
+        }
+        // (b, 28, H) → per part, H tokens.
+        let x = x.to_dtype(DType::F32).and_then(|x| x.transpose(1, 2)?.contiguous()).map_err(ctx("chunk"))?;
+        let values: Vec<f32> = x.flatten_all().and_then(|x| x.to_vec1()).map_err(ctx("chunk"))?;
+        let mut still = Vec::new();
+        for (j, &i) in active.iter().enumerate() {
+            let mut done = false;
+            for k in 0..h {
+                let start = (j * h + k) * TOKEN_DIM;
+                let mut normalised = [0.0; TOKEN_DIM];
+                normalised.copy_from_slice(&values[start..start + TOKEN_DIM]);
+                let token = policy.normalizer.denormalize(&normalised);
+                paths[i].push(token);
+                history[i] = normalised;
+                let oracle_end = oracles.is_some_and(|o| paths[i].len() >= o[i].tokens);
+                if oracle_end || (oracles.is_none() && reaches_end(&token)) || paths[i].len() >= cap {
+                    done = true;
+                    break;
+                }
+            }
+            if !done {
+                still.push(i);
+            }
+        }
+        active = still;
+        chunk += 1;
+    }
+    Ok(paths)
+}

@@ -1,0 +1,569 @@
+//! Training: the DDPM objective on chunks of expert paths, AdamW, EMA weights, periodic
+//! checkpoints and exact resumption.
+//!
+//! Every step draws its batch and noise from a generator seeded by (seed, step), so a run
+//! resumed from a checkpoint takes the same steps as one that was never interrupted. A
+//! checkpoint holds the weights, the EMA weights and AdamW's moments.
+
+use std::collections::HashMap;
+use std::path::Path;
+use std::time::Instant;
+
+use candle_core::{DType, Device, Tensor, Var};
+use candle_nn::{VarBuilder, VarMap};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use super::config::PolicyConfig;
+use super::data::{PolicyPart, draw_batch};
+use super::model::{PolicyError, PolicyMeta, read_json, write_json};
+use super::network::Denoiser;
+use super::schedule::{NoiseSchedule, Prediction};
+use super::tokens::{TOKEN_DIM, TokenNormalizer};
+
+/// Optimisation settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainOptions {
+    /// Optimiser steps in all (a resumed run continues up to this).
+    pub steps: usize,
+    /// Parts per batch (each point cloud is encoded once per batch).
+    pub parts_per_batch: usize,
+    /// Chunks drawn from each part (batch = parts × chunks).
+    pub chunks_per_part: usize,
+    /// AdamW learning rate.
+    pub learning_rate: f64,
+    /// AdamW weight decay.
+    pub weight_decay: f64,
+    /// Largest EMA decay (the decay warms up as (1 + step) / (10 + step)).
+    pub ema_decay: f64,
+    /// Seed of initialisation, batches and noise.
+    pub seed: u64,
+    /// Steps between checkpoints.
+    pub checkpoint_every: usize,
+}
+
+impl Default for TrainOptions {
+    /// Batch 128 = 16 parts × 8 chunks, AdamW at 1e-4 (the paper), EMA up to 0.999.
+    fn default() -> Self {
+        Self {
+            steps: 2000,
+            parts_per_batch: 16,
+            chunks_per_part: 8,
+            learning_rate: 1e-4,
+            weight_decay: 1e-6,
+            ema_decay: 0.999,
+            seed: 0,
+            checkpoint_every: 100,
+        }
+    }
+}
+
+/// Where a run stands, saved with each checkpoint.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct TrainState {
+    step: usize,
+    options: TrainOptions,
+    config: PolicyConfig,
+    wall_s: f64,
+}
+
+/// One logged step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LossPoint {
+    /// The step.
+    pub step: usize,
+    /// Its loss.
+    pub loss: f64,
+    /// Wall time since the run began (over resumptions), s.
+    pub wall_s: f64,
+}
+
+/// What a finished run reports.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TrainReport {
+    /// Steps taken in all.
+    pub steps: usize,
+    /// Steps taken by this call (0 when the checkpoint was already complete).
+    pub steps_this_run: usize,
+    /// Mean loss of the first and the last 50 steps taken.
+    pub first_loss: f64,
+    /// See `first_loss`.
+    pub last_loss: f64,
+    /// Wall time over all resumptions, s.
+    pub wall_s: f64,
+    /// Steps per second in this call.
+    pub steps_per_s: f64,
+}
+
+/// AdamW with its moments kept as named tensors so that they can be checkpointed.
+struct AdamW {
+    vars: Vec<(String, Var)>,
+    m: Vec<Tensor>,
+    v: Vec<Tensor>,
+    step: usize,
+    lr: f64,
+    weight_decay: f64,
+}
+
+const BETA1: f64 = 0.9;
+const BETA2: f64 = 0.999;
+const EPS: f64 = 1e-8;
+
+impl AdamW {
+    fn new(vars: Vec<(String, Var)>, lr: f64, weight_decay: f64) -> candle_core::Result<Self> {
+        let m = vars.iter().map(|(_, v)| v.zeros_like()).collect::<candle_core::Result<_>>()?;
+        let v = vars.iter().map(|(_, v)| v.zeros_like()).collect::<candle_core::Result<_>>()?;
+        Ok(Self {
+            vars,
+            m,
+            v,
+            step: 0,
+            lr,
+            weight_decay,
+        })
+    }
+
+    fn step(&mut self, grads: &candle_core::backprop::GradStore) -> candle_core::Result<()> {
+        self.step += 1;
+        let (c1, c2) = (1.0 - BETA1.powi(self.step as i32), 1.0 - BETA2.powi(self.step as i32));
+        for (i, (_, var)) in self.vars.iter().enumerate() {
+            let Some(g) = grads.get(var) else { continue };
+            let g = g.detach();
+            self.m[i] = ((&self.m[i] * BETA1)? + (&g * (1.0 - BETA1))?)?;
+            self.v[i] = ((&self.v[i] * BETA2)? + (g.sqr()? * (1.0 - BETA2))?)?;
+            let update = ((&self.m[i] / c1)? / ((&self.v[i] / c2)?.sqrt()? + EPS)?)?;
+            let decayed = (var.as_tensor().detach() * (1.0 - self.lr * self.weight_decay))?;
+            var.set(&(decayed - (update * self.lr)?)?)?;
+        }
+        Ok(())
+    }
+}
+
+/// A standard normal draw (Box–Muller).
+fn normal(rng: &mut impl Rng) -> f32 {
+    let u1: f64 = rng.random_range(f64::EPSILON..1.0);
+    let u2: f64 = rng.random();
+    ((-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()) as f32
+}
+
+/// The variables of `varmap`, sorted by name.
+fn sorted_vars(varmap: &VarMap) -> Vec<(String, Var)> {
+    let data = varmap.data().lock().expect("the var map is not poisoned");
+    let mut vars: Vec<(String, Var)> = data.iter().map(|(k, v)| (k.clone(), v.clone())).collect();
+    vars.sort_by(|a, b| a.0.cmp(&b.0));
+    vars
+}
+
+/// Seeded initialisation: weights (rank ≥ 2) uniform in ±1/√fan_in, biases zero, norms as
+/// built (ones and zeros).
+fn initialise(vars: &[(String, Var)], seed: u64) -> candle_core::Result<()> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    for (name, var) in vars {
+        let dims = var.dims().to_vec();
+        let is_norm = name.contains("norm");
+        if dims.len() >= 2 {
+            let fan_in: usize = dims[1..].iter().product();
+            let bound = 1.0 / (fan_in as f64).sqrt();
+            let values: Vec<f32> = (0..var.elem_count())
+                .map(|_| rng.random_range(-bound..bound) as f32)
+                .collect();
+            var.set(&Tensor::from_vec(values, dims.as_slice(), var.device())?)?;
+        } else if !is_norm {
+            var.set(&var.zeros_like()?)?;
+        }
+    }
+    Ok(())
+}
+
+/// The weights of a step of `parts` as tensors: the loss of one batch.
+#[allow(clippy::too_many_arguments)]
+fn batch_loss(
+    net: &Denoiser,
+    parts: &[PolicyPart],
+    normalizer: &TokenNormalizer,
+    config: &PolicyConfig,
+    options: &TrainOptions,
+    schedule: &NoiseSchedule,
+    rng: &mut impl Rng,
+    device: &Device,
+) -> candle_core::Result<Tensor> {
+    let h = config.chunk_tokens;
+    let batch = draw_batch(parts, normalizer, options.parts_per_batch, options.chunks_per_part, h, rng);
+    let chunks = batch.part_of_chunk.len();
+    let points = Tensor::from_vec(batch.points, (batch.parts, config.points, 3), device)?;
+    let geometry = net.encode_geometry(&points)?;
+    let index = Tensor::from_vec(batch.part_of_chunk, chunks, device)?;
+    let geometry = geometry.index_select(&index, 0)?;
+    let history = Tensor::from_vec(batch.history, (chunks, TOKEN_DIM), device)?;
+    let x0 = Tensor::from_vec(batch.target, (chunks, TOKEN_DIM, h), device)?;
+    let steps: Vec<usize> = (0..chunks).map(|_| rng.random_range(0..schedule.steps())).collect();
+    let noise: Vec<f32> = (0..chunks * TOKEN_DIM * h).map(|_| normal(rng)).collect();
+    let noise = Tensor::from_vec(noise, (chunks, TOKEN_DIM, h), device)?;
+    let a: Vec<f32> = steps.iter().map(|&t| schedule.alphas_cumprod[t].sqrt() as f32).collect();
+    let b: Vec<f32> = steps.iter().map(|&t| (1.0 - schedule.alphas_cumprod[t]).sqrt() as f32).collect();
+    let a = Tensor::from_vec(a, (chunks, 1, 1), device)?;
+    let b = Tensor::from_vec(b, (chunks, 1, 1), device)?;
+    let x_t = (x0.broadcast_mul(&a)? + noise.broadcast_mul(&b)?)?;
+    let t = Tensor::from_vec(steps.iter().map(|&s| s as f32).collect::<Vec<_>>(), chunks, device)?;
+    let output = net.forward(&x_t, &t, &geometry, &history)?;
+    let target = match config.prediction {
+        Prediction::Epsilon => noise,
+        Prediction::Sample => x0,
+    };
+    (output - target)?.sqr()?.mean_all()
+}
+
+fn save_tensors(map: &HashMap<String, Tensor>, path: &Path) -> Result<(), PolicyError> {
+    let tmp = path.with_extension("safetensors.partial");
+    candle_core::safetensors::save(map, &tmp).map_err(PolicyError::candle(tmp.display().to_string()))?;
+    std::fs::rename(&tmp, path).map_err(|e| PolicyError::File {
+        path: path.into(),
+        message: e.to_string(),
+    })
+}
+
+fn write_loss_csv(path: &Path, history: &[LossPoint]) -> Result<(), PolicyError> {
+    crate::atomic_write::write_atomically(path, |w| {
+        writeln!(w, "step,loss,wall_s")?;
+        for p in history {
+            writeln!(w, "{},{:.6},{:.1}", p.step, p.loss, p.wall_s)?;
+        }
+        Ok(())
+    })
+    .map_err(|e| PolicyError::File {
+        path: path.into(),
+        message: e.to_string(),
+    })
+}
+
+fn read_loss_csv(path: &Path, up_to: usize) -> Vec<LossPoint> {
+    let Ok(text) = std::fs::read_to_string(path) else {
+        return Vec::new();
+    };
+    text.lines()
+        .skip(1)
+        .filter_map(|l| {
+            let mut f = l.split(',');
+            Some(LossPoint {
+                step: f.next()?.parse().ok()?,
+                loss: f.next()?.parse().ok()?,
+                wall_s: f.next()?.parse().ok()?,
+            })
+        })
+        .filter(|p| p.step <= up_to)
+        .collect()
+}
+
+/// Trains a policy on `parts` into `out` (created), resuming from the checkpoint there when its
+/// settings match; `progress(step, loss)` is called after every step.
+pub fn train(
+    parts: &[PolicyPart],
+    config: &PolicyConfig,
+    options: &TrainOptions,
+    out: &Path,
+    mut progress: impl FnMut(usize, f64),
+) -> Result<TrainReport, PolicyError> {
+    let file_err = |path: &Path, e: std::io::Error| PolicyError::File {
+        path: path.into(),
+        message: e.to_string(),
+    };
+    std::fs::create_dir_all(out).map_err(|e| file_err(out, e))?;
+    let device = Device::Cpu;
+    let ctx = |what: &str| PolicyError::candle(format!("training {}: {what}", out.display()));
+    let normalizer = TokenNormalizer::fit(parts.iter().flat_map(|p| &p.tokens));
+    let varmap = VarMap::new();
+    let net = Denoiser::new(config, VarBuilder::from_varmap(&varmap, DType::F32, &device))
+        .map_err(ctx("building the network"))?;
+    let vars = sorted_vars(&varmap);
+    initialise(&vars, options.seed).map_err(ctx("initialising"))?;
+    let mut adam = AdamW::new(vars.clone(), options.learning_rate, options.weight_decay)
+        .map_err(ctx("optimiser"))?;
+    let mut ema: Vec<Tensor> = vars
+        .iter()
+        .map(|(_, v)| v.as_tensor().detach().copy())
+        .collect::<candle_core::Result<_>>()
+        .map_err(ctx("EMA"))?;
+    let checkpoint = out.join("checkpoint.safetensors");
+    let state_path = out.join("train_state.json");
+    let mut start = 0;
+    let mut wall_before = 0.0;
+    if checkpoint.is_file() && state_path.is_file() {
+        let state: TrainState = read_json(&state_path)?;
+        if state.config == *config && state.options.seed == options.seed {
+            let saved = candle_core::safetensors::load(&checkpoint, &device)
+                .map_err(PolicyError::candle(checkpoint.display().to_string()))?;
+            let get = |key: String| {
+                saved.get(&key).cloned().ok_or_else(|| PolicyError::File {
+                    path: checkpoint.clone(),
+                    message: format!("missing tensor {key}"),
+                })
+            };
+            for (i, (name, var)) in vars.iter().enumerate() {
+                var.set(&get(format!("model.{name}"))?).map_err(ctx("restoring"))?;
+                ema[i] = get(format!("ema.{name}"))?;
+                adam.m[i] = get(format!("adam_m.{name}"))?;
+                adam.v[i] = get(format!("adam_v.{name}"))?;
+            }
+            adam.step = state.step;
+            start = state.step;
+            wall_before = state.wall_s;
+            eprintln!("resuming {} at step {start}", out.display());
+        }
+    }
+    let loss_csv = out.join("loss.csv");
+    let mut history = read_loss_csv(&loss_csv, start);
+    let schedule = NoiseSchedule::cosine(config.diffusion_steps);
+    let max_tokens = parts.iter().map(|p| p.tokens.len()).max().unwrap_or(0);
+    let mut categories: Vec<String> = parts.iter().map(|p| p.category.name().to_string()).collect();
+    categories.sort();
+    categories.dedup();
+    let started = Instant::now();
+    let save = |step: usize, adam: &AdamW, ema: &[Tensor], history: &[LossPoint], wall_s: f64| -> Result<(), PolicyError> {
+        let mut map = HashMap::new();
+        for (i, (name, var)) in vars.iter().enumerate() {
+            map.insert(format!("model.{name}"), var.as_tensor().clone());
+            map.insert(format!("ema.{name}"), ema[i].clone());
+            map.insert(format!("adam_m.{name}"), adam.m[i].clone());
+            map.insert(format!("adam_v.{name}"), adam.v[i].clone());
+        }
+        save_tensors(&map, &checkpoint)?;
+        let weights: HashMap<String, Tensor> =
+            vars.iter().zip(ema).map(|((n, _), t)| (n.clone(), t.clone())).collect();
+        save_tensors(&weights, &out.join("model.safetensors"))?;
+        write_json(&out.join("config.json"), config)?;
+        write_json(&out.join("normalizer.json"), &normalizer)?;
+        write_json(
+            &out.join("meta.json"),
+            &PolicyMeta {
+                categories: categories.clone(),
+                parts: parts.len(),
+                steps: step,
+                max_tokens,
+            },
+        )?;
+        write_loss_csv(&loss_csv, history)?;
+        write_json(
+            &state_path,
+            &TrainState {
+                step,
+                options: options.clone(),
+                config: config.clone(),
+                wall_s,
+            },
+        )
+    };
+    for step in start..options.steps {
+        let mut rng = ChaCha8Rng::seed_from_u64(options.seed.wrapping_mul(0x9E37_79B9).wrapping_add(step as u64 + 1));
+        let loss = batch_loss(&net, parts, &normalizer, config, options, &schedule, &mut rng, &device)
+            .map_err(ctx("forward"))?;
+        let grads = loss.backward().map_err(ctx("backward"))?;
+        adam.step(&grads).map_err(ctx("AdamW"))?;
+        let decay = options.ema_decay.min((1.0 + step as f64) / (10.0 + step as f64));
+        for (i, (_, var)) in vars.iter().enumerate() {
+            // Detached: the EMA must not keep every step's graph alive.
+            ema[i] = ((&ema[i] * decay).and_then(|e| e + (var.as_tensor().detach() * (1.0 - decay))?))
+                .map_err(ctx("EMA"))?;
+        }
+        let loss = f64::from(loss.to_scalar::<f32>().map_err(ctx("loss"))?);
+        let wall_s = wall_before + started.elapsed().as_secs_f64();
+        history.push(LossPoint {
+            step: step + 1,
+            loss,
+            wall_s,
+        });
+        progress(step + 1, loss);
+        if (step + 1) % options.checkpoint_every == 0 || step + 1 == options.steps {
+            save(step + 1, &adam, &ema, &history, wall_s)?;
+        }
+    }
+    if start >= options.steps && !out.join("model.safetensors").is_file() {
+        save(start, &adam, &ema, &history, wall_before)?;
+    }
+    let mean = |points: &[LossPoint]| points.iter().map(|p| p.loss).sum::<f64>() / points.len().max(1) as f64;
+    let k = history.len().min(50);
+    let steps_this_run = options.steps.saturating_sub(start);
+    Ok(TrainReport {
+        steps: options.steps.max(start),
+        steps_this_run,
+        first_loss: mean(&history[..k]),
+        last_loss: mean(&history[history.len() - k..]),
+        wall_s: wall_before + started.elapsed().as_secs_f64(),
+        steps_per_s: steps_this_run as f64 / started.elapsed().as_secs_f64().max(1e-9),
+    })
+}
+
+/// The loss history of a run folder (`loss.csv`).
+pub fn loss_history(out: &Path) -> Vec<LossPoint> {
+    read_loss_csv(&out.join("loss.csv"), usize::MAX)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dataset::Category;
+    use crate::geometry::Normalization;
+    use crate::policy::tokens::{POSES_PER_TOKEN, POSE_DIM, Token};
+
+    /// A small config that trains in seconds.
+    pub(crate) fn tiny_config() -> PolicyConfig {
+        PolicyConfig {
+            points: 64,
+            pointnet_widths: vec![16, 32],
+            geometry_dim: 16,
+            history_hidden: 32,
+            history_dim: 16,
+            step_embed_dim: 16,
+            unet_widths: vec![16, 32],
+            groups: 4,
+            chunk_tokens: 8,
+            ..Default::default()
+        }
+    }
+
+    /// A part whose path is a zig-zag of `tokens` tokens over a flat cloud.
+    pub(crate) fn zigzag_part(tokens: usize) -> PolicyPart {
+        let n = tokens * POSES_PER_TOKEN;
+        let mut out = Vec::new();
+        for t in 0..tokens {
+            let mut token: Token = [0.0; TOKEN_DIM];
+            for k in 0..POSES_PER_TOKEN {
+                let i = t * POSES_PER_TOKEN + k;
+                let s = i as f32 / (n - 1) as f32;
+                let pose = [s * 2.0 - 1.0, (s * 12.0).sin() * 0.5, 0.3, 0.0, 0.0, -1.0, s];
+                token[k * POSE_DIM..(k + 1) * POSE_DIM].copy_from_slice(&pose);
+            }
+            out.push(token);
+        }
+        PolicyPart {
+            category: Category::Cuboids,
+            id: "zigzag".into(),
+            points: (0..64).map(|i| [(i % 8) as f32 / 4.0 - 1.0, (i / 8) as f32 / 4.0 - 1.0, 0.0]).collect(),
+            tokens: out,
+            normalization: Normalization {
+                center_m: [0.0; 3],
+                scale_m: 1.0,
+            },
+        }
+    }
+
+    #[test]
+    fn overfitting_one_part_drives_the_loss_down() {
+        let dir = tempfile::tempdir().unwrap();
+        let parts = vec![zigzag_part(24)];
+        let options = TrainOptions {
+            steps: 600,
+            parts_per_batch: 2,
+            chunks_per_part: 8,
+            learning_rate: 3e-3,
+            checkpoint_every: 300,
+            ..Default::default()
+        };
+        let config = PolicyConfig {
+            prediction: Prediction::Sample,
+            ..tiny_config()
+        };
+        let report = train(&parts, &config, &options, dir.path(), |_, _| {}).unwrap();
+        eprintln!("loss {} → {}", report.first_loss, report.last_loss);
+        // Measured: 0.2 → 5e-4 over 600 steps (sample prediction learns a single part fast).
+        assert!(
+            report.last_loss < 0.05 * report.first_loss,
+            "loss {} → {}",
+            report.first_loss,
+            report.last_loss
+        );
+        // The sampled path, with the model's own stopping rule, lies close to the demonstration.
+        let policy = crate::policy::Policy::load(dir.path()).unwrap();
+        let planned = crate::policy::plan_tokens(
+            &policy,
+            &[parts[0].points.clone()],
+            None,
+            &crate::policy::PlanOptions {
+                ddim_steps: 10,
+                seed: 0,
+            },
+        )
+        .unwrap()
+        .pop()
+        .unwrap();
+        let demo = &parts[0].tokens;
+        assert!(
+            planned.len().abs_diff(demo.len()) <= 2,
+            "{} tokens planned for a {}-token demonstration",
+            planned.len(),
+            demo.len()
+        );
+        let worst = planned
+            .iter()
+            .zip(demo)
+            .flat_map(|(a, b)| a.iter().zip(b).map(|(x, y)| (x - y).abs()))
+            .fold(0.0f32, f32::max);
+        assert!(worst < 0.1, "largest deviation from the demonstration {worst}");
+    }
+
+    #[test]
+    fn a_resumed_run_ends_bit_identical_to_an_uninterrupted_one() {
+        let parts = vec![zigzag_part(12)];
+        let options = TrainOptions {
+            steps: 10,
+            parts_per_batch: 2,
+            chunks_per_part: 4,
+            checkpoint_every: 5,
+            ..Default::default()
+        };
+        let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+        train(&parts, &tiny_config(), &options, a.path(), |_, _| {}).unwrap();
+        let half = TrainOptions {
+            steps: 5,
+            ..options.clone()
+        };
+        train(&parts, &tiny_config(), &half, b.path(), |_, _| {}).unwrap();
+        let resumed = train(&parts, &tiny_config(), &options, b.path(), |_, _| {}).unwrap();
+        assert_eq!(resumed.steps_this_run, 5);
+        for file in ["model.safetensors", "checkpoint.safetensors"] {
+            let x = std::fs::read(a.path().join(file)).unwrap();
+            let y = std::fs::read(b.path().join(file)).unwrap();
+            assert!(x == y, "{file} differs after resuming");
+        }
+        assert_eq!(
+            std::fs::read_to_string(a.path().join("loss.csv")).unwrap().lines().count(),
+            11
+        );
+    }
+
+    #[test]
+    fn the_network_keeps_the_chunk_shape_and_planning_is_seeded() {
+        let dir = tempfile::tempdir().unwrap();
+        let parts = vec![zigzag_part(12)];
+        let options = TrainOptions {
+            steps: 2,
+            parts_per_batch: 2,
+            chunks_per_part: 2,
+            checkpoint_every: 2,
+            ..Default::default()
+        };
+        train(&parts, &tiny_config(), &options, dir.path(), |_, _| {}).unwrap();
+        let policy = crate::policy::Policy::load(dir.path()).unwrap();
+        let device = Device::Cpu;
+        let x = Tensor::zeros((3, TOKEN_DIM, 8), DType::F32, &device).unwrap();
+        let points = Tensor::zeros((3, 64, 3), DType::F32, &device).unwrap();
+        let geometry = policy.denoiser.encode_geometry(&points).unwrap();
+        assert_eq!(geometry.dims(), &[3, 16]);
+        let t = Tensor::new(&[0f32, 50.0, 99.0], &device).unwrap();
+        let h = Tensor::zeros((3, TOKEN_DIM), DType::F32, &device).unwrap();
+        assert_eq!(policy.denoiser.forward(&x, &t, &geometry, &h).unwrap().dims(), &[3, TOKEN_DIM, 8]);
+        let plan = |seed| {
+            crate::policy::plan_tokens(
+                &policy,
+                &[parts[0].points.clone(), parts[0].points.clone()],
+                None,
+                &crate::policy::PlanOptions { ddim_steps: 3, seed },
+            )
+            .unwrap()
+        };
+        let (first, again, other) = (plan(7), plan(7), plan(8));
+        assert_eq!(first, again, "same seed, same paths");
+        assert_ne!(first, other, "another seed, other paths");
+    }
+}
+

@@ -1,0 +1,269 @@
+//! The rerun log of an evaluation (`.rrd`): the part coloured by film thickness as it builds up,
+//! the planned path coloured by time, the executed and reference paths, the robot's links and
+//! the gun's cone moving, and coverage / thickness / tracking time series.
+//!
+//! Entities (world frame, z up): `world/part` (turns with the turntable) holding `mesh`,
+//! `planned`, `executed`, `reference`; `world/robot/<n>_<link>` one per collision shape;
+//! `world/gun/cone`; `series/*` scalars. Timelines: `sim_time` (seconds) and `step` (simulation
+//! step index).
+
+use std::path::Path;
+
+use nalgebra::{Isometry3, Point3, Vector3};
+use rerun::{RecordingStream, RecordingStreamBuilder};
+
+use crate::eval::PathEvaluation;
+use crate::metrics::execution::FilmSpec;
+use crate::robot::ShapeKind;
+use crate::spray::face_to_vertex;
+use crate::trajectory::Trajectory;
+
+/// The robot and gun are logged at this rate of simulated time, Hz.
+const ROBOT_LOG_HZ: f64 = 10.0;
+
+/// Errors writing the log.
+#[derive(Debug, thiserror::Error)]
+#[error("{path}: rerun: {message}", path = path.display())]
+pub struct RrdError {
+    /// The file.
+    pub path: std::path::PathBuf,
+    /// What failed.
+    pub message: String,
+}
+
+fn f32x3(p: &Point3<f64>) -> [f32; 3] {
+    [p.x as f32, p.y as f32, p.z as f32]
+}
+
+fn transform(pose: &Isometry3<f64>) -> rerun::Transform3D {
+    let q = pose.rotation.coords;
+    rerun::Transform3D::from_translation_rotation(
+        f32x3(&Point3::from(pose.translation.vector)),
+        rerun::Quaternion::from_xyzw([q.x as f32, q.y as f32, q.z as f32, q.w as f32]),
+    )
+}
+
+/// Viridis-like colour of `share` in [0, 1] (the PNG's scale); grey for nothing.
+fn thickness_colour(um: f64, scale_max_um: f64) -> rerun::Color {
+    if um <= 0.0 {
+        return rerun::Color::from_rgb(150, 150, 150);
+    }
+    let [r, g, b] = super::thickness_png::colormap(um / scale_max_um);
+    rerun::Color::from_rgb(r as u8, g as u8, b as u8)
+}
+
+/// Time colours along a path: dark blue at the start, yellow at the end.
+fn time_colours(n: usize) -> Vec<rerun::Color> {
+    (0..n)
+        .map(|i| {
+            let [r, g, b] = super::thickness_png::colormap(i as f64 / (n.max(2) - 1) as f64);
+            rerun::Color::from_rgb(r as u8, g as u8, b as u8)
+        })
+        .collect()
+}
+
+fn strips(path: &Trajectory) -> Vec<Vec<[f32; 3]>> {
+    path.strokes()
+        .into_iter()
+        .map(|r| path.points()[r].iter().map(f32x3).collect())
+        .collect()
+}
+
+/// Writes the log of `eval` (path `path`, optional `reference`) to `file`.
+pub fn write_rrd(
+    file: &Path,
+    eval: &PathEvaluation,
+    path: &Trajectory,
+    reference: Option<&Trajectory>,
+    spec: &FilmSpec,
+) -> Result<(), RrdError> {
+    let err = |e: &dyn std::fmt::Display| RrdError {
+        path: file.into(),
+        message: e.to_string(),
+    };
+    let tmp = file.with_extension("rrd.partial");
+    let rec = RecordingStreamBuilder::new("covsim_eval")
+        .save(&tmp)
+        .map_err(|e| err(&e))?;
+    log_all(&rec, eval, path, reference, spec).map_err(|e| err(&e))?;
+    rec.flush_blocking().map_err(|e| err(&e))?;
+    drop(rec);
+    std::fs::rename(&tmp, file).map_err(|e| err(&e))
+}
+
+fn log_all(
+    rec: &RecordingStream,
+    eval: &PathEvaluation,
+    path: &Trajectory,
+    reference: Option<&Trajectory>,
+    spec: &FilmSpec,
+) -> Result<(), rerun::RecordingStreamError> {
+    let run = &eval.run;
+    rec.log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())?;
+    // The part: geometry once, colours at every film snapshot.
+    let mesh = eval.surface.mesh();
+    let positions: Vec<[f32; 3]> = mesh.vertices().iter().map(f32x3).collect();
+    let triangles: Vec<[u32; 3]> = mesh.faces().to_vec();
+    let scale_max_um = 2.0 * spec.target_um;
+    rec.log_static(
+        "world/part/mesh",
+        &rerun::Mesh3D::new(positions)
+            .with_triangle_indices(triangles)
+            .with_vertex_colors(vec![rerun::Color::from_rgb(150, 150, 150); mesh.vertices().len()]),
+    )?;
+    rec.log_static(
+        "world/part/planned",
+        &rerun::Points3D::new(path.points().iter().map(f32x3))
+            .with_colors(time_colours(path.len()))
+            .with_radii([0.004f32]),
+    )?;
+    rec.log_static(
+        "world/part/planned_strokes",
+        &rerun::LineStrips3D::new(strips(path)).with_radii([0.001f32]),
+    )?;
+    rec.log_static(
+        "world/part/executed",
+        &rerun::LineStrips3D::new(strips(&eval.executed))
+            .with_colors([rerun::Color::from_rgb(220, 40, 40)])
+            .with_radii([0.002f32]),
+    )?;
+    if let Some(reference) = reference {
+        rec.log_static(
+            "world/part/reference",
+            &rerun::LineStrips3D::new(strips(reference))
+                .with_colors([rerun::Color::from_rgb(40, 160, 220)])
+                .with_radii([0.0015f32]),
+        )?;
+    }
+    // The robot's shapes, static in their own frames.
+    for (n, shape) in run.robot.shapes.iter().enumerate() {
+        let entity = format!("world/robot/{n}_{}", shape.link);
+        let colour = rerun::Color::from_rgb(230, 140, 30);
+        match shape.kind {
+            ShapeKind::Box { half_extents } => rec.log_static(
+                entity.as_str(),
+                &rerun::Boxes3D::from_half_sizes([half_extents.map(|v| v as f32)])
+                    .with_colors([colour])
+                    .with_fill_mode(rerun::FillMode::Solid),
+            )?,
+            ShapeKind::Cylinder { radius, half_length } | ShapeKind::Capsule { radius, half_length } => {
+                rec.log_static(
+                    entity.as_str(),
+                    &rerun::Cylinders3D::from_lengths_and_radii(
+                        [2.0 * half_length as f32],
+                        [radius as f32],
+                    )
+                    .with_colors([colour])
+                    .with_fill_mode(rerun::FillMode::Solid),
+                )?
+            }
+            ShapeKind::Sphere { radius } => rec.log_static(
+                entity.as_str(),
+                &rerun::Ellipsoids3D::from_radii([radius as f32])
+                    .with_colors([colour])
+                    .with_fill_mode(rerun::FillMode::Solid),
+            )?,
+        }
+    }
+    let strokes = path.strokes();
+    let stroke_at = |t: f64| {
+        strokes
+            .partition_point(|r| run.pose_times_s[r.start] <= t)
+            .saturating_sub(1)
+    };
+    let steps = &run.execution.steps;
+    let dt = steps.get(1).map_or(1.0, |s| s.time_s) - steps.first().map_or(0.0, |s| s.time_s);
+    let stride = ((1.0 / ROBOT_LOG_HZ / dt.max(1e-9)).round() as usize).max(1);
+    let gun = &eval.run.nozzle;
+    let cone_length = 1.2 * eval.gun.standoff_m;
+    let cone_radius = cone_length * eval.gun.cone_half_angle_deg.to_radians().tan();
+    let mut last_stroke = usize::MAX;
+    for (i, step) in steps.iter().enumerate().step_by(stride) {
+        rec.set_time_sequence("step", i as i64);
+        rec.set_duration_secs("sim_time", step.time_s);
+        let k = stroke_at(step.time_s);
+        if k != last_stroke {
+            rec.log("world/part", &transform(&(run.base * gun.part_in_root_at(gun.angles[k]))))?;
+            last_stroke = k;
+        }
+        for (n, (shape, pose)) in run
+            .robot
+            .shapes
+            .iter()
+            .zip(run.robot.shape_poses(&step.joints))
+            .enumerate()
+        {
+            rec.log(
+                format!("world/robot/{n}_{}", shape.link),
+                &transform(&(run.base * pose)),
+            )?;
+        }
+        // The cone: rays from the nozzle to a circle 1.2 standoffs out, drawn only while painting.
+        let nozzle = run.base * step.nozzle;
+        let painting = run.painting_stroke(&strokes, step.time_s).is_some();
+        let origin = Point3::from(nozzle.translation.vector);
+        let cone: Vec<Vec<[f32; 3]>> = if painting {
+            (0..12)
+                .map(|j| {
+                    let phi = std::f64::consts::TAU * j as f64 / 12.0;
+                    let local = Vector3::new(cone_length, cone_radius * phi.cos(), cone_radius * phi.sin());
+                    vec![f32x3(&origin), f32x3(&(nozzle * Point3::from(local)))]
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
+        rec.log(
+            "world/gun/cone",
+            &rerun::LineStrips3D::new(cone).with_colors([rerun::Color::from_rgb(30, 120, 255)]),
+        )?;
+        rec.log(
+            "series/tracking_error_mm",
+            &rerun::Scalars::new([step.tracking_error_m * 1e3]),
+        )?;
+    }
+    // The film as it builds up.
+    let areas = eval.surface.areas();
+    let total_area: f64 = areas.iter().sum();
+    for (t, film_um) in &eval.deposition.snapshots {
+        let step = (t / dt.max(1e-9)).round() as i64;
+        rec.set_time_sequence("step", step);
+        rec.set_duration_secs("sim_time", *t);
+        let face: Vec<f64> = film_um.iter().map(|v| f64::from(*v)).collect();
+        let vertex = face_to_vertex(mesh, areas, &face);
+        rec.log(
+            "world/part/mesh",
+            &rerun::Mesh3D::update_fields()
+                .with_vertex_colors(vertex.iter().map(|v| thickness_colour(*v, scale_max_um))),
+        )?;
+        let covered: f64 = face
+            .iter()
+            .zip(areas)
+            .filter(|(v, _)| **v >= spec.threshold_um)
+            .map(|(_, a)| a)
+            .sum();
+        let mean: f64 = face.iter().zip(areas).map(|(v, a)| v * a).sum::<f64>() / total_area;
+        rec.log("series/thickness_coverage", &rerun::Scalars::new([covered / total_area]))?;
+        rec.log("series/mean_thickness_um", &rerun::Scalars::new([mean]))?;
+    }
+    Ok(())
+}
+
+/// Writes a training loss curve (`series/loss` on the `step` timeline) to `file`.
+pub fn write_loss_rrd(file: &Path, history: &[crate::policy::train::LossPoint]) -> Result<(), RrdError> {
+    let err = |e: &dyn std::fmt::Display| RrdError {
+        path: file.into(),
+        message: e.to_string(),
+    };
+    let tmp = file.with_extension("rrd.partial");
+    let rec = RecordingStreamBuilder::new("covsim_train")
+        .save(&tmp)
+        .map_err(|e| err(&e))?;
+    for p in history {
+        rec.set_time_sequence("step", p.step as i64);
+        rec.log("series/loss", &rerun::Scalars::new([p.loss])).map_err(|e| err(&e))?;
+    }
+    rec.flush_blocking().map_err(|e| err(&e))?;
+    drop(rec);
+    std::fs::rename(&tmp, file).map_err(|e| err(&e))
+}

@@ -1,0 +1,169 @@
+//! Deposition against closed-form results.
+
+use nalgebra::{Point3, Unit, Vector3};
+
+use super::*;
+use crate::geometry::primitives::grid_plane;
+use crate::spray::FluxProfile;
+
+/// A β = 2 gun (the profile with a closed-form pass integral).
+fn gun() -> SprayGun {
+    SprayGun {
+        profile: FluxProfile::Beta { beta: 2.0 },
+        ..Default::default()
+    }
+}
+
+/// A straight pass along x over `-length/2 .. length/2` at `speed_m_s`, the nozzle at the
+/// standoff above the z = 0 plane spraying straight down, one sample every `step_m`.
+fn pass(gun: &SprayGun, length_m: f64, speed_m_s: f64, step_m: f64) -> Vec<SpraySample> {
+    let n = (length_m / step_m).round() as usize;
+    let down = Unit::new_normalize(Vector3::new(0.0, 0.0, -1.0));
+    (0..=n)
+        .map(|i| {
+            let x = -0.5 * length_m + i as f64 * step_m;
+            SpraySample {
+                time_s: x / speed_m_s,
+                nozzle: Point3::new(x, 0.0, gun.standoff_m),
+                axis: down,
+                duration_s: step_m / speed_m_s,
+            }
+        })
+        .collect()
+}
+
+/// Film across a β = 2 pass: T(y) = 8·Q·L³ / (3π·v·R⁴), L = √(R² − y²), from integrating
+/// q(r) = 2Q/(πR²)·(1 − r²/R²) along the pass.
+fn analytic_cross_profile(gun: &SprayGun, speed_m_s: f64, y: f64) -> f64 {
+    let r = gun.footprint_radius_m();
+    if y.abs() >= r {
+        return 0.0;
+    }
+    let l = (r * r - y * y).sqrt();
+    8.0 * gun.solids_rate_m3_s() * l.powi(3) / (3.0 * std::f64::consts::PI * speed_m_s * r.powi(4))
+}
+
+fn plate() -> PaintSurface {
+    PaintSurface::new(grid_plane(0.6, 0.3, 200, 100))
+}
+
+#[test]
+fn one_pass_over_a_plane_gives_the_analytic_cross_profile() {
+    let gun = gun();
+    let surface = plate();
+    let samples = pass(&gun, 0.5, 0.4, 0.001);
+    let film = deposit(&surface, &gun, &samples, 4, &ConeQuadrature::new(&gun, 16, 32));
+    let big_r = gun.footprint_radius_m();
+    let centroids = surface.mesh().face_centroids();
+    let mut checked = 0;
+    let mut worst: f64 = 0.0;
+    for (c, t) in centroids.iter().zip(&film.thickness_m) {
+        if c.x.abs() < 0.1 && c.y.abs() < 0.8 * big_r {
+            let expected = analytic_cross_profile(&gun, 0.4, c.y);
+            worst = worst.max((t - expected).abs() / expected);
+            checked += 1;
+        }
+    }
+    assert!(checked > 1000, "{checked} faces checked");
+    assert!(worst < 0.01, "largest relative error {worst}");
+    // By hand: Q = 300 cm³/min × 0.4 × 0.7 = 1.4 cm³/s, R = 0.25 m × tan 15° = 66.99 mm,
+    // T(0) = 8Q / (3π v R) = 44.3 µm at 400 mm/s.
+    let centre = analytic_cross_profile(&gun, 0.4, 0.0) * 1e6;
+    assert!((centre - 44.3).abs() < 0.1, "centre {centre} µm");
+}
+
+/// Thickness of the faces near the middle of the pass, along its centre line.
+fn centre_thickness(gun: &SprayGun, speed_m_s: f64, step_m: f64) -> f64 {
+    let surface = plate();
+    let film = deposit(&surface, gun, &pass(gun, 0.5, speed_m_s, step_m), 1, &ConeQuadrature::new(gun, 8, 16));
+    let centroids = surface.mesh().face_centroids();
+    let (sum, n) = centroids
+        .iter()
+        .zip(&film.thickness_m)
+        .filter(|(c, _)| c.x.abs() < 0.05 && c.y.abs() < 0.01)
+        .fold((0.0, 0), |(s, n), (_, t)| (s + t, n + 1));
+    sum / n as f64
+}
+
+#[test]
+fn thickness_is_linear_in_flow_and_inverse_in_speed() {
+    let base = gun();
+    let t = centre_thickness(&base, 0.4, 0.002);
+    let double_flow = SprayGun {
+        flow_cc_min: 2.0 * base.flow_cc_min,
+        ..base
+    };
+    let t_flow = centre_thickness(&double_flow, 0.4, 0.002);
+    assert!((t_flow / t - 2.0).abs() < 1e-9, "flow ×2 → {}", t_flow / t);
+    // Half the speed, samples at the same time interval (half the spacing).
+    let t_slow = centre_thickness(&base, 0.2, 0.001);
+    assert!((t_slow / t - 2.0).abs() < 0.01, "speed ÷2 → {}", t_slow / t);
+}
+
+#[test]
+fn an_occluded_face_gets_nothing() {
+    // A 30 mm blocker between the nozzle and a plate, both facing the nozzle.
+    let target = grid_plane(0.4, 0.4, 80, 80);
+    let blocker = grid_plane(0.03, 0.03, 4, 4).map_vertices(|p| p + Vector3::new(0.0, 0.0, 0.12));
+    let mut vertices = target.vertices().to_vec();
+    let offset = vertices.len() as u32;
+    vertices.extend_from_slice(blocker.vertices());
+    let mut faces = target.faces().to_vec();
+    faces.extend(blocker.faces().iter().map(|f| f.map(|i| i + offset)));
+    let surface = PaintSurface::new(TriMesh::new(vertices, faces).unwrap());
+    let gun = gun();
+    let sample = SpraySample {
+        time_s: 0.0,
+        nozzle: Point3::new(0.0, 0.0, gun.standoff_m),
+        axis: Unit::new_normalize(Vector3::new(0.0, 0.0, -1.0)),
+        duration_s: 1.0,
+    };
+    let film = deposit(&surface, &gun, &[sample], 1, &ConeQuadrature::new(&gun, 8, 16));
+    let centroids = surface.mesh().face_centroids();
+    let target_faces = target.num_faces();
+    let (mut shadowed, mut lit) = (0, 0);
+    for (i, (c, t)) in centroids.iter().zip(&film.thickness_m).enumerate().take(target_faces) {
+        // The shadow of the blocker's ±15 mm edge, projected from 0.25 m through 0.12 m.
+        let shadow = 0.015 * 0.25 / (0.25 - 0.12);
+        if c.x.abs().max(c.y.abs()) < 0.9 * shadow {
+            assert_eq!(*t, 0.0, "face {i} at {c:?} is in the shadow");
+            shadowed += 1;
+        } else if c.x.abs().max(c.y.abs()) > 1.1 * shadow && c.coords.xy().norm() < 0.95 * gun.footprint_radius_m() {
+            assert!(*t > 0.0, "face {i} at {c:?} is lit");
+            lit += 1;
+        }
+    }
+    assert!(shadowed > 100 && lit > 100, "{shadowed} shadowed, {lit} lit");
+    // The blocker's top faces got paint.
+    assert!(film.thickness_m[target_faces..].iter().all(|t| *t > 0.0));
+}
+
+#[test]
+fn paint_on_the_part_plus_paint_that_missed_is_paint_sprayed() {
+    let gun = gun();
+    let quadrature = ConeQuadrature::new(&gun, 24, 48);
+    // A plate under the whole cone, and one whose edge runs under the nozzle (half misses).
+    for (x_offset, missed_share) in [(0.0, 0.0), (0.2, 0.5)] {
+        let surface = PaintSurface::new(
+            grid_plane(0.4, 0.4, 160, 160).map_vertices(|p| p + Vector3::new(x_offset, 0.0, 0.0)),
+        );
+        let sample = SpraySample {
+            time_s: 0.0,
+            nozzle: Point3::new(0.0, 0.0, gun.standoff_m),
+            axis: Unit::new_normalize(Vector3::new(0.0, 0.0, -1.0)),
+            duration_s: 2.0,
+        };
+        let film = deposit(&surface, &gun, &[sample], 1, &quadrature);
+        let in_cone = film.sprayed_m3 * gun.transfer_efficiency;
+        assert!(
+            (film.missed_m3 / in_cone - missed_share).abs() < 0.01,
+            "offset {x_offset}: missed {}",
+            film.missed_m3 / in_cone
+        );
+        assert!(
+            film.balance_error().abs() < 0.01,
+            "offset {x_offset}: balance error {}",
+            film.balance_error()
+        );
+    }
+}

@@ -1,0 +1,130 @@
+//! `covsim eval` end to end on the shipped demo scene: all four outputs are written, the numbers
+//! in metrics.json are consistent, the rerun log passes `rerun rrd verify` (when the viewer of
+//! PyPI rerun-sdk==0.36.3 is installed), and bad input is a clear error.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn covsim(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_covsim"))
+        .args(args)
+        .output()
+        .expect("covsim runs")
+}
+
+fn demo(file: &str) -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("scenes/demo")
+        .join(file)
+        .to_str()
+        .unwrap()
+        .to_string()
+}
+
+/// The `rerun` executable on PATH, if any.
+fn rerun_cli() -> Option<PathBuf> {
+    std::env::split_paths(&std::env::var_os("PATH")?)
+        .map(|d| d.join("rerun"))
+        .find(|p| p.is_file())
+}
+
+#[test]
+fn eval_writes_metrics_report_log_and_map() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let o = covsim(&[
+        "eval",
+        "--scene",
+        &demo("panel.toml"),
+        "--path",
+        &demo("panel_raster.txt"),
+        "--reference",
+        &demo("panel_reference.txt"),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(stdout.contains("| metric"), "the table is printed: {stdout}");
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+    let f = |v: &serde_json::Value| v.as_f64().unwrap();
+    let paint = &m["paint"];
+    // The paint's balance sheet closes (face sum + ray quadrature + air losses).
+    assert!(f(&paint["balance_error"]).abs() < 0.02, "{}", paint["balance_error"]);
+    assert!(f(&paint["transfer_efficiency"]) > 0.0 && f(&paint["transfer_efficiency"]) <= 0.7);
+    for key in ["absolute", "relative", "in_spec", "reference_p10"] {
+        let share = f(&paint["coverage"][key]);
+        assert!((0.0..=1.0).contains(&share), "{key} = {share}");
+    }
+    // The raster covers the (single-sided) panel with passes 50 % overlapped.
+    assert!(f(&paint["coverage"]["absolute"]) > 0.9);
+    assert!(f(&paint["thickness"]["mean_um"]) > 0.0);
+    assert!(m["planned"]["pcd"].is_object() && m["executed"]["pcd"].is_object());
+    assert_eq!(f(&m["execution"]["report"]["ik_success_rate"]), 1.0);
+    assert!(m["reference_paint"].is_object());
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(report.contains("| metric") && report.contains("thickness.png"));
+    let png = std::fs::read(out.join("thickness.png")).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    let rrd = out.join("eval.rrd");
+    assert!(std::fs::metadata(&rrd).unwrap().len() > 10_000);
+    match rerun_cli() {
+        Some(rerun) => {
+            let v = Command::new(&rerun)
+                .args(["rrd", "verify", rrd.to_str().unwrap()])
+                .output()
+                .unwrap();
+            assert!(
+                v.status.success(),
+                "rerun rrd verify failed:\n{}{}",
+                String::from_utf8_lossy(&v.stdout),
+                String::from_utf8_lossy(&v.stderr)
+            );
+        }
+        None => eprintln!(
+            "SKIPPED `rerun rrd verify`: no `rerun` on PATH (pip install rerun-sdk==0.36.3 to run it)"
+        ),
+    }
+}
+
+#[test]
+fn a_missing_path_file_is_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = covsim(&[
+        "eval",
+        "--scene",
+        &demo("panel.toml"),
+        "--path",
+        "no/such/path.txt",
+        "--out",
+        dir.path().join("run").to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("no/such/path.txt"), "{err}");
+}
+
+#[test]
+fn a_mesh_part_without_a_path_asks_for_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = covsim(&[
+        "eval",
+        "--scene",
+        &demo("panel.toml"),
+        "--out",
+        dir.path().join("run").to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("give --path"), "{err}");
+}
+
+#[test]
+fn view_says_how_to_install_the_viewer_or_names_the_missing_log() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = covsim(&["view", dir.path().to_str().unwrap()]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("no rerun log"), "{err}");
+}
