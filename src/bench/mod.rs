@@ -4,3 +4,4 @@
 pub mod coverage;
 pub mod deposition;
 pub mod execute;
+pub mod policy;

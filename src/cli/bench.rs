@@ -12,6 +12,22 @@ pub enum BenchCommand {
     /// Paint deposition throughput against testing every face, and whole-eval wall time
     /// against the program's real duration, on scenes.
     Deposition(DepositionArgs),
+    /// Policy speed: training steps/s, DDIM step latency (batch 1 vs batched), planning time per
+    /// category at K = 10 and K = 100.
+    Policy(PolicyArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct PolicyArgs {
+    /// The model folder.
+    #[arg(long, default_value = "models/covdiff")]
+    model: std::path::PathBuf,
+    /// Batch of the batched DDIM-step measurement.
+    #[arg(long, default_value_t = 64)]
+    batch: usize,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Debug, Args)]
@@ -61,6 +77,30 @@ pub struct CoverageArgs {
 
 pub fn run(cmd: &BenchCommand) -> anyhow::Result<()> {
     match cmd {
+        BenchCommand::Policy(a) => {
+            let scratch = std::env::temp_dir().join(format!("covsim-bench-train-{}", std::process::id()));
+            eprintln!("policy benchmark with {} ...", a.model.display());
+            let r = covsim::bench::policy::run(&a.model, &scratch, a.batch)?;
+            if a.json {
+                println!("{}", serde_json::to_string_pretty(&r)?);
+                return Ok(());
+            }
+            println!(
+                "training: {:.2} steps/s at batch 128 (forward alone {:.2}/s)",
+                r.train_steps_per_s, r.forward_per_s
+            );
+            println!(
+                "DDIM step: {:.1} ms at batch 1, {:.1} ms at batch {} ({:.1}x per part from batching)",
+                r.ddim_step_batch1_ms, r.ddim_step_batched_ms, r.batch, r.batching_speedup
+            );
+            for p in &r.planning {
+                println!(
+                    "{}: {} poses; K = 10 {:.1} s, K = 100 {:.1} s ({:.1}x)",
+                    p.category, p.poses_k10, p.k10_s, p.k100_s, p.ratio
+                );
+            }
+            Ok(())
+        }
         BenchCommand::Deposition(a) => {
             let scenes = if a.scenes.is_empty() {
                 ["windows", "cuboids", "shelves", "containers"]

@@ -42,6 +42,9 @@ pub struct EvalArgs {
     /// scene part's expert path. It is executed and painted too.
     #[arg(long)]
     reference: Option<String>,
+    /// DDIM steps K for --planner policy.
+    #[arg(long, default_value_t = 100)]
+    ddim_steps: usize,
     /// Output folder (created): metrics.json, report.md, eval.rrd, thickness.png.
     #[arg(long)]
     out: PathBuf,
@@ -90,12 +93,15 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
             let path = covsim::policy::plan_meshes(
                 &policy,
                 &[(&part.mesh, part.category)],
-                &covsim::policy::PlanOptions::default(),
+                &covsim::policy::PlanOptions {
+                    ddim_steps: a.ddim_steps,
+                    ..Default::default()
+                },
             )?
             .pop()
             .flatten()
             .context("--planner policy: the policy produced no path")?;
-            (path, format!("policy {}", super::plan::DEFAULT_MODEL))
+            (path, format!("policy {} (K = {})", super::plan::DEFAULT_MODEL, a.ddim_steps))
         }
     };
     let reference = match a.reference.as_deref() {

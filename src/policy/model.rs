@@ -21,7 +21,7 @@ pub struct PolicyMeta {
     pub parts: usize,
     /// Optimiser steps taken.
     pub steps: usize,
-    /// Tokens of the longest training path (the rollout cap is twice this).
+    /// Tokens of the longest training path (the rollout stops one chunk past it).
     pub max_tokens: usize,
 }
 

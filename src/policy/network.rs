@@ -40,22 +40,29 @@ impl Conv1d {
     /// (B, C_in, T) → (B, C_out, T / stride), zero padding of kernel / 2 on both sides.
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
         let (b, c, t) = x.dims3()?;
-        let pad = self.kernel / 2;
-        let padded = if pad > 0 { x.pad_with_zeros(2, pad, pad)? } else { x.clone() };
-        let columns: Vec<Tensor> = (0..self.kernel)
-            .map(|j| padded.narrow(2, j, t))
-            .collect::<Result<_>>()?;
-        let unfolded = Tensor::stack(&columns, 2)?.reshape((b, c * self.kernel, t))?;
         let (out, _, _) = self.weight.dims3()?;
-        let w = self.weight.reshape((out, c * self.kernel))?;
-        let y = unfolded.transpose(1, 2)?.broadcast_matmul(&w.t()?)?.transpose(1, 2)?;
-        let y = y.broadcast_add(&self.bias.reshape((1, out, 1))?)?;
-        if self.stride == 1 {
-            return Ok(y);
-        }
-        let keep: Vec<u32> = (0..t).step_by(self.stride).map(|i| i as u32).collect();
-        let n = keep.len();
-        y.index_select(&Tensor::from_vec(keep, n, x.device())?, 2)
+        // Time-major rows: (B·T, C) per shift, the shifts side by side → (B·T, C·k), one matmul.
+        let rows = x.transpose(1, 2)?.contiguous()?;
+        let pad = self.kernel / 2;
+        let padded = if pad > 0 { rows.pad_with_zeros(1, pad, pad)? } else { rows };
+        let keep: Vec<usize> = (0..t).step_by(self.stride).collect();
+        let t_out = keep.len();
+        let shifted: Vec<Tensor> = (0..self.kernel)
+            .map(|j| {
+                let window = padded.narrow(1, j, t)?;
+                if self.stride == 1 {
+                    Ok(window)
+                } else {
+                    let index: Vec<u32> = keep.iter().map(|&i| i as u32).collect();
+                    window.contiguous()?.index_select(&Tensor::from_vec(index, t_out, x.device())?, 1)
+                }
+            })
+            .collect::<Result<_>>()?;
+        // (B, T_out, k, C) → (B·T_out, k·C); the weight (out, C, k) → (k·C, out).
+        let unfolded = Tensor::stack(&shifted, 2)?.reshape((b * t_out, self.kernel * c))?;
+        let w = self.weight.permute((2, 1, 0))?.reshape((self.kernel * c, out))?;
+        let y = unfolded.matmul(&w)?.broadcast_add(&self.bias)?;
+        y.reshape((b, t_out, out))?.transpose(1, 2)?.contiguous()
     }
 }
 
@@ -368,5 +375,75 @@ impl Denoiser {
         }
         let cond = Tensor::cat(&parts, 1)?;
         self.unet.forward(x, &cond)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use candle_core::{Device, Var};
+
+    /// The im2col convolution against candle's forward conv1d (whose forward is right; its
+    /// backward is what we avoid), stride 1 and 2.
+    #[test]
+    fn im2col_convolution_matches_candle_forward() {
+        let device = Device::Cpu;
+        let x = Tensor::randn(0f32, 1.0, (2, 3, 8), &device).unwrap();
+        let w = Tensor::randn(0f32, 1.0, (4, 3, 5), &device).unwrap();
+        let bias = Tensor::randn(0f32, 1.0, 4, &device).unwrap();
+        for stride in [1, 2] {
+            let ours = Conv1d {
+                weight: w.clone(),
+                bias: bias.clone(),
+                kernel: 5,
+                stride,
+            }
+            .forward(&x)
+            .unwrap();
+            let theirs = x
+                .conv1d(&w, 2, stride, 1, 1)
+                .unwrap()
+                .broadcast_add(&bias.reshape((1, 4, 1)).unwrap())
+                .unwrap();
+            assert_eq!(ours.dims(), theirs.dims());
+            let diff = (ours - theirs).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+            assert!(diff < 1e-5, "stride {stride}: {diff}");
+        }
+    }
+
+    /// Gradients of the im2col convolution against finite differences.
+    #[test]
+    fn im2col_convolution_gradient_matches_finite_differences() {
+        let device = Device::Cpu;
+        let x = Tensor::randn(0f64, 1.0, (1, 2, 6), &device).unwrap();
+        let w = Var::from_tensor(&Tensor::randn(0f64, 1.0, (3, 2, 3), &device).unwrap()).unwrap();
+        let bias = Tensor::zeros(3, candle_core::DType::F64, &device).unwrap();
+        let loss = |w: &Tensor| {
+            Conv1d {
+                weight: w.clone(),
+                bias: bias.clone(),
+                kernel: 3,
+                stride: 2,
+            }
+            .forward(&x)
+            .unwrap()
+            .sqr()
+            .unwrap()
+            .sum_all()
+            .unwrap()
+        };
+        let grads = loss(w.as_tensor()).backward().unwrap();
+        let g: Vec<f64> = grads.get(&w).unwrap().flatten_all().unwrap().to_vec1().unwrap();
+        let base: Vec<f64> = w.flatten_all().unwrap().to_vec1().unwrap();
+        for i in 0..base.len() {
+            let mut p = base.clone();
+            p[i] += 1e-6;
+            let plus = loss(&Tensor::from_vec(p, (3, 2, 3), &device).unwrap()).to_scalar::<f64>().unwrap();
+            let mut m = base.clone();
+            m[i] -= 1e-6;
+            let minus = loss(&Tensor::from_vec(m, (3, 2, 3), &device).unwrap()).to_scalar::<f64>().unwrap();
+            let fd = (plus - minus) / 2e-6;
+            assert!((fd - g[i]).abs() < 1e-5 * (1.0 + fd.abs()), "weight {i}: {} vs {fd}", g[i]);
+        }
     }
 }

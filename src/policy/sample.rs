@@ -1,6 +1,7 @@
 //! Planning: chunk after chunk of deterministic DDIM (η = 0), batched across parts, each chunk
 //! conditioned on the part's geometry and the last token generated, concatenated until the
-//! progress channel says the path has ended (or a cap of twice the longest training path).
+//! progress channel says the path has ended (or at a cap: the longest training path plus one
+//! chunk).
 
 use candle_core::{DType, Tensor};
 use rand::SeedableRng;
@@ -72,7 +73,7 @@ pub fn plan_tokens(
     let flat: Vec<f32> = clouds.iter().flatten().flatten().copied().collect();
     let points = Tensor::from_vec(flat, (n, config.points, 3), device).map_err(ctx("clouds"))?;
     let geometry_all = policy.denoiser.encode_geometry(&points).map_err(ctx("geometry"))?;
-    let cap = 2 * policy.meta.max_tokens.max(h);
+    let cap = policy.meta.max_tokens + h;
     let mut paths: Vec<Vec<Token>> = vec![Vec::new(); n];
     let mut history: Vec<Token> = (0..n)
         .map(|i| match oracles {
