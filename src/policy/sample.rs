@@ -40,18 +40,13 @@ pub struct Oracle {
     pub tokens: usize,
 }
 
+/// The initial noise of chunk `chunk` of part `part`: its own stream, so a part's path does not
+/// depend on the other parts in its batch.
 fn noise(part: usize, chunk: usize, seed: u64, len: usize) -> Vec<f32> {
-    use rand::Rng;
     let mut rng = ChaCha8Rng::seed_from_u64(
         seed ^ ((part as u64) << 32) ^ (chunk as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15),
     );
-    (0..len)
-        .map(|_| {
-            let u1: f64 = rng.random_range(f64::EPSILON..1.0);
-            let u2: f64 = rng.random();
-            ((-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()) as f32
-        })
-        .collect()
+    (0..len).map(|_| super::train::normal(&mut rng)).collect()
 }
 
 /// Plans every cloud (normalised, `config.points` points each); returns each part's tokens
