@@ -395,7 +395,7 @@ impl CellGrid {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     fn bx(lo: [f64; 3], hi: [f64; 3]) -> (Point3<f64>, Point3<f64>) {
@@ -403,7 +403,7 @@ mod tests {
     }
 
     /// Every edge is used exactly twice, once in each direction: closed and consistently oriented.
-    fn assert_watertight(m: &TriMesh) {
+    pub(crate) fn assert_watertight(m: &TriMesh) {
         let mut edges: HashMap<(u32, u32), i32> = HashMap::new();
         for f in m.faces() {
             for k in 0..3 {

@@ -95,16 +95,7 @@ mod tests {
         assert!((fine.total_area() - mesh.total_area()).abs() < 1e-12);
         assert!((fine.signed_volume() - mesh.signed_volume()).abs() < 1e-12);
         // Conforming: every directed edge has exactly one opposite twin.
-        let mut edges = HashMap::new();
-        for f in fine.faces() {
-            for k in 0..3 {
-                *edges.entry((f[k], f[(k + 1) % 3])).or_insert(0) += 1;
-            }
-        }
-        for (&(a, b), &n) in &edges {
-            assert_eq!(n, 1, "edge {a}-{b} used {n} times");
-            assert_eq!(edges.get(&(b, a)), Some(&1), "edge {a}-{b} has no twin");
-        }
+        crate::dataset::cell_grid::tests::assert_watertight(&fine);
     }
 
     #[test]
