@@ -6,6 +6,7 @@
 //! categories). Every length is in metres unless a name says otherwise.
 
 pub mod atomic_write;
+pub mod baseline;
 pub mod bench;
 pub mod dataset;
 pub mod eval;
@@ -17,5 +18,6 @@ pub mod robot;
 pub mod scene;
 pub mod sim;
 pub mod spray;
+pub mod suite;
 pub mod trajectory;
 pub mod units;

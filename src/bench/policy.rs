@@ -126,7 +126,7 @@ pub fn run(model: &Path, scratch: &Path, batch: usize) -> Result<PolicyBenchRepo
     for (c, g) in &generated {
         let time_k = |k: usize| -> Result<(f64, usize), PolicyError> {
             let started = Instant::now();
-            let path = plan_meshes(&policy, &[(&g.mesh, *c)], &PlanOptions { ddim_steps: k, seed: 0 })?
+            let path = plan_meshes(&policy, &[(&g.mesh, *c)], &PlanOptions { ddim_steps: k, ..Default::default() })?
                 .pop()
                 .flatten();
             Ok((started.elapsed().as_secs_f64(), path.map_or(0, |p| p.len())))

@@ -8,7 +8,9 @@ mod metrics;
 mod path;
 mod plan;
 mod scene;
+mod suite;
 mod train;
+mod train_baseline;
 mod view;
 
 use clap::{Parser, Subcommand};
@@ -41,6 +43,13 @@ enum Command {
     Plan(plan::PlanArgs),
     /// Train the diffusion policy on a dataset.
     Train(train::TrainArgs),
+    /// Train a baseline: Point-Wise pose regression or PaintNet-style segments.
+    TrainBaseline(train_baseline::TrainBaselineArgs),
+    /// Run a regression suite (parts × path sources × seeds), resumable, optionally sharded,
+    /// compared with a baseline.
+    Suite(suite::SuiteArgs),
+    /// Merge the folders of a sharded suite.
+    SuiteMerge(suite::SuiteMergeArgs),
     /// Open an evaluation's rerun log in the rerun viewer.
     View(view::ViewArgs),
     /// Execute a path on a scene's robot in MuJoCo: IK, timing, tracking, collisions.
@@ -61,6 +70,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::View(args) => view::run(&args),
         Command::Train(args) => train::run(&args),
         Command::Plan(args) => plan::run(&args),
+        Command::TrainBaseline(args) => train_baseline::run(&args),
+        Command::Suite(args) => suite::run(&args),
+        Command::SuiteMerge(args) => suite::run_merge(&args),
         Command::Execute(args) => execute::run(&args),
         Command::Bench(cmd) => bench::run(&cmd),
     }

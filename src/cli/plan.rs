@@ -74,6 +74,7 @@ pub fn run(a: &PlanArgs) -> anyhow::Result<()> {
     let options = PlanOptions {
         ddim_steps: a.ddim_steps,
         seed: a.seed,
+        ..Default::default()
     };
     if let Some(data) = &a.data {
         return plan_split(a, data, &options);

@@ -3,7 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 /// A part category of the PaintNet/MaskPlanner benchmark.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum Category {
     /// Window frames with mullions and transoms.

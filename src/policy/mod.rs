@@ -13,7 +13,7 @@ pub mod train;
 
 pub use config::PolicyConfig;
 pub use model::{Policy, PolicyError, PolicyMeta};
-pub use planner::{plan_meshes, plan_parts};
+pub use planner::{normalised_cloud, plan_meshes, plan_parts};
 pub use sample::{Oracle, PlanOptions, plan_tokens};
 pub use schedule::{NoiseSchedule, Prediction};
 pub use train::{TrainOptions, TrainReport, train};

@@ -107,10 +107,11 @@ pub struct PointNetEncoder {
 }
 
 impl PointNetEncoder {
-    fn new(config: &PolicyConfig, vb: VarBuilder) -> Result<Self> {
+    /// Per-point layers of `widths`, then a projection to `out_dim`.
+    pub fn new(widths: &[usize], out_dim: usize, vb: VarBuilder) -> Result<Self> {
         let mut layers = Vec::new();
         let mut width = 3;
-        for (i, &w) in config.pointnet_widths.iter().enumerate() {
+        for (i, &w) in widths.iter().enumerate() {
             layers.push((
                 candle_nn::linear(width, w, vb.pp(format!("layer{i}")))?,
                 LayerNorm::new(w, vb.pp(format!("norm{i}")))?,
@@ -119,8 +120,8 @@ impl PointNetEncoder {
         }
         Ok(Self {
             layers,
-            projection: candle_nn::linear(width, config.geometry_dim, vb.pp("projection"))?,
-            norm: LayerNorm::new(config.geometry_dim, vb.pp("out_norm"))?,
+            projection: candle_nn::linear(width, out_dim, vb.pp("projection"))?,
+            norm: LayerNorm::new(out_dim, vb.pp("out_norm"))?,
         })
     }
 
@@ -349,7 +350,7 @@ impl Denoiser {
         let history_dim = if config.use_history { config.history_dim } else { 0 };
         let cond_dim = config.geometry_dim + history_dim + config.step_embed_dim;
         Ok(Self {
-            geometry: PointNetEncoder::new(config, vb.pp("geometry"))?,
+            geometry: PointNetEncoder::new(&config.pointnet_widths, config.geometry_dim, vb.pp("geometry"))?,
             history: if config.use_history {
                 Some(HistoryEncoder::new(config, vb.pp("history"))?)
             } else {

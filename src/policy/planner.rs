@@ -9,6 +9,22 @@ use crate::dataset::Category;
 use crate::geometry::{Normalization, PointCloudOptions, ScaleSource, TriMesh, sample_point_cloud};
 use crate::trajectory::Trajectory;
 
+/// The input cloud of a learned planner: `points` farthest points of the mesh (part frame) in
+/// its normalised space, seeded.
+pub fn normalised_cloud(mesh: &TriMesh, normalization: &Normalization, points: usize, seed: u64) -> Vec<[f32; 3]> {
+    sample_point_cloud(
+        &normalization.normalize_mesh(mesh),
+        &PointCloudOptions {
+            num_points: points,
+            seed,
+            ..Default::default()
+        },
+    )
+    .iter()
+    .map(|p| [p.x as f32, p.y as f32, p.z as f32])
+    .collect()
+}
+
 /// Plans a path for each mesh (part frame, metres) of its category. The point cloud is the
 /// farthest-point cloud of the normalised mesh, seeded by `options.seed`. `None` where the policy
 /// produced nothing usable.
@@ -24,19 +40,7 @@ pub fn plan_meshes(
     let clouds: Vec<Vec<[f32; 3]>> = meshes
         .iter()
         .zip(&normalizations)
-        .map(|((m, _), n)| {
-            sample_point_cloud(
-                &n.normalize_mesh(m),
-                &PointCloudOptions {
-                    num_points: policy.config.points,
-                    seed: options.seed,
-                    ..Default::default()
-                },
-            )
-            .iter()
-            .map(|p| [p.x as f32, p.y as f32, p.z as f32])
-            .collect()
-        })
+        .map(|((m, _), n)| normalised_cloud(m, n, policy.config.points, options.seed))
         .collect();
     let tokens = plan_tokens(policy, &clouds, None, options)?;
     Ok(tokens

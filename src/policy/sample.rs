@@ -19,6 +19,9 @@ pub struct PlanOptions {
     /// Seed of the initial noise (each part and chunk draws from its own stream, so a part's
     /// path does not depend on which parts share its batch).
     pub seed: u64,
+    /// Give the network zeros instead of the last token as its history (the history ablation of
+    /// the paper's Table IV; a model trained with history sees an input it was not trained on).
+    pub zero_history: bool,
 }
 
 impl Default for PlanOptions {
@@ -26,6 +29,7 @@ impl Default for PlanOptions {
         Self {
             ddim_steps: 100,
             seed: 0,
+            zero_history: false,
         }
     }
 }
@@ -119,7 +123,9 @@ pub fn plan_tokens(
                 normalised.copy_from_slice(&values[start..start + TOKEN_DIM]);
                 let token = policy.normalizer.denormalize(&normalised);
                 paths[i].push(token);
-                history[i] = normalised;
+                if !options.zero_history {
+                    history[i] = normalised;
+                }
                 let oracle_end = oracles.is_some_and(|o| paths[i].len() >= o[i].tokens);
                 if oracle_end || (oracles.is_none() && reaches_end(&token)) || paths[i].len() >= cap {
                     done = true;

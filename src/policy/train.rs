@@ -97,7 +97,7 @@ pub struct TrainReport {
 }
 
 /// AdamW with its moments kept as named tensors so that they can be checkpointed.
-struct AdamW {
+pub(crate) struct AdamW {
     vars: Vec<(String, Var)>,
     m: Vec<Tensor>,
     v: Vec<Tensor>,
@@ -111,7 +111,7 @@ const BETA2: f64 = 0.999;
 const EPS: f64 = 1e-8;
 
 impl AdamW {
-    fn new(vars: Vec<(String, Var)>, lr: f64, weight_decay: f64) -> candle_core::Result<Self> {
+    pub(crate) fn new(vars: Vec<(String, Var)>, lr: f64, weight_decay: f64) -> candle_core::Result<Self> {
         let m = vars.iter().map(|(_, v)| v.zeros_like()).collect::<candle_core::Result<_>>()?;
         let v = vars.iter().map(|(_, v)| v.zeros_like()).collect::<candle_core::Result<_>>()?;
         Ok(Self {
@@ -124,7 +124,7 @@ impl AdamW {
         })
     }
 
-    fn step(&mut self, grads: &candle_core::backprop::GradStore) -> candle_core::Result<()> {
+    pub(crate) fn step(&mut self, grads: &candle_core::backprop::GradStore) -> candle_core::Result<()> {
         self.step += 1;
         let (c1, c2) = (1.0 - BETA1.powi(self.step as i32), 1.0 - BETA2.powi(self.step as i32));
         for (i, (_, var)) in self.vars.iter().enumerate() {
@@ -148,7 +148,7 @@ pub(crate) fn normal(rng: &mut impl Rng) -> f32 {
 }
 
 /// The variables of `varmap`, sorted by name.
-fn sorted_vars(varmap: &VarMap) -> Vec<(String, Var)> {
+pub(crate) fn sorted_vars(varmap: &VarMap) -> Vec<(String, Var)> {
     let data = varmap.data().lock().expect("the var map is not poisoned");
     let mut vars: Vec<(String, Var)> = data.iter().map(|(k, v)| (k.clone(), v.clone())).collect();
     vars.sort_by(|a, b| a.0.cmp(&b.0));
@@ -157,7 +157,7 @@ fn sorted_vars(varmap: &VarMap) -> Vec<(String, Var)> {
 
 /// Seeded initialisation: weights (rank ≥ 2) uniform in ±1/√fan_in, biases zero, norms as
 /// built (ones and zeros).
-fn initialise(vars: &[(String, Var)], seed: u64) -> candle_core::Result<()> {
+pub(crate) fn initialise(vars: &[(String, Var)], seed: u64) -> candle_core::Result<()> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     for (name, var) in vars {
         let dims = var.dims().to_vec();
@@ -214,7 +214,7 @@ fn batch_loss(
     (output - target)?.sqr()?.mean_all()
 }
 
-fn save_tensors(map: &HashMap<String, Tensor>, path: &Path) -> Result<(), PolicyError> {
+pub(crate) fn save_tensors(map: &HashMap<String, Tensor>, path: &Path) -> Result<(), PolicyError> {
     let tmp = path.with_extension("safetensors.partial");
     candle_core::safetensors::save(map, &tmp).map_err(PolicyError::candle(tmp.display().to_string()))?;
     std::fs::rename(&tmp, path).map_err(|e| PolicyError::File {
@@ -223,7 +223,7 @@ fn save_tensors(map: &HashMap<String, Tensor>, path: &Path) -> Result<(), Policy
     })
 }
 
-fn write_loss_csv(path: &Path, history: &[LossPoint]) -> Result<(), PolicyError> {
+pub(crate) fn write_loss_csv(path: &Path, history: &[LossPoint]) -> Result<(), PolicyError> {
     crate::atomic_write::write_atomically(path, |w| {
         writeln!(w, "step,loss,wall_s")?;
         for p in history {
@@ -480,7 +480,7 @@ mod tests {
             None,
             &crate::policy::PlanOptions {
                 ddim_steps: 10,
-                seed: 0,
+                ..Default::default()
             },
         )
         .unwrap()
@@ -557,7 +557,7 @@ mod tests {
                 &policy,
                 &[parts[0].points.clone(), parts[0].points.clone()],
                 None,
-                &crate::policy::PlanOptions { ddim_steps: 3, seed },
+                &crate::policy::PlanOptions { ddim_steps: 3, seed, ..Default::default() },
             )
             .unwrap()
         };

@@ -1,0 +1,298 @@
+//! One case of a suite: the part loaded, its path planned by the case's source, the paper's
+//! geometric metrics against the expert, and (with execution) the execution-aware ones.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use super::SuiteError;
+use super::config::{Case, CasePart, HistoryMode, SourceKind, SuiteConfig};
+use super::record::CaseRecord;
+use crate::baseline::Regressor;
+use crate::dataset::Category;
+use crate::eval::{eval_metrics, evaluate_path};
+use crate::geometry::{Normalization, ScaleSource};
+use crate::metrics::geometric::{GeometricMetrics, GeometricOptions, geometric_metrics};
+use crate::policy::{PlanOptions, Policy, plan_meshes};
+use crate::scene::{PartSource, Scene};
+use crate::sim::program::{ScenePart, load_part};
+use crate::trajectory::{Trajectory, read_path};
+
+/// Which way a metric gets better.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Better {
+    /// Larger is better (coverage).
+    Higher,
+    /// Smaller is better (PCD, jerk, collisions).
+    Lower,
+}
+
+/// Every metric a case row can hold: name, better direction (`None`: not compared with a
+/// baseline), meaning.
+pub const METRICS: &[(&str, Option<Better>, &str)] = &[
+    ("pcd", Some(Better::Lower), "PCD against the expert path, ×1e4 mean form (the paper's tables)"),
+    ("overlap_coverage", Some(Better::Higher), "overlap coverage, across strokes, r = 0.1"),
+    ("area_coverage", Some(Better::Higher), "area coverage, across strokes, r = 0.1"),
+    ("jerk", Some(Better::Lower), "the paper's jerk over the whole sequence"),
+    ("jerk_within_strokes", Some(Better::Lower), "jerk within strokes only"),
+    ("poses", None, "poses in the path"),
+    ("strokes", None, "strokes in the path"),
+    ("plan_s", None, "wall time to plan the path, s"),
+    ("ik_success", Some(Better::Higher), "share of poses the IK reached"),
+    ("collision_steps", Some(Better::Lower), "checked steps with the robot touching the part"),
+    ("collision_steps_painting", Some(Better::Lower), "the same while painting"),
+    ("joint_limit_events", Some(Better::Lower), "joint-limit events in the simulation"),
+    ("tracking_rms_mm", Some(Better::Lower), "RMS tracking error of the nozzle, mm"),
+    ("cycle_time_s", None, "program duration, s"),
+    ("executed_jerk", Some(Better::Lower), "the paper's jerk of the executed path"),
+    ("executed_overlap_coverage", Some(Better::Higher), "overlap coverage of the executed path"),
+    ("thickness_coverage", Some(Better::Higher), "area share with film ≥ the scene's absolute threshold"),
+    ("in_spec", Some(Better::Higher), "area share within target ± tolerance"),
+    ("film_mean_um", None, "area-weighted mean film, µm"),
+    ("film_cov", Some(Better::Lower), "film coefficient of variation"),
+    ("transfer_efficiency", Some(Better::Higher), "landed / sprayed paint"),
+    ("overspray", Some(Better::Lower), "paint that missed the part / sprayed"),
+    ("eval_s", None, "wall time of execution and deposition, s"),
+];
+
+/// The better direction of `metric` (`None` for counts and timings, or an unknown name).
+pub fn metric_direction(metric: &str) -> Option<Better> {
+    METRICS.iter().find(|(m, _, _)| *m == metric).and_then(|(_, b, _)| *b)
+}
+
+/// A source ready to plan.
+enum Planner {
+    Expert,
+    Policy { policy: Box<Policy>, ddim_steps: usize, history: HistoryMode },
+    Multipath { policy: Box<Policy>, ddim_steps: usize, candidates: usize },
+    Regressor(Box<Regressor>),
+    Files { dir: PathBuf, ext: String },
+}
+
+/// What every case of a suite shares: the scenes per category and the loaded sources.
+pub struct SuiteContext {
+    config: SuiteConfig,
+    base: PathBuf,
+    scenes: BTreeMap<Category, Scene>,
+    planners: Vec<Planner>,
+}
+
+fn load_policy(base: &Path, model: &str) -> Result<Box<Policy>, SuiteError> {
+    let dir = base.join(model);
+    Policy::load(&dir).map(Box::new).map_err(|source| SuiteError::Model {
+        dir,
+        message: source.to_string(),
+    })
+}
+
+impl SuiteContext {
+    /// Loads the scenes of `categories` and every source's model; `base` is the suite file's folder.
+    pub fn new(config: &SuiteConfig, base: &Path, categories: &[Category]) -> Result<Self, SuiteError> {
+        let mut scenes = BTreeMap::new();
+        for &c in categories {
+            let mut scene = Scene::load(&config.scene_file(base, c))?;
+            if let Some(e) = config.max_edge_mm {
+                scene.film.max_edge_mm = e;
+            }
+            scenes.insert(c, scene);
+        }
+        let planners = config
+            .sources
+            .iter()
+            .map(|s| {
+                Ok(match &s.kind {
+                    SourceKind::Expert => Planner::Expert,
+                    SourceKind::Policy { model, ddim_steps, history } => Planner::Policy {
+                        policy: load_policy(base, model)?,
+                        ddim_steps: *ddim_steps,
+                        history: *history,
+                    },
+                    SourceKind::Multipath { model, ddim_steps, candidates } => Planner::Multipath {
+                        policy: load_policy(base, model)?,
+                        ddim_steps: *ddim_steps,
+                        candidates: *candidates,
+                    },
+                    SourceKind::Regressor { model } => {
+                        let dir = base.join(model);
+                        Planner::Regressor(Box::new(Regressor::load(&dir).map_err(|e| SuiteError::Model {
+                            dir,
+                            message: e.to_string(),
+                        })?))
+                    }
+                    SourceKind::Files { dir, ext } => Planner::Files {
+                        dir: base.join(dir),
+                        ext: ext.clone(),
+                    },
+                })
+            })
+            .collect::<Result<_, SuiteError>>()?;
+        Ok(Self {
+            config: config.clone(),
+            base: base.to_path_buf(),
+            scenes,
+            planners,
+        })
+    }
+
+    /// The suite file's folder.
+    pub fn base(&self) -> &Path {
+        &self.base
+    }
+
+    fn scene_of(&self, part: &CasePart) -> Scene {
+        let mut scene = self.scenes[&part.category()].clone();
+        scene.part.source = match part {
+            CasePart::Procedural { category, seed, index } => PartSource::Procedural {
+                category: *category,
+                seed: *seed,
+                index: *index,
+            },
+            CasePart::Dataset { root, category, id } => PartSource::Dataset {
+                root: root.clone(),
+                category: *category,
+                id: id.clone(),
+            },
+        };
+        scene
+    }
+
+    fn plan(&self, case: &Case, part: &ScenePart, expert: &Trajectory) -> Result<Trajectory, String> {
+        let no_path = || "the planner produced no path".to_string();
+        let meshes = [(&part.mesh, part.category)];
+        match &self.planners[case.source] {
+            Planner::Expert => Ok(expert.clone()),
+            Planner::Policy { policy, ddim_steps, history } => {
+                let options = PlanOptions {
+                    ddim_steps: *ddim_steps,
+                    seed: case.seed,
+                    zero_history: *history == HistoryMode::Zeros,
+                };
+                plan_meshes(policy, &meshes, &options)
+                    .map_err(|e| e.to_string())?
+                    .pop()
+                    .flatten()
+                    .ok_or_else(no_path)
+            }
+            Planner::Multipath { policy, ddim_steps, candidates } => {
+                // The candidates are one batch of the same cloud: each batch slot draws its own noise.
+                let batch = vec![meshes[0]; *candidates];
+                let options = PlanOptions {
+                    ddim_steps: *ddim_steps,
+                    seed: case.seed,
+                    ..Default::default()
+                };
+                let paths = plan_meshes(policy, &batch, &options).map_err(|e| e.to_string())?;
+                let normalization = Normalization::of_mesh(&part.mesh, ScaleSource::Category(part.category));
+                let score = |p: &Trajectory| {
+                    geometric_metrics(&part.mesh, p, None, &normalization, &GeometricOptions::default())
+                        .map(|m| (m.coverage.across_strokes.overlap, -m.jerk.paper))
+                        .unwrap_or((f64::NEG_INFINITY, f64::NEG_INFINITY))
+                };
+                paths
+                    .into_iter()
+                    .flatten()
+                    .map(|p| (score(&p), p))
+                    .max_by(|a, b| a.0.partial_cmp(&b.0).unwrap_or(std::cmp::Ordering::Equal))
+                    .map(|(_, p)| p)
+                    .ok_or_else(no_path)
+            }
+            Planner::Regressor(r) => r
+                .plan_mesh(&part.mesh, part.category, case.seed)
+                .map_err(|e| e.to_string())?
+                .ok_or_else(no_path),
+            Planner::Files { dir, ext } => {
+                let file = dir.join(part.category.name()).join(format!("{}.{ext}", case.part.id()));
+                read_path(&file, None).map_err(|e| e.to_string())
+            }
+        }
+    }
+
+    /// Runs `case`; a failure is a row with its reason, not an error.
+    pub fn run(&self, case: &Case) -> CaseRecord {
+        let mut record = CaseRecord {
+            key: case.key(&self.config),
+            category: case.part.category().name().to_string(),
+            part: case.part.id(),
+            domain: case.domain.clone(),
+            source: self.config.sources[case.source].name.clone(),
+            seed: case.seed,
+            error: None,
+            metrics: BTreeMap::new(),
+        };
+        if let Err(e) = self.measure(case, &mut record.metrics) {
+            record.error = Some(e);
+        }
+        record.metrics.retain(|_, v| v.is_finite());
+        record
+    }
+
+    fn measure(&self, case: &Case, m: &mut BTreeMap<String, f64>) -> Result<(), String> {
+        let scene = self.scene_of(&case.part);
+        let part = load_part(&scene).map_err(|e| e.to_string())?;
+        let expert = part.expert.clone().ok_or("the part has no expert path")?;
+        let started = Instant::now();
+        let path = self.plan(case, &part, &expert)?;
+        m.insert("plan_s".into(), started.elapsed().as_secs_f64());
+        let normalization = Normalization::of_mesh(&part.mesh, ScaleSource::Category(part.category));
+        let g = geometric_metrics(&part.mesh, &path, Some(&expert), &normalization, &GeometricOptions::default())
+            .map_err(|e| e.to_string())?;
+        insert_geometric(m, &g);
+        if !self.config.execution {
+            return Ok(());
+        }
+        let started = Instant::now();
+        let eval = evaluate_path(&scene, &part, &path).map_err(|e| e.to_string())?;
+        let spec = scene.film.spec();
+        let e = eval_metrics(&part, "", &path, &eval, None, &spec, scene.film.max_edge_mm).map_err(|e| e.to_string())?;
+        let r = &e.execution.report;
+        let p = &e.paint;
+        for (name, v) in [
+            ("ik_success", r.ik_success_rate),
+            ("collision_steps", r.collision_steps as f64),
+            ("collision_steps_painting", r.collision_steps_painting as f64),
+            ("joint_limit_events", r.joint_limit_events as f64),
+            ("tracking_rms_mm", r.rms_tracking_error_m * 1e3),
+            ("cycle_time_s", r.cycle_time_s),
+            ("executed_jerk", e.executed.jerk.paper),
+            ("executed_overlap_coverage", e.executed.coverage.across_strokes.overlap),
+            ("thickness_coverage", p.coverage.absolute),
+            ("in_spec", p.coverage.in_spec),
+            ("film_mean_um", p.thickness.mean_um),
+            ("film_cov", p.thickness.cov),
+            ("transfer_efficiency", p.transfer_efficiency),
+            ("overspray", p.overspray_share),
+            ("eval_s", started.elapsed().as_secs_f64()),
+        ] {
+            m.insert(name.into(), v);
+        }
+        Ok(())
+    }
+}
+
+fn insert_geometric(m: &mut BTreeMap<String, f64>, g: &GeometricMetrics) {
+    m.insert("pcd".into(), g.pcd.as_ref().map_or(f64::NAN, |p| p.release_1e4_mean));
+    m.insert("overlap_coverage".into(), g.coverage.across_strokes.overlap);
+    m.insert("area_coverage".into(), g.coverage.across_strokes.area);
+    m.insert("jerk".into(), g.jerk.paper);
+    m.insert("jerk_within_strokes".into(), g.jerk.within_strokes.unwrap_or(f64::NAN));
+    m.insert("poses".into(), g.poses as f64);
+    m.insert("strokes".into(), g.strokes as f64);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_metric_is_named_once_and_directions_are_known() {
+        let mut names: Vec<&str> = METRICS.iter().map(|(n, _, _)| *n).collect();
+        names.sort();
+        let n = names.len();
+        names.dedup();
+        assert_eq!(names.len(), n);
+        assert_eq!(metric_direction("overlap_coverage"), Some(Better::Higher));
+        assert_eq!(metric_direction("pcd"), Some(Better::Lower));
+        assert_eq!(metric_direction("poses"), None);
+        assert_eq!(metric_direction("no such metric"), None);
+    }
+}

@@ -1,0 +1,469 @@
+//! Suite files (TOML): which parts, which path sources, which seeds, how each case is evaluated
+//! and how far a metric may move before it counts as a regression.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use super::SuiteError;
+use crate::dataset::Category;
+use crate::dataset::layout::open_dataset;
+
+/// A suite file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SuiteConfig {
+    /// Scene file per case, `{category}` replaced by the part's category; relative to the suite
+    /// file. Its robot, gun, motion and film are used; its part is replaced by the case's.
+    pub scene: String,
+    /// Execute and paint every case (the execution-aware metrics). Without it only the paper's
+    /// geometric metrics are computed.
+    #[serde(default = "yes")]
+    pub execution: bool,
+    /// Refine parts to this edge length for deposition, mm [default: the scene's].
+    #[serde(default)]
+    pub max_edge_mm: Option<f64>,
+    /// Seeds (the policy's noise and point-cloud seed). Deterministic sources run the first only.
+    #[serde(default = "seed_zero")]
+    pub seeds: Vec<u64>,
+    /// The parts.
+    pub parts: PartSelection,
+    /// The path sources, each a column of the comparison.
+    pub sources: Vec<SourceConfig>,
+    /// Regression tolerances per metric (see [`Tolerance`]); metrics not listed use
+    /// [`Tolerance::default`].
+    #[serde(default)]
+    pub tolerances: BTreeMap<String, Tolerance>,
+}
+
+fn yes() -> bool {
+    true
+}
+
+fn seed_zero() -> Vec<u64> {
+    vec![0]
+}
+
+/// Which parts a suite runs on.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PartSelection {
+    /// A dataset root (relative to the suite file): its test split, in-domain vs geometry-shifted
+    /// from its `geometry_shift.json`.
+    #[serde(default)]
+    pub data: Option<String>,
+    /// Categories of `data` [default: all].
+    #[serde(default)]
+    pub categories: Vec<Category>,
+    /// At most this many test parts per category of `data`, in split order.
+    #[serde(default)]
+    pub per_category: Option<usize>,
+    /// Procedural parts, generated on the fly as `covsim dataset generate --seed 0` would.
+    #[serde(default)]
+    pub procedural: Vec<ProceduralPart>,
+}
+
+/// A procedural part of a suite.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProceduralPart {
+    /// Category.
+    pub category: Category,
+    /// Index within the category.
+    pub index: usize,
+    /// Dataset seed.
+    #[serde(default)]
+    pub seed: u64,
+    /// Its group in the aggregates (`in-domain`, `shifted`, …).
+    #[serde(default = "unknown_domain")]
+    pub domain: String,
+}
+
+fn unknown_domain() -> String {
+    "procedural".into()
+}
+
+/// Where a source's paths come from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
+pub enum SourceKind {
+    /// The expert raster planner (the part's demonstration).
+    Expert,
+    /// The diffusion policy.
+    Policy {
+        /// Model folder, relative to the suite file.
+        model: String,
+        /// DDIM steps K.
+        #[serde(default = "k_default")]
+        ddim_steps: usize,
+        /// History given to the network: the previous token (the paper) or zeros (ablation).
+        #[serde(default)]
+        history: HistoryMode,
+    },
+    /// The Multi-Path variant: several policy samples, the one with the best geometric
+    /// coverage kept (no ground truth involved).
+    Multipath {
+        /// Model folder, relative to the suite file.
+        model: String,
+        /// DDIM steps K.
+        #[serde(default = "k_default")]
+        ddim_steps: usize,
+        /// Candidates per part.
+        #[serde(default = "candidates_default")]
+        candidates: usize,
+    },
+    /// A trained pose or segment regressor (Point-Wise, PaintNet-style).
+    Regressor {
+        /// Model folder, relative to the suite file.
+        model: String,
+    },
+    /// Path files of another planner: `{dir}/{category}/{id}.{ext}` (`id` as in the dataset,
+    /// five digits for procedural parts), part frame.
+    Files {
+        /// Folder, relative to the suite file.
+        dir: String,
+        /// Extension (format).
+        #[serde(default = "txt")]
+        ext: String,
+    },
+}
+
+fn k_default() -> usize {
+    100
+}
+
+fn candidates_default() -> usize {
+    4
+}
+
+fn txt() -> String {
+    "txt".into()
+}
+
+/// The history condition at planning time.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum HistoryMode {
+    /// The last token generated (the paper).
+    #[default]
+    Previous,
+    /// Zeros in place of every history (Table IV's ablation).
+    Zeros,
+}
+
+/// A path source of a suite. (Unknown keys are refused by [`SourceKind`]; serde's flatten
+/// cannot also deny them here.)
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SourceConfig {
+    /// Its name in rows and tables.
+    pub name: String,
+    /// Where its paths come from.
+    #[serde(flatten)]
+    pub kind: SourceKind,
+}
+
+impl SourceConfig {
+    /// Whether every seed gives the same path (only the first seed is run).
+    pub fn deterministic(&self) -> bool {
+        matches!(self.kind, SourceKind::Expert | SourceKind::Files { .. })
+    }
+}
+
+/// How far a metric may move the wrong way before it is a regression: more than
+/// `max(abs, rel × |baseline|)`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Tolerance {
+    /// Absolute allowance.
+    #[serde(default)]
+    pub abs: f64,
+    /// Allowance relative to the baseline's value.
+    #[serde(default)]
+    pub rel: f64,
+}
+
+impl Default for Tolerance {
+    /// 2 % of the baseline's value, at least 1e-6.
+    fn default() -> Self {
+        Self { abs: 1e-6, rel: 0.02 }
+    }
+}
+
+/// A part of a case, resolved.
+#[derive(Debug, Clone, PartialEq)]
+pub enum CasePart {
+    /// Generated on the fly.
+    Procedural {
+        /// Category.
+        category: Category,
+        /// Dataset seed.
+        seed: u64,
+        /// Index.
+        index: usize,
+    },
+    /// A dataset sample.
+    Dataset {
+        /// Dataset root.
+        root: PathBuf,
+        /// Category.
+        category: Category,
+        /// Sample id.
+        id: String,
+    },
+}
+
+impl CasePart {
+    /// The category.
+    pub fn category(&self) -> Category {
+        match self {
+            Self::Procedural { category, .. } | Self::Dataset { category, .. } => *category,
+        }
+    }
+
+    /// The id in rows and file names.
+    pub fn id(&self) -> String {
+        match self {
+            Self::Procedural { index, .. } => crate::dataset::generate::part_id(*index),
+            Self::Dataset { id, .. } => id.clone(),
+        }
+    }
+}
+
+/// One evaluation: a part, a source, a seed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Case {
+    /// The part.
+    pub part: CasePart,
+    /// Its aggregate group.
+    pub domain: String,
+    /// Index into [`SuiteConfig::sources`].
+    pub source: usize,
+    /// Seed.
+    pub seed: u64,
+}
+
+impl Case {
+    /// The case's unique key in rows: `category/id/source/seed`.
+    pub fn key(&self, config: &SuiteConfig) -> String {
+        format!(
+            "{}/{}/{}/{}",
+            self.part.category().name(),
+            self.part.id(),
+            config.sources[self.source].name,
+            self.seed
+        )
+    }
+}
+
+/// A shard of a suite: cases `i, i + n, i + 2n, …` (0-based), as a Slurm array index or a
+/// Kubernetes job completion index gives it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Shard {
+    /// This shard, 0-based.
+    pub index: usize,
+    /// Shards in all.
+    pub count: usize,
+}
+
+impl std::str::FromStr for Shard {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        let bad = || format!("'{s}' is not a shard: expected i/n with 0 ≤ i < n, e.g. 0/4");
+        let (i, n) = s.split_once('/').ok_or_else(bad)?;
+        let (index, count): (usize, usize) = (i.trim().parse().map_err(|_| bad())?, n.trim().parse().map_err(|_| bad())?);
+        if count == 0 || index >= count {
+            return Err(bad());
+        }
+        Ok(Self { index, count })
+    }
+}
+
+impl SuiteConfig {
+    /// Reads and checks a suite file.
+    pub fn load(path: &Path) -> Result<Self, SuiteError> {
+        let text = std::fs::read_to_string(path).map_err(|source| SuiteError::Io {
+            path: path.into(),
+            source,
+        })?;
+        let config: Self = toml::from_str(&text).map_err(|e| SuiteError::Config {
+            path: path.into(),
+            message: e.to_string(),
+        })?;
+        config.validate().map_err(|message| SuiteError::Config {
+            path: path.into(),
+            message,
+        })?;
+        Ok(config)
+    }
+
+    fn validate(&self) -> Result<(), String> {
+        if self.sources.is_empty() {
+            return Err("no [[sources]]".into());
+        }
+        if self.seeds.is_empty() {
+            return Err("seeds is empty".into());
+        }
+        let mut names: Vec<&str> = self.sources.iter().map(|s| s.name.as_str()).collect();
+        names.sort();
+        if let Some(w) = names.windows(2).find(|w| w[0] == w[1]) {
+            return Err(format!("two sources are named '{}'", w[0]));
+        }
+        if let Some(s) = self.sources.iter().find(|s| s.name.is_empty() || s.name.contains(['/', ','])) {
+            return Err(format!("source name '{}' must be non-empty, without '/' or ','", s.name));
+        }
+        if self.parts.data.is_none() && self.parts.procedural.is_empty() {
+            return Err("[parts] selects nothing: give data = \"…\" or procedural = [ … ]".into());
+        }
+        if let Some(e) = self.max_edge_mm.filter(|e| !(e.is_finite() && *e > 0.0)) {
+            return Err(format!("max_edge_mm must be positive, got {e}"));
+        }
+        for (name, t) in &self.tolerances {
+            if !(t.abs >= 0.0 && t.rel >= 0.0 && t.abs.is_finite() && t.rel.is_finite()) {
+                return Err(format!("tolerance of {name} must be finite and ≥ 0"));
+            }
+        }
+        for s in &self.sources {
+            if let SourceKind::Multipath { candidates: 0, .. } = s.kind {
+                return Err(format!("source '{}': candidates must be ≥ 1", s.name));
+            }
+            if let SourceKind::Policy { ddim_steps: 0, .. } | SourceKind::Multipath { ddim_steps: 0, .. } = s.kind {
+                return Err(format!("source '{}': ddim_steps must be ≥ 1", s.name));
+            }
+        }
+        Ok(())
+    }
+
+    /// The tolerance of `metric`.
+    pub fn tolerance(&self, metric: &str) -> Tolerance {
+        self.tolerances.get(metric).copied().unwrap_or_default()
+    }
+
+    /// Every case, in a fixed order (parts, then sources, then seeds), resolving paths against
+    /// `base` (the suite file's folder).
+    pub fn cases(&self, base: &Path) -> Result<Vec<Case>, SuiteError> {
+        let mut parts: Vec<(CasePart, String)> = Vec::new();
+        if let Some(data) = &self.parts.data {
+            let root = base.join(data);
+            for dir in open_dataset(&root)? {
+                let Some(category) = Category::from_name(&dir.name) else {
+                    continue;
+                };
+                if !self.parts.categories.is_empty() && !self.parts.categories.contains(&category) {
+                    continue;
+                }
+                let shifted = dir.geometry_shift.as_ref().map(|s| s.shifted.clone()).unwrap_or_default();
+                let limit = self.parts.per_category.unwrap_or(usize::MAX);
+                for id in dir.test.iter().take(limit) {
+                    let domain = if shifted.contains(id) { "shifted" } else { "in-domain" };
+                    parts.push((
+                        CasePart::Dataset {
+                            root: root.clone(),
+                            category,
+                            id: id.clone(),
+                        },
+                        domain.to_string(),
+                    ));
+                }
+            }
+        }
+        for p in &self.parts.procedural {
+            parts.push((
+                CasePart::Procedural {
+                    category: p.category,
+                    seed: p.seed,
+                    index: p.index,
+                },
+                p.domain.clone(),
+            ));
+        }
+        let mut cases = Vec::new();
+        for (part, domain) in &parts {
+            for (s, source) in self.sources.iter().enumerate() {
+                let seeds = if source.deterministic() { &self.seeds[..1] } else { &self.seeds[..] };
+                for &seed in seeds {
+                    cases.push(Case {
+                        part: part.clone(),
+                        domain: domain.clone(),
+                        source: s,
+                        seed,
+                    });
+                }
+            }
+        }
+        Ok(cases)
+    }
+
+    /// The scene file of `category`.
+    pub fn scene_file(&self, base: &Path, category: Category) -> PathBuf {
+        base.join(self.scene.replace("{category}", category.name()))
+    }
+}
+
+/// The cases of `shard`.
+pub fn shard_cases(cases: Vec<Case>, shard: Option<Shard>) -> Vec<Case> {
+    match shard {
+        None => cases,
+        Some(s) => cases.into_iter().enumerate().filter(|(i, _)| i % s.count == s.index).map(|(_, c)| c).collect(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const SUITE: &str = r#"
+        scene = "scenes/{category}.toml"
+        seeds = [0, 1, 2]
+        [parts]
+        procedural = [{ category = "cuboids", index = 3 }, { category = "windows", index = 5, domain = "shifted" }]
+        [[sources]]
+        name = "expert"
+        kind = "expert"
+        [[sources]]
+        name = "policy"
+        kind = "policy"
+        model = "models/covdiff"
+        ddim_steps = 10
+        [tolerances]
+        overlap_coverage = { abs = 0.01 }
+    "#;
+
+    #[test]
+    fn cases_cover_parts_sources_and_seeds_once_each_and_shards_partition_them() {
+        let config: SuiteConfig = toml::from_str(SUITE).unwrap();
+        config.validate().unwrap();
+        let cases = config.cases(Path::new(".")).unwrap();
+        // Two parts × (expert once + policy three seeds).
+        assert_eq!(cases.len(), 2 * (1 + 3));
+        let keys: Vec<String> = cases.iter().map(|c| c.key(&config)).collect();
+        let mut unique = keys.clone();
+        unique.sort();
+        unique.dedup();
+        assert_eq!(unique.len(), keys.len());
+        assert!(keys.contains(&"windows/00005/policy/2".to_string()));
+        assert_eq!(cases[4].domain, "shifted");
+        let mut sharded: Vec<String> = (0..3)
+            .flat_map(|i| shard_cases(cases.clone(), Some(Shard { index: i, count: 3 })))
+            .map(|c| c.key(&config))
+            .collect();
+        sharded.sort();
+        assert_eq!(sharded, unique);
+        assert_eq!(config.tolerance("overlap_coverage").abs, 0.01);
+        assert_eq!(config.tolerance("jerk"), Tolerance::default());
+    }
+
+    #[test]
+    fn bad_suites_and_shards_are_refused_with_the_reason() {
+        let dup = SUITE.replace("name = \"policy\"", "name = \"expert\"");
+        let config: SuiteConfig = toml::from_str(&dup).unwrap();
+        assert!(config.validate().unwrap_err().contains("two sources are named 'expert'"));
+        let none = SUITE.replace("procedural = [{ category = \"cuboids\", index = 3 }, { category = \"windows\", index = 5, domain = \"shifted\" }]", "");
+        let config: SuiteConfig = toml::from_str(&none).unwrap();
+        assert!(config.validate().unwrap_err().contains("selects nothing"));
+        assert!("3/3".parse::<Shard>().is_err());
+        assert!("x".parse::<Shard>().is_err());
+        assert_eq!("1/4".parse::<Shard>().unwrap(), Shard { index: 1, count: 4 });
+    }
+}

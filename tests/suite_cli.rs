@@ -1,0 +1,156 @@
+//! `covsim suite` end to end: the CI gate against the committed baseline, a regression caught
+//! with a readable diff, resume after a kill without redoing or losing rows, and shards that
+//! merge into the same rows as one run.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn covsim(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_covsim"))
+        .args(args)
+        .output()
+        .expect("covsim runs")
+}
+
+fn repo(file: &str) -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(file).to_str().unwrap().to_string()
+}
+
+fn text(o: &Output) -> String {
+    format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
+}
+
+/// A geometric-only suite (fast): two procedural parts, the expert and the policy at K = 2.
+fn geometric_suite(dir: &Path) -> PathBuf {
+    let file = dir.join("geo.toml");
+    std::fs::write(
+        &file,
+        format!(
+            r#"
+scene = "{scenes}/{{category}}.toml"
+execution = false
+seeds = [0, 1]
+[parts]
+procedural = [{{ category = "cuboids", index = 1 }}, {{ category = "windows", index = 14 }}]
+[[sources]]
+name = "expert"
+kind = "expert"
+[[sources]]
+name = "policy"
+kind = "policy"
+model = "{model}"
+ddim_steps = 2
+"#,
+            scenes = repo("scenes"),
+            model = repo("models/covdiff")
+        ),
+    )
+    .unwrap();
+    file
+}
+
+/// Rows by key, without the wall-time metrics (which differ between runs).
+fn rows(dir: &Path) -> BTreeMap<String, serde_json::Value> {
+    std::fs::read_to_string(dir.join("cases.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| {
+            let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
+            let m = v["metrics"].as_object_mut().unwrap();
+            m.remove("plan_s");
+            m.remove("eval_s");
+            (v["key"].as_str().unwrap().to_string(), v)
+        })
+        .collect()
+}
+
+#[test]
+fn the_ci_suite_matches_its_committed_baseline_and_a_worse_baseline_fails_readably() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("ci");
+    let out_s = out.to_str().unwrap();
+    let baseline = repo("suites/ci.baseline.json");
+    let o = covsim(&["suite", "--config", &repo("suites/ci.toml"), "--out", out_s, "--baseline", &baseline]);
+    let t = text(&o);
+    assert!(o.status.success(), "the CI suite regressed against suites/ci.baseline.json:\n{t}");
+    assert!(t.contains("0 regressed"), "{t}");
+    for f in ["cases.jsonl", "cases.csv", "aggregate.json", "aggregate.csv", "summary.md"] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    // A baseline whose expert covered 5 points more on the film: this run is a regression.
+    let mut groups: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&baseline).unwrap()).unwrap();
+    for g in groups.as_array_mut().unwrap() {
+        if g["source"] == "expert" {
+            let m = &mut g["metrics"]["thickness_coverage"]["mean"];
+            *m = serde_json::json!(m.as_f64().unwrap() + 0.05);
+        }
+    }
+    let better = dir.path().join("better.json");
+    std::fs::write(&better, serde_json::to_string(&groups).unwrap()).unwrap();
+    // The rows are all there, so this run only compares (resumes every case).
+    let o = covsim(&["suite", "--config", &repo("suites/ci.toml"), "--out", out_s, "--baseline", better.to_str().unwrap()]);
+    let t = text(&o);
+    assert_eq!(o.status.code(), Some(1), "{t}");
+    assert!(t.contains("0 run now"), "{t}");
+    assert!(t.contains("REGRESSED expert/cuboids/all thickness_coverage"), "{t}");
+}
+
+#[test]
+fn a_killed_suite_resumes_without_redoing_or_losing_cases() {
+    let dir = tempfile::tempdir().unwrap();
+    let suite = geometric_suite(dir.path());
+    let out = dir.path().join("run");
+    let args = ["suite", "--config", suite.to_str().unwrap(), "--out", out.to_str().unwrap()];
+    let o = covsim(&args);
+    assert!(o.status.success(), "{}", text(&o));
+    // Two parts × (expert + policy × two seeds).
+    assert!(text(&o).contains("6 cases (6 run now, 0 resumed"), "{}", text(&o));
+    let full = rows(&out);
+    assert_eq!(full.len(), 6);
+    // As if killed after three cases, in the middle of writing the fourth.
+    let jsonl = out.join("cases.jsonl");
+    let lines: Vec<String> = std::fs::read_to_string(&jsonl).unwrap().lines().map(String::from).collect();
+    std::fs::write(&jsonl, format!("{}\n{}", lines[..3].join("\n"), &lines[3][..20])).unwrap();
+    let o = covsim(&args);
+    assert!(text(&o).contains("6 cases (3 run now, 3 resumed"), "{}", text(&o));
+    let after: Vec<String> = std::fs::read_to_string(&jsonl).unwrap().lines().map(String::from).collect();
+    assert_eq!(after[..3], lines[..3], "finished rows were rewritten");
+    assert_eq!(rows(&out), full, "resumed rows differ from an uninterrupted run");
+    // Another suite into the same folder is refused, and the rows stay.
+    let other = dir.path().join("other.toml");
+    std::fs::write(&other, std::fs::read_to_string(&suite).unwrap().replace("seeds = [0, 1]", "seeds = [0]")).unwrap();
+    let o = covsim(&["suite", "--config", other.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(text(&o).contains("different suite"), "{}", text(&o));
+    assert_eq!(rows(&out), full);
+}
+
+#[test]
+fn shards_merge_into_the_rows_of_one_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let suite = geometric_suite(dir.path());
+    let suite = suite.to_str().unwrap();
+    let whole = dir.path().join("whole");
+    assert!(covsim(&["suite", "--config", suite, "--out", whole.to_str().unwrap()]).status.success());
+    let mut shard_dirs = Vec::new();
+    for i in 0..2 {
+        let d = dir.path().join(format!("shard{i}"));
+        let o = covsim(&["suite", "--config", suite, "--out", d.to_str().unwrap(), "--shard", &format!("{i}/2")]);
+        assert!(o.status.success(), "{}", text(&o));
+        shard_dirs.push(d.to_str().unwrap().to_string());
+    }
+    let merged = dir.path().join("merged");
+    let mut args = vec!["suite-merge", "--config", suite, "--out", merged.to_str().unwrap()];
+    args.extend(shard_dirs.iter().map(String::as_str));
+    let o = covsim(&args);
+    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(rows(&merged), rows(&whole));
+    // A missing shard is reported.
+    let o = covsim(&["suite-merge", "--config", suite, "--out", dir.path().join("half").to_str().unwrap(), &shard_dirs[0]]);
+    assert!(text(&o).contains("have no row in any shard"), "{}", text(&o));
+    // A shard folder of another shard is refused.
+    let o = covsim(&["suite", "--config", suite, "--out", &shard_dirs[0], "--shard", "1/2"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(text(&o).contains("shard"), "{}", text(&o));
+}
