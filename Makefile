@@ -3,7 +3,7 @@
 
 CARGO ?= cargo
 
-.PHONY: setup demo test bench
+.PHONY: setup demo test bench paper-tables
 
 ## setup: fetch MuJoCo 3.17.0 from the pinned, sha256-verified PyPI wheel into vendor/ (idempotent)
 setup:
@@ -21,3 +21,12 @@ test: setup
 ## bench: the coverage benchmark at 400k faces × 5k poses against brute force
 bench: setup
 	$(CARGO) run --release --quiet -- bench coverage
+
+## paper-tables: the paper's Tables I-IV on covsim's benchmark (results/paper-tables.md) from the
+## shipped models; generates the benchmark dataset first if it is missing (about 4 minutes)
+paper-tables: setup
+	$(CARGO) build --release --quiet
+	test -d data/benchmark || ./target/release/covsim dataset generate --out data/benchmark --per-category 1000 --seed 0
+	./target/release/covsim suite --config suites/paper.toml --out results/paper
+	./target/release/covsim suite --config suites/paper-execution.toml --out results/paper-execution
+	./target/release/covsim paper-tables --geometric results/paper --execution results/paper-execution --out results/paper-tables.md

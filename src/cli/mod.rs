@@ -5,6 +5,7 @@ mod dataset;
 mod eval;
 mod execute;
 mod metrics;
+mod paper_tables;
 mod path;
 mod plan;
 mod scene;
@@ -48,6 +49,8 @@ enum Command {
     /// Run a regression suite (parts × path sources × seeds), resumable, optionally sharded,
     /// compared with a baseline.
     Suite(suite::SuiteArgs),
+    /// The paper's Tables I–IV from the paper suites (results/paper-tables.md).
+    PaperTables(paper_tables::PaperTablesArgs),
     /// Merge the folders of a sharded suite.
     SuiteMerge(suite::SuiteMergeArgs),
     /// Open an evaluation's rerun log in the rerun viewer.
@@ -73,6 +76,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::TrainBaseline(args) => train_baseline::run(&args),
         Command::Suite(args) => suite::run(&args),
         Command::SuiteMerge(args) => suite::run_merge(&args),
+        Command::PaperTables(args) => paper_tables::run(&args),
         Command::Execute(args) => execute::run(&args),
         Command::Bench(cmd) => bench::run(&cmd),
     }

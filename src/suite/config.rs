@@ -158,6 +158,9 @@ pub enum HistoryMode {
 pub struct SourceConfig {
     /// Its name in rows and tables.
     pub name: String,
+    /// Only parts of these categories [default: every part] (a model trained on one category).
+    #[serde(default)]
+    pub categories: Vec<Category>,
     /// Where its paths come from.
     #[serde(flatten)]
     pub kind: SourceKind,
@@ -381,6 +384,9 @@ impl SuiteConfig {
         let mut cases = Vec::new();
         for (part, domain) in &parts {
             for (s, source) in self.sources.iter().enumerate() {
+                if !source.categories.is_empty() && !source.categories.contains(&part.category()) {
+                    continue;
+                }
                 let seeds = if source.deterministic() { &self.seeds[..1] } else { &self.seeds[..] };
                 for &seed in seeds {
                     cases.push(Case {
@@ -426,6 +432,10 @@ mod tests {
         kind = "policy"
         model = "models/covdiff"
         ddim_steps = 10
+        [[sources]]
+        name = "windows-only"
+        kind = "expert"
+        categories = ["windows"]
         [tolerances]
         overlap_coverage = { abs = 0.01 }
     "#;
@@ -435,8 +445,8 @@ mod tests {
         let config: SuiteConfig = toml::from_str(SUITE).unwrap();
         config.validate().unwrap();
         let cases = config.cases(Path::new(".")).unwrap();
-        // Two parts × (expert once + policy three seeds).
-        assert_eq!(cases.len(), 2 * (1 + 3));
+        // Two parts × (expert once + policy three seeds), plus the windows-only source once.
+        assert_eq!(cases.len(), 2 * (1 + 3) + 1);
         let keys: Vec<String> = cases.iter().map(|c| c.key(&config)).collect();
         let mut unique = keys.clone();
         unique.sort();
@@ -444,6 +454,8 @@ mod tests {
         assert_eq!(unique.len(), keys.len());
         assert!(keys.contains(&"windows/00005/policy/2".to_string()));
         assert_eq!(cases[4].domain, "shifted");
+        assert!(keys.contains(&"windows/00005/windows-only/0".to_string()));
+        assert!(!keys.contains(&"cuboids/00003/windows-only/0".to_string()));
         let mut sharded: Vec<String> = (0..3)
             .flat_map(|i| shard_cases(cases.clone(), Some(Shard { index: i, count: 3 })))
             .map(|c| c.key(&config))

@@ -7,7 +7,7 @@ pub mod baseline;
 pub mod case;
 pub mod config;
 pub mod record;
-mod summary;
+pub mod summary;
 
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
