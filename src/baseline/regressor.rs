@@ -42,6 +42,14 @@ pub struct RegressorConfig {
     pub hidden: usize,
     /// Resampling spacing of the demonstrations, normalised units (the policy's).
     pub spacing: f64,
+    /// Order the predicted segments by [`order_segments`] (PaintNet's post-processing); without
+    /// it they are used in the network's output order (the paper's Point-Wise protocol).
+    #[serde(default = "ordered")]
+    pub order: bool,
+}
+
+fn ordered() -> bool {
+    true
 }
 
 impl RegressorConfig {
@@ -50,6 +58,7 @@ impl RegressorConfig {
         Self {
             poses_per_segment: 1,
             segments: 1024,
+            order: false,
             ..Self::paintnet()
         }
     }
@@ -64,6 +73,7 @@ impl RegressorConfig {
             geometry_dim: 256,
             hidden: 256,
             spacing: 0.05,
+            order: true,
         }
     }
 
@@ -282,12 +292,18 @@ impl Regressor {
     }
 
     /// A path for `mesh` (part frame, metres) of `category`: predicted segments, ordered and
-    /// stitched; `None` if nothing was predicted.
-    pub fn plan_mesh(&self, mesh: &TriMesh, category: Category, seed: u64) -> Result<Option<Trajectory>, PolicyError> {
+    /// stitched when `order` (default: the model's setting), else in output order with a new
+    /// stroke at every long step; `None` if nothing was predicted.
+    pub fn plan_mesh(&self, mesh: &TriMesh, category: Category, seed: u64, order: Option<bool>) -> Result<Option<Trajectory>, PolicyError> {
         let normalization = Normalization::of_mesh(mesh, ScaleSource::Category(category));
         let cloud = normalised_cloud(mesh, &normalization, self.config.points, seed);
         let segments = self.predict(&[cloud])?.pop().unwrap_or_default();
-        let (poses, strokes) = order_segments(&segments, STROKE_BREAK * self.config.spacing);
+        let break_distance = STROKE_BREAK * self.config.spacing;
+        let (poses, strokes) = if order.unwrap_or(self.config.order) {
+            order_segments(&segments, break_distance)
+        } else {
+            in_output_order(&segments, break_distance)
+        };
         if poses.is_empty() {
             return Ok(None);
         }
@@ -295,6 +311,21 @@ impl Regressor {
         let dirs = poses.iter().map(|(_, d)| *d).collect();
         Ok(Trajectory::new(points, Some(dirs), strokes).ok())
     }
+}
+
+/// The segments' poses in the network's output order, a new stroke at every step longer than
+/// `break_distance`.
+fn in_output_order(segments: &[Vec<Pose>], break_distance: f64) -> (Vec<Pose>, Vec<u32>) {
+    let poses: Vec<Pose> = segments.iter().flatten().copied().collect();
+    let mut strokes = Vec::with_capacity(poses.len());
+    let mut stroke = 0u32;
+    for (i, p) in poses.iter().enumerate() {
+        if i > 0 && (p.0 - poses[i - 1].0).norm() > break_distance {
+            stroke += 1;
+        }
+        strokes.push(stroke);
+    }
+    (poses, strokes)
 }
 
 #[cfg(test)]

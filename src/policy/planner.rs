@@ -46,7 +46,7 @@ pub fn plan_meshes(
     Ok(tokens
         .iter()
         .zip(&normalizations)
-        .map(|(t, n)| tokens_to_path(t, n, policy.config.spacing))
+        .map(|(t, n)| tokens_to_path(t, n, policy.config.spacing, true))
         .collect())
 }
 
@@ -75,6 +75,6 @@ pub fn plan_parts(
     Ok(tokens
         .iter()
         .zip(parts)
-        .map(|(t, p)| tokens_to_path(t, &p.normalization, policy.config.spacing))
+        .map(|(t, p)| tokens_to_path(t, &p.normalization, policy.config.spacing, !oracle))
         .collect())
 }

@@ -66,9 +66,10 @@ pub fn path_tokens(path: &Trajectory, normalization: &Normalization, spacing: f6
     Some(tokens)
 }
 
-/// The path of generated `tokens` (normalised space) in the part frame, cut at the end rule and
-/// split into strokes at long steps; `None` if nothing is left.
-pub fn tokens_to_path(tokens: &[Token], normalization: &Normalization, spacing: f64) -> Option<Trajectory> {
+/// The path of generated `tokens` (normalised space) in the part frame, cut at the end rule (when
+/// `cut_at_end`; the oracle's length is taken whole) and split into strokes at long steps; `None`
+/// if nothing is left.
+pub fn tokens_to_path(tokens: &[Token], normalization: &Normalization, spacing: f64, cut_at_end: bool) -> Option<Trajectory> {
     let mut points = Vec::new();
     let mut dirs = Vec::new();
     let mut strokes = Vec::new();
@@ -88,7 +89,7 @@ pub fn tokens_to_path(tokens: &[Token], normalization: &Normalization, spacing: 
             points.push(p);
             dirs.push(if d.norm() > 1e-6 { d } else { -Vector3::z() });
             strokes.push(stroke);
-            if f64::from(pose[6]) >= END_PROGRESS {
+            if cut_at_end && f64::from(pose[6]) >= END_PROGRESS {
                 break 'outer;
             }
         }
@@ -175,7 +176,7 @@ mod tests {
         let tokens = path_tokens(&path, &norm, 0.02).unwrap();
         // 0.4 m strokes at 0.01 m (0.02 normalised): 41 poses each, 82 in all → 21 tokens.
         assert_eq!(tokens.len(), 21);
-        let back = tokens_to_path(&tokens, &norm, 0.02).unwrap();
+        let back = tokens_to_path(&tokens, &norm, 0.02, true).unwrap();
         assert_eq!(back.len(), 82, "the padding stops at the end");
         assert_eq!(back.strokes().len(), 2);
         for (a, b) in back.points().iter().zip(path.points()) {

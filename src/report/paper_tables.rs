@@ -97,7 +97,14 @@ fn parts_note(rows: &[AggregateRow], source: &str, category: &str) -> String {
     })
 }
 
-fn pcd_cov_smooth(out: &mut String, title: &str, methods: &[PaperMethod], categories: &[&str], geometric: &[AggregateRow]) {
+fn pcd_cov_smooth(
+    out: &mut String,
+    title: &str,
+    methods: &[PaperMethod],
+    extra: &[(&str, &str)],
+    categories: &[&str],
+    geometric: &[AggregateRow],
+) {
     let _ = writeln!(out, "### {title}\n");
     let _ = write!(out, "| method |");
     for c in categories {
@@ -109,6 +116,8 @@ fn pcd_cov_smooth(out: &mut String, title: &str, methods: &[PaperMethod], catego
     }
     out.push('\n');
     let mut sources: Vec<(&str, &str)> = methods.iter().map(|m| (m.name, m.source)).collect();
+    sources.insert(1, ("Point-Wise, ordered like PaintNet", "point-wise-ordered"));
+    sources.extend_from_slice(extra);
     sources.push(("expert (the demonstrations)", "expert"));
     for (name, source) in sources {
         let _ = write!(out, "| {name} (covsim) |");
@@ -183,12 +192,14 @@ pub fn paper_tables_markdown(header: &str, geometric: &[AggregateRow], execution
     out.push_str(header);
     out.push('\n');
     let main = ["windows", "cuboids", "shelves"];
-    pcd_cov_smooth(&mut out, "Table I — windows, cuboids, shelves", TABLE_I, &main, geometric);
+    pcd_cov_smooth(&mut out, "Table I — windows, cuboids, shelves", TABLE_I, &[], &main, geometric);
     let mut sources: Vec<(&str, &str)> = TABLE_I.iter().map(|m| (m.name, m.source)).collect();
+    sources.insert(1, ("Point-Wise, ordered", "point-wise-ordered"));
     sources.push(("expert", "expert"));
     execution_table(&mut out, &sources, &main, execution);
-    pcd_cov_smooth(&mut out, "Table II — containers, low data (covsim: 70 training parts for 3D-CovDiffusion)", TABLE_II, &["containers"], geometric);
+    pcd_cov_smooth(&mut out, "Table II — containers, low data (covsim: 70 training parts for 3D-CovDiffusion)", TABLE_II, &[("3D-CovDiffusion, joint model", "covdiff")], &["containers"], geometric);
     let mut sources: Vec<(&str, &str)> = TABLE_II.iter().map(|m| (m.name, m.source)).collect();
+    sources.insert(1, ("Point-Wise, ordered", "point-wise-ordered"));
     sources.push(("3D-CovDiffusion, joint model", "covdiff"));
     sources.push(("expert", "expert"));
     execution_table(&mut out, &sources, &["containers"], execution);
@@ -196,5 +207,36 @@ pub fn paper_tables_markdown(header: &str, geometric: &[AggregateRow], execution
     windows_table(&mut out, "Table IV — history condition (windows)", TABLE_IV, geometric);
     let sources: Vec<(&str, &str)> = TABLE_IV.iter().filter_map(|(n, s, ..)| s.map(|s| (*n, s))).collect();
     execution_table(&mut out, &sources, &["windows"], execution);
+    out.push_str(WHY_DIFFERENT);
     out
 }
+
+/// What differs from the paper's setting by construction (the measured differences are in the
+/// tables above and in the notes that cite them).
+const WHY_DIFFERENT: &str = r#"## Where covsim's setting differs from the paper's, and why
+
+- **Benchmark.** covsim's parts are procedural rectilinear solids (windows, cuboids, shelves,
+  containers) with an expert raster path per planar region (`docs/dataset.md`), not the paper's
+  scanned and designed parts with human demonstrations; the paper's numbers are beside ours for
+  orientation, not as the same experiment.
+- **Training budget.** Every model here was trained on 2 CPU cores for minutes to an hour
+  (`models/README.md`: steps, wall time, loss); the paper trains 200 epochs on a GPU. The policy
+  rows are those of undertrained models.
+- **No ground truth at planning time.** The paper's evaluation starts each rollout from the ground
+  truth's first token and stops it at the ground truth's length; covsim's policy rows start from zeros
+  and stop at the policy's own progress channel (`covsim plan --oracle` measures the difference).
+- **K = 10 DDIM steps** (the authors' release), not the paper's K = 100, for CPU time.
+- **Baselines are covsim's re-implementations** (`src/baseline/`): set regressors with a Chamfer
+  loss; Point-Wise keeps the network's output order (the paper's protocol: its coverage counts the
+  segments between consecutive poses, so unordered poses cover a lot and jerk is large), PaintNet's
+  segments are chained greedily by nearest neighbour; "Point-Wise, ordered" (covsim only) is the
+  Point-Wise model with that chaining. Multi-Path samples the diffusion policy three times and
+  keeps the best geometric coverage. They are smaller than the originals and trained as briefly.
+- **Table III.** Only the PointNet encoder (covsim's default, DP3-style) is measured; PointNet++ and a
+  point transformer were not trained (the CPU budget), and the paper does not describe its own
+  encoder well enough to rebuild it.
+- **Tables III–IV use windows-only models** trained alike (same steps, data, seed), with and without the
+  history input; "zero" feeds zeros to the model trained with history.
+- **Fewer test parts and seeds in the execution-aware tables** (seed 0, two parts per category, film
+  refined to 30 mm) because each case runs the robot and the spray simulation.
+"#;

@@ -65,7 +65,7 @@ enum Planner {
     Expert,
     Policy { policy: Box<Policy>, ddim_steps: usize, history: HistoryMode },
     Multipath { policy: Box<Policy>, ddim_steps: usize, candidates: usize },
-    Regressor(Box<Regressor>),
+    Regressor(Box<Regressor>, Option<bool>),
     Files { dir: PathBuf, ext: String },
 }
 
@@ -112,12 +112,13 @@ impl SuiteContext {
                         ddim_steps: *ddim_steps,
                         candidates: *candidates,
                     },
-                    SourceKind::Regressor { model } => {
+                    SourceKind::Regressor { model, order } => {
                         let dir = base.join(model);
-                        Planner::Regressor(Box::new(Regressor::load(&dir).map_err(|e| SuiteError::Model {
+                        let regressor = Regressor::load(&dir).map_err(|e| SuiteError::Model {
                             dir,
                             message: e.to_string(),
-                        })?))
+                        })?;
+                        Planner::Regressor(Box::new(regressor), *order)
                     }
                     SourceKind::Files { dir, ext } => Planner::Files {
                         dir: base.join(dir),
@@ -196,8 +197,8 @@ impl SuiteContext {
                     .map(|(_, p)| p)
                     .ok_or_else(no_path)
             }
-            Planner::Regressor(r) => r
-                .plan_mesh(&part.mesh, part.category, case.seed)
+            Planner::Regressor(r, order) => r
+                .plan_mesh(&part.mesh, part.category, case.seed, *order)
                 .map_err(|e| e.to_string())?
                 .ok_or_else(no_path),
             Planner::Files { dir, ext } => {

@@ -59,6 +59,9 @@ pub struct PartSelection {
     /// At most this many test parts per category of `data`, in split order.
     #[serde(default)]
     pub per_category: Option<usize>,
+    /// Per-category limits that replace `per_category` (e.g. `{ containers = 18 }`).
+    #[serde(default)]
+    pub limits: BTreeMap<Category, usize>,
     /// Procedural parts, generated on the fly as `covsim dataset generate --seed 0` would.
     #[serde(default)]
     pub procedural: Vec<ProceduralPart>,
@@ -117,6 +120,10 @@ pub enum SourceKind {
     Regressor {
         /// Model folder, relative to the suite file.
         model: String,
+        /// Order the predicted segments (PaintNet's stitching) or keep the output order
+        /// [default: the model's setting: Point-Wise unordered, PaintNet ordered].
+        #[serde(default)]
+        order: Option<bool>,
     },
     /// Path files of another planner: `{dir}/{category}/{id}.{ext}` (`id` as in the dataset,
     /// five digits for procedural parts), part frame.
@@ -357,7 +364,7 @@ impl SuiteConfig {
                     continue;
                 }
                 let shifted = dir.geometry_shift.as_ref().map(|s| s.shifted.clone()).unwrap_or_default();
-                let limit = self.parts.per_category.unwrap_or(usize::MAX);
+                let limit = self.parts.limits.get(&category).copied().or(self.parts.per_category).unwrap_or(usize::MAX);
                 for id in dir.test.iter().take(limit) {
                     let domain = if shifted.contains(id) { "shifted" } else { "in-domain" };
                     parts.push((
@@ -424,6 +431,7 @@ mod tests {
         seeds = [0, 1, 2]
         [parts]
         procedural = [{ category = "cuboids", index = 3 }, { category = "windows", index = 5, domain = "shifted" }]
+        limits = { containers = 18 }
         [[sources]]
         name = "expert"
         kind = "expert"
@@ -463,6 +471,7 @@ mod tests {
         sharded.sort();
         assert_eq!(sharded, unique);
         assert_eq!(config.tolerance("overlap_coverage").abs, 0.01);
+        assert_eq!(config.parts.limits[&Category::Containers], 18);
         assert_eq!(config.tolerance("jerk"), Tolerance::default());
     }
 
