@@ -238,5 +238,6 @@ const WHY_DIFFERENT: &str = r#"## Where covsim's setting differs from the paper'
 - **Tables III–IV use windows-only models** trained alike (same steps, data, seed), with and without the
   history input; "zero" feeds zeros to the model trained with history.
 - **Fewer test parts and seeds in the execution-aware tables** (seed 0, two parts per category, film
-  refined to 30 mm) because each case runs the robot and the spray simulation.
+  refined to 30 mm) because each case runs the robot and the spray simulation. Point-Wise in output
+  order is not executed: its poses in no order would be about a thousand one-pose strokes.
 "#;
