@@ -93,7 +93,8 @@ fn ours(rows: &[AggregateRow], source: &str, category: &str, metric: &str) -> St
 fn parts_note(rows: &[AggregateRow], source: &str, category: &str) -> String {
     find(rows, source, category).map_or(String::new(), |r| {
         let seeds = r.metrics.get("pcd").map_or(0, |v| v.seeds);
-        format!("{} parts × {seeds} seeds{}", r.parts, if r.failed > 0 { format!(", {} failed", r.failed) } else { String::new() })
+        let plural = if seeds == 1 { "" } else { "s" };
+        format!("{} parts × {seeds} seed{plural}{}", r.parts, if r.failed > 0 { format!(", {} failed", r.failed) } else { String::new() })
     })
 }
 
@@ -118,7 +119,7 @@ fn pcd_cov_smooth(
     let mut sources: Vec<(&str, &str)> = methods.iter().map(|m| (m.name, m.source)).collect();
     sources.insert(1, ("Point-Wise, ordered like PaintNet", "point-wise-ordered"));
     sources.extend_from_slice(extra);
-    sources.push(("expert (the demonstrations)", "expert"));
+    sources.push(("expert demonstrations", "expert"));
     for (name, source) in sources {
         let _ = write!(out, "| {name} (covsim) |");
         for c in categories {
