@@ -16,8 +16,9 @@ use super::tokens::{TOKEN_DIM, Token, reaches_end};
 pub struct PlanOptions {
     /// DDIM steps K (the paper: 100).
     pub ddim_steps: usize,
-    /// Seed of the initial noise (each part and chunk draws from its own stream, so a part's
-    /// path does not depend on which parts share its batch).
+    /// Seed of the initial noise. Each batch slot and chunk draws from its own stream: a part's
+    /// path depends on its slot and the seed, not on the other parts in the batch (the
+    /// Multi-Path source plans its candidates as slots of one batch).
     pub seed: u64,
     /// Give the network zeros instead of the last token as its history (the history ablation of
     /// the paper's Table IV; a model trained with history sees an input it was not trained on).

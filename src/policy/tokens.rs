@@ -179,6 +179,8 @@ mod tests {
         let back = tokens_to_path(&tokens, &norm, 0.02, true).unwrap();
         assert_eq!(back.len(), 82, "the padding stops at the end");
         assert_eq!(back.strokes().len(), 2);
+        // Without the end rule (the oracle's length) every token is kept, padding included.
+        assert_eq!(tokens_to_path(&tokens, &norm, 0.02, false).unwrap().len(), 21 * POSES_PER_TOKEN);
         for (a, b) in back.points().iter().zip(path.points()) {
             assert!((a - b).norm() < 1e-6);
         }
