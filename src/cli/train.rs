@@ -2,7 +2,6 @@
 
 use std::path::PathBuf;
 
-use anyhow::Context;
 use clap::Args;
 use covsim::dataset::Category;
 use covsim::policy::data::{Split, load_parts};
@@ -19,8 +18,8 @@ pub struct TrainArgs {
     #[arg(long)]
     out: PathBuf,
     /// Categories to train on [default: all, one joint model].
-    #[arg(long, value_delimiter = ',')]
-    categories: Vec<String>,
+    #[arg(long, value_delimiter = ',', value_enum)]
+    categories: Vec<Category>,
     /// Optimiser steps in all.
     #[arg(long, default_value_t = TrainOptions::default().steps)]
     steps: usize,
@@ -57,11 +56,7 @@ pub struct TrainArgs {
 }
 
 pub fn run(a: &TrainArgs) -> anyhow::Result<()> {
-    let categories = a
-        .categories
-        .iter()
-        .map(|c| Category::from_name(c).with_context(|| format!("unknown category '{c}'")))
-        .collect::<anyhow::Result<Vec<_>>>()?;
+    let categories = &a.categories;
     let config = PolicyConfig {
         points: a.points,
         unet_widths: a.unet_widths.clone(),
@@ -81,7 +76,7 @@ pub fn run(a: &TrainArgs) -> anyhow::Result<()> {
     let parts = load_parts(
         &a.data,
         Split::Train,
-        &categories,
+        categories,
         config.points,
         config.spacing,
         a.limit_per_category,

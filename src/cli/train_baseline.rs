@@ -3,7 +3,6 @@
 
 use std::path::PathBuf;
 
-use anyhow::Context;
 use clap::{Args, ValueEnum};
 use covsim::baseline::{RegressorConfig, RegressorTrainOptions, train_regressor};
 use covsim::dataset::Category;
@@ -31,8 +30,8 @@ pub struct TrainBaselineArgs {
     #[arg(long)]
     out: PathBuf,
     /// Categories to train on [default: all, one joint model].
-    #[arg(long, value_delimiter = ',')]
-    categories: Vec<String>,
+    #[arg(long, value_delimiter = ',', value_enum)]
+    categories: Vec<Category>,
     /// Optimiser steps.
     #[arg(long, default_value_t = RegressorTrainOptions::default().steps)]
     steps: usize,
@@ -51,11 +50,7 @@ pub struct TrainBaselineArgs {
 }
 
 pub fn run(a: &TrainBaselineArgs) -> anyhow::Result<()> {
-    let categories = a
-        .categories
-        .iter()
-        .map(|c| Category::from_name(c).with_context(|| format!("unknown category '{c}'")))
-        .collect::<anyhow::Result<Vec<_>>>()?;
+    let categories = &a.categories;
     let config = match a.kind {
         BaselineKind::PointWise => RegressorConfig::point_wise(),
         BaselineKind::Paintnet => RegressorConfig::paintnet(),
@@ -66,7 +61,7 @@ pub fn run(a: &TrainBaselineArgs) -> anyhow::Result<()> {
         learning_rate: a.lr,
         seed: a.seed,
     };
-    let parts = load_parts(&a.data, Split::Train, &categories, config.points, config.spacing, a.limit_per_category)?;
+    let parts = load_parts(&a.data, Split::Train, categories, config.points, config.spacing, a.limit_per_category)?;
     eprintln!(
         "training {:?} on {} parts: {} segments of {} poses, batch {}, {} steps",
         a.kind,

@@ -115,6 +115,15 @@ pub enum PartSource {
     },
 }
 
+impl PartSource {
+    /// The part's category.
+    pub fn category(&self) -> Category {
+        match self {
+            Self::Procedural { category, .. } | Self::Dataset { category, .. } | Self::Mesh { category, .. } => *category,
+        }
+    }
+}
+
 /// The part and its pose.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use super::SuiteError;
-use super::config::{Case, CasePart, HistoryMode, SourceKind, SuiteConfig};
+use super::config::{Case, HistoryMode, SourceKind, SuiteConfig, part_id};
 use super::record::CaseRecord;
 use crate::baseline::Regressor;
 use crate::dataset::Category;
@@ -140,20 +140,9 @@ impl SuiteContext {
         &self.base
     }
 
-    fn scene_of(&self, part: &CasePart) -> Scene {
+    fn scene_of(&self, part: &PartSource) -> Scene {
         let mut scene = self.scenes[&part.category()].clone();
-        scene.part.source = match part {
-            CasePart::Procedural { category, seed, index } => PartSource::Procedural {
-                category: *category,
-                seed: *seed,
-                index: *index,
-            },
-            CasePart::Dataset { root, category, id } => PartSource::Dataset {
-                root: root.clone(),
-                category: *category,
-                id: id.clone(),
-            },
-        };
+        scene.part.source = part.clone();
         scene
     }
 
@@ -202,7 +191,7 @@ impl SuiteContext {
                 .map_err(|e| e.to_string())?
                 .ok_or_else(no_path),
             Planner::Files { dir, ext } => {
-                let file = dir.join(part.category.name()).join(format!("{}.{ext}", case.part.id()));
+                let file = dir.join(part.category.name()).join(format!("{}.{ext}", part_id(&case.part)));
                 read_path(&file, None).map_err(|e| e.to_string())
             }
         }
@@ -213,7 +202,7 @@ impl SuiteContext {
         let mut record = CaseRecord {
             key: case.key(&self.config),
             category: case.part.category().name().to_string(),
-            part: case.part.id(),
+            part: part_id(&case.part),
             domain: case.domain.clone(),
             source: self.config.sources[case.source].name.clone(),
             seed: case.seed,

@@ -9,6 +9,17 @@ use serde::{Deserialize, Serialize};
 use super::SuiteError;
 use crate::dataset::Category;
 use crate::dataset::layout::open_dataset;
+use crate::scene::PartSource;
+
+/// The id of a case's part in rows and file names: the sample id, five digits for a procedural
+/// part (as in a generated dataset), the file stem of a mesh.
+pub fn part_id(part: &PartSource) -> String {
+    match part {
+        PartSource::Procedural { index, .. } => crate::dataset::generate::part_id(*index),
+        PartSource::Dataset { id, .. } => id.clone(),
+        PartSource::Mesh { file, .. } => file.file_stem().map_or(String::new(), |s| s.to_string_lossy().into_owned()),
+    }
+}
 
 /// A suite file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -200,51 +211,11 @@ impl Default for Tolerance {
     }
 }
 
-/// A part of a case, resolved.
-#[derive(Debug, Clone, PartialEq)]
-pub enum CasePart {
-    /// Generated on the fly.
-    Procedural {
-        /// Category.
-        category: Category,
-        /// Dataset seed.
-        seed: u64,
-        /// Index.
-        index: usize,
-    },
-    /// A dataset sample.
-    Dataset {
-        /// Dataset root.
-        root: PathBuf,
-        /// Category.
-        category: Category,
-        /// Sample id.
-        id: String,
-    },
-}
-
-impl CasePart {
-    /// The category.
-    pub fn category(&self) -> Category {
-        match self {
-            Self::Procedural { category, .. } | Self::Dataset { category, .. } => *category,
-        }
-    }
-
-    /// The id in rows and file names.
-    pub fn id(&self) -> String {
-        match self {
-            Self::Procedural { index, .. } => crate::dataset::generate::part_id(*index),
-            Self::Dataset { id, .. } => id.clone(),
-        }
-    }
-}
-
 /// One evaluation: a part, a source, a seed.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Case {
-    /// The part.
-    pub part: CasePart,
+    /// The part (a procedural part or a dataset sample).
+    pub part: PartSource,
     /// Its aggregate group.
     pub domain: String,
     /// Index into [`SuiteConfig::sources`].
@@ -259,7 +230,7 @@ impl Case {
         format!(
             "{}/{}/{}/{}",
             self.part.category().name(),
-            self.part.id(),
+            part_id(&self.part),
             config.sources[self.source].name,
             self.seed
         )
@@ -353,7 +324,7 @@ impl SuiteConfig {
     /// Every case, in a fixed order (parts, then sources, then seeds), resolving paths against
     /// `base` (the suite file's folder).
     pub fn cases(&self, base: &Path) -> Result<Vec<Case>, SuiteError> {
-        let mut parts: Vec<(CasePart, String)> = Vec::new();
+        let mut parts: Vec<(PartSource, String)> = Vec::new();
         if let Some(data) = &self.parts.data {
             let root = base.join(data);
             for dir in open_dataset(&root)? {
@@ -368,7 +339,7 @@ impl SuiteConfig {
                 for id in dir.test.iter().take(limit) {
                     let domain = if shifted.contains(id) { "shifted" } else { "in-domain" };
                     parts.push((
-                        CasePart::Dataset {
+                        PartSource::Dataset {
                             root: root.clone(),
                             category,
                             id: id.clone(),
@@ -380,7 +351,7 @@ impl SuiteConfig {
         }
         for p in &self.parts.procedural {
             parts.push((
-                CasePart::Procedural {
+                PartSource::Procedural {
                     category: p.category,
                     seed: p.seed,
                     index: p.index,
