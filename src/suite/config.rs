@@ -264,10 +264,7 @@ impl std::str::FromStr for Shard {
 impl SuiteConfig {
     /// Reads and checks a suite file.
     pub fn load(path: &Path) -> Result<Self, SuiteError> {
-        let text = std::fs::read_to_string(path).map_err(|source| SuiteError::Io {
-            path: path.into(),
-            source,
-        })?;
+        let text = std::fs::read_to_string(path).map_err(super::io(path))?;
         let config: Self = toml::from_str(&text).map_err(|e| SuiteError::Config {
             path: path.into(),
             message: e.to_string(),

@@ -112,6 +112,7 @@ pub struct SuiteOutcome {
     pub resumed: usize,
 }
 
+/// The error of an I/O failure on `path` (for `map_err`).
 fn io(path: &Path) -> impl Fn(std::io::Error) -> SuiteError + '_ {
     move |source| SuiteError::Io {
         path: path.into(),

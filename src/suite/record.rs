@@ -50,13 +50,10 @@ impl RecordLog {
     /// other line that does not parse is an error naming the file and line.
     pub fn open(dir: &Path) -> Result<(Self, Vec<CaseRecord>), SuiteError> {
         let path = Self::path_in(dir);
-        let io = |source| SuiteError::Io {
-            path: path.clone(),
-            source,
-        };
+        let io = super::io(&path);
         let mut rows = Vec::new();
         if path.is_file() {
-            let text = std::fs::read_to_string(&path).map_err(io)?;
+            let text = std::fs::read_to_string(&path).map_err(&io)?;
             let lines: Vec<&str> = text.lines().collect();
             let complete = text.ends_with('\n');
             let mut cut_short = false;
@@ -77,11 +74,11 @@ impl RecordLog {
                 }
             }
             if cut_short {
-                write_rows(&path, &rows).map_err(io)?;
+                write_rows(&path, &rows).map_err(&io)?;
             }
         }
-        let file = OpenOptions::new().create(true).append(true).open(&path).map_err(io)?;
-        Ok((Self { path, file }, rows))
+        let file = OpenOptions::new().create(true).append(true).open(&path).map_err(&io)?;
+        Ok((Self { path: path.clone(), file }, rows))
     }
 
     /// Appends one row and flushes it to disk.
@@ -91,10 +88,7 @@ impl RecordLog {
         self.file
             .write_all(line.as_bytes())
             .and_then(|_| self.file.sync_data())
-            .map_err(|source| SuiteError::Io {
-                path: self.path.clone(),
-                source,
-            })
+            .map_err(super::io(&self.path))
     }
 }
 
