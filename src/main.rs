@@ -6,6 +6,12 @@ use std::process::ExitCode;
 
 use clap::Parser;
 
+// An allocator that keeps freed memory for reuse: training frees and re-allocates the same
+// activation buffers every step, and the system allocator returned them to the kernel, whose
+// page faults cost about a third of a candle training step.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 fn main() -> ExitCode {
     let args = cli::Cli::parse();
     match cli::run(args) {

@@ -3,7 +3,6 @@
 //! predictor (λ = 4 consecutive poses per output), ordered afterwards by
 //! [`order_segments`](super::order_segments).
 
-use std::collections::HashMap;
 use std::path::Path;
 use std::time::Instant;
 
@@ -21,7 +20,9 @@ use crate::policy::data::PolicyPart;
 use crate::policy::model::{read_json, write_json};
 use crate::policy::network::PointNetEncoder;
 use crate::policy::tokens::{POSE_DIM, POSES_PER_TOKEN, STROKE_BREAK};
-use crate::policy::train::{AdamW, LossPoint, initialise, save_tensors, sorted_vars, write_loss_csv};
+use crate::policy::candle_vars::FlatVars;
+use crate::policy::optim::AdamW;
+use crate::policy::train::{LossPoint, save_tensors, write_loss_csv};
 use crate::policy::{PolicyError, normalised_cloud};
 use crate::trajectory::Trajectory;
 
@@ -187,9 +188,10 @@ pub fn train_regressor(
     let device = Device::Cpu;
     let varmap = VarMap::new();
     let net = RegressorNet::new(config, VarBuilder::from_varmap(&varmap, DType::F32, &device)).map_err(ctx("building"))?;
-    let vars = sorted_vars(&varmap);
-    initialise(&vars, options.seed).map_err(ctx("initialising"))?;
-    let mut adam = AdamW::new(vars.clone(), options.learning_rate, 0.0).map_err(ctx("optimiser"))?;
+    let vars = FlatVars::new(&varmap);
+    vars.set(&vars.layout().initial_values(options.seed)).map_err(ctx("initialising"))?;
+    let mut params = vars.values().map_err(ctx("initialising"))?;
+    let mut adam = AdamW::new(params.len(), options.learning_rate, 0.0);
     let targets: Vec<Vec<Vec<f32>>> = parts.iter().map(|p| target_segments(p, config.poses_per_segment)).collect();
     let mut rng = ChaCha8Rng::seed_from_u64(options.seed.wrapping_add(1));
     let started = Instant::now();
@@ -210,7 +212,8 @@ pub fn train_regressor(
         let target = Tensor::from_vec(target, (b, n, dim), &device).map_err(ctx("targets"))?;
         let loss = net.forward(&points).and_then(|p| chamfer_loss(&p, &target)).map_err(ctx("forward"))?;
         let grads = loss.backward().map_err(ctx("backward"))?;
-        adam.step(&grads).map_err(ctx("optimiser step"))?;
+        adam.step(&mut params, &vars.gradient(&grads).map_err(ctx("backward"))?);
+        vars.set(&params).map_err(ctx("optimiser step"))?;
         let value = f64::from(loss.to_scalar::<f32>().map_err(ctx("loss"))?);
         history.push(LossPoint {
             step: step + 1,
@@ -219,8 +222,7 @@ pub fn train_regressor(
         });
         progress(step + 1, value);
     }
-    let weights: HashMap<String, Tensor> = vars.iter().map(|(k, v)| (k.clone(), v.as_tensor().clone())).collect();
-    save_tensors(&weights, &out.join("model.safetensors"))?;
+    save_tensors(&vars.tensors(), &out.join("model.safetensors"))?;
     write_loss_csv(&out.join("loss.csv"), &history)?;
     let mean = |s: &[LossPoint]| s.iter().map(|p| p.loss).sum::<f64>() / s.len().max(1) as f64;
     let k = history.len().min(50);
@@ -353,19 +355,20 @@ mod tests {
         let varmap = VarMap::new();
         let vb = VarBuilder::from_varmap(&varmap, DType::F32, &device);
         let free = vb.get_with_hints((1, 8, 2), "free", candle_nn::Init::Const(0.0)).unwrap();
-        let vars = sorted_vars(&varmap);
+        let vars = FlatVars::new(&varmap);
         let mut rng = ChaCha8Rng::seed_from_u64(3);
-        let init: Vec<f32> = (0..16).map(|_| rng.random_range(-1.0..1.0)).collect();
-        vars[0].1.set(&Tensor::from_vec(init, (1, 8, 2), &device).unwrap()).unwrap();
+        let mut params: Vec<f32> = (0..16).map(|_| rng.random_range(-1.0..1.0)).collect();
+        vars.set(&params).unwrap();
         let target: Vec<f32> = (0..8).flat_map(|i| [(i as f32 / 7.0) * 2.0 - 1.0, 0.5]).collect();
         let target = Tensor::from_vec(target, (1, 8, 2), &device).unwrap();
-        let mut adam = AdamW::new(vars.clone(), 0.05, 0.0).unwrap();
+        let mut adam = AdamW::new(16, 0.05, 0.0);
         let first = chamfer_loss(&free, &target).unwrap().to_scalar::<f32>().unwrap();
         for _ in 0..300 {
-            let loss = chamfer_loss(&vars[0].1.as_tensor().clone(), &target).unwrap();
-            adam.step(&loss.backward().unwrap()).unwrap();
+            let loss = chamfer_loss(&free, &target).unwrap();
+            adam.step(&mut params, &vars.gradient(&loss.backward().unwrap()).unwrap());
+            vars.set(&params).unwrap();
         }
-        let last = chamfer_loss(vars[0].1.as_tensor(), &target).unwrap().to_scalar::<f32>().unwrap();
+        let last = chamfer_loss(&free, &target).unwrap().to_scalar::<f32>().unwrap();
         assert!(last < 0.05 * first, "{first} → {last}");
     }
 

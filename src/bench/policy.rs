@@ -1,19 +1,131 @@
-//! Policy speed: training steps per second at batch 128 (against the forward pass alone),
-//! DDIM step latency at batch 1 and batched (per part, against batch 1), and whole-path planning
-//! time per category at K = 10 and K = 100, all measured in the same run.
+//! Policy speed against references measured in the same run: covsim's hand-differentiated
+//! denoiser, the same network through candle's autograd (what covsim ran before), and, when a
+//! Python with PyTorch is given, the PyTorch eager replica in `tools/torch-reference/`.
+//!
+//! Figures: a training step at the shipped batch (16 parts × 8 chunks, 1024 points: loss,
+//! backward, AdamW, EMA), a denoiser call at batch 1 and batched, each at every thread count
+//! asked for; rounds are interleaved (covsim, candle, PyTorch, then again) and each figure is
+//! reported as min and median over rounds. Whole-path planning per category at K = 10 and
+//! K = 100 follows.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use std::process::Command;
 use std::time::Instant;
 
 use candle_core::{DType, Device, Tensor};
-use serde::Serialize;
+use candle_nn::VarBuilder;
+use serde::{Deserialize, Serialize};
 
 use crate::dataset::Category;
 use crate::dataset::generate::{GenerateOptions, generate_part};
 use crate::geometry::{Normalization, ScaleSource};
 use crate::policy::data::PolicyPart;
+use crate::policy::network;
 use crate::policy::tokens::{TOKEN_DIM, path_tokens};
-use crate::policy::{PlanOptions, Policy, PolicyError, TrainOptions, plan_meshes, train};
+use crate::policy::train::{NoisedBatch, Trainer};
+use crate::policy::{PlanOptions, Policy, PolicyError, TrainOptions, plan_meshes};
+
+/// What to measure.
+#[derive(Debug, Clone)]
+pub struct PolicyBenchOptions {
+    /// The model folder (its config and weights are what every engine runs).
+    pub model: PathBuf,
+    /// Interleaved rounds.
+    pub rounds: usize,
+    /// Thread counts.
+    pub threads: Vec<usize>,
+    /// Training steps timed per round and engine.
+    pub train_steps: usize,
+    /// Batch-1 calls timed per round.
+    pub calls: usize,
+    /// Batch of the batched calls.
+    pub batched: usize,
+    /// Batched calls timed per round.
+    pub batched_calls: usize,
+    /// A Python with torch and safetensors (`tools/torch-reference/setup.sh`); none skips PyTorch.
+    pub torch_python: Option<PathBuf>,
+    /// Also time candle's autograd (slow: about a second per training step).
+    pub candle: bool,
+    /// Also time whole-path planning per category.
+    pub planning: bool,
+    /// A scratch folder (the batch file for PyTorch).
+    pub scratch: PathBuf,
+}
+
+impl Default for PolicyBenchOptions {
+    fn default() -> Self {
+        Self {
+            model: PathBuf::from("models/covdiff"),
+            rounds: 3,
+            threads: vec![1, 2],
+            train_steps: 10,
+            calls: 200,
+            batched: 32,
+            batched_calls: 40,
+            torch_python: None,
+            candle: true,
+            planning: true,
+            scratch: std::env::temp_dir().join(format!("covsim-bench-policy-{}", std::process::id())),
+        }
+    }
+}
+
+/// Min and median of one figure over rounds.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct Stat {
+    /// Each round's value.
+    pub rounds: Vec<f64>,
+    /// The smallest.
+    pub min: f64,
+    /// The median.
+    pub median: f64,
+}
+
+impl Stat {
+    fn of(rounds: Vec<f64>) -> Self {
+        let mut sorted = rounds.clone();
+        sorted.sort_by(f64::total_cmp);
+        let median = if sorted.is_empty() {
+            f64::NAN
+        } else if sorted.len() % 2 == 1 {
+            sorted[sorted.len() / 2]
+        } else {
+            (sorted[sorted.len() / 2 - 1] + sorted[sorted.len() / 2]) / 2.0
+        };
+        Self {
+            min: sorted.first().copied().unwrap_or(f64::NAN),
+            median,
+            rounds,
+        }
+    }
+}
+
+/// One figure: times per step or call (ms) of each engine at one thread count.
+#[derive(Debug, Clone, Serialize)]
+pub struct Figure {
+    /// What was timed.
+    pub name: String,
+    /// Threads.
+    pub threads: usize,
+    /// covsim, ms.
+    pub covsim_ms: Stat,
+    /// candle's autograd on the same network, ms (before this engine).
+    pub candle_ms: Option<Stat>,
+    /// PyTorch eager, ms.
+    pub torch_ms: Option<Stat>,
+}
+
+impl Figure {
+    /// PyTorch's median time over covsim's: ≥ 1 when covsim is at least as fast.
+    pub fn speed_vs_torch(&self) -> Option<f64> {
+        self.torch_ms.as_ref().map(|t| t.median / self.covsim_ms.median)
+    }
+
+    /// candle's median time over covsim's.
+    pub fn speed_vs_candle(&self) -> Option<f64> {
+        self.candle_ms.as_ref().map(|t| t.median / self.covsim_ms.median)
+    }
+}
 
 /// One category's planning times.
 #[derive(Debug, Clone, Serialize)]
@@ -26,44 +138,56 @@ pub struct PlanningTime {
     pub k10_s: f64,
     /// Wall time at K = 100, s.
     pub k100_s: f64,
-    /// k100_s / k10_s.
-    pub ratio: f64,
+}
+
+/// What the PyTorch replica reported in one run.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+pub struct TorchRun {
+    /// torch's version.
+    pub torch: String,
+    /// Threads it ran on.
+    pub threads: usize,
+    /// Parameters loaded (strictly, by name and shape).
+    pub parameters: usize,
+    /// Its loss on covsim's batch with the model's weights.
+    pub loss: f64,
+    /// Largest difference of its output from covsim's on that batch.
+    pub max_output_diff: f64,
+    /// Seconds per training step.
+    pub train_step_s: f64,
+    /// Milliseconds per batch-1 call.
+    pub call_batch1_ms: f64,
+    /// Milliseconds per batched call.
+    pub call_batched_ms: f64,
 }
 
 /// The benchmark's numbers.
 #[derive(Debug, Clone, Serialize)]
 pub struct PolicyBenchReport {
-    /// Training steps per second at batch 128 (fresh default network, 4 procedural parts).
-    pub train_steps_per_s: f64,
-    /// Forward passes per second of the same batch without backward or update.
-    pub forward_per_s: f64,
-    /// One DDIM step (denoiser call) at batch 1, ms.
-    pub ddim_step_batch1_ms: f64,
-    /// Batch size of the batched measurement.
-    pub batch: usize,
-    /// One DDIM step at that batch, ms.
-    pub ddim_step_batched_ms: f64,
-    /// Per-part speed-up of batching: batch × batch-1 time / batched time.
-    pub batching_speedup: f64,
-    /// Whole-path planning per category (part 0 of seed 0).
+    /// The model's parameter count.
+    pub parameters: usize,
+    /// covsim's loss on the shared batch with the model's weights.
+    pub covsim_loss: f64,
+    /// The PyTorch replica's report of its last run (loss and output difference on the
+    /// shared batch: the evidence that both run the same network).
+    pub torch: Option<TorchRun>,
+    /// Batch of the batched calls.
+    pub batched: usize,
+    /// The figures.
+    pub figures: Vec<Figure>,
+    /// Whole-path planning per category (part 0 of seed 0), on rayon's default threads.
     pub planning: Vec<PlanningTime>,
 }
 
-/// Runs the benchmark with the policy in `model`; `scratch` receives a throw-away training run.
-pub fn run(model: &Path, scratch: &Path, batch: usize) -> Result<PolicyBenchReport, PolicyError> {
-    let policy = Policy::load(model)?;
-    let ctx = |what: &str| PolicyError::candle(format!("policy benchmark: {what}"));
-    // Training speed on a fresh default network and four procedural parts.
-    let generated: Vec<_> = Category::ALL
+/// Four procedural parts (one per category) as training parts for `policy`'s settings.
+fn bench_parts(policy: &Policy) -> Vec<(Category, crate::dataset::generate::GeneratedPart, PolicyPart)> {
+    Category::ALL
         .iter()
-        .map(|&c| (c, generate_part(c, 0, &GenerateOptions::default())))
-        .collect();
-    let parts: Vec<PolicyPart> = generated
-        .iter()
-        .map(|(c, g)| {
-            let normalization = Normalization::of_mesh(&g.mesh, ScaleSource::Category(*c));
-            PolicyPart {
-                category: *c,
+        .map(|&c| {
+            let g = generate_part(c, 0, &GenerateOptions::default());
+            let normalization = Normalization::of_mesh(&g.mesh, ScaleSource::Category(c));
+            let part = PolicyPart {
+                category: c,
                 id: "bench".into(),
                 points: g.point_cloud[..policy.config.points]
                     .iter()
@@ -72,82 +196,286 @@ pub fn run(model: &Path, scratch: &Path, batch: usize) -> Result<PolicyBenchRepo
                 tokens: path_tokens(&g.trajectory, &normalization, policy.config.spacing)
                     .expect("expert paths have directions"),
                 normalization,
-            }
+            };
+            (c, g, part)
         })
+        .collect()
+}
+
+fn ms_since(started: Instant, n: usize) -> f64 {
+    started.elapsed().as_secs_f64() * 1e3 / n.max(1) as f64
+}
+
+/// covsim's denoiser call at batch `n`, ms per call.
+fn time_covsim_calls(policy: &Policy, n: usize, calls: usize) -> f64 {
+    let h = policy.config.chunk_tokens;
+    let x: Vec<f32> = (0..n * TOKEN_DIM * h).map(|i| ((i as f32) * 0.37).sin()).collect();
+    let t = vec![50.0; n];
+    let g = vec![0.0; n * policy.config.geometry_dim];
+    let hist = vec![0.0; n * TOKEN_DIM];
+    policy.denoiser.forward(&x, &t, &g, &hist);
+    let started = Instant::now();
+    for _ in 0..calls {
+        std::hint::black_box(policy.denoiser.forward(&x, &t, &g, &hist));
+    }
+    ms_since(started, calls)
+}
+
+/// The candle network on the model's weights.
+fn candle_network(policy: &Policy) -> Result<network::Denoiser, PolicyError> {
+    let ctx = PolicyError::candle("policy benchmark: candle network");
+    let layout = policy.denoiser.network().layout();
+    let tensors = layout.to_tensors(policy.denoiser.params(), "").map_err(ctx)?;
+    let vars = candle_nn::VarMap::new();
+    {
+        let mut data = vars.data().lock().expect("the var map is not poisoned");
+        for (name, t) in tensors {
+            data.insert(name, candle_core::Var::from_tensor(&t).map_err(PolicyError::candle("candle network"))?);
+        }
+    }
+    network::Denoiser::new(&policy.config, VarBuilder::from_varmap(&vars, DType::F32, &Device::Cpu))
+        .map_err(PolicyError::candle("candle network"))
+}
+
+/// candle: forward, loss and backward of `batch` (no optimiser), ms per step.
+fn time_candle_steps(net: &network::Denoiser, policy: &Policy, batch: &NoisedBatch, steps: usize) -> Result<f64, PolicyError> {
+    let ctx = |what: &'static str| PolicyError::candle(format!("candle reference: {what}"));
+    let dev = Device::Cpu;
+    let (chunks, h, n) = (batch.steps.len(), policy.config.chunk_tokens, policy.config.points);
+    let started = Instant::now();
+    for _ in 0..steps {
+        let points = Tensor::from_slice(&batch.points, (batch.parts, n, 3), &dev).map_err(ctx("points"))?;
+        let index = Tensor::from_slice(&batch.part_of_chunk, chunks, &dev).map_err(ctx("index"))?;
+        let g = net.encode_geometry(&points).and_then(|g| g.index_select(&index, 0)).map_err(ctx("geometry"))?;
+        let x = Tensor::from_slice(&batch.noisy, (chunks, TOKEN_DIM, h), &dev).map_err(ctx("x"))?;
+        let t = Tensor::from_slice(&batch.steps, chunks, &dev).map_err(ctx("t"))?;
+        let hist = Tensor::from_slice(&batch.history, (chunks, TOKEN_DIM), &dev).map_err(ctx("history"))?;
+        let target = Tensor::from_slice(&batch.clean, (chunks, TOKEN_DIM, h), &dev).map_err(ctx("target"))?;
+        let loss = net
+            .forward(&x, &t, &g, &hist)
+            .and_then(|o| (o - target)?.sqr()?.mean_all())
+            .map_err(ctx("forward"))?;
+        std::hint::black_box(loss.backward().map_err(ctx("backward"))?);
+    }
+    Ok(ms_since(started, steps))
+}
+
+/// candle: one denoiser call at batch `n`, ms.
+fn time_candle_calls(net: &network::Denoiser, policy: &Policy, n: usize, calls: usize) -> Result<f64, PolicyError> {
+    let ctx = PolicyError::candle("candle reference call");
+    let dev = Device::Cpu;
+    let h = policy.config.chunk_tokens;
+    let x = Tensor::randn(0f32, 1.0, (n, TOKEN_DIM, h), &dev).map_err(ctx)?;
+    let t = Tensor::full(50f32, n, &dev).map_err(PolicyError::candle("steps"))?;
+    let g = Tensor::zeros((n, policy.config.geometry_dim), DType::F32, &dev).map_err(PolicyError::candle("geometry"))?;
+    let hist = Tensor::zeros((n, TOKEN_DIM), DType::F32, &dev).map_err(PolicyError::candle("history"))?;
+    net.forward(&x, &t, &g, &hist).map_err(PolicyError::candle("warm-up"))?;
+    let started = Instant::now();
+    for _ in 0..calls {
+        std::hint::black_box(net.forward(&x, &t, &g, &hist).map_err(PolicyError::candle("call"))?);
+    }
+    Ok(ms_since(started, calls))
+}
+
+/// Writes the shared batch, with covsim's output on it, for the PyTorch replica.
+fn write_batch_file(policy: &Policy, batch: &NoisedBatch, path: &Path) -> Result<f64, PolicyError> {
+    let ctx = |what: &'static str| PolicyError::candle(format!("policy benchmark batch: {what}"));
+    let (chunks, h, n, gd) = (batch.steps.len(), policy.config.chunk_tokens, policy.config.points, policy.config.geometry_dim);
+    let parts_geometry = policy.denoiser.encode_geometry(&batch.points, batch.parts);
+    let geometry: Vec<f32> = batch
+        .part_of_chunk
+        .iter()
+        .flat_map(|&p| parts_geometry[p as usize * gd..(p as usize + 1) * gd].iter().copied())
         .collect();
-    let steps = 6;
-    let options = TrainOptions {
-        steps,
+    let output = policy.denoiser.forward(&batch.noisy, &batch.steps, &geometry, &batch.history);
+    let target = batch.as_training(policy.config.prediction).target;
+    let loss = output.iter().zip(target).map(|(o, t)| f64::from(o - t).powi(2)).sum::<f64>() / output.len() as f64;
+    let dev = Device::Cpu;
+    let chunk = (chunks, TOKEN_DIM, h);
+    let index: Vec<i64> = batch.part_of_chunk.iter().map(|&p| i64::from(p)).collect();
+    let map = std::collections::HashMap::from([
+        ("points".to_string(), Tensor::from_slice(&batch.points, (batch.parts, n, 3), &dev).map_err(ctx("points"))?),
+        ("part_of_chunk".to_string(), Tensor::from_vec(index, chunks, &dev).map_err(ctx("index"))?),
+        ("history".to_string(), Tensor::from_slice(&batch.history, (chunks, TOKEN_DIM), &dev).map_err(ctx("history"))?),
+        ("noisy".to_string(), Tensor::from_slice(&batch.noisy, chunk, &dev).map_err(ctx("noisy"))?),
+        ("clean".to_string(), Tensor::from_slice(&batch.clean, chunk, &dev).map_err(ctx("clean"))?),
+        ("noise".to_string(), Tensor::from_slice(&batch.noise, chunk, &dev).map_err(ctx("noise"))?),
+        ("steps".to_string(), Tensor::from_slice(&batch.steps, chunks, &dev).map_err(ctx("steps"))?),
+        ("covsim_output".to_string(), Tensor::from_slice(&output, chunk, &dev).map_err(ctx("output"))?),
+    ]);
+    crate::policy::train::save_tensors(&map, path)?;
+    Ok(loss)
+}
+
+/// Runs the PyTorch replica once.
+fn run_torch(python: &Path, options: &PolicyBenchOptions, batch_file: &Path, threads: usize) -> Result<TorchRun, PolicyError> {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tools/torch-reference/denoiser.py");
+    let fail = |message: String| PolicyError::File {
+        path: python.into(),
+        message,
+    };
+    let out = Command::new(python)
+        .arg(&script)
+        .arg("--model")
+        .arg(&options.model)
+        .arg("--batch")
+        .arg(batch_file)
+        .args(["--threads", &threads.to_string()])
+        .args(["--train-steps", &options.train_steps.to_string()])
+        .args(["--calls", &options.calls.to_string()])
+        .args(["--batched", &options.batched.to_string()])
+        .args(["--batched-calls", &options.batched_calls.to_string()])
+        .output()
+        .map_err(|e| fail(format!("cannot run the PyTorch replica {}: {e}", script.display())))?;
+    if !out.status.success() {
+        return Err(fail(format!(
+            "the PyTorch replica failed ({}): {}",
+            out.status,
+            String::from_utf8_lossy(&out.stderr).lines().last().unwrap_or("")
+        )));
+    }
+    serde_json::from_slice(&out.stdout).map_err(|e| fail(format!("unreadable PyTorch report: {e}")))
+}
+
+/// Runs the benchmark; `progress` hears what is being timed.
+pub fn run(options: &PolicyBenchOptions, progress: impl Fn(&str) + Sync) -> Result<PolicyBenchReport, PolicyError> {
+    let policy = Policy::load(&options.model)?;
+    let generated = bench_parts(&policy);
+    let parts: Vec<PolicyPart> = generated.iter().map(|(_, _, p)| p.clone()).collect();
+    let train_options = TrainOptions {
+        learning_rate: 3e-4,
         checkpoint_every: usize::MAX,
         ..Default::default()
     };
-    let _ = std::fs::remove_dir_all(scratch);
-    let report = train(&parts, &policy.config, &options, scratch, |_, _| {})?;
-    let _ = std::fs::remove_dir_all(scratch);
-    // Forward only, same shapes (batch 128, chunk 16).
-    let device = Device::Cpu;
-    let h = policy.config.chunk_tokens;
-    let b = options.parts_per_batch * options.chunks_per_part;
-    let x = Tensor::randn(0f32, 1.0, (b, TOKEN_DIM, h), &device).map_err(ctx("input"))?;
-    let t = Tensor::full(50f32, b, &device).map_err(ctx("input"))?;
-    let clouds = Tensor::randn(0f32, 0.5, (options.parts_per_batch, policy.config.points, 3), &device)
-        .map_err(ctx("input"))?;
-    let hist = Tensor::zeros((b, TOKEN_DIM), DType::F32, &device).map_err(ctx("input"))?;
-    let index = Tensor::from_vec(
-        (0..b as u32).map(|i| i / options.chunks_per_part as u32).collect::<Vec<_>>(),
-        b,
-        &device,
-    )
-    .map_err(ctx("input"))?;
-    let started = Instant::now();
-    for _ in 0..steps {
-        let g = policy.denoiser.encode_geometry(&clouds).map_err(ctx("forward"))?;
-        let g = g.index_select(&index, 0).map_err(ctx("forward"))?;
-        policy.denoiser.forward(&x, &t, &g, &hist).map_err(ctx("forward"))?;
-    }
-    let forward_per_s = steps as f64 / started.elapsed().as_secs_f64();
-    // DDIM step latency: one denoiser call at batch 1 and at `batch`.
-    let time_call = |n: usize, repeats: usize| -> Result<f64, PolicyError> {
-        let x = Tensor::randn(0f32, 1.0, (n, TOKEN_DIM, h), &device).map_err(ctx("input"))?;
-        let t = Tensor::full(50f32, n, &device).map_err(ctx("input"))?;
-        let g = Tensor::zeros((n, policy.config.geometry_dim), DType::F32, &device).map_err(ctx("input"))?;
-        let hist = Tensor::zeros((n, TOKEN_DIM), DType::F32, &device).map_err(ctx("input"))?;
-        policy.denoiser.forward(&x, &t, &g, &hist).map_err(ctx("warm-up"))?;
-        let started = Instant::now();
-        for _ in 0..repeats {
-            policy.denoiser.forward(&x, &t, &g, &hist).map_err(ctx("DDIM step"))?;
+    let mut trainer = Trainer::new(&parts, &policy.config, &train_options);
+    trainer.params = policy.denoiser.params().to_vec();
+    trainer.ema = trainer.params.clone();
+    let shared = trainer.batch(0);
+    std::fs::create_dir_all(&options.scratch).map_err(|e| PolicyError::File {
+        path: options.scratch.clone(),
+        message: e.to_string(),
+    })?;
+    let batch_file = options.scratch.join("batch.safetensors");
+    let covsim_loss = write_batch_file(&policy, &shared, &batch_file)?;
+    let reference = if options.candle { Some(candle_network(&policy)?) } else { None };
+    let names = ["training step (batch 16 × 8)", "denoiser call, batch 1", "denoiser call, batched"];
+    let mut times: Vec<[Vec<f64>; 3]> = vec![Default::default(); options.threads.len() * names.len()];
+    let mut last_torch = None;
+    let mut step = 0;
+    for round in 0..options.rounds {
+        for (ti, &threads) in options.threads.iter().enumerate() {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .map_err(|e| PolicyError::File {
+                    path: options.model.clone(),
+                    message: format!("thread pool: {e}"),
+                })?;
+            progress(&format!("round {}/{}, {threads} thread(s): covsim", round + 1, options.rounds));
+            pool.install(|| -> Result<(), PolicyError> {
+                trainer.step(step);
+                let started = Instant::now();
+                for _ in 0..options.train_steps {
+                    step += 1;
+                    std::hint::black_box(trainer.step(step));
+                }
+                times[ti * 3][0].push(ms_since(started, options.train_steps));
+                times[ti * 3 + 1][0].push(time_covsim_calls(&policy, 1, options.calls));
+                times[ti * 3 + 2][0].push(time_covsim_calls(&policy, options.batched, options.batched_calls));
+                if let Some(net) = &reference {
+                    progress(&format!("round {}/{}, {threads} thread(s): candle", round + 1, options.rounds));
+                    times[ti * 3][1].push(time_candle_steps(net, &policy, &shared, 2)?);
+                    times[ti * 3 + 1][1].push(time_candle_calls(net, &policy, 1, options.calls / 4)?);
+                    times[ti * 3 + 2][1].push(time_candle_calls(net, &policy, options.batched, options.batched_calls / 4)?);
+                }
+                Ok(())
+            })?;
+            if let Some(python) = &options.torch_python {
+                progress(&format!("round {}/{}, {threads} thread(s): PyTorch", round + 1, options.rounds));
+                let t = run_torch(python, options, &batch_file, threads)?;
+                times[ti * 3][2].push(t.train_step_s * 1e3);
+                times[ti * 3 + 1][2].push(t.call_batch1_ms);
+                times[ti * 3 + 2][2].push(t.call_batched_ms);
+                last_torch = Some(t);
+            }
         }
-        Ok(started.elapsed().as_secs_f64() / repeats as f64 * 1e3)
-    };
-    let single = time_call(1, 50)?;
-    let batched = time_call(batch, 10)?;
-    // Whole paths per category.
+    }
+    let _ = std::fs::remove_dir_all(&options.scratch);
+    let mut figures = Vec::new();
+    for (ti, &threads) in options.threads.iter().enumerate() {
+        for (fi, name) in names.iter().enumerate() {
+            let [covsim, candle, torch] = std::mem::take(&mut times[ti * 3 + fi]);
+            let name = if fi == 2 { format!("denoiser call, batch {}", options.batched) } else { name.to_string() };
+            figures.push(Figure {
+                name,
+                threads,
+                covsim_ms: Stat::of(covsim),
+                candle_ms: (!candle.is_empty()).then(|| Stat::of(candle)),
+                torch_ms: (!torch.is_empty()).then(|| Stat::of(torch)),
+            });
+        }
+    }
     let mut planning = Vec::new();
-    for (c, g) in &generated {
-        let time_k = |k: usize| -> Result<(f64, usize), PolicyError> {
-            let started = Instant::now();
-            let path = plan_meshes(&policy, &[(&g.mesh, *c)], &PlanOptions { ddim_steps: k, ..Default::default() })?
-                .pop()
-                .flatten();
-            Ok((started.elapsed().as_secs_f64(), path.map_or(0, |p| p.len())))
-        };
-        let (k10_s, poses_k10) = time_k(10)?;
-        let (k100_s, _) = time_k(100)?;
-        planning.push(PlanningTime {
-            category: c.name().to_string(),
-            poses_k10,
-            k10_s,
-            k100_s,
-            ratio: k100_s / k10_s,
-        });
+    if options.planning {
+        for (c, g, _) in &generated {
+            progress(&format!("planning {}", c.name()));
+            let time_k = |k: usize| -> Result<(f64, usize), PolicyError> {
+                let started = Instant::now();
+                let path = plan_meshes(&policy, &[(&g.mesh, *c)], &PlanOptions { ddim_steps: k, ..Default::default() })?
+                    .pop()
+                    .flatten();
+                Ok((started.elapsed().as_secs_f64(), path.map_or(0, |p| p.len())))
+            };
+            let (k10_s, poses_k10) = time_k(10)?;
+            let (k100_s, _) = time_k(100)?;
+            planning.push(PlanningTime {
+                category: c.name().to_string(),
+                poses_k10,
+                k10_s,
+                k100_s,
+            });
+        }
     }
     Ok(PolicyBenchReport {
-        train_steps_per_s: report.steps_per_s,
-        forward_per_s,
-        ddim_step_batch1_ms: single,
-        batch,
-        ddim_step_batched_ms: batched,
-        batching_speedup: batch as f64 * single / batched,
+        parameters: policy.denoiser.network().layout().len(),
+        covsim_loss,
+        torch: last_torch,
+        batched: options.batched,
+        figures,
         planning,
     })
+}
+
+/// The report as a Markdown table.
+pub fn markdown(report: &PolicyBenchReport) -> String {
+    let mut s = String::new();
+    let fmt = |x: Option<&Stat>| x.map_or("—".to_string(), |x| format!("{:.2} / {:.2}", x.min, x.median));
+    let ratio = |x: Option<f64>| x.map_or("—".to_string(), |x| format!("{x:.2}×"));
+    s.push_str(&format!("{} parameters; covsim's loss on the shared batch {:.6}", report.parameters, report.covsim_loss));
+    if let Some(t) = &report.torch {
+        s.push_str(&format!(
+            "; PyTorch {} (loaded {} parameters strictly): loss {:.6}, largest output difference {:.2e}",
+            t.torch, t.parameters, t.loss, t.max_output_diff
+        ));
+    }
+    s.push_str("\n\n| figure | threads | covsim ms (min / median) | candle autograd ms | PyTorch eager ms | covsim speed vs PyTorch | vs candle |\n|---|---|---|---|---|---|---|\n");
+    for f in &report.figures {
+        s.push_str(&format!(
+            "| {} | {} | {} | {} | {} | {} | {} |\n",
+            f.name,
+            f.threads,
+            fmt(Some(&f.covsim_ms)),
+            fmt(f.candle_ms.as_ref()),
+            fmt(f.torch_ms.as_ref()),
+            ratio(f.speed_vs_torch()),
+            ratio(f.speed_vs_candle())
+        ));
+    }
+    if !report.planning.is_empty() {
+        s.push_str("\n| category | poses (K = 10) | plan K = 10, s | plan K = 100, s |\n|---|---|---|---|\n");
+        for p in &report.planning {
+            s.push_str(&format!("| {} | {} | {:.3} | {:.3} |\n", p.category, p.poses_k10, p.k10_s, p.k100_s));
+        }
+    }
+    s
 }

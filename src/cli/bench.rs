@@ -22,9 +22,34 @@ pub struct PolicyArgs {
     /// The model folder.
     #[arg(long, default_value = "models/covdiff")]
     model: std::path::PathBuf,
-    /// Batch of the batched DDIM-step measurement.
-    #[arg(long, default_value_t = 64)]
+    /// Interleaved rounds (each figure: min and median over rounds).
+    #[arg(long, default_value_t = 3)]
+    rounds: usize,
+    /// Thread counts to time at.
+    #[arg(long, value_delimiter = ',', default_value = "1,2")]
+    threads: Vec<usize>,
+    /// Training steps per round.
+    #[arg(long, default_value_t = 10)]
+    train_steps: usize,
+    /// Batch-1 denoiser calls per round.
+    #[arg(long, default_value_t = 200)]
+    calls: usize,
+    /// Batch of the batched denoiser calls.
+    #[arg(long, default_value_t = 32)]
     batch: usize,
+    /// A Python with torch and safetensors, for the PyTorch reference
+    /// (`tools/torch-reference/setup.sh` makes vendor/torch-venv/bin/python).
+    #[arg(long)]
+    torch: Option<std::path::PathBuf>,
+    /// Skip candle's autograd (the engine covsim used before; about 1 s per training step).
+    #[arg(long)]
+    no_candle: bool,
+    /// Skip whole-path planning per category.
+    #[arg(long)]
+    no_planning: bool,
+    /// Also write the table (Markdown) to this file and the numbers beside it (.json).
+    #[arg(long)]
+    out: Option<std::path::PathBuf>,
     /// Print JSON instead of text.
     #[arg(long)]
     json: bool,
@@ -78,26 +103,33 @@ pub struct CoverageArgs {
 pub fn run(cmd: &BenchCommand) -> anyhow::Result<()> {
     match cmd {
         BenchCommand::Policy(a) => {
-            let scratch = std::env::temp_dir().join(format!("covsim-bench-train-{}", std::process::id()));
+            if a.rounds == 0 || a.threads.contains(&0) || a.train_steps == 0 || a.calls == 0 || a.batch == 0 {
+                anyhow::bail!("--rounds, --threads, --train-steps, --calls and --batch must be positive");
+            }
+            let options = covsim::bench::policy::PolicyBenchOptions {
+                model: a.model.clone(),
+                rounds: a.rounds,
+                threads: a.threads.clone(),
+                train_steps: a.train_steps,
+                calls: a.calls,
+                batched: a.batch,
+                batched_calls: (a.calls / 5).max(1),
+                torch_python: a.torch.clone(),
+                candle: !a.no_candle,
+                planning: !a.no_planning,
+                ..Default::default()
+            };
             eprintln!("policy benchmark with {} ...", a.model.display());
-            let r = covsim::bench::policy::run(&a.model, &scratch, a.batch)?;
+            let r = covsim::bench::policy::run(&options, |what| eprintln!("  {what}"))?;
+            let table = covsim::bench::policy::markdown(&r);
+            if let Some(out) = &a.out {
+                covsim::atomic_write::write_atomically(out, |w| w.write_all(table.as_bytes()))?;
+                covsim::atomic_write::write_json_atomically(&out.with_extension("json"), &r)?;
+            }
             if a.json {
                 println!("{}", serde_json::to_string_pretty(&r)?);
-                return Ok(());
-            }
-            println!(
-                "training: {:.2} steps/s at batch 128 (forward alone {:.2}/s)",
-                r.train_steps_per_s, r.forward_per_s
-            );
-            println!(
-                "DDIM step: {:.1} ms at batch 1, {:.1} ms at batch {} ({:.1}x per part from batching)",
-                r.ddim_step_batch1_ms, r.ddim_step_batched_ms, r.batch, r.batching_speedup
-            );
-            for p in &r.planning {
-                println!(
-                    "{}: {} poses; K = 10 {:.1} s, K = 100 {:.1} s ({:.1}x)",
-                    p.category, p.poses_k10, p.k10_s, p.k100_s, p.ratio
-                );
+            } else {
+                print!("{table}");
             }
             Ok(())
         }

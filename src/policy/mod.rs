@@ -1,10 +1,14 @@
-//! The 3D-CovDiffusion policy in candle: tokens of ordered poses, a geometry- and
-//! history-conditioned denoiser, DDPM training with EMA, and chunked DDIM planning.
+//! The 3D-CovDiffusion policy: tokens of ordered poses, a geometry- and history-conditioned
+//! denoiser (differentiated by hand, `denoiser/`; its candle definition in `network.rs` is the
+//! reference it is tested against), DDPM training with EMA, and chunked DDIM planning.
 
+pub mod candle_vars;
 pub mod config;
 pub mod data;
+pub mod denoiser;
 pub mod model;
 pub mod network;
+pub mod optim;
 pub mod planner;
 pub mod sample;
 pub mod schedule;

@@ -3,12 +3,10 @@
 
 use std::path::{Path, PathBuf};
 
-use candle_core::{DType, Device};
-use candle_nn::VarBuilder;
 use serde::{Deserialize, Serialize};
 
 use super::config::PolicyConfig;
-use super::network::Denoiser;
+use super::denoiser::{Denoiser, Network};
 use super::schedule::NoiseSchedule;
 use super::tokens::TokenNormalizer;
 
@@ -81,8 +79,6 @@ pub struct Policy {
     pub denoiser: Denoiser,
     /// The noise schedule.
     pub schedule: NoiseSchedule,
-    /// The device (CPU).
-    pub device: Device,
 }
 
 impl Policy {
@@ -98,19 +94,38 @@ impl Policy {
                 message: "no weights (train a model with `covsim train`)".into(),
             });
         }
-        let device = Device::Cpu;
-        // SAFETY: the file is mapped read-only and not modified while the policy lives.
-        let vb = unsafe { VarBuilder::from_mmaped_safetensors(&[&weights], DType::F32, &device) }
+        let config_path = dir.join("config.json");
+        let invalid = |message: String| PolicyError::File {
+            path: config_path.clone(),
+            message,
+        };
+        let network = Network::new(&config);
+        if config.chunk_tokens == 0 || config.chunk_tokens % network.time_multiple() != 0 {
+            return Err(invalid(format!(
+                "chunk_tokens {} must be a positive multiple of {} (2 to the number of U-Net levels minus one)",
+                config.chunk_tokens,
+                network.time_multiple()
+            )));
+        }
+        if config.diffusion_steps == 0 {
+            return Err(invalid("diffusion_steps must be at least 1".into()));
+        }
+        if !(config.spacing.is_finite() && config.spacing > 0.0) {
+            return Err(invalid(format!("spacing {} must be a positive length", config.spacing)));
+        }
+        let tensors = candle_core::safetensors::load(&weights, &candle_core::Device::Cpu)
             .map_err(PolicyError::candle(weights.display().to_string()))?;
-        let denoiser =
-            Denoiser::new(&config, vb).map_err(PolicyError::candle(weights.display().to_string()))?;
+        let params = network.layout().from_tensors(&tensors, "").map_err(|e| PolicyError::File {
+            path: weights.clone(),
+            message: format!("{e} (is config.json the one these weights were trained with?)"),
+        })?;
+        let denoiser = Denoiser::new(network, params);
         Ok(Self {
             schedule: NoiseSchedule::cosine(config.diffusion_steps),
             config,
             normalizer,
             meta,
             denoiser,
-            device,
         })
     }
 }

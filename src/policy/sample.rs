@@ -3,7 +3,6 @@
 //! progress channel says the path has ended (or at a cap: the longest training path plus one
 //! chunk).
 
-use candle_core::{DType, Tensor};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -62,8 +61,6 @@ pub fn plan_tokens(
     oracles: Option<&[Oracle]>,
     options: &PlanOptions,
 ) -> Result<Vec<Vec<Token>>, PolicyError> {
-    let ctx = |what: &str| PolicyError::candle(format!("planning: {what}"));
-    let device = &policy.device;
     let config = &policy.config;
     let h = config.chunk_tokens;
     let n = clouds.len();
@@ -71,8 +68,8 @@ pub fn plan_tokens(
         return Ok(Vec::new());
     }
     let flat: Vec<f32> = clouds.iter().flatten().flatten().copied().collect();
-    let points = Tensor::from_vec(flat, (n, config.points, 3), device).map_err(ctx("clouds"))?;
-    let geometry_all = policy.denoiser.encode_geometry(&points).map_err(ctx("geometry"))?;
+    let gd = config.geometry_dim;
+    let geometry_all = policy.denoiser.encode_geometry(&flat, n);
     let cap = policy.meta.max_tokens + h;
     let mut paths: Vec<Vec<Token>> = vec![Vec::new(); n];
     let mut history: Vec<Token> = (0..n)
@@ -86,35 +83,32 @@ pub fn plan_tokens(
     let mut chunk = 0;
     while !active.is_empty() {
         let b = active.len();
-        let index = Tensor::from_vec(active.iter().map(|&i| i as u32).collect::<Vec<_>>(), b, device)
-            .map_err(ctx("index"))?;
-        let geometry = geometry_all.index_select(&index, 0).map_err(ctx("geometry"))?;
+        let geometry: Vec<f32> = active.iter().flat_map(|&i| geometry_all[i * gd..(i + 1) * gd].iter().copied()).collect();
         let hist: Vec<f32> = active.iter().flat_map(|&i| history[i]).collect();
-        let hist = Tensor::from_vec(hist, (b, TOKEN_DIM), device).map_err(ctx("history"))?;
-        let x: Vec<f32> = active
+        let mut x: Vec<f32> = active
             .iter()
             .flat_map(|&i| noise(i, chunk, options.seed, TOKEN_DIM * h))
             .collect();
-        let mut x = Tensor::from_vec(x, (b, TOKEN_DIM, h), device).map_err(ctx("noise"))?;
         for (k, &t) in timesteps.iter().enumerate() {
-            let steps = Tensor::full(t as f32, b, device).map_err(ctx("steps"))?;
-            let output = policy
-                .denoiser
-                .forward(&x, &steps, &geometry, &hist)
-                .map_err(ctx("denoiser"))?;
+            let steps = vec![t as f32; b];
+            let output = policy.denoiser.forward(&x, &steps, &geometry, &hist);
             let prev = timesteps.get(k + 1).map_or(-1, |&p| p as isize);
-            x = ddim_update(
+            ddim_update(
                 config.prediction,
-                &x,
+                &mut x,
                 &output,
                 policy.schedule.alpha_bar(t as isize),
                 policy.schedule.alpha_bar(prev),
-            )
-            .map_err(ctx("DDIM"))?;
+            );
         }
         // (b, 28, H) → per part, H tokens.
-        let x = x.to_dtype(DType::F32).and_then(|x| x.transpose(1, 2)?.contiguous()).map_err(ctx("chunk"))?;
-        let values: Vec<f32> = x.flatten_all().and_then(|x| x.to_vec1()).map_err(ctx("chunk"))?;
+        let values: Vec<f32> = (0..b * h)
+            .flat_map(|row| {
+                let (j, k) = (row / h, row % h);
+                let x = &x;
+                (0..TOKEN_DIM).map(move |c| x[(j * TOKEN_DIM + c) * h + k])
+            })
+            .collect();
         let mut still = Vec::new();
         for (j, &i) in active.iter().enumerate() {
             let mut done = false;

@@ -75,21 +75,18 @@ pub enum Prediction {
 /// One deterministic DDIM step (η = 0): from `x_t` at ᾱ_t to the sample at ᾱ_prev, given the
 /// network `output`. The clean estimate x̂₀ is clipped to [−1, 1] (the data's normalised range)
 /// and ε re-derived from it, so the step stays on the DDIM trajectory.
-pub fn ddim_update(
-    prediction: Prediction,
-    x_t: &candle_core::Tensor,
-    output: &candle_core::Tensor,
-    alpha_bar: f64,
-    alpha_bar_prev: f64,
-) -> candle_core::Result<candle_core::Tensor> {
-    let (a, b) = (alpha_bar.sqrt(), (1.0 - alpha_bar).sqrt());
-    let x0 = match prediction {
-        Prediction::Epsilon => ((x_t - (output * b)?)? / a)?,
-        Prediction::Sample => output.clone(),
+pub fn ddim_update(prediction: Prediction, x_t: &mut [f32], output: &[f32], alpha_bar: f64, alpha_bar_prev: f64) {
+    let (a, b) = (alpha_bar.sqrt() as f32, (1.0 - alpha_bar).sqrt() as f32);
+    let (a_prev, b_prev) = (alpha_bar_prev.sqrt() as f32, (1.0 - alpha_bar_prev).sqrt() as f32);
+    for (x, &o) in x_t.iter_mut().zip(output) {
+        let x0 = match prediction {
+            Prediction::Epsilon => (*x - o * b) / a,
+            Prediction::Sample => o,
+        }
+        .clamp(-1.0, 1.0);
+        let eps = (*x - x0 * a) / b;
+        *x = x0 * a_prev + eps * b_prev;
     }
-    .clamp(-1f32, 1f32)?;
-    let eps = ((x_t - (&x0 * a)?)? / b)?;
-    (x0 * alpha_bar_prev.sqrt())? + (eps * (1.0 - alpha_bar_prev).sqrt())?
 }
 
 #[cfg(test)]
@@ -120,10 +117,10 @@ mod tests {
 
     #[test]
     fn one_ddim_step_by_hand() {
-        use candle_core::{Device, Tensor};
-        let one = |v: f32| Tensor::new(&[v], &Device::Cpu).unwrap();
         let step = |p, out: f32, prev: f64| {
-            ddim_update(p, &one(0.5), &one(out), 0.64, prev).unwrap().to_vec1::<f32>().unwrap()[0]
+            let mut x = [0.5f32];
+            ddim_update(p, &mut x, &[out], 0.64, prev);
+            x[0]
         };
         // x_t = 0.5, ε̂ = 0.2, ᾱ_t = 0.64, ᾱ_prev = 0.81:
         // x̂0 = (0.5 − 0.6·0.2)/0.8 = 0.475; x_prev = 0.9·0.475 + √0.19·0.2 = 0.51468.

@@ -9,8 +9,7 @@ use std::collections::HashMap;
 use std::path::Path;
 use std::time::Instant;
 
-use candle_core::{DType, Device, Tensor, Var};
-use candle_nn::{VarBuilder, VarMap};
+use candle_core::Tensor;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -18,7 +17,8 @@ use serde::{Deserialize, Serialize};
 use super::config::PolicyConfig;
 use super::data::{PolicyPart, draw_batch};
 use super::model::{PolicyError, PolicyMeta, read_json, write_json};
-use super::network::Denoiser;
+use super::denoiser::{Network, TrainingBatch};
+use super::optim::{AdamW, ema_update};
 use super::schedule::{NoiseSchedule, Prediction};
 use super::tokens::{TOKEN_DIM, TokenNormalizer};
 
@@ -96,50 +96,6 @@ pub struct TrainReport {
     pub steps_per_s: f64,
 }
 
-/// AdamW with its moments kept as named tensors so that they can be checkpointed.
-pub(crate) struct AdamW {
-    vars: Vec<(String, Var)>,
-    m: Vec<Tensor>,
-    v: Vec<Tensor>,
-    step: usize,
-    lr: f64,
-    weight_decay: f64,
-}
-
-const BETA1: f64 = 0.9;
-const BETA2: f64 = 0.999;
-const EPS: f64 = 1e-8;
-
-impl AdamW {
-    pub(crate) fn new(vars: Vec<(String, Var)>, lr: f64, weight_decay: f64) -> candle_core::Result<Self> {
-        let m = vars.iter().map(|(_, v)| v.zeros_like()).collect::<candle_core::Result<_>>()?;
-        let v = vars.iter().map(|(_, v)| v.zeros_like()).collect::<candle_core::Result<_>>()?;
-        Ok(Self {
-            vars,
-            m,
-            v,
-            step: 0,
-            lr,
-            weight_decay,
-        })
-    }
-
-    pub(crate) fn step(&mut self, grads: &candle_core::backprop::GradStore) -> candle_core::Result<()> {
-        self.step += 1;
-        let (c1, c2) = (1.0 - BETA1.powi(self.step as i32), 1.0 - BETA2.powi(self.step as i32));
-        for (i, (_, var)) in self.vars.iter().enumerate() {
-            let Some(g) = grads.get(var) else { continue };
-            let g = g.detach();
-            self.m[i] = ((&self.m[i] * BETA1)? + (&g * (1.0 - BETA1))?)?;
-            self.v[i] = ((&self.v[i] * BETA2)? + (g.sqr()? * (1.0 - BETA2))?)?;
-            let update = ((&self.m[i] / c1)? / ((&self.v[i] / c2)?.sqrt()? + EPS)?)?;
-            let decayed = (var.as_tensor().detach() * (1.0 - self.lr * self.weight_decay))?;
-            var.set(&(decayed - (update * self.lr)?)?)?;
-        }
-        Ok(())
-    }
-}
-
 /// A standard normal draw (Box–Muller).
 pub(crate) fn normal(rng: &mut impl Rng) -> f32 {
     let u1: f64 = rng.random_range(f64::EPSILON..1.0);
@@ -147,71 +103,142 @@ pub(crate) fn normal(rng: &mut impl Rng) -> f32 {
     ((-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()) as f32
 }
 
-/// The variables of `varmap`, sorted by name.
-pub(crate) fn sorted_vars(varmap: &VarMap) -> Vec<(String, Var)> {
-    let data = varmap.data().lock().expect("the var map is not poisoned");
-    let mut vars: Vec<(String, Var)> = data.iter().map(|(k, v)| (k.clone(), v.clone())).collect();
-    vars.sort_by(|a, b| a.0.cmp(&b.0));
-    vars
+/// One drawn batch with its diffusion steps and noise, in candle's shapes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NoisedBatch {
+    /// Point clouds (parts, points, 3).
+    pub points: Vec<f32>,
+    /// Number of parts.
+    pub parts: usize,
+    /// The part of each chunk.
+    pub part_of_chunk: Vec<u32>,
+    /// History tokens (chunks, 28).
+    pub history: Vec<f32>,
+    /// Clean chunks x₀ (chunks, 28, H).
+    pub clean: Vec<f32>,
+    /// The noise ε, same shape.
+    pub noise: Vec<f32>,
+    /// The diffusion step of each chunk.
+    pub steps: Vec<f32>,
+    /// √ᾱ·x₀ + √(1 − ᾱ)·ε, same shape.
+    pub noisy: Vec<f32>,
 }
 
-/// Seeded initialisation: weights (rank ≥ 2) uniform in ±1/√fan_in, biases zero, norms as
-/// built (ones and zeros).
-pub(crate) fn initialise(vars: &[(String, Var)], seed: u64) -> candle_core::Result<()> {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    for (name, var) in vars {
-        let dims = var.dims().to_vec();
-        let is_norm = name.contains("norm");
-        if dims.len() >= 2 {
-            let fan_in: usize = dims[1..].iter().product();
-            let bound = 1.0 / (fan_in as f64).sqrt();
-            let values: Vec<f32> = (0..var.elem_count())
-                .map(|_| rng.random_range(-bound..bound) as f32)
-                .collect();
-            var.set(&Tensor::from_vec(values, dims.as_slice(), var.device())?)?;
-        } else if !is_norm {
-            var.set(&var.zeros_like()?)?;
+impl NoisedBatch {
+    /// Draws a batch of `parts` and its noise from `rng`.
+    fn draw(
+        parts: &[PolicyPart],
+        normalizer: &TokenNormalizer,
+        config: &PolicyConfig,
+        options: &TrainOptions,
+        schedule: &NoiseSchedule,
+        rng: &mut impl Rng,
+    ) -> Self {
+        let h = config.chunk_tokens;
+        let batch = draw_batch(parts, normalizer, options.parts_per_batch, options.chunks_per_part, h, rng);
+        let chunks = batch.part_of_chunk.len();
+        let steps: Vec<usize> = (0..chunks).map(|_| rng.random_range(0..schedule.steps())).collect();
+        let noise: Vec<f32> = (0..chunks * TOKEN_DIM * h).map(|_| normal(rng)).collect();
+        let per_chunk = TOKEN_DIM * h;
+        let noisy: Vec<f32> = (0..chunks * per_chunk)
+            .map(|i| {
+                let ab = schedule.alphas_cumprod[steps[i / per_chunk]];
+                batch.target[i] * ab.sqrt() as f32 + noise[i] * (1.0 - ab).sqrt() as f32
+            })
+            .collect();
+        Self {
+            points: batch.points,
+            parts: batch.parts,
+            part_of_chunk: batch.part_of_chunk,
+            history: batch.history,
+            clean: batch.target,
+            noise,
+            steps: steps.iter().map(|&s| s as f32).collect(),
+            noisy,
         }
     }
-    Ok(())
+
+    /// The network's inputs and the target of `prediction`.
+    pub fn as_training(&self, prediction: Prediction) -> TrainingBatch<'_> {
+        TrainingBatch {
+            points: &self.points,
+            parts: self.parts,
+            part_of_chunk: &self.part_of_chunk,
+            history: &self.history,
+            noisy: &self.noisy,
+            steps: &self.steps,
+            target: match prediction {
+                Prediction::Epsilon => &self.noise,
+                Prediction::Sample => &self.clean,
+            },
+        }
+    }
 }
 
-/// The weights of a step of `parts` as tensors: the loss of one batch.
-#[allow(clippy::too_many_arguments)]
-fn batch_loss(
-    net: &Denoiser,
-    parts: &[PolicyPart],
-    normalizer: &TokenNormalizer,
-    config: &PolicyConfig,
-    options: &TrainOptions,
-    schedule: &NoiseSchedule,
-    rng: &mut impl Rng,
-    device: &Device,
-) -> candle_core::Result<Tensor> {
-    let h = config.chunk_tokens;
-    let batch = draw_batch(parts, normalizer, options.parts_per_batch, options.chunks_per_part, h, rng);
-    let chunks = batch.part_of_chunk.len();
-    let points = Tensor::from_vec(batch.points, (batch.parts, config.points, 3), device)?;
-    let geometry = net.encode_geometry(&points)?;
-    let index = Tensor::from_vec(batch.part_of_chunk, chunks, device)?;
-    let geometry = geometry.index_select(&index, 0)?;
-    let history = Tensor::from_vec(batch.history, (chunks, TOKEN_DIM), device)?;
-    let x0 = Tensor::from_vec(batch.target, (chunks, TOKEN_DIM, h), device)?;
-    let steps: Vec<usize> = (0..chunks).map(|_| rng.random_range(0..schedule.steps())).collect();
-    let noise: Vec<f32> = (0..chunks * TOKEN_DIM * h).map(|_| normal(rng)).collect();
-    let noise = Tensor::from_vec(noise, (chunks, TOKEN_DIM, h), device)?;
-    let a: Vec<f32> = steps.iter().map(|&t| schedule.alphas_cumprod[t].sqrt() as f32).collect();
-    let b: Vec<f32> = steps.iter().map(|&t| (1.0 - schedule.alphas_cumprod[t]).sqrt() as f32).collect();
-    let a = Tensor::from_vec(a, (chunks, 1, 1), device)?;
-    let b = Tensor::from_vec(b, (chunks, 1, 1), device)?;
-    let x_t = (x0.broadcast_mul(&a)? + noise.broadcast_mul(&b)?)?;
-    let t = Tensor::from_vec(steps.iter().map(|&s| s as f32).collect::<Vec<_>>(), chunks, device)?;
-    let output = net.forward(&x_t, &t, &geometry, &history)?;
-    let target = match config.prediction {
-        Prediction::Epsilon => noise,
-        Prediction::Sample => x0,
-    };
-    (output - target)?.sqr()?.mean_all()
+/// The optimisation state of a run: weights, AdamW, EMA, and the data it draws from.
+pub struct Trainer<'a> {
+    parts: &'a [PolicyPart],
+    config: PolicyConfig,
+    options: TrainOptions,
+    normalizer: TokenNormalizer,
+    network: Network,
+    schedule: NoiseSchedule,
+    /// The weights.
+    pub params: Vec<f32>,
+    /// The optimiser.
+    pub adam: AdamW,
+    /// The EMA weights.
+    pub ema: Vec<f32>,
+    grad: Vec<f32>,
+}
+
+impl<'a> Trainer<'a> {
+    /// A fresh run: seeded initial weights, zero moments, EMA = weights.
+    pub fn new(parts: &'a [PolicyPart], config: &PolicyConfig, options: &TrainOptions) -> Self {
+        let network = Network::new(config);
+        let params = network.layout().initial_values(options.seed);
+        Self {
+            parts,
+            normalizer: TokenNormalizer::fit(parts.iter().flat_map(|p| &p.tokens)),
+            schedule: NoiseSchedule::cosine(config.diffusion_steps),
+            adam: AdamW::new(params.len(), options.learning_rate, options.weight_decay),
+            ema: params.clone(),
+            grad: vec![0.0; params.len()],
+            params,
+            network,
+            config: config.clone(),
+            options: options.clone(),
+        }
+    }
+
+    /// The network's structure.
+    pub fn network(&self) -> &Network {
+        &self.network
+    }
+
+    /// The token normaliser fitted to the parts.
+    pub fn normalizer(&self) -> &TokenNormalizer {
+        &self.normalizer
+    }
+
+    /// The batch and noise of step `step` (0-based): a generator seeded by (seed, step), so a
+    /// resumed run draws what an uninterrupted one would.
+    pub fn batch(&self, step: usize) -> NoisedBatch {
+        let mut rng = ChaCha8Rng::seed_from_u64(self.options.seed.wrapping_mul(0x9E37_79B9).wrapping_add(step as u64 + 1));
+        NoisedBatch::draw(self.parts, &self.normalizer, &self.config, &self.options, &self.schedule, &mut rng)
+    }
+
+    /// Takes step `step`: loss, gradient, AdamW, EMA; returns the loss.
+    pub fn step(&mut self, step: usize) -> f32 {
+        let batch = self.batch(step);
+        let loss = self
+            .network
+            .loss_and_gradient(&self.params, &batch.as_training(self.config.prediction), &mut self.grad);
+        self.adam.step(&mut self.params, &self.grad);
+        let decay = self.options.ema_decay.min((1.0 + step as f64) / (10.0 + step as f64));
+        ema_update(&mut self.ema, &self.params, decay);
+        loss
+    }
 }
 
 pub(crate) fn save_tensors(map: &HashMap<String, Tensor>, path: &Path) -> Result<(), PolicyError> {
@@ -269,21 +296,9 @@ pub fn train(
         message: e.to_string(),
     };
     std::fs::create_dir_all(out).map_err(|e| file_err(out, e))?;
-    let device = Device::Cpu;
-    let ctx = |what: &str| PolicyError::candle(format!("training {}: {what}", out.display()));
-    let normalizer = TokenNormalizer::fit(parts.iter().flat_map(|p| &p.tokens));
-    let varmap = VarMap::new();
-    let net = Denoiser::new(config, VarBuilder::from_varmap(&varmap, DType::F32, &device))
-        .map_err(ctx("building the network"))?;
-    let vars = sorted_vars(&varmap);
-    initialise(&vars, options.seed).map_err(ctx("initialising"))?;
-    let mut adam = AdamW::new(vars.clone(), options.learning_rate, options.weight_decay)
-        .map_err(ctx("optimiser"))?;
-    let mut ema: Vec<Tensor> = vars
-        .iter()
-        .map(|(_, v)| v.as_tensor().detach().copy())
-        .collect::<candle_core::Result<_>>()
-        .map_err(ctx("EMA"))?;
+    let mut run = Trainer::new(parts, config, options);
+    let normalizer = run.normalizer().clone();
+    let layout = run.network().layout().clone();
     let checkpoint = out.join("checkpoint.safetensors");
     let state_path = out.join("train_state.json");
     let mut start = 0;
@@ -291,21 +306,19 @@ pub fn train(
     if checkpoint.is_file() && state_path.is_file() {
         let state: TrainState = read_json(&state_path)?;
         if state.config == *config && state.options.seed == options.seed {
-            let saved = candle_core::safetensors::load(&checkpoint, &device)
+            let saved = candle_core::safetensors::load(&checkpoint, &candle_core::Device::Cpu)
                 .map_err(PolicyError::candle(checkpoint.display().to_string()))?;
-            let get = |key: String| {
-                saved.get(&key).cloned().ok_or_else(|| PolicyError::File {
+            let restore = |prefix: &str| {
+                layout.from_tensors(&saved, prefix).map_err(|e| PolicyError::File {
                     path: checkpoint.clone(),
-                    message: format!("missing tensor {key}"),
+                    message: e.to_string(),
                 })
             };
-            for (i, (name, var)) in vars.iter().enumerate() {
-                var.set(&get(format!("model.{name}"))?).map_err(ctx("restoring"))?;
-                ema[i] = get(format!("ema.{name}"))?;
-                adam.m[i] = get(format!("adam_m.{name}"))?;
-                adam.v[i] = get(format!("adam_v.{name}"))?;
-            }
-            adam.step = state.step;
+            run.params = restore("model.")?;
+            run.ema = restore("ema.")?;
+            run.adam.m = restore("adam_m.")?;
+            run.adam.v = restore("adam_v.")?;
+            run.adam.step = state.step;
             start = state.step;
             wall_before = state.wall_s;
             eprintln!("resuming {} at step {start}", out.display());
@@ -313,24 +326,23 @@ pub fn train(
     }
     let loss_csv = out.join("loss.csv");
     let mut history = read_loss_csv(&loss_csv, start);
-    let schedule = NoiseSchedule::cosine(config.diffusion_steps);
     let max_tokens = parts.iter().map(|p| p.tokens.len()).max().unwrap_or(0);
     let mut categories: Vec<String> = parts.iter().map(|p| p.category.name().to_string()).collect();
     categories.sort();
     categories.dedup();
     let started = Instant::now();
-    let save = |step: usize, adam: &AdamW, ema: &[Tensor], history: &[LossPoint], wall_s: f64| -> Result<(), PolicyError> {
-        let mut map = HashMap::new();
-        for (i, (name, var)) in vars.iter().enumerate() {
-            map.insert(format!("model.{name}"), var.as_tensor().clone());
-            map.insert(format!("ema.{name}"), ema[i].clone());
-            map.insert(format!("adam_m.{name}"), adam.m[i].clone());
-            map.insert(format!("adam_v.{name}"), adam.v[i].clone());
-        }
+    let tensors = |values: &[f32], prefix: &str| {
+        layout
+            .to_tensors(values, prefix)
+            .map_err(PolicyError::candle(format!("saving {}", out.display())))
+    };
+    let save = |step: usize, params: &[f32], adam: &AdamW, ema: &[f32], history: &[LossPoint], wall_s: f64| -> Result<(), PolicyError> {
+        let mut map = tensors(params, "model.")?;
+        map.extend(tensors(ema, "ema.")?);
+        map.extend(tensors(&adam.m, "adam_m.")?);
+        map.extend(tensors(&adam.v, "adam_v.")?);
         save_tensors(&map, &checkpoint)?;
-        let weights: HashMap<String, Tensor> =
-            vars.iter().zip(ema).map(|((n, _), t)| (n.clone(), t.clone())).collect();
-        save_tensors(&weights, &out.join("model.safetensors"))?;
+        save_tensors(&tensors(ema, "")?, &out.join("model.safetensors"))?;
         write_json(&out.join("config.json"), config)?;
         write_json(&out.join("normalizer.json"), &normalizer)?;
         write_json(
@@ -354,18 +366,8 @@ pub fn train(
         )
     };
     for step in start..options.steps {
-        let mut rng = ChaCha8Rng::seed_from_u64(options.seed.wrapping_mul(0x9E37_79B9).wrapping_add(step as u64 + 1));
-        let loss = batch_loss(&net, parts, &normalizer, config, options, &schedule, &mut rng, &device)
-            .map_err(ctx("forward"))?;
-        let grads = loss.backward().map_err(ctx("backward"))?;
-        adam.step(&grads).map_err(ctx("AdamW"))?;
-        let decay = options.ema_decay.min((1.0 + step as f64) / (10.0 + step as f64));
-        for (i, (_, var)) in vars.iter().enumerate() {
-            // Detached: the EMA must not keep every step's graph alive.
-            ema[i] = ((&ema[i] * decay).and_then(|e| e + (var.as_tensor().detach() * (1.0 - decay))?))
-                .map_err(ctx("EMA"))?;
-        }
-        let loss = f64::from(loss.to_scalar::<f32>().map_err(ctx("loss"))?);
+        let loss = run.step(step);
+        let loss = f64::from(loss);
         let wall_s = wall_before + started.elapsed().as_secs_f64();
         history.push(LossPoint {
             step: step + 1,
@@ -374,11 +376,11 @@ pub fn train(
         });
         progress(step + 1, loss);
         if (step + 1) % options.checkpoint_every == 0 || step + 1 == options.steps {
-            save(step + 1, &adam, &ema, &history, wall_s)?;
+            save(step + 1, &run.params, &run.adam, &run.ema, &history, wall_s)?;
         }
     }
     if start >= options.steps && !out.join("model.safetensors").is_file() {
-        save(start, &adam, &ema, &history, wall_before)?;
+        save(start, &run.params, &run.adam, &run.ema, &history, wall_before)?;
     }
     let mean = |points: &[LossPoint]| points.iter().map(|p| p.loss).sum::<f64>() / points.len().max(1) as f64;
     let k = history.len().min(50);
@@ -544,14 +546,13 @@ mod tests {
         };
         train(&parts, &tiny_config(), &options, dir.path(), |_, _| {}).unwrap();
         let policy = crate::policy::Policy::load(dir.path()).unwrap();
-        let device = Device::Cpu;
-        let x = Tensor::zeros((3, TOKEN_DIM, 8), DType::F32, &device).unwrap();
-        let points = Tensor::zeros((3, 64, 3), DType::F32, &device).unwrap();
-        let geometry = policy.denoiser.encode_geometry(&points).unwrap();
-        assert_eq!(geometry.dims(), &[3, 16]);
-        let t = Tensor::new(&[0f32, 50.0, 99.0], &device).unwrap();
-        let h = Tensor::zeros((3, TOKEN_DIM), DType::F32, &device).unwrap();
-        assert_eq!(policy.denoiser.forward(&x, &t, &geometry, &h).unwrap().dims(), &[3, TOKEN_DIM, 8]);
+        let x = vec![0.0; 3 * TOKEN_DIM * 8];
+        let points = vec![0.0; 3 * 64 * 3];
+        let geometry = policy.denoiser.encode_geometry(&points, 3);
+        assert_eq!(geometry.len(), 3 * 16);
+        let t = [0f32, 50.0, 99.0];
+        let h = vec![0.0; 3 * TOKEN_DIM];
+        assert_eq!(policy.denoiser.forward(&x, &t, &geometry, &h).len(), 3 * TOKEN_DIM * 8);
         let plan = |seed| {
             crate::policy::plan_tokens(
                 &policy,

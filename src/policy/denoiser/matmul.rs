@@ -1,0 +1,108 @@
+//! Dense f32 matrix products through the `gemm` crate (the kernels candle itself calls), with
+//! transposed operands read in place through strides instead of copied.
+
+/// A row-major matrix operand: `rows × cols` stored as given, or, with `transposed`, the
+/// transpose of a stored row-major `cols × rows` matrix.
+#[derive(Clone, Copy)]
+pub(crate) struct Operand<'a> {
+    data: &'a [f32],
+    transposed: bool,
+}
+
+impl<'a> Operand<'a> {
+    /// The matrix as stored.
+    pub(crate) fn plain(data: &'a [f32]) -> Self {
+        Self { data, transposed: false }
+    }
+
+    /// The transpose of the stored matrix.
+    pub(crate) fn transposed(data: &'a [f32]) -> Self {
+        Self { data, transposed: true }
+    }
+
+    /// (row stride, column stride) of the logical `rows × cols` matrix.
+    fn strides(&self, rows: usize, cols: usize) -> (isize, isize) {
+        if self.transposed { (1, rows as isize) } else { (cols as isize, 1) }
+    }
+}
+
+/// `dst (m × n, row-major) = a (m × k) · b (k × n)`, or `dst += a · b` with `accumulate`.
+///
+/// The `gemm` crate splits large products over the current rayon pool's threads itself (and
+/// keeps small ones on one thread), so the thread count is rayon's, resolved once per process.
+pub(crate) fn matmul(dst: &mut [f32], m: usize, n: usize, k: usize, a: Operand, b: Operand, accumulate: bool) {
+    assert!(dst.len() >= m * n && a.data.len() >= m * k && b.data.len() >= k * n, "matmul shapes");
+    if m == 0 || n == 0 {
+        return;
+    }
+    if k == 0 {
+        if !accumulate {
+            dst[..m * n].fill(0.0);
+        }
+        return;
+    }
+    let (a_rs, a_cs) = a.strides(m, k);
+    let (b_rs, b_cs) = b.strides(k, n);
+    // SAFETY: the asserts above bound every index the strides reach: a logical (i, j) of an
+    // m × k operand lies at i·rs + j·cs < m·k for both layouts, likewise for b and dst.
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            dst.as_mut_ptr(),
+            1,
+            n as isize,
+            accumulate,
+            a.data.as_ptr(),
+            a_cs,
+            a_rs,
+            b.data.as_ptr(),
+            b_cs,
+            b_rs,
+            1.0,
+            1.0,
+            false,
+            false,
+            false,
+            gemm::Parallelism::Rayon(0),
+        );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn naive(a: &[f32], b: &[f32], m: usize, n: usize, k: usize) -> Vec<f32> {
+        (0..m * n)
+            .map(|ij| (0..k).map(|l| a[ij / n * k + l] * b[l * n + ij % n]).sum())
+            .collect()
+    }
+
+    fn transpose(x: &[f32], rows: usize, cols: usize) -> Vec<f32> {
+        (0..rows * cols).map(|ji| x[ji % rows * cols + ji / rows]).collect()
+    }
+
+    /// Every combination of transposed operands and accumulation against the triple loop.
+    #[test]
+    fn products_match_the_triple_loop() {
+        let (m, n, k) = (7, 5, 3);
+        let a: Vec<f32> = (0..m * k).map(|i| (i as f32 * 0.37).sin()).collect();
+        let b: Vec<f32> = (0..k * n).map(|i| (i as f32 * 0.71).cos()).collect();
+        let want = naive(&a, &b, m, n, k);
+        let (at, bt) = (transpose(&a, m, k), transpose(&b, k, n));
+        for (ao, bo) in [
+            (Operand::plain(&a), Operand::plain(&b)),
+            (Operand::transposed(&at), Operand::plain(&b)),
+            (Operand::plain(&a), Operand::transposed(&bt)),
+            (Operand::transposed(&at), Operand::transposed(&bt)),
+        ] {
+            let mut dst = vec![1.0; m * n];
+            matmul(&mut dst, m, n, k, ao, bo, false);
+            assert!(dst.iter().zip(&want).all(|(x, y)| (x - y).abs() < 1e-5));
+            matmul(&mut dst, m, n, k, ao, bo, true);
+            assert!(dst.iter().zip(&want).all(|(x, y)| (x - 2.0 * y).abs() < 1e-5));
+        }
+    }
+}

@@ -1,0 +1,215 @@
+//! The denoiser's parameters as one flat f32 buffer: every tensor is a named slot of it, in
+//! candle's shapes and layouts (`Linear` (out, in), `Conv1d` (out, in, kernel)), so the
+//! safetensors files of models and checkpoints keep their names and shapes, and the optimiser,
+//! the EMA and the gradient are single loops over one buffer.
+
+use std::collections::HashMap;
+
+use candle_core::{Device, Tensor};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// Where one tensor lies in the flat buffer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct Slot {
+    offset: usize,
+    len: usize,
+}
+
+impl Slot {
+    /// The tensor's values in `buffer`.
+    pub(crate) fn of<'a>(&self, buffer: &'a [f32]) -> &'a [f32] {
+        &buffer[self.offset..self.offset + self.len]
+    }
+
+    /// The tensor's values in `buffer`, writable.
+    pub(crate) fn of_mut<'a>(&self, buffer: &'a mut [f32]) -> &'a mut [f32] {
+        &mut buffer[self.offset..self.offset + self.len]
+    }
+}
+
+/// One named tensor.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ParamEntry {
+    /// Its name, as candle's `VarBuilder` paths spell it (`unet.down0.block0.film.weight`).
+    pub name: String,
+    /// Its shape.
+    pub shape: Vec<usize>,
+    slot: Slot,
+}
+
+/// The names, shapes and places of all parameters, in the order the network declared them.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ParamLayout {
+    entries: Vec<ParamEntry>,
+    len: usize,
+}
+
+/// A name prefix while the network declares its parameters (candle's `vb.pp`).
+pub(crate) struct Scope<'a> {
+    layout: &'a mut ParamLayout,
+    prefix: String,
+}
+
+impl<'a> Scope<'a> {
+    pub(crate) fn root(layout: &'a mut ParamLayout) -> Self {
+        Self {
+            layout,
+            prefix: String::new(),
+        }
+    }
+
+    /// The scope `name` inside this one.
+    pub(crate) fn pp(&mut self, name: impl AsRef<str>) -> Scope<'_> {
+        let prefix = if self.prefix.is_empty() {
+            name.as_ref().to_string()
+        } else {
+            format!("{}.{}", self.prefix, name.as_ref())
+        };
+        Scope {
+            layout: self.layout,
+            prefix,
+        }
+    }
+
+    /// Declares the tensor `name` of `shape` in this scope.
+    pub(crate) fn param(&mut self, name: &str, shape: &[usize]) -> Slot {
+        let len = shape.iter().product();
+        let slot = Slot {
+            offset: self.layout.len,
+            len,
+        };
+        self.layout.len += len;
+        self.layout.entries.push(ParamEntry {
+            name: format!("{}.{name}", self.prefix),
+            shape: shape.to_vec(),
+            slot,
+        });
+        slot
+    }
+}
+
+/// A tensor the layout expects that a file does not hold, or holds in another shape.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ParamError {
+    /// Not in the file.
+    #[error("missing tensor {name}")]
+    Missing {
+        /// The tensor.
+        name: String,
+    },
+    /// In the file with another shape.
+    #[error("tensor {name} has shape {found:?}, the network needs {expected:?}")]
+    Shape {
+        /// The tensor.
+        name: String,
+        /// What the file has.
+        found: Vec<usize>,
+        /// What the config implies.
+        expected: Vec<usize>,
+    },
+    /// Not readable as f32 values.
+    #[error("tensor {name}: {message}")]
+    Values {
+        /// The tensor.
+        name: String,
+        /// candle's message.
+        message: String,
+    },
+}
+
+impl ParamLayout {
+    /// The number of parameters.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Whether there are none.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// The tensors in declaration order.
+    pub fn entries(&self) -> &[ParamEntry] {
+        &self.entries
+    }
+
+    /// The values of `buffer` as named candle tensors under `prefix` (for safetensors files).
+    pub fn to_tensors(&self, buffer: &[f32], prefix: &str) -> candle_core::Result<HashMap<String, Tensor>> {
+        self.entries
+            .iter()
+            .map(|e| {
+                let t = Tensor::from_slice(e.slot.of(buffer), e.shape.as_slice(), &Device::Cpu)?;
+                Ok((format!("{prefix}{}", e.name), t))
+            })
+            .collect()
+    }
+
+    /// A flat buffer filled from the tensors named `prefix` + name in `tensors`.
+    pub fn from_tensors(&self, tensors: &HashMap<String, Tensor>, prefix: &str) -> Result<Vec<f32>, ParamError> {
+        let mut buffer = vec![0.0; self.len];
+        for e in &self.entries {
+            let name = format!("{prefix}{}", e.name);
+            let t = tensors.get(&name).ok_or_else(|| ParamError::Missing { name: name.clone() })?;
+            if t.dims() != e.shape.as_slice() {
+                return Err(ParamError::Shape {
+                    name,
+                    found: t.dims().to_vec(),
+                    expected: e.shape.clone(),
+                });
+            }
+            let values = t
+                .to_dtype(candle_core::DType::F32)
+                .and_then(|t| t.flatten_all()?.to_vec1::<f32>())
+                .map_err(|err| ParamError::Values {
+                    name: name.clone(),
+                    message: err.to_string(),
+                })?;
+            e.slot.of_mut(&mut buffer).copy_from_slice(&values);
+        }
+        Ok(buffer)
+    }
+
+    /// Seeded initial values: tensors of rank ≥ 2 uniform in ±1/√fan_in, drawn in the order of
+    /// their sorted names; norm weights one; every other vector (biases) zero.
+    pub fn initial_values(&self, seed: u64) -> Vec<f32> {
+        let mut buffer = vec![0.0; self.len];
+        let mut sorted: Vec<&ParamEntry> = self.entries.iter().collect();
+        sorted.sort_by(|a, b| a.name.cmp(&b.name));
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        for e in sorted {
+            let values = e.slot.of_mut(&mut buffer);
+            if e.shape.len() >= 2 {
+                let fan_in: usize = e.shape[1..].iter().product();
+                let bound = 1.0 / (fan_in as f64).sqrt();
+                values.iter_mut().for_each(|v| *v = rng.random_range(-bound..bound) as f32);
+            } else if e.name.contains("norm") && e.name.ends_with(".weight") {
+                values.fill(1.0);
+            }
+        }
+        buffer
+    }
+}
+
+impl ParamLayout {
+    /// A layout of the given tensors, in that order (for networks declared elsewhere, such as
+    /// the candle baselines).
+    pub fn from_shapes(shapes: impl IntoIterator<Item = (String, Vec<usize>)>) -> Self {
+        let mut layout = Self::default();
+        for (name, shape) in shapes {
+            let len = shape.iter().product();
+            layout.entries.push(ParamEntry {
+                name,
+                shape,
+                slot: Slot { offset: layout.len, len },
+            });
+            layout.len += len;
+        }
+        layout
+    }
+
+    /// The values of tensor `name` in `buffer`.
+    pub fn values<'a>(&self, buffer: &'a [f32], name: &str) -> Option<&'a [f32]> {
+        self.entries.iter().find(|e| e.name == name).map(|e| e.slot.of(buffer))
+    }
+}
