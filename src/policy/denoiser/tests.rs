@@ -150,3 +150,50 @@ fn tensors_round_trip_through_names() {
     missing.remove("model.unet.out.bias");
     assert!(matches!(net.layout().from_tensors(&missing, "model."), Err(ParamError::Missing { .. })));
 }
+
+#[test]
+#[ignore]
+fn stage_times() {
+    let config = PolicyConfig::default();
+    let net = Network::new(&config);
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let params = net.layout().initial_values(0);
+    let mut grad = vec![0.0; params.len()];
+    let (parts, n, chunks, h) = (16, 1024, 128, 16);
+    let cloud = random(parts * n * 3, &mut rng);
+    let part_of_chunk: Vec<u32> = (0..chunks).map(|c| (c / 8) as u32).collect();
+    let history = random(chunks * TOKEN_DIM, &mut rng);
+    let noisy = random(chunks * TOKEN_DIM * h, &mut rng);
+    let target = random(chunks * TOKEN_DIM * h, &mut rng);
+    let steps: Vec<f32> = (0..chunks).map(|_| rng.random_range(0..100) as f32).collect();
+    let threads: usize = std::env::var("T").map(|v| v.parse().unwrap()).unwrap_or(2);
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+    pool.install(|| {
+        let reps = 20;
+        let mut t = [0.0f64; 5];
+        for _ in 0..reps {
+            let s = std::time::Instant::now();
+            let (g, cache) = net.geometry.forward(&params, &cloud, parts);
+            t[0] += s.elapsed().as_secs_f64();
+            let s = std::time::Instant::now();
+            net.geometry.backward(&params, &mut grad, &cache, &g);
+            t[1] += s.elapsed().as_secs_f64();
+            let cond = random(chunks * 192, &mut rng);
+            let rows = transpose_last(&noisy, TOKEN_DIM, h);
+            let s = std::time::Instant::now();
+            let (y, uc) = net.unet.forward(&params, &rows, &cond, chunks, h);
+            t[2] += s.elapsed().as_secs_f64();
+            let s = std::time::Instant::now();
+            net.unet.backward(&params, &mut grad, &uc, &y);
+            t[3] += s.elapsed().as_secs_f64();
+            let batch = TrainingBatch { points: &cloud, parts, part_of_chunk: &part_of_chunk, history: &history, noisy: &noisy, steps: &steps, target: &target };
+            let s = std::time::Instant::now();
+            net.loss_and_gradient(&params, &batch, &mut grad);
+            t[4] += s.elapsed().as_secs_f64();
+        }
+        let names = ["pointnet fwd", "pointnet bwd", "unet fwd", "unet bwd", "whole loss+grad"];
+        for (n, v) in names.iter().zip(t) {
+            eprintln!("{n}: {:.1} ms", v / reps as f64 * 1e3);
+        }
+    });
+}
