@@ -4,26 +4,16 @@
 //! product. Each forward returns what its backward needs; each backward accumulates the
 //! parameter gradients into the flat gradient buffer and returns the input's gradient.
 
-use rayon::prelude::*;
+//! Every function here runs on the calling thread: the network splits whole batches over
+//! threads (`parallel.rs`), which keeps each thread's work in its own cache and needs no
+//! synchronisation inside a layer.
 
 use super::matmul::{Operand, matmul};
 use super::params::{Scope, Slot};
 
-/// Element counts above which elementwise work is split over rayon's threads.
-const PARALLEL_ELEMENTS: usize = 1 << 15;
-
-/// Runs `f(row index, row)` on every `width`-long row of `data`, in parallel when it is large.
-pub(crate) fn for_rows(data: &mut [f32], width: usize, f: impl Fn(usize, &mut [f32]) + Sync + Send) {
-    if data.len() >= PARALLEL_ELEMENTS {
-        let rows_per_task = (PARALLEL_ELEMENTS / width).max(1);
-        data.par_chunks_mut(rows_per_task * width).enumerate().for_each(|(task, chunk)| {
-            for (i, row) in chunk.chunks_mut(width).enumerate() {
-                f(task * rows_per_task + i, row);
-            }
-        });
-    } else {
-        data.chunks_mut(width).enumerate().for_each(|(i, row)| f(i, row));
-    }
+/// Runs `f(row index, row)` on every `width`-long row of `data`.
+pub(crate) fn for_rows(data: &mut [f32], width: usize, mut f: impl FnMut(usize, &mut [f32])) {
+    data.chunks_mut(width).enumerate().for_each(|(i, row)| f(i, row));
 }
 
 /// Adds the column sums of `rows` (row-major, `sums.len()` columns) to `sums`.
@@ -134,11 +124,7 @@ impl LayerNorm {
         let dim = self.dim;
         let mut normalised = x.to_vec();
         // Rows are independent: normalise in parallel, keep each row's rstd.
-        let rstd: Vec<f32> = if normalised.len() >= PARALLEL_ELEMENTS {
-            normalised.par_chunks_mut(dim).map(normalise_row).collect()
-        } else {
-            normalised.chunks_mut(dim).map(normalise_row).collect()
-        };
+        let rstd: Vec<f32> = normalised.chunks_mut(dim).map(normalise_row).collect();
         debug_assert_eq!(rstd.len(), rows);
         let mut y = vec![0.0; x.len()];
         let xhat = &normalised;
@@ -230,21 +216,12 @@ impl GroupNorm {
                 }
             }
         };
-        if x.len() >= PARALLEL_ELEMENTS {
-            normalised
-                .par_chunks_mut(sample_len)
-                .zip(y.par_chunks_mut(sample_len))
-                .zip(rstd.par_chunks_mut(groups))
-                .enumerate()
-                .for_each(work);
-        } else {
-            normalised
-                .chunks_mut(sample_len)
-                .zip(y.chunks_mut(sample_len))
-                .zip(rstd.chunks_mut(groups))
-                .enumerate()
-                .for_each(work);
-        }
+        normalised
+            .chunks_mut(sample_len)
+            .zip(y.chunks_mut(sample_len))
+            .zip(rstd.chunks_mut(groups))
+            .enumerate()
+            .for_each(work);
         (y, NormCache { normalised, rstd })
     }
 
@@ -285,11 +262,7 @@ impl GroupNorm {
                 }
             }
         };
-        if dx.len() >= PARALLEL_ELEMENTS {
-            dx.par_chunks_mut(sample_len).enumerate().for_each(work);
-        } else {
-            dx.chunks_mut(sample_len).enumerate().for_each(work);
-        }
+        dx.chunks_mut(sample_len).enumerate().for_each(work);
         dx
     }
 }

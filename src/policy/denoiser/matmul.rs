@@ -28,8 +28,7 @@ impl<'a> Operand<'a> {
 
 /// `dst (m × n, row-major) = a (m × k) · b (k × n)`, or `dst += a · b` with `accumulate`.
 ///
-/// The `gemm` crate splits large products over the current rayon pool's threads itself (and
-/// keeps small ones on one thread), so the thread count is rayon's, resolved once per process.
+/// On the calling thread: the network splits batches over threads itself (`parallel.rs`).
 pub(crate) fn matmul(dst: &mut [f32], m: usize, n: usize, k: usize, a: Operand, b: Operand, accumulate: bool) {
     assert!(dst.len() >= m * n && a.data.len() >= m * k && b.data.len() >= k * n, "matmul shapes");
     if m == 0 || n == 0 {
@@ -65,7 +64,7 @@ pub(crate) fn matmul(dst: &mut [f32], m: usize, n: usize, k: usize, a: Operand, 
             false,
             false,
             false,
-            gemm::Parallelism::Rayon(0),
+            gemm::Parallelism::None,
         );
     }
 }

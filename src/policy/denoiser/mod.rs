@@ -18,6 +18,7 @@
 mod condition;
 mod layers;
 mod matmul;
+mod parallel;
 mod params;
 mod pointnet;
 #[cfg(test)]
@@ -27,6 +28,7 @@ mod unet;
 pub use params::{ParamEntry, ParamError, ParamLayout};
 
 use condition::{HistoryMlp, StepEmbedding};
+use rayon::prelude::*;
 use params::Scope;
 use pointnet::PointNet;
 use unet::Unet;
@@ -113,7 +115,11 @@ impl Network {
 
     /// The geometry embeddings [parts, geometry_dim] of clouds [parts, points, 3].
     pub fn encode_geometry(&self, params: &[f32], points: &[f32], parts: usize) -> Vec<f32> {
-        self.geometry.encode(params, points, parts)
+        let per_part = points.len() / parts.max(1);
+        parallel::map_ranges(&parallel::inference_shards(parts), |r| {
+            self.geometry.encode(params, &points[r.start * per_part..r.end * per_part], r.len())
+        })
+        .concat()
     }
 
     /// The condition [batch, step ‖ geometry ‖ history] and the caches of its encoders.
@@ -138,64 +144,137 @@ impl Network {
         (cond, step_cache, hist.map(|(_, c)| c))
     }
 
+    /// The output of one shard, channels last [batch, H, 28], and what its backward needs.
+    fn forward_shard(&self, params: &[f32], x: &[f32], steps: &[f32], geometry: &[f32], history: &[f32]) -> (Vec<f32>, ShardCache) {
+        let batch = steps.len();
+        let time = x.len() / (batch * TOKEN_DIM);
+        let (cond, step, history) = self.condition(params, steps, geometry, history);
+        let rows = transpose_last(x, TOKEN_DIM, time);
+        let (y, unet) = self.unet.forward(params, &rows, &cond, batch, time);
+        (y, ShardCache { step, history, unet })
+    }
+
     /// The network output (B, 28, H) for noisy chunks `x` (B, 28, H) at diffusion steps
     /// `steps` (B), with geometry embeddings (B, geometry_dim) and history tokens (B, 28).
     pub fn forward(&self, params: &[f32], x: &[f32], steps: &[f32], geometry: &[f32], history: &[f32]) -> Vec<f32> {
         let batch = steps.len();
-        let time = x.len() / (batch * TOKEN_DIM);
+        let time = x.len() / (batch.max(1) * TOKEN_DIM);
         assert!(time % self.time_multiple == 0, "chunks of {time} tokens: need a multiple of {}", self.time_multiple);
-        let (cond, _, _) = self.condition(params, steps, geometry, history);
-        let rows = transpose_last(x, TOKEN_DIM, time);
-        let (y, _) = self.unet.forward(params, &rows, &cond, batch, time);
-        transpose_last(&y, time, TOKEN_DIM)
+        let (per_x, gd) = (TOKEN_DIM * time, self.geometry_dim);
+        parallel::map_ranges(&parallel::inference_shards(batch), |r| {
+            let (y, _) = self.forward_shard(
+                params,
+                &x[r.start * per_x..r.end * per_x],
+                &steps[r.clone()],
+                &geometry[r.start * gd..r.end * gd],
+                &history[r.start * TOKEN_DIM..r.end * TOKEN_DIM],
+            );
+            transpose_last(&y, time, TOKEN_DIM)
+        })
+        .concat()
     }
 
     /// The batch's loss, mean((output − target)²), with its gradient written into `grad`
     /// (overwritten; the layout's length).
+    ///
+    /// In three parallel phases over fixed shards ([`parallel::TRAINING_SHARDS`]): the
+    /// PointNet forward over shards of parts; everything per chunk (condition, U-Net, loss and
+    /// their backward) over shards of chunks; the PointNet backward over the part shards. Each
+    /// shard accumulates into its own gradient buffer, summed in shard order at the end.
     pub fn loss_and_gradient(&self, params: &[f32], batch: &TrainingBatch, grad: &mut [f32]) -> f32 {
-        grad.fill(0.0);
         let chunks = batch.steps.len();
         let time = batch.noisy.len() / (chunks * TOKEN_DIM);
         assert!(time % self.time_multiple == 0, "chunks of {time} tokens: need a multiple of {}", self.time_multiple);
-        let (part_geometry, geometry_cache) = self.geometry.forward(params, batch.points, batch.parts);
-        let gd = self.geometry_dim;
-        let geometry: Vec<f32> = batch
-            .part_of_chunk
+        let (gd, per_x, len) = (self.geometry_dim, TOKEN_DIM * time, self.layout.len());
+        let per_part = batch.points.len() / batch.parts.max(1);
+        let part_shards = parallel::ranges(batch.parts, parallel::TRAINING_SHARDS);
+        let encoded = parallel::map_ranges(&part_shards, |r| {
+            self.geometry.forward(params, &batch.points[r.start * per_part..r.end * per_part], r.len())
+        });
+        let part_geometry: Vec<f32> = encoded.iter().flat_map(|(g, _)| g.iter().copied()).collect();
+        let n = (chunks * per_x) as f64;
+        let chunk_shards = parallel::ranges(chunks, parallel::TRAINING_SHARDS);
+        let per_chunk = parallel::map_ranges(&chunk_shards, |r| {
+            let geometry: Vec<f32> = batch.part_of_chunk[r.clone()]
+                .iter()
+                .flat_map(|&p| part_geometry[p as usize * gd..(p as usize + 1) * gd].iter().copied())
+                .collect();
+            let (y, cache) = self.forward_shard(
+                params,
+                &batch.noisy[r.start * per_x..r.end * per_x],
+                &batch.steps[r.clone()],
+                &geometry,
+                &batch.history[r.start * TOKEN_DIM..r.end * TOKEN_DIM],
+            );
+            let target = transpose_last(&batch.target[r.start * per_x..r.end * per_x], TOKEN_DIM, time);
+            let mut loss = 0.0f64;
+            let d_y: Vec<f32> = y
+                .iter()
+                .zip(&target)
+                .map(|(o, t)| {
+                    let d = f64::from(o - t);
+                    loss += d * d;
+                    (2.0 * d / n) as f32
+                })
+                .collect();
+            let mut shard_grad = vec![0.0; len];
+            let d_geometry = self.backward_shard(params, &mut shard_grad, &cache, &d_y);
+            (loss, shard_grad, d_geometry)
+        });
+        let mut d_part = vec![0.0; batch.parts * gd];
+        let mut loss = 0.0;
+        let mut grads = Vec::new();
+        for (r, (shard_loss, shard_grad, d_geometry)) in chunk_shards.iter().zip(per_chunk) {
+            loss += shard_loss;
+            for (d, &p) in d_geometry.chunks(gd).zip(&batch.part_of_chunk[r.clone()]) {
+                let dst = &mut d_part[p as usize * gd..(p as usize + 1) * gd];
+                dst.iter_mut().zip(d).for_each(|(a, b)| *a += b);
+            }
+            grads.push(shard_grad);
+        }
+        // The PointNet's gradients go into the chunk shards' buffers (their PointNet slots are
+        // still zero), one part shard each; extra part shards get buffers of their own.
+        let tasks: Vec<(std::ops::Range<usize>, &pointnet::PointNetCache, Vec<f32>)> = part_shards
             .iter()
-            .flat_map(|&p| part_geometry[p as usize * gd..(p as usize + 1) * gd].iter().copied())
+            .zip(&encoded)
+            .map(|(r, (_, cache))| (r.clone(), cache, grads.pop().unwrap_or_else(|| vec![0.0; len])))
             .collect();
-        let (cond, step_cache, history_cache) = self.condition(params, batch.steps, &geometry, batch.history);
-        let rows = transpose_last(batch.noisy, TOKEN_DIM, time);
-        let (y, unet_cache) = self.unet.forward(params, &rows, &cond, chunks, time);
-        let target = transpose_last(batch.target, TOKEN_DIM, time);
-        let n = y.len() as f64;
-        let mut loss = 0.0f64;
-        let d_y: Vec<f32> = y
-            .iter()
-            .zip(&target)
-            .map(|(o, t)| {
-                let d = o - t;
-                loss += f64::from(d) * f64::from(d);
-                (2.0 * f64::from(d) / n) as f32
+        let mut encoded_grads: Vec<Vec<f32>> = tasks
+            .into_par_iter()
+            .map(|(r, cache, mut g)| {
+                self.geometry.backward(params, &mut g, cache, &d_part[r.start * gd..r.end * gd]);
+                g
             })
             .collect();
-        let d_cond = self.unet.backward(params, grad, &unet_cache, &d_y);
-        let cond_dim = d_cond.len() / chunks;
-        let sd = self.step.dim();
-        let d_step: Vec<f32> = d_cond.chunks(cond_dim).flat_map(|c| c[..sd].iter().copied()).collect();
-        self.step.backward(params, grad, &step_cache, &d_step);
-        if let (Some(h), Some(cache)) = (&self.history, &history_cache) {
-            let d_hist: Vec<f32> = d_cond.chunks(cond_dim).flat_map(|c| c[sd + gd..].iter().copied()).collect();
-            h.backward(params, grad, cache, &d_hist);
+        grads.append(&mut encoded_grads);
+        grad.fill(0.0);
+        for g in &grads {
+            grad.iter_mut().zip(g).for_each(|(a, b)| *a += b);
         }
-        let mut d_part = vec![0.0; batch.parts * gd];
-        for (c, &p) in d_cond.chunks(cond_dim).zip(batch.part_of_chunk) {
-            let dst = &mut d_part[p as usize * gd..(p as usize + 1) * gd];
-            dst.iter_mut().zip(&c[sd..sd + gd]).for_each(|(a, d)| *a += d);
-        }
-        self.geometry.backward(params, grad, &geometry_cache, &d_part);
         (loss / n) as f32
     }
+
+    /// The backward of one chunk shard; returns the gradient of its geometry rows.
+    fn backward_shard(&self, params: &[f32], grad: &mut [f32], cache: &ShardCache, d_y: &[f32]) -> Vec<f32> {
+        let d_cond = self.unet.backward(params, grad, &cache.unet, d_y);
+        let batch = cache.unet.batch();
+        let cond_dim = d_cond.len() / batch.max(1);
+        let (sd, gd) = (self.step.dim(), self.geometry_dim);
+        let d_step: Vec<f32> = d_cond.chunks(cond_dim).flat_map(|c| c[..sd].iter().copied()).collect();
+        self.step.backward(params, grad, &cache.step, &d_step);
+        if let (Some(h), Some(hc)) = (&self.history, &cache.history) {
+            let d_hist: Vec<f32> = d_cond.chunks(cond_dim).flat_map(|c| c[sd + gd..].iter().copied()).collect();
+            h.backward(params, grad, hc, &d_hist);
+        }
+        d_cond.chunks(cond_dim).flat_map(|c| c[sd..sd + gd].iter().copied()).collect()
+    }
+}
+
+/// What the backward of one chunk shard needs.
+struct ShardCache {
+    step: condition::StepCache,
+    history: Option<condition::HistoryCache>,
+    unet: unet::UnetCache,
 }
 
 /// A network with fixed weights, for planning.

@@ -183,6 +183,13 @@ pub(crate) struct UnetCache {
     time: usize,
 }
 
+impl UnetCache {
+    /// The batch it was computed for.
+    pub(crate) fn batch(&self) -> usize {
+        self.batch
+    }
+}
+
 impl Unet {
     pub(crate) fn new(scope: &mut Scope, config: &PolicyConfig, cond_dim: usize) -> Self {
         let widths = &config.unet_widths;
