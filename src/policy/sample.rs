@@ -136,3 +136,80 @@ pub fn plan_tokens(
     }
     Ok(paths)
 }
+
+#[cfg(test)]
+mod tests {
+    use candle_core::{DType, Device, Tensor};
+    use candle_nn::VarBuilder;
+
+    use super::*;
+    use crate::dataset::Category;
+    use crate::dataset::generate::{GenerateOptions, generate_part};
+    use crate::geometry::{Normalization, ScaleSource};
+    use crate::policy::network;
+    use crate::policy::normalised_cloud;
+
+    /// The chunks of one part planned as before this engine: the same DDIM loop with candle's
+    /// forward pass of the network (`policy::network`) on the same weights.
+    fn candle_rollout(policy: &Policy, dir: &std::path::Path, cloud: &[[f32; 3]], chunks: usize, k: usize) -> Vec<f32> {
+        let dev = Device::Cpu;
+        // SAFETY: the shipped weights are read-only for the test's duration.
+        let vb = unsafe { VarBuilder::from_mmaped_safetensors(&[dir.join("model.safetensors")], DType::F32, &dev) }.unwrap();
+        let net = network::Denoiser::new(&policy.config, vb).unwrap();
+        let h = policy.config.chunk_tokens;
+        let flat: Vec<f32> = cloud.iter().flatten().copied().collect();
+        let g = net.encode_geometry(&Tensor::from_vec(flat, (1, cloud.len(), 3), &dev).unwrap()).unwrap();
+        let mut history = vec![0.0f32; TOKEN_DIM];
+        let timesteps = policy.schedule.ddim_timesteps(k);
+        let mut out = Vec::new();
+        for chunk in 0..chunks {
+            let mut x = noise(0, chunk, 0, TOKEN_DIM * h);
+            let hist = Tensor::from_slice(&history, (1, TOKEN_DIM), &dev).unwrap();
+            for (i, &t) in timesteps.iter().enumerate() {
+                let xt = Tensor::from_slice(&x, (1, TOKEN_DIM, h), &dev).unwrap();
+                let steps = Tensor::full(t as f32, 1, &dev).unwrap();
+                let o: Vec<f32> = net.forward(&xt, &steps, &g, &hist).unwrap().flatten_all().unwrap().to_vec1().unwrap();
+                let prev = timesteps.get(i + 1).map_or(-1, |&p| p as isize);
+                let (a, p) = (policy.schedule.alpha_bar(t as isize), policy.schedule.alpha_bar(prev));
+                ddim_update(policy.config.prediction, &mut x, &o, a, p);
+            }
+            // The chunk's last token (channels first) is the next history.
+            history = (0..TOKEN_DIM).map(|c| x[c * h + h - 1]).collect();
+            out.extend((0..h).flat_map(|j| (0..TOKEN_DIM).map(move |c| (c, j))).map(|(c, j)| x[c * h + j]));
+        }
+        out
+    }
+
+    /// The shipped model plans the same path with this engine as with candle's: three chunks
+    /// of a cuboid at K = 10 (the oracle length keeps the stopping rule out of the comparison).
+    #[test]
+    fn the_shipped_model_samples_the_path_candle_sampled() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models/covdiff");
+        let policy = Policy::load(&dir).unwrap();
+        let part = generate_part(Category::Cuboids, 0, &GenerateOptions::default());
+        let normalization = Normalization::of_mesh(&part.mesh, ScaleSource::Category(Category::Cuboids));
+        let cloud = normalised_cloud(&part.mesh, &normalization, policy.config.points, 0);
+        let h = policy.config.chunk_tokens;
+        let oracle = Oracle {
+            first_token: policy.normalizer.denormalize(&[0.0; TOKEN_DIM]),
+            tokens: 3 * h,
+        };
+        let ours = plan_tokens(&policy, &[cloud.clone()], Some(&[oracle]), &PlanOptions { ddim_steps: 10, ..Default::default() })
+            .unwrap()
+            .pop()
+            .unwrap();
+        let theirs = candle_rollout(&policy, &dir, &cloud, 3, 10);
+        assert_eq!(ours.len(), 3 * h);
+        let worst = ours
+            .iter()
+            .flat_map(|t| policy.normalizer.normalize(t))
+            .zip(&theirs)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max);
+        // Measured 2.3e-6. Normalised tokens lie in [−1, 1]; the forward passes agree to ~1e-6 and each chunk's
+        // history carries the difference on, so 1e-4 over 3 chunks × 10 steps is generous and
+        // still far below anything visible (1e-4 normalised ≈ 0.1 mm on a part).
+        eprintln!("largest token difference {worst:.2e}");
+        assert!(worst < 1e-4, "tokens differ by up to {worst}");
+    }
+}
