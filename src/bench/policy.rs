@@ -20,6 +20,7 @@ use crate::dataset::Category;
 use crate::dataset::generate::{GenerateOptions, generate_part};
 use crate::geometry::{Normalization, ScaleSource};
 use crate::policy::data::PolicyPart;
+use crate::policy::denoiser::PhaseTimes;
 use crate::policy::network;
 use crate::policy::tokens::{TOKEN_DIM, path_tokens};
 use crate::policy::train::{NoisedBatch, Trainer};
@@ -175,6 +176,8 @@ pub struct PolicyBenchReport {
     pub batched: usize,
     /// The figures.
     pub figures: Vec<Figure>,
+    /// Where covsim's training step goes, per thread count: mean seconds per step of each phase.
+    pub phases: Vec<(usize, PhaseTimes)>,
     /// Whole-path planning per category (part 0 of seed 0), on rayon's default threads.
     pub planning: Vec<PlanningTime>,
 }
@@ -361,6 +364,7 @@ pub fn run(options: &PolicyBenchOptions, progress: impl Fn(&str) + Sync) -> Resu
     let names = ["training step (batch 16 × 8)", "denoiser call, batch 1", "denoiser call, batched"];
     let mut times: Vec<[Vec<f64>; 3]> = vec![Default::default(); options.threads.len() * names.len()];
     let mut last_torch = None;
+    let mut phases = vec![PhaseTimes::default(); options.threads.len()];
     let mut step = 0;
     for round in 0..options.rounds {
         for (ti, &threads) in options.threads.iter().enumerate() {
@@ -377,7 +381,7 @@ pub fn run(options: &PolicyBenchOptions, progress: impl Fn(&str) + Sync) -> Resu
                 let started = Instant::now();
                 for _ in 0..options.train_steps {
                     step += 1;
-                    std::hint::black_box(trainer.step(step));
+                    std::hint::black_box(trainer.step_timed(step, &mut phases[ti]));
                 }
                 times[ti * 3][0].push(ms_since(started, options.train_steps));
                 times[ti * 3 + 1][0].push(time_covsim_calls(&policy, 1, options.calls));
@@ -436,7 +440,25 @@ pub fn run(options: &PolicyBenchOptions, progress: impl Fn(&str) + Sync) -> Resu
             });
         }
     }
+    let per_step = 1.0 / (options.rounds * options.train_steps) as f64;
+    let phases = options
+        .threads
+        .iter()
+        .zip(phases)
+        .map(|(&t, p)| {
+            (
+                t,
+                PhaseTimes {
+                    pointnet_forward_s: p.pointnet_forward_s * per_step,
+                    chunks_s: p.chunks_s * per_step,
+                    pointnet_backward_s: p.pointnet_backward_s * per_step,
+                    gradient_sum_s: p.gradient_sum_s * per_step,
+                },
+            )
+        })
+        .collect();
     Ok(PolicyBenchReport {
+        phases,
         parameters: policy.denoiser.network().layout().len(),
         covsim_loss,
         torch: last_torch,
@@ -469,6 +491,16 @@ pub fn markdown(report: &PolicyBenchReport) -> String {
             fmt(f.torch_ms.as_ref()),
             ratio(f.speed_vs_torch()),
             ratio(f.speed_vs_candle())
+        ));
+    }
+    s.push_str("\nWhere covsim's training step goes (mean ms per step; the rest is drawing the batch, AdamW and EMA):\n\n| threads | PointNet forward | per chunk: condition, U-Net, loss, backward | PointNet backward | gradient sum |\n|---|---|---|---|---|\n");
+    for (t, p) in &report.phases {
+        s.push_str(&format!(
+            "| {t} | {:.1} | {:.1} | {:.1} | {:.1} |\n",
+            p.pointnet_forward_s * 1e3,
+            p.chunks_s * 1e3,
+            p.pointnet_backward_s * 1e3,
+            p.gradient_sum_s * 1e3
         ));
     }
     if !report.planning.is_empty() {

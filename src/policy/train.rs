@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 use super::config::PolicyConfig;
 use super::data::{PolicyPart, draw_batch};
 use super::model::{PolicyError, PolicyMeta, read_json, write_json};
-use super::denoiser::{Network, TrainingBatch};
+use super::denoiser::{Network, PhaseTimes, TrainingBatch};
 use super::optim::{AdamW, ema_update};
 use super::schedule::{NoiseSchedule, Prediction};
 use super::tokens::{TOKEN_DIM, TokenNormalizer};
@@ -230,10 +230,18 @@ impl<'a> Trainer<'a> {
 
     /// Takes step `step`: loss, gradient, AdamW, EMA; returns the loss.
     pub fn step(&mut self, step: usize) -> f32 {
+        self.step_timed(step, &mut PhaseTimes::default())
+    }
+
+    /// [`Trainer::step`], adding the network's phase times to `times`.
+    pub fn step_timed(&mut self, step: usize, times: &mut PhaseTimes) -> f32 {
         let batch = self.batch(step);
-        let loss = self
-            .network
-            .loss_and_gradient(&self.params, &batch.as_training(self.config.prediction), &mut self.grad);
+        let loss = self.network.loss_and_gradient_timed(
+            &self.params,
+            &batch.as_training(self.config.prediction),
+            &mut self.grad,
+            times,
+        );
         self.adam.step(&mut self.params, &self.grad);
         let decay = self.options.ema_decay.min((1.0 + step as f64) / (10.0 + step as f64));
         ema_update(&mut self.ema, &self.params, decay);

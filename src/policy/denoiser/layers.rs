@@ -137,6 +137,17 @@ impl LayerNorm {
         (y, NormCache { normalised, rstd })
     }
 
+    /// x [rows, dim] → y in place, keeping nothing for a backward.
+    pub(crate) fn forward_in_place(&self, params: &[f32], x: &mut [f32]) {
+        let (gamma, beta) = (self.weight.of(params), self.bias.of(params));
+        for row in x.chunks_mut(self.dim) {
+            normalise_row(row);
+            for ((v, g), b) in row.iter_mut().zip(gamma).zip(beta) {
+                *v = *v * g + b;
+            }
+        }
+    }
+
     /// The backward over the rows given by `normalised` and `rstd` (a cache, or a gather of
     /// some of its rows).
     pub(crate) fn backward(&self, params: &[f32], grad: &mut [f32], normalised: &[f32], rstd: &[f32], dy: &[f32]) -> Vec<f32> {

@@ -29,6 +29,7 @@ pub use params::{ParamEntry, ParamError, ParamLayout};
 
 use condition::{HistoryMlp, StepEmbedding};
 use rayon::prelude::*;
+use std::time::Instant;
 use params::Scope;
 use pointnet::PointNet;
 use unet::Unet;
@@ -182,6 +183,12 @@ impl Network {
     /// their backward) over shards of chunks; the PointNet backward over the part shards. Each
     /// shard accumulates into its own gradient buffer, summed in shard order at the end.
     pub fn loss_and_gradient(&self, params: &[f32], batch: &TrainingBatch, grad: &mut [f32]) -> f32 {
+        self.loss_and_gradient_timed(params, batch, grad, &mut PhaseTimes::default())
+    }
+
+    /// [`Network::loss_and_gradient`], adding each phase's wall time to `times`.
+    pub fn loss_and_gradient_timed(&self, params: &[f32], batch: &TrainingBatch, grad: &mut [f32], times: &mut PhaseTimes) -> f32 {
+        let started = Instant::now();
         let chunks = batch.steps.len();
         let time = batch.noisy.len() / (chunks * TOKEN_DIM);
         assert!(time % self.time_multiple == 0, "chunks of {time} tokens: need a multiple of {}", self.time_multiple);
@@ -192,6 +199,8 @@ impl Network {
             self.geometry.forward(params, &batch.points[r.start * per_part..r.end * per_part], r.len())
         });
         let part_geometry: Vec<f32> = encoded.iter().flat_map(|(g, _)| g.iter().copied()).collect();
+        times.pointnet_forward_s += started.elapsed().as_secs_f64();
+        let started = Instant::now();
         let n = (chunks * per_x) as f64;
         let chunk_shards = parallel::ranges(chunks, parallel::TRAINING_SHARDS);
         let per_chunk = parallel::map_ranges(&chunk_shards, |r| {
@@ -232,6 +241,8 @@ impl Network {
             }
             grads.push(shard_grad);
         }
+        times.chunks_s += started.elapsed().as_secs_f64();
+        let started = Instant::now();
         // The PointNet's gradients go into the chunk shards' buffers (their PointNet slots are
         // still zero), one part shard each; extra part shards get buffers of their own.
         let tasks: Vec<(std::ops::Range<usize>, &pointnet::PointNetCache, Vec<f32>)> = part_shards
@@ -247,10 +258,13 @@ impl Network {
             })
             .collect();
         grads.append(&mut encoded_grads);
+        times.pointnet_backward_s += started.elapsed().as_secs_f64();
+        let started = Instant::now();
         grad.fill(0.0);
         for g in &grads {
             grad.iter_mut().zip(g).for_each(|(a, b)| *a += b);
         }
+        times.gradient_sum_s += started.elapsed().as_secs_f64();
         (loss / n) as f32
     }
 
@@ -268,6 +282,19 @@ impl Network {
         }
         d_cond.chunks(cond_dim).flat_map(|c| c[sd..sd + gd].iter().copied()).collect()
     }
+}
+
+/// Wall time of the phases of [`Network::loss_and_gradient`], summed over calls.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct PhaseTimes {
+    /// The PointNet forward over the part shards.
+    pub pointnet_forward_s: f64,
+    /// Condition encoders, U-Net, loss and their backward over the chunk shards.
+    pub chunks_s: f64,
+    /// The PointNet backward (rows holding a maximum) over the part shards.
+    pub pointnet_backward_s: f64,
+    /// Summing the shards' gradient buffers.
+    pub gradient_sum_s: f64,
 }
 
 /// What the backward of one chunk shard needs.
