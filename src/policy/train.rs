@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 use super::config::PolicyConfig;
 use super::data::{PolicyPart, draw_batch};
 use super::model::{PolicyError, PolicyMeta, read_json, write_json};
-use super::denoiser::{Network, PhaseTimes, TrainingBatch};
+use super::denoiser::{Gradients, Network, PhaseTimes, TrainingBatch};
 use super::optim::{AdamW, ema_update};
 use super::schedule::{NoiseSchedule, Prediction};
 use super::tokens::{TOKEN_DIM, TokenNormalizer};
@@ -189,7 +189,7 @@ pub struct Trainer<'a> {
     pub adam: AdamW,
     /// The EMA weights.
     pub ema: Vec<f32>,
-    grad: Vec<f32>,
+    grads: Gradients,
 }
 
 impl<'a> Trainer<'a> {
@@ -203,7 +203,7 @@ impl<'a> Trainer<'a> {
             schedule: NoiseSchedule::cosine(config.diffusion_steps),
             adam: AdamW::new(params.len(), options.learning_rate, options.weight_decay),
             ema: params.clone(),
-            grad: vec![0.0; params.len()],
+            grads: Gradients::new(&network),
             params,
             network,
             config: config.clone(),
@@ -239,10 +239,10 @@ impl<'a> Trainer<'a> {
         let loss = self.network.loss_and_gradient_timed(
             &self.params,
             &batch.as_training(self.config.prediction),
-            &mut self.grad,
+            &mut self.grads,
             times,
         );
-        self.adam.step(&mut self.params, &self.grad);
+        self.adam.step(&mut self.params, self.grads.sum());
         let decay = self.options.ema_decay.min((1.0 + step as f64) / (10.0 + step as f64));
         ema_update(&mut self.ema, &self.params, decay);
         loss

@@ -175,24 +175,24 @@ impl Network {
         .concat()
     }
 
-    /// The batch's loss, mean((output − target)²), with its gradient written into `grad`
-    /// (overwritten; the layout's length).
-    ///
-    /// In three parallel phases over fixed shards ([`parallel::TRAINING_SHARDS`]): the
-    /// PointNet forward over shards of parts; everything per chunk (condition, U-Net, loss and
-    /// their backward) over shards of chunks; the PointNet backward over the part shards. Each
-    /// shard accumulates into its own gradient buffer, summed in shard order at the end.
-    pub fn loss_and_gradient(&self, params: &[f32], batch: &TrainingBatch, grad: &mut [f32]) -> f32 {
-        self.loss_and_gradient_timed(params, batch, grad, &mut PhaseTimes::default())
+    /// The batch's loss, mean((output − target)²), with its gradient in `grads.sum()`.
+    pub fn loss_and_gradient(&self, params: &[f32], batch: &TrainingBatch, grads: &mut Gradients) -> f32 {
+        self.loss_and_gradient_timed(params, batch, grads, &mut PhaseTimes::default())
     }
 
     /// [`Network::loss_and_gradient`], adding each phase's wall time to `times`.
-    pub fn loss_and_gradient_timed(&self, params: &[f32], batch: &TrainingBatch, grad: &mut [f32], times: &mut PhaseTimes) -> f32 {
+    ///
+    /// In three parallel phases over fixed shards ([`parallel::TRAINING_SHARDS`]): the
+    /// PointNet forward over shards of parts; everything per chunk (condition, U-Net, loss and
+    /// their backward) over shards of chunks; the PointNet backward over the part shards. Shard
+    /// i of either kind accumulates into gradient buffer i; the buffers are summed in order.
+    pub fn loss_and_gradient_timed(&self, params: &[f32], batch: &TrainingBatch, grads: &mut Gradients, times: &mut PhaseTimes) -> f32 {
         let started = Instant::now();
         let chunks = batch.steps.len();
         let time = batch.noisy.len() / (chunks * TOKEN_DIM);
         assert!(time % self.time_multiple == 0, "chunks of {time} tokens: need a multiple of {}", self.time_multiple);
-        let (gd, per_x, len) = (self.geometry_dim, TOKEN_DIM * time, self.layout.len());
+        assert_eq!(grads.sum.len(), self.layout.len(), "gradient buffers of this network");
+        let (gd, per_x) = (self.geometry_dim, TOKEN_DIM * time);
         let per_part = batch.points.len() / batch.parts.max(1);
         let part_shards = parallel::ranges(batch.parts, parallel::TRAINING_SHARDS);
         let encoded = parallel::map_ranges(&part_shards, |r| {
@@ -203,66 +203,68 @@ impl Network {
         let started = Instant::now();
         let n = (chunks * per_x) as f64;
         let chunk_shards = parallel::ranges(chunks, parallel::TRAINING_SHARDS);
-        let per_chunk = parallel::map_ranges(&chunk_shards, |r| {
-            let geometry: Vec<f32> = batch.part_of_chunk[r.clone()]
-                .iter()
-                .flat_map(|&p| part_geometry[p as usize * gd..(p as usize + 1) * gd].iter().copied())
-                .collect();
-            let (y, cache) = self.forward_shard(
-                params,
-                &batch.noisy[r.start * per_x..r.end * per_x],
-                &batch.steps[r.clone()],
-                &geometry,
-                &batch.history[r.start * TOKEN_DIM..r.end * TOKEN_DIM],
-            );
-            let target = transpose_last(&batch.target[r.start * per_x..r.end * per_x], TOKEN_DIM, time);
-            let mut loss = 0.0f64;
-            let d_y: Vec<f32> = y
-                .iter()
-                .zip(&target)
-                .map(|(o, t)| {
-                    let d = f64::from(o - t);
-                    loss += d * d;
-                    (2.0 * d / n) as f32
-                })
-                .collect();
-            let mut shard_grad = vec![0.0; len];
-            let d_geometry = self.backward_shard(params, &mut shard_grad, &cache, &d_y);
-            (loss, shard_grad, d_geometry)
-        });
+        let per_chunk: Vec<(f64, Vec<f32>)> = chunk_shards
+            .par_iter()
+            .zip(grads.shards.par_iter_mut())
+            .map(|(r, shard_grad)| {
+                shard_grad.fill(0.0);
+                let geometry: Vec<f32> = batch.part_of_chunk[r.clone()]
+                    .iter()
+                    .flat_map(|&p| part_geometry[p as usize * gd..(p as usize + 1) * gd].iter().copied())
+                    .collect();
+                let (y, cache) = self.forward_shard(
+                    params,
+                    &batch.noisy[r.start * per_x..r.end * per_x],
+                    &batch.steps[r.clone()],
+                    &geometry,
+                    &batch.history[r.start * TOKEN_DIM..r.end * TOKEN_DIM],
+                );
+                let target = transpose_last(&batch.target[r.start * per_x..r.end * per_x], TOKEN_DIM, time);
+                let mut loss = 0.0f64;
+                let d_y: Vec<f32> = y
+                    .iter()
+                    .zip(&target)
+                    .map(|(o, t)| {
+                        let d = f64::from(o - t);
+                        loss += d * d;
+                        (2.0 * d / n) as f32
+                    })
+                    .collect();
+                let d_geometry = self.backward_shard(params, shard_grad, &cache, &d_y);
+                (loss, d_geometry)
+            })
+            .collect();
         let mut d_part = vec![0.0; batch.parts * gd];
         let mut loss = 0.0;
-        let mut grads = Vec::new();
-        for (r, (shard_loss, shard_grad, d_geometry)) in chunk_shards.iter().zip(per_chunk) {
+        for (r, (shard_loss, d_geometry)) in chunk_shards.iter().zip(per_chunk) {
             loss += shard_loss;
             for (d, &p) in d_geometry.chunks(gd).zip(&batch.part_of_chunk[r.clone()]) {
                 let dst = &mut d_part[p as usize * gd..(p as usize + 1) * gd];
                 dst.iter_mut().zip(d).for_each(|(a, b)| *a += b);
             }
-            grads.push(shard_grad);
         }
         times.chunks_s += started.elapsed().as_secs_f64();
         let started = Instant::now();
-        // The PointNet's gradients go into the chunk shards' buffers (their PointNet slots are
-        // still zero), one part shard each; extra part shards get buffers of their own.
-        let tasks: Vec<(std::ops::Range<usize>, &pointnet::PointNetCache, Vec<f32>)> = part_shards
-            .iter()
+        // Buffers past the chunk shards' (fewer chunks than parts: never in training) start
+        // from zero here.
+        let used = chunk_shards.len();
+        part_shards
+            .par_iter()
             .zip(&encoded)
-            .map(|(r, (_, cache))| (r.clone(), cache, grads.pop().unwrap_or_else(|| vec![0.0; len])))
-            .collect();
-        let mut encoded_grads: Vec<Vec<f32>> = tasks
-            .into_par_iter()
-            .map(|(r, cache, mut g)| {
-                self.geometry.backward(params, &mut g, cache, &d_part[r.start * gd..r.end * gd]);
-                g
-            })
-            .collect();
-        grads.append(&mut encoded_grads);
+            .zip(grads.shards.par_iter_mut().enumerate())
+            .for_each(|((r, (_, cache)), (i, shard_grad))| {
+                if i >= used {
+                    shard_grad.fill(0.0);
+                }
+                self.geometry.backward(params, shard_grad, cache, &d_part[r.start * gd..r.end * gd]);
+            });
         times.pointnet_backward_s += started.elapsed().as_secs_f64();
         let started = Instant::now();
-        grad.fill(0.0);
-        for g in &grads {
-            grad.iter_mut().zip(g).for_each(|(a, b)| *a += b);
+        let shards = used.max(part_shards.len());
+        let (first, rest) = grads.shards[..shards].split_first().expect("at least one shard");
+        grads.sum.copy_from_slice(first);
+        for g in rest {
+            grads.sum.iter_mut().zip(g).for_each(|(a, b)| *a += b);
         }
         times.gradient_sum_s += started.elapsed().as_secs_f64();
         (loss / n) as f32
@@ -281,6 +283,29 @@ impl Network {
             h.backward(params, grad, hc, &d_hist);
         }
         d_cond.chunks(cond_dim).flat_map(|c| c[sd..sd + gd].iter().copied()).collect()
+    }
+}
+
+/// The gradient buffers of training steps, kept from step to step (a fresh 5.6 MB buffer per
+/// shard and step cost the kernel's page zeroing every time): one per shard and their sum.
+pub struct Gradients {
+    shards: Vec<Vec<f32>>,
+    sum: Vec<f32>,
+}
+
+impl Gradients {
+    /// Buffers for `network`.
+    pub fn new(network: &Network) -> Self {
+        let len = network.layout().len();
+        Self {
+            shards: vec![vec![0.0; len]; parallel::TRAINING_SHARDS],
+            sum: vec![0.0; len],
+        }
+    }
+
+    /// The last step's gradient.
+    pub fn sum(&self) -> &[f32] {
+        &self.sum
     }
 }
 

@@ -75,8 +75,9 @@ fn check_against_candle(config: &PolicyConfig, parts: usize, points: usize, chun
         steps: &steps,
         target: &target,
     };
-    let mut grad = vec![f32::NAN; net.layout().len()];
-    let loss = net.loss_and_gradient(&params, &batch, &mut grad);
+    let mut grads = Gradients::new(&net);
+    let loss = net.loss_and_gradient(&params, &batch, &mut grads);
+    let grad = grads.sum();
 
     let dev = Device::Cpu;
     let g_parts = reference.encode_geometry(&Tensor::from_slice(&cloud, (parts, points, 3), &dev).unwrap()).unwrap();
@@ -113,7 +114,7 @@ fn check_against_candle(config: &PolicyConfig, parts: usize, points: usize, chun
     for entry in net.layout().entries() {
         let var = &data[&entry.name];
         let want: Vec<f32> = grads.get(var).unwrap().flatten_all().unwrap().to_vec1().unwrap();
-            let got = net.layout().values(&grad, &entry.name).unwrap();
+            let got = net.layout().values(grad, &entry.name).unwrap();
         let scale = max_abs(&want).max(1e-6);
         let worst = got.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
         // Relative to the tensor's largest gradient: f32 reductions in different orders agree
@@ -188,7 +189,7 @@ fn stage_times() {
             t[3] += s.elapsed().as_secs_f64();
             let batch = TrainingBatch { points: &cloud, parts, part_of_chunk: &part_of_chunk, history: &history, noisy: &noisy, steps: &steps, target: &target };
             let s = std::time::Instant::now();
-            net.loss_and_gradient(&params, &batch, &mut grad);
+            net.loss_and_gradient(&params, &batch, &mut Gradients::new(&net));
             t[4] += s.elapsed().as_secs_f64();
         }
         let names = ["pointnet fwd", "pointnet bwd", "unet fwd", "unet bwd", "whole loss+grad"];
