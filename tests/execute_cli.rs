@@ -1,5 +1,6 @@
 //! `covsim execute` end to end on the shipped cuboid scene with small hand-made paths: a front
-//! stroke executes cleanly, an unreachable pose is reported, a path into the part is a collision.
+//! stroke executes cleanly from home to home, an unreachable pose is reported, a path into the
+//! part is a collision, and `--strict` turns a FAIL verdict into exit code 3.
 
 use std::path::Path;
 use std::process::{Command, Output};
@@ -13,6 +14,11 @@ fn covsim(args: &[&str]) -> Output {
 
 /// Runs a CSV path (part frame, metres) on the cuboid scene and returns report.json.
 fn execute(csv: &str) -> serde_json::Value {
+    execute_with(csv, &[]).1
+}
+
+/// Runs a CSV path with extra flags; returns the exit code, report.json and program.csv.
+fn execute_with(csv: &str, flags: &[&str]) -> (i32, serde_json::Value, String) {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("p.csv");
     std::fs::write(&path, csv).unwrap();
@@ -26,14 +32,21 @@ fn execute(csv: &str) -> serde_json::Value {
         path.to_str().unwrap(),
         "--out",
         out.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    ]
+    .into_iter()
+    .chain(flags.iter().copied())
+    .collect::<Vec<_>>());
+    let code = o.status.code().expect("an exit code");
+    assert!(code == 0 || code == 3, "{}", String::from_utf8_lossy(&o.stderr));
     let csv = std::fs::read_to_string(out.join("executed.csv")).unwrap();
+    // The rail is metres, the arm's joints radians.
     assert!(
-        csv.starts_with("time_s,q1_rad"),
-        "executed.csv has a header"
+        csv.starts_with("time_s,rail_x_m,joint_1_rad"),
+        "executed.csv has a header with units: {}",
+        csv.lines().next().unwrap_or("")
     );
-    serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap()
+    let report = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    (code, report, std::fs::read_to_string(out.join("program.csv")).unwrap())
 }
 
 /// A horizontal stroke 0.8 m long at z = 0.30 m in the part frame, sprayed along −z towards the
@@ -55,8 +68,51 @@ fn a_front_stroke_executes_cleanly() {
     assert_eq!(r["joint_limit_events"], 0, "{r}");
     assert!(r["max_tracking_error_m"].as_f64().unwrap() < 5e-3, "{r}");
     // 0.8 m at 400 mm/s, plus accelerating from and to rest.
-    let t = r["cycle_time_s"].as_f64().unwrap();
-    assert!((2.0..4.0).contains(&t), "cycle time {t}");
+    let t = r["cycle"]["stroke_s"].as_f64().unwrap();
+    assert!((2.0..4.0).contains(&t), "stroke time {t}");
+    // The cycle is home → approach → stroke → retreat → home, every part in the total.
+    let c = &r["cycle"];
+    let parts: f64 = ["home_s", "approach_s", "stroke_s", "retreat_s", "transition_s", "turntable_wait_s"]
+        .iter()
+        .map(|k| c[k].as_f64().unwrap())
+        .sum();
+    assert!((parts - r["cycle_time_s"].as_f64().unwrap()).abs() < 1e-9, "{r}");
+    // 150 mm at 200 mm/s each way, at least.
+    assert!(c["home_s"].as_f64().unwrap() > 0.0 && c["approach_s"].as_f64().unwrap() > 0.75, "{r}");
+    assert_eq!(r["verdict"]["pass"], true, "{r}");
+}
+
+#[test]
+fn the_program_starts_and_ends_at_home_in_program_csv() {
+    let (code, r, program) = execute_with(&front_stroke(""), &["--strict"]);
+    assert_eq!(code, 0, "{r}");
+    let rows: Vec<Vec<&str>> = program.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    let kinds: Vec<&str> = rows.iter().map(|r| r[1]).collect();
+    assert_eq!(kinds.first(), Some(&"home"));
+    assert_eq!(kinds.last(), Some(&"home"));
+    // Segments in program order: home, approach, stroke, retreat, home.
+    let mut order: Vec<&str> = kinds.clone();
+    order.dedup();
+    assert_eq!(order, ["home", "approach", "stroke", "retreat", "home"], "{order:?}");
+    // Home is the scene's home_deg = [0, 0, 0, 0, −30, 0], rail at 0 (columns 5.. are joints).
+    let home: Vec<f64> = rows[0][5..12].iter().map(|v| v.parse().unwrap()).collect();
+    let want = [0.0, 0.0, 0.0, 0.0, 0.0, (-30f64).to_radians(), 0.0];
+    assert!(home.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-6), "{home:?}");
+    // Every path pose is commanded once.
+    assert_eq!(rows.iter().filter(|r| !r[3].is_empty()).count(), 41);
+}
+
+#[test]
+fn strict_fails_a_path_driven_into_the_part_with_exit_code_3() {
+    let csv = front_stroke("").replace(",0.30,0,0,-1", ",-0.20,0,0,-1");
+    let (code, r, _) = execute_with(&csv, &["--strict"]);
+    assert_eq!(code, 3, "{r}");
+    assert_eq!(r["verdict"]["pass"], false, "{r}");
+    let reasons = r["verdict"]["reasons"].to_string();
+    assert!(reasons.contains("while painting"), "{reasons}");
+    // Without --strict the same run exits 0 and still says FAIL.
+    let (code, r, _) = execute_with(&csv, &[]);
+    assert_eq!((code, &r["verdict"]["pass"]), (0, &serde_json::Value::Bool(false)));
 }
 
 #[test]

@@ -9,6 +9,7 @@ use anyhow::Context;
 use clap::{Args, ValueEnum};
 use covsim::atomic_write::{write_atomically, write_json_atomically};
 use covsim::eval::{EvalMetrics, PathEvaluation, eval_metrics, evaluate_path};
+use covsim::report::program_csv::write_program_csv;
 use covsim::report::{comparison_rows, markdown_table, write_rrd, write_thickness_png};
 use covsim::scene::Scene;
 use covsim::sim::program::{ScenePart, load_part};
@@ -45,9 +46,13 @@ pub struct EvalArgs {
     /// DDIM steps K for --planner policy.
     #[arg(long, default_value_t = 100)]
     ddim_steps: usize,
-    /// Output folder (created): metrics.json, report.md, eval.rrd, thickness.png.
+    /// Output folder (created): metrics.json, report.md, eval.rrd, thickness.png, program.csv.
     #[arg(long)]
     out: PathBuf,
+    /// Exit with code 3 when the path's verdict is FAIL (see `covsim execute --strict`); the
+    /// verdict is in metrics.json either way.
+    #[arg(long)]
+    strict: bool,
 }
 
 fn expert(part: &ScenePart, scene: &Path) -> anyhow::Result<Trajectory> {
@@ -139,15 +144,18 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
     let md = a.out.join("report.md");
     write_atomically(&md, |w| write!(w, "{}", report_markdown(&a.scene, &metrics, &table, 2.0 * spec.target_um)))
         .with_context(|| md.display().to_string())?;
+    let program = a.out.join("program.csv");
+    write_program_csv(&program, &eval.run).with_context(|| program.display().to_string())?;
     println!("{table}");
     println!(
-        "wrote {}, {}, {} and {}",
+        "wrote {}, {}, {}, {} and {}",
         json.display(),
         md.display(),
         rrd.display(),
-        png.display()
+        png.display(),
+        program.display()
     );
-    Ok(())
+    super::conclude(&eval.run.report.verdict, a.strict)
 }
 
 fn report_markdown(scene: &Path, m: &EvalMetrics, table: &str, scale_max_um: f64) -> String {

@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Args;
 use covsim::atomic_write::{write_atomically, write_json_atomically};
+use covsim::report::program_csv::{joint_columns, write_program_csv};
 use covsim::scene::Scene;
 use covsim::sim::program::{ExecutionReport, ProgramRun, load_part, run_program};
 use covsim::trajectory::{PathFormat, read_path};
@@ -21,9 +22,13 @@ pub struct ExecuteArgs {
     /// Format of --path [default: from the extension].
     #[arg(long, value_enum)]
     path_format: Option<PathFormat>,
-    /// Output folder: executed.csv and report.json.
+    /// Output folder: program.csv (the commanded program), executed.csv and report.json.
     #[arg(long)]
     out: PathBuf,
+    /// Exit with code 3 when the verdict is FAIL (unreachable poses, collisions, failed
+    /// transitions, joint-limit events, transition speed overrun); without it the exit code is 0.
+    #[arg(long)]
+    strict: bool,
 }
 
 pub fn run(a: &ExecuteArgs) -> anyhow::Result<()> {
@@ -47,17 +52,20 @@ pub fn run(a: &ExecuteArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(&a.out).with_context(|| a.out.display().to_string())?;
     let csv = a.out.join("executed.csv");
     write_executed_csv(&csv, &run).with_context(|| csv.display().to_string())?;
+    let program = a.out.join("program.csv");
+    write_program_csv(&program, &run).with_context(|| program.display().to_string())?;
     let json = a.out.join("report.json");
     write_json_atomically(&json, &run.report).with_context(|| json.display().to_string())?;
     print_report(&run.report);
-    println!("wrote {} and {}", csv.display(), json.display());
-    Ok(())
+    println!("wrote {}, {} and {}", program.display(), csv.display(), json.display());
+    super::conclude(&run.report.verdict, a.strict)
 }
 
 fn write_executed_csv(path: &std::path::Path, run: &ProgramRun) -> std::io::Result<()> {
     let dof = run.execution.steps.first().map_or(0, |s| s.joints.len());
     write_atomically(path, |w| {
-        let joints: Vec<String> = (1..=dof).map(|i| format!("q{i}_rad")).collect();
+        let joints = joint_columns(&run.robot);
+        debug_assert_eq!(joints.len(), dof);
         writeln!(
             w,
             "time_s,{},x_m,y_m,z_m,dx,dy,dz,tracking_error_m",
@@ -99,7 +107,25 @@ fn print_report(r: &ExecutionReport) {
         ),
     );
     row("IK jumps", r.ik_jumps.to_string());
-    row("cycle time", format!("{:.1} s", r.cycle_time_s));
+    let c = &r.cycle;
+    row(
+        "cycle time",
+        format!(
+            "{:.1} s: home {:.1}, approach {:.1}, strokes {:.1}, retreat {:.1}, transitions {:.1}, turntable {:.1}",
+            r.cycle_time_s, c.home_s, c.approach_s, c.stroke_s, c.retreat_s, c.transition_s, c.turntable_wait_s
+        ),
+    );
+    let failed = r.failed_transitions;
+    row(
+        "transitions",
+        format!(
+            "{} planned in {:.2} s, {failed} without a collision-free route; max executed speed {:.0} mm/s (programmed {:.0})",
+            r.transitions.len(),
+            r.transition_planning_s,
+            r.max_transition_speed_mm_s,
+            r.transition_speed_mm_s
+        ),
+    );
     row(
         "slowed segments",
         format!(
@@ -119,8 +145,8 @@ fn print_report(r: &ExecutionReport) {
     row(
         "collisions",
         format!(
-            "{} checked steps ({} while painting), links {:?}",
-            r.collision_steps, r.collision_steps_painting, r.colliding_links
+            "{} checked steps ({} while painting, {} in inserted moves), links {:?}",
+            r.collision_steps, r.collision_steps_painting, r.collision_steps_program, r.colliding_links
         ),
     );
     row(

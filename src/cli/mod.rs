@@ -16,6 +16,33 @@ mod view;
 
 use clap::{Parser, Subcommand};
 
+/// A `--strict` run whose verdict is FAIL: `main` exits with code 3 for it.
+#[derive(Debug, thiserror::Error)]
+#[error("verdict FAIL (--strict): {reasons}")]
+pub struct VerdictFailed {
+    /// The reasons, joined.
+    pub reasons: String,
+}
+
+/// Prints a verdict; with `strict`, a FAIL becomes [`VerdictFailed`].
+pub(crate) fn conclude(verdict: &covsim::sim::Verdict, strict: bool) -> anyhow::Result<()> {
+    if verdict.pass {
+        println!("verdict: PASS");
+        return Ok(());
+    }
+    println!("verdict: FAIL");
+    for r in &verdict.reasons {
+        println!("  - {r}");
+    }
+    if strict {
+        return Err(VerdictFailed {
+            reasons: verdict.reasons.join("; "),
+        }
+        .into());
+    }
+    Ok(())
+}
+
 /// covsim plans spray-painting coverage paths and checks them.
 #[derive(Debug, Parser)]
 #[command(name = "covsim", version, about, long_about = None)]

@@ -2,6 +2,7 @@
 //! and the paper's tables from suites.
 
 pub mod paper_tables;
+pub mod program_csv;
 pub mod rrd;
 pub mod table;
 pub mod thickness_png;

@@ -9,4 +9,4 @@ mod timing;
 pub use collision::RobotCollider;
 pub use ik::{IkError, IkOptions, JointPath, solve_path, solve_pose};
 pub use model::{Joint, JointKind, LinkShape, RobotError, RobotModel, ShapeKind};
-pub use timing::{TimedPath, TimingOptions, time_parameterise};
+pub use timing::{TimedPath, TimingOptions, time_parameterise, time_parameterise_at_speeds};

@@ -60,6 +60,22 @@ pub fn time_parameterise(
     transition: &[bool],
     options: &TimingOptions,
 ) -> TimedPath {
+    let speeds: Vec<f64> = transition
+        .iter()
+        .map(|&t| if t { options.transition_speed_m_s } else { options.tcp_speed_m_s })
+        .collect();
+    time_parameterise_at_speeds(model, positions, tcp, &speeds, options)
+}
+
+/// [`time_parameterise`] with the programmed nozzle speed of every segment given (m/s; the
+/// options' TCP and transition speeds are not used).
+pub fn time_parameterise_at_speeds(
+    model: &RobotModel,
+    positions: &[Vec<f64>],
+    tcp: &[Point3<f64>],
+    speeds_m_s: &[f64],
+    options: &TimingOptions,
+) -> TimedPath {
     let n = positions.len();
     if n < 2 {
         return TimedPath {
@@ -73,14 +89,7 @@ pub fn time_parameterise(
         .map(|j| j.max_velocity * options.joint_speed_share)
         .collect();
     let nominal: Vec<f64> = (0..n - 1)
-        .map(|i| {
-            let v = if transition[i] {
-                options.transition_speed_m_s
-            } else {
-                options.tcp_speed_m_s
-            };
-            ((tcp[i + 1] - tcp[i]).norm() / v).max(MIN_SEGMENT_S)
-        })
+        .map(|i| ((tcp[i + 1] - tcp[i]).norm() / speeds_m_s[i]).max(MIN_SEGMENT_S))
         .collect();
     // Velocity limits: stretch each segment until every joint is within its limit.
     let mut dt: Vec<f64> = (0..n - 1)

@@ -260,10 +260,25 @@ pub struct MotionConfig {
     /// Acceleration limit of prismatic joints (a rail), mm/s².
     #[serde(default = "default_prismatic_acceleration")]
     pub prismatic_acceleration_mm_s2: f64,
+    /// Distance of the clearance point behind each stroke's first and last pose, along the
+    /// spray axis: the program approaches and retreats over it, mm.
+    #[serde(default = "default_clearance")]
+    pub clearance_mm: f64,
+    /// Nozzle speed of approaches and retreats, mm/s.
+    #[serde(default = "default_approach_speed")]
+    pub approach_speed_mm_s: f64,
 }
 
 fn default_prismatic_acceleration() -> f64 {
     1000.0
+}
+
+fn default_clearance() -> f64 {
+    150.0
+}
+
+fn default_approach_speed() -> f64 {
+    200.0
 }
 
 /// Simulation settings.
@@ -339,6 +354,8 @@ impl Default for Scene {
                 joint_speed_share: 0.8,
                 joint_acceleration_deg_s2: 300.0,
                 prismatic_acceleration_mm_s2: default_prismatic_acceleration(),
+                clearance_mm: default_clearance(),
+                approach_speed_mm_s: default_approach_speed(),
             },
             sim: SimConfig {
                 timestep_s: 0.002,
@@ -404,6 +421,8 @@ impl Scene {
                 "motion.prismatic_acceleration_mm_s2",
                 self.motion.prismatic_acceleration_mm_s2,
             ),
+            ("motion.clearance_mm", self.motion.clearance_mm),
+            ("motion.approach_speed_mm_s", self.motion.approach_speed_mm_s),
             ("film.target_um", self.film.target_um),
             ("film.max_edge_mm", self.film.max_edge_mm),
             ("film.deposition_interval_s", self.film.deposition_interval_s),
@@ -504,6 +523,8 @@ transition_speed_mm_s = {trans:?}     # nozzle speed between strokes
 joint_speed_share = {share:?}          # share of the URDF joint speed limits the program may use
 joint_acceleration_deg_s2 = {acc:?}  # acceleration limit, every revolute joint
 prismatic_acceleration_mm_s2 = {lin_acc:?}  # acceleration limit of prismatic joints (a rail)
+clearance_mm = {clear:?}            # approach and retreat over this distance along the spray axis
+approach_speed_mm_s = {appr:?}      # nozzle speed of approaches and retreats
 
 [sim]
 timestep_s = {dt:?}             # MuJoCo timestep
@@ -542,6 +563,8 @@ servo_damping_ratio = {zeta:?}     # damping ratio of every joint servo
         share = s.motion.joint_speed_share,
         acc = s.motion.joint_acceleration_deg_s2,
         lin_acc = s.motion.prismatic_acceleration_mm_s2,
+        clear = s.motion.clearance_mm,
+        appr = s.motion.approach_speed_mm_s,
         dt = s.sim.timestep_s,
         bw = s.sim.servo_bandwidth_hz,
         zeta = s.sim.servo_damping_ratio,

@@ -3,12 +3,15 @@
 
 mod cell;
 mod execute;
+pub mod motion;
 pub mod program;
+mod verdict;
 
 use std::path::PathBuf;
 
 pub use cell::{Cell, ServoOptions, build_cell};
 pub use execute::{ExecutedStep, Execution, execute};
+pub use verdict::{TRANSITION_SPEED_MARGIN, Verdict};
 
 /// An error building or running the simulation.
 #[derive(Debug, thiserror::Error)]

@@ -5,14 +5,17 @@
 use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
 use serde::Serialize;
 
+use super::motion::{
+    CollisionChecker, MotionOptions, RobotProgram, Route, SegmentKind, ShortClearance, TransitionReport,
+    build_program,
+};
+use super::verdict::Verdict;
 use super::{Execution, ServoOptions, SimError, build_cell, execute};
 use crate::dataset::Category;
 use crate::dataset::generate::{GenerateOptions, generate_part};
 use crate::dataset::layout::open_dataset;
 use crate::geometry::{MeshBvh, MeshReadOptions, TriMesh, read_mesh};
-use crate::robot::{
-    IkOptions, JointKind, RobotCollider, RobotModel, TimingOptions, solve_path, time_parameterise,
-};
+use crate::robot::{IkOptions, JointKind, RobotModel, TimingOptions, solve_path, time_parameterise_at_speeds};
 use crate::scene::{PartSource, Scene};
 use crate::trajectory::Trajectory;
 
@@ -98,9 +101,11 @@ pub struct ExecutionReport {
     pub unreachable_per_stroke: Vec<usize>,
     /// Poses where a joint jumped more than the IK's threshold.
     pub ik_jumps: usize,
-    /// Programmed duration, s (including turntable moves).
+    /// Programmed duration from home to home, s.
     pub cycle_time_s: f64,
-    /// Time spent waiting for the turntable, s.
+    /// The cycle time by segment kind.
+    pub cycle: CycleTime,
+    /// Time spent waiting for the turntable, s (also in `cycle`).
     pub turntable_wait_s: f64,
     /// Turntable angle of every stroke, degrees.
     pub turntable_angles_deg: Vec<f64>,
@@ -114,8 +119,23 @@ pub struct ExecutionReport {
     pub rms_tracking_error_m: f64,
     /// Simulation steps checked for collisions that had one.
     pub collision_steps: usize,
-    /// Of those, the steps while a stroke was painted (the rest are transitions between strokes).
+    /// Of those, the steps while a stroke was painted.
     pub collision_steps_painting: usize,
+    /// Of those, the steps of the moves the program inserted (home, approaches, retreats,
+    /// turntable waits, transitions).
+    pub collision_steps_program: usize,
+    /// The planned moves between strokes and from and to home.
+    pub transitions: Vec<TransitionReport>,
+    /// Moves with no collision-free route found.
+    pub failed_transitions: usize,
+    /// Time spent planning them, s.
+    pub transition_planning_s: f64,
+    /// Approaches and retreats shorter than the clearance (IK failed further out).
+    pub short_clearances: Vec<ShortClearance>,
+    /// Programmed nozzle speed of transitions and home moves, mm/s.
+    pub transition_speed_mm_s: f64,
+    /// The largest nozzle speed of the executed motion in transitions and home moves, mm/s.
+    pub max_transition_speed_mm_s: f64,
     /// Links that touched the part.
     pub colliding_links: Vec<String>,
     /// Steps with a joint outside its range.
@@ -129,6 +149,25 @@ pub struct ExecutionReport {
     pub sim_wall_s: f64,
     /// Simulated seconds per wall-clock second.
     pub real_time_factor: f64,
+    /// Whether the program is fit to deploy, and why not.
+    pub verdict: Verdict,
+}
+
+/// The programmed duration by segment kind, s.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct CycleTime {
+    /// Leaving home and going back.
+    pub home_s: f64,
+    /// Approaches.
+    pub approach_s: f64,
+    /// Painting.
+    pub stroke_s: f64,
+    /// Retreats.
+    pub retreat_s: f64,
+    /// Transitions between strokes.
+    pub transition_s: f64,
+    /// Waiting while the turntable turns.
+    pub turntable_wait_s: f64,
 }
 
 /// The executed program: the report, the per-step record and what is needed to place it in the
@@ -148,6 +187,10 @@ pub struct ProgramRun {
     pub pose_times_s: Vec<f64>,
     /// Planned joint positions of every pose.
     pub joint_path: Vec<Vec<f64>>,
+    /// The whole program: every commanded point from home to home.
+    pub program: RobotProgram,
+    /// Planned time of every commanded point, s.
+    pub program_times_s: Vec<f64>,
 }
 
 impl ProgramRun {
@@ -321,7 +364,23 @@ fn limit_excursions(robot: &RobotModel, execution: &Execution) -> Vec<(String, f
 /// Collision checks run on every this many simulation steps.
 const COLLISION_STRIDE: usize = 10;
 
-/// Executes `path` (part frame, metres, with spray directions) on `part` in `scene`.
+/// The angle of the part at time `t_s` of the program, and the kind of segment running then.
+fn segment_at(program: &RobotProgram, times_s: &[f64], t_s: f64) -> (SegmentKind, f64) {
+    let points = &program.points;
+    let j = times_s.partition_point(|&t| t <= t_s).clamp(1, points.len() - 1);
+    let (a, b) = (&points[j - 1], &points[j]);
+    if b.kind == SegmentKind::TurntableWait {
+        let span = (times_s[j] - times_s[j - 1]).max(1e-12);
+        let s = ((t_s - times_s[j - 1]) / span).clamp(0.0, 1.0);
+        (b.kind, a.turntable_rad + (b.turntable_rad - a.turntable_rad) * s)
+    } else {
+        (b.kind, b.turntable_rad)
+    }
+}
+
+/// Executes `path` (part frame, metres, with spray directions) on `part` in `scene`: the whole
+/// program from home to home ([`build_program`]), timed, run in MuJoCo and checked for
+/// collisions against the part as it stands at every checked step.
 pub fn run_program(
     scene: &Scene,
     part: &ScenePart,
@@ -332,11 +391,18 @@ pub fn run_program(
     let nozzle = NozzleTargets::new(scene, part, path)?;
     let (base, angles, targets) = (nozzle.base, &nozzle.angles, &nozzle.targets);
     let strokes = path.strokes();
-    let part_in_root_at = |angle: f64| nozzle.part_in_root_at(angle);
     let joints = solve_path(&robot, targets, &strokes, &home, &IkOptions::default());
-    let transitions: Vec<bool> = path.stroke_ids().windows(2).map(|w| w[0] != w[1]).collect();
-    let tcp: Vec<Point3<f64>> = targets.iter().map(|(p, _)| *p).collect();
+    let place = |angle: f64| {
+        let frame = nozzle.part_in_root_at(angle);
+        MeshBvh::new(&part.mesh.map_vertices(|p| frame * p))
+    };
+    let mut checker = CollisionChecker::new(&robot, &place);
     let m = &scene.motion;
+    let motion = MotionOptions {
+        clearance_m: m.clearance_mm * 1e-3,
+        ..Default::default()
+    };
+    let program = build_program(&robot, &mut checker, &home, targets, &joints.positions, &strokes, angles, &motion);
     let timing = TimingOptions {
         tcp_speed_m_s: m.tcp_speed_mm_s * 1e-3,
         transition_speed_m_s: m.transition_speed_mm_s * 1e-3,
@@ -344,20 +410,49 @@ pub fn run_program(
         joint_acceleration_rad_s2: m.joint_acceleration_deg_s2.to_radians(),
         prismatic_acceleration_m_s2: m.prismatic_acceleration_mm_s2 * 1e-3,
     };
-    let mut timed = time_parameterise(&robot, &joints.positions, &tcp, &transitions, &timing);
-    // The robot waits at the end of a stroke while the turntable turns to the next stroke's angle.
-    let mut turntable_s = 0.0;
+    let points = &program.points;
+    let speeds: Vec<f64> = points[1..]
+        .iter()
+        .map(|p| match p.kind {
+            SegmentKind::Stroke => timing.tcp_speed_m_s,
+            SegmentKind::Approach | SegmentKind::Retreat => m.approach_speed_mm_s * 1e-3,
+            SegmentKind::Home | SegmentKind::Transition | SegmentKind::TurntableWait => timing.transition_speed_m_s,
+        })
+        .collect();
+    let positions: Vec<Vec<f64>> = points.iter().map(|p| p.joints.clone()).collect();
+    let tcp: Vec<Point3<f64>> = points.iter().map(|p| p.nozzle.0).collect();
+    let mut timed = time_parameterise_at_speeds(&robot, &positions, &tcp, &speeds, &timing);
+    // The robot stands at a wait point while the turntable turns to the next stroke's angle.
     if let Some(t) = scene.part.turntable {
-        for (k, pair) in angles.windows(2).enumerate() {
-            let turn_s = (pair[1] - pair[0]).abs().to_degrees() / t.speed_deg_s;
-            let seg = strokes[k].end - 1;
-            let have = timed.times_s[seg + 1] - timed.times_s[seg];
-            if turn_s > have {
-                for time in &mut timed.times_s[seg + 1..] {
-                    *time += turn_s - have;
+        for j in 1..points.len() {
+            if points[j].kind == SegmentKind::TurntableWait {
+                let turn_s = (points[j].turntable_rad - points[j - 1].turntable_rad).abs().to_degrees() / t.speed_deg_s;
+                let have = timed.times_s[j] - timed.times_s[j - 1];
+                if turn_s > have {
+                    for time in &mut timed.times_s[j..] {
+                        *time += turn_s - have;
+                    }
                 }
-                turntable_s += turn_s - have;
             }
+        }
+    }
+    let times = &timed.times_s;
+    let mut cycle = CycleTime::default();
+    for j in 1..points.len() {
+        let d = times[j] - times[j - 1];
+        match points[j].kind {
+            SegmentKind::Home => cycle.home_s += d,
+            SegmentKind::Approach => cycle.approach_s += d,
+            SegmentKind::Stroke => cycle.stroke_s += d,
+            SegmentKind::Retreat => cycle.retreat_s += d,
+            SegmentKind::Transition => cycle.transition_s += d,
+            SegmentKind::TurntableWait => cycle.turntable_wait_s += d,
+        }
+    }
+    let mut pose_times_s = vec![0.0; path.len()];
+    for (p, &t) in points.iter().zip(times) {
+        if let Some(i) = p.pose {
+            pose_times_s[i] = t;
         }
     }
     let servo = ServoOptions {
@@ -366,40 +461,33 @@ pub fn run_program(
         damping_ratio: scene.sim.servo_damping_ratio,
     };
     let cell = build_cell(&scene.robot.urdf, &robot, &servo)?;
-    let execution = execute(&cell, &robot, &joints.positions, &timed.times_s, 0.5);
-    // One BVH per turntable angle used; each step is checked against the part as it stands then.
-    let mut meshes: Vec<(f64, MeshBvh)> = Vec::new();
-    for &a in angles {
-        if !meshes.iter().any(|(b, _)| *b == a) {
-            let frame = part_in_root_at(a);
-            meshes.push((a, MeshBvh::new(&part.mesh.map_vertices(|p| frame * p))));
-        }
-    }
-    let stroke_start_times: Vec<f64> = strokes.iter().map(|r| timed.times_s[r.start]).collect();
-    let collider = RobotCollider::new(&robot);
+    let execution = execute(&cell, &robot, &positions, times, 0.5);
     let mut colliding = std::collections::BTreeSet::new();
-    let mut collision_steps = 0;
-    let mut collision_steps_painting = 0;
+    let (mut collision_steps, mut collision_steps_painting, mut collision_steps_program) = (0, 0, 0);
     for step in execution.steps.iter().step_by(COLLISION_STRIDE) {
-        let stroke = stroke_start_times
-            .partition_point(|&t| t <= step.time_s)
-            .saturating_sub(1);
-        let angle = angles[stroke];
-        let part_mesh = &meshes
-            .iter()
-            .find(|(b, _)| *b == angle)
-            .expect("a BVH per angle")
-            .1;
-        let hits = collider.colliding_shapes(&robot, &step.joints, part_mesh);
+        let (kind, angle) = segment_at(&program, times, step.time_s);
+        let hits = checker.colliding_shapes(&step.joints, angle);
         if !hits.is_empty() {
             collision_steps += 1;
-            if step.time_s <= timed.times_s[strokes[stroke].end - 1] {
+            if kind == SegmentKind::Stroke {
                 collision_steps_painting += 1;
+            } else {
+                collision_steps_program += 1;
             }
             colliding.extend(hits.into_iter().map(|i| robot.shapes[i].link.clone()));
         }
     }
-    let report = ExecutionReport {
+    // The executed nozzle speed in the moves between strokes.
+    let mut max_transition_speed = 0.0f64;
+    for w in execution.steps.windows(2) {
+        let (kind, _) = segment_at(&program, times, w[1].time_s);
+        if matches!(kind, SegmentKind::Transition | SegmentKind::Home) {
+            let d = (w[1].nozzle.translation.vector - w[0].nozzle.translation.vector).norm();
+            max_transition_speed = max_transition_speed.max(d / (w[1].time_s - w[0].time_s).max(1e-12));
+        }
+    }
+    let failed_transitions = program.transitions.iter().filter(|t| t.route == Route::Failed).count();
+    let mut report = ExecutionReport {
         poses: path.len(),
         ik_success_rate: joints.success_rate(),
         unreachable_poses: joints.failures.len(),
@@ -416,29 +504,50 @@ pub fn run_program(
             .collect(),
         ik_jumps: joints.jumps.len(),
         cycle_time_s: timed.cycle_time_s(),
-        turntable_wait_s: turntable_s,
+        cycle,
+        turntable_wait_s: cycle.turntable_wait_s,
         turntable_angles_deg: angles.iter().map(|a| a.to_degrees()).collect(),
-        slowed_segments: timed.slowed.len(),
-        min_speed_share: timed.slowed.iter().map(|(_, s)| *s).fold(1.0, f64::min),
+        slowed_segments: timed
+            .slowed
+            .iter()
+            .filter(|(i, _)| points[i + 1].kind == SegmentKind::Stroke)
+            .count(),
+        min_speed_share: timed
+            .slowed
+            .iter()
+            .filter(|(i, _)| points[i + 1].kind == SegmentKind::Stroke)
+            .map(|(_, s)| *s)
+            .fold(1.0, f64::min),
         max_tracking_error_m: execution.max_tracking_error_m,
         rms_tracking_error_m: execution.rms_tracking_error_m,
         collision_steps,
         collision_steps_painting,
+        collision_steps_program,
+        transition_planning_s: program.transitions.iter().map(|t| t.planning_s).sum(),
+        transitions: program.transitions.clone(),
+        failed_transitions,
+        short_clearances: program.short_clearances.clone(),
+        transition_speed_mm_s: m.transition_speed_mm_s,
+        max_transition_speed_mm_s: max_transition_speed * 1e3,
         colliding_links: colliding.into_iter().collect(),
         joint_limit_events: execution.limit_events.len(),
         joint_limit_excursions: limit_excursions(&robot, &execution),
         sim_steps: execution.steps.len(),
         sim_wall_s: execution.wall_s,
         real_time_factor: execution.sim_duration_s / execution.wall_s.max(1e-9),
+        verdict: Verdict::default(),
     };
+    report.verdict = Verdict::of_execution(&report);
     let joint_path = joints.positions;
     Ok(ProgramRun {
         report,
         execution,
         base,
         robot,
-        pose_times_s: timed.times_s,
+        pose_times_s,
         joint_path,
         nozzle,
+        program_times_s: timed.times_s,
+        program,
     })
 }

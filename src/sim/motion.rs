@@ -1,0 +1,518 @@
+//! The robot program around a painting path, as a controller would run it: from home, for each
+//! stroke an approach along the spray axis from a clearance point, the stroke, a retreat along
+//! the spray axis, a wait at a safe pose while the turntable turns, a collision-checked
+//! joint-space transition to the next approach, and back home.
+//!
+//! Transitions are planned: the straight joint-space move is checked against the part (at the
+//! angle it stands at then) at every sampled configuration; where it collides, the move goes by
+//! way of home (and the turntable turns while the robot waits there). A transition with no
+//! collision-free route is kept as the straight move and reported.
+
+use std::time::Instant;
+
+use nalgebra::{Point3, Unit, Vector3};
+use serde::Serialize;
+
+use crate::geometry::MeshBvh;
+use crate::robot::{IkOptions, JointKind, RobotCollider, RobotModel, solve_pose};
+
+/// What the stretch of program ending at a point does.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SegmentKind {
+    /// Leaving home, or going back to it (the program's first point is home).
+    Home,
+    /// From a stroke's clearance point to its first pose, along the spray axis.
+    Approach,
+    /// Painting.
+    Stroke,
+    /// From a stroke's last pose back to its clearance point.
+    Retreat,
+    /// Standing still while the turntable turns.
+    TurntableWait,
+    /// A joint-space move between two strokes' clearance points.
+    Transition,
+}
+
+impl SegmentKind {
+    /// Its name in files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Home => "home",
+            Self::Approach => "approach",
+            Self::Stroke => "stroke",
+            Self::Retreat => "retreat",
+            Self::TurntableWait => "turntable_wait",
+            Self::Transition => "transition",
+        }
+    }
+}
+
+/// One commanded point of the program.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CommandedPoint {
+    /// Joint positions (rad, m for prismatic joints).
+    pub joints: Vec<f64>,
+    /// The segment that ends here.
+    pub kind: SegmentKind,
+    /// The stroke this point belongs to or leads to (the last stroke for the way home).
+    pub stroke: usize,
+    /// The path pose, for the poses of strokes.
+    pub pose: Option<usize>,
+    /// Nozzle position and spray axis (robot root frame): the target for path poses and
+    /// approach/retreat points, the forward kinematics elsewhere.
+    pub nozzle: (Point3<f64>, Unit<Vector3<f64>>),
+    /// Turntable angle when the robot reaches this point, rad.
+    pub turntable_rad: f64,
+}
+
+/// Settings of the moves the program inserts.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MotionOptions {
+    /// Distance of the clearance point behind a stroke's first and last nozzle pose, m.
+    pub clearance_m: f64,
+    /// Cartesian spacing of approach and retreat points, m.
+    pub cartesian_step_m: f64,
+    /// Largest revolute joint change between sampled configurations of a joint move, rad.
+    pub joint_step_rad: f64,
+    /// Largest prismatic joint change between sampled configurations, m.
+    pub prismatic_step_m: f64,
+    /// Turntable angle between the part placements checked while it turns, rad.
+    pub turntable_step_rad: f64,
+}
+
+impl Default for MotionOptions {
+    /// 150 mm clearance, approach and retreat points every 20 mm, joint moves sampled every
+    /// 1° (10 mm on a rail), the turning part checked every 10°.
+    fn default() -> Self {
+        Self {
+            clearance_m: 0.15,
+            cartesian_step_m: 0.02,
+            joint_step_rad: 1f64.to_radians(),
+            prismatic_step_m: 0.01,
+            turntable_step_rad: 10f64.to_radians(),
+        }
+    }
+}
+
+/// How a transition (or a move from or to home) was routed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Route {
+    /// The straight joint-space move.
+    Direct,
+    /// Back to home and from there (the turntable turns while the robot is home).
+    ViaHome,
+    /// Backing further out along the spray axis at one or both ends first.
+    BackedOut,
+    /// No collision-free route was found; the straight move is kept.
+    Failed,
+}
+
+/// One planned move between strokes (or from and to home).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TransitionReport {
+    /// The stroke it leaves (none: from home).
+    pub from_stroke: Option<usize>,
+    /// The stroke it goes to (none: to home).
+    pub to_stroke: Option<usize>,
+    /// The route taken.
+    pub route: Route,
+    /// Sampled configurations of the route that touch the part (0 unless it failed).
+    pub colliding_samples: usize,
+    /// Whether one of its ends (a stroke's clearance point, or home) touches the part itself, so
+    /// that no route can be free: the path, not the move, is at fault.
+    pub end_in_collision: bool,
+    /// Planning time, s.
+    pub planning_s: f64,
+}
+
+/// The whole program.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RobotProgram {
+    /// Every commanded point, from home to home.
+    pub points: Vec<CommandedPoint>,
+    /// The planned moves: home → first stroke, between strokes, last stroke → home.
+    pub transitions: Vec<TransitionReport>,
+    /// Approaches and retreats that stopped short of the clearance (IK failed further out).
+    pub short_clearances: Vec<ShortClearance>,
+}
+
+/// An approach or retreat shorter than the clearance asked for.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ShortClearance {
+    /// The stroke.
+    pub stroke: usize,
+    /// Which end: the approach (`true`) or the retreat.
+    pub approach: bool,
+    /// The clearance reached, m.
+    pub reached_m: f64,
+}
+
+/// Collision checks of joint configurations against the part at a turntable angle, with the
+/// meshes built once per angle.
+pub struct CollisionChecker<'a> {
+    robot: &'a RobotModel,
+    collider: RobotCollider,
+    placements: Vec<(f64, MeshBvh)>,
+    place: &'a dyn Fn(f64) -> MeshBvh,
+}
+
+impl<'a> CollisionChecker<'a> {
+    /// A checker of `robot` against the part placed by `place(angle)`.
+    pub fn new(robot: &'a RobotModel, place: &'a dyn Fn(f64) -> MeshBvh) -> Self {
+        Self {
+            robot,
+            collider: RobotCollider::new(robot),
+            placements: Vec::new(),
+            place,
+        }
+    }
+
+    /// Indices of the robot's shapes touching the part at `angle` in configuration `q`.
+    pub fn colliding_shapes(&mut self, q: &[f64], angle: f64) -> Vec<usize> {
+        // Angles are compared to a microradian so that repeated angles share their mesh.
+        let key = (angle * 1e6).round() / 1e6;
+        let i = match self.placements.iter().position(|(a, _)| *a == key) {
+            Some(i) => i,
+            None => {
+                self.placements.push((key, (self.place)(key)));
+                self.placements.len() - 1
+            }
+        };
+        self.collider.colliding_shapes(self.robot, q, &self.placements[i].1)
+    }
+
+    fn collides(&mut self, q: &[f64], angle: f64) -> bool {
+        !self.colliding_shapes(q, angle).is_empty()
+    }
+}
+
+/// Configurations strictly after `a` up to and including `b` on the straight joint-space line,
+/// no joint moving more than its step between neighbours.
+fn joint_line(robot: &RobotModel, a: &[f64], b: &[f64], options: &MotionOptions) -> Vec<Vec<f64>> {
+    let steps = robot
+        .joints
+        .iter()
+        .zip(a.iter().zip(b))
+        .map(|(j, (x, y))| {
+            let step = match j.kind {
+                JointKind::Revolute => options.joint_step_rad,
+                JointKind::Prismatic => options.prismatic_step_m,
+            };
+            ((y - x).abs() / step).ceil() as usize
+        })
+        .max()
+        .unwrap_or(0)
+        .max(1);
+    (1..=steps)
+        .map(|k| {
+            let s = k as f64 / steps as f64;
+            a.iter().zip(b).map(|(x, y)| x + (y - x) * s).collect()
+        })
+        .collect()
+}
+
+/// The turntable angles checked while it turns from `from` to `to` (both ends included).
+fn turning_angles(from: f64, to: f64, options: &MotionOptions) -> Vec<f64> {
+    let steps = ((to - from).abs() / options.turntable_step_rad).ceil().max(1.0) as usize;
+    (0..=steps).map(|k| from + (to - from) * k as f64 / steps as f64).collect()
+}
+
+/// The nozzle poses behind `target` along its spray axis, every `step` up to the clearance,
+/// solved by IK outward from `q` (each seeded by the previous). Stops where IK fails; returns
+/// the solved points nearest first and the clearance reached.
+fn clearance_line(
+    robot: &RobotModel,
+    target: &(Point3<f64>, Unit<Vector3<f64>>),
+    q: &[f64],
+    options: &MotionOptions,
+) -> (Vec<(Vec<f64>, (Point3<f64>, Unit<Vector3<f64>>))>, f64) {
+    let n = (options.clearance_m / options.cartesian_step_m).ceil().max(1.0) as usize;
+    let mut out = Vec::new();
+    let mut seed = q.to_vec();
+    let mut reached = 0.0;
+    for k in 1..=n {
+        let back = options.clearance_m * k as f64 / n as f64;
+        let pose = (target.0 - target.1.into_inner() * back, target.1);
+        match solve_pose(robot, &pose.0, &pose.1, &seed, &IkOptions::default()) {
+            Ok(sol) => {
+                seed = sol.clone();
+                out.push((sol, pose));
+                reached = back;
+            }
+            Err(_) => break,
+        }
+    }
+    (out, reached)
+}
+
+fn fk_nozzle(robot: &RobotModel, q: &[f64]) -> (Point3<f64>, Unit<Vector3<f64>>) {
+    let pose = robot.tool_pose(q);
+    (
+        Point3::from(pose.translation.vector),
+        Unit::new_normalize(pose.rotation * Vector3::x()),
+    )
+}
+
+/// Builds the program.
+///
+/// `targets` and `joints` are the nozzle targets and IK solutions of every path pose,
+/// `strokes` their ranges, `angles` the turntable angle of every stroke, `home` the home
+/// configuration.
+#[allow(clippy::too_many_arguments)]
+pub fn build_program(
+    robot: &RobotModel,
+    checker: &mut CollisionChecker,
+    home: &[f64],
+    targets: &[(Point3<f64>, Unit<Vector3<f64>>)],
+    joints: &[Vec<f64>],
+    strokes: &[std::ops::Range<usize>],
+    angles: &[f64],
+    options: &MotionOptions,
+) -> RobotProgram {
+    let mut points = vec![CommandedPoint {
+        joints: home.to_vec(),
+        kind: SegmentKind::Home,
+        stroke: 0,
+        pose: None,
+        nozzle: fk_nozzle(robot, home),
+        turntable_rad: angles.first().copied().unwrap_or(0.0),
+    }];
+    let mut transitions = Vec::new();
+    let mut short_clearances = Vec::new();
+    let push_line = |points: &mut Vec<CommandedPoint>, to: &[f64], kind: SegmentKind, stroke: usize, angle: f64| {
+        let from = points.last().expect("the program starts at home").joints.clone();
+        for q in joint_line(robot, &from, to, options) {
+            points.push(CommandedPoint {
+                nozzle: fk_nozzle(robot, &q),
+                joints: q,
+                kind,
+                stroke,
+                pose: None,
+                turntable_rad: angle,
+            });
+        }
+    };
+    for (k, range) in strokes.iter().enumerate() {
+        let angle = angles[k];
+        let (first, last) = (range.start, range.end - 1);
+        let (approach, reach_in) = clearance_line(robot, &targets[first], &joints[first], options);
+        let (retreat, reach_out) = clearance_line(robot, &targets[last], &joints[last], options);
+        for (reached_m, approach) in [(reach_in, true), (reach_out, false)] {
+            if reached_m + 1e-9 < options.clearance_m {
+                short_clearances.push(ShortClearance {
+                    stroke: k,
+                    approach,
+                    reached_m,
+                });
+            }
+        }
+        let entry = approach.last().map_or(joints[first].clone(), |(q, _)| q.clone());
+        // The move to this stroke's clearance point: from home, or from the previous stroke's.
+        let started = Instant::now();
+        let from_stroke = k.checked_sub(1);
+        let from = points.last().expect("the program starts at home").clone();
+        let kind = if k == 0 { SegmentKind::Home } else { SegmentKind::Transition };
+        // Candidate routes, cheapest first: straight; by way of home; backing further out along
+        // the spray axis at either end (2× and 4× the clearance) first.
+        let backed_out = |q: &[f64], pose: &(Point3<f64>, Unit<Vector3<f64>>), factor: f64| -> Option<(Vec<f64>, (Point3<f64>, Unit<Vector3<f64>>))> {
+            let far = MotionOptions { clearance_m: options.clearance_m * (factor - 1.0), ..*options };
+            let (line, reached) = clearance_line(robot, pose, q, &far);
+            (reached + 1e-9 >= far.clearance_m).then(|| line.last().cloned()).flatten()
+        };
+        let entry_pose = approach.last().map_or(targets[first], |(_, p)| *p);
+        let mut exits = vec![None];
+        let mut entries = vec![None];
+        for factor in [2.0, 4.0] {
+            if k > 0 {
+                exits.push(backed_out(&from.joints, &from.nozzle, factor));
+            }
+            entries.push(backed_out(&entry, &entry_pose, factor));
+        }
+        let mut chosen = None;
+        let mut direct_collisions = 0;
+        'search: for exit in &exits {
+            for enter in &entries {
+                for via_home in [false, true] {
+                    let mut waypoints: Vec<&[f64]> = vec![&from.joints];
+                    if let Some((q, _)) = exit {
+                        waypoints.push(q);
+                    }
+                    if via_home {
+                        waypoints.push(home);
+                    }
+                    if let Some((q, _)) = enter {
+                        waypoints.push(q);
+                    }
+                    waypoints.push(&entry);
+                    // The turn happens at the last waypoint but one (a backed-out entry counts
+                    // as the approach side).
+                    let turn_at = waypoints.len() - 2 - usize::from(enter.is_some());
+                    let hits = route_collisions(robot, checker, &waypoints, turn_at, from.turntable_rad, angle, options);
+                    if chosen.is_none() && exit.is_none() && enter.is_none() && !via_home {
+                        direct_collisions = hits;
+                    }
+                    if hits == 0 {
+                        chosen = Some((exit.clone(), via_home, enter.clone()));
+                        break 'search;
+                    }
+                }
+            }
+        }
+        let route = match &chosen {
+            None => Route::Failed,
+            Some((None, false, None)) => Route::Direct,
+            Some((_, true, _)) => Route::ViaHome,
+            Some(_) => Route::BackedOut,
+        };
+        let (exit, via_home, enter) = chosen.unwrap_or((None, false, None));
+        let from_angle = from.turntable_rad;
+        let mut legs: Vec<Vec<f64>> = Vec::new();
+        if let Some((q, _)) = &exit {
+            legs.push(q.clone());
+        }
+        if via_home {
+            legs.push(home.to_vec());
+        }
+        let turn_leg = legs.len();
+        if let Some((q, _)) = &enter {
+            legs.push(q.clone());
+        }
+        legs.push(entry.clone());
+        for (i, q) in legs.iter().enumerate() {
+            if i == turn_leg {
+                push_wait(&mut points, k, angle);
+            }
+            let a = if i < turn_leg { from_angle } else { angle };
+            push_line(&mut points, q, kind, k, a);
+        }
+        let colliding = if route == Route::Failed { direct_collisions } else { 0 };
+        let end_in_collision = route == Route::Failed
+            && (checker.collides(&from.joints, from_angle) || checker.collides(&entry, angle));
+        transitions.push(TransitionReport {
+            from_stroke,
+            to_stroke: Some(k),
+            route,
+            colliding_samples: colliding,
+            end_in_collision,
+            planning_s: started.elapsed().as_secs_f64(),
+        });
+        // Approach (farthest first), the stroke, the retreat.
+        for (q, pose) in approach.iter().rev().skip(1) {
+            points.push(point(q, SegmentKind::Approach, k, None, *pose, angle));
+        }
+        for i in range.clone() {
+            let kind = if i == first { SegmentKind::Approach } else { SegmentKind::Stroke };
+            points.push(point(&joints[i], kind, k, Some(i), targets[i], angle));
+        }
+        for (q, pose) in &retreat {
+            points.push(point(q, SegmentKind::Retreat, k, None, *pose, angle));
+        }
+    }
+    // Home again.
+    let last_stroke = strokes.len().saturating_sub(1);
+    let started = Instant::now();
+    let from = points.last().expect("home").joints.clone();
+    let angle = points.last().expect("home").turntable_rad;
+    let colliding = route_collisions(robot, checker, &[&from, home], 0, angle, angle, options);
+    push_line(&mut points, home, SegmentKind::Home, last_stroke, angle);
+    transitions.push(TransitionReport {
+        from_stroke: strokes.len().checked_sub(1),
+        to_stroke: None,
+        route: if colliding == 0 { Route::Direct } else { Route::Failed },
+        colliding_samples: colliding,
+        end_in_collision: colliding > 0 && (checker.collides(&from, angle) || checker.collides(home, angle)),
+        planning_s: started.elapsed().as_secs_f64(),
+    });
+    RobotProgram {
+        points,
+        transitions,
+        short_clearances,
+    }
+}
+
+fn point(
+    q: &[f64],
+    kind: SegmentKind,
+    stroke: usize,
+    pose: Option<usize>,
+    nozzle: (Point3<f64>, Unit<Vector3<f64>>),
+    angle: f64,
+) -> CommandedPoint {
+    CommandedPoint {
+        joints: q.to_vec(),
+        kind,
+        stroke,
+        pose,
+        nozzle,
+        turntable_rad: angle,
+    }
+}
+
+/// A wait at the last point while the turntable turns to `angle` (nothing when it is there).
+fn push_wait(points: &mut Vec<CommandedPoint>, stroke: usize, angle: f64) {
+    let last = points.last().expect("the program starts at home").clone();
+    if (last.turntable_rad - angle).abs() > 1e-12 {
+        points.push(CommandedPoint {
+            kind: SegmentKind::TurntableWait,
+            stroke,
+            pose: None,
+            turntable_rad: angle,
+            ..last
+        });
+    }
+}
+
+/// Colliding samples of a route through `waypoints`: the part stands at `from_angle` until the
+/// robot reaches waypoint `turn_at`, where it waits while the part turns to `to_angle`.
+fn route_collisions(
+    robot: &RobotModel,
+    checker: &mut CollisionChecker,
+    waypoints: &[&[f64]],
+    turn_at: usize,
+    from_angle: f64,
+    to_angle: f64,
+    options: &MotionOptions,
+) -> usize {
+    let mut colliding = turning_angles(from_angle, to_angle, options)
+        .into_iter()
+        .filter(|&a| checker.collides(waypoints[turn_at], a))
+        .count();
+    for (leg, pair) in waypoints.windows(2).enumerate() {
+        let angle = if leg < turn_at { from_angle } else { to_angle };
+        colliding += joint_line(robot, pair[0], pair[1], options)
+            .iter()
+            .filter(|q| checker.collides(q, angle))
+            .count();
+    }
+    colliding
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn joint_lines_respect_the_step_and_end_on_the_target() {
+        let robot = RobotModel::from_urdf(
+            &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("robots/irb6700_205_280.urdf"),
+            "nozzle",
+        )
+        .unwrap();
+        let options = MotionOptions::default();
+        let a = vec![0.0; 6];
+        let b = vec![0.5, -0.2, 0.1, 0.0, 0.3, 0.05];
+        let line = joint_line(&robot, &a, &b, &options);
+        assert_eq!(line.last().unwrap(), &b);
+        // 0.5 rad in 1° steps: 29 samples.
+        assert_eq!(line.len(), (0.5f64 / options.joint_step_rad).ceil() as usize);
+        let mut previous = a.clone();
+        for q in &line {
+            let step = q.iter().zip(&previous).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+            assert!(step <= options.joint_step_rad + 1e-12);
+            previous = q.clone();
+        }
+        assert_eq!(turning_angles(0.0, std::f64::consts::FRAC_PI_2, &options).len(), 10);
+    }
+}
