@@ -128,3 +128,40 @@ fn view_says_how_to_install_the_viewer_or_names_the_missing_log() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("no rerun log"), "{err}");
 }
+
+/// `--strict`: the demo raster passes; the same raster pushed 0.3 m along its spray axis (the
+/// nozzle 5 cm beyond the panel's surface, the gun through the panel) fails with exit code 3 and
+/// its reasons in metrics.json.
+#[test]
+fn strict_passes_the_demo_raster_and_fails_it_driven_through_the_panel() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |path: &str, out: &str| {
+        let out = dir.path().join(out);
+        let o = covsim(&["eval", "--scene", &demo("panel.toml"), "--path", path, "--strict", "--out", out.to_str().unwrap()]);
+        let m: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+        (o.status.code(), m)
+    };
+    let (code, m) = run(&demo("panel_raster.txt"), "good");
+    assert_eq!(code, Some(0), "{}", m["execution"]["report"]["verdict"]);
+    assert_eq!(m["execution"]["report"]["verdict"]["pass"], true);
+    let csv = dir.path().join("raster.csv");
+    let o = covsim(&["path", "convert", "--in", &demo("panel_raster.txt"), "--out", csv.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    let mut pushed = format!("{}\n", lines.next().unwrap());
+    for line in lines {
+        let v: Vec<f64> = line.split(',').map(|x| x.parse().unwrap()).collect();
+        let p: Vec<String> = (0..3).map(|i| format!("{}", v[i] + 0.3 * v[i + 3])).collect();
+        pushed += &format!("{},{},{},{},{},{}\n", p.join(","), v[3], v[4], v[5], v[6], "");
+    }
+    let pushed = pushed.replace(",\n", "\n");
+    let bad = dir.path().join("through.csv");
+    std::fs::write(&bad, pushed).unwrap();
+    let (code, m) = run(bad.to_str().unwrap(), "bad");
+    assert_eq!(code, Some(3), "{}", m["execution"]["report"]["verdict"]);
+    let verdict = &m["execution"]["report"]["verdict"];
+    assert_eq!(verdict["pass"], false);
+    assert!(verdict["reasons"].to_string().contains("collision"), "{verdict}");
+}
