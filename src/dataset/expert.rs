@@ -7,7 +7,11 @@
 //! space is free (outside the part). Deposit points lie on the surface; the spray direction is
 //! against the surface normal, tilted towards the gun side (+z) when the nozzle would otherwise
 //! sit inside the part (narrow cavities, pane edges), and on horizontal faces (tops, bottoms) by
-//! at least `horizontal_tilt_deg` so that an arm in front can reach over and under. Regions are
+//! at least `horizontal_tilt_deg` so that an arm in front can reach over and under. The gun
+//! and wrist behind the nozzle ([`GunBody`], the robot's collision shapes) must stay out of
+//! the part too: a region's direction is searched over tilts and sideways rolls until the body
+//! is free at its probes, and poses where it still is not are left out (the stroke is split
+//! there) rather than sprayed through the part. Regions are
 //! painted in a fixed order
 //! (front, top, right, bottom, left, back; outermost plane first; then top to bottom, left to
 //! right), so the order is consistent across the parts of a category.
@@ -17,6 +21,7 @@ use std::cmp::Ordering;
 use nalgebra::{Point3, Vector3};
 
 use super::{Category, CellGrid, PlanarRegion};
+use crate::geometry::MeshBvh;
 use crate::trajectory::{Trajectory, resample_equal_arc_length};
 
 /// Options of the expert planner.
@@ -35,6 +40,47 @@ pub struct ExpertOptions {
     /// Least tilt of the spray towards the gun side on horizontal faces (tops and bottoms, normal
     /// ±y), degrees: a painter reaches over or under a hung part at an angle, not straight down.
     pub horizontal_tilt_deg: f64,
+    /// The gun and wrist behind the nozzle, kept out of the part (none: only the nozzle and the
+    /// spray line are checked, the planner before issue 13).
+    pub gun_body: Option<GunBody>,
+}
+
+/// The gun and the wrist behind the nozzle along the spray axis, as cylinders of a radius
+/// between two distances behind the nozzle (m).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GunBody {
+    /// (from, to, radius) behind the nozzle, m.
+    pub sections: [(f64, f64, f64); 3],
+    /// The body must also be free this far back along the spray axis: the robot program
+    /// approaches and retreats over it (a scene's `motion.clearance_mm`, 150 by default), m.
+    pub approach_m: f64,
+}
+
+impl Default for GunBody {
+    /// The shipped robots' shapes (robots/irb6700_205_280*.urdf): the gun, a 50 mm-radius
+    /// cylinder 0.03–0.33 m behind the nozzle; the flange, 100 mm radius at 0.33–0.36 m; the
+    /// wrist, a 120 mm sphere 0.55 m behind (as a cylinder 0.43–0.67 m).
+    fn default() -> Self {
+        Self {
+            sections: [(0.0, 0.33, 0.05), (0.33, 0.36, 0.10), (0.43, 0.67, 0.12)],
+            approach_m: 0.15,
+        }
+    }
+}
+
+impl GunBody {
+    /// Whether the body of a gun whose nozzle is at `nozzle`, spraying along `spray` (unit),
+    /// stays out of the part (its surface `part`): each section as a capsule, stretched back
+    /// by the approach, tested exactly against the mesh as the execution's collision check does.
+    fn is_free(&self, part: &MeshBvh, nozzle: &Point3<f64>, spray: &Vector3<f64>) -> bool {
+        let back = -spray;
+        self.sections.iter().all(|&(from, to, radius)| {
+            let (a, b) = (nozzle + back * from, nozzle + back * (to + self.approach_m));
+            let f = |p: Point3<f64>| parry3d::math::Vector::new(p.x as f32, p.y as f32, p.z as f32);
+            let capsule = parry3d::shape::Capsule::new(f(a), f(b), radius as f32);
+            !part.intersects(&capsule, &nalgebra::Isometry3::identity()) && !part.contains(&nalgebra::center(&a, &b))
+        })
+    }
 }
 
 impl Default for ExpertOptions {
@@ -46,6 +92,7 @@ impl Default for ExpertOptions {
             overshoot_m: 0.05,
             pose_spacing_normalised: 0.05,
             horizontal_tilt_deg: 45.0,
+            gun_body: Some(GunBody::default()),
         }
     }
 }
@@ -106,6 +153,7 @@ fn is_free(solid: &CellGrid, a: &Point3<f64>, b: &Point3<f64>) -> bool {
 /// One region's stroke: its corner points (before resampling) and one spray direction.
 fn region_stroke(
     solid: &CellGrid,
+    surface: Option<&MeshBvh>,
     region: &PlanarRegion,
     options: &ExpertOptions,
 ) -> (Vec<Point3<f64>>, Vector3<f64>) {
@@ -167,15 +215,41 @@ fn region_stroke(
     } else {
         0.0
     };
-    let towards_nozzle = TILTS_DEG
+    let free_at = |w: &Vector3<f64>| {
+        probes.iter().all(|p| {
+            is_free(solid, p, &(p + w * options.standoff_m))
+                && options
+                    .gun_body
+                    .zip(surface)
+                    .is_none_or(|(body, part)| body.is_free(part, &(p + w * options.standoff_m), &-w))
+        })
+    };
+    let towards_gun = TILTS_DEG
         .iter()
         .take(if tilt_possible { TILTS_DEG.len() } else { 1 })
-        .map(|&t| spray_from(t.max(least_tilt)))
-        .find(|w| {
-            probes
-                .iter()
-                .all(|p| is_free(solid, p, &(p + w * options.standoff_m)))
-        })
+        .map(|&t| spray_from(t.max(least_tilt)));
+    // With the gun body checked, sideways rolls too: the spray tilted within the region's plane
+    // as well as towards the gun side.
+    let (ua, va) = ((region.axis + 1) % 3, (region.axis + 2) % 3);
+    let sideways: Vec<Vector3<f64>> = if options.gun_body.is_some() {
+        let mut out = Vec::new();
+        for &t in &TILTS_DEG[1..] {
+            for axis in [ua, va] {
+                for sign in [1.0, -1.0] {
+                    let mut side = Vector3::zeros();
+                    side[axis] = sign;
+                    let t = t.max(least_tilt).to_radians();
+                    out.push((n * t.cos() + (side + GUN_SIDE).normalize() * t.sin()).normalize());
+                }
+            }
+        }
+        out
+    } else {
+        Vec::new()
+    };
+    let towards_nozzle = towards_gun
+        .chain(sideways)
+        .find(|w| w.dot(&n) > 0.0 && free_at(w))
         .unwrap_or_else(|| {
             spray_from(if tilt_possible {
                 TILTS_DEG[TILTS_DEG.len() - 1]
@@ -187,24 +261,64 @@ fn region_stroke(
 }
 
 /// The expert path for a part of `category` (its solid in metres, part frame): one stroke per
-/// planar region in painting order, resampled to equal spacing.
+/// planar region in painting order, resampled to equal spacing; with a gun body, poses where it
+/// would be in the part are left out and their stroke split there.
 pub fn plan_expert_path(
     solid: &CellGrid,
     category: Category,
     options: &ExpertOptions,
 ) -> Trajectory {
+    plan_expert(solid, category, options).0
+}
+
+/// [`plan_expert_path`] and the number of poses left out because the gun body would be in the
+/// part.
+pub fn plan_expert(solid: &CellGrid, category: Category, options: &ExpertOptions) -> (Trajectory, usize) {
     let mut regions = solid.planar_regions();
     regions.sort_by(painting_order);
+    // The part's surface for the gun body's tests (coarse triangles: the solid is rectilinear).
+    let surface = options.gun_body.map(|_| MeshBvh::new(&solid.to_mesh(1.0)));
     let (mut points, mut directions, mut strokes) = (Vec::new(), Vec::new(), Vec::new());
     for (id, region) in regions.iter().enumerate() {
-        let (p, d) = region_stroke(solid, region, options);
+        let (p, d) = region_stroke(solid, surface.as_ref(), region, options);
         directions.extend(std::iter::repeat_n(d, p.len()));
         strokes.extend(std::iter::repeat_n(id as u32, p.len()));
         points.extend(p);
     }
     let raw = Trajectory::new(points, Some(directions), strokes)
         .expect("finite raster of a finite solid");
-    resample_equal_arc_length(&raw, options.pose_spacing_normalised * category.scale_m())
+    let path = resample_equal_arc_length(&raw, options.pose_spacing_normalised * category.scale_m());
+    let (Some(body), Some(surface)) = (options.gun_body, surface.as_ref()) else {
+        return (path, 0);
+    };
+    let dirs = path.directions().expect("the expert's paths have directions");
+    let (mut kept_points, mut kept_dirs, mut kept_strokes) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut stroke, mut previous): (u32, Option<(u32, usize)>) = (0, None);
+    let mut left_out = 0;
+    for (i, (p, d)) in path.points().iter().zip(dirs).enumerate() {
+        let nozzle = p - d.into_inner() * options.standoff_m;
+        if !body.is_free(surface, &nozzle, &d.into_inner()) {
+            left_out += 1;
+            continue;
+        }
+        let id = path.stroke_ids()[i];
+        // A new stroke where the region changes or poses were left out in between.
+        match previous {
+            Some((last_id, last_i)) if last_id == id && last_i + 1 == i => {}
+            Some(_) => stroke += 1,
+            None => {}
+        }
+        previous = Some((id, i));
+        kept_points.push(*p);
+        kept_dirs.push(d.into_inner());
+        kept_strokes.push(stroke);
+    }
+    // A part with no free pose at all keeps the unchecked path: the execution's collision check
+    // then reports it (a trajectory cannot be empty).
+    match Trajectory::new(kept_points, Some(kept_dirs), kept_strokes) {
+        Ok(kept) => (kept, left_out),
+        Err(_) => (path, 0),
+    }
 }
 
 #[cfg(test)]

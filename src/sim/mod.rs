@@ -5,6 +5,7 @@ mod cell;
 mod execute;
 pub mod motion;
 pub mod program;
+pub mod rrt;
 mod verdict;
 
 use std::path::PathBuf;

@@ -4,15 +4,17 @@
 //! joint-space transition to the next approach, and back home.
 //!
 //! Transitions are planned: the straight joint-space move is checked against the part (at the
-//! angle it stands at then) at every sampled configuration; where it collides, the move goes by
-//! way of home (and the turntable turns while the robot waits there). A transition with no
-//! collision-free route is kept as the straight move and reported.
+//! angle it stands at then) at every sampled configuration; where it collides, the move backs
+//! further out along the spray axis, goes by way of home (the turntable turns while the robot
+//! waits there), or, failing those, follows a path RRT-Connect found in joint space. A
+//! transition with no collision-free route is kept as the straight move and reported.
 
 use std::time::Instant;
 
 use nalgebra::{Point3, Unit, Vector3};
 use serde::Serialize;
 
+use super::rrt::{RrtOptions, rrt_connect};
 use crate::geometry::MeshBvh;
 use crate::robot::{IkOptions, JointKind, RobotCollider, RobotModel, solve_pose};
 
@@ -105,6 +107,9 @@ pub enum Route {
     ViaHome,
     /// Backing further out along the spray axis at one or both ends first.
     BackedOut,
+    /// Found by RRT-Connect in joint space (from the retreat's end, or from home when the
+    /// turning part would hit the robot there).
+    Sampled,
     /// No collision-free route was found; the straight move is kept.
     Failed,
 }
@@ -360,7 +365,34 @@ pub fn build_program(
                 }
             }
         }
+        // None of the waypoint routes is free: RRT-Connect from where the robot waits for the
+        // turn (the retreat's end, or home if the turning part hits it there) to the entry.
+        // (waypoints before the turn, waypoints after it), the start excluded.
+        let mut sampled: Option<(Vec<Vec<f64>>, Vec<Vec<f64>>)> = None;
+        if chosen.is_none() {
+            let bounds: Vec<(f64, f64)> = robot
+                .joints
+                .iter()
+                .map(|j| (j.lower.max(-std::f64::consts::PI), j.upper.min(std::f64::consts::PI)))
+                .collect();
+            let plan = |checker: &mut CollisionChecker, a: &[f64], b: &[f64], at: f64| {
+                let edge_free = |x: &[f64], y: &[f64]| joint_line(robot, x, y, options).iter().all(|q| !checker.collides(q, at));
+                rrt_connect(a, b, &bounds, edge_free, &RrtOptions::default()).map(|p| p[1..].to_vec())
+            };
+            let turning_free = |checker: &mut CollisionChecker, q: &[f64]| {
+                turning_angles(from.turntable_rad, angle, options).into_iter().all(|a| !checker.collides(q, a))
+            };
+            if turning_free(checker, &from.joints) {
+                sampled = plan(checker, &from.joints, &entry, angle).map(|after| (Vec::new(), after));
+            } else if turning_free(checker, home) {
+                // Home first, with the part still at its old angle; it turns while the robot is home.
+                if let Some(before) = plan(checker, &from.joints, home, from.turntable_rad) {
+                    sampled = plan(checker, home, &entry, angle).map(|after| (before, after));
+                }
+            }
+        }
         let route = match &chosen {
+            None if sampled.is_some() => Route::Sampled,
             None => Route::Failed,
             Some((None, false, None)) => Route::Direct,
             Some((_, true, _)) => Route::ViaHome,
@@ -369,17 +401,24 @@ pub fn build_program(
         let (exit, via_home, enter) = chosen.unwrap_or((None, false, None));
         let from_angle = from.turntable_rad;
         let mut legs: Vec<Vec<f64>> = Vec::new();
-        if let Some((q, _)) = &exit {
-            legs.push(q.clone());
+        let turn_leg;
+        if let Some((before, after)) = &sampled {
+            legs.extend(before.iter().cloned());
+            turn_leg = legs.len();
+            legs.extend(after.iter().cloned());
+        } else {
+            if let Some((q, _)) = &exit {
+                legs.push(q.clone());
+            }
+            if via_home {
+                legs.push(home.to_vec());
+            }
+            turn_leg = legs.len();
+            if let Some((q, _)) = &enter {
+                legs.push(q.clone());
+            }
+            legs.push(entry.clone());
         }
-        if via_home {
-            legs.push(home.to_vec());
-        }
-        let turn_leg = legs.len();
-        if let Some((q, _)) = &enter {
-            legs.push(q.clone());
-        }
-        legs.push(entry.clone());
         for (i, q) in legs.iter().enumerate() {
             if i == turn_leg {
                 push_wait(&mut points, k, angle);

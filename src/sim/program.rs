@@ -124,6 +124,8 @@ pub struct ExecutionReport {
     /// Of those, the steps of the moves the program inserted (home, approaches, retreats,
     /// turntable waits, transitions).
     pub collision_steps_program: usize,
+    /// Collision steps by the kind of segment running then.
+    pub collision_steps_by_segment: std::collections::BTreeMap<String, usize>,
     /// The planned moves between strokes and from and to home.
     pub transitions: Vec<TransitionReport>,
     /// Moves with no collision-free route found.
@@ -464,11 +466,13 @@ pub fn run_program(
     let execution = execute(&cell, &robot, &positions, times, 0.5);
     let mut colliding = std::collections::BTreeSet::new();
     let (mut collision_steps, mut collision_steps_painting, mut collision_steps_program) = (0, 0, 0);
+    let mut collision_steps_by_segment = std::collections::BTreeMap::new();
     for step in execution.steps.iter().step_by(COLLISION_STRIDE) {
         let (kind, angle) = segment_at(&program, times, step.time_s);
         let hits = checker.colliding_shapes(&step.joints, angle);
         if !hits.is_empty() {
             collision_steps += 1;
+            *collision_steps_by_segment.entry(kind.name().to_string()).or_insert(0) += 1;
             if kind == SegmentKind::Stroke {
                 collision_steps_painting += 1;
             } else {
@@ -523,6 +527,7 @@ pub fn run_program(
         collision_steps,
         collision_steps_painting,
         collision_steps_program,
+        collision_steps_by_segment,
         transition_planning_s: program.transitions.iter().map(|t| t.planning_s).sum(),
         transitions: program.transitions.clone(),
         failed_transitions,
