@@ -377,7 +377,8 @@ pub fn build_program(
                 .collect();
             let plan = |checker: &mut CollisionChecker, a: &[f64], b: &[f64], at: f64| {
                 let edge_free = |x: &[f64], y: &[f64]| joint_line(robot, x, y, options).iter().all(|q| !checker.collides(q, at));
-                rrt_connect(a, b, &bounds, edge_free, &RrtOptions::default()).map(|p| p[1..].to_vec())
+                let path = rrt_connect(a, b, &bounds, edge_free, &RrtOptions::default())?;
+                Some(smoothed(robot, checker, &path, at, options)[1..].to_vec())
             };
             let turning_free = |checker: &mut CollisionChecker, q: &[f64]| {
                 turning_angles(from.turntable_rad, angle, options).into_iter().all(|a| !checker.collides(q, a))
@@ -501,6 +502,30 @@ fn push_wait(points: &mut Vec<CommandedPoint>, stroke: usize, angle: f64) {
             ..last
         });
     }
+}
+
+/// A sampled route densified to the joint step and its corners rounded: passes of
+/// q ← (q₋ + 2q + q₊)/4 over the inner samples, each kept only while every sample stays free. The
+/// servo follows a rounded path more closely (the executed motion cuts sharp corners) and
+/// without the nozzle overshooting its programmed speed there.
+fn smoothed(robot: &RobotModel, checker: &mut CollisionChecker, path: &[Vec<f64>], angle: f64, options: &MotionOptions) -> Vec<Vec<f64>> {
+    let mut dense = vec![path[0].clone()];
+    for pair in path.windows(2) {
+        dense.extend(joint_line(robot, &pair[0], &pair[1], options));
+    }
+    for _ in 0..30 {
+        let mut next = dense.clone();
+        for i in 1..dense.len() - 1 {
+            for (j, v) in next[i].iter_mut().enumerate() {
+                *v = 0.25 * (dense[i - 1][j] + 2.0 * dense[i][j] + dense[i + 1][j]);
+            }
+        }
+        if next.iter().any(|q| checker.collides(q, angle)) {
+            break;
+        }
+        dense = next;
+    }
+    dense
 }
 
 /// Colliding samples of a route through `waypoints`: the part stands at `from_angle` until the

@@ -363,6 +363,12 @@ fn limit_excursions(robot: &RobotModel, execution: &Execution) -> Vec<(String, f
         .collect()
 }
 
+/// Share of the transition speed at which joint-space moves (transitions, home) are timed: the
+/// servo lags where the nozzle speeds up out of a retreat and then overshoots its reference by
+/// up to 13 % (measured on the shipped scenes), so the executed motion keeps within the
+/// programmed speed only with this headroom.
+const JOINT_MOVE_SPEED_SHARE: f64 = 0.85;
+
 /// Collision checks run on every this many simulation steps.
 const COLLISION_STRIDE: usize = 10;
 
@@ -418,7 +424,9 @@ pub fn run_program(
         .map(|p| match p.kind {
             SegmentKind::Stroke => timing.tcp_speed_m_s,
             SegmentKind::Approach | SegmentKind::Retreat => m.approach_speed_mm_s * 1e-3,
-            SegmentKind::Home | SegmentKind::Transition | SegmentKind::TurntableWait => timing.transition_speed_m_s,
+            SegmentKind::Home | SegmentKind::Transition | SegmentKind::TurntableWait => {
+                timing.transition_speed_m_s * JOINT_MOVE_SPEED_SHARE
+            }
         })
         .collect();
     let positions: Vec<Vec<f64>> = points.iter().map(|p| p.joints.clone()).collect();
