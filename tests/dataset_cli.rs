@@ -130,7 +130,9 @@ fn expert_meets_the_quality_bar_and_info_summarises() {
         .collect();
     assert_eq!(rows.len(), 24);
     for r in &rows {
-        assert!(r["overlap_coverage"].as_f64().unwrap() >= 0.99, "{r}");
+        // 0.98, not 1: the gun-aware expert leaves out poses where the gun or wrist would be in
+        // the part (measured: one shelf of these 24 at 98.5 %, every other part ≥ 99.7 %).
+        assert!(r["overlap_coverage"].as_f64().unwrap() >= 0.98, "{r}");
         assert!(r["area_coverage"].as_f64().unwrap() >= 0.97, "{r}");
         assert_eq!(r["deposit_points_inside"], 0, "{r}");
     }

@@ -121,7 +121,7 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
         .map(|r| evaluate(&scene, &part, r, "reference", &a.scene))
         .transpose()?;
     let spec = scene.film.spec();
-    let metrics = eval_metrics(
+    let mut metrics = eval_metrics(
         &part,
         &source,
         &path,
@@ -131,6 +131,14 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
         scene.film.max_edge_mm,
     )
     .with_context(|| source.clone())?;
+    // The verdict: the execution's, and the film's requirements of the scene.
+    let verdict = metrics.execution.report.verdict.clone().with_film(
+        metrics.paint.coverage.absolute,
+        metrics.paint.coverage.in_spec,
+        scene.film.min_coverage,
+        scene.film.min_in_spec,
+    );
+    metrics.execution.report.verdict = verdict;
     let json = a.out.join("metrics.json");
     write_json_atomically(&json, &metrics).with_context(|| json.display().to_string())?;
     let png = a.out.join("thickness.png");
@@ -155,7 +163,7 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
         png.display(),
         program.display()
     );
-    super::conclude(&eval.run.report.verdict, a.strict)
+    super::conclude(&metrics.execution.report.verdict, a.strict)
 }
 
 fn report_markdown(scene: &Path, m: &EvalMetrics, table: &str, scale_max_um: f64) -> String {

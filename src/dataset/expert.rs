@@ -150,6 +150,17 @@ fn is_free(solid: &CellGrid, a: &Point3<f64>, b: &Point3<f64>) -> bool {
     (1..=8).all(|s| !solid.contains(&(a + (b - a) * (f64::from(s) / 8.0))))
 }
 
+/// [`is_free`] sampled every millimetre near `a` and every 5 mm beyond: a spray line tilted
+/// towards a thin wall must not jump it.
+fn is_free_densely(solid: &CellGrid, a: &Point3<f64>, b: &Point3<f64>) -> bool {
+    let length = (b - a).norm();
+    let near = (1..=10).map(|k| 1e-3 * f64::from(k));
+    let far = (1..=(length / 5e-3).floor() as usize).map(|k| 5e-3 * k as f64);
+    near.chain(far)
+        .filter(|&s| s <= length)
+        .all(|s| !solid.contains(&(a + (b - a) * (s / length.max(1e-12)))))
+}
+
 /// One region's stroke: its corner points (before resampling) and one spray direction.
 fn region_stroke(
     solid: &CellGrid,
@@ -217,7 +228,8 @@ fn region_stroke(
     };
     let free_at = |w: &Vector3<f64>| {
         probes.iter().all(|p| {
-            is_free(solid, p, &(p + w * options.standoff_m))
+            let line_free = if options.gun_body.is_some() { is_free_densely } else { is_free };
+            line_free(solid, p, &(p + w * options.standoff_m))
                 && options
                     .gun_body
                     .zip(surface)
@@ -297,7 +309,7 @@ pub fn plan_expert(solid: &CellGrid, category: Category, options: &ExpertOptions
     let mut left_out = 0;
     for (i, (p, d)) in path.points().iter().zip(dirs).enumerate() {
         let nozzle = p - d.into_inner() * options.standoff_m;
-        if !body.is_free(surface, &nozzle, &d.into_inner()) {
+        if !body.is_free(surface, &nozzle, &d.into_inner()) || !is_free_densely(solid, p, &nozzle) {
             left_out += 1;
             continue;
         }

@@ -216,6 +216,12 @@ pub struct FilmConfig {
     pub deposition_interval_s: f64,
     /// Film snapshots kept for the log.
     pub snapshots: usize,
+    /// The verdict of `covsim eval` fails below this thickness-based coverage (share of the
+    /// area with at least `threshold_um`); none: no requirement.
+    pub min_coverage: Option<f64>,
+    /// The verdict fails below this share of the area within target ± tolerance; none: no
+    /// requirement.
+    pub min_in_spec: Option<f64>,
 }
 
 impl Default for FilmConfig {
@@ -229,6 +235,8 @@ impl Default for FilmConfig {
             max_edge_mm: 15.0,
             deposition_interval_s: 0.01,
             snapshots: 60,
+            min_coverage: None,
+            min_in_spec: None,
         }
     }
 }
@@ -441,6 +449,13 @@ impl Scene {
                 format!("must be in (0, 1], got {}", self.motion.joint_speed_share),
             );
         }
+        for (key, share) in [("film.min_coverage", self.film.min_coverage), ("film.min_in_spec", self.film.min_in_spec)] {
+            if let Some(v) = share
+                && !(0.0..=1.0).contains(&v)
+            {
+                return invalid(key, format!("must be a share in [0, 1], got {v}"));
+            }
+        }
         if let Err((key, message)) = self.gun.spray_gun().validate() {
             return invalid(gun_key(key), message);
         }
@@ -516,6 +531,8 @@ relative_threshold = {rel:?}     # relative coverage threshold, share of the tar
 max_edge_mm = {edge:?}           # the part is refined to this edge length for deposition
 deposition_interval_s = {interval:?}  # paint is deposited from the executed nozzle pose this often
 snapshots = {snapshots}               # film snapshots in the rerun log
+# min_coverage = 0.95             # eval's verdict fails below this coverage (share of the area ≥ threshold_um)
+# min_in_spec = 0.8               # eval's verdict fails below this share of the area within target ± tolerance
 
 [motion]
 tcp_speed_mm_s = {tcp:?}            # nozzle speed along strokes

@@ -80,4 +80,20 @@ impl Verdict {
         }
         v
     }
+
+    /// Adds the film's requirements (a scene's `film.min_coverage` and `film.min_in_spec`) to
+    /// this verdict, given the film's coverage and in-spec shares.
+    pub fn with_film(mut self, coverage: f64, in_spec: f64, min_coverage: Option<f64>, min_in_spec: Option<f64>) -> Self {
+        if let Some(min) = min_coverage
+            && coverage < min
+        {
+            self.fail(format!("film coverage {:.1} % below the scene's minimum {:.1} %", 100.0 * coverage, 100.0 * min));
+        }
+        if let Some(min) = min_in_spec
+            && in_spec < min
+        {
+            self.fail(format!("film in spec on {:.1} % of the area, below the scene's minimum {:.1} %", 100.0 * in_spec, 100.0 * min));
+        }
+        self
+    }
 }
