@@ -206,7 +206,7 @@ mod tests {
             .zip(&theirs)
             .map(|(a, b)| (a - b).abs())
             .fold(0.0f32, f32::max);
-        // Measured 2.3e-6. Normalised tokens lie in [−1, 1]; the forward passes agree to ~1e-6 and each chunk's
+        // Measured 2.3e-6 (the 1500-step model), 6.3e-7 (15000 steps). Normalised tokens lie in [−1, 1]; the forward passes agree to ~1e-6 and each chunk's
         // history carries the difference on, so 1e-4 over 3 chunks × 10 steps is generous and
         // still far below anything visible (1e-4 normalised ≈ 0.1 mm on a part).
         eprintln!("largest token difference {worst:.2e}");
