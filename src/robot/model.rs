@@ -35,6 +35,45 @@ pub enum RobotError {
         /// Its type.
         kind: String,
     },
+    /// A joint whose limits, axis or origin cannot move a robot.
+    #[error("{path}: joint '{joint}': {problem}", path = path.display())]
+    BadJoint {
+        /// The file.
+        path: PathBuf,
+        /// The joint.
+        joint: String,
+        /// What is wrong with it.
+        problem: String,
+    },
+    /// The joints from the tool link up to the root come back to a link already passed.
+    #[error("{path}: the joints form a cycle through link '{link}'", path = path.display())]
+    Cycle {
+        /// The file.
+        path: PathBuf,
+        /// A link on the cycle.
+        link: String,
+    },
+}
+
+/// Why a joint cannot be used, if it cannot: finite origin, a non-zero finite axis, and for
+/// limited joints finite limits with lower ≤ upper; a positive finite velocity limit.
+fn joint_problem(j: &urdf_rs::Joint, continuous: bool) -> Option<String> {
+    let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+    if !finite(&*j.origin.xyz) || !finite(&*j.origin.rpy) {
+        return Some("its origin is not finite".into());
+    }
+    let axis = *j.axis.xyz;
+    if !finite(&axis) || axis.iter().map(|a| a * a).sum::<f64>() < 1e-24 {
+        return Some(format!("its axis {axis:?} is not a direction"));
+    }
+    let (lower, upper, velocity) = (j.limit.lower, j.limit.upper, j.limit.velocity);
+    if !continuous && !(lower.is_finite() && upper.is_finite() && lower <= upper) {
+        return Some(format!("limits lower = {lower}, upper = {upper} must be finite with lower ≤ upper"));
+    }
+    if !(velocity.is_finite() && velocity > 0.0) {
+        return Some(format!("velocity limit {velocity} must be positive"));
+    }
+    None
 }
 
 /// How a joint moves.
@@ -179,7 +218,11 @@ impl RobotModel {
         // Walk from the tool up to the root through each link's parent joint.
         let mut chain = Vec::new();
         let mut link = tool_link.to_string();
+        let mut passed = std::collections::HashSet::new();
         while let Some(j) = robot.joints.iter().find(|j| j.child.link == link) {
+            if !passed.insert(link.clone()) {
+                return Err(RobotError::Cycle { path: path.into(), link });
+            }
             chain.push(j.clone());
             link = j.parent.link.clone();
         }
@@ -214,6 +257,13 @@ impl RobotModel {
                 }
             };
             let continuous = matches!(j.joint_type, urdf_rs::JointType::Continuous);
+            if let Some(problem) = joint_problem(j, continuous) {
+                return Err(RobotError::BadJoint {
+                    path: path.into(),
+                    joint: j.name.clone(),
+                    problem,
+                });
+            }
             let [ax, ay, az] = *j.axis.xyz;
             joints.push(Joint {
                 name: j.name.clone(),
@@ -326,5 +376,56 @@ impl RobotModel {
             jac.fixed_view_mut::<3, 1>(3, i).copy_from(&ang);
         }
         jac
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn shipped() -> String {
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("robots/irb6700_205_280.urdf")).unwrap()
+    }
+
+    fn load(text: &str) -> Result<RobotModel, RobotError> {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("r.urdf");
+        std::fs::write(&path, text).unwrap();
+        RobotModel::from_urdf(&path, "nozzle")
+    }
+
+    /// Limits that cannot bound a joint are errors naming the joint, not panics later in IK or
+    /// timing (issue 15).
+    #[test]
+    fn bad_joint_limits_are_named() {
+        let good = shipped();
+        let first = r#"lower="-2.9670597283903604" upper="2.9670597283903604" velocity="1.7453292519943295""#;
+        assert!(good.contains(first));
+        for (bad, want) in [
+            (r#"lower="nan" upper="2.9670597283903604" velocity="1.7453292519943295""#, "lower ≤ upper"),
+            (r#"lower="3.0" upper="2.9670597283903604" velocity="1.7453292519943295""#, "lower ≤ upper"),
+            (r#"lower="-2.9670597283903604" upper="2.9670597283903604" velocity="0""#, "velocity"),
+        ] {
+            let err = load(&good.replacen(first, bad, 1)).unwrap_err();
+            let message = err.to_string();
+            assert!(matches!(err, RobotError::BadJoint { .. }) && message.contains("joint_1") && message.contains(want), "{message}");
+        }
+        assert!(load(&good).is_ok());
+    }
+
+    /// A chain whose parents loop back is an error, not an endless walk.
+    #[test]
+    fn a_joint_cycle_is_an_error() {
+        let good = shipped();
+        // Make the base link a child of the tool's link: the walk up from the tool never ends.
+        let cyclic = good.replacen(
+            "</robot>",
+            r#"<joint name="loop" type="fixed"><parent link="nozzle"/><child link="base_link"/></joint></robot>"#,
+            1,
+        );
+        match load(&cyclic) {
+            Err(RobotError::Cycle { .. }) => {}
+            other => panic!("{:?}", other.map(|r| r.joints.len())),
+        }
     }
 }
