@@ -28,6 +28,16 @@ pub(super) fn parse(bytes: &[u8]) -> Result<RawPath, ParseError> {
             "expected 3, 4, 6 or 7 columns (x y z [dx dy dz] [stroke]), found {cols}"
         )));
     }
+    // The header's shape must fit in the file before anything is allocated for it.
+    if let npyz::DType::Plain(t) = npy.dtype() {
+        let needed = rows.checked_mul(cols).and_then(|n| n.checked_mul(t.size_field() as u64));
+        if needed.is_none_or(|n| n > bytes.len() as u64) {
+            return Err(ParseError::whole(format!(
+                "the header's shape [{rows}, {cols}] needs more data than the file's {} bytes",
+                bytes.len()
+            )));
+        }
+    }
     let data: Vec<f64> = match npy.dtype() {
         npyz::DType::Plain(t) if t.size_field() == 4 && t.type_char() == npyz::TypeChar::Float => {
             npyz::NpyFile::new(bytes)

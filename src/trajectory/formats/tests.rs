@@ -137,6 +137,14 @@ fn bad_paths_give_located_errors() {
     );
     assert!(error("partial.csv", b"x,y,z,dx\n1,2,3,4\n").contains("dx, dy, dz"));
     assert!(error("bad.npy", b"\x93NUMPY garbage").contains("invalid NPY"));
+    // A header whose shape multiplies past usize (issue 15: it aborted with a capacity overflow).
+    let header = "{'descr': '<f8', 'fortran_order': False, 'shape': (4611686018427387904, 6), }";
+    let mut npy = b"\x93NUMPY\x01\x00".to_vec();
+    let padded = format!("{header:<117}\n");
+    npy.extend_from_slice(&(padded.len() as u16).to_le_bytes());
+    npy.extend_from_slice(padded.as_bytes());
+    let e = error("huge.npy", &npy);
+    assert!(e.contains("needs more data"), "{e}");
     assert!(error("path.json", b"{}").contains("unknown path format"));
     let e = read_path(std::path::Path::new("/nonexistent/trajectory.txt"), None)
         .unwrap_err()
