@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use super::config::PolicyConfig;
 use super::denoiser::{Denoiser, Network};
 use super::schedule::NoiseSchedule;
-use super::tokens::TokenNormalizer;
+use super::tokens::{TOKEN_DIM, TokenNormalizer};
 
 /// What training recorded about the model.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -86,6 +86,20 @@ impl Policy {
     pub fn load(dir: &Path) -> Result<Self, PolicyError> {
         let config: PolicyConfig = read_json(&dir.join("config.json"))?;
         let normalizer: TokenNormalizer = read_json(&dir.join("normalizer.json"))?;
+        let normalizer_path = dir.join("normalizer.json");
+        let channels_ok = |v: &[f32]| v.len() == TOKEN_DIM && v.iter().all(|x| x.is_finite());
+        if !(channels_ok(&normalizer.min) && channels_ok(&normalizer.max))
+            || normalizer.min.iter().zip(&normalizer.max).any(|(a, b)| a > b)
+        {
+            return Err(PolicyError::File {
+                path: normalizer_path,
+                message: format!(
+                    "min and max need {TOKEN_DIM} finite values each with min ≤ max (found {} and {})",
+                    normalizer.min.len(),
+                    normalizer.max.len()
+                ),
+            });
+        }
         let meta: PolicyMeta = read_json(&dir.join("meta.json"))?;
         let weights = dir.join("model.safetensors");
         if !weights.is_file() {
@@ -127,5 +141,48 @@ impl Policy {
             meta,
             denoiser,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A copy of the shipped model folder with `file` replaced by `edit` of its text.
+    fn broken(file: &str, edit: impl Fn(&str) -> String) -> (tempfile::TempDir, String) {
+        let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/covdiff");
+        let dir = tempfile::tempdir().unwrap();
+        for f in ["config.json", "normalizer.json", "meta.json", "model.safetensors"] {
+            std::fs::copy(shipped.join(f), dir.path().join(f)).unwrap();
+        }
+        let text = std::fs::read_to_string(shipped.join(file)).unwrap();
+        std::fs::write(dir.path().join(file), edit(&text)).unwrap();
+        let message = match Policy::load(dir.path()) {
+            Ok(_) => String::new(),
+            Err(e) => e.to_string(),
+        };
+        (dir, message)
+    }
+
+    /// Settings a model cannot run with are errors naming the file (issue 15: these panicked or
+    /// hung in planning).
+    #[test]
+    fn inconsistent_model_folders_are_named_errors() {
+        let (_d, e) = broken("config.json", |t| t.replace("\"chunk_tokens\": 16", "\"chunk_tokens\": 0"));
+        assert!(e.contains("config.json") && e.contains("chunk_tokens"), "{e}");
+        let (_d, e) = broken("config.json", |t| t.replace("\"diffusion_steps\": 100", "\"diffusion_steps\": 0"));
+        assert!(e.contains("config.json") && e.contains("diffusion_steps"), "{e}");
+        let (_d, e) = broken("config.json", |t| t.replace("\"spacing\": 0.05", "\"spacing\": 0.0"));
+        assert!(e.contains("config.json") && e.contains("spacing"), "{e}");
+        let (_d, e) = broken("config.json", |t| t.replace("\"geometry_dim\": 64", "\"geometry_dim\": 32"));
+        assert!(e.contains("model.safetensors") && e.contains("shape"), "{e}");
+        let (_d, e) = broken("normalizer.json", |t| {
+            let mut v: serde_json::Value = serde_json::from_str(t).unwrap();
+            v["min"].as_array_mut().unwrap().pop();
+            v.to_string()
+        });
+        assert!(e.contains("normalizer.json") && e.contains("28"), "{e}");
+        let (_d, e) = broken("config.json", |t| t.to_string());
+        assert!(e.is_empty(), "the unchanged copy loads: {e}");
     }
 }
