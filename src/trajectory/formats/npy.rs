@@ -9,8 +9,30 @@ use npyz::WriterBuilder;
 use super::{ParseError, RawPath, parse_stroke};
 use crate::trajectory::Trajectory;
 
+/// The element count the header's `'shape': (…)` declares, in u128 so that no shape overflows;
+/// `None` when the header has no readable shape (npyz then reports what is wrong).
+fn declared_elements(bytes: &[u8]) -> Option<u128> {
+    let end = bytes.iter().take(65_536).position(|&b| b == b'\n')?;
+    let header = String::from_utf8_lossy(&bytes[..end]);
+    let start = header.find("'shape'")?;
+    let open = start + header[start..].find('(')?;
+    let close = open + header[open..].find(')')?;
+    header[open + 1..close]
+        .split(',')
+        .map(str::trim)
+        .filter(|d| !d.is_empty())
+        .try_fold(1u128, |n, d| n.checked_mul(d.parse::<u128>().ok()?))
+}
+
 pub(super) fn parse(bytes: &[u8]) -> Result<RawPath, ParseError> {
     let bad = |e: io::Error| ParseError::whole(format!("invalid NPY: {e}"));
+    // Checked before npyz reads the header: it multiplies the shape in usize.
+    if declared_elements(bytes).is_some_and(|n| n > bytes.len() as u128) {
+        return Err(ParseError::whole(format!(
+            "the header's shape needs more data than the file's {} bytes",
+            bytes.len()
+        )));
+    }
     let npy = npyz::NpyFile::new(bytes).map_err(bad)?;
     let shape = npy.shape().to_vec();
     if npy.order() != npyz::Order::C {
