@@ -114,7 +114,7 @@ impl Policy {
             message,
         };
         let network = Network::new(&config);
-        if config.chunk_tokens == 0 || config.chunk_tokens % network.time_multiple() != 0 {
+        if config.chunk_tokens == 0 || !config.chunk_tokens.is_multiple_of(network.time_multiple()) {
             return Err(invalid(format!(
                 "chunk_tokens {} must be a positive multiple of {} (2 to the number of U-Net levels minus one)",
                 config.chunk_tokens,

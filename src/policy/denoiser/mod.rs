@@ -160,7 +160,7 @@ impl Network {
     pub fn forward(&self, params: &[f32], x: &[f32], steps: &[f32], geometry: &[f32], history: &[f32]) -> Vec<f32> {
         let batch = steps.len();
         let time = x.len() / (batch.max(1) * TOKEN_DIM);
-        assert!(time % self.time_multiple == 0, "chunks of {time} tokens: need a multiple of {}", self.time_multiple);
+        assert!(time.is_multiple_of(self.time_multiple), "chunks of {time} tokens: need a multiple of {}", self.time_multiple);
         let (per_x, gd) = (TOKEN_DIM * time, self.geometry_dim);
         parallel::map_ranges(&parallel::inference_shards(batch), |r| {
             let (y, _) = self.forward_shard(
@@ -190,7 +190,7 @@ impl Network {
         let started = Instant::now();
         let chunks = batch.steps.len();
         let time = batch.noisy.len() / (chunks * TOKEN_DIM);
-        assert!(time % self.time_multiple == 0, "chunks of {time} tokens: need a multiple of {}", self.time_multiple);
+        assert!(time.is_multiple_of(self.time_multiple), "chunks of {time} tokens: need a multiple of {}", self.time_multiple);
         assert_eq!(grads.sum.len(), self.layout.len(), "gradient buffers of this network");
         let (gd, per_x) = (self.geometry_dim, TOKEN_DIM * time);
         let per_part = batch.points.len() / batch.parts.max(1);

@@ -52,7 +52,7 @@ pub(super) fn parse(bytes: &[u8]) -> Result<RawPath, ParseError> {
     }
     // The header's shape must fit in the file before anything is allocated for it.
     if let npyz::DType::Plain(t) = npy.dtype() {
-        let needed = rows.checked_mul(cols).and_then(|n| n.checked_mul(t.size_field() as u64));
+        let needed = rows.checked_mul(cols).and_then(|n| n.checked_mul(t.size_field()));
         if needed.is_none_or(|n| n > bytes.len() as u64) {
             return Err(ParseError::whole(format!(
                 "the header's shape [{rows}, {cols}] needs more data than the file's {} bytes",
