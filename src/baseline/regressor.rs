@@ -189,8 +189,8 @@ pub fn train_regressor(
     let varmap = VarMap::new();
     let net = RegressorNet::new(config, VarBuilder::from_varmap(&varmap, DType::F32, &device)).map_err(ctx("building"))?;
     let vars = FlatVars::new(&varmap);
-    vars.set(&vars.layout().initial_values(options.seed)).map_err(ctx("initialising"))?;
-    let mut params = vars.values().map_err(ctx("initialising"))?;
+    let mut params = vars.layout().initial_values(options.seed);
+    vars.set(&params).map_err(ctx("initialising"))?;
     let mut adam = AdamW::new(params.len(), options.learning_rate, 0.0);
     let targets: Vec<Vec<Vec<f32>>> = parts.iter().map(|p| target_segments(p, config.poses_per_segment)).collect();
     let mut rng = ChaCha8Rng::seed_from_u64(options.seed.wrapping_add(1));

@@ -445,17 +445,7 @@ pub fn run(options: &PolicyBenchOptions, progress: impl Fn(&str) + Sync) -> Resu
         .threads
         .iter()
         .zip(phases)
-        .map(|(&t, p)| {
-            (
-                t,
-                PhaseTimes {
-                    pointnet_forward_s: p.pointnet_forward_s * per_step,
-                    chunks_s: p.chunks_s * per_step,
-                    pointnet_backward_s: p.pointnet_backward_s * per_step,
-                    gradient_sum_s: p.gradient_sum_s * per_step,
-                },
-            )
-        })
+        .map(|(&t, p)| (t, p.scaled(per_step)))
         .collect();
     Ok(PolicyBenchReport {
         phases,

@@ -275,17 +275,7 @@ fn region_stroke(
 /// The expert path for a part of `category` (its solid in metres, part frame): one stroke per
 /// planar region in painting order, resampled to equal spacing; with a gun body, poses where it
 /// would be in the part are left out and their stroke split there.
-pub fn plan_expert_path(
-    solid: &CellGrid,
-    category: Category,
-    options: &ExpertOptions,
-) -> Trajectory {
-    plan_expert(solid, category, options).0
-}
-
-/// [`plan_expert_path`] and the number of poses left out because the gun body would be in the
-/// part.
-pub fn plan_expert(solid: &CellGrid, category: Category, options: &ExpertOptions) -> (Trajectory, usize) {
+pub fn plan_expert_path(solid: &CellGrid, category: Category, options: &ExpertOptions) -> Trajectory {
     let mut regions = solid.planar_regions();
     regions.sort_by(painting_order);
     // The part's surface for the gun body's tests (coarse triangles: the solid is rectilinear).
@@ -301,16 +291,14 @@ pub fn plan_expert(solid: &CellGrid, category: Category, options: &ExpertOptions
         .expect("finite raster of a finite solid");
     let path = resample_equal_arc_length(&raw, options.pose_spacing_normalised * category.scale_m());
     let (Some(body), Some(surface)) = (options.gun_body, surface.as_ref()) else {
-        return (path, 0);
+        return path;
     };
     let dirs = path.directions().expect("the expert's paths have directions");
     let (mut kept_points, mut kept_dirs, mut kept_strokes) = (Vec::new(), Vec::new(), Vec::new());
     let (mut stroke, mut previous): (u32, Option<(u32, usize)>) = (0, None);
-    let mut left_out = 0;
     for (i, (p, d)) in path.points().iter().zip(dirs).enumerate() {
         let nozzle = p - d.into_inner() * options.standoff_m;
         if !body.is_free(surface, &nozzle, &d.into_inner()) || !is_free_densely(solid, p, &nozzle) {
-            left_out += 1;
             continue;
         }
         let id = path.stroke_ids()[i];
@@ -327,10 +315,7 @@ pub fn plan_expert(solid: &CellGrid, category: Category, options: &ExpertOptions
     }
     // A part with no free pose at all keeps the unchecked path: the execution's collision check
     // then reports it (a trajectory cannot be empty).
-    match Trajectory::new(kept_points, Some(kept_dirs), kept_strokes) {
-        Ok(kept) => (kept, left_out),
-        Err(_) => (path, 0),
-    }
+    Trajectory::new(kept_points, Some(kept_dirs), kept_strokes).unwrap_or(path)
 }
 
 #[cfg(test)]

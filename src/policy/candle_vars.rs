@@ -35,12 +35,6 @@ impl FlatVars {
         &self.layout
     }
 
-    /// The current values.
-    pub fn values(&self) -> Result<Vec<f32>> {
-        let map: HashMap<String, Tensor> = self.vars.iter().map(|(n, v)| (n.clone(), v.as_tensor().clone())).collect();
-        self.layout.from_tensors(&map, "").map_err(param_error)
-    }
-
     /// Sets every variable from `values`.
     pub fn set(&self, values: &[f32]) -> Result<()> {
         let tensors = self.layout.to_tensors(values, "")?;

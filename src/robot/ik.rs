@@ -291,7 +291,7 @@ pub fn solve_path(
                 .joints
                 .iter()
                 .map(|j| {
-                    let (lo, hi) = (j.lower.max(-std::f64::consts::PI), j.upper.min(std::f64::consts::PI));
+                    let (lo, hi) = j.sampling_range();
                     rng.random_range(lo..hi)
                 })
                 .collect();

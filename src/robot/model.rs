@@ -105,6 +105,14 @@ pub struct Joint {
     pub max_velocity: f64,
 }
 
+impl Joint {
+    /// The range random configurations are drawn from: its limits, a continuous or wider
+    /// revolute joint cut to one turn (−π, π].
+    pub fn sampling_range(&self) -> (f64, f64) {
+        (self.lower.max(-std::f64::consts::PI), self.upper.min(std::f64::consts::PI))
+    }
+}
+
 /// A primitive collision shape of a link (URDF `<collision>`; meshes are not supported).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum ShapeKind {

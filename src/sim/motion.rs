@@ -16,7 +16,7 @@ use serde::Serialize;
 
 use super::rrt::{RrtOptions, rrt_connect};
 use crate::geometry::MeshBvh;
-use crate::robot::{IkOptions, JointKind, RobotCollider, RobotModel, solve_pose};
+use crate::robot::{IkOptions, Joint, JointKind, RobotCollider, RobotModel, solve_pose};
 
 /// What the stretch of program ending at a point does.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -276,27 +276,14 @@ pub fn build_program(
     angles: &[f64],
     options: &MotionOptions,
 ) -> RobotProgram {
-    let mut points = vec![CommandedPoint {
-        joints: home.to_vec(),
-        kind: SegmentKind::Home,
-        stroke: 0,
-        pose: None,
-        nozzle: fk_nozzle(robot, home),
-        turntable_rad: angles.first().copied().unwrap_or(0.0),
-    }];
+    let start_angle = angles.first().copied().unwrap_or(0.0);
+    let mut points = vec![point(home, SegmentKind::Home, 0, None, fk_nozzle(robot, home), start_angle)];
     let mut transitions = Vec::new();
     let mut short_clearances = Vec::new();
     let push_line = |points: &mut Vec<CommandedPoint>, to: &[f64], kind: SegmentKind, stroke: usize, angle: f64| {
         let from = points.last().expect("the program starts at home").joints.clone();
         for q in joint_line(robot, &from, to, options) {
-            points.push(CommandedPoint {
-                nozzle: fk_nozzle(robot, &q),
-                joints: q,
-                kind,
-                stroke,
-                pose: None,
-                turntable_rad: angle,
-            });
+            points.push(point(&q, kind, stroke, None, fk_nozzle(robot, &q), angle));
         }
     };
     for (k, range) in strokes.iter().enumerate() {
@@ -370,11 +357,7 @@ pub fn build_program(
         // (waypoints before the turn, waypoints after it), the start excluded.
         let mut sampled: Option<(Vec<Vec<f64>>, Vec<Vec<f64>>)> = None;
         if chosen.is_none() {
-            let bounds: Vec<(f64, f64)> = robot
-                .joints
-                .iter()
-                .map(|j| (j.lower.max(-std::f64::consts::PI), j.upper.min(std::f64::consts::PI)))
-                .collect();
+            let bounds: Vec<(f64, f64)> = robot.joints.iter().map(Joint::sampling_range).collect();
             let plan = |checker: &mut CollisionChecker, a: &[f64], b: &[f64], at: f64| {
                 let edge_free = |x: &[f64], y: &[f64]| joint_line(robot, x, y, options).iter().all(|q| !checker.collides(q, at));
                 let path = rrt_connect(a, b, &bounds, edge_free, &RrtOptions::default())?;

@@ -499,6 +499,13 @@ pub fn run_program(
         }
     }
     let failed_transitions = program.transitions.iter().filter(|t| t.route == Route::Failed).count();
+    // Slowed segments of strokes only: the inserted moves are timed by joint limits by design.
+    let slowed_strokes: Vec<f64> = timed
+        .slowed
+        .iter()
+        .filter(|(i, _)| points[i + 1].kind == SegmentKind::Stroke)
+        .map(|(_, share)| *share)
+        .collect();
     let mut report = ExecutionReport {
         poses: path.len(),
         ik_success_rate: joints.success_rate(),
@@ -519,17 +526,8 @@ pub fn run_program(
         cycle,
         turntable_wait_s: cycle.turntable_wait_s,
         turntable_angles_deg: angles.iter().map(|a| a.to_degrees()).collect(),
-        slowed_segments: timed
-            .slowed
-            .iter()
-            .filter(|(i, _)| points[i + 1].kind == SegmentKind::Stroke)
-            .count(),
-        min_speed_share: timed
-            .slowed
-            .iter()
-            .filter(|(i, _)| points[i + 1].kind == SegmentKind::Stroke)
-            .map(|(_, s)| *s)
-            .fold(1.0, f64::min),
+        slowed_segments: slowed_strokes.len(),
+        min_speed_share: slowed_strokes.iter().copied().fold(1.0, f64::min),
         max_tracking_error_m: execution.max_tracking_error_m,
         rms_tracking_error_m: execution.rms_tracking_error_m,
         collision_steps,

@@ -11,11 +11,6 @@
 use super::matmul::{Operand, matmul};
 use super::params::{Scope, Slot};
 
-/// Runs `f(row index, row)` on every `width`-long row of `data`.
-pub(crate) fn for_rows(data: &mut [f32], width: usize, mut f: impl FnMut(usize, &mut [f32])) {
-    data.chunks_mut(width).enumerate().for_each(|(i, row)| f(i, row));
-}
-
 /// Adds the column sums of `rows` (row-major, `sums.len()` columns) to `sums`.
 fn add_column_sums(sums: &mut [f32], rows: &[f32]) {
     for row in rows.chunks(sums.len()) {
@@ -128,7 +123,7 @@ impl LayerNorm {
         debug_assert_eq!(rstd.len(), rows);
         let mut y = vec![0.0; x.len()];
         let xhat = &normalised;
-        for_rows(&mut y, dim, |r, out| {
+        y.chunks_mut(dim).enumerate().for_each(|(r, out)| {
             let xr = &xhat[r * dim..(r + 1) * dim];
             for (((o, x), g), b) in out.iter_mut().zip(xr).zip(gamma).zip(beta) {
                 *o = x * g + b;
@@ -163,7 +158,7 @@ impl LayerNorm {
         }
         add_column_sums(self.bias.of_mut(grad), dy);
         let mut dx = vec![0.0; dy.len()];
-        for_rows(&mut dx, dim, |r, out| {
+        dx.chunks_mut(dim).enumerate().for_each(|(r, out)| {
             let range = r * dim..(r + 1) * dim;
             normalise_backward(out, &normalised[range.clone()], &dy[range], gamma, rstd[r]);
         });
@@ -311,20 +306,12 @@ pub(crate) fn mish_derivative(x: f32) -> f32 {
 
 /// Mish of every element.
 pub(crate) fn mish_all(x: &[f32]) -> Vec<f32> {
-    let mut y = x.to_vec();
-    for_rows(&mut y, 1024, |_, row| row.iter_mut().for_each(|v| *v = mish(*v)));
-    y
+    x.iter().map(|&v| mish(v)).collect()
 }
 
 /// dy · mish'(x), elementwise.
 pub(crate) fn mish_backward(x: &[f32], dy: &[f32]) -> Vec<f32> {
-    let mut dx = dy.to_vec();
-    for_rows(&mut dx, 1024, |r, row| {
-        for (d, &v) in row.iter_mut().zip(&x[r * 1024..]) {
-            *d *= mish_derivative(v);
-        }
-    });
-    dx
+    dy.iter().zip(x).map(|(d, &v)| d * mish_derivative(v)).collect()
 }
 
 /// A 1-D convolution over [batch, time, channels] with zero padding of kernel / 2 on both
@@ -372,7 +359,7 @@ impl Conv1d {
         let batch = x.len() / (time * c);
         let width = c * k;
         let mut columns = vec![0.0; batch * t_out * width];
-        for_rows(&mut columns, width, |row, out| {
+        columns.chunks_mut(width).enumerate().for_each(|(row, out)| {
             let (b, i) = (row / t_out, row % t_out);
             for j in 0..k {
                 let Some(t) = (i * self.stride + j).checked_sub(pad).filter(|&t| t < time) else {
@@ -426,7 +413,7 @@ impl Conv1d {
         // Fold back: every input position gathers the columns that read it.
         let (c, k, pad, t_out) = (self.input, self.kernel, self.kernel / 2, self.output_len(time));
         let mut dx = vec![0.0; rows / t_out * time * c];
-        for_rows(&mut dx, c, |row, out| {
+        dx.chunks_mut(c).enumerate().for_each(|(row, out)| {
             let (b, t) = (row / time, row % time);
             for j in 0..k {
                 // Output position i reads t = i·stride + j − pad.

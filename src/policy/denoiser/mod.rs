@@ -322,6 +322,18 @@ pub struct PhaseTimes {
     pub gradient_sum_s: f64,
 }
 
+impl PhaseTimes {
+    /// Every phase multiplied by `factor` (summed times → means per step).
+    pub fn scaled(self, factor: f64) -> Self {
+        Self {
+            pointnet_forward_s: self.pointnet_forward_s * factor,
+            chunks_s: self.chunks_s * factor,
+            pointnet_backward_s: self.pointnet_backward_s * factor,
+            gradient_sum_s: self.gradient_sum_s * factor,
+        }
+    }
+}
+
 /// What the backward of one chunk shard needs.
 struct ShardCache {
     step: condition::StepCache,
