@@ -18,6 +18,9 @@ use super::rrt::{RrtOptions, rrt_connect};
 use crate::geometry::MeshBvh;
 use crate::robot::{IkOptions, Joint, JointKind, RobotCollider, RobotModel, solve_pose};
 
+/// A nozzle position and spray axis (robot root frame).
+pub type NozzlePose = (Point3<f64>, Unit<Vector3<f64>>);
+
 /// What the stretch of program ending at a point does.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -63,7 +66,7 @@ pub struct CommandedPoint {
     pub pose: Option<usize>,
     /// Nozzle position and spray axis (robot root frame): the target for path poses and
     /// approach/retreat points, the forward kinematics elsewhere.
-    pub nozzle: (Point3<f64>, Unit<Vector3<f64>>),
+    pub nozzle: NozzlePose,
     /// Turntable angle when the robot reaches this point, rad.
     pub turntable_rad: f64,
 }
@@ -229,10 +232,10 @@ fn turning_angles(from: f64, to: f64, options: &MotionOptions) -> Vec<f64> {
 /// the solved points nearest first and the clearance reached.
 fn clearance_line(
     robot: &RobotModel,
-    target: &(Point3<f64>, Unit<Vector3<f64>>),
+    target: &NozzlePose,
     q: &[f64],
     options: &MotionOptions,
-) -> (Vec<(Vec<f64>, (Point3<f64>, Unit<Vector3<f64>>))>, f64) {
+) -> (Vec<(Vec<f64>, NozzlePose)>, f64) {
     let n = (options.clearance_m / options.cartesian_step_m).ceil().max(1.0) as usize;
     let mut out = Vec::new();
     let mut seed = q.to_vec();
@@ -252,7 +255,7 @@ fn clearance_line(
     (out, reached)
 }
 
-fn fk_nozzle(robot: &RobotModel, q: &[f64]) -> (Point3<f64>, Unit<Vector3<f64>>) {
+fn fk_nozzle(robot: &RobotModel, q: &[f64]) -> NozzlePose {
     let pose = robot.tool_pose(q);
     (
         Point3::from(pose.translation.vector),
@@ -270,7 +273,7 @@ pub fn build_program(
     robot: &RobotModel,
     checker: &mut CollisionChecker,
     home: &[f64],
-    targets: &[(Point3<f64>, Unit<Vector3<f64>>)],
+    targets: &[NozzlePose],
     joints: &[Vec<f64>],
     strokes: &[std::ops::Range<usize>],
     angles: &[f64],
@@ -308,7 +311,7 @@ pub fn build_program(
         let kind = if k == 0 { SegmentKind::Home } else { SegmentKind::Transition };
         // Candidate routes, cheapest first: straight; by way of home; backing further out along
         // the spray axis at either end (2× and 4× the clearance) first.
-        let backed_out = |q: &[f64], pose: &(Point3<f64>, Unit<Vector3<f64>>), factor: f64| -> Option<(Vec<f64>, (Point3<f64>, Unit<Vector3<f64>>))> {
+        let backed_out = |q: &[f64], pose: &NozzlePose, factor: f64| -> Option<(Vec<f64>, NozzlePose)> {
             let far = MotionOptions { clearance_m: options.clearance_m * (factor - 1.0), ..*options };
             let (line, reached) = clearance_line(robot, pose, q, &far);
             (reached + 1e-9 >= far.clearance_m).then(|| line.last().cloned()).flatten()
@@ -460,7 +463,7 @@ fn point(
     kind: SegmentKind,
     stroke: usize,
     pose: Option<usize>,
-    nozzle: (Point3<f64>, Unit<Vector3<f64>>),
+    nozzle: NozzlePose,
     angle: f64,
 ) -> CommandedPoint {
     CommandedPoint {
