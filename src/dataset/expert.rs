@@ -294,28 +294,14 @@ pub fn plan_expert_path(solid: &CellGrid, category: Category, options: &ExpertOp
         return path;
     };
     let dirs = path.directions().expect("the expert's paths have directions");
-    let (mut kept_points, mut kept_dirs, mut kept_strokes) = (Vec::new(), Vec::new(), Vec::new());
-    let (mut stroke, mut previous): (u32, Option<(u32, usize)>) = (0, None);
-    for (i, (p, d)) in path.points().iter().zip(dirs).enumerate() {
-        let nozzle = p - d.into_inner() * options.standoff_m;
-        if !body.is_free(surface, &nozzle, &d.into_inner()) || !is_free_densely(solid, p, &nozzle) {
-            continue;
-        }
-        let id = path.stroke_ids()[i];
-        // A new stroke where the region changes or poses were left out in between.
-        match previous {
-            Some((last_id, last_i)) if last_id == id && last_i + 1 == i => {}
-            Some(_) => stroke += 1,
-            None => {}
-        }
-        previous = Some((id, i));
-        kept_points.push(*p);
-        kept_dirs.push(d.into_inner());
-        kept_strokes.push(stroke);
-    }
+    let free = |i: usize| {
+        let (p, d) = (path.points()[i], dirs[i].into_inner());
+        let nozzle = p - d * options.standoff_m;
+        body.is_free(surface, &nozzle, &d) && is_free_densely(solid, &p, &nozzle)
+    };
     // A part with no free pose at all keeps the unchecked path: the execution's collision check
     // then reports it (a trajectory cannot be empty).
-    Trajectory::new(kept_points, Some(kept_dirs), kept_strokes).unwrap_or(path)
+    path.keeping(free).unwrap_or(path)
 }
 
 #[cfg(test)]

@@ -18,6 +18,13 @@ pub struct RobotCollider {
 impl RobotCollider {
     /// The colliders of `model`'s shapes.
     pub fn new(model: &RobotModel) -> Self {
+        Self::inflated(model, 0.0)
+    }
+
+    /// The colliders of `model`'s shapes grown by `margin_m` on every side (radii, half
+    /// lengths and half extents): a shape free of the part under it stays at least that far from
+    /// it, so a planner can leave room for the servo's tracking error.
+    pub fn inflated(model: &RobotModel, margin_m: f64) -> Self {
         let quarter = Isometry3::from_parts(
             nalgebra::Translation3::identity(),
             UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2),
@@ -31,7 +38,9 @@ impl RobotCollider {
                         half_extents: [x, y, z],
                     } => (
                         Box::new(Cuboid::new(parry3d::math::Vector::new(
-                            x as f32, y as f32, z as f32,
+                            (x + margin_m) as f32,
+                            (y + margin_m) as f32,
+                            (z + margin_m) as f32,
                         ))),
                         Isometry3::identity(),
                     ),
@@ -39,18 +48,21 @@ impl RobotCollider {
                         radius,
                         half_length,
                     } => (
-                        Box::new(Cylinder::new(half_length as f32, radius as f32)),
+                        Box::new(Cylinder::new(
+                            (half_length + margin_m) as f32,
+                            (radius + margin_m) as f32,
+                        )),
                         quarter,
                     ),
                     ShapeKind::Capsule {
                         radius,
                         half_length,
                     } => (
-                        Box::new(Capsule::new_y(half_length as f32, radius as f32)),
+                        Box::new(Capsule::new_y(half_length as f32, (radius + margin_m) as f32)),
                         quarter,
                     ),
                     ShapeKind::Sphere { radius } => {
-                        (Box::new(Ball::new(radius as f32)), Isometry3::identity())
+                        (Box::new(Ball::new((radius + margin_m) as f32)), Isometry3::identity())
                     }
                 }
             })
@@ -120,5 +132,11 @@ mod tests {
             buried.iter().any(|&i| model.shapes[i].link == "link_5"),
             "{buried:?}"
         );
+        // The gun's tip is 77.5 mm short of the block at 2.1 m: a 50 mm margin keeps it free,
+        // a 100 mm one does not.
+        let clear = block(2.1);
+        assert!(RobotCollider::inflated(&model, 0.05).colliding_shapes(&model, &[0.0; 6], &clear).is_empty());
+        let near = RobotCollider::inflated(&model, 0.10).colliding_shapes(&model, &[0.0; 6], &clear);
+        assert!(near.iter().any(|&i| model.shapes[i].link == "gun"), "{near:?}");
     }
 }

@@ -275,6 +275,11 @@ pub struct MotionConfig {
     /// Nozzle speed of approaches and retreats, mm/s.
     #[serde(default = "default_approach_speed")]
     pub approach_speed_mm_s: f64,
+    /// Distance the transition planner keeps between the robot and the part where it can (the
+    /// executed motion cuts the planned path's corners by the servo's tracking error), mm; 0
+    /// plans against the exact shapes.
+    #[serde(default = "default_planning_margin")]
+    pub planning_margin_mm: f64,
 }
 
 fn default_prismatic_acceleration() -> f64 {
@@ -287,6 +292,10 @@ fn default_clearance() -> f64 {
 
 fn default_approach_speed() -> f64 {
     200.0
+}
+
+fn default_planning_margin() -> f64 {
+    30.0
 }
 
 /// Simulation settings.
@@ -364,6 +373,7 @@ impl Default for Scene {
                 prismatic_acceleration_mm_s2: default_prismatic_acceleration(),
                 clearance_mm: default_clearance(),
                 approach_speed_mm_s: default_approach_speed(),
+                planning_margin_mm: default_planning_margin(),
             },
             sim: SimConfig {
                 timestep_s: 0.002,
@@ -448,6 +458,10 @@ impl Scene {
                 "motion.joint_speed_share",
                 format!("must be in (0, 1], got {}", self.motion.joint_speed_share),
             );
+        }
+        let margin = self.motion.planning_margin_mm;
+        if !(margin.is_finite() && (0.0..=1000.0).contains(&margin)) {
+            return invalid("motion.planning_margin_mm", format!("must be in [0, 1000], got {margin}"));
         }
         for (key, share) in [("film.min_coverage", self.film.min_coverage), ("film.min_in_spec", self.film.min_in_spec)] {
             if let Some(v) = share
@@ -542,6 +556,7 @@ joint_acceleration_deg_s2 = {acc:?}  # acceleration limit, every revolute joint
 prismatic_acceleration_mm_s2 = {lin_acc:?}  # acceleration limit of prismatic joints (a rail)
 clearance_mm = {clear:?}            # approach and retreat over this distance along the spray axis
 approach_speed_mm_s = {appr:?}      # nozzle speed of approaches and retreats
+planning_margin_mm = {margin:?}       # transitions keep this far from the part where they can (0: exact shapes)
 
 [sim]
 timestep_s = {dt:?}             # MuJoCo timestep
@@ -582,6 +597,7 @@ servo_damping_ratio = {zeta:?}     # damping ratio of every joint servo
         lin_acc = s.motion.prismatic_acceleration_mm_s2,
         clear = s.motion.clearance_mm,
         appr = s.motion.approach_speed_mm_s,
+        margin = s.motion.planning_margin_mm,
         dt = s.sim.timestep_s,
         bw = s.sim.servo_bandwidth_hz,
         zeta = s.sim.servo_damping_ratio,

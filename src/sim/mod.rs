@@ -3,6 +3,7 @@
 
 mod cell;
 mod execute;
+pub mod expert_check;
 pub mod motion;
 pub mod program;
 pub mod rrt;

@@ -162,16 +162,23 @@ pub struct ShortClearance {
 pub struct CollisionChecker<'a> {
     robot: &'a RobotModel,
     collider: RobotCollider,
+    /// The shapes grown by the planning margin.
+    inflated: RobotCollider,
+    /// Whether the planner's checks use the grown shapes.
+    use_margin: bool,
     placements: Vec<(f64, MeshBvh)>,
     place: &'a dyn Fn(f64) -> MeshBvh,
 }
 
 impl<'a> CollisionChecker<'a> {
-    /// A checker of `robot` against the part placed by `place(angle)`.
-    pub fn new(robot: &'a RobotModel, place: &'a dyn Fn(f64) -> MeshBvh) -> Self {
+    /// A checker of `robot` against the part placed by `place(angle)`; the planner keeps
+    /// `margin_m` from the part where it can.
+    pub fn new(robot: &'a RobotModel, place: &'a dyn Fn(f64) -> MeshBvh, margin_m: f64) -> Self {
         Self {
             robot,
             collider: RobotCollider::new(robot),
+            inflated: RobotCollider::inflated(robot, margin_m),
+            use_margin: false,
             placements: Vec::new(),
             place,
         }
@@ -179,20 +186,34 @@ impl<'a> CollisionChecker<'a> {
 
     /// Indices of the robot's shapes touching the part at `angle` in configuration `q`.
     pub fn colliding_shapes(&mut self, q: &[f64], angle: f64) -> Vec<usize> {
+        let i = self.placement(angle);
+        self.collider.colliding_shapes(self.robot, q, &self.placements[i].1)
+    }
+
+    /// The part's placement at `angle`, built on first use.
+    fn placement(&mut self, angle: f64) -> usize {
         // Angles are compared to a microradian so that repeated angles share their mesh.
         let key = (angle * 1e6).round() / 1e6;
-        let i = match self.placements.iter().position(|(a, _)| *a == key) {
+        match self.placements.iter().position(|(a, _)| *a == key) {
             Some(i) => i,
             None => {
                 self.placements.push((key, (self.place)(key)));
                 self.placements.len() - 1
             }
-        };
-        self.collider.colliding_shapes(self.robot, q, &self.placements[i].1)
+        }
     }
 
+    /// Whether `q` comes within the margin of the part at `angle`.
+    pub fn within_margin(&mut self, q: &[f64], angle: f64) -> bool {
+        let i = self.placement(angle);
+        !self.inflated.colliding_shapes(self.robot, q, &self.placements[i].1).is_empty()
+    }
+
+    /// Whether `q` touches the part at `angle` (with the margin while the planner uses it).
     fn collides(&mut self, q: &[f64], angle: f64) -> bool {
-        !self.colliding_shapes(q, angle).is_empty()
+        let i = self.placement(angle);
+        let collider = if self.use_margin { &self.inflated } else { &self.collider };
+        !collider.colliding_shapes(self.robot, q, &self.placements[i].1).is_empty()
     }
 }
 
@@ -309,75 +330,34 @@ pub fn build_program(
         let from_stroke = k.checked_sub(1);
         let from = points.last().expect("the program starts at home").clone();
         let kind = if k == 0 { SegmentKind::Home } else { SegmentKind::Transition };
-        // Candidate routes, cheapest first: straight; by way of home; backing further out along
-        // the spray axis at either end (2× and 4× the clearance) first.
-        let backed_out = |q: &[f64], pose: &NozzlePose, factor: f64| -> Option<(Vec<f64>, NozzlePose)> {
-            let far = MotionOptions { clearance_m: options.clearance_m * (factor - 1.0), ..*options };
-            let (line, reached) = clearance_line(robot, pose, q, &far);
-            (reached + 1e-9 >= far.clearance_m).then(|| line.last().cloned()).flatten()
-        };
         let entry_pose = approach.last().map_or(targets[first], |(_, p)| *p);
-        let mut exits = vec![None];
-        let mut entries = vec![None];
-        for factor in [2.0, 4.0] {
-            if k > 0 {
-                exits.push(backed_out(&from.joints, &from.nozzle, factor));
+        let ends = RouteEnds {
+            from: &from,
+            entry: &entry,
+            entry_pose,
+            angle,
+            home,
+            from_stroke: k > 0,
+        };
+        // With room for the servo's tracking error first (the executed motion cuts the planned
+        // corners), exactly where no route leaves that room.
+        let mut search = RouteSearch::default();
+        for margin in [true, false] {
+            checker.use_margin = margin;
+            if margin && (checker.collides(&from.joints, from.turntable_rad) || checker.collides(&entry, angle)) {
+                continue;
             }
-            entries.push(backed_out(&entry, &entry_pose, factor));
-        }
-        let mut chosen = None;
-        let mut direct_collisions = 0;
-        'search: for exit in &exits {
-            for enter in &entries {
-                for via_home in [false, true] {
-                    let mut waypoints: Vec<&[f64]> = vec![&from.joints];
-                    if let Some((q, _)) = exit {
-                        waypoints.push(q);
-                    }
-                    if via_home {
-                        waypoints.push(home);
-                    }
-                    if let Some((q, _)) = enter {
-                        waypoints.push(q);
-                    }
-                    waypoints.push(&entry);
-                    // The turn happens at the last waypoint but one (a backed-out entry counts
-                    // as the approach side).
-                    let turn_at = waypoints.len() - 2 - usize::from(enter.is_some());
-                    let hits = route_collisions(robot, checker, &waypoints, turn_at, from.turntable_rad, angle, options);
-                    if chosen.is_none() && exit.is_none() && enter.is_none() && !via_home {
-                        direct_collisions = hits;
-                    }
-                    if hits == 0 {
-                        chosen = Some((exit.clone(), via_home, enter.clone()));
-                        break 'search;
-                    }
-                }
+            search = search_routes(robot, checker, &ends, options);
+            if search.chosen.is_some() || search.sampled.is_some() {
+                break;
             }
         }
-        // None of the waypoint routes is free: RRT-Connect from where the robot waits for the
-        // turn (the retreat's end, or home if the turning part hits it there) to the entry.
-        // (waypoints before the turn, waypoints after it), the start excluded.
-        let mut sampled: Option<(Vec<Vec<f64>>, Vec<Vec<f64>>)> = None;
-        if chosen.is_none() {
-            let bounds: Vec<(f64, f64)> = robot.joints.iter().map(Joint::sampling_range).collect();
-            let plan = |checker: &mut CollisionChecker, a: &[f64], b: &[f64], at: f64| {
-                let edge_free = |x: &[f64], y: &[f64]| joint_line(robot, x, y, options).iter().all(|q| !checker.collides(q, at));
-                let path = rrt_connect(a, b, &bounds, edge_free, &RrtOptions::default())?;
-                Some(smoothed(robot, checker, &path, at, options)[1..].to_vec())
-            };
-            let turning_free = |checker: &mut CollisionChecker, q: &[f64]| {
-                turning_angles(from.turntable_rad, angle, options).into_iter().all(|a| !checker.collides(q, a))
-            };
-            if turning_free(checker, &from.joints) {
-                sampled = plan(checker, &from.joints, &entry, angle).map(|after| (Vec::new(), after));
-            } else if turning_free(checker, home) {
-                // Home first, with the part still at its old angle; it turns while the robot is home.
-                if let Some(before) = plan(checker, &from.joints, home, from.turntable_rad) {
-                    sampled = plan(checker, home, &entry, angle).map(|after| (before, after));
-                }
-            }
-        }
+        checker.use_margin = false;
+        let RouteSearch {
+            chosen,
+            sampled,
+            direct_collisions,
+        } = search;
         let route = match &chosen {
             None if sampled.is_some() => Route::Sampled,
             None => Route::Failed,
@@ -456,6 +436,118 @@ pub fn build_program(
         transitions,
         short_clearances,
     }
+}
+
+/// The two ends of a move to a stroke's clearance point.
+struct RouteEnds<'p> {
+    /// Where the robot is: home, or the previous stroke's retreat end.
+    from: &'p CommandedPoint,
+    /// The stroke's clearance point (joints and nozzle pose).
+    entry: &'p [f64],
+    entry_pose: NozzlePose,
+    /// The part's angle for the stroke.
+    angle: f64,
+    home: &'p [f64],
+    /// Whether `from` is a stroke's end (which may back further out), not home.
+    from_stroke: bool,
+}
+
+/// A backed-out waypoint: joints and nozzle pose.
+type Waypoint = Option<(Vec<f64>, NozzlePose)>;
+
+/// What [`search_routes`] found.
+#[derive(Default)]
+struct RouteSearch {
+    /// The free waypoint route: backed-out exit, via home, backed-out entry.
+    chosen: Option<(Waypoint, bool, Waypoint)>,
+    /// Failing those, a sampled route: (waypoints before the turn, waypoints after it), the
+    /// start excluded.
+    sampled: Option<(Vec<Vec<f64>>, Vec<Vec<f64>>)>,
+    /// Colliding samples of the straight move.
+    direct_collisions: usize,
+}
+
+/// Candidate routes, cheapest first: straight; by way of home; backing further out along the
+/// spray axis at either end (2× and 4× the clearance) first; then RRT-Connect.
+fn search_routes(
+    robot: &RobotModel,
+    checker: &mut CollisionChecker,
+    ends: &RouteEnds,
+    options: &MotionOptions,
+) -> RouteSearch {
+    let RouteEnds {
+        from,
+        entry,
+        entry_pose,
+        angle,
+        home,
+        from_stroke,
+    } = *ends;
+    let backed_out = |q: &[f64], pose: &NozzlePose, factor: f64| -> Waypoint {
+        let far = MotionOptions { clearance_m: options.clearance_m * (factor - 1.0), ..*options };
+        let (line, reached) = clearance_line(robot, pose, q, &far);
+        (reached + 1e-9 >= far.clearance_m).then(|| line.last().cloned()).flatten()
+    };
+    let mut exits = vec![None];
+    let mut entries = vec![None];
+    for factor in [2.0, 4.0] {
+        if from_stroke {
+            exits.push(backed_out(&from.joints, &from.nozzle, factor));
+        }
+        entries.push(backed_out(entry, &entry_pose, factor));
+    }
+    let mut search = RouteSearch::default();
+    'search: for exit in &exits {
+        for enter in &entries {
+            for via_home in [false, true] {
+                let mut waypoints: Vec<&[f64]> = vec![&from.joints];
+                if let Some((q, _)) = exit {
+                    waypoints.push(q);
+                }
+                if via_home {
+                    waypoints.push(home);
+                }
+                if let Some((q, _)) = enter {
+                    waypoints.push(q);
+                }
+                waypoints.push(entry);
+                // The turn happens at the last waypoint but one (a backed-out entry counts as
+                // the approach side).
+                let turn_at = waypoints.len() - 2 - usize::from(enter.is_some());
+                let hits = route_collisions(robot, checker, &waypoints, turn_at, from.turntable_rad, angle, options);
+                if exit.is_none() && enter.is_none() && !via_home {
+                    search.direct_collisions = hits;
+                }
+                if hits == 0 {
+                    search.chosen = Some((exit.clone(), via_home, enter.clone()));
+                    break 'search;
+                }
+            }
+        }
+    }
+    if search.chosen.is_some() {
+        return search;
+    }
+    // None of the waypoint routes is free: RRT-Connect from where the robot waits for the turn
+    // (the retreat's end, or home if the turning part hits it there) to the entry.
+    let bounds: Vec<(f64, f64)> = robot.joints.iter().map(Joint::sampling_range).collect();
+    let plan = |checker: &mut CollisionChecker, a: &[f64], b: &[f64], at: f64| {
+        let edge_free = |x: &[f64], y: &[f64]| joint_line(robot, x, y, options).iter().all(|q| !checker.collides(q, at));
+        let path = rrt_connect(a, b, &bounds, edge_free, &RrtOptions::default())?;
+        Some(smoothed(robot, checker, &path, at, options)[1..].to_vec())
+    };
+    let turning_free = |checker: &mut CollisionChecker, q: &[f64]| {
+        turning_angles(from.turntable_rad, angle, options).into_iter().all(|a| !checker.collides(q, a))
+    };
+    if turning_free(checker, &from.joints) {
+        search.sampled = plan(checker, &from.joints, entry, angle).map(|after| (Vec::new(), after));
+    } else if turning_free(checker, home) {
+        // Home first, with the part still at its old angle; it turns while the robot is home.
+        if let Some(before) = plan(checker, &from.joints, home, from.turntable_rad) {
+            search.sampled = plan(checker, home, entry, angle).map(|after| (before, after));
+        }
+    }
+    search
 }
 
 fn point(

@@ -9,6 +9,7 @@ use super::motion::{
     CollisionChecker, MotionOptions, RobotProgram, Route, SegmentKind, ShortClearance, TransitionReport,
     build_program,
 };
+use super::expert_check::{ExpertRobotCheck, check_expert_on_robot};
 use super::verdict::Verdict;
 use super::{Execution, ServoOptions, SimError, build_cell, execute};
 use crate::dataset::Category;
@@ -26,12 +27,25 @@ pub struct ScenePart {
     pub mesh: TriMesh,
     /// The category.
     pub category: Category,
-    /// The expert (or dataset) demonstration.
+    /// The expert (or dataset) demonstration, checked on the scene's robot.
     pub expert: Option<Trajectory>,
+    /// What that check left out of it.
+    pub expert_robot_check: Option<ExpertRobotCheck>,
 }
 
-/// Loads the scene's part.
+/// Loads the scene's part; its expert path is checked on the scene's robot
+/// ([`check_expert_on_robot`]).
 pub fn load_part(scene: &Scene) -> Result<ScenePart, SimError> {
+    let mut part = load_unchecked_part(scene)?;
+    if let Some(expert) = part.expert.take() {
+        let (kept, check) = check_expert_on_robot(scene, &part, &expert)?;
+        part.expert = Some(kept);
+        part.expert_robot_check = Some(check);
+    }
+    Ok(part)
+}
+
+fn load_unchecked_part(scene: &Scene) -> Result<ScenePart, SimError> {
     Ok(match &scene.part.source {
         PartSource::Procedural {
             category,
@@ -47,6 +61,7 @@ pub fn load_part(scene: &Scene) -> Result<ScenePart, SimError> {
                 mesh: part.mesh,
                 category: *category,
                 expert: Some(part.trajectory),
+                expert_robot_check: None,
             }
         }
         PartSource::Dataset { root, category, id } => {
@@ -63,6 +78,7 @@ pub fn load_part(scene: &Scene) -> Result<ScenePart, SimError> {
                 mesh: sample.mesh,
                 category: *category,
                 expert: Some(sample.trajectory),
+                expert_robot_check: None,
             }
         }
         PartSource::Mesh {
@@ -81,6 +97,7 @@ pub fn load_part(scene: &Scene) -> Result<ScenePart, SimError> {
                 mesh,
                 category: *category,
                 expert: None,
+                expert_robot_check: None,
             }
         }
     })
@@ -404,8 +421,8 @@ pub fn run_program(
         let frame = nozzle.part_in_root_at(angle);
         MeshBvh::new(&part.mesh.map_vertices(|p| frame * p))
     };
-    let mut checker = CollisionChecker::new(&robot, &place);
     let m = &scene.motion;
+    let mut checker = CollisionChecker::new(&robot, &place, m.planning_margin_mm * 1e-3);
     let motion = MotionOptions {
         clearance_m: m.clearance_mm * 1e-3,
         ..Default::default()

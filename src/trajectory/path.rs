@@ -198,6 +198,32 @@ impl Trajectory {
             .sum()
     }
 
+    /// The poses where `keep` is true, a new stroke starting wherever poses were left out
+    /// within one (strokes renumbered from 0); `None` when none is kept.
+    pub fn keeping(&self, keep: impl Fn(usize) -> bool) -> Option<Self> {
+        let (mut points, mut directions, mut stroke_ids) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut stroke, mut previous): (u32, Option<(u32, usize)>) = (0, None);
+        for i in (0..self.len()).filter(|&i| keep(i)) {
+            let id = self.stroke_ids[i];
+            match previous {
+                Some((last_id, last_i)) if last_id == id && last_i + 1 == i => {}
+                Some(_) => stroke += 1,
+                None => {}
+            }
+            previous = Some((id, i));
+            points.push(self.points[i]);
+            if let Some(d) = &self.directions {
+                directions.push(d[i]);
+            }
+            stroke_ids.push(stroke);
+        }
+        (!points.is_empty()).then(|| Self {
+            points,
+            directions: self.directions.as_ref().map(|_| directions),
+            stroke_ids,
+        })
+    }
+
     /// The same trajectory with every point mapped by `f`; directions are unchanged, which is
     /// right for translations and uniform scalings (normalisation).
     pub fn map_points(&self, f: impl Fn(&Point3<f64>) -> Point3<f64>) -> Self {
@@ -216,6 +242,16 @@ mod tests {
     fn line(n: usize, strokes: &[u32]) -> Trajectory {
         let pts = (0..n).map(|i| Point3::new(i as f64, 0.0, 0.0)).collect();
         Trajectory::new(pts, None, strokes.to_vec()).unwrap()
+    }
+
+    #[test]
+    fn keeping_splits_strokes_where_poses_are_left_out() {
+        let t = line(7, &[4, 4, 4, 4, 9, 9, 9]);
+        let kept = t.keeping(|i| i != 1 && i != 5).unwrap();
+        assert_eq!(kept.points().iter().map(|p| p.x).collect::<Vec<_>>(), vec![0.0, 2.0, 3.0, 4.0, 6.0]);
+        assert_eq!(kept.stroke_ids(), &[0, 1, 1, 2, 3]);
+        assert!(t.keeping(|_| false).is_none());
+        assert_eq!(t.keeping(|_| true).unwrap().strokes(), t.strokes());
     }
 
     #[test]

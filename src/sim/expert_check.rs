@@ -1,0 +1,78 @@
+//! The expert path checked on the scene's robot: the expert planner keeps the gun, flange and
+//! wrist out of the part along the spray axis, but deep in a cavity the forearm follows them in.
+//! With a scene the whole arm is known, so every pose is solved by the program's IK and the
+//! poses where any of the robot's shapes comes within a margin of the part are left out (their
+//! stroke split there), as the planner leaves out the poses its own check blocks.
+
+use serde::Serialize;
+
+use super::SimError;
+use super::motion::CollisionChecker;
+use super::program::{NozzleTargets, ScenePart, home_configuration};
+use crate::geometry::MeshBvh;
+use crate::robot::{IkOptions, RobotModel, solve_path};
+use crate::scene::Scene;
+use crate::trajectory::{StrokeJoin, Trajectory};
+
+/// What the robot check left out of the expert path.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ExpertRobotCheck {
+    /// Poses left out because the arm in their IK solution comes within the margin of the part.
+    pub poses_left_out: usize,
+    /// Poses kept.
+    pub poses_kept: usize,
+    /// Stroke length those poses spanned (to their neighbours within a stroke), m: times the
+    /// raster's pass spacing, about the area they would have painted.
+    pub stroke_length_left_out_m: f64,
+}
+
+/// How close to the part the arm may come at a pose: the servo's tracking error (up to 9 mm at
+/// turnarounds on the shipped scenes) and the joint-space interpolation between poses carry the
+/// executed arm past the solved configuration by about that much.
+const MARGIN_M: f64 = 0.01;
+
+/// Checks rounds: leaving poses out splits strokes, which restarts their IK elsewhere, so the
+/// check runs again on what is kept until nothing more is left out.
+const ROUNDS: usize = 3;
+
+/// `path` without the poses whose IK solution in `scene` puts any robot shape in the part.
+pub fn check_expert_on_robot(
+    scene: &Scene,
+    part: &ScenePart,
+    path: &Trajectory,
+) -> Result<(Trajectory, ExpertRobotCheck), SimError> {
+    let robot = RobotModel::from_urdf(&scene.robot.urdf, &scene.robot.tool_link)?;
+    let home = home_configuration(scene, &robot)?;
+    let mut kept = path.clone();
+    for _ in 0..ROUNDS {
+        let nozzle = NozzleTargets::new(scene, part, &kept)?;
+        let place = |angle: f64| {
+            let frame = nozzle.part_in_root_at(angle);
+            MeshBvh::new(&part.mesh.map_vertices(|p| frame * p))
+        };
+        let mut checker = CollisionChecker::new(&robot, &place, MARGIN_M);
+        let strokes = kept.strokes();
+        let joints = solve_path(&robot, &nozzle.targets, &strokes, &home, &IkOptions::default());
+        let unsolved: Vec<usize> = joints.failures.iter().map(|(i, _)| *i).collect();
+        let mut blocked = vec![false; kept.len()];
+        for (range, &angle) in strokes.iter().zip(&nozzle.angles) {
+            for i in range.clone() {
+                // An unreachable pose is the execution's to report, not the expert's to hide.
+                blocked[i] = !unsolved.contains(&i) && checker.within_margin(&joints.positions[i], angle);
+            }
+        }
+        if !blocked.contains(&true) {
+            break;
+        }
+        match kept.keeping(|i| !blocked[i]) {
+            Some(next) => kept = next,
+            None => break,
+        }
+    }
+    let check = ExpertRobotCheck {
+        poses_left_out: path.len() - kept.len(),
+        poses_kept: kept.len(),
+        stroke_length_left_out_m: (path.length(StrokeJoin::WithinStrokes) - kept.length(StrokeJoin::WithinStrokes)).max(0.0),
+    };
+    Ok((kept, check))
+}
