@@ -139,20 +139,22 @@ fn driving_the_gun_into_the_part_is_a_collision() {
     );
 }
 
-/// The shipped shelf scene's expert path (gun-aware: the gun, flange and wrist kept out of the
-/// shelf's compartments) executes with no collision while painting or in any inserted move, and
-/// `--strict` passes.
+/// Every shipped scene's expert path (gun-aware, and checked on the scene's robot) executes
+/// with no collision while painting or in any inserted move, every transition keeps to its
+/// programmed speed, and `--strict` passes.
 #[test]
-fn the_shelf_experts_program_is_collision_free() {
-    let dir = tempfile::tempdir().unwrap();
-    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/shelves.toml");
-    let out = dir.path().join("run");
-    let o = covsim(&["execute", "--scene", scene.to_str().unwrap(), "--strict", "--out", out.to_str().unwrap()]);
-    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
-    assert_eq!(o.status.code(), Some(0), "{}", r["verdict"]);
-    assert_eq!(r["collision_steps"], 0, "{}", r["collision_steps_by_segment"]);
-    assert_eq!(r["failed_transitions"], 0);
-    // Transitions keep to their programmed speed within the verdict's margin.
-    let (max, programmed) = (r["max_transition_speed_mm_s"].as_f64().unwrap(), r["transition_speed_mm_s"].as_f64().unwrap());
-    assert!(max <= programmed * 1.10, "{max} mm/s against {programmed}");
+fn every_shipped_experts_program_is_collision_free() {
+    for category in ["cuboids", "windows", "shelves", "containers"] {
+        let dir = tempfile::tempdir().unwrap();
+        let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("scenes/{category}.toml"));
+        let out = dir.path().join("run");
+        let o = covsim(&["execute", "--scene", scene.to_str().unwrap(), "--strict", "--out", out.to_str().unwrap()]);
+        let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+        assert_eq!(o.status.code(), Some(0), "{category}: {}", r["verdict"]);
+        assert_eq!(r["collision_steps"], 0, "{category}: {}", r["collision_steps_by_segment"]);
+        assert_eq!(r["failed_transitions"], 0, "{category}");
+        // Transitions keep to their programmed speed within the verdict's margin.
+        let (max, programmed) = (r["max_transition_speed_mm_s"].as_f64().unwrap(), r["transition_speed_mm_s"].as_f64().unwrap());
+        assert!(max <= programmed * 1.10, "{category}: {max} mm/s against {programmed}");
+    }
 }

@@ -56,6 +56,9 @@ pub struct EvalArgs {
 }
 
 fn expert(part: &ScenePart, scene: &Path) -> anyhow::Result<Trajectory> {
+    if let Some(check) = &part.expert_robot_check {
+        eprintln!("{}", check.summary());
+    }
     part.expert.clone().with_context(|| {
         format!(
             "{}: the part is a mesh file, so there is no expert path; give --path",
@@ -73,8 +76,12 @@ fn evaluate(
     scene_file: &Path,
 ) -> anyhow::Result<PathEvaluation> {
     let started = Instant::now();
-    eprintln!("{what}: executing {} poses and depositing paint ...", path.len());
-    let eval = evaluate_path(scene, part, path).with_context(|| scene_file.display().to_string())?;
+    eprintln!(
+        "{what}: executing {} poses and depositing paint ...",
+        path.len()
+    );
+    let eval =
+        evaluate_path(scene, part, path).with_context(|| scene_file.display().to_string())?;
     eprintln!(
         "{what}: {:.1} s program, {} sim steps, {} spray samples on {} faces, {:.1} s wall",
         eval.run.report.cycle_time_s,
@@ -94,7 +101,12 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
         (None, Planner::Expert) => (expert(&part, &a.scene)?, "expert".to_string()),
         (None, Planner::Policy) => {
             let policy = covsim::policy::Policy::load(Path::new(super::plan::DEFAULT_MODEL))
-                .with_context(|| format!("--planner policy: the shipped model {}", super::plan::DEFAULT_MODEL))?;
+                .with_context(|| {
+                    format!(
+                        "--planner policy: the shipped model {}",
+                        super::plan::DEFAULT_MODEL
+                    )
+                })?;
             let path = covsim::policy::plan_meshes(
                 &policy,
                 &[(&part.mesh, part.category)],
@@ -106,7 +118,14 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
             .pop()
             .flatten()
             .context("--planner policy: the policy produced no path")?;
-            (path, format!("policy {} (K = {})", super::plan::DEFAULT_MODEL, a.ddim_steps))
+            (
+                path,
+                format!(
+                    "policy {} (K = {})",
+                    super::plan::DEFAULT_MODEL,
+                    a.ddim_steps
+                ),
+            )
         }
     };
     let reference = match a.reference.as_deref() {
@@ -142,7 +161,12 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
     let json = a.out.join("metrics.json");
     write_json_atomically(&json, &metrics).with_context(|| json.display().to_string())?;
     let png = a.out.join("thickness.png");
-    let face_um: Vec<f64> = eval.deposition.thickness_m.iter().map(|t| t * 1e6).collect();
+    let face_um: Vec<f64> = eval
+        .deposition
+        .thickness_m
+        .iter()
+        .map(|t| t * 1e6)
+        .collect();
     let vertex_um = face_to_vertex(eval.surface.mesh(), eval.surface.areas(), &face_um);
     write_thickness_png(&png, eval.surface.mesh(), &vertex_um, 2.0 * spec.target_um)?;
     let rrd = a.out.join("eval.rrd");
@@ -150,8 +174,14 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
     write_rrd(&rrd, &eval, &path, reference.as_ref(), &spec)?;
     let table = markdown_table(&comparison_rows(&metrics));
     let md = a.out.join("report.md");
-    write_atomically(&md, |w| write!(w, "{}", report_markdown(&a.scene, &metrics, &table, 2.0 * spec.target_um)))
-        .with_context(|| md.display().to_string())?;
+    write_atomically(&md, |w| {
+        write!(
+            w,
+            "{}",
+            report_markdown(&a.scene, &metrics, &table, 2.0 * spec.target_um)
+        )
+    })
+    .with_context(|| md.display().to_string())?;
     let program = a.out.join("program.csv");
     write_program_csv(&program, &eval.run).with_context(|| program.display().to_string())?;
     println!("{table}");
@@ -179,7 +209,7 @@ fn report_markdown(scene: &Path, m: &EvalMetrics, table: &str, scale_max_um: f64
          and everything measured on the film. Geometric coverage: faces within r = 0.1 (normalised by the\n\
          category scale) of a segment, across strokes (the paper's protocol).\n\n\
          Paint (dry film): sprayed {sprayed:.2} cm³ = landed {landed:.2} + missed {missed:.2} + lost to the air\n\
-         {lost:.2} (balance error {balance:.2e}).\n\n\
+         {lost:.2} (balance error {balance:.2e}); deposited while the robot was in collision: {in_collision:.2} %.\n\n\
          ![thickness](thickness.png)\n\n\
          Thickness map: front, back, top and an oblique view of the part frame; colour 0 … {max:.0} µm,\n\
          grey = no paint. The rerun log `eval.rrd` replays the film building up (`covsim view <this folder>`).\n",
@@ -196,6 +226,7 @@ fn report_markdown(scene: &Path, m: &EvalMetrics, table: &str, scale_max_um: f64
         missed = p.missed_cc,
         lost = p.lost_cc,
         balance = p.balance_error,
+        in_collision = 100.0 * p.landed_in_collision_share,
         max = scale_max_um,
     )
 }

@@ -36,12 +36,17 @@ pub fn run(a: &ExecuteArgs) -> anyhow::Result<()> {
     let part = load_part(&scene)?;
     let path = match &a.path {
         Some(p) => read_path(p, a.path_format)?,
-        None => part.expert.clone().with_context(|| {
-            format!(
-                "{}: the part is a mesh file, so there is no expert path; give --path",
-                a.scene.display()
-            )
-        })?,
+        None => {
+            if let Some(check) = &part.expert_robot_check {
+                eprintln!("{}", check.summary());
+            }
+            part.expert.clone().with_context(|| {
+                format!(
+                    "{}: the part is a mesh file, so there is no expert path; give --path",
+                    a.scene.display()
+                )
+            })?
+        }
     };
     eprintln!(
         "executing {} poses on {} ...",
@@ -57,7 +62,12 @@ pub fn run(a: &ExecuteArgs) -> anyhow::Result<()> {
     let json = a.out.join("report.json");
     write_json_atomically(&json, &run.report).with_context(|| json.display().to_string())?;
     print_report(&run.report);
-    println!("wrote {}, {} and {}", program.display(), csv.display(), json.display());
+    println!(
+        "wrote {}, {} and {}",
+        program.display(),
+        csv.display(),
+        json.display()
+    );
     super::conclude(&run.report.verdict, a.strict)
 }
 
@@ -112,7 +122,13 @@ fn print_report(r: &ExecutionReport) {
         "cycle time",
         format!(
             "{:.1} s: home {:.1}, approach {:.1}, strokes {:.1}, retreat {:.1}, transitions {:.1}, turntable {:.1}",
-            r.cycle_time_s, c.home_s, c.approach_s, c.stroke_s, c.retreat_s, c.transition_s, c.turntable_wait_s
+            r.cycle_time_s,
+            c.home_s,
+            c.approach_s,
+            c.stroke_s,
+            c.retreat_s,
+            c.transition_s,
+            c.turntable_wait_s
         ),
     );
     let failed = r.failed_transitions;
@@ -146,7 +162,10 @@ fn print_report(r: &ExecutionReport) {
         "collisions",
         format!(
             "{} checked steps ({} while painting, {} in inserted moves), links {:?}",
-            r.collision_steps, r.collision_steps_painting, r.collision_steps_program, r.colliding_links
+            r.collision_steps,
+            r.collision_steps_painting,
+            r.collision_steps_program,
+            r.colliding_links
         ),
     );
     row(

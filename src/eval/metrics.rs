@@ -9,6 +9,7 @@ use crate::metrics::execution::{
     FilmSpec, ThicknessCoverage, ThicknessStats, thickness_coverage, thickness_stats,
 };
 use crate::metrics::geometric::{GeometricMetrics, GeometricOptions, geometric_metrics};
+use crate::sim::expert_check::ExpertRobotCheck;
 use crate::sim::program::{ExecutionReport, ScenePart};
 use crate::trajectory::{Trajectory, TrajectoryError};
 
@@ -39,6 +40,9 @@ pub struct PaintMetrics {
     pub overspray_share: f64,
     /// (landed + missed + lost − sprayed) / sprayed (discretisation check).
     pub balance_error: f64,
+    /// Share of the landed film deposited while the robot was in collision: paint that a
+    /// real cell would not have put there.
+    pub landed_in_collision_share: f64,
 }
 
 /// What the execution says.
@@ -67,6 +71,9 @@ pub struct EvalMetrics {
     pub execution: ExecutionMetrics,
     /// The reference's film metrics, when a reference was given.
     pub reference_paint: Option<PaintMetrics>,
+    /// What the check of the part's expert path on the scene's robot left out (none for a mesh
+    /// part, which has no expert).
+    pub expert_robot_check: Option<ExpertRobotCheck>,
 }
 
 /// Film metrics of `eval` against `spec`, with the reference's film for MaskPlanner's rule.
@@ -93,6 +100,7 @@ pub fn paint_metrics(
         transfer_efficiency: d.landed_m3 / sprayed,
         overspray_share: d.missed_m3 / sprayed,
         balance_error: d.balance_error(),
+        landed_in_collision_share: eval.landed_in_collision_m3 / d.landed_m3.max(1e-30),
     }
 }
 
@@ -110,7 +118,13 @@ pub fn eval_metrics(
     let options = GeometricOptions::default();
     let ref_path = reference.map(|(p, _)| p);
     let planned = geometric_metrics(&part.mesh, path, ref_path, &normalization, &options)?;
-    let executed = geometric_metrics(&part.mesh, &eval.executed, ref_path, &normalization, &options)?;
+    let executed = geometric_metrics(
+        &part.mesh,
+        &eval.executed,
+        ref_path,
+        &normalization,
+        &options,
+    )?;
     let reference_um: Option<Vec<f64>> =
         reference.map(|(_, r)| r.deposition.thickness_m.iter().map(|t| t * 1e6).collect());
     Ok(EvalMetrics {
@@ -124,5 +138,6 @@ pub fn eval_metrics(
             report: eval.run.report.clone(),
         },
         reference_paint: reference.map(|(_, r)| paint_metrics(r, spec, max_edge_mm, None)),
+        expert_robot_check: part.expert_robot_check,
     })
 }

@@ -8,9 +8,9 @@ use nalgebra::{Isometry3, Point3, Unit, Vector3};
 pub use metrics::{EvalMetrics, ExecutionMetrics, PaintMetrics, eval_metrics};
 
 use crate::geometry::refine_to_max_edge;
+use crate::scene::Scene;
 use crate::sim::SimError;
 use crate::sim::program::{ProgramRun, ScenePart, run_program};
-use crate::scene::Scene;
 use crate::spray::{ConeQuadrature, Deposition, PaintSurface, SprayGun, SpraySample, deposit};
 use crate::trajectory::Trajectory;
 
@@ -24,6 +24,9 @@ pub struct PathEvaluation {
     pub gun: SprayGun,
     /// The film.
     pub deposition: Deposition,
+    /// Of the film's volume, what was deposited while the robot was in collision (not to be
+    /// trusted), m³.
+    pub landed_in_collision_m3: f64,
     /// The spray samples the film came from (part frame).
     pub samples: Vec<SpraySample>,
     /// The executed path: the executed deposit point and spray axis at each pose's planned time
@@ -40,9 +43,12 @@ fn part_frame(run: &ProgramRun, stroke: usize) -> Isometry3<f64> {
 /// stroke is painted, nozzle pose in the part frame.
 pub fn spray_samples(scene: &Scene, path: &Trajectory, run: &ProgramRun) -> Vec<SpraySample> {
     let strokes = path.strokes();
-    let stride = ((scene.film.deposition_interval_s / scene.sim.timestep_s).round() as usize).max(1);
+    let stride =
+        ((scene.film.deposition_interval_s / scene.sim.timestep_s).round() as usize).max(1);
     let duration_s = stride as f64 * scene.sim.timestep_s;
-    let frames: Vec<Isometry3<f64>> = (0..strokes.len()).map(|k| part_frame(run, k).inverse()).collect();
+    let frames: Vec<Isometry3<f64>> = (0..strokes.len())
+        .map(|k| part_frame(run, k).inverse())
+        .collect();
     run.execution
         .steps
         .iter()
@@ -88,7 +94,10 @@ pub fn evaluate_path(
     path: &Trajectory,
 ) -> Result<PathEvaluation, SimError> {
     let run = run_program(scene, part, path)?;
-    let surface = PaintSurface::new(refine_to_max_edge(&part.mesh, scene.film.max_edge_mm * 1e-3));
+    let surface = PaintSurface::new(refine_to_max_edge(
+        &part.mesh,
+        scene.film.max_edge_mm * 1e-3,
+    ));
     let gun = scene.gun.spray_gun();
     let samples = spray_samples(scene, path, &run);
     let deposition = deposit(
@@ -98,12 +107,31 @@ pub fn evaluate_path(
         scene.film.snapshots,
         &ConeQuadrature::new(&gun, 16, 32),
     );
+    // The paint of the steps in collision, deposited on its own (few samples, when any).
+    let colliding: Vec<SpraySample> = samples
+        .iter()
+        .filter(|s| run.in_collision_at(s.time_s))
+        .cloned()
+        .collect();
+    let landed_in_collision_m3 = if colliding.is_empty() {
+        0.0
+    } else {
+        deposit(
+            &surface,
+            &gun,
+            &colliding,
+            1,
+            &ConeQuadrature::new(&gun, 16, 32),
+        )
+        .landed_m3
+    };
     let executed = executed_path(scene, path, &run);
     Ok(PathEvaluation {
         run,
         surface,
         gun,
         deposition,
+        landed_in_collision_m3,
         samples,
         executed,
     })

@@ -33,8 +33,9 @@ const ONLY_EXECUTED: &str = "—";
 pub fn comparison_rows(m: &EvalMetrics) -> Vec<TableRow> {
     let (p, e) = (&m.planned, &m.executed);
     let pcd = |g: &crate::metrics::geometric::GeometricMetrics| {
-        g.pcd
-            .map_or("no reference".to_string(), |c| format!("{:.3}", c.release_1e4_mean))
+        g.pcd.map_or("no reference".to_string(), |c| {
+            format!("{:.3}", c.release_1e4_mean)
+        })
     };
     let within = |j: Option<f64>| j.map_or("—".to_string(), |v| format!("{v:.3e}"));
     let film = &m.paint;
@@ -52,14 +53,21 @@ pub fn comparison_rows(m: &EvalMetrics) -> Vec<TableRow> {
             percent(p.coverage.across_strokes.area),
             percent(e.coverage.across_strokes.area),
         ),
-        row("jerk (paper)", format!("{:.3e}", p.jerk.paper), format!("{:.3e}", e.jerk.paper)),
+        row(
+            "jerk (paper)",
+            format!("{:.3e}", p.jerk.paper),
+            format!("{:.3e}", e.jerk.paper),
+        ),
         row(
             "jerk within strokes",
             within(p.jerk.within_strokes),
             within(e.jerk.within_strokes),
         ),
         row(
-            &format!("thickness coverage (≥ {:.0} µm)", film.coverage.absolute_threshold_um),
+            &format!(
+                "thickness coverage (≥ {:.0} µm)",
+                film.coverage.absolute_threshold_um
+            ),
             ONLY_EXECUTED,
             percent(film.coverage.absolute),
         ),
@@ -80,7 +88,11 @@ pub fn comparison_rows(m: &EvalMetrics) -> Vec<TableRow> {
         ));
     }
     rows.extend([
-        row("area in spec", ONLY_EXECUTED, percent(film.coverage.in_spec)),
+        row(
+            "area in spec",
+            ONLY_EXECUTED,
+            percent(film.coverage.in_spec),
+        ),
         row(
             "film mean ± std (µm)",
             ONLY_EXECUTED,
@@ -89,14 +101,29 @@ pub fn comparison_rows(m: &EvalMetrics) -> Vec<TableRow> {
         row(
             "film min / p5 / p95 / max (µm)",
             ONLY_EXECUTED,
-            format!("{:.1} / {:.1} / {:.1} / {:.1}", t.min_um, t.p5_um, t.p95_um, t.max_um),
+            format!(
+                "{:.1} / {:.1} / {:.1} / {:.1}",
+                t.min_um, t.p5_um, t.p95_um, t.max_um
+            ),
         ),
-        row("transfer efficiency", ONLY_EXECUTED, percent(film.transfer_efficiency)),
-        row("overspray (missed the part)", ONLY_EXECUTED, percent(film.overspray_share)),
+        row(
+            "transfer efficiency",
+            ONLY_EXECUTED,
+            percent(film.transfer_efficiency),
+        ),
+        row(
+            "overspray (missed the part)",
+            ONLY_EXECUTED,
+            percent(film.overspray_share),
+        ),
         row(
             "IK success",
             ONLY_EXECUTED,
-            format!("{} ({} unreachable)", percent(r.ik_success_rate), r.unreachable_poses),
+            format!(
+                "{} ({} unreachable)",
+                percent(r.ik_success_rate),
+                r.unreachable_poses
+            ),
         ),
         row(
             "tracking error max / rms (mm)",
@@ -112,17 +139,45 @@ pub fn comparison_rows(m: &EvalMetrics) -> Vec<TableRow> {
             ONLY_EXECUTED,
             format!("{} ({})", r.collision_steps, r.collision_steps_painting),
         ),
-        row("joint-limit events", ONLY_EXECUTED, r.joint_limit_events.to_string()),
-        row("cycle time", ONLY_EXECUTED, format!("{:.1} s", r.cycle_time_s)),
+        row(
+            "film deposited in collision",
+            ONLY_EXECUTED,
+            percent(film.landed_in_collision_share),
+        ),
+        row(
+            "joint-limit events",
+            ONLY_EXECUTED,
+            r.joint_limit_events.to_string(),
+        ),
+        row(
+            "cycle time",
+            ONLY_EXECUTED,
+            format!("{:.1} s", r.cycle_time_s),
+        ),
     ]);
     rows
 }
 
 /// `rows` as a Markdown table (also readable on a terminal).
 pub fn markdown_table(rows: &[TableRow]) -> String {
-    let w0 = rows.iter().map(|r| r.metric.chars().count()).max().unwrap_or(6).max(6);
-    let w1 = rows.iter().map(|r| r.planned.chars().count()).max().unwrap_or(7).max(7);
-    let w2 = rows.iter().map(|r| r.executed.chars().count()).max().unwrap_or(8).max(8);
+    let w0 = rows
+        .iter()
+        .map(|r| r.metric.chars().count())
+        .max()
+        .unwrap_or(6)
+        .max(6);
+    let w1 = rows
+        .iter()
+        .map(|r| r.planned.chars().count())
+        .max()
+        .unwrap_or(7)
+        .max(7);
+    let w2 = rows
+        .iter()
+        .map(|r| r.executed.chars().count())
+        .max()
+        .unwrap_or(8)
+        .max(8);
     let pad = |s: &str, w: usize| format!("{s}{}", " ".repeat(w.saturating_sub(s.chars().count())));
     let mut out = format!(
         "| {} | {} | {} |\n|{}|{}|{}|\n",

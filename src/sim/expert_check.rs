@@ -31,6 +31,19 @@ pub struct ExpertRobotCheck {
 /// executed arm past the solved configuration by about that much.
 const MARGIN_M: f64 = 0.01;
 
+impl ExpertRobotCheck {
+    /// One line for the terminal.
+    pub fn summary(&self) -> String {
+        format!(
+            "expert: {} poses left out where the arm would come within {:.0} mm of the part ({:.2} m of strokes), {} kept",
+            self.poses_left_out,
+            MARGIN_M * 1e3,
+            self.stroke_length_left_out_m,
+            self.poses_kept
+        )
+    }
+}
+
 /// Checks rounds: leaving poses out splits strokes, which restarts their IK elsewhere, so the
 /// check runs again on what is kept until nothing more is left out.
 const ROUNDS: usize = 3;
@@ -52,13 +65,20 @@ pub fn check_expert_on_robot(
         };
         let mut checker = CollisionChecker::new(&robot, &place, MARGIN_M);
         let strokes = kept.strokes();
-        let joints = solve_path(&robot, &nozzle.targets, &strokes, &home, &IkOptions::default());
+        let joints = solve_path(
+            &robot,
+            &nozzle.targets,
+            &strokes,
+            &home,
+            &IkOptions::default(),
+        );
         let unsolved: Vec<usize> = joints.failures.iter().map(|(i, _)| *i).collect();
         let mut blocked = vec![false; kept.len()];
         for (range, &angle) in strokes.iter().zip(&nozzle.angles) {
             for i in range.clone() {
                 // An unreachable pose is the execution's to report, not the expert's to hide.
-                blocked[i] = !unsolved.contains(&i) && checker.within_margin(&joints.positions[i], angle);
+                blocked[i] =
+                    !unsolved.contains(&i) && checker.within_margin(&joints.positions[i], angle);
             }
         }
         if !blocked.contains(&true) {
@@ -72,7 +92,9 @@ pub fn check_expert_on_robot(
     let check = ExpertRobotCheck {
         poses_left_out: path.len() - kept.len(),
         poses_kept: kept.len(),
-        stroke_length_left_out_m: (path.length(StrokeJoin::WithinStrokes) - kept.length(StrokeJoin::WithinStrokes)).max(0.0),
+        stroke_length_left_out_m: (path.length(StrokeJoin::WithinStrokes)
+            - kept.length(StrokeJoin::WithinStrokes))
+        .max(0.0),
     };
     Ok((kept, check))
 }

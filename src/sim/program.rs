@@ -5,18 +5,20 @@
 use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
 use serde::Serialize;
 
-use super::motion::{
-    CollisionChecker, MotionOptions, RobotProgram, Route, SegmentKind, ShortClearance, TransitionReport,
-    build_program,
-};
 use super::expert_check::{ExpertRobotCheck, check_expert_on_robot};
+use super::motion::{
+    CollisionChecker, MotionOptions, RobotProgram, Route, SegmentKind, ShortClearance,
+    TransitionReport, build_program,
+};
 use super::verdict::Verdict;
 use super::{Execution, ServoOptions, SimError, build_cell, execute};
 use crate::dataset::Category;
 use crate::dataset::generate::{GenerateOptions, generate_part};
 use crate::dataset::layout::open_dataset;
 use crate::geometry::{MeshBvh, MeshReadOptions, TriMesh, read_mesh};
-use crate::robot::{IkOptions, JointKind, RobotModel, TimingOptions, solve_path, time_parameterise_at_speeds};
+use crate::robot::{
+    IkOptions, JointKind, RobotModel, TimingOptions, solve_path, time_parameterise_at_speeds,
+};
 use crate::scene::{PartSource, Scene};
 use crate::trajectory::Trajectory;
 
@@ -210,9 +212,23 @@ pub struct ProgramRun {
     pub program: RobotProgram,
     /// Planned time of every commanded point, s.
     pub program_times_s: Vec<f64>,
+    /// Times of the checked simulation steps that were in collision, s, in order; each stands
+    /// for the [`ProgramRun::collision_check_interval_s`] from it.
+    pub collision_times_s: Vec<f64>,
+    /// Time between collision checks, s.
+    pub collision_check_interval_s: f64,
 }
 
 impl ProgramRun {
+    /// Whether the robot was in collision at `t_s` (by the check that stands for that time).
+    pub fn in_collision_at(&self, t_s: f64) -> bool {
+        let after = self
+            .collision_times_s
+            .partition_point(|&t| t <= t_s + 1e-12);
+        after > 0
+            && t_s < self.collision_times_s[after - 1] + self.collision_check_interval_s - 1e-12
+    }
+
     /// The stroke being painted at time `t_s`, if any (the gun is off between strokes).
     pub fn painting_stroke(&self, strokes: &[std::ops::Range<usize>], t_s: f64) -> Option<usize> {
         let k = strokes
@@ -392,12 +408,17 @@ const COLLISION_STRIDE: usize = 10;
 /// The angle of the part at time `t_s` of the program, and the kind of segment running then.
 fn segment_at(program: &RobotProgram, times_s: &[f64], t_s: f64) -> (SegmentKind, f64) {
     let points = &program.points;
-    let j = times_s.partition_point(|&t| t <= t_s).clamp(1, points.len() - 1);
+    let j = times_s
+        .partition_point(|&t| t <= t_s)
+        .clamp(1, points.len() - 1);
     let (a, b) = (&points[j - 1], &points[j]);
     if b.kind == SegmentKind::TurntableWait {
         let span = (times_s[j] - times_s[j - 1]).max(1e-12);
         let s = ((t_s - times_s[j - 1]) / span).clamp(0.0, 1.0);
-        (b.kind, a.turntable_rad + (b.turntable_rad - a.turntable_rad) * s)
+        (
+            b.kind,
+            a.turntable_rad + (b.turntable_rad - a.turntable_rad) * s,
+        )
     } else {
         (b.kind, b.turntable_rad)
     }
@@ -427,7 +448,16 @@ pub fn run_program(
         clearance_m: m.clearance_mm * 1e-3,
         ..Default::default()
     };
-    let program = build_program(&robot, &mut checker, &home, targets, &joints.positions, &strokes, angles, &motion);
+    let program = build_program(
+        &robot,
+        &mut checker,
+        &home,
+        targets,
+        &joints.positions,
+        &strokes,
+        angles,
+        &motion,
+    );
     let timing = TimingOptions {
         tcp_speed_m_s: m.tcp_speed_mm_s * 1e-3,
         transition_speed_m_s: m.transition_speed_mm_s * 1e-3,
@@ -453,7 +483,10 @@ pub fn run_program(
     if let Some(t) = scene.part.turntable {
         for j in 1..points.len() {
             if points[j].kind == SegmentKind::TurntableWait {
-                let turn_s = (points[j].turntable_rad - points[j - 1].turntable_rad).abs().to_degrees() / t.speed_deg_s;
+                let turn_s = (points[j].turntable_rad - points[j - 1].turntable_rad)
+                    .abs()
+                    .to_degrees()
+                    / t.speed_deg_s;
                 let have = timed.times_s[j] - timed.times_s[j - 1];
                 if turn_s > have {
                     for time in &mut timed.times_s[j..] {
@@ -490,14 +523,19 @@ pub fn run_program(
     let cell = build_cell(&scene.robot.urdf, &robot, &servo)?;
     let execution = execute(&cell, &robot, &positions, times, 0.5);
     let mut colliding = std::collections::BTreeSet::new();
-    let (mut collision_steps, mut collision_steps_painting, mut collision_steps_program) = (0, 0, 0);
+    let (mut collision_steps, mut collision_steps_painting, mut collision_steps_program) =
+        (0, 0, 0);
     let mut collision_steps_by_segment = std::collections::BTreeMap::new();
+    let mut collision_times_s = Vec::new();
     for step in execution.steps.iter().step_by(COLLISION_STRIDE) {
         let (kind, angle) = segment_at(&program, times, step.time_s);
         let hits = checker.colliding_shapes(&step.joints, angle);
         if !hits.is_empty() {
+            collision_times_s.push(step.time_s);
             collision_steps += 1;
-            *collision_steps_by_segment.entry(kind.name().to_string()).or_insert(0) += 1;
+            *collision_steps_by_segment
+                .entry(kind.name().to_string())
+                .or_insert(0) += 1;
             if kind == SegmentKind::Stroke {
                 collision_steps_painting += 1;
             } else {
@@ -512,10 +550,15 @@ pub fn run_program(
         let (kind, _) = segment_at(&program, times, w[1].time_s);
         if matches!(kind, SegmentKind::Transition | SegmentKind::Home) {
             let d = (w[1].nozzle.translation.vector - w[0].nozzle.translation.vector).norm();
-            max_transition_speed = max_transition_speed.max(d / (w[1].time_s - w[0].time_s).max(1e-12));
+            max_transition_speed =
+                max_transition_speed.max(d / (w[1].time_s - w[0].time_s).max(1e-12));
         }
     }
-    let failed_transitions = program.transitions.iter().filter(|t| t.route == Route::Failed).count();
+    let failed_transitions = program
+        .transitions
+        .iter()
+        .filter(|t| t.route == Route::Failed)
+        .count();
     // Slowed segments of strokes only: the inserted moves are timed by joint limits by design.
     let slowed_strokes: Vec<f64> = timed
         .slowed
@@ -577,5 +620,7 @@ pub fn run_program(
         nozzle,
         program_times_s: timed.times_s,
         program,
+        collision_times_s,
+        collision_check_interval_s: COLLISION_STRIDE as f64 * scene.sim.timestep_s,
     })
 }
