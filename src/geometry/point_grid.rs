@@ -123,6 +123,12 @@ impl PointGrid {
         let r = Vector3::repeat(radius);
         let grid_hi = self.origin
             + Vector3::repeat(self.cell).component_mul(&Vector3::from(self.dims.map(|d| d as f64)));
+        // Only the part of the segment within `radius` of the grid's box can be near a point:
+        // clipped to it, a segment of any length is cut into at most a grid's width of pieces.
+        let Some((a, b)) = clip_segment(a, b, &(self.origin - r), &(grid_hi + r)) else {
+            return;
+        };
+        let (a, b) = (&a, &b);
         // Long segments are cut into pieces about a cell long, so the boxes searched stay thin.
         let pieces = ((b - a).norm() / self.cell).ceil().max(1.0) as usize;
         for s in 0..pieces {
@@ -211,6 +217,29 @@ impl PointGrid {
     }
 }
 
+/// The part of the segment `a`–`b` inside the box `lo`–`hi` (slab clipping), if any.
+fn clip_segment(
+    a: &Point3<f64>,
+    b: &Point3<f64>,
+    lo: &Point3<f64>,
+    hi: &Point3<f64>,
+) -> Option<(Point3<f64>, Point3<f64>)> {
+    let d = b - a;
+    let (mut t0, mut t1) = (0.0f64, 1.0f64);
+    for k in 0..3 {
+        if d[k] == 0.0 {
+            if a[k] < lo[k] || a[k] > hi[k] {
+                return None;
+            }
+            continue;
+        }
+        let (u, v) = ((lo[k] - a[k]) / d[k], (hi[k] - a[k]) / d[k]);
+        t0 = t0.max(u.min(v));
+        t1 = t1.min(u.max(v));
+    }
+    (t0 <= t1).then(|| (a + d * t0, a + d * t1))
+}
+
 /// Euclidean distance from `p` to the segment `a`–`b` (to `a` when the segment is a point).
 pub fn distance_to_segment(p: &Point3<f64>, a: &Point3<f64>, b: &Point3<f64>) -> f64 {
     let ab = b - a;
@@ -283,6 +312,26 @@ mod tests {
                 .nearest(&Point3::origin())
                 .is_none()
         );
+    }
+
+    #[test]
+    fn a_segment_far_longer_than_the_grid_is_clipped_to_it() {
+        // 2e12 m long through the grid (a path of 1e15 mm): without clipping, 2e13 pieces (a
+        // hang). Distances to it are good to about ulp(1e12) = 1.2e-4 m.
+        let grid = PointGrid::new(random_points(2000, 4, false), 0.1);
+        let (a, b) = (Point3::new(-1e12, 0.0, 0.0), Point3::new(1e12, 0.0, 0.0));
+        let mut cells = 0;
+        grid.for_each_cell_near_segment(&a, &b, 0.2, |_, _| cells += 1);
+        assert!(cells > 0 && cells < grid.num_cells() * 4, "{cells}");
+        let near = |p: &Point3<f64>| p.y.hypot(p.z) <= 0.2 - 1e-3;
+        let mut found = vec![false; grid.points().len()];
+        grid.for_each_near_segment(&a, &b, 0.2, |i| found[i] = true);
+        for (p, f) in grid.points().iter().zip(&found) {
+            assert!(!near(p) || *f, "{p} is within the radius");
+        }
+        // Entirely beyond the grid: nothing.
+        let far = Point3::new(1e12, 5.0, 0.0);
+        grid.for_each_cell_near_segment(&far, &(far + Vector3::new(1e12, 0.0, 0.0)), 0.2, |_, _| panic!("no cell is near"));
     }
 
     #[test]
