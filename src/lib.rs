@@ -11,6 +11,7 @@ pub mod bench;
 pub mod dataset;
 pub mod eval;
 pub mod geometry;
+pub mod limits;
 pub mod metrics;
 pub mod policy;
 pub mod report;

@@ -2,9 +2,10 @@
 
 use std::path::PathBuf;
 
+use anyhow::Context;
 use clap::{Args, Subcommand};
 use covsim::trajectory::{
-    PaintNetVariant, PathFormat, PathWriteOptions, read_path, resample_equal_arc_length, write_path,
+    PaintNetVariant, PathFormat, PathWriteOptions, read_path, try_resample_equal_arc_length, write_path,
 };
 
 use super::positive_f64;
@@ -42,7 +43,8 @@ pub fn run(cmd: &PathCommand) -> anyhow::Result<()> {
         PathCommand::Convert(args) => {
             let mut path = read_path(&args.input, args.from)?;
             if let Some(mm) = args.resample_mm {
-                path = resample_equal_arc_length(&path, mm * 1e-3);
+                path = try_resample_equal_arc_length(&path, mm * 1e-3, &format!("--resample-mm {mm}"))
+                    .with_context(|| args.input.display().to_string())?;
             }
             let options = PathWriteOptions {
                 format: args.to,

@@ -7,7 +7,8 @@ use nalgebra::{Isometry3, Point3, Unit, Vector3};
 
 pub use metrics::{EvalMetrics, ExecutionMetrics, PaintMetrics, eval_metrics};
 
-use crate::geometry::refine_to_max_edge;
+use crate::geometry::{refine_to_max_edge, refined_faces_bound};
+use crate::limits::{MAX_FILM_FACES, ResourceLimit};
 use crate::scene::Scene;
 use crate::sim::SimError;
 use crate::sim::program::{ProgramRun, ScenePart, run_program};
@@ -93,11 +94,16 @@ pub fn evaluate_path(
     part: &ScenePart,
     path: &Trajectory,
 ) -> Result<PathEvaluation, SimError> {
+    let max_edge_m = scene.film.max_edge_mm * 1e-3;
+    ResourceLimit::check(
+        &format!("film.max_edge_mm = {}", scene.film.max_edge_mm),
+        "faces",
+        refined_faces_bound(&part.mesh, max_edge_m),
+        MAX_FILM_FACES,
+        "the part refined to that edge length for the film",
+    )?;
     let run = run_program(scene, part, path)?;
-    let surface = PaintSurface::new(refine_to_max_edge(
-        &part.mesh,
-        scene.film.max_edge_mm * 1e-3,
-    ));
+    let surface = PaintSurface::new(refine_to_max_edge(&part.mesh, max_edge_m));
     let gun = scene.gun.spray_gun();
     let samples = spray_samples(scene, path, &run);
     let deposition = deposit(

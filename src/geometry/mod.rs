@@ -15,5 +15,5 @@ pub use mesh::{DegenerateFaces, MeshError, TriMesh, point_bounds};
 pub use mesh_io::{MeshFileError, MeshReadOptions, read_mesh, save_obj};
 pub use normalization::{Normalization, ScaleSource};
 pub use point_grid::PointGrid;
-pub use refine::refine_to_max_edge;
+pub use refine::{refine_to_max_edge, refined_faces_bound};
 pub use sampling::{PointCloudOptions, sample_point_cloud};

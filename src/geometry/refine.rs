@@ -12,6 +12,20 @@ use nalgebra::Point3;
 
 use super::TriMesh;
 
+/// An upper bound on the faces [`refine_to_max_edge`] makes: a face whose longest edge is `L`
+/// ends up with at most 4^⌈log₂(L / max_edge_m)⌉ faces (the regular split, each level halving
+/// every edge); refinement splits only the long edges, so it makes no more.
+pub fn refined_faces_bound(mesh: &TriMesh, max_edge_m: f64) -> f64 {
+    (0..mesh.num_faces())
+        .map(|i| {
+            let [a, b, c] = mesh.triangle(i);
+            let longest = (b - a).norm().max((c - b).norm()).max((a - c).norm());
+            let levels = (longest / max_edge_m).log2().ceil().max(0.0);
+            4f64.powf(levels)
+        })
+        .sum()
+}
+
 /// Refines `mesh` until no edge is longer than `max_edge_m`.
 ///
 /// # Panics
@@ -79,6 +93,21 @@ mod tests {
                 (b - a).norm().max((c - b).norm()).max((a - c).norm())
             })
             .fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn the_face_bound_holds_and_is_not_loose_by_more_than_its_levels() {
+        let solid = CellGrid::from_boxes(
+            &[(Point3::new(0.0, 0.0, 0.0), Point3::new(0.3, 0.2, 0.1))],
+            &[],
+        );
+        let mesh = solid.to_mesh(0.1);
+        for edge in [0.2, 0.05, 0.012] {
+            let bound = refined_faces_bound(&mesh, edge);
+            let faces = refine_to_max_edge(&mesh, edge).num_faces() as f64;
+            assert!(faces <= bound && bound <= 16.0 * faces, "{edge} m: {faces} faces, bound {bound}");
+        }
+        assert_eq!(refined_faces_bound(&mesh, 10.0), mesh.num_faces() as f64);
     }
 
     #[test]

@@ -419,6 +419,20 @@ impl Scene {
                 message,
             })
         };
+        // Poses and home: every number finite (TOML has nan and inf literals).
+        let vectors: [(&'static str, &[f64]); 6] = [
+            ("robot.base.xyz_m", &self.robot.base.xyz_m),
+            ("robot.base.rpy_deg", &self.robot.base.rpy_deg),
+            ("part.pose.xyz_m", &self.part.pose.xyz_m),
+            ("part.pose.rpy_deg", &self.part.pose.rpy_deg),
+            ("robot.home_deg", &self.robot.home_deg),
+            ("robot.home_mm", &self.robot.home_mm),
+        ];
+        for (key, values) in vectors {
+            if let Some(v) = values.iter().find(|v| !v.is_finite()) {
+                return invalid(key, format!("must be finite numbers, got {v}"));
+            }
+        }
         let turntable = self
             .part
             .turntable

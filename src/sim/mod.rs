@@ -35,6 +35,9 @@ pub enum SimError {
         /// What is missing.
         what: String,
     },
+    /// A setting or the path would need more than a resource bound allows.
+    #[error(transparent)]
+    Limit(#[from] crate::limits::ResourceLimit),
     /// The path has no spray directions, which execution needs.
     #[error("the path has no spray directions (give dx,dy,dz columns)")]
     NoDirections,

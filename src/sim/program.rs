@@ -15,6 +15,7 @@ use super::{Execution, ServoOptions, SimError, build_cell, execute};
 use crate::dataset::Category;
 use crate::dataset::generate::{GenerateOptions, generate_part};
 use crate::dataset::layout::open_dataset;
+use crate::limits::{MAX_SIM_STEPS, ResourceLimit};
 use crate::geometry::{MeshBvh, MeshReadOptions, TriMesh, read_mesh};
 use crate::robot::{
     IkOptions, JointKind, RobotModel, TimingOptions, solve_path, time_parameterise_at_speeds,
@@ -520,6 +521,14 @@ pub fn run_program(
         bandwidth_hz: scene.sim.servo_bandwidth_hz,
         damping_ratio: scene.sim.servo_damping_ratio,
     };
+    let duration_s = times.last().copied().unwrap_or(0.0);
+    ResourceLimit::check(
+        &format!("sim.timestep_s = {}", scene.sim.timestep_s),
+        "simulation steps",
+        duration_s / scene.sim.timestep_s,
+        MAX_SIM_STEPS,
+        &format!("a {duration_s:.3e} s program; poses far apart, or a timestep too small"),
+    )?;
     let cell = build_cell(&scene.robot.urdf, &robot, &servo)?;
     let execution = execute(&cell, &robot, &positions, times, 0.5);
     let mut colliding = std::collections::BTreeSet::new();

@@ -10,4 +10,4 @@ pub use formats::{
     PaintNetVariant, PathFileError, PathFormat, PathWriteOptions, read_path, write_path,
 };
 pub use path::{Pose, StrokeJoin, Trajectory, TrajectoryError};
-pub use resample::resample_equal_arc_length;
+pub use resample::{resample_equal_arc_length, resampled_poses, try_resample_equal_arc_length};

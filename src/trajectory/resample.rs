@@ -3,6 +3,7 @@
 use nalgebra::{Point3, Unit, Vector3};
 
 use super::Trajectory;
+use crate::limits::{MAX_PATH_POSES, ResourceLimit};
 
 /// Resamples every stroke to equally spaced points along its polyline, as close to `spacing` as
 /// an integer number of intervals allows (so both ends are kept). Directions are interpolated
@@ -10,10 +11,45 @@ use super::Trajectory;
 ///
 /// `spacing` is in the trajectory's unit and must be positive.
 pub fn resample_equal_arc_length(path: &Trajectory, spacing: f64) -> Trajectory {
-    assert!(
-        spacing > 0.0,
-        "resampling spacing must be positive, got {spacing}"
-    );
+    try_resample_equal_arc_length(path, spacing, "spacing")
+        .expect("a spacing the caller chose for paths of its own scale")
+}
+
+/// The number of poses resampling `path` at `spacing` gives, computed without resampling.
+pub fn resampled_poses(path: &Trajectory, spacing: f64) -> f64 {
+    let pts = path.points();
+    path.strokes()
+        .iter()
+        .map(|r| {
+            let total: f64 = (r.start + 1..r.end).map(|i| (pts[i] - pts[i - 1]).norm()).sum();
+            (total / spacing).round() + 1.0
+        })
+        .sum()
+}
+
+/// [`resample_equal_arc_length`] of user input: a spacing that is not positive, or one that
+/// would give more than [`MAX_PATH_POSES`] poses, is an error naming `setting`.
+pub fn try_resample_equal_arc_length(path: &Trajectory, spacing: f64, setting: &str) -> Result<Trajectory, ResourceLimit> {
+    if !(spacing.is_finite() && spacing > 0.0) {
+        return Err(ResourceLimit {
+            setting: setting.to_string(),
+            what: "poses",
+            needed: f64::INFINITY,
+            limit: MAX_PATH_POSES,
+            hint: format!(" (the spacing must be positive and finite, got {spacing})"),
+        });
+    }
+    ResourceLimit::check(
+        setting,
+        "poses",
+        resampled_poses(path, spacing),
+        MAX_PATH_POSES,
+        "a spacing far below the path's scale, or poses far apart",
+    )?;
+    Ok(resample_unchecked(path, spacing))
+}
+
+fn resample_unchecked(path: &Trajectory, spacing: f64) -> Trajectory {
     let pts = path.points();
     let dirs = path.directions();
     let mut points = Vec::new();

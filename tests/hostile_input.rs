@@ -1,0 +1,132 @@
+//! The regression corpus of hostile inputs (issue 15): each case once panicked, hung, aborted on
+//! an allocation or passed silently. Every run is bounded in time, so a hang fails the test
+//! instead of stalling it; each must end with a clear error naming the setting or file.
+
+use std::io::Read;
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// Exit code, stdout and stderr of covsim run with `args`, killed after `limit`.
+fn covsim_within(args: &[&str], limit: Duration) -> (Option<i32>, String, String) {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_covsim"))
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("covsim runs");
+    let started = Instant::now();
+    let status = loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            break status;
+        }
+        if started.elapsed() > limit {
+            child.kill().unwrap();
+            panic!("covsim {args:?} did not finish within {limit:?}");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let (mut out, mut err) = (String::new(), String::new());
+    child.stdout.take().unwrap().read_to_string(&mut out).unwrap();
+    child.stderr.take().unwrap().read_to_string(&mut err).unwrap();
+    (status.code(), out, err)
+}
+
+/// Runs covsim and asserts it fails cleanly (exit 1, no panic, no abort) naming every needle.
+fn fails_naming(args: &[&str], needles: &[&str]) {
+    let (code, _, err) = covsim_within(args, Duration::from_secs(60));
+    assert_eq!(code, Some(1), "{args:?}: {err}");
+    assert!(!err.contains("panicked") && !err.contains("memory allocation"), "{err}");
+    for n in needles {
+        assert!(err.contains(n), "{args:?}: {n:?} not in {err:?}");
+    }
+}
+
+fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// The demo panel scene with absolute paths and `edit` applied to its text, written in `dir`.
+fn demo_scene(dir: &tempfile::TempDir, edit: impl Fn(String) -> String) -> String {
+    let text = std::fs::read_to_string(root().join("scenes/demo/panel.toml")).unwrap();
+    let robots = root().join("robots").display().to_string();
+    let mesh = root().join("scenes/demo/panel.obj").display().to_string();
+    let text = text
+        .replace("\"../../robots", &format!("\"{robots}"))
+        .replace("file = \"panel.obj\"", &format!("file = \"{mesh}\""));
+    let path = dir.path().join("scene.toml");
+    std::fs::write(&path, edit(text)).unwrap();
+    path.display().to_string()
+}
+
+fn write(dir: &tempfile::TempDir, name: &str, content: &str) -> String {
+    let path = dir.path().join(name);
+    std::fs::write(&path, content).unwrap();
+    path.display().to_string()
+}
+
+#[test]
+fn resampling_that_would_allocate_without_bound_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = write(&dir, "p.csv", "x,y,z,dx,dy,dz,stroke\n0,0,0,0,0,-1,0\n1e9,0,0,0,0,-1,0\n");
+    let out = dir.path().join("out.csv").display().to_string();
+    // 1e9 m at 1 mm: 1e12 poses.
+    fails_naming(&["path", "convert", "--in", &path, "--out", &out, "--resample-mm", "1"], &["--resample-mm 1", "poses", "limit"]);
+    let small = write(&dir, "q.csv", "x,y,z,dx,dy,dz,stroke\n0,0,0,0,0,-1,0\n1,0,0,0,0,-1,0\n");
+    fails_naming(&["path", "convert", "--in", &small, "--out", &out, "--resample-mm", "1e-300"], &["--resample-mm", "poses"]);
+    assert!(!Path::new(&out).exists(), "no output is written");
+}
+
+#[test]
+fn metrics_of_a_path_far_beyond_the_part_end() {
+    // Poses 1e15 mm out: coverage once cut each segment into ~1e13 pieces.
+    let dir = tempfile::tempdir().unwrap();
+    let path = write(&dir, "far.csv", "x,y,z,dx,dy,dz,stroke\n-1e12,0,0,0,0,-1,0\n1e12,0,0,0,0,-1,0\n1e12,1,0,0,0,-1,0\n-1e12,1,0,0,0,-1,0\n");
+    let mesh = root().join("scenes/demo/panel.obj").display().to_string();
+    let (code, out, err) = covsim_within(
+        &["metrics", "--mesh", &mesh, "--mesh-unit", "mm", "--category", "windows", "--path", &path, "--json"],
+        Duration::from_secs(60),
+    );
+    assert_eq!(code, Some(0), "{err}");
+    assert!(out.contains("coverage"), "{out}");
+}
+
+#[test]
+fn a_film_edge_too_fine_is_refused_naming_the_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = demo_scene(&dir, |t| format!("{t}\n[film]\nmax_edge_mm = 1e-4\n"));
+    let path = root().join("scenes/demo/panel_raster.txt").display().to_string();
+    let out = dir.path().join("eval").display().to_string();
+    fails_naming(&["eval", "--scene", &scene, "--path", &path, "--out", &out], &["film.max_edge_mm", "faces", "limit"]);
+}
+
+#[test]
+fn a_timestep_too_small_is_refused_naming_the_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = demo_scene(&dir, |t| t.replace("timestep_s = 0.002", "timestep_s = 1e-9"));
+    let path = root().join("scenes/demo/panel_raster.txt").display().to_string();
+    let out = dir.path().join("run").display().to_string();
+    fails_naming(&["execute", "--scene", &scene, "--path", &path, "--out", &out], &["sim.timestep_s", "simulation steps"]);
+    // Poses 1e12 mm apart: a stroke of 3.97e9 s at the programmed speed.
+    let far = write(&dir, "far.csv", "x,y,z,dx,dy,dz,stroke\n0,0,0,0,0,-1,0\n1e9,0,0,0,0,-1,0\n");
+    let demo = root().join("scenes/demo/panel.toml").display().to_string();
+    fails_naming(&["execute", "--scene", &demo, "--path", &far, "--out", &out], &["simulation steps", "poses far apart"]);
+}
+
+#[test]
+fn non_finite_scene_numbers_are_refused_naming_the_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = root().join("scenes/demo/panel_raster.txt").display().to_string();
+    let out = dir.path().join("run").display().to_string();
+    for (from, to, key) in [
+        ("base = { xyz_m = [0.0, 0.0, 0.0]", "base = { xyz_m = [nan, 0.0, 0.0]", "robot.base.xyz_m"),
+        ("rpy_deg = [90.0, 0.0, -90.0]", "rpy_deg = [90.0, inf, -90.0]", "part.pose.rpy_deg"),
+        ("home_deg = [0.0, 0.0, 0.0, 0.0, -30.0, 0.0]", "home_deg = [0.0, nan, 0.0, 0.0, -30.0, 0.0]", "robot.home_deg"),
+    ] {
+        let scene = demo_scene(&dir, |t| {
+            assert!(t.contains(from), "{from}");
+            t.replace(from, to)
+        });
+        fails_naming(&["execute", "--scene", &scene, "--path", &path, "--out", &out], &[key, "finite"]);
+    }
+}
