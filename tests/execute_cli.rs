@@ -158,3 +158,31 @@ fn every_shipped_experts_program_is_collision_free() {
         assert!(max <= programmed * 1.10, "{category}: {max} mm/s against {programmed}");
     }
 }
+
+/// A turntable plate under the cuboid: the expert's bottom strokes would put the gun into it, so
+/// the robot check leaves them out, and the program that remains is collision-free against part
+/// and plate.
+#[test]
+fn a_modelled_turntable_plate_is_an_obstacle() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(root.join("scenes/cuboids.toml")).unwrap();
+    let with_table = text
+        .replace("\"../robots", &format!("\"{}/robots", root.display()))
+        .replace("turntable = { speed_deg_s = 60.0 }", "turntable = { speed_deg_s = 60.0, table = { radius_m = 0.5 } }");
+    assert_ne!(with_table, text);
+    let scene = dir.path().join("table.toml");
+    std::fs::write(&scene, with_table).unwrap();
+    let report = |scene: &Path, name: &str| -> (String, serde_json::Value) {
+        let out = dir.path().join(name);
+        let o = covsim(&["execute", "--scene", scene.to_str().unwrap(), "--strict", "--out", out.to_str().unwrap()]);
+        assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+        let r = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+        (String::from_utf8_lossy(&o.stderr).to_string(), r)
+    };
+    let (_, free) = report(&root.join("scenes/cuboids.toml"), "free");
+    let (stderr, table) = report(&scene, "table");
+    assert!(table["poses"].as_u64() < free["poses"].as_u64(), "{} vs {}", table["poses"], free["poses"]);
+    assert!(stderr.contains("poses left out"), "{stderr}");
+    assert_eq!(table["collision_steps"], 0);
+}

@@ -220,6 +220,20 @@ impl TriMesh {
             .sum()
     }
 
+    /// This mesh and `other` as one mesh (two bodies; a closed pair stays closed).
+    pub fn merged(&self, other: &TriMesh) -> Self {
+        let offset = self.vertices.len() as u32;
+        Self {
+            vertices: self.vertices.iter().chain(&other.vertices).copied().collect(),
+            faces: self
+                .faces
+                .iter()
+                .copied()
+                .chain(other.faces.iter().map(|f| f.map(|v| v + offset)))
+                .collect(),
+        }
+    }
+
     /// The same mesh with every vertex mapped by `f` (which must keep it finite and non-degenerate,
     /// as rigid motions and non-zero uniform scalings do).
     pub fn map_vertices(&self, f: impl Fn(&Point3<f64>) -> Point3<f64>) -> Self {

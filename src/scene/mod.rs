@@ -144,6 +144,25 @@ pub struct PartConfig {
 pub struct TurntableConfig {
     /// Turning speed, degrees per second (the robot waits while it turns).
     pub speed_deg_s: f64,
+    /// The table's plate, an obstacle in the collision checks (none: not modelled).
+    #[serde(default)]
+    pub table: Option<TableConfig>,
+}
+
+/// The turntable's plate: a disc right under the part's lowest point, centred on the turning
+/// axis.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TableConfig {
+    /// Radius, m.
+    pub radius_m: f64,
+    /// Thickness, m.
+    #[serde(default = "default_table_thickness")]
+    pub thickness_m: f64,
+}
+
+fn default_table_thickness() -> f64 {
+    0.05
 }
 
 /// The spray gun.
@@ -353,7 +372,10 @@ impl Default for Scene {
                     xyz_m: [2.3, 0.0, 1.3],
                     rpy_deg: [90.0, 0.0, -90.0],
                 },
-                turntable: Some(TurntableConfig { speed_deg_s: 60.0 }),
+                turntable: Some(TurntableConfig {
+                    speed_deg_s: 60.0,
+                    table: None,
+                }),
             },
             gun: GunConfig {
                 standoff_m: 0.25,
@@ -433,10 +455,14 @@ impl Scene {
                 return invalid(key, format!("must be finite numbers, got {v}"));
             }
         }
+        let table = self.part.turntable.and_then(|t| t.table);
         let turntable = self
             .part
             .turntable
-            .map(|t| ("part.turntable.speed_deg_s", t.speed_deg_s));
+            .map(|t| ("part.turntable.speed_deg_s", t.speed_deg_s))
+            .into_iter()
+            .chain(table.map(|t| ("part.turntable.table.radius_m", t.radius_m)))
+            .chain(table.map(|t| ("part.turntable.table.thickness_m", t.thickness_m)));
         let positive = [
             ("gun.standoff_m", self.gun.standoff_m),
             ("gun.cone_half_angle_deg", self.gun.cone_half_angle_deg),
@@ -541,6 +567,7 @@ base = {{ xyz_m = {bx:?}, rpy_deg = {br:?} }}   # root link pose in the world (r
 source = {{ kind = "procedural", category = "{cat}", seed = {seed}, index = {index} }}
 pose = {{ xyz_m = {px:?}, rpy_deg = {pr:?} }}   # part frame in the world; part +z faces the gun
 turntable = {{ speed_deg_s = {tt:?} }}       # optional: turns the part in 90° steps between strokes
+# turntable = {{ speed_deg_s = {tt:?}, table = {{ radius_m = 0.4, thickness_m = 0.05 }} }}  # with its plate under the part as an obstacle
 
 [gun]
 standoff_m = {standoff:?}            # nozzle to deposit point along the spray axis

@@ -9,7 +9,6 @@ use serde::Serialize;
 use super::SimError;
 use super::motion::CollisionChecker;
 use super::program::{NozzleTargets, ScenePart, home_configuration};
-use crate::geometry::MeshBvh;
 use crate::robot::{IkOptions, RobotModel, solve_path};
 use crate::scene::Scene;
 use crate::trajectory::{StrokeJoin, Trajectory};
@@ -35,7 +34,7 @@ impl ExpertRobotCheck {
     /// One line for the terminal.
     pub fn summary(&self) -> String {
         format!(
-            "expert: {} poses left out where the arm would come within {:.0} mm of the part ({:.2} m of strokes), {} kept",
+            "expert: {} poses left out where the arm would come within {:.0} mm of the part or the turntable ({:.2} m of strokes), {} kept",
             self.poses_left_out,
             MARGIN_M * 1e3,
             self.stroke_length_left_out_m,
@@ -59,10 +58,7 @@ pub fn check_expert_on_robot(
     let mut kept = path.clone();
     for _ in 0..ROUNDS {
         let nozzle = NozzleTargets::new(scene, part, &kept)?;
-        let place = |angle: f64| {
-            let frame = nozzle.part_in_root_at(angle);
-            MeshBvh::new(&part.mesh.map_vertices(|p| frame * p))
-        };
+        let place = |angle: f64| nozzle.obstacles_at(&part.mesh, angle);
         let mut checker = CollisionChecker::new(&robot, &place, MARGIN_M);
         let strokes = kept.strokes();
         let joints = solve_path(

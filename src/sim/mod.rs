@@ -7,6 +7,7 @@ pub mod expert_check;
 pub mod motion;
 pub mod program;
 pub mod rrt;
+pub mod turntable;
 mod verdict;
 
 use std::path::PathBuf;

@@ -10,6 +10,7 @@ use super::motion::{
     CollisionChecker, MotionOptions, RobotProgram, Route, SegmentKind, ShortClearance,
     TransitionReport, build_program,
 };
+use super::turntable::table_mesh;
 use super::verdict::Verdict;
 use super::{Execution, ServoOptions, SimError, build_cell, execute};
 use crate::dataset::Category;
@@ -308,6 +309,8 @@ pub struct NozzleTargets {
     /// part's vertex mean.
     pivot_world: Point3<f64>,
     part_world: Isometry3<f64>,
+    /// The turntable's plate in the robot's root frame, when the scene models it.
+    table: Option<TriMesh>,
 }
 
 impl NozzleTargets {
@@ -324,7 +327,13 @@ impl NozzleTargets {
             targets: Vec::with_capacity(path.len()),
             pivot_world,
             part_world,
+            table: None,
         };
+        if let Some(table) = scene.part.turntable.and_then(|t| t.table) {
+            let lowest_z = part.mesh.vertices().iter().map(|p| (part_world * p).z).fold(f64::INFINITY, f64::min);
+            let world = table_mesh(&pivot_world, lowest_z, table.radius_m, table.thickness_m);
+            this.table = Some(world.map_vertices(|p| base.inverse() * p));
+        }
         // Back from the deposit point along the spray axis.
         let standoff = scene.gun.standoff_m;
         for (range, &angle) in path.strokes().iter().zip(&this.angles) {
@@ -338,6 +347,17 @@ impl NozzleTargets {
             }
         }
         Ok(this)
+    }
+
+    /// What the robot must not touch with the turntable at `angle` (rad), in its root frame: the
+    /// part (`mesh`, part frame) turned to the angle, and the table's plate when modelled.
+    pub fn obstacles_at(&self, mesh: &TriMesh, angle: f64) -> MeshBvh {
+        let frame = self.part_in_root_at(angle);
+        let part = mesh.map_vertices(|p| frame * p);
+        MeshBvh::new(&match &self.table {
+            Some(table) => part.merged(table),
+            None => part,
+        })
     }
 
     /// The part frame in the robot's root frame with the turntable at `angle` (rad).
@@ -439,10 +459,7 @@ pub fn run_program(
     let (base, angles, targets) = (nozzle.base, &nozzle.angles, &nozzle.targets);
     let strokes = path.strokes();
     let joints = solve_path(&robot, targets, &strokes, &home, &IkOptions::default());
-    let place = |angle: f64| {
-        let frame = nozzle.part_in_root_at(angle);
-        MeshBvh::new(&part.mesh.map_vertices(|p| frame * p))
-    };
+    let place = |angle: f64| nozzle.obstacles_at(&part.mesh, angle);
     let m = &scene.motion;
     let mut checker = CollisionChecker::new(&robot, &place, m.planning_margin_mm * 1e-3);
     let motion = MotionOptions {
