@@ -31,10 +31,32 @@ pub fn write_atomically(
         Ok(())
     })();
     match result {
-        Ok(()) => std::fs::rename(&tmp, path),
+        Ok(()) => {
+            std::fs::rename(&tmp, path)?;
+            remove_orphans(dir, &name.to_string_lossy());
+            Ok(())
+        }
         Err(e) => {
             let _ = std::fs::remove_file(&tmp);
             Err(e)
+        }
+    }
+}
+
+/// Removes the temp files of `name` in `dir` left by writers that were killed: those whose
+/// process no longer runs (where `/proc` tells; elsewhere they are left).
+fn remove_orphans(dir: &Path, name: &str) {
+    let proc = Path::new("/proc");
+    if !proc.is_dir() {
+        return;
+    }
+    let prefix = format!(".{name}.tmp");
+    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    for entry in entries.flatten() {
+        let file = entry.file_name();
+        let Some(pid) = file.to_str().and_then(|f| f.strip_prefix(&prefix)) else { continue };
+        if pid.parse::<u32>().is_ok() && !proc.join(pid).exists() {
+            let _ = std::fs::remove_file(entry.path());
         }
     }
 }
@@ -65,5 +87,20 @@ mod tests {
             1,
             "temporary file removed"
         );
+    }
+
+    #[test]
+    fn temp_files_of_killed_writers_are_removed_by_the_next_write() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("aggregate.json");
+        // A pid above Linux's largest (2^22) never runs; our own one does.
+        let dead = dir.path().join(".aggregate.json.tmp4294967");
+        let other = dir.path().join(".other.json.tmp4294967");
+        std::fs::write(&dead, "partial").unwrap();
+        std::fs::write(&other, "partial").unwrap();
+        write_atomically(&path, |w| w.write_all(b"whole")).unwrap();
+        assert!(!dead.exists() || !Path::new("/proc").is_dir(), "the orphan is removed");
+        assert!(other.exists(), "another file's temp file is its own writer's to clean");
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "whole");
     }
 }

@@ -101,7 +101,7 @@ impl SuiteContext {
             .iter()
             .map(|s| {
                 Ok(match &s.kind {
-                    SourceKind::Expert => Planner::Expert,
+                    SourceKind::Expert {} => Planner::Expert,
                     SourceKind::Policy { model, ddim_steps, history } => Planner::Policy {
                         policy: load_policy(base, model)?,
                         ddim_steps: *ddim_steps,

@@ -102,8 +102,9 @@ fn unknown_domain() -> String {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
 pub enum SourceKind {
-    /// The expert raster planner (the part's demonstration).
-    Expert,
+    /// The expert raster planner (the part's demonstration). A struct variant, though it has no
+    /// keys: serde ignores unknown keys after a unit variant of a flattened tagged enum.
+    Expert {},
     /// The diffusion policy.
     Policy {
         /// Model folder, relative to the suite file.
@@ -187,7 +188,7 @@ pub struct SourceConfig {
 impl SourceConfig {
     /// Whether every seed gives the same path (only the first seed is run).
     pub fn deterministic(&self) -> bool {
-        matches!(self.kind, SourceKind::Expert | SourceKind::Files { .. })
+        matches!(self.kind, SourceKind::Expert {} | SourceKind::Files { .. })
     }
 }
 
@@ -441,6 +442,22 @@ mod tests {
         assert_eq!(config.tolerance("overlap_coverage").abs, 0.01);
         assert_eq!(config.parts.limits[&Category::Containers], 18);
         assert_eq!(config.tolerance("jerk"), Tolerance::default());
+    }
+
+    #[test]
+    fn unknown_keys_of_every_source_kind_are_refused() {
+        for source in [
+            "name = \"e\"\nkind = \"expert\"\ncategores = [\"cuboids\"]",
+            "name = \"e\"\nkind = \"expert\"\nmodel = \"m\"",
+            "name = \"p\"\nkind = \"policy\"\nmodel = \"m\"\nddim_step = 4",
+        ] {
+            let text = format!("scene = \"s.toml\"\n[parts]\nprocedural = [{{ category = \"cuboids\", index = 0 }}]\n[[sources]]\n{source}\n");
+            let e = toml::from_str::<SuiteConfig>(&text).unwrap_err().to_string();
+            assert!(e.contains("unknown field"), "{source}: {e}");
+        }
+        let ok = "scene = \"s.toml\"\n[parts]\nprocedural = [{ category = \"cuboids\", index = 0 }]\n[[sources]]\nname = \"e\"\nkind = \"expert\"\ncategories = [\"cuboids\"]\n";
+        let config: SuiteConfig = toml::from_str(ok).unwrap();
+        assert_eq!(config.sources[0].kind, SourceKind::Expert {});
     }
 
     #[test]

@@ -45,9 +45,10 @@ impl RecordLog {
         dir.join("cases.jsonl")
     }
 
-    /// Reads the finished rows in `dir` (none if there is no file). A last line cut short by a
-    /// killed run is dropped (its case runs again) and the file is rewritten without it; any
-    /// other line that does not parse is an error naming the file and line.
+    /// Reads the finished rows in `dir` (none if there is no file). A last line without its
+    /// newline was cut short by a killed run, even if it parses (its newline may be what was
+    /// lost): it is dropped (its case runs again) and the file is rewritten without it; any other
+    /// line that does not parse is an error naming the file and line.
     pub fn open(dir: &Path) -> Result<(Self, Vec<CaseRecord>), SuiteError> {
         let path = Self::path_in(dir);
         let io = super::io(&path);
@@ -61,9 +62,12 @@ impl RecordLog {
                 if line.trim().is_empty() {
                     continue;
                 }
+                if i + 1 == lines.len() && !complete {
+                    cut_short = true;
+                    continue;
+                }
                 match serde_json::from_str::<CaseRecord>(line) {
                     Ok(r) => rows.push(r),
-                    Err(_) if i + 1 == lines.len() && !complete => cut_short = true,
                     Err(e) => {
                         return Err(SuiteError::Row {
                             path: path.clone(),
@@ -166,6 +170,19 @@ mod tests {
         let (_, rows) = RecordLog::open(dir.path()).unwrap();
         assert_eq!(rows.len(), 3);
         assert_eq!(rows[2], row("c", 3.0));
+    }
+
+    #[test]
+    fn a_last_row_that_lost_only_its_newline_is_dropped_not_joined_to_the_next() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = RecordLog::path_in(dir.path());
+        let (a, b) = (serde_json::to_string(&row("a", 1.0)).unwrap(), serde_json::to_string(&row("b", 2.0)).unwrap());
+        std::fs::write(&path, format!("{a}\n{b}")).unwrap();
+        let (mut log, rows) = RecordLog::open(dir.path()).unwrap();
+        assert_eq!(rows, vec![row("a", 1.0)], "b runs again");
+        log.append(&row("b", 2.0)).unwrap();
+        let (_, rows) = RecordLog::open(dir.path()).unwrap();
+        assert_eq!(rows, vec![row("a", 1.0), row("b", 2.0)]);
     }
 
     #[test]
