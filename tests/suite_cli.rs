@@ -154,3 +154,31 @@ fn shards_merge_into_the_rows_of_one_run() {
     assert_eq!(o.status.code(), Some(1));
     assert!(text(&o).contains("shard"), "{}", text(&o));
 }
+
+/// A suite that fails before its first case (its model is missing) leaves `--out` unstamped, so
+/// the corrected suite then runs there; a `--baseline` that is not an aggregate file fails before
+/// any case runs.
+#[test]
+fn a_suite_that_cannot_start_leaves_its_folder_free_and_a_bad_baseline_fails_first() {
+    let dir = tempfile::tempdir().unwrap();
+    let good = geometric_suite(dir.path());
+    let text_of = std::fs::read_to_string(&good).unwrap();
+    let broken = dir.path().join("broken.toml");
+    std::fs::write(&broken, text_of.replace("models/covdiff", "models/no-such-model")).unwrap();
+    let out = dir.path().join("out");
+    let o = covsim(&["suite", "--config", broken.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    assert!(text(&o).contains("no-such-model"), "{}", text(&o));
+    assert!(!out.join("suite.json").exists(), "not stamped");
+    // A baseline that is not an aggregate file: refused before the cases run (no rows written).
+    let bad = dir.path().join("bad.json");
+    std::fs::write(&bad, "{ not json").unwrap();
+    let o = covsim(&["suite", "--config", good.to_str().unwrap(), "--out", out.to_str().unwrap(), "--baseline", bad.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    assert!(text(&o).contains("bad.json"), "{}", text(&o));
+    assert!(!out.join("cases.jsonl").exists(), "no case ran");
+    // The corrected suite runs in the same folder.
+    let o = covsim(&["suite", "--config", good.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    assert_eq!(rows(&out).len(), 6, "2 parts × (expert + policy × 2 seeds)");
+}

@@ -53,7 +53,7 @@ fn load(config: &Path) -> anyhow::Result<(SuiteConfig, PathBuf)> {
 }
 
 /// Prints where the outputs are and compares with the baseline; an error if anything regressed.
-fn finish(config: &SuiteConfig, out: &Path, outcome: &SuiteOutcome, baseline: Option<&Path>) -> anyhow::Result<()> {
+fn finish(config: &SuiteConfig, out: &Path, outcome: &SuiteOutcome, baseline: Option<&Baseline>) -> anyhow::Result<()> {
     let failed = outcome.rows.iter().filter(|r| r.error.is_some()).count();
     println!(
         "{} cases ({} run now, {} resumed, {} failed); wrote {}",
@@ -63,9 +63,8 @@ fn finish(config: &SuiteConfig, out: &Path, outcome: &SuiteOutcome, baseline: Op
         failed,
         out.join("summary.md").display()
     );
-    let Some(file) = baseline else { return Ok(()) };
-    let base = read_aggregates(file)?;
-    let comparison = compare(config, &base, &outcome.aggregates);
+    let Some((file, base)) = baseline else { return Ok(()) };
+    let comparison = compare(config, base, &outcome.aggregates);
     print!("{}", comparison.report());
     if comparison.regressed() {
         bail!("regressed against the baseline {}", file.display());
@@ -73,8 +72,17 @@ fn finish(config: &SuiteConfig, out: &Path, outcome: &SuiteOutcome, baseline: Op
     Ok(())
 }
 
+/// A `--baseline` file and its aggregates, read before the suite runs.
+type Baseline = (PathBuf, Vec<covsim::suite::AggregateRow>);
+
+/// Reads `--baseline` up front, so that a bad file fails before any case runs.
+fn read_baseline(file: Option<&Path>) -> anyhow::Result<Option<Baseline>> {
+    file.map(|f| Ok((f.to_path_buf(), read_aggregates(f)?))).transpose()
+}
+
 pub fn run(a: &SuiteArgs) -> anyhow::Result<()> {
     let (config, base) = load(&a.config)?;
+    let baseline = read_baseline(a.baseline.as_deref())?;
     let total = covsim::suite::shard_cases(config.cases(&base)?, a.shard).len();
     eprintln!("{}: {total} cases{}", a.config.display(), a.shard.map_or(String::new(), |s| format!(" (shard {}/{})", s.index, s.count)));
     let bar = ProgressBar::new(total as u64).with_style(
@@ -92,15 +100,16 @@ pub fn run(a: &SuiteArgs) -> anyhow::Result<()> {
     let pool = rayon::ThreadPoolBuilder::new().num_threads(a.jobs.unwrap_or(0)).build().context("thread pool")?;
     let outcome = pool.install(|| run_suite(&config, &base, &a.out, a.shard, progress))?;
     bar.finish_and_clear();
-    finish(&config, &a.out, &outcome, a.baseline.as_deref())
+    finish(&config, &a.out, &outcome, baseline.as_ref())
 }
 
 pub fn run_merge(a: &SuiteMergeArgs) -> anyhow::Result<()> {
     let (config, base) = load(&a.config)?;
+    let baseline = read_baseline(a.baseline.as_deref())?;
     let outcome = merge_shards(&config, &base, &a.shards, &a.out)?;
     let missing = missing_cases(&config, &base, &outcome.rows)?;
     if !missing.is_empty() {
         eprintln!("warning: {} cases have no row in any shard, e.g. {}", missing.len(), missing[0]);
     }
-    finish(&config, &a.out, &outcome, a.baseline.as_deref())
+    finish(&config, &a.out, &outcome, baseline.as_ref())
 }

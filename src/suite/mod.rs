@@ -122,7 +122,22 @@ fn io(path: &Path) -> impl Fn(std::io::Error) -> SuiteError + '_ {
 
 /// Checks or writes the folder's stamp.
 fn stamp_folder(out: &Path, stamp: &SuiteStamp) -> Result<(), SuiteError> {
+    if check_stamp(out, stamp)? {
+        return Ok(());
+    }
+    write_stamp(out, stamp)
+}
+
+/// Creates `out` and stamps it with `stamp`.
+fn write_stamp(out: &Path, stamp: &SuiteStamp) -> Result<(), SuiteError> {
     std::fs::create_dir_all(out).map_err(io(out))?;
+    let file = out.join("suite.json");
+    write_json_atomically(&file, stamp).map_err(io(&file))
+}
+
+/// Whether `out` is stamped with `stamp` (false: not stamped yet); an error if it holds another
+/// suite or shard. Writes nothing.
+fn check_stamp(out: &Path, stamp: &SuiteStamp) -> Result<bool, SuiteError> {
     let file = out.join("suite.json");
     if file.is_file() {
         let text = std::fs::read_to_string(&file).map_err(io(&file))?;
@@ -142,9 +157,9 @@ fn stamp_folder(out: &Path, stamp: &SuiteStamp) -> Result<(), SuiteError> {
                 what: format!("shard {:?} there, {:?} now", old.shard, stamp.shard),
             });
         }
-        return Ok(());
+        return Ok(true);
     }
-    write_json_atomically(&file, stamp).map_err(io(&file))
+    Ok(false)
 }
 
 /// Runs the cases of `config` (of `shard`) not yet finished in `out`, `threads` cases at a time,
@@ -158,24 +173,36 @@ pub fn run_suite(
     progress: impl Fn(usize, usize, &CaseRecord) + Sync,
 ) -> Result<SuiteOutcome, SuiteError> {
     let cases = shard_cases(config.cases(base)?, shard);
-    stamp_folder(
-        out,
-        &SuiteStamp {
-            config: config.clone(),
-            shard: shard.map(|s| format!("{}/{}", s.index, s.count)),
-        },
-    )?;
-    let (log, finished) = RecordLog::open(out)?;
+    let stamp = SuiteStamp {
+        config: config.clone(),
+        shard: shard.map(|s| format!("{}/{}", s.index, s.count)),
+    };
+    // The folder is stamped only once the suite can start (its models load): a suite that
+    // fails before its first case leaves `out` as it was.
+    let stamped = check_stamp(out, &stamp)?;
+    let (mut log, finished) = if stamped {
+        let (log, rows) = RecordLog::open(out)?;
+        (Some(log), rows)
+    } else {
+        (None, Vec::new())
+    };
     let done: BTreeSet<&str> = finished.iter().map(|r| r.key.as_str()).collect();
     let pending: Vec<&Case> = cases.iter().filter(|c| !done.contains(c.key(config).as_str())).collect();
     let resumed = cases.len() - pending.len();
     let mut categories: Vec<_> = pending.iter().map(|c| c.part.category()).collect();
     categories.sort();
     categories.dedup();
-    let new_rows = if pending.is_empty() {
-        Vec::new()
+    let context = if pending.is_empty() {
+        None
     } else {
-        let context = SuiteContext::new(config, base, &categories)?;
+        Some(SuiteContext::new(config, base, &categories)?)
+    };
+    if !stamped {
+        write_stamp(out, &stamp)?;
+        log = Some(RecordLog::open(out)?.0);
+    }
+    let log = log.expect("opened once stamped");
+    let new_rows = if let Some(context) = context {
         let log = Mutex::new(log);
         let count = Mutex::new(resumed);
         let results: Vec<Result<CaseRecord, SuiteError>> = pending
@@ -190,6 +217,8 @@ pub fn run_suite(
             })
             .collect();
         results.into_iter().collect::<Result<Vec<_>, _>>()?
+    } else {
+        Vec::new()
     };
     let ran = new_rows.len();
     let mut rows: Vec<CaseRecord> = finished.into_iter().chain(new_rows).collect();
