@@ -3,7 +3,7 @@
 
 use std::fs::File;
 use std::io::{self, BufWriter, Write};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// Writes a file atomically: `fill` writes the content into a buffered temporary file in the
 /// target's folder, which replaces `path` only when `fill` and the flush succeed.
@@ -43,8 +43,65 @@ pub fn write_atomically(
     }
 }
 
-/// Removes the temp files of `name` in `dir` left by writers that were killed: those whose
-/// process no longer runs (where `/proc` tells; elsewhere they are left).
+/// An output folder written whole or not at all: every file goes to a hidden staging folder
+/// inside it, and only [`StagedFolder::commit`] moves them into place (each by a rename), so a
+/// run that fails part-way leaves the folder as it was. Dropped uncommitted, the staging folder
+/// is removed; those of killed runs are removed by the next one.
+pub struct StagedFolder {
+    out: PathBuf,
+    staging: PathBuf,
+    committed: bool,
+}
+
+impl StagedFolder {
+    /// Creates `out` if needed and an empty staging folder in it.
+    pub fn new(out: &Path) -> io::Result<Self> {
+        std::fs::create_dir_all(out)?;
+        remove_orphans(out, "staging");
+        let staging = out.join(format!(".staging.tmp{}", std::process::id()));
+        if staging.exists() {
+            std::fs::remove_dir_all(&staging)?;
+        }
+        std::fs::create_dir(&staging)?;
+        Ok(Self {
+            out: out.to_path_buf(),
+            staging,
+            committed: false,
+        })
+    }
+
+    /// Where to write the output file `name` (in the staging folder).
+    pub fn path(&self, name: &str) -> PathBuf {
+        self.staging.join(name)
+    }
+
+    /// The final path of the output file `name`.
+    pub fn final_path(&self, name: &str) -> PathBuf {
+        self.out.join(name)
+    }
+
+    /// Moves every staged file into the output folder, replacing older ones.
+    pub fn commit(mut self) -> io::Result<()> {
+        for entry in std::fs::read_dir(&self.staging)? {
+            let entry = entry?;
+            std::fs::rename(entry.path(), self.out.join(entry.file_name()))?;
+        }
+        std::fs::remove_dir(&self.staging)?;
+        self.committed = true;
+        Ok(())
+    }
+}
+
+impl Drop for StagedFolder {
+    fn drop(&mut self) {
+        if !self.committed {
+            let _ = std::fs::remove_dir_all(&self.staging);
+        }
+    }
+}
+
+/// Removes the temp files (or staging folders) of `name` in `dir` left by writers that were
+/// killed: those whose process no longer runs (where `/proc` tells; elsewhere they are left).
 fn remove_orphans(dir: &Path, name: &str) {
     let proc = Path::new("/proc");
     if !proc.is_dir() {
@@ -56,7 +113,8 @@ fn remove_orphans(dir: &Path, name: &str) {
         let file = entry.file_name();
         let Some(pid) = file.to_str().and_then(|f| f.strip_prefix(&prefix)) else { continue };
         if pid.parse::<u32>().is_ok() && !proc.join(pid).exists() {
-            let _ = std::fs::remove_file(entry.path());
+            let path = entry.path();
+            let _ = if path.is_dir() { std::fs::remove_dir_all(path) } else { std::fs::remove_file(path) };
         }
     }
 }
@@ -102,5 +160,28 @@ mod tests {
         assert!(!dead.exists() || !Path::new("/proc").is_dir(), "the orphan is removed");
         assert!(other.exists(), "another file's temp file is its own writer's to clean");
         assert_eq!(std::fs::read_to_string(&path).unwrap(), "whole");
+    }
+
+    #[test]
+    fn a_staged_folder_changes_only_when_committed() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("eval");
+        std::fs::create_dir(&out).unwrap();
+        std::fs::write(out.join("metrics.json"), "old").unwrap();
+        std::fs::write(out.join("notes.txt"), "the user's").unwrap();
+        {
+            let staged = StagedFolder::new(&out).unwrap();
+            std::fs::write(staged.path("metrics.json"), "new").unwrap();
+            // Dropped: a failure before the commit.
+        }
+        assert_eq!(std::fs::read_to_string(out.join("metrics.json")).unwrap(), "old");
+        assert_eq!(std::fs::read_dir(&out).unwrap().count(), 2, "no staging folder left");
+        let staged = StagedFolder::new(&out).unwrap();
+        std::fs::write(staged.path("metrics.json"), "new").unwrap();
+        std::fs::write(staged.path("thickness.png"), "png").unwrap();
+        staged.commit().unwrap();
+        assert_eq!(std::fs::read_to_string(out.join("metrics.json")).unwrap(), "new");
+        assert_eq!(std::fs::read_to_string(out.join("notes.txt")).unwrap(), "the user's");
+        assert_eq!(std::fs::read_dir(&out).unwrap().count(), 3);
     }
 }

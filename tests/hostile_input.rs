@@ -96,8 +96,13 @@ fn a_film_edge_too_fine_is_refused_naming_the_key() {
     let dir = tempfile::tempdir().unwrap();
     let scene = demo_scene(&dir, |t| format!("{t}\n[film]\nmax_edge_mm = 1e-4\n"));
     let path = root().join("scenes/demo/panel_raster.txt").display().to_string();
-    let out = dir.path().join("eval").display().to_string();
-    fails_naming(&["eval", "--scene", &scene, "--path", &path, "--out", &out], &["film.max_edge_mm", "faces", "limit"]);
+    let out = dir.path().join("eval");
+    std::fs::create_dir(&out).unwrap();
+    std::fs::write(out.join("metrics.json"), "an earlier result").unwrap();
+    fails_naming(&["eval", "--scene", &scene, "--path", &path, "--out", out.to_str().unwrap()], &["film.max_edge_mm", "faces", "limit"]);
+    // The failed run leaves the folder as it was: the earlier file, no staging folder.
+    assert_eq!(std::fs::read_to_string(out.join("metrics.json")).unwrap(), "an earlier result");
+    assert_eq!(std::fs::read_dir(&out).unwrap().count(), 1);
 }
 
 #[test]

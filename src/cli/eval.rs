@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use clap::{Args, ValueEnum};
-use covsim::atomic_write::{write_atomically, write_json_atomically};
+use covsim::atomic_write::{StagedFolder, write_atomically, write_json_atomically};
 use covsim::eval::{EvalMetrics, PathEvaluation, eval_metrics, evaluate_path};
 use covsim::report::program_csv::write_program_csv;
 use covsim::report::{comparison_rows, markdown_table, write_rrd, write_thickness_png};
@@ -133,7 +133,9 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
         Some("expert") => Some(expert(&part, &a.scene)?),
         Some(file) => Some(read_path(Path::new(file), a.path_format)?),
     };
-    std::fs::create_dir_all(&a.out).with_context(|| a.out.display().to_string())?;
+    // Everything is written to a staging folder and moved into --out at the end: a run that
+    // fails part-way leaves --out as it was.
+    let staged = StagedFolder::new(&a.out).with_context(|| a.out.display().to_string())?;
     let eval = evaluate(&scene, &part, &path, "path", &a.scene)?;
     let reference_eval = reference
         .as_ref()
@@ -158,9 +160,9 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
         scene.film.min_in_spec,
     );
     metrics.execution.report.verdict = verdict;
-    let json = a.out.join("metrics.json");
+    let json = staged.path("metrics.json");
     write_json_atomically(&json, &metrics).with_context(|| json.display().to_string())?;
-    let png = a.out.join("thickness.png");
+    let png = staged.path("thickness.png");
     let face_um: Vec<f64> = eval
         .deposition
         .thickness_m
@@ -169,11 +171,11 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
         .collect();
     let vertex_um = face_to_vertex(eval.surface.mesh(), eval.surface.areas(), &face_um);
     write_thickness_png(&png, eval.surface.mesh(), &vertex_um, 2.0 * spec.target_um)?;
-    let rrd = a.out.join("eval.rrd");
-    eprintln!("writing {} ...", rrd.display());
+    let rrd = staged.path("eval.rrd");
+    eprintln!("writing eval.rrd ...");
     write_rrd(&rrd, &eval, &path, reference.as_ref(), &spec)?;
     let table = markdown_table(&comparison_rows(&metrics));
-    let md = a.out.join("report.md");
+    let md = staged.path("report.md");
     write_atomically(&md, |w| {
         write!(
             w,
@@ -182,16 +184,13 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
         )
     })
     .with_context(|| md.display().to_string())?;
-    let program = a.out.join("program.csv");
+    let program = staged.path("program.csv");
     write_program_csv(&program, &eval.run).with_context(|| program.display().to_string())?;
+    staged.commit().with_context(|| a.out.display().to_string())?;
     println!("{table}");
     println!(
-        "wrote {}, {}, {}, {} and {}",
-        json.display(),
-        md.display(),
-        rrd.display(),
-        png.display(),
-        program.display()
+        "wrote metrics.json, report.md, eval.rrd, thickness.png and program.csv in {}",
+        a.out.display()
     );
     super::conclude(&metrics.execution.report.verdict, a.strict)
 }

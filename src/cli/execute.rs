@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::Args;
-use covsim::atomic_write::{write_atomically, write_json_atomically};
+use covsim::atomic_write::{StagedFolder, write_atomically, write_json_atomically};
 use covsim::report::program_csv::{joint_columns, write_program_csv};
 use covsim::scene::Scene;
 use covsim::sim::program::{ExecutionReport, ProgramRun, load_part, run_program};
@@ -54,19 +54,21 @@ pub fn run(a: &ExecuteArgs) -> anyhow::Result<()> {
         a.scene.display()
     );
     let run = run_program(&scene, &part, &path).with_context(|| a.scene.display().to_string())?;
-    std::fs::create_dir_all(&a.out).with_context(|| a.out.display().to_string())?;
-    let csv = a.out.join("executed.csv");
+    // Written to a staging folder and moved into --out at the end (whole or not at all).
+    let staged = StagedFolder::new(&a.out).with_context(|| a.out.display().to_string())?;
+    let csv = staged.path("executed.csv");
     write_executed_csv(&csv, &run).with_context(|| csv.display().to_string())?;
-    let program = a.out.join("program.csv");
+    let program = staged.path("program.csv");
     write_program_csv(&program, &run).with_context(|| program.display().to_string())?;
-    let json = a.out.join("report.json");
+    let json = staged.path("report.json");
     write_json_atomically(&json, &run.report).with_context(|| json.display().to_string())?;
+    staged.commit().with_context(|| a.out.display().to_string())?;
     print_report(&run.report);
     println!(
         "wrote {}, {} and {}",
-        program.display(),
-        csv.display(),
-        json.display()
+        a.out.join("program.csv").display(),
+        a.out.join("executed.csv").display(),
+        a.out.join("report.json").display()
     );
     super::conclude(&run.report.verdict, a.strict)
 }
