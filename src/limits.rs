@@ -9,6 +9,10 @@ pub const MAX_SIM_STEPS: f64 = 5e7;
 /// Most faces the part may be refined into for deposition (the shipped scenes use up to 2e5).
 pub const MAX_FILM_FACES: f64 = 2e7;
 
+/// Largest coordinate a mesh vertex may have, m: beyond it (a thousand kilometres) the unit is
+/// wrong, and squared lengths of 1e305-scale meshes overflow to infinity.
+pub const MAX_COORDINATE_M: f64 = 1e6;
+
 /// A bound that an input or a setting would exceed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("{setting}: would need {needed:.3e} {what}, more than the limit of {limit:.0e}{hint}")]

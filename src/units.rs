@@ -17,6 +17,14 @@ pub enum LengthUnit {
 }
 
 impl LengthUnit {
+    /// The unit's symbol, as flags and scene files spell it.
+    pub fn symbol(self) -> &'static str {
+        match self {
+            LengthUnit::Metre => "m",
+            LengthUnit::Millimetre => "mm",
+        }
+    }
+
     /// Metres per file unit: multiply a file value by this to get metres.
     pub fn metres_per_unit(self) -> f64 {
         match self {

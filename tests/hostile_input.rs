@@ -135,3 +135,63 @@ fn non_finite_scene_numbers_are_refused_naming_the_key() {
         fails_naming(&["execute", "--scene", &scene, "--path", &path, "--out", &out], &[key, "finite"]);
     }
 }
+
+#[test]
+fn a_dataset_with_empty_splits_is_refused_naming_the_category() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir(dir.path().join("cuboids")).unwrap();
+    write(&dir, "cuboids/train_split.json", "[]");
+    write(&dir, "cuboids/test_split.json", "[]");
+    fails_naming(&["dataset", "check", dir.path().to_str().unwrap()], &["no samples", "cuboids"]);
+}
+
+#[test]
+fn a_damaged_model_is_named_by_its_file_not_called_missing() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = dir.path().join("model");
+    std::fs::create_dir(&model).unwrap();
+    for f in ["config.json", "normalizer.json", "model.safetensors"] {
+        std::fs::copy(root().join("models/covdiff").join(f), model.join(f)).unwrap();
+    }
+    let config = std::fs::read_to_string(model.join("config.json")).unwrap();
+    std::fs::write(model.join("config.json"), config.replacen("\"chunk_tokens\": 16", "\"chunk_tokens\": \"16\"", 1)).unwrap();
+    let mesh = root().join("scenes/demo/panel.obj").display().to_string();
+    let out = dir.path().join("p.csv").display().to_string();
+    let args = ["plan", "--model", model.to_str().unwrap(), "--mesh", &mesh, "--unit", "mm", "--category", "windows", "--out", &out];
+    let (code, _, err) = covsim_within(&args, Duration::from_secs(60));
+    assert_eq!(code, Some(1), "{err}");
+    assert!(err.contains("config.json") && err.contains("invalid type"), "{err}");
+    assert!(!err.contains("no trained policy"), "{err}");
+    let missing = dir.path().join("none");
+    fails_naming(
+        &["plan", "--model", missing.to_str().unwrap(), "--mesh", &mesh, "--unit", "mm", "--category", "windows", "--out", &out],
+        &["no trained policy there", "covsim train"],
+    );
+}
+
+#[test]
+fn messages_say_their_cause_once_and_list_valid_names() {
+    let (code, _, err) = covsim_within(&["metrics", "--mesh", "/no/such/mesh.obj", "--path", "/no/such.csv"], Duration::from_secs(60));
+    assert_eq!(code, Some(1));
+    assert_eq!(err.matches("No such file").count(), 1, "{err}");
+    let mesh = root().join("scenes/demo/panel.obj").display().to_string();
+    let (code, _, err) = covsim_within(&["plan", "--mesh", &mesh, "--category", "window", "--out", "/tmp/x.csv"], Duration::from_secs(60));
+    assert_eq!(code, Some(2), "a usage error");
+    assert!(err.contains("windows") && err.contains("containers"), "{err}");
+}
+
+#[test]
+fn a_mesh_far_too_large_is_refused_and_a_unit_mistake_warned_about() {
+    let dir = tempfile::tempdir().unwrap();
+    let huge = write(&dir, "huge.obj", "v 0 0 0\nv 1e308 0 0\nv 0 1e308 0\nf 1 2 3\n");
+    let path = root().join("scenes/demo/panel_raster.txt").display().to_string();
+    fails_naming(&["metrics", "--mesh", &huge, "--path", &path], &["huge.obj", "vertex 1", "unit"]);
+    // The millimetre panel read as metres: 570× a window's size.
+    let mesh = root().join("scenes/demo/panel.obj").display().to_string();
+    let (code, _, err) = covsim_within(
+        &["metrics", "--mesh", &mesh, "--mesh-unit", "m", "--category", "windows", "--path", &path],
+        Duration::from_secs(60),
+    );
+    assert_eq!(code, Some(0), "{err}");
+    assert!(err.contains("warning") && err.contains("is its unit right"), "{err}");
+}

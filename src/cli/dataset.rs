@@ -192,6 +192,15 @@ fn info(a: &InfoArgs) -> anyhow::Result<()> {
 fn check(a: &CheckArgs) -> anyhow::Result<()> {
     let categories = open_dataset(&a.dir)?;
     let total: usize = categories.iter().map(|c| c.ids().count()).sum();
+    // Empty splits would make a table of 0 parts with infinite minima: refuse them by name.
+    let empty: Vec<&str> = categories.iter().filter(|c| c.ids().next().is_none()).map(|c| c.name.as_str()).collect();
+    if !empty.is_empty() {
+        anyhow::bail!(
+            "{}: no samples listed in the train and test splits of {}",
+            a.dir.display(),
+            empty.join(", ")
+        );
+    }
     let bar = progress_bar(total as u64, "checking");
     let mut per_sample: Vec<SampleQuality> = Vec::new();
     let mut table: Vec<CategoryQuality> = Vec::new();

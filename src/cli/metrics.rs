@@ -79,7 +79,12 @@ pub fn run(args: &MetricsArgs) -> anyhow::Result<()> {
             ScaleSource::Given { scale_m: s * 1e-3 },
             "given (--scale-mm)".to_string(),
         ),
-        (None, Some(c)) => (ScaleSource::Category(c), format!("category {}", c.name())),
+        (None, Some(c)) => {
+            if let Some(w) = Normalization::scale_warning(&mesh, c) {
+                eprintln!("warning: {}: {w}", args.mesh.display());
+            }
+            (ScaleSource::Category(c), format!("category {}", c.name()))
+        }
         (None, None) => (
             ScaleSource::PartRadius,
             "part radius (largest vertex distance from the mean)".into(),

@@ -31,8 +31,8 @@ pub struct PlanArgs {
     #[arg(long, value_enum, default_value = "mm")]
     unit: LengthUnit,
     /// Category of --mesh (sets the normalisation scale).
-    #[arg(long)]
-    category: Option<String>,
+    #[arg(long, value_enum)]
+    category: Option<Category>,
     /// A scene whose part to plan for.
     #[arg(long, conflicts_with = "data")]
     scene: Option<PathBuf>,
@@ -60,14 +60,17 @@ pub struct PlanArgs {
     out: PathBuf,
 }
 
+/// Loads the model; the hint to train one only where there is none (a damaged model's error
+/// names its file and the problem).
 fn load_policy(model: &Path) -> anyhow::Result<Policy> {
-    Policy::load(model).with_context(|| {
-        format!(
-            "{}: no trained policy there (train one with `covsim train --data DIR --out {}`)",
+    if !model.join("config.json").is_file() {
+        anyhow::bail!(
+            "{}: no trained policy there (no config.json; train one with `covsim train --data DIR --out {}`)",
             model.display(),
             model.display()
-        )
-    })
+        );
+    }
+    Ok(Policy::load(model)?)
 }
 
 pub fn run(a: &PlanArgs) -> anyhow::Result<()> {
@@ -85,12 +88,7 @@ pub fn run(a: &PlanArgs) -> anyhow::Result<()> {
     let policy = load_policy(&a.model)?;
     let (mesh, category) = match (&a.mesh, &a.scene) {
         (Some(m), _) => {
-            let category = a
-                .category
-                .as_deref()
-                .context("--mesh needs --category (its normalisation scale)")?;
-            let category = Category::from_name(category)
-                .with_context(|| format!("unknown category '{category}'"))?;
+            let category = a.category.context("--mesh needs --category (its normalisation scale)")?;
             let mesh = read_mesh(
                 m,
                 &MeshReadOptions {
@@ -98,6 +96,9 @@ pub fn run(a: &PlanArgs) -> anyhow::Result<()> {
                     ..Default::default()
                 },
             )?;
+            if let Some(w) = Normalization::scale_warning(&mesh, category) {
+                eprintln!("warning: {}: {w} (read with --unit {})", m.display(), a.unit.symbol());
+            }
             (mesh, category)
         }
         (None, Some(s)) => {

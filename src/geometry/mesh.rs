@@ -22,6 +22,17 @@ pub enum MeshError {
         /// The coordinates as read.
         z: f64,
     },
+    /// A vertex lies farther from the origin than any part could (the mesh's areas and normals
+    /// would overflow).
+    #[error("vertex {vertex} has a coordinate of {coordinate:e} m, beyond ±{limit:e} m: is the unit right?")]
+    TooFar {
+        /// Zero-based vertex index.
+        vertex: usize,
+        /// The coordinate, in metres.
+        coordinate: f64,
+        /// The bound ([`crate::limits::MAX_COORDINATE_M`]).
+        limit: f64,
+    },
     /// A face refers to a vertex that does not exist.
     #[error("face {face} refers to vertex {vertex}, but the mesh has {vertex_count} vertices")]
     IndexOutOfRange {
@@ -98,6 +109,18 @@ impl TriMesh {
                 x: p.x,
                 y: p.y,
                 z: p.z,
+            });
+        }
+        let limit = crate::limits::MAX_COORDINATE_M;
+        if let Some((vertex, c)) = vertices
+            .iter()
+            .enumerate()
+            .find_map(|(i, p)| p.coords.iter().find(|c| c.abs() > limit).map(|c| (i, *c)))
+        {
+            return Err(MeshError::TooFar {
+                vertex,
+                coordinate: c,
+                limit,
             });
         }
         for (face, f) in faces.iter().enumerate() {

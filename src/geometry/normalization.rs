@@ -51,6 +51,22 @@ impl Normalization {
         }
     }
 
+    /// A warning when `mesh` is more than 10× larger or smaller than `category`'s parts (its
+    /// largest vertex distance from the vertex mean against the category scale): usually a
+    /// mesh in millimetres read as metres, or the reverse.
+    pub fn scale_warning(mesh: &TriMesh, category: Category) -> Option<String> {
+        let own = Self::of_mesh(mesh, ScaleSource::PartRadius).scale_m;
+        let ratio = own / category.scale_m();
+        (!(0.1..=10.0).contains(&ratio)).then(|| {
+            format!(
+                "the part is {ratio:.3}× the size of {} parts ({:.3} m from its centre to its farthest vertex, against {:.3} m): is its unit right?",
+                category.name(),
+                own,
+                category.scale_m()
+            )
+        })
+    }
+
     /// A part-frame point (metres) in normalised space.
     pub fn to_normalized(&self, p: &Point3<f64>) -> Point3<f64> {
         Point3::from((p - Point3::from(self.center_m)) / self.scale_m)
@@ -70,6 +86,16 @@ impl Normalization {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_part_off_its_category_scale_by_more_than_10x_is_warned_about() {
+        let panel = crate::geometry::primitives::grid_plane(1.6, 1.2, 1, 1); // 1 m corner distance
+        assert!(Normalization::scale_warning(&panel, Category::Windows).is_none());
+        let in_mm_read_as_m = panel.map_vertices(|p| Point3::from(p.coords * 1000.0));
+        let w = Normalization::scale_warning(&in_mm_read_as_m, Category::Windows).unwrap();
+        assert!(w.contains("985.") && w.contains("windows"), "{w}");
+        assert!(Normalization::scale_warning(&panel.map_vertices(|p| Point3::from(p.coords * 1e-3)), Category::Windows).is_some());
+    }
     use crate::geometry::primitives::grid_plane;
 
     #[test]
