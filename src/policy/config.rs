@@ -38,6 +38,79 @@ pub struct PolicyConfig {
     pub spacing: f64,
 }
 
+/// Largest layer width a config may ask for: the shipped one uses 256, and a width of this size
+/// already makes a 1e8-parameter layer.
+const MAX_WIDTH: usize = 8192;
+
+impl PolicyConfig {
+    /// Chunks must hold a multiple of this many tokens: 2 to the number of U-Net levels minus one.
+    pub fn time_multiple(&self) -> usize {
+        1 << self.unet_widths.len().saturating_sub(1)
+    }
+
+    /// Every setting within its bounds, before anything is sized from it: widths and dims in
+    /// 1..=8192, at most 8 U-Net and 16 PointNet levels, U-Net widths divisible by the groups, an
+    /// odd kernel up to 63, an even step embedding, chunk tokens a positive multiple of
+    /// [`Self::time_multiple`] up to 4096, 1–1e6 points, 1–1e5 diffusion steps, a positive
+    /// spacing. The error names the key.
+    pub fn validate(&self) -> Result<(), String> {
+        let width = |key: &str, v: usize| {
+            if (1..=MAX_WIDTH).contains(&v) {
+                Ok(())
+            } else {
+                Err(format!("{key} {v} must be in 1..={MAX_WIDTH}"))
+            }
+        };
+        if self.pointnet_widths.is_empty() || self.pointnet_widths.len() > 16 {
+            return Err(format!("pointnet_widths must have 1 to 16 entries, has {}", self.pointnet_widths.len()));
+        }
+        if self.unet_widths.is_empty() || self.unet_widths.len() > 8 {
+            return Err(format!("unet_widths must have 1 to 8 entries, has {}", self.unet_widths.len()));
+        }
+        for &w in &self.pointnet_widths {
+            width("pointnet_widths entry", w)?;
+        }
+        for (key, v) in [
+            ("geometry_dim", self.geometry_dim),
+            ("history_hidden", self.history_hidden),
+            ("history_dim", self.history_dim),
+            ("step_embed_dim", self.step_embed_dim),
+            ("groups", self.groups),
+        ] {
+            width(key, v)?;
+        }
+        for &w in &self.unet_widths {
+            width("unet_widths entry", w)?;
+            if !w.is_multiple_of(self.groups) {
+                return Err(format!("unet_widths entry {w} must be divisible by groups {}", self.groups));
+            }
+        }
+        if !self.step_embed_dim.is_multiple_of(2) {
+            return Err(format!("step_embed_dim {} must be even (sines and cosines)", self.step_embed_dim));
+        }
+        if !(1..=63).contains(&self.kernel) || self.kernel.is_multiple_of(2) {
+            return Err(format!("kernel {} must be odd, 1 to 63", self.kernel));
+        }
+        let multiple = self.time_multiple();
+        if self.chunk_tokens == 0 || self.chunk_tokens > 4096 || !self.chunk_tokens.is_multiple_of(multiple) {
+            return Err(format!(
+                "chunk_tokens {} must be a positive multiple of {multiple} (2 to the number of U-Net levels minus one), at most 4096",
+                self.chunk_tokens
+            ));
+        }
+        if !(1..=1_000_000).contains(&self.points) {
+            return Err(format!("points {} must be in 1..=1000000", self.points));
+        }
+        if !(1..=100_000).contains(&self.diffusion_steps) {
+            return Err(format!("diffusion_steps {} must be in 1..=100000", self.diffusion_steps));
+        }
+        if !(self.spacing.is_finite() && self.spacing > 0.0) {
+            return Err(format!("spacing {} must be a positive length", self.spacing));
+        }
+        Ok(())
+    }
+}
+
 impl Default for PolicyConfig {
     /// The shipped defaults, sized for training on 2 CPU cores: the paper's encoders
     /// (PointNet 64/128/256 → 64, history 128 → 64) and a three-level U-Net of 32/64/128
@@ -62,6 +135,33 @@ impl Default for PolicyConfig {
             diffusion_steps: 100,
             prediction: Prediction::Epsilon,
             spacing: 0.05,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_default_is_valid_and_each_bad_setting_is_named() {
+        assert_eq!(PolicyConfig::default().validate(), Ok(()));
+        let bad: [(&str, fn(&mut PolicyConfig)); 9] = [
+            ("pointnet_widths", |c| c.pointnet_widths = vec![64, 1 << 40]),
+            ("unet_widths", |c| c.unet_widths.clear()),
+            ("divisible by groups", |c| c.unet_widths = vec![30, 64]),
+            ("kernel", |c| c.kernel = 4),
+            ("step_embed_dim", |c| c.step_embed_dim = 63),
+            ("chunk_tokens", |c| c.chunk_tokens = 6),
+            ("points", |c| c.points = 0),
+            ("diffusion_steps", |c| c.diffusion_steps = 0),
+            ("spacing", |c| c.spacing = f64::NAN),
+        ];
+        for (key, spoil) in bad {
+            let mut c = PolicyConfig::default();
+            spoil(&mut c);
+            let e = c.validate().unwrap_err();
+            assert!(e.contains(key), "{key}: {e}");
         }
     }
 }

@@ -113,20 +113,8 @@ impl Policy {
             path: config_path.clone(),
             message,
         };
+        config.validate().map_err(invalid)?;
         let network = Network::new(&config);
-        if config.chunk_tokens == 0 || !config.chunk_tokens.is_multiple_of(network.time_multiple()) {
-            return Err(invalid(format!(
-                "chunk_tokens {} must be a positive multiple of {} (2 to the number of U-Net levels minus one)",
-                config.chunk_tokens,
-                network.time_multiple()
-            )));
-        }
-        if config.diffusion_steps == 0 {
-            return Err(invalid("diffusion_steps must be at least 1".into()));
-        }
-        if !(config.spacing.is_finite() && config.spacing > 0.0) {
-            return Err(invalid(format!("spacing {} must be a positive length", config.spacing)));
-        }
         let tensors = candle_core::safetensors::load(&weights, &candle_core::Device::Cpu)
             .map_err(PolicyError::candle(weights.display().to_string()))?;
         let params = network.layout().from_tensors(&tensors, "").map_err(|e| PolicyError::File {

@@ -35,6 +35,16 @@ pub enum RobotError {
         /// Its type.
         kind: String,
     },
+    /// A collision shape with a non-finite origin or a size that is not positive and finite.
+    #[error("{path}: link '{link}': collision shape {problem}", path = path.display())]
+    BadShape {
+        /// The file.
+        path: PathBuf,
+        /// The link.
+        link: String,
+        /// What is wrong with it.
+        problem: String,
+    },
     /// A joint whose limits, axis or origin cannot move a robot.
     #[error("{path}: joint '{joint}': {problem}", path = path.display())]
     BadJoint {
@@ -201,6 +211,25 @@ fn shapes_of(link: &urdf_rs::Link, joint: Option<usize>, frame: Isometry3<f64>) 
         .collect()
 }
 
+/// Why a collision shape cannot be checked, if it cannot: its origin finite, its sizes positive
+/// and finite.
+fn shape_problem(c: &urdf_rs::Collision) -> Option<String> {
+    let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+    if !finite(&*c.origin.xyz) || !finite(&*c.origin.rpy) {
+        return Some("has a non-finite origin".into());
+    }
+    let sizes: Vec<f64> = match c.geometry {
+        urdf_rs::Geometry::Box { ref size } => size.to_vec(),
+        urdf_rs::Geometry::Cylinder { radius, length } | urdf_rs::Geometry::Capsule { radius, length } => vec![radius, length],
+        urdf_rs::Geometry::Sphere { radius } => vec![radius],
+        urdf_rs::Geometry::Mesh { .. } => Vec::new(),
+    };
+    sizes
+        .iter()
+        .find(|v| !(v.is_finite() && **v > 0.0))
+        .map(|v| format!("has a size of {v}, which must be positive"))
+}
+
 fn pose_of(origin: &urdf_rs::Pose) -> Isometry3<f64> {
     let [x, y, z] = *origin.xyz;
     let [r, p, yaw] = *origin.rpy;
@@ -236,12 +265,29 @@ impl RobotModel {
         }
         chain.reverse();
         let root_link = link;
+        for l in &robot.links {
+            if let Some(problem) = l.collision.iter().find_map(shape_problem) {
+                return Err(RobotError::BadShape {
+                    path: path.into(),
+                    link: l.name.clone(),
+                    problem,
+                });
+            }
+        }
         let link_named = |name: &str| robot.links.iter().find(|l| l.name == name);
         let mut joints: Vec<Joint> = Vec::new();
         let mut shapes = link_named(&root_link)
             .map_or_else(Vec::new, |l| shapes_of(l, None, Isometry3::identity()));
         let mut pending = Isometry3::identity();
         for j in &chain {
+            let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+            if !finite(&*j.origin.xyz) || !finite(&*j.origin.rpy) {
+                return Err(RobotError::BadJoint {
+                    path: path.into(),
+                    joint: j.name.clone(),
+                    problem: "its origin is not finite".into(),
+                });
+            }
             let origin = pending * pose_of(&j.origin);
             let kind = match j.joint_type {
                 urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => {
@@ -419,6 +465,21 @@ mod tests {
             assert!(matches!(err, RobotError::BadJoint { .. }) && message.contains("joint_1") && message.contains(want), "{message}");
         }
         assert!(load(&good).is_ok());
+    }
+
+    /// Found by the fuzz tests: a fixed joint's origin and a collision shape's size are checked
+    /// too (a NaN tool offset once loaded and posed the nozzle at NaN).
+    #[test]
+    fn fixed_joint_origins_and_shape_sizes_are_checked() {
+        let good = shipped();
+        let nan_tool = good.replacen(r#"<origin xyz="0.35 0 0" rpy="0 0 0"/>"#, r#"<origin xyz="NaN 0 0" rpy="0 0 0"/>"#, 1);
+        assert_ne!(nan_tool, good);
+        let e = load(&nan_tool).unwrap_err().to_string();
+        assert!(e.contains("gun_nozzle") && e.contains("origin"), "{e}");
+        let first_radius = good.find("radius=\"").unwrap() + "radius=\"".len();
+        let negative = format!("{}-{}", &good[..first_radius], &good[first_radius..]);
+        let e = load(&negative).unwrap_err();
+        assert!(matches!(e, RobotError::BadShape { .. }) && e.to_string().contains("positive"), "{e}");
     }
 
     /// A chain whose parents loop back is an error, not an endless walk.

@@ -100,7 +100,7 @@ impl Network {
             unet,
             layout,
             geometry_dim: config.geometry_dim,
-            time_multiple: 1 << config.unet_widths.len().saturating_sub(1),
+            time_multiple: config.time_multiple(),
         }
     }
 

@@ -147,7 +147,7 @@ impl ParamLayout {
 
     /// A flat buffer filled from the tensors named `prefix` + name in `tensors`.
     pub fn from_tensors(&self, tensors: &HashMap<String, Tensor>, prefix: &str) -> Result<Vec<f32>, ParamError> {
-        let mut buffer = vec![0.0; self.len];
+        // Every name and shape first: the buffer is allocated only for a layout the file holds.
         for e in &self.entries {
             let name = format!("{prefix}{}", e.name);
             let t = tensors.get(&name).ok_or_else(|| ParamError::Missing { name: name.clone() })?;
@@ -158,6 +158,11 @@ impl ParamLayout {
                     expected: e.shape.clone(),
                 });
             }
+        }
+        let mut buffer = vec![0.0; self.len];
+        for e in &self.entries {
+            let name = format!("{prefix}{}", e.name);
+            let t = &tensors[&name];
             let values = t
                 .to_dtype(candle_core::DType::F32)
                 .and_then(|t| t.flatten_all()?.to_vec1::<f32>())
