@@ -120,7 +120,13 @@ pub fn time_parameterise_at_speeds(
         for k in 0..=n - 1 {
             // Point k sits between segment k − 1 and segment k (either may be rest).
             let (before, after) = (k.checked_sub(1), (k < n - 1).then_some(k));
-            let span = 0.5 * (before.map_or(0.0, |i| dt[i]) + after.map_or(0.0, |i| dt[i]));
+            // The executed reference changes velocity over a blend as long as the shorter
+            // neighbouring segment (`sim::execute`); at the ends, over half the segment.
+            let span = match (before, after) {
+                (Some(b), Some(a)) => dt[b].min(dt[a]),
+                (Some(i), None) | (None, Some(i)) => 0.5 * dt[i],
+                (None, None) => 0.0,
+            };
             let dof = positions[0].len();
             // The largest acceleration as a share of its joint's limit.
             let worst = (0..dof)

@@ -1,7 +1,8 @@
 //! The servo loop: MuJoCo tracks a timed joint path at its timestep under a computed-torque
-//! controller, τ = M(q)·(kp·(q_ref − q) + kv·(q̇_ref − q̇)) + bias(q, q̇), with kp = ω² and
+//! controller, τ = M(q)·(q̈_ref + kp·(q_ref − q) + kv·(q̇_ref − q̇)) + bias(q, q̇), with kp = ω² and
 //! kv = 2ζω from the servo bandwidth and damping ratio, so every joint's error obeys the same
-//! critically damped second-order law whatever its inertia. Every step records the executed joints
+//! critically damped second-order law whatever its inertia. The reference is the timed polyline
+//! with parabolic blends at its points ([`JointReference`]), its acceleration fed forward. Every step records the executed joints
 //! and nozzle pose, the tracking error against the planned nozzle position, and joint-limit events.
 
 use std::time::Instant;
@@ -42,37 +43,146 @@ pub struct Execution {
     pub wall_s: f64,
 }
 
-/// The planned joint positions and velocities at time `t` (piecewise linear; held at the ends).
-fn reference(
-    positions: &[Vec<f64>],
-    times: &[f64],
-    t: f64,
-    cursor: &mut usize,
-) -> (Vec<f64>, Vec<f64>) {
-    let last = times.len() - 1;
-    while *cursor + 1 < last && times[*cursor + 1] <= t {
-        *cursor += 1;
+/// The reference the servo tracks: straight segments between the timed joint positions, joined
+/// at every interior point by a parabolic blend of half-width half the shorter neighbouring
+/// segment, over which the velocity changes linearly from one segment's to the next. So the
+/// velocity is continuous and never exceeds the larger of the two segments', the acceleration
+/// is the velocity change over the shorter segment (the timing bounds it over the mean of the
+/// two), and the reference leaves the polyline only within a blend, by at most a quarter of the
+/// velocity change times the half-width. A piecewise-linear reference's velocity steps made the
+/// servo accelerate joints 3–15× past the limits the timing respects (measured on the shipped
+/// scenes). The last point is blended into rest (the settling time after the path covers the
+/// blend's second half); the start is not, the first segment's velocity being small (the timing
+/// bounds it from rest over half that segment).
+struct JointReference<'a> {
+    positions: &'a [Vec<f64>],
+    times: &'a [f64],
+    /// Velocity of every segment.
+    slopes: Vec<Vec<f64>>,
+    /// Blend half-width at every point (0 at the ends), s.
+    blends: Vec<f64>,
+    cursor: usize,
+}
+
+impl<'a> JointReference<'a> {
+    fn new(positions: &'a [Vec<f64>], times: &'a [f64]) -> Self {
+        let n = positions.len();
+        let slopes: Vec<Vec<f64>> = (0..n.saturating_sub(1))
+            .map(|i| {
+                let h = times[i + 1] - times[i];
+                positions[i]
+                    .iter()
+                    .zip(&positions[i + 1])
+                    .map(|(a, b)| if h > 0.0 { (b - a) / h } else { 0.0 })
+                    .collect()
+            })
+            .collect();
+        let blends = (0..n)
+            .map(|k| {
+                if k == 0 || n < 2 {
+                    0.0
+                } else if k + 1 == n {
+                    // Coming to rest: over half the last segment before the end and as long after.
+                    0.5 * (times[k] - times[k - 1]).max(0.0)
+                } else {
+                    0.5 * (times[k] - times[k - 1]).min(times[k + 1] - times[k]).max(0.0)
+                }
+            })
+            .collect();
+        Self {
+            positions,
+            times,
+            slopes,
+            blends,
+            cursor: 0,
+        }
     }
-    let i = *cursor;
-    if t <= times[0] || last == 0 {
-        return (positions[0].clone(), vec![0.0; positions[0].len()]);
+
+    /// Positions, velocities and accelerations at time `t` (held at rest outside the path);
+    /// calls must come in increasing `t`.
+    fn at(&mut self, t: f64) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+        let (positions, times) = (self.positions, self.times);
+        let last = times.len() - 1;
+        let dof = positions[0].len();
+        if t <= times[0] || last == 0 {
+            return (positions[0].clone(), vec![0.0; dof], vec![0.0; dof]);
+        }
+        let stop = self.blends[last];
+        if t >= times[last] + stop {
+            return (positions[last].clone(), vec![0.0; dof], vec![0.0; dof]);
+        }
+        while self.cursor + 1 < last && times[self.cursor + 1] <= t {
+            self.cursor += 1;
+        }
+        let i = self.cursor;
+        let (mut q, mut v, mut a) = (vec![0.0; dof], vec![0.0; dof], vec![0.0; dof]);
+        let rest = vec![0.0; dof];
+        let d = &self.slopes[i];
+        let (start, end) = (self.blends[i], self.blends[i + 1]);
+        // Within the blend around point k, u = t − t_k: from slope `before` to slope `after`.
+        let blend = |k: usize, u: f64, tau: f64, before: &[f64], after: &[f64], q: &mut [f64], v: &mut [f64], a: &mut [f64]| {
+            for j in 0..dof {
+                let change = after[j] - before[j];
+                let mean = 0.5 * (before[j] + after[j]);
+                q[j] = positions[k][j] + tau * change / 4.0 + mean * u + change / (4.0 * tau) * u * u;
+                v[j] = mean + change / (2.0 * tau) * u;
+                a[j] = change / (2.0 * tau);
+            }
+        };
+        let next = self.slopes.get(i + 1).unwrap_or(&rest);
+        if start > 0.0 && t < times[i] + start {
+            blend(i, t - times[i], start, &self.slopes[i - 1], d, &mut q, &mut v, &mut a);
+        } else if end > 0.0 && t > times[i + 1] - end {
+            blend(i + 1, t - times[i + 1], end, d, next, &mut q, &mut v, &mut a);
+        } else {
+            for j in 0..dof {
+                q[j] = positions[i][j] + d[j] * (t - times[i]);
+                v[j] = d[j];
+            }
+        }
+        (q, v, a)
     }
-    if t >= times[last] {
-        return (positions[last].clone(), vec![0.0; positions[last].len()]);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// One joint: 1 rad/s for 1 s, then 3 rad/s for 1 s, then rest. Continuous, exact on the
+    /// straight parts, acceleration = change / shorter segment, and at rest on the last point
+    /// half a segment after the end.
+    #[test]
+    fn blended_reference_is_continuous_bounded_and_on_the_polyline_outside_blends() {
+        let positions = vec![vec![0.0], vec![1.0], vec![2.5], vec![4.0]];
+        let times = vec![0.0, 1.0, 1.5, 2.0];
+        let mut r = JointReference::new(&positions, &times);
+        let (mut last_q, mut last_v) = (0.0, 0.0);
+        for step in 1..2400 {
+            let t = step as f64 * 1e-3;
+            let (q, v, a) = r.at(t);
+            if step > 1 {
+                assert!((q[0] - last_q - 0.5 * (v[0] + last_v) * 1e-3).abs() < 1e-6, "q' = v at {t}");
+            }
+            assert!(v[0] <= 3.0 + 1e-12 && v[0] >= 0.0, "speed bounded at {t}: {}", v[0]);
+            if [0.75, 1.25, 1.75, 2.25].iter().any(|b| (t - b).abs() < 1e-6) {
+                // On a blend's edge either formula holds.
+            } else if t < 0.75 {
+                assert!((q[0] - t).abs() < 1e-12 && a[0] == 0.0, "on the line at {t}");
+            } else if t < 1.25 {
+                assert!((a[0] - 2.0 / 0.5).abs() < 1e-12, "2 rad/s over the 0.5 s segment");
+            } else if t < 1.75 {
+                assert!((q[0] - (1.0 + 3.0 * (t - 1.0))).abs() < 1e-12, "back on the line at {t}");
+            } else if t < 2.25 {
+                assert!((a[0] + 3.0 / 0.5).abs() < 1e-12, "to rest over the blend at {t}");
+            } else {
+                assert!(q[0] == 4.0 && v[0] == 0.0, "at rest on the last point at {t}");
+            }
+            last_q = q[0];
+            last_v = v[0];
+        }
+        let at_knot = JointReference::new(&positions, &times).at(1.0).0[0];
+        assert!((at_knot - (1.0 + 0.25 * 2.0 / 4.0)).abs() < 1e-12, "a quarter of the change × half-width off the knot");
     }
-    let span = (times[i + 1] - times[i]).max(1e-12);
-    let s = ((t - times[i]) / span).clamp(0.0, 1.0);
-    let q = positions[i]
-        .iter()
-        .zip(&positions[i + 1])
-        .map(|(a, b)| a + (b - a) * s)
-        .collect();
-    let v = positions[i]
-        .iter()
-        .zip(&positions[i + 1])
-        .map(|(a, b)| (b - a) / span)
-        .collect();
-    (q, v)
 }
 
 /// Executes `positions` timed by `times` (same length, increasing), plus `settle_s` at the end.
@@ -94,7 +204,7 @@ pub fn execute(
     let steps_total = (end / dt).ceil() as usize;
     let mut steps = Vec::with_capacity(steps_total);
     let mut limit_events = Vec::new();
-    let mut cursor = 0;
+    let mut reference = JointReference::new(positions, times);
     let (mut max_err, mut sum_sq) = (0.0f64, 0.0);
     let omega = std::f64::consts::TAU * cell.servo.bandwidth_hz;
     let (kp, kv) = (omega * omega, 2.0 * cell.servo.damping_ratio * omega);
@@ -105,7 +215,7 @@ pub fn execute(
         // the torques use them; step2 integrates.
         data.step1();
         let t = data.time();
-        let (q_ref, v_ref) = reference(positions, times, t, &mut cursor);
+        let (q_ref, v_ref, a_ref) = reference.at(t);
         let joints: Vec<f64> = cell.qpos_address.iter().map(|&a| data.qpos()[a]).collect();
         for (k, (j, &q)) in robot.joints.iter().zip(&joints).enumerate() {
             if q < j.lower - 1e-6 || q > j.upper + 1e-6 {
@@ -135,7 +245,7 @@ pub fn execute(
         data.full_m(&mut mass).expect("an nv × nv buffer");
         let mut wanted = vec![0.0; nv];
         for (k, (&a, &d)) in cell.qpos_address.iter().zip(&cell.dof_address).enumerate() {
-            wanted[d] = kp * (q_ref[k] - data.qpos()[a]) + kv * (v_ref[k] - data.qvel()[d]);
+            wanted[d] = a_ref[k] + kp * (q_ref[k] - data.qpos()[a]) + kv * (v_ref[k] - data.qvel()[d]);
         }
         for r in 0..nv {
             let torque: f64 = (0..nv).map(|c| mass[r * nv + c] * wanted[c]).sum();

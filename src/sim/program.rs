@@ -418,10 +418,11 @@ fn limit_excursions(robot: &RobotModel, execution: &Execution) -> Vec<(String, f
 }
 
 /// Share of the transition speed at which joint-space moves (transitions, home) are timed: the
-/// servo lags where the nozzle speeds up out of a retreat and then overshoots its reference by
-/// up to 13 % (measured on the shipped scenes), so the executed motion keeps within the
-/// programmed speed only with this headroom.
-const JOINT_MOVE_SPEED_SHARE: f64 = 0.85;
+/// nozzle speed is not linear in the joints, and the executed motion runs up to 1 % over its
+/// reference's (the blended reference of `sim::execute`; measured on the shipped scenes: at
+/// most 764 mm/s for 760 programmed), so this leaves room below the transition speed. (With the
+/// piecewise-linear reference before, the servo overshot by up to 13 % and the share was 0.85.)
+const JOINT_MOVE_SPEED_SHARE: f64 = 0.95;
 
 /// Collision checks run on every this many simulation steps.
 const COLLISION_STRIDE: usize = 10;
