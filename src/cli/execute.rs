@@ -145,6 +145,13 @@ fn print_report(r: &ExecutionReport) {
         ),
     );
     row(
+        "joint acceleration",
+        format!(
+            "{:.0} deg/s² at most, executed (programmed limit {:.0})",
+            r.max_joint_acceleration_deg_s2, r.joint_acceleration_limit_deg_s2
+        ),
+    );
+    row(
         "slowed segments",
         format!(
             "{} (down to {:.0} % of the programmed speed)",

@@ -5,7 +5,8 @@ use std::path::PathBuf;
 use clap::Args;
 use covsim::dataset::Category;
 use covsim::policy::data::{Split, load_parts};
-use covsim::policy::{PolicyConfig, Prediction, TrainOptions, train};
+use covsim::policy::validation::{CurvePoint, ValidationSet, append_curve, process_cpu_s, read_curve, validate};
+use covsim::policy::{PolicyConfig, Prediction, TrainOptions, train_with_checkpoints};
 use indicatif::{ProgressBar, ProgressStyle};
 
 #[derive(Debug, Args)]
@@ -53,6 +54,14 @@ pub struct TrainArgs {
     /// At most this many training parts per category.
     #[arg(long)]
     limit_per_category: Option<usize>,
+    /// A validation dataset (e.g. `covsim dataset generate --out data/validation --per-category 8
+    /// --seed 1`): planned at every checkpoint, the curve written to validation.jsonl and
+    /// validation.csv in --out against training CPU time.
+    #[arg(long)]
+    validate: Option<PathBuf>,
+    /// DDIM steps of the validation plans.
+    #[arg(long, default_value_t = 10)]
+    validate_ddim_steps: usize,
 }
 
 pub fn run(a: &TrainArgs) -> anyhow::Result<()> {
@@ -93,10 +102,53 @@ pub fn run(a: &TrainArgs) -> anyhow::Result<()> {
         ProgressStyle::with_template("{bar:30} {pos}/{len} steps, loss {msg} [{elapsed} < {eta}]")
             .expect("a valid template"),
     );
-    let report = train(&parts, &config, &options, &a.out, |step, loss| {
-        bar.set_position(step as u64);
-        bar.set_message(format!("{loss:.4}"));
-    })?;
+    let validation = a.validate.as_deref().map(ValidationSet::load).transpose()?;
+    // Training CPU: this process's, less the validation's, on top of the curve's last point
+    // (or, for a run resumed without a curve, its earlier wall time at this run's CPU/wall ratio).
+    let resumed_wall_s = covsim::policy::train::loss_history(&a.out).last().map_or(0.0, |p| p.wall_s);
+    let prior_cpu_s = read_curve(&a.out).last().map(|p| p.cpu_s);
+    let (cpu_at_start, wall_at_start) = (process_cpu_s().unwrap_or(0.0), std::time::Instant::now());
+    let mut validation_cpu_s = 0.0;
+    let on_checkpoint = |step: usize, wall_s: f64| -> Result<(), covsim::policy::PolicyError> {
+        let Some(set) = &validation else { return Ok(()) };
+        let before = process_cpu_s().unwrap_or(0.0);
+        let train_cpu = before - cpu_at_start - validation_cpu_s;
+        let prior = prior_cpu_s.unwrap_or_else(|| {
+            resumed_wall_s * train_cpu / wall_at_start.elapsed().as_secs_f64().max(1e-9)
+        });
+        let policy = covsim::policy::Policy::load(&a.out)?;
+        let categories = validate(&policy, set, a.validate_ddim_steps)?;
+        let history = covsim::policy::train::loss_history(&a.out);
+        let recent = &history[history.len().saturating_sub(100)..];
+        let point = CurvePoint {
+            step,
+            cpu_s: prior + train_cpu,
+            wall_s,
+            loss: recent.iter().map(|p| p.loss).sum::<f64>() / recent.len().max(1) as f64,
+            categories,
+        };
+        append_curve(&a.out, &point)?;
+        validation_cpu_s += process_cpu_s().unwrap_or(0.0) - before;
+        let mean = point.categories.iter().map(|c| c.overlap_coverage).sum::<f64>() / point.categories.len().max(1) as f64;
+        bar.println(format!(
+            "step {step}: validation overlap coverage {:.2} % (mean of categories; {}), {:.2} CPU-h",
+            100.0 * mean,
+            point.categories.iter().map(|c| format!("{} {:.1} %", c.category, 100.0 * c.overlap_coverage)).collect::<Vec<_>>().join(", "),
+            point.cpu_s / 3600.0
+        ));
+        Ok(())
+    };
+    let report = train_with_checkpoints(
+        &parts,
+        &config,
+        &options,
+        &a.out,
+        |step, loss| {
+            bar.set_position(step as u64);
+            bar.set_message(format!("{loss:.4}"));
+        },
+        on_checkpoint,
+    )?;
     bar.finish();
     covsim::report::write_loss_rrd(
         &a.out.join("loss.rrd"),

@@ -14,10 +14,11 @@ pub mod sample;
 pub mod schedule;
 pub mod tokens;
 pub mod train;
+pub mod validation;
 
 pub use config::PolicyConfig;
 pub use model::{Policy, PolicyError, PolicyMeta};
 pub use planner::{normalised_cloud, plan_meshes, plan_parts};
 pub use sample::{Oracle, PlanOptions, plan_tokens};
 pub use schedule::{NoiseSchedule, Prediction};
-pub use train::{TrainOptions, TrainReport, train};
+pub use train::{TrainOptions, TrainReport, train, train_with_checkpoints};

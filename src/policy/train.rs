@@ -297,7 +297,20 @@ pub fn train(
     config: &PolicyConfig,
     options: &TrainOptions,
     out: &Path,
+    progress: impl FnMut(usize, f64),
+) -> Result<TrainReport, PolicyError> {
+    train_with_checkpoints(parts, config, options, out, progress, |_, _| Ok(()))
+}
+
+/// [`train`], calling `on_checkpoint(step, wall_s)` after each checkpoint is written (the
+/// model folder then holds that step's EMA model), e.g. to validate it.
+pub fn train_with_checkpoints(
+    parts: &[PolicyPart],
+    config: &PolicyConfig,
+    options: &TrainOptions,
+    out: &Path,
     mut progress: impl FnMut(usize, f64),
+    mut on_checkpoint: impl FnMut(usize, f64) -> Result<(), PolicyError>,
 ) -> Result<TrainReport, PolicyError> {
     let file_err = |path: &Path, e: std::io::Error| PolicyError::File {
         path: path.into(),
@@ -385,6 +398,7 @@ pub fn train(
         progress(step + 1, loss);
         if (step + 1) % options.checkpoint_every == 0 || step + 1 == options.steps {
             save(step + 1, &run.params, &run.adam, &run.ema, &history, wall_s)?;
+            on_checkpoint(step + 1, wall_s)?;
         }
     }
     if start >= options.steps && !out.join("model.safetensors").is_file() {

@@ -43,6 +43,29 @@ pub struct Execution {
     pub wall_s: f64,
 }
 
+impl Execution {
+    /// The largest acceleration of the executed revolute joints, rad/s²: velocities over
+    /// windows of `window_steps` steps, and their change between neighbouring windows.
+    pub fn max_revolute_acceleration(&self, robot: &RobotModel, window_steps: usize) -> f64 {
+        let (steps, k) = (&self.steps, window_steps.max(1));
+        if steps.len() < 2 * k + 1 {
+            return 0.0;
+        }
+        let velocity = |i: usize, j: usize| (steps[i + k].joints[j] - steps[i].joints[j]) / (steps[i + k].time_s - steps[i].time_s);
+        let mut worst = 0.0f64;
+        for (j, joint) in robot.joints.iter().enumerate() {
+            if joint.kind != crate::robot::JointKind::Revolute {
+                continue;
+            }
+            for i in 0..steps.len() - 2 * k {
+                let change = velocity(i + k, j) - velocity(i, j);
+                worst = worst.max(change.abs() / (steps[i + k].time_s - steps[i].time_s));
+            }
+        }
+        worst
+    }
+}
+
 /// The reference the servo tracks: straight segments between the timed joint positions, joined
 /// at every interior point by a parabolic blend of half-width half the shorter neighbouring
 /// segment, over which the velocity changes linearly from one segment's to the next. So the

@@ -7,6 +7,7 @@ pub mod expert_check;
 pub mod motion;
 pub mod program;
 pub mod rrt;
+mod scene_part;
 pub mod turntable;
 mod verdict;
 

@@ -5,7 +5,7 @@
 use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
 use serde::Serialize;
 
-use super::expert_check::{ExpertRobotCheck, check_expert_on_robot};
+pub use super::scene_part::{ScenePart, load_part};
 use super::motion::{
     CollisionChecker, MotionOptions, RobotProgram, Route, SegmentKind, ShortClearance,
     TransitionReport, build_program,
@@ -13,99 +13,13 @@ use super::motion::{
 use super::turntable::table_mesh;
 use super::verdict::Verdict;
 use super::{Execution, ServoOptions, SimError, build_cell, execute};
-use crate::dataset::Category;
-use crate::dataset::generate::{GenerateOptions, generate_part};
-use crate::dataset::layout::open_dataset;
 use crate::limits::{MAX_SIM_STEPS, ResourceLimit};
-use crate::geometry::{MeshBvh, MeshReadOptions, TriMesh, read_mesh};
+use crate::geometry::{MeshBvh, TriMesh};
 use crate::robot::{
     IkOptions, JointKind, RobotModel, TimingOptions, solve_path, time_parameterise_at_speeds,
 };
-use crate::scene::{PartSource, Scene};
+use crate::scene::Scene;
 use crate::trajectory::Trajectory;
-
-/// The scene's part: its mesh (part frame, metres), its category and, where the source has one,
-/// the expert path.
-pub struct ScenePart {
-    /// The mesh.
-    pub mesh: TriMesh,
-    /// The category.
-    pub category: Category,
-    /// The expert (or dataset) demonstration, checked on the scene's robot.
-    pub expert: Option<Trajectory>,
-    /// What that check left out of it.
-    pub expert_robot_check: Option<ExpertRobotCheck>,
-}
-
-/// Loads the scene's part; its expert path is checked on the scene's robot
-/// ([`check_expert_on_robot`]).
-pub fn load_part(scene: &Scene) -> Result<ScenePart, SimError> {
-    let mut part = load_unchecked_part(scene)?;
-    if let Some(expert) = part.expert.take() {
-        let (kept, check) = check_expert_on_robot(scene, &part, &expert)?;
-        part.expert = Some(kept);
-        part.expert_robot_check = Some(check);
-    }
-    Ok(part)
-}
-
-fn load_unchecked_part(scene: &Scene) -> Result<ScenePart, SimError> {
-    Ok(match &scene.part.source {
-        PartSource::Procedural {
-            category,
-            seed,
-            index,
-        } => {
-            let options = GenerateOptions {
-                seed: *seed,
-                ..Default::default()
-            };
-            let part = generate_part(*category, *index, &options);
-            ScenePart {
-                mesh: part.mesh,
-                category: *category,
-                expert: Some(part.trajectory),
-                expert_robot_check: None,
-            }
-        }
-        PartSource::Dataset { root, category, id } => {
-            let dirs = open_dataset(root)?;
-            let dir = dirs
-                .iter()
-                .find(|d| d.name == category.name())
-                .ok_or_else(|| SimError::MissingSample {
-                    root: root.clone(),
-                    what: category.name().to_string(),
-                })?;
-            let sample = dir.load(id)?;
-            ScenePart {
-                mesh: sample.mesh,
-                category: *category,
-                expert: Some(sample.trajectory),
-                expert_robot_check: None,
-            }
-        }
-        PartSource::Mesh {
-            file,
-            unit,
-            category,
-        } => {
-            let mesh = read_mesh(
-                file,
-                &MeshReadOptions {
-                    unit: *unit,
-                    ..Default::default()
-                },
-            )?;
-            ScenePart {
-                mesh,
-                category: *category,
-                expert: None,
-                expert_robot_check: None,
-            }
-        }
-    })
-}
 
 /// What `covsim execute` reports.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -159,6 +73,10 @@ pub struct ExecutionReport {
     pub transition_speed_mm_s: f64,
     /// The largest nozzle speed of the executed motion in transitions and home moves, mm/s.
     pub max_transition_speed_mm_s: f64,
+    /// The largest acceleration of the executed revolute joints (velocities over 10 ms), deg/s².
+    pub max_joint_acceleration_deg_s2: f64,
+    /// The scene's joint acceleration limit the program is timed to, deg/s².
+    pub joint_acceleration_limit_deg_s2: f64,
     /// Links that touched the part.
     pub colliding_links: Vec<String>,
     /// Steps with a joint outside its range.
@@ -627,6 +545,10 @@ pub fn run_program(
         short_clearances: program.short_clearances.clone(),
         transition_speed_mm_s: m.transition_speed_mm_s,
         max_transition_speed_mm_s: max_transition_speed * 1e3,
+        max_joint_acceleration_deg_s2: execution
+            .max_revolute_acceleration(&robot, ((0.01 / scene.sim.timestep_s).round() as usize).max(1))
+            .to_degrees(),
+        joint_acceleration_limit_deg_s2: m.joint_acceleration_deg_s2,
         colliding_links: colliding.into_iter().collect(),
         joint_limit_events: execution.limit_events.len(),
         joint_limit_excursions: limit_excursions(&robot, &execution),

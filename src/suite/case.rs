@@ -35,6 +35,9 @@ pub const METRICS: &[(&str, Option<Better>, &str)] = &[
     ("area_coverage", Some(Better::Higher), "area coverage, across strokes, r = 0.1"),
     ("jerk", Some(Better::Lower), "the paper's jerk over the whole sequence"),
     ("jerk_within_strokes", Some(Better::Lower), "jerk within strokes only"),
+    ("surface_median_mm", Some(Better::Lower), "median distance of the path's points from the part's surface, mm"),
+    ("surface_p95_mm", Some(Better::Lower), "95th percentile of that distance, mm"),
+    ("inside_share", Some(Better::Lower), "share of the path's points inside the part"),
     ("poses", None, "poses in the path"),
     ("strokes", None, "strokes in the path"),
     ("plan_s", None, "wall time to plan the path, s"),
@@ -265,6 +268,9 @@ fn insert_geometric(m: &mut BTreeMap<String, f64>, g: &GeometricMetrics) {
     m.insert("area_coverage".into(), g.coverage.across_strokes.area);
     m.insert("jerk".into(), g.jerk.paper);
     m.insert("jerk_within_strokes".into(), g.jerk.within_strokes.unwrap_or(f64::NAN));
+    m.insert("surface_median_mm".into(), g.surface.median_mm);
+    m.insert("surface_p95_mm".into(), g.surface.p95_mm);
+    m.insert("inside_share".into(), g.surface.inside_share);
     m.insert("poses".into(), g.poses as f64);
     m.insert("strokes".into(), g.strokes as f64);
 }

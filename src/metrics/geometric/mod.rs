@@ -4,6 +4,7 @@
 mod chamfer;
 mod coverage;
 mod jerk;
+mod surface;
 
 use serde::Serialize;
 
@@ -13,6 +14,7 @@ pub use coverage::{
     covered_points_brute_force, painting_segments,
 };
 pub use jerk::{jerk, jerk_within_strokes};
+pub use surface::{SurfaceFidelity, surface_fidelity};
 
 use crate::geometry::{Normalization, TriMesh};
 use crate::trajectory::{StrokeJoin, Trajectory, TrajectoryError};
@@ -82,6 +84,8 @@ pub struct GeometricMetrics {
     pub jerk: Jerk,
     /// PCD against the reference, when one was given.
     pub pcd: Option<ChamferDistance>,
+    /// Distance of the path's points from the part's surface (mm) and the share inside it.
+    pub surface: SurfaceFidelity,
 }
 
 /// The paper's metrics of `path` on `mesh` (both in the part frame, metres), normalised by
@@ -129,5 +133,6 @@ pub fn geometric_metrics(
             within_strokes: jerk_within_strokes(&norm_path),
         },
         pcd,
+        surface: surface_fidelity(mesh, path),
     })
 }
