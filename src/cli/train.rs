@@ -106,14 +106,15 @@ pub fn run(a: &TrainArgs) -> anyhow::Result<()> {
     // Training CPU: this process's, less the validation's, on top of the curve's last point
     // (or, for a run resumed without a curve, its earlier wall time at this run's CPU/wall ratio).
     let resumed_wall_s = covsim::policy::train::loss_history(&a.out).last().map_or(0.0, |p| p.wall_s);
-    let prior_cpu_s = read_curve(&a.out).last().map(|p| p.cpu_s);
+    let mut prior_cpu_s = read_curve(&a.out).last().map(|p| p.cpu_s);
     let (cpu_at_start, wall_at_start) = (process_cpu_s().unwrap_or(0.0), std::time::Instant::now());
     let mut validation_cpu_s = 0.0;
     let on_checkpoint = |step: usize, wall_s: f64| -> Result<(), covsim::policy::PolicyError> {
         let Some(set) = &validation else { return Ok(()) };
         let before = process_cpu_s().unwrap_or(0.0);
         let train_cpu = before - cpu_at_start - validation_cpu_s;
-        let prior = prior_cpu_s.unwrap_or_else(|| {
+        // Estimated once, at the first checkpoint, and kept, so that the curve stays monotone.
+        let prior = *prior_cpu_s.get_or_insert_with(|| {
             resumed_wall_s * train_cpu / wall_at_start.elapsed().as_secs_f64().max(1e-9)
         });
         let policy = covsim::policy::Policy::load(&a.out)?;
