@@ -12,6 +12,7 @@ mod scene;
 mod suite;
 mod train;
 mod train_baseline;
+mod validate;
 mod view;
 
 use clap::{Parser, Subcommand};
@@ -73,6 +74,8 @@ enum Command {
     Train(train::TrainArgs),
     /// Train a baseline: Point-Wise pose regression or PaintNet-style segments.
     TrainBaseline(train_baseline::TrainBaselineArgs),
+    /// A model on a validation dataset (the validation curve's figures), plain or guided.
+    Validate(validate::ValidateArgs),
     /// Run a regression suite (parts × path sources × seeds), resumable, optionally sharded,
     /// compared with a baseline.
     Suite(suite::SuiteArgs),
@@ -101,6 +104,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Train(args) => train::run(&args),
         Command::Plan(args) => plan::run(&args),
         Command::TrainBaseline(args) => train_baseline::run(&args),
+        Command::Validate(args) => validate::run(&args),
         Command::Suite(args) => suite::run(&args),
         Command::SuiteMerge(args) => suite::run_merge(&args),
         Command::PaperTables(args) => paper_tables::run(&args),

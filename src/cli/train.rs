@@ -118,7 +118,7 @@ pub fn run(a: &TrainArgs) -> anyhow::Result<()> {
             resumed_wall_s * train_cpu / wall_at_start.elapsed().as_secs_f64().max(1e-9)
         });
         let policy = covsim::policy::Policy::load(&a.out)?;
-        let categories = validate(&policy, set, a.validate_ddim_steps)?;
+        let categories = validate(&policy, set, a.validate_ddim_steps, None)?;
         let history = covsim::policy::train::loss_history(&a.out);
         let recent = &history[history.len().saturating_sub(100)..];
         let point = CurvePoint {

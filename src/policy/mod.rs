@@ -6,6 +6,7 @@ pub mod candle_vars;
 pub mod config;
 pub mod data;
 pub mod denoiser;
+pub mod guided;
 pub mod model;
 pub mod network;
 pub mod optim;
@@ -18,7 +19,8 @@ pub mod validation;
 
 pub use config::PolicyConfig;
 pub use model::{Policy, PolicyError, PolicyMeta};
-pub use planner::{normalised_cloud, plan_meshes, plan_parts};
+pub use guided::GuidedOptions;
+pub use planner::{normalised_cloud, plan_meshes, plan_meshes_guided, plan_parts};
 pub use sample::{Oracle, PlanOptions, plan_tokens};
 pub use schedule::{NoiseSchedule, Prediction};
 pub use train::{TrainOptions, TrainReport, train, train_with_checkpoints};

@@ -1,6 +1,7 @@
 //! Whole paths from meshes or dataset parts: point clouds, batched rollouts, tokens back to
 //! part-frame trajectories.
 
+use super::guided::{GuideSurface, GuidedOptions, plan_tokens_guided};
 use super::data::PolicyPart;
 use super::model::{Policy, PolicyError};
 use super::sample::{Oracle, PlanOptions, plan_tokens};
@@ -47,6 +48,44 @@ pub fn plan_meshes(
         .iter()
         .zip(&normalizations)
         .map(|(t, n)| tokens_to_path(t, n, policy.config.spacing, true))
+        .collect())
+}
+
+/// [`plan_meshes`] with the coverage-aware choice among candidates at every chunk
+/// ([`super::guided`]).
+pub fn plan_meshes_guided(
+    policy: &Policy,
+    meshes: &[(&TriMesh, Category)],
+    options: &PlanOptions,
+    guided: &GuidedOptions,
+) -> Result<Vec<Option<Trajectory>>, PolicyError> {
+    let normalizations: Vec<Normalization> = meshes
+        .iter()
+        .map(|(m, c)| Normalization::of_mesh(m, ScaleSource::Category(*c)))
+        .collect();
+    let clouds: Vec<Vec<[f32; 3]>> = meshes
+        .iter()
+        .zip(&normalizations)
+        .map(|((m, _), n)| normalised_cloud(m, n, policy.config.points, options.seed))
+        .collect();
+    let surfaces: Vec<GuideSurface> = meshes
+        .iter()
+        .zip(&normalizations)
+        .map(|((m, _), n)| GuideSurface::new(&n.normalize_mesh(m), guided.spray_radius))
+        .collect();
+    let tokens = plan_tokens_guided(policy, &clouds, &surfaces, options, guided)?;
+    Ok(tokens
+        .iter()
+        .zip(&normalizations)
+        .zip(meshes)
+        .map(|((t, n), (mesh, _))| {
+            let path = tokens_to_path(t, n, policy.config.spacing, true)?;
+            if !guided.project_to_surface {
+                return Some(path);
+            }
+            let bvh = crate::geometry::MeshBvh::new(mesh);
+            Some(path.map_points(|p| bvh.closest_point(p).point))
+        })
         .collect())
 }
 

@@ -46,11 +46,39 @@ pub struct Oracle {
 
 /// The initial noise of chunk `chunk` of part `part`: its own stream, so a part's path does not
 /// depend on the other parts in its batch.
-fn noise(part: usize, chunk: usize, seed: u64, len: usize) -> Vec<f32> {
+pub(crate) fn noise(part: usize, chunk: usize, seed: u64, len: usize) -> Vec<f32> {
     let mut rng = ChaCha8Rng::seed_from_u64(
         seed ^ ((part as u64) << 32) ^ (chunk as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15),
     );
     (0..len).map(|_| super::train::normal(&mut rng)).collect()
+}
+
+/// One chunk denoised for each of `b` batch rows from their initial noise `x` ([b, 28, H]),
+/// geometry embeddings and histories: the rows' H tokens each, row-major, normalised (min-max)
+/// space.
+pub(crate) fn denoise_chunk(policy: &Policy, geometry: &[f32], hist: &[f32], mut x: Vec<f32>, b: usize, ddim_steps: usize) -> Vec<f32> {
+    let (config, h) = (&policy.config, policy.config.chunk_tokens);
+    let timesteps = policy.schedule.ddim_timesteps(ddim_steps);
+    for (k, &t) in timesteps.iter().enumerate() {
+        let steps = vec![t as f32; b];
+        let output = policy.denoiser.forward(&x, &steps, geometry, hist);
+        let prev = timesteps.get(k + 1).map_or(-1, |&p| p as isize);
+        ddim_update(
+            config.prediction,
+            &mut x,
+            &output,
+            policy.schedule.alpha_bar(t as isize),
+            policy.schedule.alpha_bar(prev),
+        );
+    }
+    // (b, 28, H) → per row, H tokens.
+    (0..b * h)
+        .flat_map(|row| {
+            let (j, k) = (row / h, row % h);
+            let x = &x;
+            (0..TOKEN_DIM).map(move |c| x[(j * TOKEN_DIM + c) * h + k])
+        })
+        .collect()
 }
 
 /// Plans every cloud (normalised, `config.points` points each); returns each part's tokens
@@ -79,36 +107,16 @@ pub fn plan_tokens(
         })
         .collect();
     let mut active: Vec<usize> = (0..n).collect();
-    let timesteps = policy.schedule.ddim_timesteps(options.ddim_steps);
     let mut chunk = 0;
     while !active.is_empty() {
         let b = active.len();
         let geometry: Vec<f32> = active.iter().flat_map(|&i| geometry_all[i * gd..(i + 1) * gd].iter().copied()).collect();
         let hist: Vec<f32> = active.iter().flat_map(|&i| history[i]).collect();
-        let mut x: Vec<f32> = active
+        let x: Vec<f32> = active
             .iter()
             .flat_map(|&i| noise(i, chunk, options.seed, TOKEN_DIM * h))
             .collect();
-        for (k, &t) in timesteps.iter().enumerate() {
-            let steps = vec![t as f32; b];
-            let output = policy.denoiser.forward(&x, &steps, &geometry, &hist);
-            let prev = timesteps.get(k + 1).map_or(-1, |&p| p as isize);
-            ddim_update(
-                config.prediction,
-                &mut x,
-                &output,
-                policy.schedule.alpha_bar(t as isize),
-                policy.schedule.alpha_bar(prev),
-            );
-        }
-        // (b, 28, H) → per part, H tokens.
-        let values: Vec<f32> = (0..b * h)
-            .flat_map(|row| {
-                let (j, k) = (row / h, row % h);
-                let x = &x;
-                (0..TOKEN_DIM).map(move |c| x[(j * TOKEN_DIM + c) * h + k])
-            })
-            .collect();
+        let values = denoise_chunk(policy, &geometry, &hist, x, b, options.ddim_steps);
         let mut still = Vec::new();
         for (j, &i) in active.iter().enumerate() {
             let mut done = false;

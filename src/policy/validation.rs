@@ -11,7 +11,7 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use super::{PlanOptions, Policy, PolicyError, plan_meshes};
+use super::{GuidedOptions, PlanOptions, Policy, PolicyError, plan_meshes, plan_meshes_guided};
 use crate::dataset::Category;
 use crate::dataset::layout::open_dataset;
 use crate::geometry::{Normalization, ScaleSource, TriMesh};
@@ -81,15 +81,18 @@ pub struct CategoryValidation {
     pub inside_share: f64,
 }
 
-/// Plans every validation part with `policy` at `ddim_steps` and averages the metrics per
-/// category (categories in [`Category::ALL`] order).
-pub fn validate(policy: &Policy, set: &ValidationSet, ddim_steps: usize) -> Result<Vec<CategoryValidation>, PolicyError> {
+/// Plans every validation part with `policy` at `ddim_steps` (guided by `guided` when given) and
+/// averages the metrics per category (categories in [`Category::ALL`] order).
+pub fn validate(policy: &Policy, set: &ValidationSet, ddim_steps: usize, guided: Option<&GuidedOptions>) -> Result<Vec<CategoryValidation>, PolicyError> {
     let meshes: Vec<(&TriMesh, Category)> = set.parts.iter().map(|p| (&p.mesh, p.category)).collect();
     let options = PlanOptions {
         ddim_steps,
         ..Default::default()
     };
-    let paths = plan_meshes(policy, &meshes, &options)?;
+    let paths = match guided {
+        Some(g) => plan_meshes_guided(policy, &meshes, &options, g)?,
+        None => plan_meshes(policy, &meshes, &options)?,
+    };
     let mut rows = Vec::new();
     for category in Category::ALL {
         let mut sums = [0.0; 5];

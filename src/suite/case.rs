@@ -13,7 +13,7 @@ use crate::dataset::Category;
 use crate::eval::{eval_metrics, evaluate_path};
 use crate::geometry::{Normalization, ScaleSource};
 use crate::metrics::geometric::{GeometricMetrics, GeometricOptions, geometric_metrics};
-use crate::policy::{PlanOptions, Policy, plan_meshes};
+use crate::policy::{GuidedOptions, PlanOptions, Policy, plan_meshes, plan_meshes_guided};
 use crate::scene::{PartSource, Scene};
 use crate::sim::program::{ScenePart, load_part};
 use crate::trajectory::{Trajectory, read_path};
@@ -68,6 +68,7 @@ enum Planner {
     Expert,
     Policy { policy: Box<Policy>, ddim_steps: usize, history: HistoryMode },
     Multipath { policy: Box<Policy>, ddim_steps: usize, candidates: usize },
+    Guided { policy: Box<Policy>, ddim_steps: usize, candidates: usize },
     Regressor(Box<Regressor>, Option<bool>),
     Files { dir: PathBuf, ext: String },
 }
@@ -111,6 +112,11 @@ impl SuiteContext {
                         history: *history,
                     },
                     SourceKind::Multipath { model, ddim_steps, candidates } => Planner::Multipath {
+                        policy: load_policy(base, model)?,
+                        ddim_steps: *ddim_steps,
+                        candidates: *candidates,
+                    },
+                    SourceKind::Guided { model, ddim_steps, candidates } => Planner::Guided {
                         policy: load_policy(base, model)?,
                         ddim_steps: *ddim_steps,
                         candidates: *candidates,
@@ -187,6 +193,22 @@ impl SuiteContext {
                     .map(|p| (score(&p), p))
                     .max_by(|a, b| a.0.partial_cmp(&b.0).unwrap_or(std::cmp::Ordering::Equal))
                     .map(|(_, p)| p)
+                    .ok_or_else(no_path)
+            }
+            Planner::Guided { policy, ddim_steps, candidates } => {
+                let options = PlanOptions {
+                    ddim_steps: *ddim_steps,
+                    seed: case.seed,
+                    ..Default::default()
+                };
+                let guided = GuidedOptions {
+                    candidates: *candidates,
+                    ..Default::default()
+                };
+                plan_meshes_guided(policy, &meshes, &options, &guided)
+                    .map_err(|e| e.to_string())?
+                    .pop()
+                    .flatten()
                     .ok_or_else(no_path)
             }
             Planner::Regressor(r, order) => r

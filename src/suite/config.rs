@@ -128,6 +128,18 @@ pub enum SourceKind {
         #[serde(default = "candidates_default")]
         candidates: usize,
     },
+    /// Coverage-aware planning (`covdiff-guided`): candidates at every chunk scored on the
+    /// part's mesh, the best continued, points projected onto the surface (`policy::guided`).
+    Guided {
+        /// Model folder, relative to the suite file.
+        model: String,
+        /// DDIM steps K.
+        #[serde(default = "k_default")]
+        ddim_steps: usize,
+        /// Candidates per chunk.
+        #[serde(default = "candidates_default")]
+        candidates: usize,
+    },
     /// A trained pose or segment regressor (Point-Wise, PaintNet-style).
     Regressor {
         /// Model folder, relative to the suite file.
@@ -304,10 +316,13 @@ impl SuiteConfig {
             }
         }
         for s in &self.sources {
-            if let SourceKind::Multipath { candidates: 0, .. } = s.kind {
+            if let SourceKind::Multipath { candidates: 0, .. } | SourceKind::Guided { candidates: 0, .. } = s.kind {
                 return Err(format!("source '{}': candidates must be ≥ 1", s.name));
             }
-            if let SourceKind::Policy { ddim_steps: 0, .. } | SourceKind::Multipath { ddim_steps: 0, .. } = s.kind {
+            if let SourceKind::Policy { ddim_steps: 0, .. }
+            | SourceKind::Multipath { ddim_steps: 0, .. }
+            | SourceKind::Guided { ddim_steps: 0, .. } = s.kind
+            {
                 return Err(format!("source '{}': ddim_steps must be ≥ 1", s.name));
             }
         }

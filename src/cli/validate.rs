@@ -1,0 +1,65 @@
+//! `covsim validate`: a model's figures on a validation dataset, as `train --validate` logs them
+//! at every checkpoint; with `--guided N`, the coverage-aware planner with N candidates.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use clap::Args;
+use covsim::policy::validation::{ValidationSet, validate};
+use covsim::policy::{GuidedOptions, Policy};
+
+#[derive(Debug, Args)]
+pub struct ValidateArgs {
+    /// Model folder.
+    #[arg(long, default_value = super::plan::DEFAULT_MODEL)]
+    model: PathBuf,
+    /// Validation dataset (e.g. `covsim dataset generate --out data/validation --per-category 8 --seed 1`).
+    #[arg(long)]
+    data: PathBuf,
+    /// DDIM steps K.
+    #[arg(long, default_value_t = 10)]
+    ddim_steps: usize,
+    /// Plan with the coverage-aware planner, this many candidates per chunk.
+    #[arg(long)]
+    guided: Option<usize>,
+    /// Also write the figures as JSON here.
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+pub fn run(a: &ValidateArgs) -> anyhow::Result<()> {
+    let policy = Policy::load(&a.model)?;
+    let set = ValidationSet::load(&a.data)?;
+    let guided = a.guided.map(|candidates| GuidedOptions {
+        candidates,
+        ..Default::default()
+    });
+    let started = Instant::now();
+    let rows = validate(&policy, &set, a.ddim_steps, guided.as_ref())?;
+    println!("| category | parts | no path | overlap coverage | PCD | jerk | surface median, mm | points inside |");
+    println!("|---|---|---|---|---|---|---|---|");
+    for r in &rows {
+        println!(
+            "| {} | {} | {} | {:.2} % | {:.2} | {:.4} | {:.1} | {:.1} % |",
+            r.category,
+            r.parts,
+            r.failed,
+            100.0 * r.overlap_coverage,
+            r.pcd,
+            r.jerk,
+            r.surface_median_mm,
+            100.0 * r.inside_share
+        );
+    }
+    println!(
+        "{} parts, K = {}, {}; {:.1} s",
+        set.parts.len(),
+        a.ddim_steps,
+        a.guided.map_or("plain policy".to_string(), |c| format!("guided, {c} candidates")),
+        started.elapsed().as_secs_f64()
+    );
+    if let Some(out) = &a.out {
+        covsim::atomic_write::write_json_atomically(out, &rows)?;
+    }
+    Ok(())
+}
