@@ -190,3 +190,70 @@ pub fn plan_tokens_guided(
     }
     Ok(paths)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dataset::Category;
+    use crate::dataset::generate::{GenerateOptions, generate_part};
+    use crate::geometry::{Normalization, ScaleSource};
+    use crate::policy::{normalised_cloud, plan_tokens};
+
+    fn shipped() -> Policy {
+        Policy::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models/covdiff")).unwrap()
+    }
+
+    /// One candidate and no stall rule: the guided planner draws the plain policy's noise and
+    /// keeps every chunk, so it plans exactly the plain policy's tokens.
+    #[test]
+    fn one_candidate_without_the_stall_rule_is_the_plain_policy() {
+        let policy = shipped();
+        let part = generate_part(Category::Windows, 3, &GenerateOptions::default());
+        let norm = Normalization::of_mesh(&part.mesh, ScaleSource::Category(Category::Windows));
+        let cloud = normalised_cloud(&part.mesh, &norm, policy.config.points, 0);
+        let options = PlanOptions {
+            ddim_steps: 4,
+            ..Default::default()
+        };
+        let plain = plan_tokens(&policy, &[cloud.clone()], None, &options).unwrap();
+        let surface = GuideSurface::new(&norm.normalize_mesh(&part.mesh), 0.1);
+        let guided = GuidedOptions {
+            candidates: 1,
+            stall_chunks: usize::MAX,
+            ..Default::default()
+        };
+        let ours = plan_tokens_guided(&policy, &[cloud], &[surface], &options, &guided).unwrap();
+        assert_eq!(ours, plain);
+    }
+
+    /// With candidates, the chosen chunks score at least as well as the plain ones: the guided
+    /// path's points lie no farther off the surface on average (before projection).
+    #[test]
+    fn candidates_bring_the_points_closer_to_the_surface() {
+        let policy = shipped();
+        let part = generate_part(Category::Cuboids, 2, &GenerateOptions::default());
+        let norm = Normalization::of_mesh(&part.mesh, ScaleSource::Category(Category::Cuboids));
+        let cloud = normalised_cloud(&part.mesh, &norm, policy.config.points, 0);
+        let options = PlanOptions {
+            ddim_steps: 4,
+            ..Default::default()
+        };
+        let mesh = norm.normalize_mesh(&part.mesh);
+        let bvh = MeshBvh::new(&mesh);
+        let mean_off = |tokens: &[Token]| {
+            let (points, _) = chunk_points(tokens);
+            points.iter().map(|p| bvh.closest_point(p).distance).sum::<f64>() / points.len() as f64
+        };
+        let plain = plan_tokens(&policy, &[cloud.clone()], None, &options).unwrap().pop().unwrap();
+        let guided = GuidedOptions {
+            candidates: 6,
+            surface_weight: 100.0,
+            stall_chunks: usize::MAX,
+            ..Default::default()
+        };
+        let ours = plan_tokens_guided(&policy, &[cloud], &[GuideSurface::new(&mesh, 0.1)], &options, &guided).unwrap().pop().unwrap();
+        let (a, b) = (mean_off(&plain), mean_off(&ours));
+        eprintln!("mean distance off the surface: plain {a:.4}, guided {b:.4} (normalised)");
+        assert!(b < a, "guided {b} vs plain {a}");
+    }
+}
