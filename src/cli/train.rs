@@ -129,6 +129,7 @@ pub fn run(a: &TrainArgs) -> anyhow::Result<()> {
             categories,
         };
         append_curve(&a.out, &point)?;
+        keep_if_best(&a.out, &point)?;
         validation_cpu_s += process_cpu_s().unwrap_or(0.0) - before;
         let mean = point.categories.iter().map(|c| c.overlap_coverage).sum::<f64>() / point.categories.len().max(1) as f64;
         bar.println(format!(
@@ -167,3 +168,30 @@ pub fn run(a: &TrainArgs) -> anyhow::Result<()> {
     );
     Ok(())
 }
+
+/// The curve's score of a checkpoint: its overlap coverage, the mean of the categories.
+fn score(point: &CurvePoint) -> f64 {
+    point.categories.iter().map(|c| c.overlap_coverage).sum::<f64>() / point.categories.len().max(1) as f64
+}
+
+/// Copies the model files of `out` to `out/best/` when `point` scores at least as well as every
+/// earlier point of the curve: the checkpoint to ship (each checkpoint overwrites the model).
+fn keep_if_best(out: &std::path::Path, point: &CurvePoint) -> Result<(), covsim::policy::PolicyError> {
+    let best_so_far = read_curve(out).iter().filter(|p| p.step < point.step).map(score).fold(f64::NEG_INFINITY, f64::max);
+    if score(point) < best_so_far {
+        return Ok(());
+    }
+    let best = out.join("best");
+    let io = |path: &std::path::Path, e: std::io::Error| covsim::policy::PolicyError::File {
+        path: path.into(),
+        message: e.to_string(),
+    };
+    std::fs::create_dir_all(&best).map_err(|e| io(&best, e))?;
+    for f in ["config.json", "normalizer.json", "meta.json", "model.safetensors", "loss.csv"] {
+        let (from, to) = (out.join(f), best.join(f));
+        let tmp = best.join(format!(".{f}.tmp"));
+        std::fs::copy(&from, &tmp).and_then(|_| std::fs::rename(&tmp, &to)).map_err(|e| io(&to, e))?;
+    }
+    covsim::atomic_write::write_json_atomically(&best.join("validation.json"), point).map_err(|e| io(&best, e))
+}
+
