@@ -174,14 +174,15 @@ fn score(point: &CurvePoint) -> f64 {
     point.categories.iter().map(|c| c.overlap_coverage).sum::<f64>() / point.categories.len().max(1) as f64
 }
 
-/// Copies the model files of `out` to `out/best/` when `point` scores at least as well as every
-/// earlier point of the curve: the checkpoint to ship (each checkpoint overwrites the model).
+/// Copies the model files of `out` to `out/best/` when `point` scores at least as well as the
+/// checkpoint kept there (or none is): the checkpoint to ship, since each checkpoint overwrites
+/// the model.
 fn keep_if_best(out: &std::path::Path, point: &CurvePoint) -> Result<(), covsim::policy::PolicyError> {
-    let best_so_far = read_curve(out).iter().filter(|p| p.step < point.step).map(score).fold(f64::NEG_INFINITY, f64::max);
-    if score(point) < best_so_far {
+    let best = out.join("best");
+    let kept: Option<CurvePoint> = std::fs::read_to_string(best.join("validation.json")).ok().and_then(|t| serde_json::from_str(&t).ok());
+    if kept.is_some_and(|k| k.step < point.step && score(point) < score(&k)) {
         return Ok(());
     }
-    let best = out.join("best");
     let io = |path: &std::path::Path, e: std::io::Error| covsim::policy::PolicyError::File {
         path: path.into(),
         message: e.to_string(),
