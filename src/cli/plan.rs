@@ -139,6 +139,8 @@ struct GroupMetrics {
     expert_jerk: f64,
     poses: f64,
     expert_poses: f64,
+    surface_median_mm: f64,
+    inside_share: f64,
 }
 
 fn plan_split(a: &PlanArgs, data: &Path, options: &PlanOptions) -> anyhow::Result<()> {
@@ -204,9 +206,11 @@ fn plan_split(a: &PlanArgs, data: &Path, options: &PlanOptions) -> anyhow::Resul
         g.expert_area += e.coverage.across_strokes.area;
         g.expert_jerk += e.jerk.paper;
         g.expert_poses += expert.len() as f64;
+        g.surface_median_mm += m.surface.median_mm;
+        g.inside_share += m.surface.inside_share;
     }
     let mut table = String::from(
-        "| category | split | parts | no path | PCD (policy vs expert) | overlap cov. policy / expert | area cov. policy / expert | jerk policy / expert | poses policy / expert |\n|---|---|---|---|---|---|---|---|---|\n",
+        "| category | split | parts | no path | PCD (policy vs expert) | overlap cov. policy / expert | area cov. policy / expert | jerk policy / expert | poses policy / expert | surface median, mm | points inside |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for ((cat, group), g) in &mut groups {
         let n = (g.parts - g.failed).max(1) as f64;
@@ -220,11 +224,13 @@ fn plan_split(a: &PlanArgs, data: &Path, options: &PlanOptions) -> anyhow::Resul
             &mut g.expert_jerk,
             &mut g.poses,
             &mut g.expert_poses,
+            &mut g.surface_median_mm,
+            &mut g.inside_share,
         ] {
             *v /= n;
         }
         table.push_str(&format!(
-            "| {cat} | {group} | {} | {} | {:.2} | {:.2} / {:.2} % | {:.2} / {:.2} % | {:.4} / {:.4} | {:.0} / {:.0} |\n",
+            "| {cat} | {group} | {} | {} | {:.2} | {:.2} / {:.2} % | {:.2} / {:.2} % | {:.4} / {:.4} | {:.0} / {:.0} | {:.1} | {:.1} % |\n",
             g.parts,
             g.failed,
             g.pcd,
@@ -235,7 +241,9 @@ fn plan_split(a: &PlanArgs, data: &Path, options: &PlanOptions) -> anyhow::Resul
             g.jerk,
             g.expert_jerk,
             g.poses,
-            g.expert_poses
+            g.expert_poses,
+            g.surface_median_mm,
+            100.0 * g.inside_share
         ));
     }
     let header = format!(
