@@ -15,7 +15,8 @@ pub struct TrainArgs {
     #[arg(long)]
     data: PathBuf,
     /// Output folder: config.json, normalizer.json, meta.json, model.safetensors (EMA),
-    /// checkpoint.safetensors, train_state.json, loss.csv, loss.rrd. A run there is resumed.
+    /// checkpoint.safetensors, train_state.json, loss.csv, loss.rrd (with the validation curve),
+    /// validation.csv/.jsonl and best/ (with --validate). A run there is resumed.
     #[arg(long)]
     out: PathBuf,
     /// Categories to train on [default: all, one joint model].
@@ -155,6 +156,7 @@ pub fn run(a: &TrainArgs) -> anyhow::Result<()> {
     covsim::report::write_loss_rrd(
         &a.out.join("loss.rrd"),
         &covsim::policy::train::loss_history(&a.out),
+        &read_curve(&a.out),
     )?;
     println!(
         "{} steps ({} now, {:.2} steps/s); loss {:.4} → {:.4} (means of the first and last 50); {:.0} s in all; wrote {}",

@@ -250,7 +250,11 @@ fn log_all(
 }
 
 /// Writes a training loss curve (`series/loss` on the `step` timeline) to `file`.
-pub fn write_loss_rrd(file: &Path, history: &[crate::policy::train::LossPoint]) -> Result<(), RrdError> {
+pub fn write_loss_rrd(
+    file: &Path,
+    history: &[crate::policy::train::LossPoint],
+    curve: &[crate::policy::validation::CurvePoint],
+) -> Result<(), RrdError> {
     let err = |e: &dyn std::fmt::Display| RrdError {
         path: file.into(),
         message: e.to_string(),
@@ -262,6 +266,17 @@ pub fn write_loss_rrd(file: &Path, history: &[crate::policy::train::LossPoint]) 
     for p in history {
         rec.set_time_sequence("step", p.step as i64);
         rec.log("series/loss", &rerun::Scalars::new([p.loss])).map_err(|e| err(&e))?;
+    }
+    // The validation curve on the same step timeline, and on a timeline of training CPU time.
+    for p in curve {
+        rec.set_time_sequence("step", p.step as i64);
+        rec.set_duration_secs("training_cpu", p.cpu_s);
+        for c in &p.categories {
+            let log = |what: &str, v: f64| rec.log(format!("validation/{what}/{}", c.category), &rerun::Scalars::new([v]));
+            log("overlap_coverage", c.overlap_coverage).map_err(|e| err(&e))?;
+            log("surface_median_mm", c.surface_median_mm).map_err(|e| err(&e))?;
+            log("inside_share", c.inside_share).map_err(|e| err(&e))?;
+        }
     }
     rec.flush_blocking().map_err(|e| err(&e))?;
     drop(rec);
