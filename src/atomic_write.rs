@@ -44,7 +44,7 @@ pub fn write_atomically(
 }
 
 /// An output folder written whole or not at all: every file goes to a hidden staging folder
-/// inside it, and only [`StagedFolder::commit`] moves them into place (each by a rename), so a
+/// beside it, and only [`StagedFolder::commit`] moves them into place (each by a rename), so a
 /// run that fails part-way leaves the folder as it was. Dropped uncommitted, the staging folder
 /// is removed; those of killed runs are removed by the next one.
 pub struct StagedFolder {
@@ -54,11 +54,21 @@ pub struct StagedFolder {
 }
 
 impl StagedFolder {
-    /// Creates `out` if needed and an empty staging folder in it.
+    /// An empty staging folder beside `out` (same file system, so the moves are renames);
+    /// `out` itself is created only by the commit, so a failed run leaves no folder behind.
     pub fn new(out: &Path) -> io::Result<Self> {
-        std::fs::create_dir_all(out)?;
-        remove_orphans(out, "staging");
-        let staging = out.join(format!(".staging.tmp{}", std::process::id()));
+        let parent = match out.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+        let name = out
+            .file_name()
+            .ok_or_else(|| io::Error::new(io::ErrorKind::InvalidInput, "the output folder has no name"))?
+            .to_string_lossy()
+            .to_string();
+        std::fs::create_dir_all(&parent)?;
+        remove_orphans(&parent, &format!("{name}.staging"));
+        let staging = parent.join(format!(".{name}.staging.tmp{}", std::process::id()));
         if staging.exists() {
             std::fs::remove_dir_all(&staging)?;
         }
@@ -82,6 +92,7 @@ impl StagedFolder {
 
     /// Moves every staged file into the output folder, replacing older ones.
     pub fn commit(mut self) -> io::Result<()> {
+        std::fs::create_dir_all(&self.out)?;
         for entry in std::fs::read_dir(&self.staging)? {
             let entry = entry?;
             std::fs::rename(entry.path(), self.out.join(entry.file_name()))?;

@@ -103,6 +103,12 @@ fn a_film_edge_too_fine_is_refused_naming_the_key() {
     // The failed run leaves the folder as it was: the earlier file, no staging folder.
     assert_eq!(std::fs::read_to_string(out.join("metrics.json")).unwrap(), "an earlier result");
     assert_eq!(std::fs::read_dir(&out).unwrap().count(), 1);
+    // A failed run into a new folder leaves none, and nothing beside it.
+    let fresh = dir.path().join("fresh");
+    fails_naming(&["eval", "--scene", &scene, "--path", &path, "--out", fresh.to_str().unwrap()], &["film.max_edge_mm"]);
+    assert!(!fresh.exists());
+    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().flatten().map(|e| e.file_name()).collect();
+    assert_eq!(left.len(), 2, "scene.toml and eval/ only: {left:?}");
 }
 
 #[test]

@@ -190,6 +190,12 @@ fn keep_if_best(out: &std::path::Path, point: &CurvePoint) -> Result<(), covsim:
         message: e.to_string(),
     };
     std::fs::create_dir_all(&best).map_err(|e| io(&best, e))?;
+    // The label first: a run killed while copying leaves files without a score, replaced by
+    // the next checkpoint, never files under an older checkpoint's score.
+    let label = best.join("validation.json");
+    if label.exists() {
+        std::fs::remove_file(&label).map_err(|e| io(&label, e))?;
+    }
     for f in ["config.json", "normalizer.json", "meta.json", "model.safetensors", "loss.csv"] {
         let (from, to) = (out.join(f), best.join(f));
         let tmp = best.join(format!(".{f}.tmp"));

@@ -156,6 +156,8 @@ pub fn plan_tokens_guided(
                 let off: f64 = points.iter().map(|p| surface.bvh.closest_point(p).distance).sum::<f64>() / points.len().max(1) as f64;
                 let inside = points.iter().filter(|p| surface.bvh.contains(p)).count() as f64 / points.len().max(1) as f64;
                 let score = gain - guided.surface_weight * off - guided.inside_weight * inside;
+                // A candidate with non-finite values never wins over a finite one.
+                let score = if score.is_nan() { f64::NEG_INFINITY } else { score };
                 if best.as_ref().is_none_or(|(s, _, _)| score > *s) {
                     best = Some((score, k, new_faces));
                 }
@@ -173,7 +175,9 @@ pub fn plan_tokens_guided(
                 normalised.copy_from_slice(&values[(row * h + t) * TOKEN_DIM..(row * h + t + 1) * TOKEN_DIM]);
                 let token = policy.normalizer.denormalize(&normalised);
                 paths[i].push(token);
-                history[i] = normalised;
+                if !options.zero_history {
+                    history[i] = normalised;
+                }
                 let (points, _) = chunk_points(std::slice::from_ref(&token));
                 last_point[i] = points.last().copied();
                 if reaches_end(&token) || paths[i].len() >= cap {

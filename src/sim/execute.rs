@@ -22,7 +22,9 @@ pub struct ExecutedStep {
     pub joints: Vec<f64>,
     /// Executed nozzle pose, robot root frame.
     pub nozzle: Isometry3<f64>,
-    /// Distance of the executed nozzle from the planned one at this time, m.
+    /// Distance of the executed nozzle from the reference's at this time (the blended reference,
+    /// which leaves the planned polyline by at most a quarter of a velocity change times the
+    /// blend's half-width), m.
     pub tracking_error_m: f64,
 }
 
@@ -70,8 +72,8 @@ impl Execution {
 /// at every interior point by a parabolic blend of half-width half the shorter neighbouring
 /// segment, over which the velocity changes linearly from one segment's to the next. So the
 /// velocity is continuous and never exceeds the larger of the two segments', the acceleration
-/// is the velocity change over the shorter segment (the timing bounds it over the mean of the
-/// two), and the reference leaves the polyline only within a blend, by at most a quarter of the
+/// is the velocity change over the shorter segment (the timing bounds it over that segment too),
+/// and the reference leaves the polyline only within a blend, by at most a quarter of the
 /// velocity change times the half-width. A piecewise-linear reference's velocity steps made the
 /// servo accelerate joints 3–15× past the limits the timing respects (measured on the shipped
 /// scenes). The last point is blended into rest (the settling time after the path covers the

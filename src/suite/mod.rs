@@ -180,6 +180,12 @@ pub fn run_suite(
     // The folder is stamped only once the suite can start (its models load): a suite that
     // fails before its first case leaves `out` as it was.
     let stamped = check_stamp(out, &stamp)?;
+    if !stamped && RecordLog::path_in(out).is_file() {
+        return Err(SuiteError::OtherSuite {
+            dir: out.into(),
+            what: "cases.jsonl without suite.json: rows of an unknown suite".into(),
+        });
+    }
     let (mut log, finished) = if stamped {
         let (log, rows) = RecordLog::open(out)?;
         (Some(log), rows)
