@@ -124,19 +124,19 @@ pub fn plan_tokens_guided(
             .flat_map(|&(i, k)| noise(i, chunk, options.seed ^ (k as u64).wrapping_mul(0xD1B5_4A32_D192_ED03), TOKEN_DIM * h))
             .collect();
         let values = denoise_chunk(policy, &geometry, &hist, x, rows.len(), options.ddim_steps);
+        // Token `t` of batch row `row`, normalised (min-max) space.
+        let normalised_token = |row: usize, t: usize| -> Token {
+            let mut token = [0.0; TOKEN_DIM];
+            token.copy_from_slice(&values[(row * h + t) * TOKEN_DIM..(row * h + t + 1) * TOKEN_DIM]);
+            token
+        };
         let mut still = Vec::new();
         for (a, &i) in active.iter().enumerate() {
             let surface = &surfaces[i];
-            let mut best: Option<(f64, usize, Vec<usize>)> = None;
+            let mut best: Option<(f64, usize, Vec<usize>, f64)> = None;
             for k in 0..c {
                 let row = a * c + k;
-                let tokens: Vec<Token> = (0..h)
-                    .map(|t| {
-                        let mut normalised = [0.0; TOKEN_DIM];
-                        normalised.copy_from_slice(&values[(row * h + t) * TOKEN_DIM..(row * h + t + 1) * TOKEN_DIM]);
-                        policy.normalizer.denormalize(&normalised)
-                    })
-                    .collect();
+                let tokens: Vec<Token> = (0..h).map(|t| policy.normalizer.denormalize(&normalised_token(row, t))).collect();
                 let (points, _) = chunk_points(&tokens);
                 // Area newly within the radius of the chunk's segments (joined to the path).
                 let mut new_faces = Vec::new();
@@ -158,12 +158,11 @@ pub fn plan_tokens_guided(
                 let score = gain - guided.surface_weight * off - guided.inside_weight * inside;
                 // A candidate with non-finite values never wins over a finite one.
                 let score = if score.is_nan() { f64::NEG_INFINITY } else { score };
-                if best.as_ref().is_none_or(|(s, _, _)| score > *s) {
-                    best = Some((score, k, new_faces));
+                if best.as_ref().is_none_or(|(s, ..)| score > *s) {
+                    best = Some((score, k, new_faces, gain));
                 }
             }
-            let (_, k, new_faces) = best.expect("at least one candidate");
-            let gain: f64 = new_faces.iter().map(|&f| surface.areas[f]).sum::<f64>() / surface.total_area;
+            let (_, k, new_faces, gain) = best.expect("at least one candidate");
             for f in new_faces {
                 covered[i][f] = true;
             }
@@ -171,8 +170,7 @@ pub fn plan_tokens_guided(
             let row = a * c + k;
             let mut done = false;
             for t in 0..h {
-                let mut normalised = [0.0; TOKEN_DIM];
-                normalised.copy_from_slice(&values[(row * h + t) * TOKEN_DIM..(row * h + t + 1) * TOKEN_DIM]);
+                let normalised = normalised_token(row, t);
                 let token = policy.normalizer.denormalize(&normalised);
                 paths[i].push(token);
                 if !options.zero_history {

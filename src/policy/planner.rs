@@ -26,6 +26,21 @@ pub fn normalised_cloud(mesh: &TriMesh, normalization: &Normalization, points: u
     .collect()
 }
 
+/// Each mesh's normalisation (vertex mean, category scale) and its normalised farthest-point
+/// cloud of the policy's size, seeded by `seed`.
+fn normalised_inputs(policy: &Policy, meshes: &[(&TriMesh, Category)], seed: u64) -> (Vec<Normalization>, Vec<Vec<[f32; 3]>>) {
+    let normalizations: Vec<Normalization> = meshes
+        .iter()
+        .map(|(m, c)| Normalization::of_mesh(m, ScaleSource::Category(*c)))
+        .collect();
+    let clouds = meshes
+        .iter()
+        .zip(&normalizations)
+        .map(|((m, _), n)| normalised_cloud(m, n, policy.config.points, seed))
+        .collect();
+    (normalizations, clouds)
+}
+
 /// Plans a path for each mesh (part frame, metres) of its category. The point cloud is the
 /// farthest-point cloud of the normalised mesh, seeded by `options.seed`. `None` where the policy
 /// produced nothing usable.
@@ -34,15 +49,7 @@ pub fn plan_meshes(
     meshes: &[(&TriMesh, Category)],
     options: &PlanOptions,
 ) -> Result<Vec<Option<Trajectory>>, PolicyError> {
-    let normalizations: Vec<Normalization> = meshes
-        .iter()
-        .map(|(m, c)| Normalization::of_mesh(m, ScaleSource::Category(*c)))
-        .collect();
-    let clouds: Vec<Vec<[f32; 3]>> = meshes
-        .iter()
-        .zip(&normalizations)
-        .map(|((m, _), n)| normalised_cloud(m, n, policy.config.points, options.seed))
-        .collect();
+    let (normalizations, clouds) = normalised_inputs(policy, meshes, options.seed);
     let tokens = plan_tokens(policy, &clouds, None, options)?;
     Ok(tokens
         .iter()
@@ -59,15 +66,7 @@ pub fn plan_meshes_guided(
     options: &PlanOptions,
     guided: &GuidedOptions,
 ) -> Result<Vec<Option<Trajectory>>, PolicyError> {
-    let normalizations: Vec<Normalization> = meshes
-        .iter()
-        .map(|(m, c)| Normalization::of_mesh(m, ScaleSource::Category(*c)))
-        .collect();
-    let clouds: Vec<Vec<[f32; 3]>> = meshes
-        .iter()
-        .zip(&normalizations)
-        .map(|((m, _), n)| normalised_cloud(m, n, policy.config.points, options.seed))
-        .collect();
+    let (normalizations, clouds) = normalised_inputs(policy, meshes, options.seed);
     let surfaces: Vec<GuideSurface> = meshes
         .iter()
         .zip(&normalizations)
