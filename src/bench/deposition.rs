@@ -12,6 +12,7 @@ use std::time::Instant;
 use serde::Serialize;
 
 use crate::eval::{eval_metrics, evaluate_path};
+use crate::report::thickness_png::film_caption;
 use crate::report::{write_rrd, write_thickness_png};
 use crate::scene::Scene;
 use crate::sim::program::load_part;
@@ -85,12 +86,12 @@ pub fn run_scene(
     let started = Instant::now();
     let eval = evaluate_path(&scene, &part, &path).map_err(|e| scene_error(scene_file, e))?;
     let spec = scene.film.spec();
-    eval_metrics(&part, "expert", &path, &eval, None, &spec, scene.film.max_edge_mm)
+    let metrics = eval_metrics(&part, "expert", &path, &eval, None, &spec, scene.film.max_edge_mm)
         .map_err(|e| scene_error(scene_file, e))?;
     let um: Vec<f64> = eval.deposition.thickness_m.iter().map(|t| t * 1e6).collect();
     let vertex = face_to_vertex(eval.surface.mesh(), eval.surface.areas(), &um);
     std::fs::create_dir_all(scratch).map_err(|e| scene_error(scratch, e))?;
-    write_thickness_png(&scratch.join("thickness.png"), eval.surface.mesh(), &vertex, 2.0 * spec.target_um)
+    write_thickness_png(&scratch.join("thickness.png"), eval.surface.mesh(), &vertex, &spec, &film_caption(&metrics.paint, &spec))
         .map_err(|e| scene_error(scratch, e))?;
     write_rrd(&scratch.join("eval.rrd"), &eval, &path, None, &spec)
         .map_err(|e| scene_error(scratch, e))?;

@@ -10,6 +10,7 @@ use clap::{Args, ValueEnum};
 use covsim::atomic_write::{StagedFolder, write_atomically, write_json_atomically};
 use covsim::eval::{EvalMetrics, PathEvaluation, eval_metrics, evaluate_path};
 use covsim::report::program_csv::write_program_csv;
+use covsim::report::thickness_png::film_caption;
 use covsim::report::{comparison_rows, markdown_table, write_rrd, write_thickness_png};
 use covsim::scene::Scene;
 use covsim::sim::program::{ScenePart, load_part};
@@ -170,7 +171,8 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
         .map(|t| t * 1e6)
         .collect();
     let vertex_um = face_to_vertex(eval.surface.mesh(), eval.surface.areas(), &face_um);
-    write_thickness_png(&png, eval.surface.mesh(), &vertex_um, 2.0 * spec.target_um)?;
+    let caption = film_caption(&metrics.paint, &spec);
+    write_thickness_png(&png, eval.surface.mesh(), &vertex_um, &spec, &caption)?;
     let rrd = staged.path("eval.rrd");
     eprintln!("writing eval.rrd ...");
     write_rrd(&rrd, &eval, &path, reference.as_ref(), &spec)?;

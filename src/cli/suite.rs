@@ -14,7 +14,7 @@ pub struct SuiteArgs {
     #[arg(long)]
     config: PathBuf,
     /// Output folder: cases.jsonl (a row per finished case; a rerun resumes from it), cases.csv,
-    /// aggregate.json, aggregate.csv, summary.md.
+    /// aggregate.json, aggregate.csv, summary.md, summary.png.
     #[arg(long)]
     out: PathBuf,
     /// Run only shard i of n (0-based), e.g. `--shard $SLURM_ARRAY_TASK_ID/8`; merge the shard
@@ -56,7 +56,7 @@ fn load(config: &Path) -> anyhow::Result<(SuiteConfig, PathBuf)> {
 fn finish(config: &SuiteConfig, out: &Path, outcome: &SuiteOutcome, baseline: Option<&Baseline>) -> anyhow::Result<()> {
     let failed = outcome.rows.iter().filter(|r| r.error.is_some()).count();
     println!(
-        "{} cases ({} run now, {} resumed, {} failed); wrote {}",
+        "{} cases ({} run now, {} resumed, {} failed); wrote {} and summary.png",
         outcome.rows.len(),
         outcome.ran,
         outcome.resumed,

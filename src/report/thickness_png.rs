@@ -1,19 +1,28 @@
-//! A PNG of the film on the part: four orthographic views (front, back, top, an oblique one) of
-//! the mesh coloured by thickness, shaded by the view angle, with a labelled colour bar.
-//! Unpainted surface is grey.
+//! A PNG of the film on the part: four named orthographic views (front, back, top, oblique) of
+//! the mesh coloured by thickness, shaded by the view angle; a colour bar in µm with the spec
+//! band (target ± tolerance) marked; and a caption line with the film's statistics. Unpainted
+//! surface is grey.
 
 use std::path::Path;
 
 use nalgebra::{Point3, Rotation3, Vector3};
 
+use super::figure::{Figure, HPos, INK, PngError, VPos};
+use crate::eval::PaintMetrics;
 use crate::geometry::TriMesh;
+use crate::metrics::execution::FilmSpec;
 
 /// Side of one view, pixels.
 const VIEW_PX: usize = 360;
-/// Height of the colour-bar strip, pixels.
-const BAR_PX: usize = 48;
-const BACKGROUND: [u8; 3] = [255, 255, 255];
+/// Height of a view's name above it, pixels.
+const LABEL_PX: usize = 26;
+/// Height of the colour bar with its ticks and legend, pixels.
+const BAR_PX: usize = 84;
+/// Height of the caption line, pixels.
+const CAPTION_PX: usize = 30;
 const UNPAINTED: [u8; 3] = [150, 150, 150];
+/// The views' names, in the order of [`views`].
+const VIEW_NAMES: [&str; 4] = ["front", "back", "top", "oblique"];
 
 /// Viridis at five stops.
 const STOPS: [[f64; 3]; 5] = [
@@ -32,66 +41,6 @@ pub(crate) fn colormap(share: f64) -> [f64; 3] {
     [0, 1, 2].map(|k| STOPS[i][k] * (1.0 - f) + STOPS[i + 1][k] * f)
 }
 
-/// Pixels of a 3×5 font for the colour-bar labels ('0'–'9', '.', ' ', 'u', 'm'), rows top down.
-fn glyph(c: char) -> [u8; 5] {
-    match c {
-        '0' => [7, 5, 5, 5, 7],
-        '1' => [2, 6, 2, 2, 7],
-        '2' => [7, 1, 7, 4, 7],
-        '3' => [7, 1, 7, 1, 7],
-        '4' => [5, 5, 7, 1, 1],
-        '5' => [7, 4, 7, 1, 7],
-        '6' => [7, 4, 7, 5, 7],
-        '7' => [7, 1, 1, 1, 1],
-        '8' => [7, 5, 7, 5, 7],
-        '9' => [7, 5, 7, 1, 7],
-        '.' => [0, 0, 0, 0, 2],
-        'u' => [0, 5, 5, 5, 7],
-        'm' => [0, 7, 7, 5, 5],
-        _ => [0; 5],
-    }
-}
-
-struct Canvas {
-    width: usize,
-    height: usize,
-    rgb: Vec<u8>,
-}
-
-impl Canvas {
-    fn new(width: usize, height: usize) -> Self {
-        Self {
-            width,
-            height,
-            rgb: BACKGROUND.repeat(width * height),
-        }
-    }
-
-    fn set(&mut self, x: usize, y: usize, c: [u8; 3]) {
-        if x < self.width && y < self.height {
-            let i = 3 * (y * self.width + x);
-            self.rgb[i..i + 3].copy_from_slice(&c);
-        }
-    }
-
-    /// Draws `text` with its top-left corner at (x, y), each font pixel `scale` pixels wide.
-    fn text(&mut self, x: usize, y: usize, text: &str, scale: usize) {
-        for (n, c) in text.chars().enumerate() {
-            for (row, bits) in glyph(c).iter().enumerate() {
-                for col in 0..3 {
-                    if bits & (4 >> col) != 0 {
-                        for dy in 0..scale {
-                            for dx in 0..scale {
-                                let px = x + (n * 4 + col) * scale + dx;
-                                self.set(px, y + row * scale + dy, [0, 0, 0]);
-                            }
-                        }
-                    }
-                }
-            }
-        }
-    }
-}
 
 /// A view: the rotation taking part coordinates to camera coordinates (camera looks along −z).
 fn views() -> [Rotation3<f64>; 4] {
@@ -110,7 +59,7 @@ fn views() -> [Rotation3<f64>; 4] {
 /// Draws `mesh` seen through `view` into the tile at (`ox`, `oy`), coloured by per-vertex
 /// `thickness_um` on the scale 0 … `scale_max_um`.
 fn draw_view(
-    canvas: &mut Canvas,
+    canvas: &mut Figure,
     (ox, oy): (usize, usize),
     mesh: &TriMesh,
     thickness_um: &[f64],
@@ -169,84 +118,97 @@ fn draw_view(
                 } else {
                     colormap(t / scale_max_um)
                 };
-                canvas.set(ox + x, oy + y, base.map(|v| (v * shade).round() as u8));
+                canvas.set((ox + x) as i64, (oy + y) as i64, base.map(|v| (v * shade).round() as u8));
             }
         }
     }
 }
 
-/// Errors writing the PNG.
-#[derive(Debug, thiserror::Error)]
-pub enum PngError {
-    /// The file could not be written.
-    #[error("{path}: {source}", path = path.display())]
-    Io {
-        /// The file.
-        path: std::path::PathBuf,
-        /// Why.
-        source: std::io::Error,
-    },
-    /// The encoder failed.
-    #[error("{path}: PNG encoding: {message}", path = path.display())]
-    Encode {
-        /// The file.
-        path: std::path::PathBuf,
-        /// Why.
-        message: String,
-    },
+/// The caption of a film: its mean and spread, coverage and in-spec share.
+pub fn film_caption(paint: &PaintMetrics, spec: &FilmSpec) -> String {
+    let t = &paint.thickness;
+    format!(
+        "film: mean {:.1} µm, 5–95 % {:.1}–{:.1} µm · ≥ {:.0} µm on {:.1} % of the area · in spec ({:.0} ± {:.0} µm) {:.1} %",
+        t.mean_um,
+        t.p5_um,
+        t.p95_um,
+        spec.threshold_um,
+        100.0 * paint.coverage.absolute,
+        spec.target_um,
+        spec.tolerance_um,
+        100.0 * paint.coverage.in_spec,
+    )
 }
 
-/// Writes the four views of `mesh` coloured by per-vertex `thickness_um` (scale 0 …
-/// `scale_max_um`) to `path`.
+/// The colour bar: 0 … 2 × target µm, ticks every quarter, the spec band bracketed above it,
+/// the coverage threshold marked, and a grey swatch for unpainted surface.
+fn draw_colour_bar(figure: &mut Figure, top: i64, width: i64, spec: &FilmSpec) {
+    let scale_max_um = 2.0 * spec.target_um;
+    let (x0, x1) = (110i64, width - 40);
+    let (y0, y1) = (top + 26, top + 44);
+    let x_of = |um: f64| x0 + ((um / scale_max_um).clamp(0.0, 1.0) * (x1 - x0 - 1) as f64).round() as i64;
+    for x in x0..x1 {
+        let c = colormap((x - x0) as f64 / (x1 - x0 - 1) as f64).map(|v| v.round() as u8);
+        figure.fill_rect((x, y0), (x + 1, y1), c);
+    }
+    figure.fill_rect((20, y0), (44, y1), UNPAINTED);
+    figure.text((32, y1 + 4), "none", 13.0, (HPos::Center, VPos::Top), INK);
+    for k in 0..=4 {
+        let um = scale_max_um * f64::from(k) / 4.0;
+        let x = x_of(um);
+        figure.fill_rect((x, y1), (x + 1, y1 + 5), INK);
+        figure.text((x, y1 + 6), &format!("{um:.0}"), 13.0, (HPos::Center, VPos::Top), INK);
+    }
+    figure.text((x1 + 6, y0 + 9), "µm", 14.0, (HPos::Left, VPos::Center), INK);
+    // The spec band: a bracket above the bar from target − tolerance to target + tolerance.
+    let (a, b) = (x_of(spec.target_um - spec.tolerance_um), x_of(spec.target_um + spec.tolerance_um));
+    figure.fill_rect((a, y0 - 6), (b + 1, y0 - 4), INK);
+    figure.fill_rect((a, y0 - 6), (a + 2, y1), INK);
+    figure.fill_rect((b - 1, y0 - 6), (b + 1, y1), INK);
+    figure.text(
+        ((a + b) / 2, y0 - 8),
+        &format!("spec {:.0} ± {:.0} µm", spec.target_um, spec.tolerance_um),
+        13.0,
+        (HPos::Center, VPos::Bottom),
+        INK,
+    );
+    // The coverage threshold: a dashed white tick through the bar.
+    let t = x_of(spec.threshold_um);
+    for y in (y0..y1).step_by(4) {
+        figure.fill_rect((t, y), (t + 1, y + 2), [255, 255, 255]);
+    }
+    figure.text((t, y0 - 8), &format!("≥ {:.0}", spec.threshold_um), 13.0, (HPos::Center, VPos::Bottom), INK);
+    figure.text((x0, y1 + 24), "dry film thickness", 13.0, (HPos::Left, VPos::Top), INK);
+}
+
+/// Draws the four views of `mesh` coloured by per-vertex `thickness_um` (scale 0 … 2 × the
+/// spec's target), the colour bar and `caption`.
+pub fn draw_thickness(mesh: &TriMesh, thickness_um: &[f64], spec: &FilmSpec, caption: &str) -> Figure {
+    let tile = VIEW_PX + LABEL_PX;
+    let (w, h) = (2 * VIEW_PX, 2 * tile + BAR_PX + CAPTION_PX);
+    let mut figure = Figure::new(w as u32, h as u32);
+    let scale_max_um = 2.0 * spec.target_um;
+    for (i, (view, name)) in views().iter().zip(VIEW_NAMES).enumerate() {
+        let (ox, oy) = ((i % 2) * VIEW_PX, (i / 2) * tile);
+        figure.text(((ox + VIEW_PX / 2) as i64, (oy + 4) as i64), name, 17.0, (HPos::Center, VPos::Top), INK);
+        draw_view(&mut figure, (ox, oy + LABEL_PX), mesh, thickness_um, scale_max_um, view);
+    }
+    figure.fill_rect((VIEW_PX as i64, 0), (VIEW_PX as i64 + 1, (2 * tile) as i64), [220, 220, 220]);
+    figure.fill_rect((0, tile as i64), (w as i64, tile as i64 + 1), [220, 220, 220]);
+    draw_colour_bar(&mut figure, (2 * tile) as i64, w as i64, spec);
+    figure.text((w as i64 / 2, (2 * tile + BAR_PX + 4) as i64), caption, 14.0, (HPos::Center, VPos::Top), INK);
+    figure
+}
+
+/// Writes [`draw_thickness`] to `path`.
 pub fn write_thickness_png(
     path: &Path,
     mesh: &TriMesh,
     thickness_um: &[f64],
-    scale_max_um: f64,
+    spec: &FilmSpec,
+    caption: &str,
 ) -> Result<(), PngError> {
-    let (w, h) = (2 * VIEW_PX, 2 * VIEW_PX + BAR_PX);
-    let mut canvas = Canvas::new(w, h);
-    for (i, view) in views().iter().enumerate() {
-        let origin = ((i % 2) * VIEW_PX, (i / 2) * VIEW_PX);
-        draw_view(&mut canvas, origin, mesh, thickness_um, scale_max_um, view);
-    }
-    // The colour bar with its end labels.
-    let (bar_x0, bar_x1, bar_y) = (60, w - 60, 2 * VIEW_PX + 8);
-    for x in bar_x0..bar_x1 {
-        let c = colormap((x - bar_x0) as f64 / (bar_x1 - bar_x0 - 1) as f64).map(|v| v.round() as u8);
-        for y in bar_y..bar_y + 16 {
-            canvas.set(x, y, c);
-        }
-    }
-    for y in bar_y..bar_y + 16 {
-        for x in 20..44 {
-            canvas.set(x, y, UNPAINTED);
-        }
-    }
-    canvas.text(bar_x0, bar_y + 20, "0 um", 3);
-    let label = format!("{scale_max_um:.0} um");
-    canvas.text(bar_x1 - label.len() * 12, bar_y + 20, &label, 3);
-    let mid = format!("{:.0}", scale_max_um / 2.0);
-    canvas.text((bar_x0 + bar_x1) / 2 - mid.len() * 6, bar_y + 20, &mid, 3);
-    let io = |source| PngError::Io {
-        path: path.into(),
-        source,
-    };
-    let encode = |e: png::EncodingError| PngError::Encode {
-        path: path.into(),
-        message: e.to_string(),
-    };
-    let tmp = path.with_extension("png.partial");
-    {
-        let file = std::fs::File::create(&tmp).map_err(io)?;
-        let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), w as u32, h as u32);
-        encoder.set_color(png::ColorType::Rgb);
-        encoder.set_depth(png::BitDepth::Eight);
-        let mut writer = encoder.write_header().map_err(encode)?;
-        writer.write_image_data(&canvas.rgb).map_err(encode)?;
-        writer.finish().map_err(encode)?;
-    }
-    std::fs::rename(&tmp, path).map_err(io)
+    draw_thickness(mesh, thickness_um, spec, caption).write_png(path)
 }
 
 #[cfg(test)]
@@ -265,16 +227,40 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let mesh = crate::geometry::primitives::grid_plane(1.0, 1.0, 4, 4);
         let file = dir.path().join("t.png");
-        let painted = vec![50.0; mesh.vertices().len()];
-        write_thickness_png(&file, &mesh, &painted, 100.0).unwrap();
-        let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&file).unwrap()));
-        let mut reader = decoder.read_info().unwrap();
-        let mut buf = vec![0; reader.output_buffer_size().unwrap()];
-        let info = reader.next_frame(&mut buf).unwrap();
-        assert_eq!((info.width as usize, info.height as usize), (2 * VIEW_PX, 2 * VIEW_PX + BAR_PX));
-        // The front view's centre pixel shows the middle of the scale at full shade.
-        let centre = 3 * ((VIEW_PX / 2) * info.width as usize + VIEW_PX / 2);
+        let spec = FilmSpec::default();
+        let painted = vec![spec.target_um; mesh.vertices().len()];
+        write_thickness_png(&file, &mesh, &painted, &spec, "caption").unwrap();
+        let (w, h, rgb) = crate::report::figure::read_png(&file).unwrap();
+        let tile = VIEW_PX + LABEL_PX;
+        assert_eq!((w as usize, h as usize), (2 * VIEW_PX, 2 * tile + BAR_PX + CAPTION_PX));
+        // The front view's centre pixel shows the middle of the scale (the target) at full shade.
+        let centre = 3 * ((LABEL_PX + VIEW_PX / 2) * w as usize + VIEW_PX / 2);
         let expected = colormap(0.5).map(|v| v.round() as u8);
-        assert_eq!(&buf[centre..centre + 3], &expected);
+        assert_eq!(&rgb[centre..centre + 3], &expected);
+        // An unpainted plate is grey where the painted one was coloured.
+        let bare = draw_thickness(&mesh, &vec![0.0; mesh.vertices().len()], &spec, "");
+        assert_eq!(bare.pixel((VIEW_PX / 2) as i64, (LABEL_PX + VIEW_PX / 2) as i64), Some(UNPAINTED));
+    }
+
+    #[test]
+    fn the_names_and_the_caption_are_drawn() {
+        let mesh = crate::geometry::primitives::grid_plane(1.0, 1.0, 4, 4);
+        let spec = FilmSpec::default();
+        let values = vec![40.0; mesh.vertices().len()];
+        let dark = |f: &Figure, (x0, y0): (usize, usize), (x1, y1): (usize, usize)| {
+            (y0..y1)
+                .flat_map(|y| (x0..x1).map(move |x| (x, y)))
+                .filter(|&(x, y)| f.pixel(x as i64, y as i64).is_some_and(|p| p.iter().all(|&c| c < 100)))
+                .count()
+        };
+        let with = draw_thickness(&mesh, &values, &spec, "film: mean 40 µm");
+        let without = draw_thickness(&mesh, &values, &spec, "");
+        let (w, h) = (with.size().0 as usize, with.size().1 as usize);
+        for i in 0..4 {
+            let (ox, oy) = ((i % 2) * VIEW_PX, (i / 2) * (VIEW_PX + LABEL_PX));
+            assert!(dark(&with, (ox, oy), (ox + VIEW_PX, oy + LABEL_PX)) > 20, "view {i} unnamed");
+        }
+        assert!(dark(&with, (0, h - CAPTION_PX), (w, h)) > 50);
+        assert_eq!(dark(&without, (0, h - CAPTION_PX), (w, h)), 0);
     }
 }

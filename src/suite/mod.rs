@@ -36,6 +36,9 @@ pub enum SuiteError {
         /// The cause.
         source: std::io::Error,
     },
+    /// A picture could not be drawn or written.
+    #[error(transparent)]
+    Picture(#[from] crate::report::PngError),
     /// The suite file is not valid.
     #[error("{path}: {message}", path = path.display())]
     Config {
@@ -239,7 +242,7 @@ pub fn run_suite(
     })
 }
 
-/// Writes cases.csv, aggregate.json, aggregate.csv and summary.md for `rows`.
+/// Writes cases.csv, aggregate.json, aggregate.csv, summary.md and summary.png for `rows`.
 pub fn write_outputs(config: &SuiteConfig, out: &Path, rows: &[CaseRecord]) -> Result<Vec<AggregateRow>, SuiteError> {
     let csv = out.join("cases.csv");
     record::write_csv(&csv, rows).map_err(io(&csv))?;
@@ -251,6 +254,10 @@ pub fn write_outputs(config: &SuiteConfig, out: &Path, rows: &[CaseRecord]) -> R
     let md = out.join("summary.md");
     let text = summary_markdown(config, rows, &aggregates);
     crate::atomic_write::write_atomically(&md, |w| write!(w, "{text}")).map_err(io(&md))?;
+    let png = out.join("summary.png");
+    crate::report::bar_chart::draw_bar_grid(&summary::summary_chart(config, &aggregates))
+        .map_err(|e| crate::report::figure::draw_error(&png, e))?
+        .write_png(&png)?;
     Ok(aggregates)
 }
 

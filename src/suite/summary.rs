@@ -1,4 +1,4 @@
-//! A suite's summary.md and aggregate.csv.
+//! A suite's summary.md, summary.png and aggregate.csv.
 
 use std::collections::BTreeSet;
 use std::fmt::Write as _;
@@ -9,6 +9,7 @@ use super::case::METRICS;
 use super::config::SuiteConfig;
 use super::record::CaseRecord;
 use crate::atomic_write::write_atomically;
+use crate::report::bar_chart::{Bar, BarGrid, BarPanel, ValueFormat};
 
 /// Metrics shown as percentages.
 const SHARES: &[&str] = &[
@@ -131,4 +132,64 @@ pub fn write_aggregate_csv(path: &Path, aggregates: &[AggregateRow]) -> std::io:
         }
         Ok(())
     })
+}
+
+/// The headline metrics of summary.png: name in the rows, label, how it is written.
+const HEADLINE: &[(&str, &str, ValueFormat)] = &[
+    ("overlap_coverage", "geometric coverage, %", ValueFormat::Percent),
+    ("thickness_coverage", "film coverage, %", ValueFormat::Percent),
+    ("in_spec", "film in spec, %", ValueFormat::Percent),
+    ("jerk", "jerk", ValueFormat::Number),
+];
+
+/// summary.png's chart: a row per headline metric the suite has, a column per category, the
+/// sources side by side (all domains), error bars ± std over seeds.
+pub fn summary_chart(config: &SuiteConfig, aggregates: &[AggregateRow]) -> BarGrid {
+    let all: Vec<&AggregateRow> = aggregates.iter().filter(|a| a.domain == "all").collect();
+    let categories: BTreeSet<&str> = all.iter().map(|a| a.category.as_str()).collect();
+    let sources: Vec<&str> = config
+        .sources
+        .iter()
+        .map(|s| s.name.as_str())
+        .filter(|s| all.iter().any(|a| a.source == *s))
+        .collect();
+    let mut panels = Vec::new();
+    for (metric, label, format) in HEADLINE {
+        if !all.iter().any(|a| a.metrics.contains_key(*metric)) {
+            continue;
+        }
+        for category in &categories {
+            let bars = sources
+                .iter()
+                .enumerate()
+                .map(|(series, source)| {
+                    let v = all
+                        .iter()
+                        .find(|a| a.source == *source && a.category == *category)
+                        .and_then(|a| a.metrics.get(*metric));
+                    Bar {
+                        series,
+                        mean: v.map_or(f64::NAN, |v| v.mean),
+                        std: v.map_or(0.0, |v| v.std),
+                    }
+                })
+                .collect();
+            panels.push(BarPanel {
+                title: format!("{category}: {}", label.split(',').next().unwrap_or(label)),
+                axis: label.to_string(),
+                format: *format,
+                bars,
+            });
+        }
+    }
+    let seeds = config.seeds.len();
+    BarGrid {
+        title: format!(
+            "covsim suite — mean over parts{}",
+            if seeds > 1 { format!(", ± std over {seeds} seeds") } else { ", one seed".to_string() }
+        ),
+        series: sources.iter().map(|s| s.to_string()).collect(),
+        columns: categories.len().max(1),
+        panels,
+    }
 }
