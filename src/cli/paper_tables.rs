@@ -5,6 +5,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use clap::Args;
+use covsim::report::bar_chart::draw_bar_grid;
+use covsim::report::paper_tables::paper_tables_chart;
 use covsim::report::paper_tables_markdown;
 use covsim::suite::{SuiteStamp, read_aggregates};
 
@@ -16,7 +18,7 @@ pub struct PaperTablesArgs {
     /// Output folder of the execution suite (suites/paper-execution.toml).
     #[arg(long, default_value = "results/paper-execution")]
     execution: PathBuf,
-    /// The Markdown file to write.
+    /// The Markdown file to write (and beside it, the same name with .png, the chart).
     #[arg(long, default_value = "results/paper-tables.md")]
     out: PathBuf,
 }
@@ -61,6 +63,10 @@ pub fn run(a: &PaperTablesArgs) -> anyhow::Result<()> {
     );
     let text = paper_tables_markdown(&header, &geometric, &execution);
     covsim::atomic_write::write_atomically(&a.out, |w| write!(w, "{text}")).with_context(|| a.out.display().to_string())?;
-    println!("wrote {}", a.out.display());
+    let png = a.out.with_extension("png");
+    draw_bar_grid(&paper_tables_chart(&geometric))
+        .map_err(|e| covsim::report::figure::draw_error(&png, e))?
+        .write_png(&png)?;
+    println!("wrote {} and {}", a.out.display(), png.display());
     Ok(())
 }

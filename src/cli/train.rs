@@ -16,7 +16,7 @@ pub struct TrainArgs {
     data: PathBuf,
     /// Output folder: config.json, normalizer.json, meta.json, model.safetensors (EMA),
     /// checkpoint.safetensors, train_state.json, loss.csv, loss.rrd (with the validation curve),
-    /// validation.csv/.jsonl and best/ (with --validate). A run there is resumed.
+    /// validation.csv/.jsonl/.png and best/ (with --validate). A run there is resumed.
     #[arg(long)]
     out: PathBuf,
     /// Categories to train on [default: all, one joint model].
@@ -131,6 +131,10 @@ pub fn run(a: &TrainArgs) -> anyhow::Result<()> {
         };
         append_curve(&a.out, &point)?;
         keep_if_best(&a.out, &point)?;
+        write_curve_png(&a.out).map_err(|e| covsim::policy::PolicyError::File {
+            path: a.out.join("validation.png"),
+            message: e.to_string(),
+        })?;
         validation_cpu_s += process_cpu_s().unwrap_or(0.0) - before;
         let mean = point.categories.iter().map(|c| c.overlap_coverage).sum::<f64>() / point.categories.len().max(1) as f64;
         bar.println(format!(
@@ -158,6 +162,7 @@ pub fn run(a: &TrainArgs) -> anyhow::Result<()> {
         &covsim::policy::train::loss_history(&a.out),
         &read_curve(&a.out),
     )?;
+    write_curve_png(&a.out)?;
     println!(
         "{} steps ({} now, {:.2} steps/s); loss {:.4} → {:.4} (means of the first and last 50); {:.0} s in all; wrote {}",
         report.steps,
@@ -179,6 +184,19 @@ fn score(point: &CurvePoint) -> f64 {
 /// Copies the model files of `out` to `out/best/` when `point` scores at least as well as the
 /// checkpoint kept there (or none is): the checkpoint to ship, since each checkpoint overwrites
 /// the model.
+/// validation.png of the model folder `out` from its curve, the best checkpoint marked; nothing
+/// without a curve.
+fn write_curve_png(out: &std::path::Path) -> Result<(), covsim::report::PngError> {
+    let curve = read_curve(out);
+    if curve.is_empty() {
+        return Ok(());
+    }
+    let best: Option<CurvePoint> =
+        std::fs::read_to_string(out.join("best/validation.json")).ok().and_then(|t| serde_json::from_str(&t).ok());
+    let title = format!("validation curve of {} (K = 10, own stopping rule)", out.display());
+    covsim::report::curve_png::write_validation_png(&out.join("validation.png"), &curve, best.map(|b| b.step), &title)
+}
+
 fn keep_if_best(out: &std::path::Path, point: &CurvePoint) -> Result<(), covsim::policy::PolicyError> {
     let best = out.join("best");
     let kept: Option<CurvePoint> = std::fs::read_to_string(best.join("validation.json")).ok().and_then(|t| serde_json::from_str(&t).ok());

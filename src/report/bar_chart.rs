@@ -16,6 +16,8 @@ pub struct Bar {
     pub mean: f64,
     /// Half-height of the error bar.
     pub std: f64,
+    /// A value to compare with, drawn as a black line across the bar (the paper's number).
+    pub reference: Option<f64>,
 }
 
 /// One panel: a metric of one category.
@@ -76,6 +78,8 @@ pub struct BarGrid {
     pub title: String,
     /// Legend entries, indexed by [`Bar::series`].
     pub series: Vec<String>,
+    /// The legend's name for [`Bar::reference`] lines, when there are any.
+    pub reference_label: Option<String>,
     /// Panels per row.
     pub columns: usize,
     /// The panels, row by row.
@@ -109,12 +113,17 @@ const LEGEND_ROW_PX: u32 = 22;
 /// near, so bars of similar values still differ visibly) to a little over its highest label.
 fn value_range(panel: &BarPanel) -> (f64, f64) {
     let scale = panel.format.scale();
-    let finite: Vec<&Bar> = panel.bars.iter().filter(|b| b.mean.is_finite()).collect();
-    if finite.is_empty() {
+    let ends: Vec<(f64, f64)> = panel
+        .bars
+        .iter()
+        .flat_map(|b| [(b.mean - b.std, b.mean + b.std)].into_iter().chain(b.reference.map(|r| (r, r))))
+        .filter(|(a, b)| a.is_finite() && b.is_finite())
+        .collect();
+    if ends.is_empty() {
         return (0.0, 1.0);
     }
-    let lo = finite.iter().map(|b| (b.mean - b.std) * scale).fold(f64::INFINITY, f64::min);
-    let hi = finite.iter().map(|b| (b.mean + b.std) * scale).fold(f64::NEG_INFINITY, f64::max);
+    let lo = ends.iter().map(|e| e.0 * scale).fold(f64::INFINITY, f64::min);
+    let hi = ends.iter().map(|e| e.1 * scale).fold(f64::NEG_INFINITY, f64::max);
     // The smallest span shown: a percentage point of a share, 5 % of a number; so a difference
     // of a few hundredths of a percent does not fill the panel.
     let floor = match panel.format {
@@ -136,7 +145,8 @@ fn tick_label(v: f64, step: f64) -> String {
 pub fn draw_bar_grid(grid: &BarGrid) -> Result<Figure, String> {
     let columns = grid.columns.max(1);
     let rows = grid.panels.len().div_ceil(columns).max(1);
-    let legend_rows = grid.series.len().div_ceil(4).max(1) as u32;
+    let entries = grid.series.len() + usize::from(grid.reference_label.is_some());
+    let legend_rows = entries.div_ceil(4).max(1) as u32;
     let width = PANEL_PX.0 * columns as u32;
     let height = TITLE_PX + legend_rows * LEGEND_ROW_PX + 6 + PANEL_PX.1 * rows as u32;
     let mut figure = Figure::new(width, height);
@@ -149,6 +159,13 @@ pub fn draw_bar_grid(grid: &BarGrid) -> Result<Figure, String> {
         let c = series_colour(i);
         figure.fill_rect((x, y + 3), (x + 14, y + 17), [c.0, c.1, c.2]);
         figure.text((x + 20, y + 10), name, 14.0, (HPos::Left, VPos::Center), INK);
+    }
+    if let Some(label) = &grid.reference_label {
+        let i = grid.series.len();
+        let x = 12 + (i % 4) as i64 * entry_px;
+        let y = i64::from(TITLE_PX) + (i / 4) as i64 * i64::from(LEGEND_ROW_PX);
+        figure.fill_rect((x, y + 8), (x + 14, y + 11), INK);
+        figure.text((x + 20, y + 10), label, 14.0, (HPos::Left, VPos::Center), INK);
     }
     let top = TITLE_PX + legend_rows * LEGEND_ROW_PX + 6;
     {
@@ -187,6 +204,11 @@ fn draw_panel<DB: DrawingBackend>(panel: &BarPanel, area: &DrawingArea<DB, plott
     for (i, bar) in panel.bars.iter().enumerate() {
         let x = i as f64;
         let colour = series_colour(bar.series);
+        if let Some(r) = bar.reference.filter(|r| r.is_finite()) {
+            let r = r * scale;
+            let thick = 0.006 * (hi - lo);
+            chart.draw_series(std::iter::once(Rectangle::new([(x + 0.05, r - thick), (x + 0.95, r + thick)], BLACK.filled())))?;
+        }
         if !bar.mean.is_finite() {
             chart.draw_series(std::iter::once(Text::new(
                 "n/a",
@@ -198,7 +220,13 @@ fn draw_panel<DB: DrawingBackend>(panel: &BarPanel, area: &DrawingArea<DB, plott
         let (mean, std) = (bar.mean * scale, bar.std * scale);
         chart.draw_series(std::iter::once(Rectangle::new([(x + 0.15, lo), (x + 0.85, mean.max(lo))], colour.filled())))?;
         if std > 0.0 {
-            chart.draw_series(std::iter::once(ErrorBar::new_vertical(x + 0.5, mean - std, mean, mean + std, BLACK.stroke_width(1), 8)))?;
+            // The error bar: a vertical line with caps (plotters' ErrorBar adds a marker at the mean).
+            let lines = [
+                vec![(x + 0.5, mean - std), (x + 0.5, mean + std)],
+                vec![(x + 0.4, mean - std), (x + 0.6, mean - std)],
+                vec![(x + 0.4, mean + std), (x + 0.6, mean + std)],
+            ];
+            chart.draw_series(lines.into_iter().map(|l| PathElement::new(l, BLACK.stroke_width(1))))?;
         }
         chart.draw_series(std::iter::once(Text::new(
             panel.format.write(bar.mean),
@@ -218,7 +246,7 @@ mod tests {
             title: "t".into(),
             axis: "%".into(),
             format: ValueFormat::Percent,
-            bars: values.iter().enumerate().map(|(i, v)| Bar { series: i, mean: *v, std: 0.002 }).collect(),
+            bars: values.iter().enumerate().map(|(i, v)| Bar { series: i, mean: *v, std: 0.002, reference: None }).collect(),
         }
     }
 
@@ -252,6 +280,7 @@ mod tests {
         let grid = BarGrid {
             title: "suite".into(),
             series: vec!["expert".into(), "covdiff".into(), "covdiff-guided".into()],
+            reference_label: None,
             columns: 2,
             panels: vec![panel(&[0.97, 0.99, 1.0]), panel(&[0.5, f64::NAN, 0.7]), panel(&[0.1, 0.2, 0.3])],
         };

@@ -2,6 +2,7 @@
 //! and the paper's tables from suites.
 
 pub mod bar_chart;
+pub mod curve_png;
 pub mod figure;
 pub mod paper_tables;
 pub mod program_csv;

@@ -3,6 +3,7 @@
 
 use std::fmt::Write as _;
 
+use super::bar_chart::{Bar, BarGrid, BarPanel, ValueFormat};
 use crate::suite::AggregateRow;
 use crate::suite::summary::format_mean_std;
 
@@ -210,6 +211,85 @@ pub fn paper_tables_markdown(header: &str, geometric: &[AggregateRow], execution
     execution_table(&mut out, &sources, &["windows"], execution);
     out.push_str(WHY_DIFFERENT);
     out
+}
+
+/// The sources of paper-tables.png, in legend order: name, source in the geometric suite.
+const CHART_SOURCES: &[(&str, &str)] = &[
+    ("Point-Wise", "point-wise"),
+    ("Point-Wise, ordered", "point-wise-ordered"),
+    ("Multi-Path", "multi-path"),
+    ("PaintNet", "paintnet"),
+    ("3D-CovDiffusion", "covdiff"),
+    ("3D-CovDiffusion, 70 parts", "covdiff-containers-70"),
+    ("covdiff-guided", "covdiff-guided"),
+    ("expert", "expert"),
+];
+
+/// The paper's value of `source` on `category`: (PCD, coverage share, smoothness).
+fn paper_values(source: &str, category: &str) -> Option<(f64, f64, f64)> {
+    let (table, column) = match category {
+        "windows" => (TABLE_I, 0),
+        "cuboids" => (TABLE_I, 1),
+        "shelves" => (TABLE_I, 2),
+        "containers" => (TABLE_II, 0),
+        _ => return None,
+    };
+    let method = table.iter().find(|m| m.source == source)?;
+    let (pcd, coverage, smoothness) = method.cells[column];
+    Some((pcd.0, coverage.0 / 100.0, smoothness))
+}
+
+/// paper-tables.png's chart (Tables I and II): per category, area coverage, PCD and smoothness
+/// of every source the suite ran, ± std over seeds, with the paper's number as a black line on
+/// the same method's bar.
+pub fn paper_tables_chart(geometric: &[AggregateRow]) -> BarGrid {
+    let categories = ["windows", "cuboids", "shelves", "containers"];
+    let present: Vec<(usize, &str, &str)> = CHART_SOURCES
+        .iter()
+        .enumerate()
+        .filter(|(_, (_, s))| geometric.iter().any(|r| r.source == *s))
+        .map(|(i, (n, s))| (i, *n, *s))
+        .collect();
+    let metrics: [(&str, &str, ValueFormat, fn((f64, f64, f64)) -> f64); 3] = [
+        ("area_coverage", "coverage, %", ValueFormat::Percent, |v| v.1),
+        ("pcd", "PCD (×1e4 mean)", ValueFormat::Number, |v| v.0),
+        ("jerk", "smoothness (jerk)", ValueFormat::Number, |v| v.2),
+    ];
+    let mut panels = Vec::new();
+    for (metric, label, format, paper) in metrics {
+        for category in categories {
+            let bars: Vec<Bar> = present
+                .iter()
+                .enumerate()
+                .filter(|(_, (_, _, source))| find(geometric, source, category).is_some())
+                .map(|(series, (_, _, source))| {
+                    let v = find(geometric, source, category).and_then(|r| r.metrics.get(metric));
+                    Bar {
+                        series,
+                        mean: v.map_or(f64::NAN, |v| v.mean),
+                        std: v.map_or(0.0, |v| v.std),
+                        reference: paper_values(source, category).map(paper),
+                    }
+                })
+                .collect();
+            if bars.is_empty() {
+                continue;
+            }
+            panels.push(BarPanel {
+                title: format!("{category}: {}", label.split([',', '(']).next().unwrap_or(label).trim()),
+                axis: label.to_string(),
+                format,
+                bars,
+            });
+        }
+    }
+    BarGrid {
+        title: "The paper's Tables I–II on covsim's benchmark — mean over parts, ± std over seeds".into(),
+        series: present.iter().map(|(_, n, _)| n.to_string()).collect(),
+        reference_label: Some("the paper's value".into()),
+        columns: 4,
+        panels,
+    }
 }
 
 /// What differs from the paper's setting by construction (the measured differences are in the

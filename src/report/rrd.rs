@@ -2,10 +2,17 @@
 //! the planned path coloured by time, the executed and reference paths, the robot's links and
 //! the gun's cone moving, and coverage / thickness / tracking time series.
 //!
-//! Entities (world frame, z up): `world/part` (turns with the turntable) holding `mesh`,
-//! `planned`, `executed`, `reference`; `world/robot/<n>_<link>` one per collision shape;
-//! `world/gun/cone`; `series/*` scalars. Timelines: `sim_time` (seconds) and `step` (simulation
-//! step index).
+//! Entities (world frame, z up): `world/part` (turns with the turntable) holding `mesh` (the
+//! film as it builds up), `final_film` (the finished film, static, so it is there at every
+//! time), `planned`, `executed`, `reference`; `world/program/<segment>` the robot program's
+//! nozzle path coloured by what each part does (approach, stroke, retreat, transition, home);
+//! `world/robot/<n>_<link>` one per collision shape; `world/gun/cone`; `series/*` scalars.
+//! Timelines: `sim_time` (seconds) and `step` (simulation step index).
+//!
+//! The log carries a blueprint (the Rust SDK sends layouts, views' contents and the time
+//! panel's state; it cannot set the time cursor): the finished film beside the simulation and
+//! its series, the time panel on `sim_time` following the latest data, so the viewer opens on
+//! the end of the run.
 
 use std::path::Path;
 
@@ -15,6 +22,8 @@ use rerun::{RecordingStream, RecordingStreamBuilder};
 use crate::eval::PathEvaluation;
 use crate::metrics::execution::FilmSpec;
 use crate::robot::ShapeKind;
+use crate::sim::motion::SegmentKind;
+use crate::sim::program::ProgramRun;
 use crate::spray::face_to_vertex;
 use crate::trajectory::Trajectory;
 
@@ -83,12 +92,76 @@ pub fn write_rrd(
     };
     let tmp = file.with_extension("rrd.partial");
     let rec = RecordingStreamBuilder::new("covsim_eval")
+        .with_blueprint(eval_blueprint())
         .save(&tmp)
         .map_err(|e| err(&e))?;
     log_all(&rec, eval, path, reference, spec).map_err(|e| err(&e))?;
     rec.flush_blocking().map_err(|e| err(&e))?;
     drop(rec);
     std::fs::rename(&tmp, file).map_err(|e| err(&e))
+}
+
+/// The layout: the finished film (part, program, paths; no robot) on the left; the simulation
+/// (everything but the finished film) above the series on the right.
+fn eval_blueprint() -> rerun::blueprint::Blueprint {
+    use rerun::blueprint::{Blueprint, Horizontal, Spatial3DView, TimePanel, TimeSeriesView, Vertical};
+    let result = Spatial3DView::new("finished film")
+        .with_origin("/world")
+        .with_contents(["+ /world/**", "- /world/part/mesh", "- /world/robot/**", "- /world/gun/**"]);
+    let simulation = Spatial3DView::new("simulation")
+        .with_origin("/world")
+        .with_contents(["+ /world/**", "- /world/part/final_film"]);
+    let series = TimeSeriesView::new("film and tracking").with_origin("/series");
+    Blueprint::new(Horizontal::new([
+        result.into(),
+        Vertical::new([simulation.into(), series.into()])
+            .with_row_shares([3.0, 2.0])
+            .into(),
+    ]))
+    .with_time_panel(
+        TimePanel::new()
+            .with_timeline("sim_time")
+            .with_play_state(rerun::blueprint::components::PlayState::Following),
+    )
+}
+
+/// Colour of a program segment in the log.
+fn segment_colour(kind: SegmentKind) -> rerun::Color {
+    let (r, g, b) = match kind {
+        SegmentKind::Home => (130, 130, 130),
+        SegmentKind::Approach => (40, 170, 70),
+        SegmentKind::Stroke => (30, 90, 220),
+        SegmentKind::Retreat => (240, 150, 20),
+        SegmentKind::TurntableWait => (0, 0, 0),
+        SegmentKind::Transition => (170, 60, 190),
+    };
+    rerun::Color::from_rgb(r, g, b)
+}
+
+/// The program's nozzle path split into runs of one segment kind (a segment takes the kind of
+/// the point it ends at), world frame: kind → strips.
+fn program_strips(run: &ProgramRun) -> Vec<(SegmentKind, Vec<Vec<[f32; 3]>>)> {
+    let points = &run.program.points;
+    let mut out: Vec<(SegmentKind, Vec<Vec<[f32; 3]>>)> = Vec::new();
+    let world = |i: usize| f32x3(&(run.base * points[i].nozzle.0));
+    let mut previous_kind = None;
+    for i in 1..points.len() {
+        let kind = points[i].kind;
+        let slot = match out.iter().position(|(k, _)| *k == kind) {
+            Some(s) => s,
+            None => {
+                out.push((kind, Vec::new()));
+                out.len() - 1
+            }
+        };
+        let strips = &mut out[slot].1;
+        if previous_kind != Some(kind) || strips.is_empty() {
+            strips.push(vec![world(i - 1)]);
+        }
+        strips.last_mut().expect("a strip was started").push(world(i));
+        previous_kind = Some(kind);
+    }
+    out
 }
 
 fn log_all(
@@ -133,6 +206,14 @@ fn log_all(
             &rerun::LineStrips3D::new(strips(reference))
                 .with_colors([rerun::Color::from_rgb(40, 160, 220)])
                 .with_radii([0.0015f32]),
+        )?;
+    }
+    for (kind, strips) in program_strips(run) {
+        rec.log_static(
+            format!("world/program/{}", kind.name()),
+            &rerun::LineStrips3D::new(strips)
+                .with_colors([segment_colour(kind)])
+                .with_radii([0.0025f32]),
         )?;
     }
     // The robot's shapes, static in their own frames.
@@ -246,6 +327,15 @@ fn log_all(
         rec.log("series/thickness_coverage", &rerun::Scalars::new([covered / total_area]))?;
         rec.log("series/mean_thickness_um", &rerun::Scalars::new([mean]))?;
     }
+    // The finished film, there at every time.
+    let final_um: Vec<f64> = eval.deposition.thickness_m.iter().map(|t| t * 1e6).collect();
+    let vertex = face_to_vertex(mesh, areas, &final_um);
+    rec.log_static(
+        "world/part/final_film",
+        &rerun::Mesh3D::new(mesh.vertices().iter().map(f32x3))
+            .with_triangle_indices(mesh.faces().to_vec())
+            .with_vertex_colors(vertex.iter().map(|v| thickness_colour(*v, scale_max_um))),
+    )?;
     Ok(())
 }
 

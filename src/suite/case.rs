@@ -11,6 +11,7 @@ use super::record::CaseRecord;
 use crate::baseline::Regressor;
 use crate::dataset::Category;
 use crate::eval::{eval_metrics, evaluate_path};
+use crate::report::write_rrd;
 use crate::geometry::{Normalization, ScaleSource};
 use crate::metrics::geometric::{GeometricMetrics, GeometricOptions, geometric_metrics};
 use crate::policy::{GuidedOptions, PlanOptions, Policy, plan_meshes, plan_meshes_guided};
@@ -77,6 +78,8 @@ enum Planner {
 pub struct SuiteContext {
     config: SuiteConfig,
     base: PathBuf,
+    /// Where case logs go, when the suite writes them.
+    logs_dir: Option<PathBuf>,
     scenes: BTreeMap<Category, Scene>,
     planners: Vec<Planner>,
 }
@@ -90,8 +93,9 @@ fn load_policy(base: &Path, model: &str) -> Result<Box<Policy>, SuiteError> {
 }
 
 impl SuiteContext {
-    /// Loads the scenes of `categories` and every source's model; `base` is the suite file's folder.
-    pub fn new(config: &SuiteConfig, base: &Path, categories: &[Category]) -> Result<Self, SuiteError> {
+    /// Loads the scenes of `categories` and every source's model; `base` is the suite file's
+    /// folder, `out` the output folder (case logs go to its `logs/`).
+    pub fn new(config: &SuiteConfig, base: &Path, out: &Path, categories: &[Category]) -> Result<Self, SuiteError> {
         let mut scenes = BTreeMap::new();
         for &c in categories {
             let mut scene = Scene::load(&config.scene_file(base, c))?;
@@ -136,9 +140,11 @@ impl SuiteContext {
                 })
             })
             .collect::<Result<_, SuiteError>>()?;
+        let logs_dir = config.logs.then(|| out.join(LOGS_DIR));
         Ok(Self {
             config: config.clone(),
             base: base.to_path_buf(),
+            logs_dir,
             scenes,
             planners,
         })
@@ -259,6 +265,12 @@ impl SuiteContext {
         let eval = evaluate_path(&scene, &part, &path).map_err(|e| e.to_string())?;
         let spec = scene.film.spec();
         let e = eval_metrics(&part, "", &path, &eval, None, &spec, scene.film.max_edge_mm).map_err(|e| e.to_string())?;
+        if let Some(dir) = &self.logs_dir {
+            // Made here, not before the suite starts: a suite that cannot start leaves `out` alone.
+            std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+            let file = dir.join(log_file_name(&case.key(&self.config)));
+            write_rrd(&file, &eval, &path, None, &spec).map_err(|e| e.to_string())?;
+        }
         let r = &e.execution.report;
         let p = &e.paint;
         for (name, v) in [
@@ -282,6 +294,14 @@ impl SuiteContext {
         }
         Ok(())
     }
+}
+
+/// The folder of a suite's case logs, inside its output folder.
+pub const LOGS_DIR: &str = "logs";
+
+/// The log file of the case `key` (`category/part/source/seed` → `category__part__source__seed.rrd`).
+pub fn log_file_name(key: &str) -> String {
+    format!("{}.rrd", key.replace('/', "__"))
 }
 
 fn insert_geometric(m: &mut BTreeMap<String, f64>, g: &GeometricMetrics) {

@@ -32,6 +32,10 @@ pub struct SuiteConfig {
     /// geometric metrics are computed.
     #[serde(default = "yes")]
     pub execution: bool,
+    /// Write each executed case's rerun log to `logs/<case>.rrd` in the output folder (for
+    /// `covsim view <out>`); needs `execution`. A cuboid case's log is about 6 MB.
+    #[serde(default)]
+    pub logs: bool,
     /// Refine parts to this edge length for deposition, mm [default: the scene's].
     #[serde(default)]
     pub max_edge_mm: Option<f64>,
@@ -306,6 +310,9 @@ impl SuiteConfig {
         }
         if self.parts.data.is_none() && self.parts.procedural.is_empty() {
             return Err("[parts] selects nothing: give data = \"…\" or procedural = [ … ]".into());
+        }
+        if self.logs && !self.execution {
+            return Err("logs = true needs execution = true (a log shows the executed run)".into());
         }
         if let Some(e) = self.max_edge_mm.filter(|e| !(e.is_finite() && *e > 0.0)) {
             return Err(format!("max_edge_mm must be positive, got {e}"));

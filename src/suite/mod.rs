@@ -18,7 +18,7 @@ use serde::{Deserialize, Serialize};
 
 pub use aggregate::{AggregateRow, MeanStd, aggregate};
 pub use baseline::{Comparison, compare};
-pub use case::{Better, METRICS, SuiteContext, metric_direction};
+pub use case::{Better, LOGS_DIR, METRICS, SuiteContext, log_file_name, metric_direction};
 pub use config::{Case, Shard, SuiteConfig, shard_cases};
 pub use record::{CaseRecord, RecordLog};
 pub use summary::summary_markdown;
@@ -204,7 +204,7 @@ pub fn run_suite(
     let context = if pending.is_empty() {
         None
     } else {
-        Some(SuiteContext::new(config, base, &categories)?)
+        Some(SuiteContext::new(config, base, out, &categories)?)
     };
     if !stamped {
         write_stamp(out, &stamp)?;

@@ -171,6 +171,7 @@ pub fn summary_chart(config: &SuiteConfig, aggregates: &[AggregateRow]) -> BarGr
                         series,
                         mean: v.map_or(f64::NAN, |v| v.mean),
                         std: v.map_or(0.0, |v| v.std),
+                        reference: None,
                     }
                 })
                 .collect();
@@ -189,6 +190,7 @@ pub fn summary_chart(config: &SuiteConfig, aggregates: &[AggregateRow]) -> BarGr
             if seeds > 1 { format!(", ± std over {seeds} seeds") } else { ", one seed".to_string() }
         ),
         series: sources.iter().map(|s| s.to_string()).collect(),
+        reference_label: None,
         columns: categories.len().max(1),
         panels,
     }
