@@ -65,8 +65,10 @@ fn eval_writes_metrics_report_log_and_map() {
     assert!(m["reference_paint"].is_object());
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(report.contains("| metric") && report.contains("thickness.png"));
-    let png = std::fs::read(out.join("thickness.png")).unwrap();
-    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    // thickness.png: four named 360 px views, the colour bar and the caption; real content.
+    let (w, h, rgb) = covsim::report::figure::read_png(&out.join("thickness.png")).unwrap();
+    assert_eq!((w, h), (720, 2 * (360 + 26) + 84 + 30));
+    assert!(covsim::report::figure::distinct_colours(&rgb) > 100);
     let rrd = out.join("eval.rrd");
     assert!(std::fs::metadata(&rrd).unwrap().len() > 10_000);
     match rerun_cli() {
@@ -81,6 +83,12 @@ fn eval_writes_metrics_report_log_and_map() {
                 String::from_utf8_lossy(&v.stdout),
                 String::from_utf8_lossy(&v.stderr)
             );
+            // The finished film, the program's segments and a blueprint are in the log.
+            let p = Command::new(&rerun).args(["rrd", "print", rrd.to_str().unwrap()]).output().unwrap();
+            let printed = String::from_utf8_lossy(&p.stdout);
+            for what in ["/world/part/final_film", "/world/program/stroke", "/world/program/approach", "/viewport", "/time_panel"] {
+                assert!(printed.contains(what), "{what} is not in the log");
+            }
         }
         None => eprintln!(
             "SKIPPED `rerun rrd verify`: no `rerun` on PATH (pip install rerun-sdk==0.36.3 to run it)"
