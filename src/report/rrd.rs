@@ -101,20 +101,34 @@ pub fn write_rrd(
     std::fs::rename(&tmp, file).map_err(|e| err(&e))
 }
 
-/// The layout: the finished film (part, program, paths; no robot) on the left; the simulation
-/// (everything but the finished film) above the series on the right.
+/// The layout: the finished film with the program and the executed path (no robot, no planned
+/// path over the film) on the left; the simulation (everything but the finished film) above
+/// the series on the right.
 fn eval_blueprint() -> rerun::blueprint::Blueprint {
     use rerun::blueprint::{Blueprint, Horizontal, Spatial3DView, TimePanel, TimeSeriesView, Vertical};
     let result = Spatial3DView::new("finished film")
         .with_origin("/world")
-        .with_contents(["+ /world/**", "- /world/part/mesh", "- /world/robot/**", "- /world/gun/**"]);
+        .with_contents([
+            "+ /world/**",
+            "- /world/part/mesh",
+            "- /world/part/planned",
+            "- /world/part/planned_strokes",
+            "- /world/robot/**",
+            "- /world/gun/**",
+        ]);
     let simulation = Spatial3DView::new("simulation")
         .with_origin("/world")
         .with_contents(["+ /world/**", "- /world/part/final_film"]);
-    let series = TimeSeriesView::new("film and tracking").with_origin("/series");
+    // One plot per unit: coverage (a share), thickness (µm) and tracking error (mm).
+    let series = |name: &str, entity: &str| TimeSeriesView::new(name).with_origin("/series").with_contents([format!("+ /series/{entity}")]);
+    let plots = Horizontal::new([
+        series("film coverage (share ≥ threshold)", "thickness_coverage").into(),
+        series("mean film, µm", "mean_thickness_um").into(),
+        series("tracking error, mm", "tracking_error_mm").into(),
+    ]);
     Blueprint::new(Horizontal::new([
         result.into(),
-        Vertical::new([simulation.into(), series.into()])
+        Vertical::new([simulation.into(), plots.into()])
             .with_row_shares([3.0, 2.0])
             .into(),
     ]))
@@ -178,11 +192,14 @@ fn log_all(
     let positions: Vec<[f32; 3]> = mesh.vertices().iter().map(f32x3).collect();
     let triangles: Vec<[u32; 3]> = mesh.faces().to_vec();
     let scale_max_um = 2.0 * spec.target_um;
-    rec.log_static(
+    // The geometry is static; the colours are not, even the first grey ones: a static component
+    // would hide every later value of it (rerun's static data shadows temporal data).
+    rec.log_static("world/part/mesh", &rerun::Mesh3D::new(positions).with_triangle_indices(triangles))?;
+    rec.set_time_sequence("step", 0);
+    rec.set_duration_secs("sim_time", 0.0);
+    rec.log(
         "world/part/mesh",
-        &rerun::Mesh3D::new(positions)
-            .with_triangle_indices(triangles)
-            .with_vertex_colors(vec![rerun::Color::from_rgb(150, 150, 150); mesh.vertices().len()]),
+        &rerun::Mesh3D::update_fields().with_vertex_colors(vec![rerun::Color::from_rgb(150, 150, 150); mesh.vertices().len()]),
     )?;
     rec.log_static(
         "world/part/planned",
