@@ -9,7 +9,7 @@ use nalgebra::{Point3, Unit, Vector3};
 use serde::Serialize;
 
 use crate::robot::{IkOptions, RobotModel, TimingOptions, solve_path, time_parameterise};
-use crate::sim::{ServoOptions, SimError, build_cell, execute};
+use crate::sim::{MujocoEngine, ServoOptions, SimError, build_cell, execute};
 
 /// Results of the execution benchmark.
 #[derive(Debug, Clone, Serialize)]
@@ -68,7 +68,8 @@ pub fn run(urdf: &Path, program_s: f64) -> Result<ExecuteBenchReport, SimError> 
     };
     let timed = time_parameterise(&robot, &joints.positions, &tcp, &transitions, &timing);
     let cell = build_cell(urdf, &robot, &ServoOptions::default())?;
-    let run = execute(&cell, &robot, &joints.positions, &timed.times_s, 0.0);
+    let servo = ServoOptions::default();
+    let run = execute(&mut MujocoEngine::new(&cell, &joints.positions[0]), &servo, &robot, &joints.positions, &timed.times_s, 0.0);
     let steps = run.steps.len();
     // Bare stepping along the same motion: each step starts from the state covsim's run recorded
     // at rest (so limits and dynamics are exercised alike), with no controller, records or FK.

@@ -10,7 +10,7 @@ pub mod primitives;
 pub mod refine;
 pub mod sampling;
 
-pub use bvh::MeshBvh;
+pub use bvh::{MeshBvh, to_parry_pose};
 pub use mesh::{DegenerateFaces, MeshError, TriMesh, point_bounds};
 pub use mesh_io::{MeshFileError, MeshReadOptions, read_mesh, save_obj};
 pub use normalization::{Normalization, ScaleSource};

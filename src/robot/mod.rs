@@ -2,11 +2,14 @@
 //! time-parameterisation of joint paths.
 
 mod collision;
+mod dynamics;
+mod inertia;
 mod ik;
 mod model;
 mod timing;
 
 pub use collision::RobotCollider;
+pub use inertia::BodyInertia;
 pub use ik::{IkError, IkOptions, JointPath, solve_path, solve_pose};
 pub use model::{Joint, JointKind, LinkShape, RobotError, RobotModel, ShapeKind};
 pub use timing::{TimedPath, TimingOptions, time_parameterise, time_parameterise_at_speeds};

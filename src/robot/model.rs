@@ -5,6 +5,8 @@ use std::path::{Path, PathBuf};
 
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 
+use super::BodyInertia;
+
 /// An error loading a robot.
 #[derive(Debug, thiserror::Error)]
 pub enum RobotError {
@@ -180,6 +182,9 @@ pub struct RobotModel {
     pub tool_offset: Isometry3<f64>,
     /// The collision shapes of the chain's links.
     pub shapes: Vec<LinkShape>,
+    /// The mass each movable joint moves (its child link and the links fixed to it), in the
+    /// joint's frame; one per joint.
+    pub inertias: Vec<BodyInertia>,
 }
 
 fn shapes_of(link: &urdf_rs::Link, joint: Option<usize>, frame: Isometry3<f64>) -> Vec<LinkShape> {
@@ -279,6 +284,10 @@ impl RobotModel {
         let mut shapes = link_named(&root_link)
             .map_or_else(Vec::new, |l| shapes_of(l, None, Isometry3::identity()));
         let mut pending = Isometry3::identity();
+        let mut inertias: Vec<BodyInertia> = Vec::new();
+        let inertia_of = |link: &str, frame: &Isometry3<f64>| {
+            link_named(link).map_or_else(BodyInertia::zero, |l| BodyInertia::of_urdf(&l.inertial, frame))
+        };
         for j in &chain {
             let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
             if !finite(&*j.origin.xyz) || !finite(&*j.origin.rpy) {
@@ -299,6 +308,9 @@ impl RobotModel {
                     let carrier = joints.len().checked_sub(1);
                     if let Some(l) = link_named(&j.child.link) {
                         shapes.extend(shapes_of(l, carrier, pending));
+                    }
+                    if let Some(body) = inertias.last_mut() {
+                        *body = body.merged(&inertia_of(&j.child.link, &pending));
                     }
                     continue;
                 }
@@ -339,6 +351,7 @@ impl RobotModel {
             if let Some(l) = link_named(&j.child.link) {
                 shapes.extend(shapes_of(l, Some(joints.len() - 1), Isometry3::identity()));
             }
+            inertias.push(inertia_of(&j.child.link, &Isometry3::identity()));
             pending = Isometry3::identity();
         }
         Ok(Self {
@@ -348,6 +361,7 @@ impl RobotModel {
             joints,
             tool_offset: pending,
             shapes,
+            inertias,
         })
     }
 

@@ -321,12 +321,15 @@ fn default_planning_margin() -> f64 {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SimConfig {
-    /// MuJoCo timestep, s.
+    /// Simulation timestep (either engine), s.
     pub timestep_s: f64,
     /// Closed-loop bandwidth of every joint servo, Hz.
     pub servo_bandwidth_hz: f64,
     /// Damping ratio of every joint servo.
     pub servo_damping_ratio: f64,
+    /// The physics engine that runs the program (`mujoco` or `rapier`).
+    #[serde(default)]
+    pub engine: crate::sim::EngineKind,
 }
 
 /// A scene.
@@ -401,6 +404,7 @@ impl Default for Scene {
                 timestep_s: 0.002,
                 servo_bandwidth_hz: 12.0,
                 servo_damping_ratio: 1.0,
+                engine: crate::sim::EngineKind::Mujoco,
             },
         }
     }

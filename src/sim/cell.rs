@@ -10,8 +10,10 @@ use std::path::Path;
 use mujoco_rs::prelude::*;
 use mujoco_rs::wrappers::mj_editing::MjSpec;
 use mujoco_rs::wrappers::mj_model::MjtObjBase;
+use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion};
 
 use super::SimError;
+use super::engine::JointEngine;
 use crate::robot::RobotModel;
 
 /// Servo and integrator settings.
@@ -104,4 +106,72 @@ pub fn build_cell(
         nozzle_body,
         servo: *options,
     })
+}
+
+/// The cell running: MuJoCo's state of the arm, ready to read (its kinematics, M and bias
+/// forces are those of the current state, by `mj_step1`).
+pub struct MujocoEngine<'a> {
+    cell: &'a Cell,
+    data: MjData<&'a MjModel>,
+    mass: Vec<f64>,
+}
+
+impl<'a> MujocoEngine<'a> {
+    /// The arm of `cell` at rest at joint positions `q0`.
+    pub fn new(cell: &'a Cell, q0: &[f64]) -> Self {
+        let mut data = MjData::new(&cell.model);
+        for (k, &adr) in cell.qpos_address.iter().enumerate() {
+            data.qpos_mut()[adr] = q0[k];
+        }
+        data.forward();
+        data.step1();
+        let nv = cell.model.ffi().nv as usize;
+        Self {
+            cell,
+            data,
+            mass: vec![0.0; nv * nv],
+        }
+    }
+}
+
+impl JointEngine for MujocoEngine<'_> {
+    fn time_s(&self) -> f64 {
+        self.data.time()
+    }
+
+    fn state(&self) -> (Vec<f64>, Vec<f64>) {
+        (
+            self.cell.qpos_address.iter().map(|&a| self.data.qpos()[a]).collect(),
+            self.cell.dof_address.iter().map(|&d| self.data.qvel()[d]).collect(),
+        )
+    }
+
+    fn nozzle(&self) -> Isometry3<f64> {
+        let p = self.data.xpos()[self.cell.nozzle_body];
+        let m = self.data.xmat()[self.cell.nozzle_body];
+        let rotation = Rotation3::from_matrix_unchecked(Matrix3::new(m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7], m[8]));
+        Isometry3::from_parts(Translation3::new(p[0], p[1], p[2]), UnitQuaternion::from_rotation_matrix(&rotation))
+    }
+
+    fn computed_torques(&mut self, accelerations: &[f64]) -> Vec<f64> {
+        let nv = self.mass.len().isqrt();
+        self.data.full_m(&mut self.mass).expect("an nv × nv buffer");
+        let mut wanted = vec![0.0; nv];
+        for (k, &d) in self.cell.dof_address.iter().enumerate() {
+            wanted[d] = accelerations[k];
+        }
+        self.cell
+            .dof_address
+            .iter()
+            .map(|&r| (0..nv).map(|c| self.mass[r * nv + c] * wanted[c]).sum::<f64>() + self.data.qfrc_bias()[r])
+            .collect()
+    }
+
+    fn step(&mut self, torques: &[f64]) {
+        for (k, &d) in self.cell.dof_address.iter().enumerate() {
+            self.data.qfrc_applied_mut()[d] = torques[k];
+        }
+        self.data.step2();
+        self.data.step1();
+    }
 }

@@ -1,4 +1,4 @@
-//! The servo loop: MuJoCo tracks a timed joint path at its timestep under a computed-torque
+//! The servo loop: an engine ([`JointEngine`]) tracks a timed joint path at its timestep under a computed-torque
 //! controller, τ = M(q)·(q̈_ref + kp·(q_ref − q) + kv·(q̇_ref − q̇)) + bias(q, q̇), with kp = ω² and
 //! kv = 2ζω from the servo bandwidth and damping ratio, so every joint's error obeys the same
 //! critically damped second-order law whatever its inertia. The reference is the timed polyline
@@ -7,10 +7,10 @@
 
 use std::time::Instant;
 
-use mujoco_rs::prelude::*;
-use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Point3};
 
-use super::Cell;
+use super::ServoOptions;
+use super::engine::JointEngine;
 use crate::robot::RobotModel;
 
 /// One simulation step.
@@ -39,6 +39,9 @@ pub struct Execution {
     pub rms_tracking_error_m: f64,
     /// (time, joint index) of every step where a joint was outside its range.
     pub limit_events: Vec<(f64, usize)>,
+    /// Times of the steps where the engine's own collision detection saw the robot touch the
+    /// part, s; `None` where the engine does not model the part.
+    pub engine_contact_times_s: Option<Vec<f64>>,
     /// Simulated duration, s.
     pub sim_duration_s: f64,
     /// Wall-clock time of the loop, s.
@@ -210,81 +213,64 @@ mod tests {
     }
 }
 
-/// Executes `positions` timed by `times` (same length, increasing), plus `settle_s` at the end.
+/// Executes `positions` timed by `times` (same length, increasing), plus `settle_s` at the end,
+/// in `engine` (started at rest at `positions[0]`) under `servo`'s computed-torque law.
 pub fn execute(
-    cell: &Cell,
+    engine: &mut dyn JointEngine,
+    servo: &ServoOptions,
     robot: &RobotModel,
     positions: &[Vec<f64>],
     times: &[f64],
     settle_s: f64,
 ) -> Execution {
     let start = Instant::now();
-    let mut data = MjData::new(&cell.model);
-    for (k, &adr) in cell.qpos_address.iter().enumerate() {
-        data.qpos_mut()[adr] = positions[0][k];
-    }
-    data.forward();
-    let dt = cell.model.opt().timestep;
+    let dt = servo.timestep_s;
     let end = times.last().copied().unwrap_or(0.0) + settle_s;
     let steps_total = (end / dt).ceil() as usize;
     let mut steps = Vec::with_capacity(steps_total);
     let mut limit_events = Vec::new();
+    let mut contact_times_s = Vec::new();
     let mut reference = JointReference::new(positions, times);
     let (mut max_err, mut sum_sq) = (0.0f64, 0.0);
-    let omega = std::f64::consts::TAU * cell.servo.bandwidth_hz;
-    let (kp, kv) = (omega * omega, 2.0 * cell.servo.damping_ratio * omega);
-    let nv = cell.model.ffi().nv as usize;
-    let mut mass = vec![0.0; nv * nv];
+    let omega = std::f64::consts::TAU * servo.bandwidth_hz;
+    let (kp, kv) = (omega * omega, 2.0 * servo.damping_ratio * omega);
     for _ in 0..steps_total {
-        // step1 computes kinematics, M and the bias forces of the current state; the record and
-        // the torques use them; step2 integrates.
-        data.step1();
-        let t = data.time();
+        let t = engine.time_s();
         let (q_ref, v_ref, a_ref) = reference.at(t);
-        let joints: Vec<f64> = cell.qpos_address.iter().map(|&a| data.qpos()[a]).collect();
+        let (joints, velocities) = engine.state();
         for (k, (j, &q)) in robot.joints.iter().zip(&joints).enumerate() {
             if q < j.lower - 1e-6 || q > j.upper + 1e-6 {
                 limit_events.push((t, k));
             }
         }
-        let p = data.xpos()[cell.nozzle_body];
-        let m = data.xmat()[cell.nozzle_body];
-        let rotation = Rotation3::from_matrix_unchecked(Matrix3::new(
-            m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7], m[8],
-        ));
-        let nozzle = Isometry3::from_parts(
-            Translation3::new(p[0], p[1], p[2]),
-            UnitQuaternion::from_rotation_matrix(&rotation),
-        );
+        let nozzle = engine.nozzle();
         let planned = Point3::from(robot.tool_pose(&q_ref).translation.vector);
-        let err = (Point3::from(Vector3::from(p)) - planned).norm();
+        let err = (Point3::from(nozzle.translation.vector) - planned).norm();
         max_err = max_err.max(err);
         sum_sq += err * err;
+        if engine.part_contact() == Some(true) {
+            contact_times_s.push(t);
+        }
+        let wanted: Vec<f64> = (0..joints.len())
+            .map(|k| a_ref[k] + kp * (q_ref[k] - joints[k]) + kv * (v_ref[k] - velocities[k]))
+            .collect();
+        let torques = engine.computed_torques(&wanted);
         steps.push(ExecutedStep {
             time_s: t,
             joints,
             nozzle,
             tracking_error_m: err,
         });
-
-        data.full_m(&mut mass).expect("an nv × nv buffer");
-        let mut wanted = vec![0.0; nv];
-        for (k, (&a, &d)) in cell.qpos_address.iter().zip(&cell.dof_address).enumerate() {
-            wanted[d] = a_ref[k] + kp * (q_ref[k] - data.qpos()[a]) + kv * (v_ref[k] - data.qvel()[d]);
-        }
-        for r in 0..nv {
-            let torque: f64 = (0..nv).map(|c| mass[r * nv + c] * wanted[c]).sum();
-            data.qfrc_applied_mut()[r] = torque + data.qfrc_bias()[r];
-        }
-        data.step2();
+        engine.step(&torques);
     }
     let n = steps.len().max(1) as f64;
     Execution {
         max_tracking_error_m: max_err,
         rms_tracking_error_m: (sum_sq / n).sqrt(),
-        sim_duration_s: data.time(),
+        sim_duration_s: engine.time_s(),
         steps,
         limit_events,
+        engine_contact_times_s: engine.part_contact().map(|_| contact_times_s),
         wall_s: start.elapsed().as_secs_f64(),
     }
 }

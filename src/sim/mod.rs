@@ -2,10 +2,12 @@
 //! whole painting program in a scene.
 
 mod cell;
+pub mod engine;
 mod execute;
 pub mod expert_check;
 pub mod motion;
 pub mod program;
+pub mod rapier_cell;
 pub mod rrt;
 mod scene_part;
 pub mod turntable;
@@ -13,7 +15,9 @@ mod verdict;
 
 use std::path::PathBuf;
 
-pub use cell::{Cell, ServoOptions, build_cell};
+pub use cell::{Cell, MujocoEngine, ServoOptions, build_cell};
+pub use engine::{EngineKind, JointEngine};
+pub use rapier_cell::{RapierCell, RapierObstacles};
 pub use execute::{ExecutedStep, Execution, execute};
 pub use verdict::{TRANSITION_SPEED_MARGIN, Verdict};
 

@@ -12,7 +12,7 @@ use super::motion::{
 };
 use super::turntable::table_mesh;
 use super::verdict::Verdict;
-use super::{Execution, ServoOptions, SimError, build_cell, execute};
+use super::{EngineKind, Execution, MujocoEngine, RapierCell, RapierObstacles, ServoOptions, SimError, build_cell, execute};
 use crate::limits::{MAX_SIM_STEPS, ResourceLimit};
 use crate::geometry::{MeshBvh, TriMesh};
 use crate::robot::{
@@ -24,6 +24,8 @@ use crate::trajectory::Trajectory;
 /// What `covsim execute` reports.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ExecutionReport {
+    /// The physics engine that ran the program.
+    pub engine: EngineKind,
     /// Poses in the path.
     pub poses: usize,
     /// Share of poses with an IK solution.
@@ -61,6 +63,10 @@ pub struct ExecutionReport {
     pub collision_steps_program: usize,
     /// Collision steps by the kind of segment running then.
     pub collision_steps_by_segment: std::collections::BTreeMap<String, usize>,
+    /// Simulation steps (every step, not every checked one) where the engine's own collision
+    /// detection saw a robot shape touch the part's surface; `None` for MuJoCo (contacts
+    /// disabled; covsim's check above is the one that counts).
+    pub engine_contact_steps: Option<usize>,
     /// The planned moves between strokes and from and to home.
     pub transitions: Vec<TransitionReport>,
     /// Moves with no collision-free route found.
@@ -216,6 +222,7 @@ fn turntable_angles(
 
 /// Where the nozzle must be for every pose of a path: the turntable angle of every stroke and
 /// the nozzle targets (position and spray axis) in the robot's root frame.
+#[derive(Debug, Clone)]
 pub struct NozzleTargets {
     /// The robot root frame in the world.
     pub base: Isometry3<f64>,
@@ -276,6 +283,11 @@ impl NozzleTargets {
             Some(table) => part.merged(table),
             None => part,
         })
+    }
+
+    /// The turntable's plate in the robot's root frame, when the scene models it.
+    pub fn table(&self) -> Option<&TriMesh> {
+        self.table.as_ref()
     }
 
     /// The part frame in the robot's root frame with the turntable at `angle` (rad).
@@ -465,8 +477,22 @@ pub fn run_program(
         MAX_SIM_STEPS,
         &format!("a {duration_s:.3e} s program; poses far apart, or a timestep too small"),
     )?;
-    let cell = build_cell(&scene.robot.urdf, &robot, &servo)?;
-    let execution = execute(&cell, &robot, &positions, times, 0.5);
+    let execution = match scene.sim.engine {
+        EngineKind::Mujoco => {
+            let cell = build_cell(&scene.robot.urdf, &robot, &servo)?;
+            execute(&mut MujocoEngine::new(&cell, &positions[0]), &servo, &robot, &positions, times, 0.5)
+        }
+        EngineKind::Rapier => {
+            let (schedule, schedule_times, placement) = (program.clone(), times.to_vec(), nozzle.clone());
+            let obstacles = RapierObstacles {
+                part: part.mesh.clone(),
+                part_pose_at: Box::new(move |t| placement.part_in_root_at(segment_at(&schedule, &schedule_times, t).1)),
+                table: nozzle.table().cloned(),
+            };
+            let mut cell = RapierCell::new(&robot, &positions[0], servo.timestep_s, Some(obstacles));
+            execute(&mut cell, &servo, &robot, &positions, times, 0.5)
+        }
+    };
     let mut colliding = std::collections::BTreeSet::new();
     let (mut collision_steps, mut collision_steps_painting, mut collision_steps_program) =
         (0, 0, 0);
@@ -512,6 +538,7 @@ pub fn run_program(
         .map(|(_, share)| *share)
         .collect();
     let mut report = ExecutionReport {
+        engine: scene.sim.engine,
         poses: path.len(),
         ik_success_rate: joints.success_rate(),
         unreachable_poses: joints.failures.len(),
@@ -539,6 +566,7 @@ pub fn run_program(
         collision_steps_painting,
         collision_steps_program,
         collision_steps_by_segment,
+        engine_contact_steps: execution.engine_contact_times_s.as_ref().map(Vec::len),
         transition_planning_s: program.transitions.iter().map(|t| t.planning_s).sum(),
         transitions: program.transitions.clone(),
         failed_transitions,
