@@ -186,3 +186,64 @@ fn a_modelled_turntable_plate_is_an_obstacle() {
     assert!(stderr.contains("poses left out"), "{stderr}");
     assert_eq!(table["collision_steps"], 0);
 }
+
+/// The cuboid expert's program in MuJoCo and in rapier (`--engine both`): both pass, neither
+/// collides (covsim's check, and rapier's own narrow phase), and their executed nozzle paths
+/// agree. The tolerance, from the servo: both engines impose the same error law (bandwidth
+/// 12 Hz, ζ = 1) on the same reference, so their nozzles differ only by what each integrator
+/// and model does to a tracking error that is itself at most ~2.5 mm; MuJoCo's implicit and
+/// rapier's semi-implicit steps differ at O((ωΔt)²) ≈ 2 % of it (ωΔt = 0.15), so a few hundredths
+/// of a millimetre typically, up to tenths where the error peaks (leaving home). Held to 1 mm
+/// at most and 0.1 mm rms.
+#[test]
+fn both_engines_run_the_cuboid_program_alike() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cuboids.toml");
+    let out = dir.path().join("both");
+    let o = covsim(&["execute", "--scene", scene.to_str().unwrap(), "--engine", "both", "--strict", "--out", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(0), "{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    let c: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("engines.json")).unwrap()).unwrap();
+    let f = |v: &serde_json::Value| v.as_f64().unwrap();
+    assert!(f(&c["max_nozzle_difference_mm"]) < 1.0, "{c}");
+    assert!(f(&c["rms_nozzle_difference_mm"]) < 0.1, "{c}");
+    assert_eq!(c["engines"][0]["engine"], "mujoco");
+    assert_eq!(c["engines"][1]["engine"], "rapier");
+    for e in c["engines"].as_array().unwrap() {
+        assert_eq!(e["collision_steps"], 0, "{e}");
+        assert!(f(&e["max_tracking_error_mm"]) < 5.0, "{e}");
+    }
+    assert_eq!(c["engines"][1]["engine_contact_steps"], 0, "rapier's narrow phase sees no contact");
+    assert!(c["engines"][0]["engine_contact_steps"].is_null(), "MuJoCo has contacts off");
+    let rapier: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("rapier/report.json")).unwrap()).unwrap();
+    assert_eq!(rapier["engine"], "rapier");
+    assert!(std::fs::metadata(out.join("engines.rrd")).unwrap().len() > 10_000);
+    assert!(std::fs::read_to_string(out.join("engines.md")).unwrap().contains("| tracking error"));
+}
+
+/// rapier's own narrow phase sees the gun driven through the demo panel, as covsim's check does.
+#[test]
+fn rapier_reports_the_contacts_of_a_raster_driven_through_the_panel() {
+    let dir = tempfile::tempdir().unwrap();
+    let demo = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/demo");
+    let csv = dir.path().join("raster.csv");
+    let o = covsim(&["path", "convert", "--in", demo.join("panel_raster.txt").to_str().unwrap(), "--out", csv.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    let mut pushed = format!("{}\n", lines.next().unwrap());
+    for line in lines {
+        // 0.3 m along the spray axis: the nozzle 5 cm beyond the panel's surface.
+        let v: Vec<f64> = line.split(',').map(|x| x.parse().unwrap()).collect();
+        let p: Vec<String> = (0..3).map(|i| format!("{}", v[i] + 0.3 * v[i + 3])).collect();
+        pushed += &format!("{},{},{},{},{}\n", p.join(","), v[3], v[4], v[5], v[6]);
+    }
+    let bad = dir.path().join("through.csv");
+    std::fs::write(&bad, pushed).unwrap();
+    let out = dir.path().join("run");
+    let o = covsim(&["execute", "--scene", demo.join("panel.toml").to_str().unwrap(), "--path", bad.to_str().unwrap(), "--engine", "rapier", "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!(r["engine"], "rapier");
+    assert!(r["collision_steps"].as_u64().unwrap() > 0, "covsim's check: {}", r["collision_steps"]);
+    assert!(r["engine_contact_steps"].as_u64().unwrap() > 0, "rapier's narrow phase: {}", r["engine_contact_steps"]);
+}

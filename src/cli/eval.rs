@@ -54,6 +54,10 @@ pub struct EvalArgs {
     /// verdict is in metrics.json either way.
     #[arg(long)]
     strict: bool,
+    /// The physics engine that runs the program [default: the scene's `sim.engine`, mujoco]
+    /// (`covsim execute --engine both` compares the two).
+    #[arg(long, value_enum)]
+    engine: Option<covsim::sim::EngineKind>,
 }
 
 fn expert(part: &ScenePart, scene: &Path) -> anyhow::Result<Trajectory> {
@@ -95,7 +99,10 @@ fn evaluate(
 }
 
 pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
-    let scene = Scene::load(&a.scene)?;
+    let mut scene = Scene::load(&a.scene)?;
+    if let Some(engine) = a.engine {
+        scene.sim.engine = engine;
+    }
     let part = load_part(&scene)?;
     let (path, source) = match (&a.path, a.planner.unwrap_or(Planner::Expert)) {
         (Some(p), _) => (read_path(p, a.path_format)?, p.display().to_string()),

@@ -1,4 +1,5 @@
-//! `covsim execute`: a path through IK, time-parameterisation and MuJoCo on a scene's robot.
+//! `covsim execute`: a path through IK, time-parameterisation and a physics engine (MuJoCo,
+//! rapier, or both compared) on a scene's robot.
 
 use std::path::PathBuf;
 
@@ -7,6 +8,9 @@ use clap::Args;
 use covsim::atomic_write::{StagedFolder, write_atomically, write_json_atomically};
 use covsim::report::program_csv::{joint_columns, write_program_csv};
 use covsim::scene::Scene;
+use covsim::report::write_engines_rrd;
+use covsim::sim::EngineKind;
+use covsim::sim::engine_comparison::compare_engines;
 use covsim::sim::program::{ExecutionReport, ProgramRun, load_part, run_program};
 use covsim::trajectory::{PathFormat, read_path};
 use nalgebra::Vector3;
@@ -29,6 +33,22 @@ pub struct ExecuteArgs {
     /// transitions, joint-limit events, transition speed overrun); without it the exit code is 0.
     #[arg(long)]
     strict: bool,
+    /// The physics engine [default: the scene's `sim.engine`, mujoco]; `both` runs the program
+    /// in MuJoCo and in rapier and compares them (engines.md, engines.json, engines.rrd; the
+    /// rapier run's files in rapier/).
+    #[arg(long, value_enum)]
+    engine: Option<EngineChoice>,
+}
+
+/// `--engine`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum EngineChoice {
+    /// MuJoCo.
+    Mujoco,
+    /// rapier3d.
+    Rapier,
+    /// Both, compared.
+    Both,
 }
 
 pub fn run(a: &ExecuteArgs) -> anyhow::Result<()> {
@@ -53,24 +73,64 @@ pub fn run(a: &ExecuteArgs) -> anyhow::Result<()> {
         path.len(),
         a.scene.display()
     );
-    let run = run_program(&scene, &part, &path).with_context(|| a.scene.display().to_string())?;
+    let mut scene = scene;
+    let engines: Vec<EngineKind> = match a.engine {
+        None => vec![scene.sim.engine],
+        Some(EngineChoice::Mujoco) => vec![EngineKind::Mujoco],
+        Some(EngineChoice::Rapier) => vec![EngineKind::Rapier],
+        Some(EngineChoice::Both) => vec![EngineKind::Mujoco, EngineKind::Rapier],
+    };
+    let mut runs = Vec::new();
+    for &engine in &engines {
+        scene.sim.engine = engine;
+        if engines.len() > 1 {
+            eprintln!("running the program in {} ...", engine.name());
+        }
+        runs.push(run_program(&scene, &part, &path).with_context(|| format!("{} ({})", a.scene.display(), engine.name()))?);
+    }
     // Written to a staging folder and moved into --out at the end (whole or not at all).
     let staged = StagedFolder::new(&a.out).with_context(|| a.out.display().to_string())?;
+    let run = &runs[0];
     let csv = staged.path("executed.csv");
-    write_executed_csv(&csv, &run).with_context(|| csv.display().to_string())?;
+    write_executed_csv(&csv, run).with_context(|| csv.display().to_string())?;
     let program = staged.path("program.csv");
-    write_program_csv(&program, &run).with_context(|| program.display().to_string())?;
+    write_program_csv(&program, run).with_context(|| program.display().to_string())?;
     let json = staged.path("report.json");
     write_json_atomically(&json, &run.report).with_context(|| json.display().to_string())?;
+    let comparison = runs.get(1).map(|second| compare_engines(run, second));
+    if let (Some(second), Some(comparison)) = (runs.get(1), &comparison) {
+        let dir = staged.path(second.report.engine.name());
+        std::fs::create_dir_all(&dir).with_context(|| dir.display().to_string())?;
+        let csv = dir.join("executed.csv");
+        write_executed_csv(&csv, second).with_context(|| csv.display().to_string())?;
+        let json = dir.join("report.json");
+        write_json_atomically(&json, &second.report).with_context(|| json.display().to_string())?;
+        let json = staged.path("engines.json");
+        write_json_atomically(&json, comparison).with_context(|| json.display().to_string())?;
+        let md = staged.path("engines.md");
+        write_atomically(&md, |w| write!(w, "# {} in two engines\n\n{}", a.scene.display(), comparison.markdown()))
+            .with_context(|| md.display().to_string())?;
+        let rrd = staged.path("engines.rrd");
+        write_engines_rrd(&rrd, &part.mesh, run, second)?;
+    }
     staged.commit().with_context(|| a.out.display().to_string())?;
-    print_report(&run.report);
-    println!(
-        "wrote {}, {} and {}",
-        a.out.join("program.csv").display(),
-        a.out.join("executed.csv").display(),
-        a.out.join("report.json").display()
-    );
-    super::conclude(&run.report.verdict, a.strict)
+    for r in &runs {
+        print_report(&r.report);
+    }
+    if let Some(comparison) = &comparison {
+        println!("\n{}", comparison.markdown());
+        println!("wrote {} (and rapier/, engines.md, engines.json, engines.rrd)", a.out.display());
+    } else {
+        println!(
+            "wrote {}, {} and {}",
+            a.out.join("program.csv").display(),
+            a.out.join("executed.csv").display(),
+            a.out.join("report.json").display()
+        );
+    }
+    // With two engines the worse verdict counts.
+    let verdict = runs.iter().map(|r| &r.report.verdict).find(|v| !v.pass).unwrap_or(&run.report.verdict);
+    super::conclude(verdict, a.strict)
 }
 
 fn write_executed_csv(path: &std::path::Path, run: &ProgramRun) -> std::io::Result<()> {
@@ -108,7 +168,7 @@ fn write_executed_csv(path: &std::path::Path, run: &ProgramRun) -> std::io::Resu
 
 fn print_report(r: &ExecutionReport) {
     let row = |k: &str, v: String| println!("  {k:<28} {v}");
-    println!("execution report");
+    println!("execution report ({})", r.engine.name());
     row("poses", r.poses.to_string());
     row(
         "IK success",
@@ -177,6 +237,9 @@ fn print_report(r: &ExecutionReport) {
             r.colliding_links
         ),
     );
+    if let Some(c) = r.engine_contact_steps {
+        row("engine's own contacts", format!("{c} steps with a link touching the part's surface"));
+    }
     row(
         "joint-limit events",
         if r.joint_limit_excursions.is_empty() {

@@ -11,7 +11,7 @@ pub mod table;
 pub mod thickness_png;
 
 pub use paper_tables::paper_tables_markdown;
-pub use rrd::{RrdError, write_loss_rrd, write_rrd};
+pub use rrd::{RrdError, write_engines_rrd, write_loss_rrd, write_rrd};
 pub use table::{TableRow, comparison_rows, markdown_table};
 pub use figure::{Figure, PngError};
 pub use thickness_png::write_thickness_png;

@@ -389,3 +389,55 @@ pub fn write_loss_rrd(
     drop(rec);
     std::fs::rename(&tmp, file).map_err(|e| err(&e))
 }
+
+/// Writes the log of one program in two engines to `file`: the part (`part`, its frame, placed
+/// as at the start), each engine's executed nozzle path (`world/<engine>/executed`, static) and
+/// the nozzle at every logged instant, and the distance between the two nozzles over time
+/// (`series/nozzle_difference_mm`).
+pub fn write_engines_rrd(file: &Path, part: &crate::geometry::TriMesh, a: &ProgramRun, b: &ProgramRun) -> Result<(), RrdError> {
+    let err = |e: &dyn std::fmt::Display| RrdError {
+        path: file.into(),
+        message: e.to_string(),
+    };
+    let tmp = file.with_extension("rrd.partial");
+    let rec = RecordingStreamBuilder::new("covsim_engines").save(&tmp).map_err(|e| err(&e))?;
+    let log = || -> Result<(), rerun::RecordingStreamError> {
+        rec.log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())?;
+        let placed = a.base * a.nozzle.part_in_root_at(a.nozzle.angles.first().copied().unwrap_or(0.0));
+        rec.log_static(
+            "world/part",
+            &rerun::Mesh3D::new(part.vertices().iter().map(|p| f32x3(&(placed * p))))
+                .with_triangle_indices(part.faces().to_vec())
+                .with_vertex_colors(vec![rerun::Color::from_rgb(150, 150, 150); part.vertices().len()]),
+        )?;
+        let colours = [rerun::Color::from_rgb(220, 40, 40), rerun::Color::from_rgb(40, 120, 230)];
+        for (run, colour) in [a, b].into_iter().zip(colours) {
+            let path: Vec<[f32; 3]> = run.execution.steps.iter().map(|s| f32x3(&Point3::from((run.base * s.nozzle).translation.vector))).collect();
+            rec.log_static(
+                format!("world/{}/executed", run.report.engine.name()),
+                &rerun::LineStrips3D::new([path]).with_colors([colour]).with_radii([0.0015f32]),
+            )?;
+        }
+        let steps = a.execution.steps.len().min(b.execution.steps.len());
+        let dt = a.execution.steps.get(1).map_or(1.0, |s| s.time_s) - a.execution.steps.first().map_or(0.0, |s| s.time_s);
+        let stride = ((1.0 / ROBOT_LOG_HZ / dt.max(1e-9)).round() as usize).max(1);
+        for i in (0..steps).step_by(stride) {
+            let (x, y) = (&a.execution.steps[i], &b.execution.steps[i]);
+            rec.set_time_sequence("step", i as i64);
+            rec.set_duration_secs("sim_time", x.time_s);
+            for (run, s) in [(a, x), (b, y)] {
+                rec.log(
+                    format!("world/{}/nozzle", run.report.engine.name()),
+                    &rerun::Points3D::new([f32x3(&Point3::from((run.base * s.nozzle).translation.vector))]).with_radii([0.01f32]),
+                )?;
+            }
+            let d = (x.nozzle.translation.vector - y.nozzle.translation.vector).norm() * 1e3;
+            rec.log("series/nozzle_difference_mm", &rerun::Scalars::new([d]))?;
+        }
+        Ok(())
+    };
+    log().map_err(|e| err(&e))?;
+    rec.flush_blocking().map_err(|e| err(&e))?;
+    drop(rec);
+    std::fs::rename(&tmp, file).map_err(|e| err(&e))
+}

@@ -3,6 +3,7 @@
 
 mod cell;
 pub mod engine;
+pub mod engine_comparison;
 mod execute;
 pub mod expert_check;
 pub mod motion;
