@@ -1,5 +1,6 @@
 //! Execution speed: a 60 s painting program through covsim's servo loop against bare MuJoCo
-//! stepping of the same model along the same motion, measured in the same run.
+//! stepping of the same model along the same motion, and the same program through the loop in
+//! the rapier cell, measured in the same run.
 
 use std::path::Path;
 use std::time::Instant;
@@ -9,7 +10,7 @@ use nalgebra::{Point3, Unit, Vector3};
 use serde::Serialize;
 
 use crate::robot::{IkOptions, RobotModel, TimingOptions, solve_path, time_parameterise};
-use crate::sim::{MujocoEngine, ServoOptions, SimError, build_cell, execute};
+use crate::sim::{MujocoEngine, RapierCell, ServoOptions, SimError, build_cell, execute};
 
 /// Results of the execution benchmark.
 #[derive(Debug, Clone, Serialize)]
@@ -30,6 +31,12 @@ pub struct ExecuteBenchReport {
     pub real_time_factor: f64,
     /// Largest tracking error, m (a check that the program ran).
     pub max_tracking_error_m: f64,
+    /// The same loop in the rapier cell (no part): steps per second.
+    pub rapier_steps_per_s: f64,
+    /// rapier's steps per second ÷ MuJoCo's, both through covsim's loop.
+    pub rapier_speed_ratio: f64,
+    /// The rapier run's largest tracking error, m.
+    pub rapier_max_tracking_error_m: f64,
 }
 
 /// Runs the benchmark on the arm in `urdf` (tool link `nozzle`) with a program of about
@@ -83,7 +90,13 @@ pub fn run(urdf: &Path, program_s: f64) -> Result<ExecuteBenchReport, SimError> 
         data.step();
     }
     let bare_s = t.elapsed().as_secs_f64();
+    let mut rapier = RapierCell::new(&robot, &joints.positions[0], servo.timestep_s, None);
+    let rapier_run = execute(&mut rapier, &servo, &robot, &joints.positions, &timed.times_s, 0.0);
+    let rapier_steps_per_s = rapier_run.steps.len() as f64 / rapier_run.wall_s;
     Ok(ExecuteBenchReport {
+        rapier_steps_per_s,
+        rapier_speed_ratio: rapier_steps_per_s / (steps as f64 / run.wall_s),
+        rapier_max_tracking_error_m: rapier_run.max_tracking_error_m,
         program_s: timed.cycle_time_s(),
         steps,
         covsim_wall_s: run.wall_s,

@@ -187,6 +187,12 @@ pub fn run(cmd: &BenchCommand) -> anyhow::Result<()> {
                     r.bare_steps_per_s, r.overhead_ratio
                 );
                 println!("max tracking error {:.2} mm", r.max_tracking_error_m * 1e3);
+                println!(
+                    "rapier cell, same loop and program: {:.0} steps/s, {:.3}x MuJoCo's; max tracking error {:.2} mm",
+                    r.rapier_steps_per_s,
+                    r.rapier_speed_ratio,
+                    r.rapier_max_tracking_error_m * 1e3
+                );
             }
             Ok(())
         }
