@@ -604,9 +604,10 @@ approach_speed_mm_s = {appr:?}      # nozzle speed of approaches and retreats
 planning_margin_mm = {margin:?}       # transitions keep this far from the part where they can (0: exact shapes)
 
 [sim]
-timestep_s = {dt:?}             # MuJoCo timestep
+timestep_s = {dt:?}             # simulation timestep (either engine)
 servo_bandwidth_hz = {bw:?}     # closed-loop bandwidth of every joint servo
 servo_damping_ratio = {zeta:?}     # damping ratio of every joint servo
+engine = "mujoco"             # physics engine: "mujoco" or "rapier" (`covsim execute --engine both` compares)
 "#,
         urdf = s.robot.urdf.display(),
         tool = s.robot.tool_link,
