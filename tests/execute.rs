@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use covsim::robot::{IkOptions, RobotModel, TimingOptions, solve_path, time_parameterise};
-use covsim::sim::{ServoOptions, build_cell, execute};
+use covsim::sim::{MujocoEngine, ServoOptions, build_cell, execute};
 use nalgebra::{Point3, Unit, Vector3};
 
 #[test]
@@ -33,8 +33,9 @@ fn straight_stroke_is_tracked_within_two_millimetres() {
         prismatic_acceleration_m_s2: 1.0,
     };
     let timed = time_parameterise(&robot, &joints.positions, &tcp, &[false; 200], &options);
-    let cell = build_cell(&urdf, &robot, &ServoOptions::default()).unwrap();
-    let run = execute(&cell, &robot, &joints.positions, &timed.times_s, 0.5);
+    let servo = ServoOptions::default();
+    let cell = build_cell(&urdf, &robot, &servo).unwrap();
+    let run = execute(&mut MujocoEngine::new(&cell, &joints.positions[0]), &servo, &robot, &joints.positions, &timed.times_s, 0.5);
     eprintln!(
         "cycle {:.2} s, max tracking error {:.3} mm, rms {:.3} mm, {} steps in {:.3} s",
         timed.cycle_time_s(),

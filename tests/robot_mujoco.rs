@@ -55,3 +55,32 @@ fn fk_agrees_with_mujoco_on_random_configurations() {
 fn fk_of_the_arm_on_its_rail_agrees_with_mujoco() {
     fk_agrees_with_mujoco("irb6700_205_280_rail.urdf");
 }
+
+/// covsim's Newton–Euler dynamics (what the rapier cell's servo uses) against MuJoCo's M(q) and
+/// bias forces (what the MuJoCo cell's servo uses) of the same URDF: at rest at 50 random
+/// configurations, the torques for random accelerations agree, so both cells apply the same
+/// control law to the same arm.
+#[test]
+fn newton_euler_torques_agree_with_mujocos_mass_matrix_and_gravity() {
+    use covsim::sim::{JointEngine, MujocoEngine, ServoOptions, build_cell};
+    let urdf = Path::new(env!("CARGO_MANIFEST_DIR")).join("robots/irb6700_205_280_rail.urdf");
+    let arm = RobotModel::from_urdf(&urdf, "nozzle").unwrap();
+    let cell = build_cell(&urdf, &arm, &ServoOptions::default()).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let gravity = nalgebra::Vector3::new(0.0, 0.0, -9.81);
+    let mut worst: f64 = 0.0;
+    let mut scale: f64 = 0.0;
+    for _ in 0..50 {
+        let q: Vec<f64> = arm.joints.iter().map(|j| rng.random_range(j.lower..=j.upper)).collect();
+        let a: Vec<f64> = (0..arm.dof()).map(|_| rng.random_range(-3.0..3.0)).collect();
+        let mut engine = MujocoEngine::new(&cell, &q);
+        let theirs = engine.computed_torques(&a);
+        let ours = arm.inverse_dynamics(&q, &vec![0.0; arm.dof()], &a, &gravity);
+        for (x, y) in ours.iter().zip(&theirs) {
+            worst = worst.max((x - y).abs());
+            scale = scale.max(y.abs());
+        }
+    }
+    eprintln!("largest torque difference {worst:.3e} N·m (N) of torques up to {scale:.1}");
+    assert!(worst < 1e-6 * scale, "{worst} against {scale}");
+}

@@ -22,6 +22,16 @@ pub struct ValidateArgs {
     /// Plan with the coverage-aware planner, this many candidates per chunk.
     #[arg(long)]
     guided: Option<usize>,
+    /// With --guided: end the path after this many chunks in a row that add under --min-gain.
+    #[arg(long, default_value_t = GuidedOptions::default().stall_chunks, requires = "guided")]
+    stall_chunks: usize,
+    /// With --guided: the share of the area a chunk must add to count as growth.
+    #[arg(long, default_value_t = GuidedOptions::default().min_gain, requires = "guided")]
+    min_gain: f64,
+    /// With --guided: weight of the mean distance off the surface (normalised units) against
+    /// the share of area newly covered.
+    #[arg(long, default_value_t = GuidedOptions::default().surface_weight, requires = "guided")]
+    surface_weight: f64,
     /// Also write the figures as JSON here.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -32,6 +42,9 @@ pub fn run(a: &ValidateArgs) -> anyhow::Result<()> {
     let set = ValidationSet::load(&a.data)?;
     let guided = a.guided.map(|candidates| GuidedOptions {
         candidates,
+        stall_chunks: a.stall_chunks,
+        min_gain: a.min_gain,
+        surface_weight: a.surface_weight,
         ..Default::default()
     });
     let started = Instant::now();

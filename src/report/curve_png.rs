@@ -120,15 +120,17 @@ mod tests {
             loss: 0.1,
             categories: ["windows", "shelves"]
                 .iter()
-                .map(|c| CategoryValidation {
+                .enumerate()
+                .map(|(k, c)| CategoryValidation {
                     category: c.to_string(),
                     parts: 8,
                     failed: 0,
-                    overlap_coverage: coverage,
+                    // Apart, so neither line hides the other.
+                    overlap_coverage: coverage - 0.1 * k as f64,
                     pcd: 10.0,
                     jerk: 0.01,
-                    surface_median_mm: 20.0 * (1.0 - coverage),
-                    inside_share: 0.2,
+                    surface_median_mm: 20.0 * (1.0 - coverage) + 5.0 * k as f64,
+                    inside_share: 0.2 + 0.1 * k as f64,
                 })
                 .collect(),
         }
