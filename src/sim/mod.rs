@@ -7,6 +7,7 @@ pub mod engine_comparison;
 mod execute;
 pub mod expert_check;
 pub mod motion;
+mod nozzle_targets;
 pub mod program;
 pub mod rapier_cell;
 pub mod rrt;
