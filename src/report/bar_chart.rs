@@ -228,10 +228,12 @@ fn draw_panel<DB: DrawingBackend>(panel: &BarPanel, area: &DrawingArea<DB, plott
             ];
             chart.draw_series(lines.into_iter().map(|l| PathElement::new(l, BLACK.stroke_width(1))))?;
         }
+        // Smaller labels where many bars share a panel, so neighbours do not run together.
+        let label_px = if panel.bars.len() > 6 { 10 } else { 12 };
         chart.draw_series(std::iter::once(Text::new(
             panel.format.write(bar.mean),
             (x + 0.5, mean + std + 0.02 * (hi - lo)),
-            ("sans-serif", 12).into_font().color(&RGBColor(INK[0], INK[1], INK[2])).pos(Pos::new(HPos::Center, VPos::Bottom)),
+            ("sans-serif", label_px).into_font().color(&RGBColor(INK[0], INK[1], INK[2])).pos(Pos::new(HPos::Center, VPos::Bottom)),
         )))?;
     }
     Ok(())
