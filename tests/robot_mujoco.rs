@@ -84,3 +84,30 @@ fn newton_euler_torques_agree_with_mujocos_mass_matrix_and_gravity() {
     eprintln!("largest torque difference {worst:.3e} N·m (N) of torques up to {scale:.1}");
     assert!(worst < 1e-6 * scale, "{worst} against {scale}");
 }
+
+/// The velocity terms too: with random joint velocities and no acceleration, covsim's
+/// Newton–Euler torques are MuJoCo's bias forces (Coriolis, centrifugal and gravity).
+#[test]
+fn newton_euler_velocity_terms_agree_with_mujocos_bias_forces() {
+    let urdf = Path::new(env!("CARGO_MANIFEST_DIR")).join("robots/irb6700_205_280_rail.urdf");
+    let arm = RobotModel::from_urdf(&urdf, "nozzle").unwrap();
+    let model = MjModel::from_xml(&urdf).expect("MuJoCo loads the URDF");
+    let mut data = MjData::new(&model);
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let gravity = nalgebra::Vector3::new(0.0, 0.0, -9.81);
+    let (mut worst, mut scale): (f64, f64) = (0.0, 0.0);
+    for _ in 0..50 {
+        let q: Vec<f64> = arm.joints.iter().map(|j| rng.random_range(j.lower..=j.upper)).collect();
+        let qd: Vec<f64> = (0..arm.dof()).map(|_| rng.random_range(-1.5..1.5)).collect();
+        data.qpos_mut().copy_from_slice(&q);
+        data.qvel_mut().copy_from_slice(&qd);
+        data.forward();
+        let ours = arm.inverse_dynamics(&q, &qd, &vec![0.0; arm.dof()], &gravity);
+        for (x, y) in ours.iter().zip(data.qfrc_bias()) {
+            worst = worst.max((x - y).abs());
+            scale = scale.max(y.abs());
+        }
+    }
+    eprintln!("largest bias difference {worst:.3e} of biases up to {scale:.1}");
+    assert!(worst < 1e-6 * scale, "{worst} against {scale}");
+}

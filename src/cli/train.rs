@@ -181,9 +181,6 @@ fn score(point: &CurvePoint) -> f64 {
     point.categories.iter().map(|c| c.overlap_coverage).sum::<f64>() / point.categories.len().max(1) as f64
 }
 
-/// Copies the model files of `out` to `out/best/` when `point` scores at least as well as the
-/// checkpoint kept there (or none is): the checkpoint to ship, since each checkpoint overwrites
-/// the model.
 /// validation.png of the model folder `out` from its curve, the best checkpoint marked; nothing
 /// without a curve.
 fn write_curve_png(out: &std::path::Path) -> Result<(), covsim::report::PngError> {
@@ -197,6 +194,9 @@ fn write_curve_png(out: &std::path::Path) -> Result<(), covsim::report::PngError
     covsim::report::curve_png::write_validation_png(&out.join("validation.png"), &curve, best.map(|b| b.step), &title)
 }
 
+/// Copies the model files of `out` to `out/best/` when `point` scores at least as well as the
+/// checkpoint kept there (or none is): the checkpoint to ship, since each checkpoint overwrites
+/// the model.
 fn keep_if_best(out: &std::path::Path, point: &CurvePoint) -> Result<(), covsim::policy::PolicyError> {
     let best = out.join("best");
     let kept: Option<CurvePoint> = std::fs::read_to_string(best.join("validation.json")).ok().and_then(|t| serde_json::from_str(&t).ok());

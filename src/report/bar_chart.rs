@@ -128,7 +128,7 @@ fn value_range(panel: &BarPanel) -> (f64, f64) {
     // of a few hundredths of a percent does not fill the panel.
     let floor = match panel.format {
         ValueFormat::Percent => 1.0,
-        ValueFormat::Number => 0.05 * hi.abs(),
+        ValueFormat::Number => (0.05 * hi.abs()).max(if hi == 0.0 && lo == 0.0 { 1.0 } else { 0.0 }),
     };
     let span = (hi - lo).max(floor).max(1e-12);
     let bottom = if lo >= 0.0 && lo < 2.0 * span { 0.0 } else { lo - 0.6 * span };
@@ -137,7 +137,7 @@ fn value_range(panel: &BarPanel) -> (f64, f64) {
 
 /// An axis tick at `v` with ticks about `step` apart: as many decimals as the step needs.
 fn tick_label(v: f64, step: f64) -> String {
-    let decimals = (-step.abs().max(1e-12).log10()).ceil().max(0.0) as usize;
+    let decimals = ((-step.abs().max(1e-12).log10()).ceil().max(0.0) as usize).min(6);
     format!("{v:.decimals$}")
 }
 

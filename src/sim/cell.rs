@@ -96,6 +96,15 @@ pub fn build_cell(
         .iter()
         .map(|&j| model.jnt_dofadr()[j] as usize)
         .collect();
+    // The servo drives the chain's joints only; a joint MuJoCo has beyond them (a side branch of
+    // the URDF) would get no torque and fall, so such a model is refused.
+    let nv = model.ffi().nv as usize;
+    if nv != robot.dof() {
+        return Err(model_error(
+            format!("MuJoCo has {nv} degrees of freedom, the chain to '{}' {}: joints off the chain are not supported", robot.tool_link, robot.dof()),
+            urdf,
+        ));
+    }
     let nozzle_body = model
         .name_to_id(MjtObjBase::mjOBJ_BODY, &robot.tool_link)
         .ok_or_else(|| model_error(format!("MuJoCo has no body '{}'", robot.tool_link), urdf))?;

@@ -25,8 +25,10 @@ use crate::robot::{JointKind, RobotModel, ShapeKind};
 /// Gravity in the robot's root frame (z up), as in the MuJoCo cell, m/s².
 pub const GRAVITY: Vector3<f64> = Vector3::new(0.0, 0.0, -9.81);
 
-/// Smallest mass given a link, kg: rapier's multibody needs every link massive.
+/// Smallest mass given a link, kg, and smallest principal inertia, kg·m²: rapier's multibody
+/// inverts every link's mass and inertia. (The shipped arms' links are all far heavier.)
 const MIN_LINK_MASS_KG: f64 = 1e-3;
+const MIN_LINK_INERTIA_KG_M2: f64 = 1e-6;
 
 /// What the robot must not touch, in its root frame.
 pub struct RapierObstacles {
@@ -47,6 +49,9 @@ pub struct RapierCell {
     multibody: MultibodyJointHandle,
     obstacles: Option<(RapierObstacles, RigidBodyHandle)>,
     robot_colliders: Vec<ColliderHandle>,
+    /// Whether the part has a collider (a mesh rapier cannot take has none, and then no contacts
+    /// are reported rather than none found).
+    part_collider: bool,
     time_s: f64,
 }
 
@@ -81,7 +86,7 @@ impl RapierCell {
         let mut links = vec![root];
         for (i, frame) in frames.iter().enumerate() {
             let body = &robot.inertias[i];
-            let inertia = body.inertia_com;
+            let inertia = body.inertia_com + ::nalgebra::Matrix3::identity() * MIN_LINK_INERTIA_KG_M2;
             let matrix = Matrix::from_cols_array(&[
                 inertia[(0, 0)] as f32,
                 inertia[(1, 0)] as f32,
@@ -147,12 +152,14 @@ impl RapierCell {
             robot_colliders.push(world.colliders.insert_with_parent(collider, parent, &mut world.bodies));
         }
         let part_groups = InteractionGroups::new(PART_GROUP, ROBOT_GROUP, InteractionTestMode::And);
+        let mut part_collider = false;
         let obstacles = obstacles.map(|o| {
             let body = world
                 .bodies
                 .insert(RigidBodyBuilder::kinematic_position_based().pose(to_parry_pose(&(o.part_pose_at)(0.0))).build());
             if let Some(c) = mesh_collider(&o.part) {
                 world.colliders.insert_with_parent(c.collision_groups(part_groups).build(), body, &mut world.bodies);
+                part_collider = true;
             }
             if let Some(c) = o.table.as_ref().and_then(mesh_collider) {
                 world.colliders.insert(c.collision_groups(part_groups).build());
@@ -166,6 +173,7 @@ impl RapierCell {
             multibody,
             obstacles,
             robot_colliders,
+            part_collider,
             time_s: 0.0,
         };
         cell.set_configuration(q0);
@@ -265,8 +273,12 @@ impl JointEngine for RapierCell {
         self.world.step();
     }
 
+    /// rapier finds contacts at the start of its step, so this is the contact of the poses one
+    /// step (2 ms) before the current state.
     fn part_contact(&self) -> Option<bool> {
-        self.obstacles.as_ref()?;
+        if !self.part_collider {
+            return None;
+        }
         Some(self.robot_colliders.iter().any(|&c| self.world.narrow_phase.intersection_pairs_with(c).any(|(_, _, hit)| hit)))
     }
 }

@@ -265,11 +265,17 @@ impl SuiteContext {
         let eval = evaluate_path(&scene, &part, &path).map_err(|e| e.to_string())?;
         let spec = scene.film.spec();
         let e = eval_metrics(&part, "", &path, &eval, None, &spec, scene.film.max_edge_mm).map_err(|e| e.to_string())?;
+        let eval_s = started.elapsed().as_secs_f64();
         if let Some(dir) = &self.logs_dir {
             // Made here, not before the suite starts: a suite that cannot start leaves `out` alone.
-            std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+            // A log that cannot be written costs the log, not the case's measured metrics.
             let file = dir.join(log_file_name(&case.key(&self.config)));
-            write_rrd(&file, &eval, &path, None, &spec).map_err(|e| e.to_string())?;
+            let written = std::fs::create_dir_all(dir)
+                .map_err(|e| format!("{}: {e}", dir.display()))
+                .and_then(|()| write_rrd(&file, &eval, &path, None, &spec).map_err(|e| e.to_string()));
+            if let Err(e) = written {
+                eprintln!("warning: {}: no log ({e})", case.key(&self.config));
+            }
         }
         let r = &e.execution.report;
         let p = &e.paint;
@@ -288,7 +294,7 @@ impl SuiteContext {
             ("film_cov", p.thickness.cov),
             ("transfer_efficiency", p.transfer_efficiency),
             ("overspray", p.overspray_share),
-            ("eval_s", started.elapsed().as_secs_f64()),
+            ("eval_s", eval_s),
         ] {
             m.insert(name.into(), v);
         }
