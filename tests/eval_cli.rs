@@ -5,6 +5,8 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+mod common;
+
 fn covsim(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_covsim"))
         .args(args)
@@ -153,20 +155,7 @@ fn strict_passes_the_demo_raster_and_fails_it_driven_through_the_panel() {
     let (code, m) = run(&demo("panel_raster.txt"), "good");
     assert_eq!(code, Some(0), "{}", m["execution"]["report"]["verdict"]);
     assert_eq!(m["execution"]["report"]["verdict"]["pass"], true);
-    let csv = dir.path().join("raster.csv");
-    let o = covsim(&["path", "convert", "--in", &demo("panel_raster.txt"), "--out", csv.to_str().unwrap()]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let text = std::fs::read_to_string(&csv).unwrap();
-    let mut lines = text.lines();
-    let mut pushed = format!("{}\n", lines.next().unwrap());
-    for line in lines {
-        let v: Vec<f64> = line.split(',').map(|x| x.parse().unwrap()).collect();
-        let p: Vec<String> = (0..3).map(|i| format!("{}", v[i] + 0.3 * v[i + 3])).collect();
-        pushed += &format!("{},{},{},{},{},{}\n", p.join(","), v[3], v[4], v[5], v[6], "");
-    }
-    let pushed = pushed.replace(",\n", "\n");
-    let bad = dir.path().join("through.csv");
-    std::fs::write(&bad, pushed).unwrap();
+    let bad = common::raster_driven_through_the_panel(dir.path());
     let (code, m) = run(bad.to_str().unwrap(), "bad");
     assert_eq!(code, Some(3), "{}", m["execution"]["report"]["verdict"]);
     let verdict = &m["execution"]["report"]["verdict"];

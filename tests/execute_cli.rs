@@ -5,6 +5,8 @@
 use std::path::Path;
 use std::process::{Command, Output};
 
+mod common;
+
 fn covsim(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_covsim"))
         .args(args)
@@ -225,20 +227,7 @@ fn both_engines_run_the_cuboid_program_alike() {
 fn rapier_reports_the_contacts_of_a_raster_driven_through_the_panel() {
     let dir = tempfile::tempdir().unwrap();
     let demo = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/demo");
-    let csv = dir.path().join("raster.csv");
-    let o = covsim(&["path", "convert", "--in", demo.join("panel_raster.txt").to_str().unwrap(), "--out", csv.to_str().unwrap()]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let text = std::fs::read_to_string(&csv).unwrap();
-    let mut lines = text.lines();
-    let mut pushed = format!("{}\n", lines.next().unwrap());
-    for line in lines {
-        // 0.3 m along the spray axis: the nozzle 5 cm beyond the panel's surface.
-        let v: Vec<f64> = line.split(',').map(|x| x.parse().unwrap()).collect();
-        let p: Vec<String> = (0..3).map(|i| format!("{}", v[i] + 0.3 * v[i + 3])).collect();
-        pushed += &format!("{},{},{},{},{}\n", p.join(","), v[3], v[4], v[5], v[6]);
-    }
-    let bad = dir.path().join("through.csv");
-    std::fs::write(&bad, pushed).unwrap();
+    let bad = common::raster_driven_through_the_panel(dir.path());
     let out = dir.path().join("run");
     let o = covsim(&["execute", "--scene", demo.join("panel.toml").to_str().unwrap(), "--path", bad.to_str().unwrap(), "--engine", "rapier", "--out", out.to_str().unwrap()]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));

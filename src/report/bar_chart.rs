@@ -151,21 +151,19 @@ pub fn draw_bar_grid(grid: &BarGrid) -> Result<Figure, String> {
     let height = TITLE_PX + legend_rows * LEGEND_ROW_PX + 6 + PANEL_PX.1 * rows as u32;
     let mut figure = Figure::new(width, height);
     figure.text((i64::from(width) / 2, 8), &grid.title, 20.0, (HPos::Center, VPos::Top), INK);
-    // The legend: four entries a row.
+    // The legend: four entries a row, each a swatch (a colour, or the reference's black line)
+    // and its name.
     let entry_px = i64::from(width) / 4;
-    for (i, name) in grid.series.iter().enumerate() {
-        let x = 12 + (i % 4) as i64 * entry_px;
-        let y = i64::from(TITLE_PX) + (i / 4) as i64 * i64::from(LEGEND_ROW_PX);
+    let swatches = grid.series.iter().enumerate().map(|(i, name)| {
         let c = series_colour(i);
-        figure.fill_rect((x, y + 3), (x + 14, y + 17), [c.0, c.1, c.2]);
-        figure.text((x + 20, y + 10), name, 14.0, (HPos::Left, VPos::Center), INK);
-    }
-    if let Some(label) = &grid.reference_label {
-        let i = grid.series.len();
+        (name, [c.0, c.1, c.2], (3, 17))
+    });
+    let reference = grid.reference_label.iter().map(|label| (label, INK, (8, 11)));
+    for (i, (name, colour, (top, bottom))) in swatches.chain(reference).enumerate() {
         let x = 12 + (i % 4) as i64 * entry_px;
         let y = i64::from(TITLE_PX) + (i / 4) as i64 * i64::from(LEGEND_ROW_PX);
-        figure.fill_rect((x, y + 8), (x + 14, y + 11), INK);
-        figure.text((x + 20, y + 10), label, 14.0, (HPos::Left, VPos::Center), INK);
+        figure.fill_rect((x, y + top), (x + 14, y + bottom), colour);
+        figure.text((x + 20, y + 10), name, 14.0, (HPos::Left, VPos::Center), INK);
     }
     let top = TITLE_PX + legend_rows * LEGEND_ROW_PX + 6;
     {

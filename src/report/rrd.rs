@@ -78,6 +78,25 @@ fn strips(path: &Trajectory) -> Vec<Vec<[f32; 3]>> {
         .collect()
 }
 
+/// Writes a log to `file` whole or not at all: `fill` logs into the recording of `builder`,
+/// saved beside `file`, which replaces `file` once flushed.
+fn save_log(
+    file: &Path,
+    builder: RecordingStreamBuilder,
+    fill: impl FnOnce(&RecordingStream) -> Result<(), rerun::RecordingStreamError>,
+) -> Result<(), RrdError> {
+    let err = |e: &dyn std::fmt::Display| RrdError {
+        path: file.into(),
+        message: e.to_string(),
+    };
+    let tmp = file.with_extension("rrd.partial");
+    let rec = builder.save(&tmp).map_err(|e| err(&e))?;
+    fill(&rec).map_err(|e| err(&e))?;
+    rec.flush_blocking().map_err(|e| err(&e))?;
+    drop(rec);
+    std::fs::rename(&tmp, file).map_err(|e| err(&e))
+}
+
 /// Writes the log of `eval` (path `path`, optional `reference`) to `file`.
 pub fn write_rrd(
     file: &Path,
@@ -86,19 +105,9 @@ pub fn write_rrd(
     reference: Option<&Trajectory>,
     spec: &FilmSpec,
 ) -> Result<(), RrdError> {
-    let err = |e: &dyn std::fmt::Display| RrdError {
-        path: file.into(),
-        message: e.to_string(),
-    };
-    let tmp = file.with_extension("rrd.partial");
-    let rec = RecordingStreamBuilder::new("covsim_eval")
-        .with_blueprint(eval_blueprint())
-        .save(&tmp)
-        .map_err(|e| err(&e))?;
-    log_all(&rec, eval, path, reference, spec).map_err(|e| err(&e))?;
-    rec.flush_blocking().map_err(|e| err(&e))?;
-    drop(rec);
-    std::fs::rename(&tmp, file).map_err(|e| err(&e))
+    save_log(file, RecordingStreamBuilder::new("covsim_eval").with_blueprint(eval_blueprint()), |rec| {
+        log_all(rec, eval, path, reference, spec)
+    })
 }
 
 /// The layout: the finished film with the program and the executed path (no robot, no planned
@@ -362,32 +371,24 @@ pub fn write_loss_rrd(
     history: &[crate::policy::train::LossPoint],
     curve: &[crate::policy::validation::CurvePoint],
 ) -> Result<(), RrdError> {
-    let err = |e: &dyn std::fmt::Display| RrdError {
-        path: file.into(),
-        message: e.to_string(),
-    };
-    let tmp = file.with_extension("rrd.partial");
-    let rec = RecordingStreamBuilder::new("covsim_train")
-        .save(&tmp)
-        .map_err(|e| err(&e))?;
-    for p in history {
-        rec.set_time_sequence("step", p.step as i64);
-        rec.log("series/loss", &rerun::Scalars::new([p.loss])).map_err(|e| err(&e))?;
-    }
-    // The validation curve on the same step timeline, and on a timeline of training CPU time.
-    for p in curve {
-        rec.set_time_sequence("step", p.step as i64);
-        rec.set_duration_secs("training_cpu", p.cpu_s);
-        for c in &p.categories {
-            let log = |what: &str, v: f64| rec.log(format!("validation/{what}/{}", c.category), &rerun::Scalars::new([v]));
-            log("overlap_coverage", c.overlap_coverage).map_err(|e| err(&e))?;
-            log("surface_median_mm", c.surface_median_mm).map_err(|e| err(&e))?;
-            log("inside_share", c.inside_share).map_err(|e| err(&e))?;
+    save_log(file, RecordingStreamBuilder::new("covsim_train"), |rec| {
+        for p in history {
+            rec.set_time_sequence("step", p.step as i64);
+            rec.log("series/loss", &rerun::Scalars::new([p.loss]))?;
         }
-    }
-    rec.flush_blocking().map_err(|e| err(&e))?;
-    drop(rec);
-    std::fs::rename(&tmp, file).map_err(|e| err(&e))
+        // The validation curve on the same step timeline, and on a timeline of training CPU time.
+        for p in curve {
+            rec.set_time_sequence("step", p.step as i64);
+            rec.set_duration_secs("training_cpu", p.cpu_s);
+            for c in &p.categories {
+                let log = |what: &str, v: f64| rec.log(format!("validation/{what}/{}", c.category), &rerun::Scalars::new([v]));
+                log("overlap_coverage", c.overlap_coverage)?;
+                log("surface_median_mm", c.surface_median_mm)?;
+                log("inside_share", c.inside_share)?;
+            }
+        }
+        Ok(())
+    })
 }
 
 /// Writes the log of one program in two engines to `file`: the part (`part`, its frame, placed
@@ -395,13 +396,7 @@ pub fn write_loss_rrd(
 /// the nozzle at every logged instant, and the distance between the two nozzles over time
 /// (`series/nozzle_difference_mm`).
 pub fn write_engines_rrd(file: &Path, part: &crate::geometry::TriMesh, a: &ProgramRun, b: &ProgramRun) -> Result<(), RrdError> {
-    let err = |e: &dyn std::fmt::Display| RrdError {
-        path: file.into(),
-        message: e.to_string(),
-    };
-    let tmp = file.with_extension("rrd.partial");
-    let rec = RecordingStreamBuilder::new("covsim_engines").save(&tmp).map_err(|e| err(&e))?;
-    let log = || -> Result<(), rerun::RecordingStreamError> {
+    save_log(file, RecordingStreamBuilder::new("covsim_engines"), |rec| {
         rec.log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())?;
         let placed = a.base * a.nozzle.part_in_root_at(a.nozzle.angles.first().copied().unwrap_or(0.0));
         rec.log_static(
@@ -435,9 +430,5 @@ pub fn write_engines_rrd(file: &Path, part: &crate::geometry::TriMesh, a: &Progr
             rec.log("series/nozzle_difference_mm", &rerun::Scalars::new([d]))?;
         }
         Ok(())
-    };
-    log().map_err(|e| err(&e))?;
-    rec.flush_blocking().map_err(|e| err(&e))?;
-    drop(rec);
-    std::fs::rename(&tmp, file).map_err(|e| err(&e))
+    })
 }

@@ -1,10 +1,7 @@
 //! plotters on a [`Figure`]: pixels go to the canvas, text is set in the embedded typeface (so
 //! plotters needs no font back end of its own).
 
-use plotters_backend::{
-    BackendColor, BackendCoord, BackendTextStyle, DrawingBackend, DrawingErrorKind, text_anchor::HPos,
-    text_anchor::VPos,
-};
+use plotters_backend::{BackendColor, BackendCoord, BackendTextStyle, DrawingBackend, DrawingErrorKind};
 
 use super::{Figure, font};
 
@@ -54,19 +51,8 @@ impl DrawingBackend for FigureBackend<'_> {
         if colour.alpha == 0.0 {
             return Ok(());
         }
-        let (w, h) = font::text_size(text, style.size());
-        let (w, h) = (w as i32, h as i32);
         let anchor = style.anchor();
-        let dx = match anchor.h_pos {
-            HPos::Left => 0,
-            HPos::Center => -w / 2,
-            HPos::Right => -w,
-        };
-        let dy = match anchor.v_pos {
-            VPos::Top => 0,
-            VPos::Center => -h / 2,
-            VPos::Bottom => -h,
-        };
+        let (dx, dy) = font::anchor_offset(text, style.size(), anchor.h_pos, anchor.v_pos);
         let transform = style.transform();
         font::rasterize(text, style.size(), |x, y, coverage| {
             let (x, y) = transform.transform(x + dx, y + dy);

@@ -4,6 +4,7 @@
 use std::sync::OnceLock;
 
 use ab_glyph::{Font, FontRef, PxScale, ScaleFont, point};
+use plotters_backend::text_anchor::{HPos, VPos};
 
 fn font() -> &'static FontRef<'static> {
     static FONT: OnceLock<FontRef<'static>> = OnceLock::new();
@@ -12,28 +13,10 @@ fn font() -> &'static FontRef<'static> {
     })
 }
 
-/// Width and height of `text` set at `size_px` (the line height: ascent + descent), pixels.
-pub fn text_size(text: &str, size_px: f64) -> (u32, u32) {
+/// The glyphs of `text` set at `size_px`, each with the x of its origin, and the line's width.
+fn layout(text: &str, size_px: f64) -> (Vec<(ab_glyph::GlyphId, f32)>, f32) {
     let scaled = font().as_scaled(PxScale::from(size_px as f32));
-    let mut width = 0.0f32;
-    let mut previous = None;
-    for c in text.chars() {
-        let id = scaled.glyph_id(c);
-        if let Some(p) = previous {
-            width += scaled.kern(p, id);
-        }
-        width += scaled.h_advance(id);
-        previous = Some(id);
-    }
-    (width.ceil() as u32, (scaled.ascent() - scaled.descent()).ceil() as u32)
-}
-
-/// Calls `plot(x, y, coverage)` for every pixel of `text` set at `size_px` with the top-left
-/// corner of its line box at the origin; coverage in (0, 1].
-pub fn rasterize(text: &str, size_px: f64, mut plot: impl FnMut(i32, i32, f32)) {
-    let font = font();
-    let scale = PxScale::from(size_px as f32);
-    let scaled = font.as_scaled(scale);
+    let mut glyphs = Vec::with_capacity(text.len());
     let mut x = 0.0f32;
     let mut previous = None;
     for c in text.chars() {
@@ -41,10 +24,46 @@ pub fn rasterize(text: &str, size_px: f64, mut plot: impl FnMut(i32, i32, f32)) 
         if let Some(p) = previous {
             x += scaled.kern(p, id);
         }
-        let glyph = id.with_scale_and_position(scale, point(x, scaled.ascent()));
+        glyphs.push((id, x));
         x += scaled.h_advance(id);
         previous = Some(id);
-        if let Some(outline) = font.outline_glyph(glyph) {
+    }
+    (glyphs, x)
+}
+
+/// Width and height of `text` set at `size_px` (the line height: ascent + descent), pixels.
+pub fn text_size(text: &str, size_px: f64) -> (u32, u32) {
+    let scaled = font().as_scaled(PxScale::from(size_px as f32));
+    let (_, width) = layout(text, size_px);
+    (width.ceil() as u32, (scaled.ascent() - scaled.descent()).ceil() as u32)
+}
+
+/// Where the top-left corner of `text`'s line box goes relative to its anchor point, when the
+/// anchor is at (`h`, `v`) of the box, pixels.
+pub fn anchor_offset(text: &str, size_px: f64, h: HPos, v: VPos) -> (i32, i32) {
+    let (w, ht) = text_size(text, size_px);
+    let (w, ht) = (w as i32, ht as i32);
+    let dx = match h {
+        HPos::Left => 0,
+        HPos::Center => -w / 2,
+        HPos::Right => -w,
+    };
+    let dy = match v {
+        VPos::Top => 0,
+        VPos::Center => -ht / 2,
+        VPos::Bottom => -ht,
+    };
+    (dx, dy)
+}
+
+/// Calls `plot(x, y, coverage)` for every pixel of `text` set at `size_px` with the top-left
+/// corner of its line box at the origin; coverage in (0, 1].
+pub fn rasterize(text: &str, size_px: f64, mut plot: impl FnMut(i32, i32, f32)) {
+    let font = font();
+    let scale = PxScale::from(size_px as f32);
+    let ascent = font.as_scaled(scale).ascent();
+    for (id, x) in layout(text, size_px).0 {
+        if let Some(outline) = font.outline_glyph(id.with_scale_and_position(scale, point(x, ascent))) {
             let bounds = outline.px_bounds();
             outline.draw(|gx, gy, coverage| {
                 if coverage > 0.0 {

@@ -102,17 +102,8 @@ impl Figure {
 
     /// Draws `text` at `size_px` with its anchor point (`h`, `v` of its line box) at (x, y).
     pub fn text(&mut self, (x, y): (i64, i64), text: &str, size_px: f64, (h, v): (HPos, VPos), colour: [u8; 3]) {
-        let (w, ht) = font::text_size(text, size_px);
-        let dx = match h {
-            HPos::Left => 0,
-            HPos::Center => -i64::from(w) / 2,
-            HPos::Right => -i64::from(w),
-        };
-        let dy = match v {
-            VPos::Top => 0,
-            VPos::Center => -i64::from(ht) / 2,
-            VPos::Bottom => -i64::from(ht),
-        };
+        let (dx, dy) = font::anchor_offset(text, size_px, h, v);
+        let (dx, dy) = (i64::from(dx), i64::from(dy));
         font::rasterize(text, size_px, |px, py, coverage| {
             self.blend(x + dx + i64::from(px), y + dy + i64::from(py), colour, f64::from(coverage));
         });
