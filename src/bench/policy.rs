@@ -216,10 +216,11 @@ fn time_covsim_calls(policy: &Policy, n: usize, calls: usize) -> f64 {
     let t = vec![50.0; n];
     let g = vec![0.0; n * policy.config.geometry_dim];
     let hist = vec![0.0; n * TOKEN_DIM];
-    policy.denoiser.forward(&x, &t, &g, &hist);
+    let local = vec![0.0; n * 3 * policy.config.local_points];
+    policy.denoiser.forward(&x, &t, &g, &hist, &local);
     let started = Instant::now();
     for _ in 0..calls {
-        std::hint::black_box(policy.denoiser.forward(&x, &t, &g, &hist));
+        std::hint::black_box(policy.denoiser.forward(&x, &t, &g, &hist, &local));
     }
     ms_since(started, calls)
 }
@@ -254,8 +255,9 @@ fn time_candle_steps(net: &network::Denoiser, policy: &Policy, batch: &NoisedBat
         let t = Tensor::from_slice(&batch.steps, chunks, &dev).map_err(ctx("t"))?;
         let hist = Tensor::from_slice(&batch.history, (chunks, TOKEN_DIM), &dev).map_err(ctx("history"))?;
         let target = Tensor::from_slice(&batch.clean, (chunks, TOKEN_DIM, h), &dev).map_err(ctx("target"))?;
+        let local = local_tensor(&batch.local, chunks, policy.config.local_points).map_err(ctx("local"))?;
         let loss = net
-            .forward(&x, &t, &g, &hist)
+            .forward(&x, &t, &g, &hist, local.as_ref())
             .and_then(|o| (o - target)?.sqr()?.mean_all())
             .map_err(ctx("forward"))?;
         std::hint::black_box(loss.backward().map_err(ctx("backward"))?);
@@ -272,12 +274,19 @@ fn time_candle_calls(net: &network::Denoiser, policy: &Policy, n: usize, calls: 
     let t = Tensor::full(50f32, n, &dev).map_err(PolicyError::candle("steps"))?;
     let g = Tensor::zeros((n, policy.config.geometry_dim), DType::F32, &dev).map_err(PolicyError::candle("geometry"))?;
     let hist = Tensor::zeros((n, TOKEN_DIM), DType::F32, &dev).map_err(PolicyError::candle("history"))?;
-    net.forward(&x, &t, &g, &hist).map_err(PolicyError::candle("warm-up"))?;
+    let local = local_tensor(&vec![0.0; n * 3 * policy.config.local_points], n, policy.config.local_points)
+        .map_err(PolicyError::candle("local"))?;
+    net.forward(&x, &t, &g, &hist, local.as_ref()).map_err(PolicyError::candle("warm-up"))?;
     let started = Instant::now();
     for _ in 0..calls {
-        std::hint::black_box(net.forward(&x, &t, &g, &hist).map_err(PolicyError::candle("call"))?);
+        std::hint::black_box(net.forward(&x, &t, &g, &hist, local.as_ref()).map_err(PolicyError::candle("call"))?);
     }
     Ok(ms_since(started, calls))
+}
+
+/// Local patches (rows, points, 3) as a tensor; none without local geometry.
+fn local_tensor(local: &[f32], rows: usize, points: usize) -> candle_core::Result<Option<Tensor>> {
+    (points > 0).then(|| Tensor::from_slice(local, (rows, points, 3), &Device::Cpu)).transpose()
 }
 
 /// Writes the shared batch, with covsim's output on it, for the PyTorch replica.
@@ -290,7 +299,7 @@ fn write_batch_file(policy: &Policy, batch: &NoisedBatch, path: &Path) -> Result
         .iter()
         .flat_map(|&p| parts_geometry[p as usize * gd..(p as usize + 1) * gd].iter().copied())
         .collect();
-    let output = policy.denoiser.forward(&batch.noisy, &batch.steps, &geometry, &batch.history);
+    let output = policy.denoiser.forward(&batch.noisy, &batch.steps, &geometry, &batch.history, &batch.local);
     let target = batch.as_training(policy.config.prediction).target;
     let loss = output.iter().zip(target).map(|(o, t)| f64::from(o - t).powi(2)).sum::<f64>() / output.len() as f64;
     let dev = Device::Cpu;

@@ -52,6 +52,20 @@ pub struct TrainArgs {
     /// Train without the history condition (the "no traj" ablation).
     #[arg(long)]
     no_history: bool,
+    /// Width of the global geometry embedding.
+    #[arg(long, default_value_t = PolicyConfig::default().geometry_dim)]
+    geometry_dim: usize,
+    /// Cloud points nearest the last generated pose that a local PointNet encodes for every
+    /// chunk (0: none, the paper's design).
+    #[arg(long, default_value_t = 0)]
+    local_points: usize,
+    /// Standard deviation of Gaussian noise on the history tokens in training (min-max mapped
+    /// units, tokens span [-1, 1]; 0: none).
+    #[arg(long, default_value_t = 0.0)]
+    history_noise: f64,
+    /// Chunk positions relative to the last generated pose instead of absolute.
+    #[arg(long)]
+    relative_tokens: bool,
     /// At most this many training parts per category.
     #[arg(long)]
     limit_per_category: Option<usize>,
@@ -72,8 +86,15 @@ pub fn run(a: &TrainArgs) -> anyhow::Result<()> {
         unet_widths: a.unet_widths.clone(),
         prediction: a.prediction,
         use_history: !a.no_history,
+        geometry_dim: a.geometry_dim,
+        local_points: a.local_points,
+        relative_tokens: a.relative_tokens,
         ..Default::default()
     };
+    config.validate().map_err(|e| anyhow::anyhow!("covsim train: {e}"))?;
+    if !(a.history_noise.is_finite() && a.history_noise >= 0.0) {
+        anyhow::bail!("covsim train: --history-noise {} must be a standard deviation ≥ 0", a.history_noise);
+    }
     let options = TrainOptions {
         steps: a.steps,
         parts_per_batch: a.parts_per_batch,
@@ -81,6 +102,7 @@ pub fn run(a: &TrainArgs) -> anyhow::Result<()> {
         learning_rate: a.lr,
         seed: a.seed,
         checkpoint_every: a.checkpoint_every,
+        history_noise: a.history_noise,
         ..Default::default()
     };
     let parts = load_parts(
@@ -103,7 +125,13 @@ pub fn run(a: &TrainArgs) -> anyhow::Result<()> {
         ProgressStyle::with_template("{bar:30} {pos}/{len} steps, loss {msg} [{elapsed} < {eta}]")
             .expect("a valid template"),
     );
-    let validation = a.validate.as_deref().map(ValidationSet::load).transpose()?;
+    // A model of some categories is validated on those.
+    let validation = a
+        .validate
+        .as_deref()
+        .map(ValidationSet::load)
+        .transpose()?
+        .map(|set| if categories.is_empty() { set } else { set.of_categories(categories) });
     // Training CPU: this process's, less the validation's, on top of the curve's last point
     // (or, for a run resumed without a curve, its earlier wall time at this run's CPU/wall ratio).
     let resumed_wall_s = covsim::policy::train::loss_history(&a.out).last().map_or(0.0, |p| p.wall_s);

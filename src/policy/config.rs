@@ -36,6 +36,28 @@ pub struct PolicyConfig {
     pub prediction: Prediction,
     /// Resampling spacing of paths, normalised units.
     pub spacing: f64,
+    /// Cloud points nearest the last generated pose that a second, local PointNet encodes for
+    /// every chunk (0: no local geometry, the paper's design). See `policy::local_geometry`.
+    #[serde(default)]
+    pub local_points: usize,
+    /// Widths of the local PointNet's layers.
+    #[serde(default = "default_local_widths")]
+    pub local_widths: Vec<usize>,
+    /// Local geometry embedding.
+    #[serde(default = "default_local_dim")]
+    pub local_dim: usize,
+    /// Chunk positions relative to the last pose of the history instead of absolute
+    /// (`tokens::relative_to_history`); the history itself stays absolute.
+    #[serde(default)]
+    pub relative_tokens: bool,
+}
+
+fn default_local_widths() -> Vec<usize> {
+    vec![32, 64]
+}
+
+fn default_local_dim() -> usize {
+    32
 }
 
 /// Largest layer width a config may ask for: the shipped one uses 256, and a width of this size
@@ -69,6 +91,18 @@ impl PolicyConfig {
         }
         for &w in &self.pointnet_widths {
             width("pointnet_widths entry", w)?;
+        }
+        if self.local_points > 0 {
+            if self.local_points > self.points {
+                return Err(format!("local_points {} must be at most points {}", self.local_points, self.points));
+            }
+            if self.local_widths.is_empty() || self.local_widths.len() > 16 {
+                return Err(format!("local_widths must have 1 to 16 entries, has {}", self.local_widths.len()));
+            }
+            for &w in &self.local_widths {
+                width("local_widths entry", w)?;
+            }
+            width("local_dim", self.local_dim)?;
         }
         for (key, v) in [
             ("geometry_dim", self.geometry_dim),
@@ -135,6 +169,10 @@ impl Default for PolicyConfig {
             diffusion_steps: 100,
             prediction: Prediction::Epsilon,
             spacing: 0.05,
+            local_points: 0,
+            local_widths: default_local_widths(),
+            local_dim: default_local_dim(),
+            relative_tokens: false,
         }
     }
 }
@@ -146,7 +184,7 @@ mod tests {
     #[test]
     fn the_default_is_valid_and_each_bad_setting_is_named() {
         assert_eq!(PolicyConfig::default().validate(), Ok(()));
-        let bad: [(&str, fn(&mut PolicyConfig)); 9] = [
+        let bad: [(&str, fn(&mut PolicyConfig)); 11] = [
             ("pointnet_widths", |c| c.pointnet_widths = vec![64, 1 << 40]),
             ("unet_widths", |c| c.unet_widths.clear()),
             ("divisible by groups", |c| c.unet_widths = vec![30, 64]),
@@ -156,6 +194,11 @@ mod tests {
             ("points", |c| c.points = 0),
             ("diffusion_steps", |c| c.diffusion_steps = 0),
             ("spacing", |c| c.spacing = f64::NAN),
+            ("local_points", |c| c.local_points = 5000),
+            ("local_dim", |c| {
+                c.local_points = 64;
+                c.local_dim = 0
+            }),
         ];
         for (key, spoil) in bad {
             let mut c = PolicyConfig::default();
@@ -163,5 +206,17 @@ mod tests {
             let e = c.validate().unwrap_err();
             assert!(e.contains(key), "{key}: {e}");
         }
+    }
+
+    /// A config.json written before local geometry existed reads as the paper's design.
+    #[test]
+    fn an_older_config_has_no_local_geometry() {
+        let mut json = serde_json::to_value(PolicyConfig::default()).unwrap();
+        for key in ["local_points", "local_widths", "local_dim", "relative_tokens"] {
+            json.as_object_mut().unwrap().remove(key);
+        }
+        let config: PolicyConfig = serde_json::from_value(json).unwrap();
+        assert_eq!(config, PolicyConfig::default());
+        assert_eq!(config.local_points, 0);
     }
 }

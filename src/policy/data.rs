@@ -8,7 +8,8 @@ use indicatif::{ParallelProgressIterator, ProgressBar, ProgressStyle};
 use rand::Rng;
 use rayon::prelude::*;
 
-use super::tokens::{TOKEN_DIM, Token, TokenNormalizer, path_tokens};
+use super::local_geometry::{append_local_patch, history_position};
+use super::tokens::{TOKEN_DIM, Token, TokenNormalizer, path_tokens, relative_to_history};
 use crate::dataset::Category;
 use crate::dataset::layout::{CategoryDir, DatasetError, open_dataset};
 use crate::geometry::{Normalization, ScaleSource};
@@ -164,44 +165,77 @@ pub struct Batch {
     pub parts: usize,
     /// For every chunk, the index of its part in the batch.
     pub part_of_chunk: Vec<u32>,
-    /// (chunks, 28) flattened: the token before the chunk, zeros at the start of a path.
+    /// (chunks, 28) flattened: the token before the chunk (with the history noise), zeros at
+    /// the start of a path.
     pub history: Vec<f32>,
+    /// (chunks, local points, 3) flattened: the local patch around each history (empty without
+    /// local geometry).
+    pub local: Vec<f32>,
     /// (chunks, 28, H) flattened: the chunk's tokens, channels first; past the end of the path
     /// the last token repeats.
     pub target: Vec<f32>,
 }
 
-/// Draws `parts_per_batch` parts and `chunks_per_part` chunks of `chunk_tokens` tokens from each.
-pub fn draw_batch(
-    parts: &[PolicyPart],
-    normalizer: &TokenNormalizer,
-    parts_per_batch: usize,
-    chunks_per_part: usize,
-    chunk_tokens: usize,
-    rng: &mut impl Rng,
-) -> Batch {
+/// What a batch holds and how its histories are drawn.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BatchShape {
+    /// Parts drawn.
+    pub parts_per_batch: usize,
+    /// Chunks drawn from each part.
+    pub chunks_per_part: usize,
+    /// Tokens per chunk.
+    pub chunk_tokens: usize,
+    /// Standard deviation of the Gaussian noise added to each history token that is not a
+    /// path's start (min-max mapped units; 0: none, and no random numbers drawn for it).
+    pub history_noise: f64,
+    /// Points of each chunk's local patch (0: none).
+    pub local_points: usize,
+    /// Targets relative to the history's last pose (`tokens::relative_to_history`).
+    pub relative_tokens: bool,
+}
+
+/// Draws `shape.parts_per_batch` parts and `shape.chunks_per_part` chunks of
+/// `shape.chunk_tokens` tokens from each.
+pub fn draw_batch(parts: &[PolicyPart], normalizer: &TokenNormalizer, shape: &BatchShape, rng: &mut impl Rng) -> Batch {
     let n_points = parts[0].points.len();
+    let chunk_tokens = shape.chunk_tokens;
     let mut batch = Batch {
-        points: Vec::with_capacity(parts_per_batch * n_points * 3),
-        parts: parts_per_batch,
+        points: Vec::with_capacity(shape.parts_per_batch * n_points * 3),
+        parts: shape.parts_per_batch,
         part_of_chunk: Vec::new(),
         history: Vec::new(),
+        local: Vec::new(),
         target: Vec::new(),
     };
-    for p in 0..parts_per_batch {
+    for p in 0..shape.parts_per_batch {
         let part = &parts[rng.random_range(0..parts.len())];
         batch.points.extend(part.points.iter().flatten());
         let n = part.tokens.len();
-        for _ in 0..chunks_per_part {
+        for _ in 0..shape.chunks_per_part {
             let start = rng.random_range(0..n);
             batch.part_of_chunk.push(p as u32);
-            if start == 0 {
-                batch.history.extend([0.0; TOKEN_DIM]);
-            } else {
-                batch.history.extend(normalizer.normalize(&part.tokens[start - 1]));
+            let mut history = [0.0; TOKEN_DIM];
+            if start > 0 {
+                history = normalizer.normalize(&part.tokens[start - 1]);
+                if shape.history_noise > 0.0 {
+                    for v in &mut history {
+                        *v += (shape.history_noise * f64::from(super::train::normal(rng))) as f32;
+                    }
+                }
+            }
+            batch.history.extend(history);
+            if shape.local_points > 0 {
+                let centre = history_position(normalizer, &history);
+                append_local_patch(&part.points, centre, shape.local_points, &mut batch.local);
             }
             let tokens: Vec<Token> = (0..chunk_tokens)
-                .map(|k| normalizer.normalize(&part.tokens[(start + k).min(n - 1)]))
+                .map(|k| {
+                    let mut token = normalizer.normalize(&part.tokens[(start + k).min(n - 1)]);
+                    if shape.relative_tokens {
+                        relative_to_history(&mut token, &history);
+                    }
+                    token
+                })
                 .collect();
             for c in 0..TOKEN_DIM {
                 batch.target.extend(tokens.iter().map(|t| t[c]));

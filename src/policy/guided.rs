@@ -7,6 +7,7 @@
 
 use nalgebra::Point3;
 
+use super::local_geometry::local_patches;
 use super::sample::{denoise_chunk, noise};
 use super::tokens::{POSE_DIM, POSES_PER_TOKEN, STROKE_BREAK, TOKEN_DIM, Token, reaches_end};
 use super::{PlanOptions, Policy, PolicyError};
@@ -119,11 +120,12 @@ pub fn plan_tokens_guided(
         let rows: Vec<(usize, usize)> = active.iter().flat_map(|&i| (0..c).map(move |k| (i, k))).collect();
         let geometry: Vec<f32> = rows.iter().flat_map(|&(i, _)| geometry_all[i * gd..(i + 1) * gd].iter().copied()).collect();
         let hist: Vec<f32> = rows.iter().flat_map(|&(i, _)| history[i]).collect();
+        let local = local_patches(&policy.normalizer, rows.iter().map(|&(i, _)| (clouds[i].as_slice(), &history[i])), config.local_points);
         let x: Vec<f32> = rows
             .iter()
             .flat_map(|&(i, k)| noise(i, chunk, options.seed ^ (k as u64).wrapping_mul(0xD1B5_4A32_D192_ED03), TOKEN_DIM * h))
             .collect();
-        let values = denoise_chunk(policy, &geometry, &hist, x, rows.len(), options.ddim_steps);
+        let values = denoise_chunk(policy, &geometry, &hist, &local, x, rows.len(), options.ddim_steps);
         // Token `t` of batch row `row`, normalised (min-max) space.
         let normalised_token = |row: usize, t: usize| -> Token {
             let mut token = [0.0; TOKEN_DIM];

@@ -7,6 +7,7 @@ pub mod config;
 pub mod data;
 pub mod denoiser;
 pub mod guided;
+pub mod local_geometry;
 pub mod model;
 pub mod network;
 pub mod optim;

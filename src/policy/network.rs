@@ -340,6 +340,7 @@ impl ConditionalUnet1d {
 pub struct Denoiser {
     geometry: PointNetEncoder,
     history: Option<HistoryEncoder>,
+    local: Option<PointNetEncoder>,
     step: StepEmbedding,
     unet: ConditionalUnet1d,
 }
@@ -348,11 +349,17 @@ impl Denoiser {
     /// Builds the network from `config`, its variables under `vb`.
     pub fn new(config: &PolicyConfig, vb: VarBuilder) -> Result<Self> {
         let history_dim = if config.use_history { config.history_dim } else { 0 };
-        let cond_dim = config.geometry_dim + history_dim + config.step_embed_dim;
+        let local_dim = if config.local_points > 0 { config.local_dim } else { 0 };
+        let cond_dim = config.geometry_dim + history_dim + config.step_embed_dim + local_dim;
         Ok(Self {
             geometry: PointNetEncoder::new(&config.pointnet_widths, config.geometry_dim, vb.pp("geometry"))?,
             history: if config.use_history {
                 Some(HistoryEncoder::new(config, vb.pp("history"))?)
+            } else {
+                None
+            },
+            local: if config.local_points > 0 {
+                Some(PointNetEncoder::new(&config.local_widths, config.local_dim, vb.pp("local_geometry"))?)
             } else {
                 None
             },
@@ -368,11 +375,16 @@ impl Denoiser {
     }
 
     /// The network output for noisy chunks `x` (B, 28, H) at diffusion steps `steps` (B,), with
-    /// geometry embeddings (B, geometry_dim) and history tokens (B, 28).
-    pub fn forward(&self, x: &Tensor, steps: &Tensor, geometry: &Tensor, history: &Tensor) -> Result<Tensor> {
+    /// geometry embeddings (B, geometry_dim), history tokens (B, 28) and, for a network with local
+    /// geometry, local patches (B, local points, 3).
+    pub fn forward(&self, x: &Tensor, steps: &Tensor, geometry: &Tensor, history: &Tensor, local: Option<&Tensor>) -> Result<Tensor> {
         let mut parts = vec![self.step.forward(&steps.to_dtype(DType::F32)?)?, geometry.clone()];
         if let Some(h) = &self.history {
             parts.push(h.forward(history)?);
+        }
+        if let Some(encoder) = &self.local {
+            let patches = local.ok_or_else(|| candle_core::Error::Msg("this network needs local patches".into()))?;
+            parts.push(encoder.forward(patches)?);
         }
         let cond = Tensor::cat(&parts, 1)?;
         self.unet.forward(x, &cond)

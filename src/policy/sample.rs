@@ -6,9 +6,10 @@
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
+use super::local_geometry::local_patches;
 use super::model::{Policy, PolicyError};
 use super::schedule::ddim_update;
-use super::tokens::{TOKEN_DIM, Token, reaches_end};
+use super::tokens::{TOKEN_DIM, Token, absolute_from_history, reaches_end};
 
 /// Options of [`plan_tokens`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -54,14 +55,14 @@ pub(crate) fn noise(part: usize, chunk: usize, seed: u64, len: usize) -> Vec<f32
 }
 
 /// One chunk denoised for each of `b` batch rows from their initial noise `x` ([b, 28, H]),
-/// geometry embeddings and histories: the rows' H tokens each, row-major, normalised (min-max)
-/// space.
-pub(crate) fn denoise_chunk(policy: &Policy, geometry: &[f32], hist: &[f32], mut x: Vec<f32>, b: usize, ddim_steps: usize) -> Vec<f32> {
+/// geometry embeddings, histories and local patches: the rows' H tokens each, row-major,
+/// normalised (min-max) space.
+pub(crate) fn denoise_chunk(policy: &Policy, geometry: &[f32], hist: &[f32], local: &[f32], mut x: Vec<f32>, b: usize, ddim_steps: usize) -> Vec<f32> {
     let (config, h) = (&policy.config, policy.config.chunk_tokens);
     let timesteps = policy.schedule.ddim_timesteps(ddim_steps);
     for (k, &t) in timesteps.iter().enumerate() {
         let steps = vec![t as f32; b];
-        let output = policy.denoiser.forward(&x, &steps, geometry, hist);
+        let output = policy.denoiser.forward(&x, &steps, geometry, hist, local);
         let prev = timesteps.get(k + 1).map_or(-1, |&p| p as isize);
         ddim_update(
             config.prediction,
@@ -72,13 +73,20 @@ pub(crate) fn denoise_chunk(policy: &Policy, geometry: &[f32], hist: &[f32], mut
         );
     }
     // (b, 28, H) → per row, H tokens.
-    (0..b * h)
+    let mut tokens: Vec<f32> = (0..b * h)
         .flat_map(|row| {
             let (j, k) = (row / h, row % h);
             let x = &x;
             (0..TOKEN_DIM).map(move |c| x[(j * TOKEN_DIM + c) * h + k])
         })
-        .collect()
+        .collect();
+    if config.relative_tokens {
+        for (row, token) in tokens.chunks_mut(TOKEN_DIM).enumerate() {
+            let j = row / h;
+            absolute_from_history(token, &hist[j * TOKEN_DIM..(j + 1) * TOKEN_DIM]);
+        }
+    }
+    tokens
 }
 
 /// Plans every cloud (normalised, `config.points` points each); returns each part's tokens
@@ -112,11 +120,12 @@ pub fn plan_tokens(
         let b = active.len();
         let geometry: Vec<f32> = active.iter().flat_map(|&i| geometry_all[i * gd..(i + 1) * gd].iter().copied()).collect();
         let hist: Vec<f32> = active.iter().flat_map(|&i| history[i]).collect();
+        let local = local_patches(&policy.normalizer, active.iter().map(|&i| (clouds[i].as_slice(), &history[i])), config.local_points);
         let x: Vec<f32> = active
             .iter()
             .flat_map(|&i| noise(i, chunk, options.seed, TOKEN_DIM * h))
             .collect();
-        let values = denoise_chunk(policy, &geometry, &hist, x, b, options.ddim_steps);
+        let values = denoise_chunk(policy, &geometry, &hist, &local, x, b, options.ddim_steps);
         let mut still = Vec::new();
         for (j, &i) in active.iter().enumerate() {
             let mut done = false;
@@ -176,7 +185,7 @@ mod tests {
             for (i, &t) in timesteps.iter().enumerate() {
                 let xt = Tensor::from_slice(&x, (1, TOKEN_DIM, h), &dev).unwrap();
                 let steps = Tensor::full(t as f32, 1, &dev).unwrap();
-                let o: Vec<f32> = net.forward(&xt, &steps, &g, &hist).unwrap().flatten_all().unwrap().to_vec1().unwrap();
+                let o: Vec<f32> = net.forward(&xt, &steps, &g, &hist, None).unwrap().flatten_all().unwrap().to_vec1().unwrap();
                 let prev = timesteps.get(i + 1).map_or(-1, |&p| p as isize);
                 let (a, p) = (policy.schedule.alpha_bar(t as isize), policy.schedule.alpha_bar(prev));
                 ddim_update(policy.config.prediction, &mut x, &o, a, p);

@@ -102,6 +102,31 @@ pub fn reaches_end(token: &Token) -> bool {
     (0..POSES_PER_TOKEN).any(|k| f64::from(token[k * POSE_DIM + POSE_DIM - 1]) >= END_PROGRESS)
 }
 
+/// The positions of every pose of `token` made relative to the last pose of `history`, both in
+/// the min-max mapped space: (p − h) / 2, which stays in [−1, 1] as the denoiser's clipped
+/// estimate requires. Done channel by channel in the mapped space, so
+/// [`absolute_from_history`] undoes it exactly whatever the channels' ranges.
+pub fn relative_to_history(token: &mut [f32], history: &[f32]) {
+    let at = (POSES_PER_TOKEN - 1) * POSE_DIM;
+    for k in 0..POSES_PER_TOKEN {
+        for c in 0..3 {
+            let v = &mut token[k * POSE_DIM + c];
+            *v = 0.5 * (*v - history[at + c]);
+        }
+    }
+}
+
+/// The inverse of [`relative_to_history`]: 2·r + h.
+pub fn absolute_from_history(token: &mut [f32], history: &[f32]) {
+    let at = (POSES_PER_TOKEN - 1) * POSE_DIM;
+    for k in 0..POSES_PER_TOKEN {
+        for c in 0..3 {
+            let v = &mut token[k * POSE_DIM + c];
+            *v = 2.0 * *v + history[at + c];
+        }
+    }
+}
+
 /// Per-channel min-max map of tokens to [−1, 1], fitted on the training tokens and saved with
 /// the model.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -164,6 +189,24 @@ mod tests {
         }
         let n = points.len();
         Trajectory::new(points, Some(vec![-Vector3::z(); n]), strokes).unwrap()
+    }
+
+    #[test]
+    fn relative_tokens_are_undone_stay_in_range_and_move_positions_only() {
+        let history: Token = std::array::from_fn(|i| 1.0 - i as f32 * 0.05);
+        let token: Token = std::array::from_fn(|i| -1.0 + i as f32 * 0.05);
+        let mut relative = token;
+        relative_to_history(&mut relative, &history);
+        for k in 0..POSES_PER_TOKEN {
+            for c in 0..POSE_DIM {
+                let i = k * POSE_DIM + c;
+                let want = if c < 3 { 0.5 * (token[i] - history[21 + c]) } else { token[i] };
+                assert!((relative[i] - want).abs() < 1e-6, "channel {i}");
+                assert!(relative[i].abs() <= 1.0, "channel {i} leaves [-1, 1]");
+            }
+        }
+        absolute_from_history(&mut relative, &history);
+        assert!(relative.iter().zip(&token).all(|(a, b)| (a - b).abs() < 1e-6));
     }
 
     #[test]

@@ -15,7 +15,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::config::PolicyConfig;
-use super::data::{PolicyPart, draw_batch};
+use super::data::{BatchShape, PolicyPart, draw_batch};
 use super::model::{PolicyError, PolicyMeta, read_json, write_json};
 use super::denoiser::{Gradients, Network, PhaseTimes, TrainingBatch};
 use super::optim::{AdamW, ema_update};
@@ -41,6 +41,10 @@ pub struct TrainOptions {
     pub seed: u64,
     /// Steps between checkpoints.
     pub checkpoint_every: usize,
+    /// Gaussian noise on the history tokens, against the drift of a history the policy
+    /// generated itself (min-max mapped units; 0: none).
+    #[serde(default)]
+    pub history_noise: f64,
 }
 
 impl Default for TrainOptions {
@@ -55,6 +59,7 @@ impl Default for TrainOptions {
             ema_decay: 0.999,
             seed: 0,
             checkpoint_every: 100,
+            history_noise: 0.0,
         }
     }
 }
@@ -114,6 +119,8 @@ pub struct NoisedBatch {
     pub part_of_chunk: Vec<u32>,
     /// History tokens (chunks, 28).
     pub history: Vec<f32>,
+    /// Local patches (chunks, local points, 3); empty without local geometry.
+    pub local: Vec<f32>,
     /// Clean chunks x₀ (chunks, 28, H).
     pub clean: Vec<f32>,
     /// The noise ε, same shape.
@@ -135,7 +142,15 @@ impl NoisedBatch {
         rng: &mut impl Rng,
     ) -> Self {
         let h = config.chunk_tokens;
-        let batch = draw_batch(parts, normalizer, options.parts_per_batch, options.chunks_per_part, h, rng);
+        let shape = BatchShape {
+            parts_per_batch: options.parts_per_batch,
+            chunks_per_part: options.chunks_per_part,
+            chunk_tokens: h,
+            history_noise: options.history_noise,
+            local_points: config.local_points,
+            relative_tokens: config.relative_tokens,
+        };
+        let batch = draw_batch(parts, normalizer, &shape, rng);
         let chunks = batch.part_of_chunk.len();
         let steps: Vec<usize> = (0..chunks).map(|_| rng.random_range(0..schedule.steps())).collect();
         let noise: Vec<f32> = (0..chunks * TOKEN_DIM * h).map(|_| normal(rng)).collect();
@@ -151,6 +166,7 @@ impl NoisedBatch {
             parts: batch.parts,
             part_of_chunk: batch.part_of_chunk,
             history: batch.history,
+            local: batch.local,
             clean: batch.target,
             noise,
             steps: steps.iter().map(|&s| s as f32).collect(),
@@ -165,6 +181,7 @@ impl NoisedBatch {
             parts: self.parts,
             part_of_chunk: &self.part_of_chunk,
             history: &self.history,
+            local: &self.local,
             noisy: &self.noisy,
             steps: &self.steps,
             target: match prediction {
@@ -326,7 +343,7 @@ pub fn train_with_checkpoints(
     let mut wall_before = 0.0;
     if checkpoint.is_file() && state_path.is_file() {
         let state: TrainState = read_json(&state_path)?;
-        if state.config == *config && state.options.seed == options.seed {
+        if state.config == *config && state.options.seed == options.seed && state.options.history_noise == options.history_noise {
             let saved = candle_core::safetensors::load(&checkpoint, &candle_core::Device::Cpu)
                 .map_err(PolicyError::candle(checkpoint.display().to_string()))?;
             let restore = |prefix: &str| {
@@ -473,21 +490,46 @@ mod tests {
 
     #[test]
     fn overfitting_one_part_drives_the_loss_down() {
-        let dir = tempfile::tempdir().unwrap();
-        let parts = vec![zigzag_part(24)];
-        let options = TrainOptions {
-            steps: 600,
-            parts_per_batch: 2,
-            chunks_per_part: 8,
-            learning_rate: 3e-3,
-            checkpoint_every: 300,
-            ..Default::default()
-        };
         let config = PolicyConfig {
             prediction: Prediction::Sample,
             ..tiny_config()
         };
-        let report = train(&parts, &config, &options, dir.path(), |_, _| {}).unwrap();
+        overfit_one_part(&config, 0.0, 600);
+    }
+
+    /// Local geometry, relative tokens and history noise on: the planner feeds the network the
+    /// patches it was trained on and maps relative chunks back, so the path is still the
+    /// demonstration. Relative chunks carry each chunk's error into the next one, so this
+    /// needs more steps: measured largest deviation 0.33 after 600 steps (relative alone), 0.06
+    /// after 2000 (all on).
+    #[test]
+    fn overfitting_with_every_conditioning_option_on_still_plans_the_demonstration() {
+        let config = PolicyConfig {
+            prediction: Prediction::Sample,
+            local_points: 8,
+            local_widths: vec![8, 16],
+            local_dim: 8,
+            relative_tokens: true,
+            ..tiny_config()
+        };
+        overfit_one_part(&config, 0.02, 2000);
+    }
+
+    /// Trains `steps` steps on one zig-zag part; the loss falls 20-fold and the plan (own
+    /// stopping rule) is the demonstration to 0.1 and ±2 tokens.
+    fn overfit_one_part(config: &PolicyConfig, history_noise: f64, steps: usize) {
+        let dir = tempfile::tempdir().unwrap();
+        let parts = vec![zigzag_part(24)];
+        let options = TrainOptions {
+            steps,
+            parts_per_batch: 2,
+            chunks_per_part: 8,
+            learning_rate: 3e-3,
+            checkpoint_every: steps / 2,
+            history_noise,
+            ..Default::default()
+        };
+        let report = train(&parts, config, &options, dir.path(), |_, _| {}).unwrap();
         eprintln!("loss {} → {}", report.first_loss, report.last_loss);
         // Measured: 0.2 → 5e-4 over 600 steps (sample prediction learns a single part fast).
         assert!(
@@ -574,7 +616,7 @@ mod tests {
         assert_eq!(geometry.len(), 3 * 16);
         let t = [0f32, 50.0, 99.0];
         let h = vec![0.0; 3 * TOKEN_DIM];
-        assert_eq!(policy.denoiser.forward(&x, &t, &geometry, &h).len(), 3 * TOKEN_DIM * 8);
+        assert_eq!(policy.denoiser.forward(&x, &t, &geometry, &h, &[]).len(), 3 * TOKEN_DIM * 8);
         let plan = |seed| {
             crate::policy::plan_tokens(
                 &policy,

@@ -58,6 +58,12 @@ impl ValidationSet {
         }
         Ok(Self { parts })
     }
+
+    /// The parts of `categories` only (a model of some categories is validated on those).
+    pub fn of_categories(mut self, categories: &[Category]) -> Self {
+        self.parts.retain(|p| categories.contains(&p.category));
+        self
+    }
 }
 
 /// The means over one category's validation parts.
@@ -206,15 +212,20 @@ mod tests {
 
     #[test]
     fn the_process_cpu_time_grows_with_work() {
+        // Work until the clock has counted 0.2 s of CPU: on a loaded machine that takes longer
+        // than 0.2 s of wall time, so the bound is on the wall time (a clock that never moves).
         let before = process_cpu_s().expect("Linux");
         let mut x = 0u64;
         let started = std::time::Instant::now();
-        while started.elapsed().as_secs_f64() < 0.3 {
-            x = x.wrapping_mul(6364136223846793005).wrapping_add(1);
+        let mut after = before;
+        while after - before < 0.2 && started.elapsed().as_secs_f64() < 30.0 {
+            for _ in 0..100_000 {
+                x = x.wrapping_mul(6364136223846793005).wrapping_add(1);
+            }
+            after = process_cpu_s().unwrap();
         }
         std::hint::black_box(x);
-        let after = process_cpu_s().unwrap();
-        assert!(after - before >= 0.2, "{before} → {after}");
+        assert!(after - before >= 0.2, "{before} → {after} in {:.1} s of wall time", started.elapsed().as_secs_f64());
     }
 
     #[test]

@@ -43,8 +43,11 @@ pub struct Network {
     history: Option<HistoryMlp>,
     step: StepEmbedding,
     unet: Unet,
+    /// The local PointNet and the points of its patches (`policy::local_geometry`).
+    local: Option<(PointNet, usize)>,
     layout: ParamLayout,
     geometry_dim: usize,
+    local_dim: usize,
     /// Chunks must be a multiple of this many tokens (2^(levels − 1)).
     time_multiple: usize,
 }
@@ -59,6 +62,8 @@ pub struct TrainingBatch<'a> {
     pub part_of_chunk: &'a [u32],
     /// History tokens [chunks, 28].
     pub history: &'a [f32],
+    /// Local patches [chunks, local points, 3]; empty without local geometry.
+    pub local: &'a [f32],
     /// Noised chunks (chunks, 28, H).
     pub noisy: &'a [f32],
     /// The diffusion step of each chunk.
@@ -91,15 +96,22 @@ impl Network {
             .use_history
             .then(|| HistoryMlp::new(&mut root.pp("history"), config.history_hidden, config.history_dim));
         let step = StepEmbedding::new(&mut root.pp("step"), config.step_embed_dim);
-        let cond_dim = config.step_embed_dim + config.geometry_dim + history.as_ref().map_or(0, HistoryMlp::dim);
+        let local = (config.local_points > 0).then(|| {
+            let net = PointNet::new(&mut root.pp("local_geometry"), &config.local_widths, config.local_dim);
+            (net, config.local_points)
+        });
+        let local_dim = if local.is_some() { config.local_dim } else { 0 };
+        let cond_dim = config.step_embed_dim + config.geometry_dim + history.as_ref().map_or(0, HistoryMlp::dim) + local_dim;
         let unet = Unet::new(&mut root.pp("unet"), config, cond_dim);
         Self {
             geometry,
             history,
             step,
             unet,
+            local,
             layout,
             geometry_dim: config.geometry_dim,
+            local_dim,
             time_multiple: config.time_multiple(),
         }
     }
@@ -123,52 +135,66 @@ impl Network {
         .concat()
     }
 
-    /// The condition [batch, step ‖ geometry ‖ history] and the caches of its encoders.
-    fn condition(
-        &self,
-        params: &[f32],
-        steps: &[f32],
-        geometry: &[f32],
-        history: &[f32],
-    ) -> (Vec<f32>, condition::StepCache, Option<condition::HistoryCache>) {
-        let (step, step_cache) = self.step.forward(params, steps);
-        let hist = self.history.as_ref().map(|h| h.forward(params, history));
-        let batch = steps.len();
+    /// Points of each local patch (0: no local geometry).
+    pub fn local_points(&self) -> usize {
+        self.local.as_ref().map_or(0, |(_, k)| *k)
+    }
+
+    /// The condition [batch, step ‖ geometry ‖ history ‖ local] and the caches of its encoders.
+    fn condition(&self, params: &[f32], rows: &ShardRows) -> (Vec<f32>, ConditionCache) {
+        let (step, step_cache) = self.step.forward(params, rows.steps);
+        let hist = self.history.as_ref().map(|h| h.forward(params, rows.history));
+        let batch = rows.steps.len();
+        let local = self.local.as_ref().map(|(net, _)| net.forward(params, rows.local, batch));
         let mut cond = Vec::new();
         for b in 0..batch {
             cond.extend_from_slice(&step[b * self.step.dim()..(b + 1) * self.step.dim()]);
-            cond.extend_from_slice(&geometry[b * self.geometry_dim..(b + 1) * self.geometry_dim]);
+            cond.extend_from_slice(&rows.geometry[b * self.geometry_dim..(b + 1) * self.geometry_dim]);
             if let (Some(h), Some((out, _))) = (&self.history, &hist) {
                 cond.extend_from_slice(&out[b * h.dim()..(b + 1) * h.dim()]);
             }
+            if let Some((out, _)) = &local {
+                cond.extend_from_slice(&out[b * self.local_dim..(b + 1) * self.local_dim]);
+            }
         }
-        (cond, step_cache, hist.map(|(_, c)| c))
+        let cache = ConditionCache {
+            step: step_cache,
+            history: hist.map(|(_, c)| c),
+            local: local.map(|(_, c)| c),
+        };
+        (cond, cache)
     }
 
     /// The output of one shard, channels last [batch, H, 28], and what its backward needs.
-    fn forward_shard(&self, params: &[f32], x: &[f32], steps: &[f32], geometry: &[f32], history: &[f32]) -> (Vec<f32>, ShardCache) {
-        let batch = steps.len();
-        let time = x.len() / (batch * TOKEN_DIM);
-        let (cond, step, history) = self.condition(params, steps, geometry, history);
-        let rows = transpose_last(x, TOKEN_DIM, time);
-        let (y, unet) = self.unet.forward(params, &rows, &cond, batch, time);
-        (y, ShardCache { step, history, unet })
+    fn forward_shard(&self, params: &[f32], rows: &ShardRows) -> (Vec<f32>, ShardCache) {
+        let batch = rows.steps.len();
+        let time = rows.x.len() / (batch * TOKEN_DIM);
+        let (cond, condition) = self.condition(params, rows);
+        let tokens = transpose_last(rows.x, TOKEN_DIM, time);
+        let (y, unet) = self.unet.forward(params, &tokens, &cond, batch, time);
+        (y, ShardCache { condition, unet })
     }
 
     /// The network output (B, 28, H) for noisy chunks `x` (B, 28, H) at diffusion steps
-    /// `steps` (B), with geometry embeddings (B, geometry_dim) and history tokens (B, 28).
-    pub fn forward(&self, params: &[f32], x: &[f32], steps: &[f32], geometry: &[f32], history: &[f32]) -> Vec<f32> {
+    /// `steps` (B), with geometry embeddings (B, geometry_dim), history tokens (B, 28) and local
+    /// patches (B, local points, 3; empty without local geometry).
+    pub fn forward(&self, params: &[f32], x: &[f32], steps: &[f32], geometry: &[f32], history: &[f32], local: &[f32]) -> Vec<f32> {
         let batch = steps.len();
         let time = x.len() / (batch.max(1) * TOKEN_DIM);
         assert!(time.is_multiple_of(self.time_multiple), "chunks of {time} tokens: need a multiple of {}", self.time_multiple);
+        let per_local = 3 * self.local_points();
+        assert_eq!(local.len(), batch * per_local, "one local patch per row");
         let (per_x, gd) = (TOKEN_DIM * time, self.geometry_dim);
         parallel::map_ranges(&parallel::inference_shards(batch), |r| {
             let (y, _) = self.forward_shard(
                 params,
-                &x[r.start * per_x..r.end * per_x],
-                &steps[r.clone()],
-                &geometry[r.start * gd..r.end * gd],
-                &history[r.start * TOKEN_DIM..r.end * TOKEN_DIM],
+                &ShardRows {
+                    x: &x[r.start * per_x..r.end * per_x],
+                    steps: &steps[r.clone()],
+                    geometry: &geometry[r.start * gd..r.end * gd],
+                    history: &history[r.start * TOKEN_DIM..r.end * TOKEN_DIM],
+                    local: &local[r.start * per_local..r.end * per_local],
+                },
             );
             transpose_last(&y, time, TOKEN_DIM)
         })
@@ -193,6 +219,8 @@ impl Network {
         assert!(time.is_multiple_of(self.time_multiple), "chunks of {time} tokens: need a multiple of {}", self.time_multiple);
         assert_eq!(grads.sum.len(), self.layout.len(), "gradient buffers of this network");
         let (gd, per_x) = (self.geometry_dim, TOKEN_DIM * time);
+        let per_local = 3 * self.local_points();
+        assert_eq!(batch.local.len(), chunks * per_local, "one local patch per chunk");
         let per_part = batch.points.len() / batch.parts.max(1);
         let part_shards = parallel::ranges(batch.parts, parallel::TRAINING_SHARDS);
         let encoded = parallel::map_ranges(&part_shards, |r| {
@@ -214,10 +242,13 @@ impl Network {
                     .collect();
                 let (y, cache) = self.forward_shard(
                     params,
-                    &batch.noisy[r.start * per_x..r.end * per_x],
-                    &batch.steps[r.clone()],
-                    &geometry,
-                    &batch.history[r.start * TOKEN_DIM..r.end * TOKEN_DIM],
+                    &ShardRows {
+                        x: &batch.noisy[r.start * per_x..r.end * per_x],
+                        steps: &batch.steps[r.clone()],
+                        geometry: &geometry,
+                        history: &batch.history[r.start * TOKEN_DIM..r.end * TOKEN_DIM],
+                        local: &batch.local[r.start * per_local..r.end * per_local],
+                    },
                 );
                 let target = transpose_last(&batch.target[r.start * per_x..r.end * per_x], TOKEN_DIM, time);
                 let mut loss = 0.0f64;
@@ -276,11 +307,17 @@ impl Network {
         let batch = cache.unet.batch();
         let cond_dim = d_cond.len() / batch.max(1);
         let (sd, gd) = (self.step.dim(), self.geometry_dim);
+        let hd = self.history.as_ref().map_or(0, HistoryMlp::dim);
+        let condition = &cache.condition;
         let d_step: Vec<f32> = d_cond.chunks(cond_dim).flat_map(|c| c[..sd].iter().copied()).collect();
-        self.step.backward(params, grad, &cache.step, &d_step);
-        if let (Some(h), Some(hc)) = (&self.history, &cache.history) {
-            let d_hist: Vec<f32> = d_cond.chunks(cond_dim).flat_map(|c| c[sd + gd..].iter().copied()).collect();
+        self.step.backward(params, grad, &condition.step, &d_step);
+        if let (Some(h), Some(hc)) = (&self.history, &condition.history) {
+            let d_hist: Vec<f32> = d_cond.chunks(cond_dim).flat_map(|c| c[sd + gd..sd + gd + hd].iter().copied()).collect();
             h.backward(params, grad, hc, &d_hist);
+        }
+        if let (Some((net, _)), Some(lc)) = (&self.local, &condition.local) {
+            let d_local: Vec<f32> = d_cond.chunks(cond_dim).flat_map(|c| c[sd + gd + hd..].iter().copied()).collect();
+            net.backward(params, grad, lc, &d_local);
         }
         d_cond.chunks(cond_dim).flat_map(|c| c[sd..sd + gd].iter().copied()).collect()
     }
@@ -334,10 +371,25 @@ impl PhaseTimes {
     }
 }
 
-/// What the backward of one chunk shard needs.
-struct ShardCache {
+/// One shard's rows of the network's inputs (see [`Network::forward`]).
+struct ShardRows<'a> {
+    x: &'a [f32],
+    steps: &'a [f32],
+    geometry: &'a [f32],
+    history: &'a [f32],
+    local: &'a [f32],
+}
+
+/// What the backward of the condition encoders needs.
+struct ConditionCache {
     step: condition::StepCache,
     history: Option<condition::HistoryCache>,
+    local: Option<pointnet::PointNetCache>,
+}
+
+/// What the backward of one chunk shard needs.
+struct ShardCache {
+    condition: ConditionCache,
     unet: unet::UnetCache,
 }
 
@@ -370,7 +422,7 @@ impl Denoiser {
     }
 
     /// See [`Network::forward`].
-    pub fn forward(&self, x: &[f32], steps: &[f32], geometry: &[f32], history: &[f32]) -> Vec<f32> {
-        self.network.forward(&self.params, x, steps, geometry, history)
+    pub fn forward(&self, x: &[f32], steps: &[f32], geometry: &[f32], history: &[f32], local: &[f32]) -> Vec<f32> {
+        self.network.forward(&self.params, x, steps, geometry, history, local)
     }
 }

@@ -63,6 +63,7 @@ fn check_against_candle(config: &PolicyConfig, parts: usize, points: usize, chun
     let cloud = random(parts * points * 3, &mut rng);
     let part_of_chunk: Vec<u32> = (0..chunks).map(|c| (c / chunks_per_part) as u32).collect();
     let history = random(chunks * TOKEN_DIM, &mut rng);
+    let local = random(chunks * config.local_points * 3, &mut rng);
     let noisy = random(chunks * TOKEN_DIM * h, &mut rng);
     let target = random(chunks * TOKEN_DIM * h, &mut rng);
     let steps: Vec<f32> = (0..chunks).map(|_| rng.random_range(0..100) as f32).collect();
@@ -71,6 +72,7 @@ fn check_against_candle(config: &PolicyConfig, parts: usize, points: usize, chun
         parts,
         part_of_chunk: &part_of_chunk,
         history: &history,
+        local: &local,
         noisy: &noisy,
         steps: &steps,
         target: &target,
@@ -85,7 +87,8 @@ fn check_against_candle(config: &PolicyConfig, parts: usize, points: usize, chun
     let x = Tensor::from_slice(&noisy, (chunks, TOKEN_DIM, h), &dev).unwrap();
     let t = Tensor::from_slice(&steps, chunks, &dev).unwrap();
     let hist = Tensor::from_slice(&history, (chunks, TOKEN_DIM), &dev).unwrap();
-    let out = reference.forward(&x, &t, &g, &hist).unwrap();
+    let local_tensor = (config.local_points > 0).then(|| Tensor::from_slice(&local, (chunks, config.local_points, 3), &dev).unwrap());
+    let out = reference.forward(&x, &t, &g, &hist, local_tensor.as_ref()).unwrap();
     let want_loss = (&out - Tensor::from_slice(&target, (chunks, TOKEN_DIM, h), &dev).unwrap())
         .unwrap()
         .sqr()
@@ -101,7 +104,7 @@ fn check_against_candle(config: &PolicyConfig, parts: usize, points: usize, chun
         .iter()
         .flat_map(|&p| geometry[p as usize * config.geometry_dim..][..config.geometry_dim].to_vec())
         .collect();
-    let ours = net.forward(&params, &noisy, &steps, &geometry, &history);
+    let ours = net.forward(&params, &noisy, &steps, &geometry, &history, &local);
     let theirs: Vec<f32> = out.flatten_all().unwrap().to_vec1().unwrap();
     let scale = max_abs(&theirs);
     let worst = ours.iter().zip(&theirs).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
@@ -133,6 +136,18 @@ fn loss_output_and_gradients_match_candle_autograd() {
 #[test]
 fn without_history_the_gradients_match_candle_too() {
     check_against_candle(&tiny_config(false), 2, 48, 3);
+}
+
+/// The local PointNet (`policy::local_geometry`) and its place at the end of the condition.
+#[test]
+fn with_local_geometry_the_gradients_match_candle_too() {
+    let config = PolicyConfig {
+        local_points: 12,
+        local_widths: vec![8, 16],
+        local_dim: 8,
+        ..tiny_config(true)
+    };
+    check_against_candle(&config, 2, 48, 3);
 }
 
 #[test]
