@@ -1,6 +1,7 @@
 //! Command-line interface: clap definitions and one module per subcommand.
 
 mod bench;
+mod compare_runs;
 mod dataset;
 mod eval;
 mod execute;
@@ -76,6 +77,9 @@ enum Command {
     TrainBaseline(train_baseline::TrainBaselineArgs),
     /// A model on a validation dataset (the validation curve's figures), plain or guided.
     Validate(validate::ValidateArgs),
+    /// Training runs side by side on their validation curves at an equal budget (CPU-hours and
+    /// steps): runs.md, runs.json, runs.png.
+    CompareRuns(compare_runs::CompareRunsArgs),
     /// Run a regression suite (parts × path sources × seeds), resumable, optionally sharded,
     /// compared with a baseline.
     Suite(suite::SuiteArgs),
@@ -105,6 +109,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Plan(args) => plan::run(&args),
         Command::TrainBaseline(args) => train_baseline::run(&args),
         Command::Validate(args) => validate::run(&args),
+        Command::CompareRuns(args) => compare_runs::run(&args),
         Command::Suite(args) => suite::run(&args),
         Command::SuiteMerge(args) => suite::run_merge(&args),
         Command::PaperTables(args) => paper_tables::run(&args),

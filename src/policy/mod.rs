@@ -12,6 +12,7 @@ pub mod model;
 pub mod network;
 pub mod optim;
 pub mod planner;
+pub mod run_comparison;
 pub mod sample;
 pub mod schedule;
 pub mod tokens;

@@ -7,6 +7,7 @@ pub mod figure;
 pub mod paper_tables;
 pub mod program_csv;
 pub mod rrd;
+pub mod runs_png;
 pub mod table;
 pub mod thickness_png;
 
