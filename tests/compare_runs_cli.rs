@@ -63,7 +63,7 @@ fn runs_are_compared_at_an_equal_budget() {
     // The budget is where the shorter run ends: 300 CPU-s and 1500 steps.
     assert!(md.contains("At 0.083 training CPU-hours"), "{md}");
     assert!(md.contains("At 1500 steps"), "{md}");
-    let rows: Vec<&str> = md.lines().filter(|l| l.starts_with("| base") || l.starts_with("| local")).collect();
+    let rows: Vec<&str> = md.lines().filter(|l| l.contains("/base |") || l.contains("/local |")).collect();
     // At 300 CPU-s: baseline 90 / 80 (mean 85), the variant 95 / 85 (mean 90, Δ +5).
     assert!(rows[0].contains("| 90.00 | 80.00 | 85.00 | +0.00 |"), "{}", rows[0]);
     assert!(rows[1].contains("local_points = 64") && rows[1].contains("| 95.00 | 85.00 | 90.00 | +5.00 |"), "{}", rows[1]);

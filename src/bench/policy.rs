@@ -352,6 +352,12 @@ fn run_torch(python: &Path, options: &PolicyBenchOptions, batch_file: &Path, thr
 /// Runs the benchmark; `progress` hears what is being timed.
 pub fn run(options: &PolicyBenchOptions, progress: impl Fn(&str) + Sync) -> Result<PolicyBenchReport, PolicyError> {
     let policy = Policy::load(&options.model)?;
+    if options.torch_python.is_some() && policy.config.local_points > 0 {
+        return Err(PolicyError::File {
+            path: options.model.join("config.json"),
+            message: "the PyTorch replica (tools/torch-reference/) has no local geometry encoder: bench this model without --torch".into(),
+        });
+    }
     let generated = bench_parts(&policy);
     let parts: Vec<PolicyPart> = generated.iter().map(|(_, _, p)| p.clone()).collect();
     let train_options = TrainOptions {

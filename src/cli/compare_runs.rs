@@ -5,7 +5,7 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 
 use clap::Args;
-use covsim::policy::run_comparison::{BudgetAxis, CategoryAtBudget, TrainingRun, at_budget};
+use covsim::policy::run_comparison::{BudgetAxis, CategoryAtBudget, TrainingRun, at_budget, mean_over};
 use serde::Serialize;
 
 #[derive(Debug, Args)]
@@ -49,13 +49,13 @@ struct Comparison {
 }
 
 /// Mean overlap coverage over the `categories` among `rows`.
-fn mean_coverage(rows: &[CategoryAtBudget], categories: &[String]) -> f64 {
-    let kept: Vec<f64> = rows.iter().filter(|c| categories.contains(&c.category)).map(|c| c.overlap_coverage).collect();
-    kept.iter().sum::<f64>() / kept.len().max(1) as f64
+fn mean_coverage(rows: &[CategoryAtBudget], categories: &[String]) -> Option<f64> {
+    mean_over(rows.iter().map(|c| (c.category.as_str(), c.overlap_coverage)), categories)
 }
 
-fn run_name(dir: &std::path::Path) -> String {
-    dir.file_name().map_or_else(|| dir.display().to_string(), |n| n.to_string_lossy().into_owned())
+/// "—" for a missing value.
+fn or_dash(v: Option<f64>, format: impl Fn(f64) -> String) -> String {
+    v.map_or_else(|| "—".to_string(), format)
 }
 
 pub fn run(a: &CompareRunsArgs) -> anyhow::Result<()> {
@@ -65,7 +65,13 @@ pub fn run(a: &CompareRunsArgs) -> anyhow::Result<()> {
     let budget_cpu_s = a.cpu_h.map_or(shortest_cpu, |h| h * 3600.0);
     let budget_steps = a.steps.unwrap_or(shortest_steps);
     if !(budget_cpu_s.is_finite() && budget_cpu_s > 0.0) {
-        anyhow::bail!("covsim compare-runs: --cpu-h must be a positive number of hours");
+        match a.cpu_h {
+            Some(h) => anyhow::bail!("covsim compare-runs: --cpu-h {h} must be a positive number of hours"),
+            None => anyhow::bail!("covsim compare-runs: a run's curve ends at 0 CPU-seconds (no CPU clock?): give --cpu-h"),
+        }
+    }
+    if let Some(h) = a.plot_cpu_h.filter(|h| !(h.is_finite() && *h > 0.0)) {
+        anyhow::bail!("covsim compare-runs: --plot-cpu-h {h} must be a positive number of hours");
     }
     let baseline = &runs[0];
     let rows: Vec<RunRow> = runs
@@ -117,7 +123,7 @@ pub fn run(a: &CompareRunsArgs) -> anyhow::Result<()> {
         writeln!(md, "|---|---|---|---|{}---|---|---|", "---|".repeat(categories.len()))?;
         for row in &rows {
             let differences = if row.differences.is_empty() { "—".to_string() } else { row.differences.join(", ") };
-            write!(md, "| {} | {} | {} | {:.3} |", run_name(std::path::Path::new(&row.run)), differences, row.steps, row.cpu_s_per_step)?;
+            write!(md, "| {} | {} | {} | {:.3} |", row.run, differences, row.steps, row.cpu_s_per_step)?;
             match pick(row) {
                 Some(values) => {
                     for c in &categories {
@@ -127,9 +133,16 @@ pub fn run(a: &CompareRunsArgs) -> anyhow::Result<()> {
                         }
                     }
                     let mean = mean_coverage(values, &row.trained_on);
-                    let delta = base.map_or("—".to_string(), |b| format!("{:+.2}", 100.0 * (mean - mean_coverage(b, &row.trained_on))));
-                    let median = values.iter().map(|v| v.surface_median_mm).sum::<f64>() / values.len().max(1) as f64;
-                    writeln!(md, " {:.2} | {delta} | {median:.1} |", 100.0 * mean)?;
+                    let base_mean = base.and_then(|b| mean_coverage(b, &row.trained_on));
+                    let delta = mean.zip(base_mean).map(|(m, b)| m - b);
+                    let median = mean_over(values.iter().map(|c| (c.category.as_str(), c.surface_median_mm)), &row.trained_on);
+                    writeln!(
+                        md,
+                        " {} | {} | {} |",
+                        or_dash(mean, |m| format!("{:.2}", 100.0 * m)),
+                        or_dash(delta, |d| format!("{:+.2}", 100.0 * d)),
+                        or_dash(median, |m| format!("{m:.1}"))
+                    )?;
                 }
                 None => writeln!(md, "{} not reached ({budget}) | | |", " |".repeat(categories.len()))?,
             }
@@ -140,6 +153,15 @@ pub fn run(a: &CompareRunsArgs) -> anyhow::Result<()> {
         md,
         "The mean is over the categories a run was trained on, and Δ is against the baseline's mean over the same categories. CPU-seconds per step vary with the machine's load beside a run, so between variants of the same cost the step budget is the fairer one."
     )?;
+    let labels: Vec<String> = rows
+        .iter()
+        .enumerate()
+        .map(|(i, r)| {
+            let d = &r.differences;
+            let what = if i == 0 { "baseline".to_string() } else if d.is_empty() { "same settings".to_string() } else { d.join(", ") };
+            format!("{}: {what}", r.run)
+        })
+        .collect();
     std::fs::create_dir_all(&a.out)?;
     covsim::atomic_write::write_atomically(&a.out.join("runs.md"), |w| w.write_all(md.as_bytes()))?;
     covsim::atomic_write::write_json_atomically(
@@ -151,15 +173,6 @@ pub fn run(a: &CompareRunsArgs) -> anyhow::Result<()> {
             runs: rows,
         },
     )?;
-    let labels: Vec<String> = runs
-        .iter()
-        .enumerate()
-        .map(|(i, r)| {
-            let d = r.differences(baseline);
-            let what = if i == 0 { "baseline".to_string() } else if d.is_empty() { "same settings".to_string() } else { d.join(", ") };
-            format!("{}: {what}", run_name(&r.dir))
-        })
-        .collect();
     covsim::report::runs_png::write_runs_png(
         &a.out.join("runs.png"),
         &runs,

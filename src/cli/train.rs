@@ -132,6 +132,11 @@ pub fn run(a: &TrainArgs) -> anyhow::Result<()> {
         .map(ValidationSet::load)
         .transpose()?
         .map(|set| if categories.is_empty() { set } else { set.of_categories(categories) });
+    if let (Some(set), Some(dir)) = (&validation, &a.validate)
+        && set.parts.is_empty()
+    {
+        anyhow::bail!("covsim train: {} has no validation parts of the categories trained on", dir.display());
+    }
     // Training CPU: this process's, less the validation's, on top of the curve's last point
     // (or, for a run resumed without a curve, its earlier wall time at this run's CPU/wall ratio).
     let resumed_wall_s = covsim::policy::train::loss_history(&a.out).last().map_or(0.0, |p| p.wall_s);

@@ -39,7 +39,13 @@ pub struct ValidateArgs {
 
 pub fn run(a: &ValidateArgs) -> anyhow::Result<()> {
     let policy = Policy::load(&a.model)?;
-    let set = ValidationSet::load(&a.data)?;
+    // A model of some categories is validated on those, as its training curve was.
+    let categories: Vec<covsim::dataset::Category> =
+        policy.meta.categories.iter().filter_map(|c| covsim::dataset::Category::from_name(c)).collect();
+    let set = ValidationSet::load(&a.data)?.of_categories(&categories);
+    if set.parts.is_empty() {
+        anyhow::bail!("covsim validate: {} has no parts of the model's categories ({})", a.data.display(), policy.meta.categories.join(", "));
+    }
     let guided = a.guided.map(|candidates| GuidedOptions {
         candidates,
         stall_chunks: a.stall_chunks,

@@ -92,6 +92,9 @@ impl PolicyConfig {
         for &w in &self.pointnet_widths {
             width("pointnet_widths entry", w)?;
         }
+        if self.relative_tokens && !self.use_history {
+            return Err("relative_tokens needs the history (use_history): chunks are generated relative to the last pose".into());
+        }
         if self.local_points > 0 {
             if self.local_points > self.points {
                 return Err(format!("local_points {} must be at most points {}", self.local_points, self.points));
@@ -184,7 +187,7 @@ mod tests {
     #[test]
     fn the_default_is_valid_and_each_bad_setting_is_named() {
         assert_eq!(PolicyConfig::default().validate(), Ok(()));
-        let bad: [(&str, fn(&mut PolicyConfig)); 11] = [
+        let bad: [(&str, fn(&mut PolicyConfig)); 12] = [
             ("pointnet_widths", |c| c.pointnet_widths = vec![64, 1 << 40]),
             ("unet_widths", |c| c.unet_widths.clear()),
             ("divisible by groups", |c| c.unet_widths = vec![30, 64]),
@@ -195,6 +198,10 @@ mod tests {
             ("diffusion_steps", |c| c.diffusion_steps = 0),
             ("spacing", |c| c.spacing = f64::NAN),
             ("local_points", |c| c.local_points = 5000),
+            ("relative_tokens needs the history", |c| {
+                c.relative_tokens = true;
+                c.use_history = false
+            }),
             ("local_dim", |c| {
                 c.local_points = 64;
                 c.local_dim = 0

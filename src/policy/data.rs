@@ -244,3 +244,61 @@ pub fn draw_batch(parts: &[PolicyPart], normalizer: &TokenNormalizer, shape: &Ba
     }
     batch
 }
+
+#[cfg(test)]
+mod tests {
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    use super::*;
+    use crate::policy::tokens::absolute_from_history;
+    use crate::policy::train::tests::zigzag_part;
+
+    fn shape(relative_tokens: bool, local_points: usize, history_noise: f64) -> BatchShape {
+        BatchShape {
+            parts_per_batch: 2,
+            chunks_per_part: 5,
+            chunk_tokens: 4,
+            history_noise,
+            local_points,
+            relative_tokens,
+        }
+    }
+
+    /// Relative targets mapped back with their batch's history are the absolute targets of the
+    /// same draw; local patches are k points per chunk; a path's start keeps its zero history.
+    #[test]
+    fn relative_targets_local_patches_and_history_noise_are_what_planning_undoes() {
+        let parts = vec![zigzag_part(12)];
+        let normalizer = TokenNormalizer::fit(parts.iter().flat_map(|p| &p.tokens));
+        let draw = |s: &BatchShape| draw_batch(&parts, &normalizer, s, &mut ChaCha8Rng::seed_from_u64(7));
+        let (absolute, relative) = (draw(&shape(false, 0, 0.0)), draw(&shape(true, 6, 0.0)));
+        assert_eq!(absolute.history, relative.history);
+        assert!(absolute.local.is_empty());
+        assert_eq!(relative.local.len(), 10 * 6 * 3);
+        let h = 4;
+        for chunk in 0..10 {
+            let history = &relative.history[chunk * TOKEN_DIM..(chunk + 1) * TOKEN_DIM];
+            for k in 0..h {
+                let token = |b: &Batch| -> Vec<f32> { (0..TOKEN_DIM).map(|c| b.target[(chunk * TOKEN_DIM + c) * h + k]).collect() };
+                let mut back = token(&relative);
+                absolute_from_history(&mut back, history);
+                let want = token(&absolute);
+                assert!(back.iter().zip(&want).all(|(a, b)| (a - b).abs() < 1e-6), "chunk {chunk} token {k}");
+            }
+        }
+        // Without noise every history is the zero start or a token of the path; with noise no
+        // history but the start's is.
+        let clean: Vec<Token> = parts[0].tokens.iter().map(|t| normalizer.normalize(t)).collect();
+        let on_path = |b: &Batch| -> Vec<bool> {
+            b.history
+                .chunks(TOKEN_DIM)
+                .filter(|row| row.iter().any(|&v| v != 0.0))
+                .map(|row| clean.iter().any(|t| t.as_slice() == row))
+                .collect()
+        };
+        assert!(on_path(&absolute).iter().all(|&x| x));
+        let noisy = on_path(&draw(&shape(false, 0, 0.1)));
+        assert!(!noisy.is_empty() && noisy.iter().all(|&x| !x), "{noisy:?}");
+    }
+}

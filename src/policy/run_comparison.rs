@@ -13,7 +13,7 @@ use serde::Serialize;
 
 use super::config::PolicyConfig;
 use super::model::{PolicyError, PolicyMeta, read_json};
-use super::train::TrainOptions;
+use super::train::{TrainOptions, read_train_options};
 use super::validation::{CategoryValidation, CurvePoint, read_curve};
 
 /// One training run: its settings and its validation curve.
@@ -31,18 +31,12 @@ pub struct TrainingRun {
     pub curve: Vec<CurvePoint>,
 }
 
-/// What `train_state.json` holds that a comparison reads.
-#[derive(serde::Deserialize)]
-struct SavedState {
-    options: TrainOptions,
-}
-
 impl TrainingRun {
     /// The run in `dir`: config.json, train_state.json, meta.json and a validation curve with at
     /// least one point.
     pub fn load(dir: &Path) -> Result<Self, PolicyError> {
         let config: PolicyConfig = read_json(&dir.join("config.json"))?;
-        let state: SavedState = read_json(&dir.join("train_state.json"))?;
+        let options = read_train_options(dir)?;
         let meta: PolicyMeta = read_json(&dir.join("meta.json"))?;
         let curve = read_curve(dir);
         if curve.is_empty() {
@@ -54,7 +48,7 @@ impl TrainingRun {
         Ok(Self {
             dir: dir.into(),
             config,
-            options: state.options,
+            options,
             categories: meta.categories,
             curve,
         })
@@ -98,6 +92,13 @@ impl TrainingRun {
         }
         out
     }
+}
+
+/// The mean of the values (category, value) whose category is one of `categories`; `None` when
+/// none is.
+pub fn mean_over<'a>(values: impl IntoIterator<Item = (&'a str, f64)>, categories: &[String]) -> Option<f64> {
+    let kept: Vec<f64> = values.into_iter().filter(|(c, _)| categories.iter().any(|k| k == c)).map(|(_, v)| v).collect();
+    (!kept.is_empty()).then(|| kept.iter().sum::<f64>() / kept.len() as f64)
 }
 
 /// Which axis a budget is on.
@@ -210,6 +211,14 @@ mod tests {
         assert_eq!(at(BudgetAxis::CpuSeconds, 50.0), None);
         let median = at_budget(&r, BudgetAxis::CpuSeconds, 200.0).unwrap()[0].surface_median_mm;
         assert!((median - 30.0).abs() < 1e-9, "{median}");
+    }
+
+    #[test]
+    fn the_mean_is_over_the_named_categories_and_absent_without_them() {
+        let values = [("windows", 1.0), ("shelves", 0.5), ("cuboids", 0.0)];
+        let names = |n: &[&str]| n.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+        assert_eq!(mean_over(values, &names(&["windows", "shelves"])), Some(0.75));
+        assert_eq!(mean_over(values, &names(&["containers"])), None);
     }
 
     #[test]

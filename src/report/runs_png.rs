@@ -8,7 +8,7 @@ use plotters::prelude::*;
 
 use super::bar_chart::series_colour;
 use super::figure::{Figure, HPos, INK, PngError, VPos, draw_error};
-use crate::policy::run_comparison::TrainingRun;
+use crate::policy::run_comparison::{TrainingRun, mean_over};
 use crate::policy::validation::CurvePoint;
 
 /// Size of one panel, pixels.
@@ -19,13 +19,11 @@ const LEGEND_ROW_PX: u32 = 22;
 /// Overlap coverage in % of `category` at `point`, or for `None` the mean over the categories
 /// the run was `trained` on (as the table of `covsim compare-runs` gives it).
 fn coverage(point: &CurvePoint, category: Option<&str>, trained: &[String]) -> Option<f64> {
-    let values: Vec<f64> = point
-        .categories
-        .iter()
-        .filter(|c| category.map_or(trained.contains(&c.category), |name| c.category == name))
-        .map(|c| 100.0 * c.overlap_coverage)
-        .collect();
-    (!values.is_empty()).then(|| values.iter().sum::<f64>() / values.len() as f64)
+    let values = point.categories.iter().map(|c| (c.category.as_str(), 100.0 * c.overlap_coverage));
+    match category {
+        Some(name) => mean_over(values, &[name.to_string()]),
+        None => mean_over(values, trained),
+    }
 }
 
 /// Draws the runs' curves (each run labelled by `labels`) up to `x_max_cpu_s`, the budget

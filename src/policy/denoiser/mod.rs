@@ -1,7 +1,7 @@
 //! The denoiser of 3D-CovDiffusion, forward and backward written out by hand over one flat
 //! parameter buffer: a PointNet geometry encoder, a history MLP, a sinusoidal diffusion-step
 //! embedding, and a 1-D temporal U-Net whose every residual block is modulated by FiLM from
-//! the condition [step, geometry, history].
+//! the condition [step, geometry, history, local geometry (when configured)].
 //!
 //! Why not candle's autograd: at the shipped batch a candle training step spent most of its
 //! time outside matrix products (per-element broadcast sums, zero-filled gradient

@@ -343,24 +343,33 @@ pub fn train_with_checkpoints(
     let mut wall_before = 0.0;
     if checkpoint.is_file() && state_path.is_file() {
         let state: TrainState = read_json(&state_path)?;
-        if state.config == *config && state.options.seed == options.seed && state.options.history_noise == options.history_noise {
-            let saved = candle_core::safetensors::load(&checkpoint, &candle_core::Device::Cpu)
-                .map_err(PolicyError::candle(checkpoint.display().to_string()))?;
-            let restore = |prefix: &str| {
-                layout.from_tensors(&saved, prefix).map_err(|e| PolicyError::File {
-                    path: checkpoint.clone(),
-                    message: e.to_string(),
-                })
-            };
-            run.params = restore("model.")?;
-            run.ema = restore("ema.")?;
-            run.adam.m = restore("adam_m.")?;
-            run.adam.v = restore("adam_v.")?;
-            run.adam.step = state.step;
-            start = state.step;
-            wall_before = state.wall_s;
-            eprintln!("resuming {} at step {start}", out.display());
+        let changed = settings_changed(&state, config, options);
+        if !changed.is_empty() {
+            // Starting afresh would overwrite the run's checkpoint and curve.
+            return Err(PolicyError::File {
+                path: state_path.clone(),
+                message: format!(
+                    "holds a run with other settings ({}): resume it with its own settings, or train into another --out",
+                    changed.join(", ")
+                ),
+            });
         }
+        let saved = candle_core::safetensors::load(&checkpoint, &candle_core::Device::Cpu)
+            .map_err(PolicyError::candle(checkpoint.display().to_string()))?;
+        let restore = |prefix: &str| {
+            layout.from_tensors(&saved, prefix).map_err(|e| PolicyError::File {
+                path: checkpoint.clone(),
+                message: e.to_string(),
+            })
+        };
+        run.params = restore("model.")?;
+        run.ema = restore("ema.")?;
+        run.adam.m = restore("adam_m.")?;
+        run.adam.v = restore("adam_v.")?;
+        run.adam.step = state.step;
+        start = state.step;
+        wall_before = state.wall_s;
+        eprintln!("resuming {} at step {start}", out.display());
     }
     let loss_csv = out.join("loss.csv");
     let mut history = read_loss_csv(&loss_csv, start);
@@ -434,201 +443,39 @@ pub fn train_with_checkpoints(
     })
 }
 
+/// The settings a resumed run must share with its checkpoint, as `key: saved → asked` for each
+/// that differs: the network and diffusion config, the seed and the history noise (the batches
+/// depend on them). The length, learning rate and checkpoint interval may change.
+fn settings_changed(state: &TrainState, config: &PolicyConfig, options: &TrainOptions) -> Vec<String> {
+    let mut changed = Vec::new();
+    if let (Ok(serde_json::Value::Object(saved)), Ok(serde_json::Value::Object(asked))) =
+        (serde_json::to_value(&state.config), serde_json::to_value(config))
+    {
+        for (key, value) in &asked {
+            if saved.get(key) != Some(value) {
+                changed.push(format!("{key}: {} → {value}", saved.get(key).map_or("none".to_string(), |v| v.to_string())));
+            }
+        }
+    }
+    if state.options.seed != options.seed {
+        changed.push(format!("seed: {} → {}", state.options.seed, options.seed));
+    }
+    if state.options.history_noise != options.history_noise {
+        changed.push(format!("history_noise: {} → {}", state.options.history_noise, options.history_noise));
+    }
+    changed
+}
+
+/// The optimisation settings of the run in `out` (its `train_state.json`).
+pub fn read_train_options(out: &Path) -> Result<TrainOptions, PolicyError> {
+    let state: TrainState = read_json(&out.join("train_state.json"))?;
+    Ok(state.options)
+}
+
 /// The loss history of a run folder (`loss.csv`).
 pub fn loss_history(out: &Path) -> Vec<LossPoint> {
     read_loss_csv(&out.join("loss.csv"), usize::MAX)
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::dataset::Category;
-    use crate::geometry::Normalization;
-    use crate::policy::tokens::{POSES_PER_TOKEN, POSE_DIM, Token};
-
-    /// A small config that trains in seconds.
-    pub(crate) fn tiny_config() -> PolicyConfig {
-        PolicyConfig {
-            points: 64,
-            pointnet_widths: vec![16, 32],
-            geometry_dim: 16,
-            history_hidden: 32,
-            history_dim: 16,
-            step_embed_dim: 16,
-            unet_widths: vec![16, 32],
-            groups: 4,
-            chunk_tokens: 8,
-            ..Default::default()
-        }
-    }
-
-    /// A part whose path is a zig-zag of `tokens` tokens over a flat cloud.
-    pub(crate) fn zigzag_part(tokens: usize) -> PolicyPart {
-        let n = tokens * POSES_PER_TOKEN;
-        let mut out = Vec::new();
-        for t in 0..tokens {
-            let mut token: Token = [0.0; TOKEN_DIM];
-            for k in 0..POSES_PER_TOKEN {
-                let i = t * POSES_PER_TOKEN + k;
-                let s = i as f32 / (n - 1) as f32;
-                let pose = [s * 2.0 - 1.0, (s * 12.0).sin() * 0.5, 0.3, 0.0, 0.0, -1.0, s];
-                token[k * POSE_DIM..(k + 1) * POSE_DIM].copy_from_slice(&pose);
-            }
-            out.push(token);
-        }
-        PolicyPart {
-            category: Category::Cuboids,
-            id: "zigzag".into(),
-            points: (0..64).map(|i| [(i % 8) as f32 / 4.0 - 1.0, (i / 8) as f32 / 4.0 - 1.0, 0.0]).collect(),
-            tokens: out,
-            normalization: Normalization {
-                center_m: [0.0; 3],
-                scale_m: 1.0,
-            },
-        }
-    }
-
-    #[test]
-    fn overfitting_one_part_drives_the_loss_down() {
-        let config = PolicyConfig {
-            prediction: Prediction::Sample,
-            ..tiny_config()
-        };
-        overfit_one_part(&config, 0.0, 600);
-    }
-
-    /// Local geometry, relative tokens and history noise on: the planner feeds the network the
-    /// patches it was trained on and maps relative chunks back, so the path is still the
-    /// demonstration. Relative chunks carry each chunk's error into the next one, so this
-    /// needs more steps: measured largest deviation 0.33 after 600 steps (relative alone), 0.06
-    /// after 2000 (all on).
-    #[test]
-    fn overfitting_with_every_conditioning_option_on_still_plans_the_demonstration() {
-        let config = PolicyConfig {
-            prediction: Prediction::Sample,
-            local_points: 8,
-            local_widths: vec![8, 16],
-            local_dim: 8,
-            relative_tokens: true,
-            ..tiny_config()
-        };
-        overfit_one_part(&config, 0.02, 2000);
-    }
-
-    /// Trains `steps` steps on one zig-zag part; the loss falls 20-fold and the plan (own
-    /// stopping rule) is the demonstration to 0.1 and ±2 tokens.
-    fn overfit_one_part(config: &PolicyConfig, history_noise: f64, steps: usize) {
-        let dir = tempfile::tempdir().unwrap();
-        let parts = vec![zigzag_part(24)];
-        let options = TrainOptions {
-            steps,
-            parts_per_batch: 2,
-            chunks_per_part: 8,
-            learning_rate: 3e-3,
-            checkpoint_every: steps / 2,
-            history_noise,
-            ..Default::default()
-        };
-        let report = train(&parts, config, &options, dir.path(), |_, _| {}).unwrap();
-        eprintln!("loss {} → {}", report.first_loss, report.last_loss);
-        // Measured: 0.2 → 5e-4 over 600 steps (sample prediction learns a single part fast).
-        assert!(
-            report.last_loss < 0.05 * report.first_loss,
-            "loss {} → {}",
-            report.first_loss,
-            report.last_loss
-        );
-        // The sampled path, with the model's own stopping rule, lies close to the demonstration.
-        let policy = crate::policy::Policy::load(dir.path()).unwrap();
-        let planned = crate::policy::plan_tokens(
-            &policy,
-            &[parts[0].points.clone()],
-            None,
-            &crate::policy::PlanOptions {
-                ddim_steps: 10,
-                ..Default::default()
-            },
-        )
-        .unwrap()
-        .pop()
-        .unwrap();
-        let demo = &parts[0].tokens;
-        assert!(
-            planned.len().abs_diff(demo.len()) <= 2,
-            "{} tokens planned for a {}-token demonstration",
-            planned.len(),
-            demo.len()
-        );
-        let worst = planned
-            .iter()
-            .zip(demo)
-            .flat_map(|(a, b)| a.iter().zip(b).map(|(x, y)| (x - y).abs()))
-            .fold(0.0f32, f32::max);
-        assert!(worst < 0.1, "largest deviation from the demonstration {worst}");
-    }
-
-    #[test]
-    fn a_resumed_run_ends_bit_identical_to_an_uninterrupted_one() {
-        let parts = vec![zigzag_part(12)];
-        let options = TrainOptions {
-            steps: 10,
-            parts_per_batch: 2,
-            chunks_per_part: 4,
-            checkpoint_every: 5,
-            ..Default::default()
-        };
-        let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
-        train(&parts, &tiny_config(), &options, a.path(), |_, _| {}).unwrap();
-        let half = TrainOptions {
-            steps: 5,
-            ..options.clone()
-        };
-        train(&parts, &tiny_config(), &half, b.path(), |_, _| {}).unwrap();
-        let resumed = train(&parts, &tiny_config(), &options, b.path(), |_, _| {}).unwrap();
-        assert_eq!(resumed.steps_this_run, 5);
-        for file in ["model.safetensors", "checkpoint.safetensors"] {
-            let x = std::fs::read(a.path().join(file)).unwrap();
-            let y = std::fs::read(b.path().join(file)).unwrap();
-            assert!(x == y, "{file} differs after resuming");
-        }
-        assert_eq!(
-            std::fs::read_to_string(a.path().join("loss.csv")).unwrap().lines().count(),
-            11
-        );
-    }
-
-    #[test]
-    fn the_network_keeps_the_chunk_shape_and_planning_is_seeded() {
-        let dir = tempfile::tempdir().unwrap();
-        let parts = vec![zigzag_part(12)];
-        let options = TrainOptions {
-            steps: 2,
-            parts_per_batch: 2,
-            chunks_per_part: 2,
-            checkpoint_every: 2,
-            ..Default::default()
-        };
-        train(&parts, &tiny_config(), &options, dir.path(), |_, _| {}).unwrap();
-        let policy = crate::policy::Policy::load(dir.path()).unwrap();
-        let x = vec![0.0; 3 * TOKEN_DIM * 8];
-        let points = vec![0.0; 3 * 64 * 3];
-        let geometry = policy.denoiser.encode_geometry(&points, 3);
-        assert_eq!(geometry.len(), 3 * 16);
-        let t = [0f32, 50.0, 99.0];
-        let h = vec![0.0; 3 * TOKEN_DIM];
-        assert_eq!(policy.denoiser.forward(&x, &t, &geometry, &h, &[]).len(), 3 * TOKEN_DIM * 8);
-        let plan = |seed| {
-            crate::policy::plan_tokens(
-                &policy,
-                &[parts[0].points.clone(), parts[0].points.clone()],
-                None,
-                &crate::policy::PlanOptions { ddim_steps: 3, seed, ..Default::default() },
-            )
-            .unwrap()
-        };
-        let (first, again, other) = (plan(7), plan(7), plan(8));
-        assert_eq!(first, again, "same seed, same paths");
-        assert_ne!(first, other, "another seed, other paths");
-    }
-}
-
+pub(crate) mod tests;
