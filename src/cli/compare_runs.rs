@@ -119,8 +119,8 @@ pub fn run(a: &CompareRunsArgs) -> anyhow::Result<()> {
         for c in &categories {
             write!(md, " {c} |")?;
         }
-        writeln!(md, " mean | Δ mean | surface median, mm (mean) |")?;
-        writeln!(md, "|---|---|---|---|{}---|---|---|", "---|".repeat(categories.len()))?;
+        writeln!(md, " mean | Δ mean | surface median, mm (mean) | points inside, % (mean) |")?;
+        writeln!(md, "|---|---|---|---|{}---|---|---|---|", "---|".repeat(categories.len()))?;
         for row in &rows {
             let differences = if row.differences.is_empty() { "—".to_string() } else { row.differences.join(", ") };
             write!(md, "| {} | {} | {} | {:.3} |", row.run, differences, row.steps, row.cpu_s_per_step)?;
@@ -136,15 +136,17 @@ pub fn run(a: &CompareRunsArgs) -> anyhow::Result<()> {
                     let base_mean = base.and_then(|b| mean_coverage(b, &row.trained_on));
                     let delta = mean.zip(base_mean).map(|(m, b)| m - b);
                     let median = mean_over(values.iter().map(|c| (c.category.as_str(), c.surface_median_mm)), &row.trained_on);
+                    let inside = mean_over(values.iter().map(|c| (c.category.as_str(), c.inside_share)), &row.trained_on);
                     writeln!(
                         md,
-                        " {} | {} | {} |",
+                        " {} | {} | {} | {} |",
                         or_dash(mean, |m| format!("{:.2}", 100.0 * m)),
                         or_dash(delta, |d| format!("{:+.2}", 100.0 * d)),
-                        or_dash(median, |m| format!("{m:.1}"))
+                        or_dash(median, |m| format!("{m:.1}")),
+                        or_dash(inside, |m| format!("{:.1}", 100.0 * m))
                     )?;
                 }
-                None => writeln!(md, "{} not reached ({budget}) | | |", " |".repeat(categories.len()))?,
+                None => writeln!(md, "{} not reached ({budget}) | | | |", " |".repeat(categories.len()))?,
             }
         }
         writeln!(md)?;
