@@ -115,7 +115,7 @@ pub fn run(a: &CompareRunsArgs) -> anyhow::Result<()> {
     ] {
         let base = pick(&rows[0]);
         writeln!(md, "## {title}\n")?;
-        write!(md, "| run | differs from the baseline | steps run | CPU-s / step |")?;
+        write!(md, "| run | differs from the baseline | steps run | CPU-s / step (whole run) |")?;
         for c in &categories {
             write!(md, " {c} |")?;
         }
