@@ -219,7 +219,7 @@ pub fn draw_batch(parts: &[PolicyPart], normalizer: &TokenNormalizer, shape: &Ba
                 history = normalizer.normalize(&part.tokens[start - 1]);
                 if shape.history_noise > 0.0 {
                     for v in &mut history {
-                        *v += (shape.history_noise * f64::from(super::train::normal(rng))) as f32;
+                        *v += (shape.history_noise * f64::from(super::schedule::normal(rng))) as f32;
                     }
                 }
             }

@@ -51,7 +51,7 @@ pub(crate) fn noise(part: usize, chunk: usize, seed: u64, len: usize) -> Vec<f32
     let mut rng = ChaCha8Rng::seed_from_u64(
         seed ^ ((part as u64) << 32) ^ (chunk as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15),
     );
-    (0..len).map(|_| super::train::normal(&mut rng)).collect()
+    (0..len).map(|_| super::schedule::normal(&mut rng)).collect()
 }
 
 /// One chunk denoised for each of `b` batch rows from their initial noise `x` ([b, 28, H]),

@@ -2,7 +2,17 @@
 //!
 //! Cosine schedule ("squaredcos_cap_v2", Nichol & Dhariwal): ᾱ(t) = cos²((t/T + s)/(1 + s)·π/2)
 //! with s = 0.008, β_t = min(1 − ᾱ(t+1)/ᾱ(t), 0.999). Written here because candle's own divides
-//! integers (see DESIGN.md).
+//! integers (see DESIGN.md). Also the standard normal draws that noise the training batches, the
+//! histories and the planner's initial chunks.
+
+use rand::Rng;
+
+/// A standard normal draw (Box–Muller).
+pub(crate) fn normal(rng: &mut impl Rng) -> f32 {
+    let u1: f64 = rng.random_range(f64::EPSILON..1.0);
+    let u2: f64 = rng.random();
+    ((-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()) as f32
+}
 
 /// The noise schedule of `steps` training steps.
 #[derive(Debug, Clone, PartialEq)]

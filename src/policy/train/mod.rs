@@ -19,7 +19,7 @@ use super::data::{BatchShape, PolicyPart, draw_batch};
 use super::model::{PolicyError, PolicyMeta, read_json, write_json};
 use super::denoiser::{Gradients, Network, PhaseTimes, TrainingBatch};
 use super::optim::{AdamW, ema_update};
-use super::schedule::{NoiseSchedule, Prediction};
+use super::schedule::{NoiseSchedule, Prediction, normal};
 use super::tokens::{TOKEN_DIM, TokenNormalizer};
 
 /// Optimisation settings.
@@ -99,13 +99,6 @@ pub struct TrainReport {
     pub wall_s: f64,
     /// Steps per second in this call.
     pub steps_per_s: f64,
-}
-
-/// A standard normal draw (Box–Muller).
-pub(crate) fn normal(rng: &mut impl Rng) -> f32 {
-    let u1: f64 = rng.random_range(f64::EPSILON..1.0);
-    let u2: f64 = rng.random();
-    ((-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()) as f32
 }
 
 /// One drawn batch with its diffusion steps and noise, in candle's shapes.
