@@ -139,10 +139,10 @@ pub fn at_budget(run: &TrainingRun, axis: BudgetAxis, budget: f64) -> Option<Vec
     let curve = &run.curve;
     let i = curve.iter().position(|p| axis.of(p) >= budget)?;
     let after = &curve[i];
+    if i == 0 && axis.of(after) > budget + 1e-9 {
+        return None;
+    }
     let (before, t) = if i == 0 || axis.of(after) == budget {
-        if i == 0 && axis.of(after) > budget + 1e-9 {
-            return None;
-        }
         (after, 0.0)
     } else {
         let before = &curve[i - 1];

@@ -4,10 +4,12 @@
 
 use std::path::Path;
 
+use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 use super::bar_chart::series_colour;
-use super::figure::{Figure, HPos, INK, PngError, VPos, draw_error};
+use super::figure::{Figure, FigureBackend, HPos, INK, PngError, VPos, draw_error};
 use crate::policy::validation::CurvePoint;
 
 /// Size of one panel, pixels.
@@ -49,36 +51,14 @@ pub fn draw_validation_curve(curve: &[CurvePoint], best_step: Option<usize>, tit
             let hi = values.iter().copied().fold(f64::NEG_INFINITY, f64::max);
             let (lo, hi) = if lo.is_finite() { (lo, hi) } else { (0.0, 1.0) };
             let pad = 0.08 * (hi - lo).max(1e-6);
-            let mut chart = ChartBuilder::on(area)
-                .caption(*label, ("sans-serif", 15))
-                .margin(10)
-                .x_label_area_size(40)
-                .y_label_area_size(52)
-                .build_cartesian_2d(0.0..x_max, (lo - pad)..(hi + pad))
-                .map_err(|e| e.to_string())?;
-            chart
-                .configure_mesh()
-                .x_desc("training CPU-hours")
-                .x_labels(6)
-                .y_labels(6)
-                .label_style(("sans-serif", 12))
-                .axis_desc_style(("sans-serif", 13))
-                .light_line_style(RGBColor(235, 235, 235))
-                .draw()
-                .map_err(|e| e.to_string())?;
+            let mut chart = cpu_hours_chart(area, label, x_max, (lo - pad)..(hi + pad))?;
             for (k, _) in categories.iter().enumerate() {
-                let colour = series_colour(k);
                 let points: Vec<(f64, f64)> = curve
                     .iter()
                     .filter_map(|p| p.categories.get(k).map(|c| (p.cpu_s / 3600.0, value(c))))
                     .filter(|(_, v)| v.is_finite())
                     .collect();
-                chart
-                    .draw_series(LineSeries::new(points.clone(), colour.stroke_width(2)))
-                    .map_err(|e| e.to_string())?;
-                chart
-                    .draw_series(points.iter().map(|&p| Circle::new(p, 2, colour.filled())))
-                    .map_err(|e| e.to_string())?;
+                draw_curve(&mut chart, &points, series_colour(k))?;
             }
             if let Some(best) = best_step.and_then(|s| curve.iter().find(|p| p.step == s)) {
                 let x = best.cpu_s / 3600.0;
@@ -100,6 +80,49 @@ pub fn draw_validation_curve(curve: &[CurvePoint], best_step: Option<usize>, tit
         root.present().map_err(|e| e.to_string())?;
     }
     Ok(figure)
+}
+
+/// A chart with training CPU-hours (0 … `x_max_h`) on the x axis and `y` on the y axis, with its
+/// mesh drawn: the axes of every validation curve (validation.png, runs.png).
+pub(crate) fn cpu_hours_chart<'a, 'b>(
+    area: &'a DrawingArea<FigureBackend<'b>, Shift>,
+    caption: &str,
+    x_max_h: f64,
+    y: std::ops::Range<f64>,
+) -> Result<ChartContext<'a, FigureBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>, String> {
+    let mut chart = ChartBuilder::on(area)
+        .caption(caption, ("sans-serif", 15))
+        .margin(10)
+        .x_label_area_size(40)
+        .y_label_area_size(52)
+        .build_cartesian_2d(0.0..x_max_h, y)
+        .map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .x_desc("training CPU-hours")
+        .x_labels(6)
+        .y_labels(6)
+        .label_style(("sans-serif", 12))
+        .axis_desc_style(("sans-serif", 13))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(|e| e.to_string())?;
+    Ok(chart)
+}
+
+/// One curve on `chart`: a line through `points` with a marker on each.
+pub(crate) fn draw_curve(
+    chart: &mut ChartContext<'_, FigureBackend<'_>, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+    points: &[(f64, f64)],
+    colour: RGBColor,
+) -> Result<(), String> {
+    chart
+        .draw_series(LineSeries::new(points.to_vec(), colour.stroke_width(2)))
+        .map_err(|e| e.to_string())?;
+    chart
+        .draw_series(points.iter().map(|&p| Circle::new(p, 2, colour.filled())))
+        .map_err(|e| e.to_string())?;
+    Ok(())
 }
 
 /// Writes [`draw_validation_curve`] to `path`.

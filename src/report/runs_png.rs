@@ -7,6 +7,7 @@ use std::path::Path;
 use plotters::prelude::*;
 
 use super::bar_chart::series_colour;
+use super::curve_png::{cpu_hours_chart, draw_curve};
 use super::figure::{Figure, HPos, INK, PngError, VPos, draw_error};
 use crate::policy::run_comparison::{TrainingRun, mean_over};
 use crate::policy::validation::CurvePoint;
@@ -68,41 +69,19 @@ pub fn draw_runs(runs: &[TrainingRun], labels: &[String], budget_cpu_s: f64, x_m
                 Some(c) => format!("{c}: overlap coverage, %"),
                 None => "mean over the training categories: overlap coverage, %".to_string(),
             };
-            let mut chart = ChartBuilder::on(area)
-                .caption(caption, ("sans-serif", 14))
-                .margin(10)
-                .x_label_area_size(36)
-                .y_label_area_size(48)
-                .build_cartesian_2d(0.0..x_max, (lo - pad)..(hi + pad))
-                .map_err(|e| e.to_string())?;
-            chart
-                .configure_mesh()
-                .x_desc("training CPU-hours")
-                .x_labels(6)
-                .y_labels(6)
-                .label_style(("sans-serif", 12))
-                .axis_desc_style(("sans-serif", 13))
-                .light_line_style(RGBColor(235, 235, 235))
-                .draw()
-                .map_err(|e| e.to_string())?;
+            let mut chart = cpu_hours_chart(area, &caption, x_max, (lo - pad)..(hi + pad))?;
             let x = budget_cpu_s / 3600.0;
             chart
                 .draw_series(std::iter::once(PathElement::new(vec![(x, lo - pad), (x, hi + pad)], BLACK.stroke_width(1))))
                 .map_err(|e| e.to_string())?;
             for (k, run) in runs.iter().enumerate() {
-                let colour = series_colour(k);
                 let points: Vec<(f64, f64)> = run
                     .curve
                     .iter()
                     .filter(shown)
                     .filter_map(|p| coverage(p, *category, &run.categories).map(|v| (p.cpu_s / 3600.0, v)))
                     .collect();
-                chart
-                    .draw_series(LineSeries::new(points.clone(), colour.stroke_width(2)))
-                    .map_err(|e| e.to_string())?;
-                chart
-                    .draw_series(points.iter().map(|&p| Circle::new(p, 2, colour.filled())))
-                    .map_err(|e| e.to_string())?;
+                draw_curve(&mut chart, &points, series_colour(k))?;
             }
         }
         root.present().map_err(|e| e.to_string())?;

@@ -156,8 +156,8 @@ fn a_resumed_run_ends_bit_identical_to_an_uninterrupted_one() {
     );
 }
 
-#[test]
-fn the_network_keeps_the_chunk_shape_and_planning_is_seeded() {
+/// A two-step run of the tiny config on one zig-zag part, in a fresh folder.
+fn two_step_run() -> (tempfile::TempDir, Vec<PolicyPart>, TrainOptions) {
     let dir = tempfile::tempdir().unwrap();
     let parts = vec![zigzag_part(12)];
     let options = TrainOptions {
@@ -168,6 +168,12 @@ fn the_network_keeps_the_chunk_shape_and_planning_is_seeded() {
         ..Default::default()
     };
     train(&parts, &tiny_config(), &options, dir.path(), |_, _| {}).unwrap();
+    (dir, parts, options)
+}
+
+#[test]
+fn the_network_keeps_the_chunk_shape_and_planning_is_seeded() {
+    let (dir, parts, _) = two_step_run();
     let policy = crate::policy::Policy::load(dir.path()).unwrap();
     let x = vec![0.0; 3 * TOKEN_DIM * 8];
     let points = vec![0.0; 3 * 64 * 3];
@@ -194,16 +200,7 @@ fn the_network_keeps_the_chunk_shape_and_planning_is_seeded() {
 /// left as it was (starting afresh would overwrite it).
 #[test]
 fn a_resume_with_other_settings_is_refused_and_keeps_the_checkpoint() {
-    let dir = tempfile::tempdir().unwrap();
-    let parts = vec![zigzag_part(12)];
-    let options = TrainOptions {
-        steps: 2,
-        parts_per_batch: 2,
-        chunks_per_part: 2,
-        checkpoint_every: 2,
-        ..Default::default()
-    };
-    train(&parts, &tiny_config(), &options, dir.path(), |_, _| {}).unwrap();
+    let (dir, parts, options) = two_step_run();
     let before = std::fs::read(dir.path().join("checkpoint.safetensors")).unwrap();
     let wider = PolicyConfig { geometry_dim: 32, ..tiny_config() };
     let longer = TrainOptions { steps: 4, ..options.clone() };
