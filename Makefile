@@ -13,10 +13,11 @@ setup:
 demo: setup
 	$(CARGO) run --release --quiet -- eval --scene scenes/cuboids.toml --out results/demo
 
-## test: the whole test suite (what CI runs); examples are built, they have no tests
+## test: the whole test suite (what CI runs); examples are built, they have no tests. Every test
+## binary runs even after one fails (--no-fail-fast), so one run reports every failure.
 test: setup
 	$(CARGO) build --examples
-	$(CARGO) test --lib --bins --tests --benches
+	$(CARGO) test --no-fail-fast --lib --bins --tests --benches
 
 ## bench: the coverage benchmark at 400k faces × 5k poses against brute force
 bench: setup

@@ -20,7 +20,7 @@ use crate::dataset::Category;
 use crate::dataset::generate::{GenerateOptions, generate_part};
 use crate::geometry::{Normalization, ScaleSource};
 use crate::policy::data::PolicyPart;
-use crate::policy::denoiser::PhaseTimes;
+use crate::policy::denoiser::{MatmulKernel, PhaseTimes};
 use crate::policy::network;
 use crate::policy::tokens::{TOKEN_DIM, path_tokens};
 use crate::policy::train::{NoisedBatch, Trainer};
@@ -128,6 +128,23 @@ impl Figure {
     }
 }
 
+/// covsim's figures with one kernel of the forward pass's products at one thread count.
+#[derive(Debug, Clone, Serialize)]
+pub struct KernelFigure {
+    /// The kernel's name (`COVSIM_MATMUL_KERNEL`).
+    pub kernel: String,
+    /// Whether its output is the same bits on every CPU.
+    pub reproducible: bool,
+    /// Threads.
+    pub threads: usize,
+    /// A training step (the forward through this kernel, the backward through gemm), ms.
+    pub train_step_ms: Stat,
+    /// A denoiser call at batch 1, ms.
+    pub call_ms: Stat,
+    /// A batched denoiser call, ms.
+    pub batched_ms: Stat,
+}
+
 /// One category's planning times.
 #[derive(Debug, Clone, Serialize)]
 pub struct PlanningTime {
@@ -180,6 +197,8 @@ pub struct PolicyBenchReport {
     pub phases: Vec<(usize, PhaseTimes)>,
     /// Whole-path planning per category (part 0 of seed 0), on rayon's default threads.
     pub planning: Vec<PlanningTime>,
+    /// The forward pass's kernels against each other (gemm first), rounds interleaved.
+    pub kernels: Vec<KernelFigure>,
 }
 
 /// Four procedural parts (one per category) as training parts for `policy`'s settings.
@@ -434,6 +453,7 @@ pub fn run(options: &PolicyBenchOptions, progress: impl Fn(&str) + Sync) -> Resu
             });
         }
     }
+    let kernels = time_kernels(&policy, &mut trainer, options, &progress)?;
     let mut planning = Vec::new();
     if options.planning {
         for (c, g, _) in &generated {
@@ -470,7 +490,66 @@ pub fn run(options: &PolicyBenchOptions, progress: impl Fn(&str) + Sync) -> Resu
         batched: options.batched,
         figures,
         planning,
+        kernels,
     })
+}
+
+/// Every kernel this CPU runs, gemm first, at every thread count: a training step and the
+/// denoiser calls, rounds interleaved. The process's kernel is restored afterwards.
+fn time_kernels(
+    policy: &Policy,
+    trainer: &mut Trainer,
+    options: &PolicyBenchOptions,
+    progress: &(impl Fn(&str) + Sync),
+) -> Result<Vec<KernelFigure>, PolicyError> {
+    let before = MatmulKernel::selected();
+    let mut kernels: Vec<MatmulKernel> = MatmulKernel::ALL.into_iter().filter(|k| k.is_supported()).collect();
+    kernels.sort_by_key(|k| k.is_reproducible());
+    let mut times = vec![[Vec::new(), Vec::new(), Vec::new()]; options.threads.len() * kernels.len()];
+    let mut step = 1_000_000;
+    for round in 0..options.rounds {
+        for (ti, &threads) in options.threads.iter().enumerate() {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .map_err(|e| PolicyError::File {
+                    path: options.model.clone(),
+                    message: format!("thread pool: {e}"),
+                })?;
+            for (ki, &kernel) in kernels.iter().enumerate() {
+                progress(&format!("round {}/{}, {threads} thread(s): the {} kernel", round + 1, options.rounds, kernel.name()));
+                kernel.select();
+                let slot = &mut times[ti * kernels.len() + ki];
+                pool.install(|| {
+                    trainer.step(step);
+                    let started = Instant::now();
+                    for _ in 0..options.train_steps {
+                        step += 1;
+                        std::hint::black_box(trainer.step(step));
+                    }
+                    slot[0].push(ms_since(started, options.train_steps));
+                    slot[1].push(time_covsim_calls(policy, 1, options.calls));
+                    slot[2].push(time_covsim_calls(policy, options.batched, options.batched_calls));
+                });
+            }
+        }
+    }
+    before.select();
+    let mut out = Vec::new();
+    for (ti, &threads) in options.threads.iter().enumerate() {
+        for (ki, &kernel) in kernels.iter().enumerate() {
+            let [train, call, batched] = std::mem::take(&mut times[ti * kernels.len() + ki]);
+            out.push(KernelFigure {
+                kernel: kernel.name().to_string(),
+                reproducible: kernel.is_reproducible(),
+                threads,
+                train_step_ms: Stat::of(train),
+                call_ms: Stat::of(call),
+                batched_ms: Stat::of(batched),
+            });
+        }
+    }
+    Ok(out)
 }
 
 /// The report as a Markdown table.
@@ -507,6 +586,29 @@ pub fn markdown(report: &PolicyBenchReport) -> String {
             p.pointnet_backward_s * 1e3,
             p.gradient_sum_s * 1e3
         ));
+    }
+    if !report.kernels.is_empty() {
+        s.push_str(&format!(
+            "\nThe forward pass's kernels (`COVSIM_MATMUL_KERNEL`), ms min / median and the median's time over gemm's at the same \
+             threads (> 1: slower than gemm):\n\n| kernel | same bits on every CPU | threads | training step | × gemm | call, batch 1 | × gemm | call, batch {} | × gemm |\n|---|---|---|---|---|---|---|---|---|\n",
+            report.batched
+        ));
+        for k in &report.kernels {
+            let gemm = report.kernels.iter().find(|g| g.threads == k.threads && !g.reproducible);
+            let over = |get: fn(&KernelFigure) -> &Stat| gemm.map_or("—".to_string(), |g| format!("{:.2}", get(k).median / get(g).median));
+            s.push_str(&format!(
+                "| {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+                k.kernel,
+                if k.reproducible { "yes" } else { "no" },
+                k.threads,
+                fmt(Some(&k.train_step_ms)),
+                over(|f| &f.train_step_ms),
+                fmt(Some(&k.call_ms)),
+                over(|f| &f.call_ms),
+                fmt(Some(&k.batched_ms)),
+                over(|f| &f.batched_ms),
+            ));
+        }
     }
     if !report.planning.is_empty() {
         s.push_str("\n| category | poses (K = 10) | plan K = 10, s | plan K = 100, s |\n|---|---|---|---|\n");

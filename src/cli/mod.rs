@@ -98,6 +98,8 @@ enum Command {
 
 /// Runs the parsed command.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
+    // Refused here, before any work, rather than silently replaced deep in a forward pass.
+    covsim::policy::denoiser::MatmulKernel::from_env()?;
     match cli.command {
         Command::Metrics(args) => metrics::run(&args),
         Command::Path(cmd) => path::run(&cmd),

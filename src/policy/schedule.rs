@@ -7,11 +7,13 @@
 
 use rand::Rng;
 
-/// A standard normal draw (Box–Muller).
+/// A standard normal draw (Box–Muller). `libm`'s logarithm and cosine, not the C library's,
+/// so that the planner's initial noise is the same bits on every machine (the C library's
+/// versions differ between its releases and pick code by CPU).
 pub(crate) fn normal(rng: &mut impl Rng) -> f32 {
     let u1: f64 = rng.random_range(f64::EPSILON..1.0);
     let u2: f64 = rng.random();
-    ((-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()) as f32
+    ((-2.0 * libm::log(u1)).sqrt() * libm::cos(std::f64::consts::TAU * u2)) as f32
 }
 
 /// The noise schedule of `steps` training steps.
@@ -28,9 +30,7 @@ impl NoiseSchedule {
     pub fn cosine(steps: usize) -> Self {
         let alpha_bar = |t: f64| {
             let s = 0.008;
-            ((t / steps as f64 + s) / (1.0 + s) * std::f64::consts::FRAC_PI_2)
-                .cos()
-                .powi(2)
+            libm::cos((t / steps as f64 + s) / (1.0 + s) * std::f64::consts::FRAC_PI_2).powi(2)
         };
         let betas: Vec<f64> = (0..steps)
             .map(|i| (1.0 - alpha_bar(i as f64 + 1.0) / alpha_bar(i as f64)).min(0.999))

@@ -17,7 +17,7 @@ use crate::metrics::geometric::{GeometricMetrics, GeometricOptions, geometric_me
 use crate::policy::{GuidedOptions, PlanOptions, Policy, plan_meshes, plan_meshes_guided};
 use crate::scene::{PartSource, Scene};
 use crate::sim::program::{ScenePart, load_part};
-use crate::trajectory::{Trajectory, read_path};
+use crate::trajectory::{PathWriteOptions, Trajectory, read_path, write_path};
 
 /// Which way a metric gets better.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -80,6 +80,8 @@ pub struct SuiteContext {
     base: PathBuf,
     /// Where case logs go, when the suite writes them.
     logs_dir: Option<PathBuf>,
+    /// Where planned paths go, when the suite writes them.
+    paths_dir: Option<PathBuf>,
     scenes: BTreeMap<Category, Scene>,
     planners: Vec<Planner>,
 }
@@ -141,10 +143,12 @@ impl SuiteContext {
             })
             .collect::<Result<_, SuiteError>>()?;
         let logs_dir = config.logs.then(|| out.join(LOGS_DIR));
+        let paths_dir = config.paths.then(|| out.join(PATHS_DIR));
         Ok(Self {
             config: config.clone(),
             base: base.to_path_buf(),
             logs_dir,
+            paths_dir,
             scenes,
             planners,
         })
@@ -254,6 +258,16 @@ impl SuiteContext {
         let started = Instant::now();
         let path = self.plan(case, &part, &expert)?;
         m.insert("plan_s".into(), started.elapsed().as_secs_f64());
+        if let Some(dir) = &self.paths_dir {
+            // As with logs: a path that cannot be written costs the file, not the case's metrics.
+            let file = dir.join(path_file_name(&case.key(&self.config)));
+            let written = std::fs::create_dir_all(dir)
+                .map_err(|e| format!("{}: {e}", dir.display()))
+                .and_then(|()| write_path(&path, &file, &PathWriteOptions::default()).map_err(|e| e.to_string()));
+            if let Err(e) = written {
+                eprintln!("warning: {}: no path file ({e})", case.key(&self.config));
+            }
+        }
         let normalization = Normalization::of_mesh(&part.mesh, ScaleSource::Category(part.category));
         let g = geometric_metrics(&part.mesh, &path, Some(&expert), &normalization, &GeometricOptions::default())
             .map_err(|e| e.to_string())?;
@@ -307,7 +321,20 @@ pub const LOGS_DIR: &str = "logs";
 
 /// The log file of the case `key` (`category/part/source/seed` → `category__part__source__seed.rrd`).
 pub fn log_file_name(key: &str) -> String {
-    format!("{}.rrd", key.replace('/', "__"))
+    format!("{}.rrd", case_file_stem(key))
+}
+
+/// A case key as a file name (`/` cannot be in one).
+fn case_file_stem(key: &str) -> String {
+    key.replace('/', "__")
+}
+
+/// The folder of a suite's planned paths, inside its output folder.
+pub const PATHS_DIR: &str = "paths";
+
+/// The path file of the case `key` in [`PATHS_DIR`].
+pub fn path_file_name(key: &str) -> String {
+    format!("{}.csv", case_file_stem(key))
 }
 
 fn insert_geometric(m: &mut BTreeMap<String, f64>, g: &GeometricMetrics) {

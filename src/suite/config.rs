@@ -36,6 +36,10 @@ pub struct SuiteConfig {
     /// `covsim view <out>`); needs `execution`. A cuboid case's log is about 6 MB.
     #[serde(default)]
     pub logs: bool,
+    /// Write each case's planned path to `paths/<case>.csv` in the output folder (metres, part
+    /// frame: `covsim eval --path` reads it back).
+    #[serde(default)]
+    pub paths: bool,
     /// Refine parts to this edge length for deposition, mm [default: the scene's].
     #[serde(default)]
     pub max_edge_mm: Option<f64>,

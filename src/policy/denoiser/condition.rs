@@ -32,15 +32,16 @@ impl StepEmbedding {
         self.dim
     }
 
-    /// [sin(t·f_i) …, cos(t·f_i) …] with f_i = exp(−i·ln(10⁴)/(half − 1)).
+    /// [sin(t·f_i) …, cos(t·f_i) …] with f_i = exp(−i·ln(10⁴)/(half − 1)), through `libm`
+    /// so that the embedding is the same bits on every machine.
     fn sinusoid(&self, steps: &[f32]) -> Vec<f32> {
         let half = self.dim / 2;
-        let scale = (10000f64).ln() / (half as f64 - 1.0).max(1.0);
-        let freqs: Vec<f32> = (0..half).map(|i| (-(i as f64) * scale).exp() as f32).collect();
+        let scale = libm::log(10000.0) / (half as f64 - 1.0).max(1.0);
+        let freqs: Vec<f32> = (0..half).map(|i| libm::exp(-(i as f64) * scale) as f32).collect();
         let mut out = Vec::with_capacity(steps.len() * self.dim);
         for &t in steps {
-            out.extend(freqs.iter().map(|f| (t * f).sin()));
-            out.extend(freqs.iter().map(|f| (t * f).cos()));
+            out.extend(freqs.iter().map(|&f| libm::sinf(t * f)));
+            out.extend(freqs.iter().map(|&f| libm::cosf(t * f)));
         }
         out
     }

@@ -9,6 +9,7 @@
 //! synchronisation inside a layer.
 
 use super::matmul::{Operand, matmul};
+use super::forward_matmul::forward_matmul;
 use super::params::{Scope, Slot};
 
 /// Adds the column sums of `rows` (row-major, `sums.len()` columns) to `sums`.
@@ -42,7 +43,7 @@ impl Linear {
         let bias = self.bias.of(params);
         y.chunks_mut(self.output).for_each(|r| r.copy_from_slice(bias));
         let w = Operand::transposed(self.weight.of(params));
-        matmul(&mut y, rows, self.output, self.input, Operand::plain(x), w, true);
+        forward_matmul(&mut y, rows, self.output, self.input, Operand::plain(x), w, true);
         y
     }
 
@@ -276,6 +277,8 @@ impl GroupNorm {
 /// Mish, x·tanh(softplus(x)), from one exponential: with e = eˣ and n = e(e + 2),
 /// tanh(ln(1 + e)) = n / (n + 2).
 /// Below −80 the value (|mish| < 10⁻³³) is returned as 0, so no subnormal number is formed.
+/// The exponential is `libm`'s: the C library's differs between its releases and CPUs, and the
+/// planned path must be the same bits on every machine.
 #[inline]
 pub(crate) fn mish(x: f32) -> f32 {
     if x > 20.0 {
@@ -284,7 +287,7 @@ pub(crate) fn mish(x: f32) -> f32 {
     if x < -80.0 {
         return 0.0;
     }
-    let e = x.exp();
+    let e = libm::expf(x);
     let n = e * (e + 2.0);
     x * n / (n + 2.0)
 }
@@ -298,7 +301,7 @@ pub(crate) fn mish_derivative(x: f32) -> f32 {
     if x < -80.0 {
         return 0.0;
     }
-    let e = x.exp();
+    let e = libm::expf(x);
     let n = e * (e + 2.0);
     let d = n + 2.0;
     n / d + x * 4.0 * e * (1.0 + e) / (d * d)
@@ -382,7 +385,7 @@ impl Conv1d {
         let bias = self.bias.of(params);
         y.chunks_mut(self.output).for_each(|r| r.copy_from_slice(bias));
         let w = Operand::transposed(self.weight.of(params));
-        matmul(&mut y, rows, self.output, self.input * self.kernel, Operand::plain(&columns), w, true);
+        forward_matmul(&mut y, rows, self.output, self.input * self.kernel, Operand::plain(&columns), w, true);
         (y, ConvCache { columns })
     }
 

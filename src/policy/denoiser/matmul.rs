@@ -1,5 +1,7 @@
 //! Dense f32 matrix products through the `gemm` crate (the kernels candle itself calls), with
-//! transposed operands read in place through strides instead of copied.
+//! transposed operands read in place through strides instead of copied: the backward passes of
+//! training. Their order of summation depends on the CPU's kernels; the forward pass, which
+//! planning runs, uses `ordered_matmul` instead (the same bits on every CPU).
 
 /// A row-major matrix operand: `rows × cols` stored as given, or, with `transposed`, the
 /// transpose of a stored row-major `cols × rows` matrix.
@@ -18,6 +20,16 @@ impl<'a> Operand<'a> {
     /// The transpose of the stored matrix.
     pub(crate) fn transposed(data: &'a [f32]) -> Self {
         Self { data, transposed: true }
+    }
+
+    /// The values as stored.
+    pub(crate) fn data(&self) -> &'a [f32] {
+        self.data
+    }
+
+    /// (row stride, column stride) of the logical `rows × cols` matrix, in values.
+    pub(crate) fn strides_of(&self, rows: usize, cols: usize) -> (usize, usize) {
+        if self.transposed { (1, rows) } else { (cols, 1) }
     }
 
     /// (row stride, column stride) of the logical `rows × cols` matrix.

@@ -18,6 +18,7 @@
 mod condition;
 mod layers;
 mod matmul;
+mod forward_matmul;
 mod parallel;
 mod params;
 mod pointnet;
@@ -25,6 +26,7 @@ mod pointnet;
 mod tests;
 mod unet;
 
+pub use forward_matmul::{KERNEL_ENV, KernelError, MatmulKernel};
 pub use params::{ParamEntry, ParamError, ParamLayout};
 
 use condition::{HistoryMlp, StepEmbedding};
