@@ -520,14 +520,16 @@ fn time_kernels(
                 progress(&format!("round {}/{}, {threads} thread(s): the {} kernel", round + 1, options.rounds, kernel.name()));
                 kernel.select();
                 let slot = &mut times[ti * kernels.len() + ki];
+                // The portable kernel is the software FMA of CPUs without one: a few steps tell.
+                let train_steps = if kernel == MatmulKernel::Portable { options.train_steps.min(2) } else { options.train_steps };
                 pool.install(|| {
                     trainer.step(step);
                     let started = Instant::now();
-                    for _ in 0..options.train_steps {
+                    for _ in 0..train_steps {
                         step += 1;
                         std::hint::black_box(trainer.step(step));
                     }
-                    slot[0].push(ms_since(started, options.train_steps));
+                    slot[0].push(ms_since(started, train_steps));
                     slot[1].push(time_covsim_calls(policy, 1, options.calls));
                     slot[2].push(time_covsim_calls(policy, options.batched, options.batched_calls));
                 });

@@ -25,8 +25,8 @@ const NR: usize = 6;
 type Tile<const R: usize, const C: usize> = [[f32; R]; C];
 
 /// The environment variable that selects the kernel: `auto` (the default: the fastest
-/// fixed-order kernel this CPU runs), `portable`, `avx2`, `avx512` or `gemm`. The fixed-order kernels give
-/// the same bits; the variable exists so that one machine can check them all
+/// fixed-order kernel this CPU runs), `portable`, `avx2`, `avx512` or `gemm`. The fixed-order
+/// kernels give the same bits; the variable exists so that one machine can check them all
 /// (`tests/reproducible_policy.rs`), and so that `gemm` can be measured against them.
 pub const KERNEL_ENV: &str = "COVSIM_MATMUL_KERNEL";
 
@@ -34,8 +34,8 @@ pub const KERNEL_ENV: &str = "COVSIM_MATMUL_KERNEL";
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[repr(u8)]
 pub enum MatmulKernel {
-    /// The fixed order in plain Rust with `f32::mul_add`: any CPU (on an x86-64 without FMA,
-    /// through the C library's correctly rounded `fmaf`, slowly).
+    /// The fixed order in plain Rust with `libm`'s correctly rounded `fmaf`: any CPU, slowly
+    /// (a software FMA, as a CPU without FMA instructions needs).
     Portable = 1,
     /// The fixed order in AVX2 registers with FMA instructions, 16 × 6 outputs at a time.
     Avx2Fma = 2,
