@@ -13,7 +13,7 @@
 //!
 //! The kernel of a process is global (`MatmulKernel::select`): only one test here selects it.
 //! After an intended change of the model or the network, rewrite the fixture with
-//! `COVSIM_BLESS=1 cargo test --release --test reproducible_policy` and say why in the commit.
+//! `COVSIM_BLESS=1 cargo test --test reproducible_policy` and say why in the commit.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -180,7 +180,7 @@ fn the_denoiser_and_a_short_path_give_the_golden_bits_on_every_kernel_and_thread
         golden.model_sha256,
         model_sha256(),
         "{FIXTURE} was written for other weights than models/covdiff's: after an intended change, \
-         rewrite it with COVSIM_BLESS=1 cargo test --release --test reproducible_policy"
+         rewrite it with COVSIM_BLESS=1 cargo test --test reproducible_policy"
     );
     // The fixture's hashes are of its own values: a hand edit of either is caught.
     assert_eq!(sha256_f32(&golden.denoiser_output), golden.denoiser_sha256);

@@ -9,12 +9,13 @@
 //! library, single-threaded here, with no run-time CPU dispatch either. Both call the C
 //! library's `sin`/`cos`/`exp`, which glibc picks by CPU (its FMA versions on every CPU with AVX2),
 //! so the bits hold per MuJoCo build and C library. After an intended change, rewrite the fixture
-//! with `COVSIM_BLESS=1 cargo test --release --test reproducible_sim` and say why in the commit.
+//! with `COVSIM_BLESS=1 cargo test --test reproducible_sim` and say why in the commit.
 
 use std::path::{Path, PathBuf};
 
+mod common;
+
 use covsim::geometry::primitives::grid_plane;
-use covsim::robot::{IkOptions, RobotModel, TimingOptions, solve_path, time_parameterise};
 use covsim::sim::{Execution, MujocoEngine, RapierCell, ServoOptions, build_cell, execute};
 use covsim::spray::{ConeQuadrature, PaintSurface, SprayGun, SpraySample, deposit};
 use nalgebra::{Point3, Unit, Vector3};
@@ -54,30 +55,15 @@ fn execution_hash(run: &Execution) -> String {
     }))
 }
 
-/// The stroke of tests/execute.rs: a 1 m pass at 5 mm spacing, the nozzle 0.25 m above a plate
-/// at z = 0.8 m; executed in MuJoCo and in rapier.
+/// The plate stroke of tests/execute.rs, executed in MuJoCo and in rapier.
 fn stroke_in_both_engines() -> (Execution, Execution) {
-    let urdf = repo("robots/irb6700_205_280.urdf");
-    let robot = RobotModel::from_urdf(&urdf, "nozzle").unwrap();
-    let down = Unit::new_normalize(Vector3::new(0.0, 0.0, -1.0));
-    let targets: Vec<_> = (0..=200).map(|i| (Point3::new(1.9, -0.5 + 0.005 * i as f64, 1.05), down)).collect();
-    let joints = solve_path(&robot, &targets, &[0..targets.len()], &[0.0, 0.0, 0.0, 0.0, -0.5, 0.0], &IkOptions::default());
-    assert!(joints.failures.is_empty());
-    let tcp: Vec<_> = targets.iter().map(|(p, _)| *p).collect();
-    let options = TimingOptions {
-        tcp_speed_m_s: 0.4,
-        transition_speed_m_s: 0.8,
-        joint_speed_share: 0.8,
-        joint_acceleration_rad_s2: 5.0,
-        prismatic_acceleration_m_s2: 1.0,
-    };
-    let timed = time_parameterise(&robot, &joints.positions, &tcp, &[false; 200], &options);
+    let common::PlateStroke { urdf, robot, joints, times_s, .. } = common::plate_stroke();
     let servo = ServoOptions::default();
     let cell = build_cell(&urdf, &robot, &servo).unwrap();
-    let q0 = &joints.positions[0];
-    let mujoco = execute(&mut MujocoEngine::new(&cell, q0), &servo, &robot, &joints.positions, &timed.times_s, 0.5);
+    let q0 = &joints[0];
+    let mujoco = execute(&mut MujocoEngine::new(&cell, q0), &servo, &robot, &joints, &times_s, 0.5);
     let mut rapier = RapierCell::new(&robot, q0, servo.timestep_s, None);
-    let rapier = execute(&mut rapier, &servo, &robot, &joints.positions, &timed.times_s, 0.5);
+    let rapier = execute(&mut rapier, &servo, &robot, &joints, &times_s, 0.5);
     (mujoco, rapier)
 }
 

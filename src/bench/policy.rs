@@ -402,13 +402,7 @@ pub fn run(options: &PolicyBenchOptions, progress: impl Fn(&str) + Sync) -> Resu
     let mut step = 0;
     for round in 0..options.rounds {
         for (ti, &threads) in options.threads.iter().enumerate() {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()
-                .map_err(|e| PolicyError::File {
-                    path: options.model.clone(),
-                    message: format!("thread pool: {e}"),
-                })?;
+            let pool = thread_pool(options, threads)?;
             progress(&format!("round {}/{}, {threads} thread(s): covsim", round + 1, options.rounds));
             pool.install(|| -> Result<(), PolicyError> {
                 trainer.step(step);
@@ -494,6 +488,14 @@ pub fn run(options: &PolicyBenchOptions, progress: impl Fn(&str) + Sync) -> Resu
     })
 }
 
+/// A pool of `threads` threads for the timed rounds.
+fn thread_pool(options: &PolicyBenchOptions, threads: usize) -> Result<rayon::ThreadPool, PolicyError> {
+    rayon::ThreadPoolBuilder::new().num_threads(threads).build().map_err(|e| PolicyError::File {
+        path: options.model.clone(),
+        message: format!("thread pool: {e}"),
+    })
+}
+
 /// Every kernel this CPU runs, gemm first, at every thread count: a training step and the
 /// denoiser calls, rounds interleaved. The process's kernel is restored afterwards.
 fn time_kernels(
@@ -509,13 +511,7 @@ fn time_kernels(
     let mut step = 1_000_000;
     for round in 0..options.rounds {
         for (ti, &threads) in options.threads.iter().enumerate() {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()
-                .map_err(|e| PolicyError::File {
-                    path: options.model.clone(),
-                    message: format!("thread pool: {e}"),
-                })?;
+            let pool = thread_pool(options, threads)?;
             for (ki, &kernel) in kernels.iter().enumerate() {
                 progress(&format!("round {}/{}, {threads} thread(s): the {} kernel", round + 1, options.rounds, kernel.name()));
                 kernel.select();
