@@ -6,6 +6,7 @@ use std::process::Command;
 /// The demo panel's raster (`scenes/demo/panel_raster.txt`) pushed 0.3 m along its spray axis
 /// (the nozzle 5 cm beyond the panel's surface, the gun through the panel), written as CSV in
 /// `dir`; its path.
+#[allow(dead_code)] // not every test binary that shares this module uses it
 pub fn raster_driven_through_the_panel(dir: &Path) -> PathBuf {
     let raster = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/demo/panel_raster.txt");
     let csv = dir.join("raster.csv");
