@@ -505,6 +505,18 @@ fn time_kernels(
     progress: &(impl Fn(&str) + Sync),
 ) -> Result<Vec<KernelFigure>, PolicyError> {
     let before = MatmulKernel::selected();
+    let timed = time_each_kernel(policy, trainer, options, progress);
+    before.select();
+    timed
+}
+
+/// [`time_kernels`]' rounds, leaving the last kernel selected.
+fn time_each_kernel(
+    policy: &Policy,
+    trainer: &mut Trainer,
+    options: &PolicyBenchOptions,
+    progress: &(impl Fn(&str) + Sync),
+) -> Result<Vec<KernelFigure>, PolicyError> {
     let mut kernels: Vec<MatmulKernel> = MatmulKernel::ALL.into_iter().filter(|k| k.is_supported()).collect();
     kernels.sort_by_key(|k| k.is_reproducible());
     let mut times = vec![[Vec::new(), Vec::new(), Vec::new()]; options.threads.len() * kernels.len()];
@@ -532,7 +544,6 @@ fn time_kernels(
             }
         }
     }
-    before.select();
     let mut out = Vec::new();
     for (ti, &threads) in options.threads.iter().enumerate() {
         for (ki, &kernel) in kernels.iter().enumerate() {

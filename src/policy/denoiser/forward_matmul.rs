@@ -415,7 +415,7 @@ mod tests {
     /// both operand layouts and with and without accumulation.
     #[test]
     fn every_kernel_gives_the_fixed_order_bits() {
-        for &(m, n, k) in &[(1, 1, 1), (3, 5, 7), (4, 16, 3), (9, 33, 70), (17, 64, 640), (2, 7, 0)] {
+        for &(m, n, k) in &[(1, 1, 1), (3, 5, 7), (4, 16, 3), (9, 33, 70), (17, 64, 640), (70, 13, 9), (2, 7, 0)] {
             let (a, b) = (values(m * k, 0.37), values(k * n, 0.71));
             let init = values(m * n, 0.13);
             let (at, bt) = (transpose(&a, m, k), transpose(&b, k, n));
@@ -441,7 +441,8 @@ mod tests {
     /// threads by count).
     #[test]
     fn a_row_does_not_depend_on_its_neighbours() {
-        let (m, n, k) = (11, 20, 37);
+        // Rows in three tiles of either size, columns in full and leftover tiles.
+        let (m, n, k) = (70, 20, 37);
         let (a, b) = (values(m * k, 0.29), values(k * n, 0.53));
         let kernel = MatmulKernel::fastest();
         let mut all = vec![0.0; m * n];
