@@ -16,7 +16,7 @@
 
 use std::sync::atomic::{AtomicU8, Ordering};
 
-use super::matmul::{Operand, matmul};
+use super::matmul::{Operand, done_without_products, matmul};
 
 /// Columns of a full tile.
 const NR: usize = 6;
@@ -187,16 +187,9 @@ pub(crate) fn ordered_matmul(
     b: Operand,
     accumulate: bool,
 ) {
-    assert!(a.data().len() >= m * k && b.data().len() >= k * n && dst.len() >= m * n, "matmul shapes");
     assert!(kernel.is_supported() && kernel.is_reproducible(), "the fixed order on {}", kernel.name());
-    if m == 0 || n == 0 {
-        return;
-    }
-    if k == 0 {
-        // An empty chain leaves its start.
-        if !accumulate {
-            dst[..m * n].fill(0.0);
-        }
+    // An empty chain (k = 0) leaves its start.
+    if done_without_products(dst, m, n, k, a, b, accumulate) {
         return;
     }
     let product = Product { dst, m, n, k, a, b, accumulate };

@@ -38,18 +38,22 @@ impl<'a> Operand<'a> {
     }
 }
 
+/// Checks the shapes of `dst = a · b` (panics if a slice is too short) and does the products
+/// that need no multiplication: none with `m` or `n` zero, and with `k` zero `dst` stays (or
+/// becomes 0 without `accumulate`). True when that was all.
+pub(crate) fn done_without_products(dst: &mut [f32], m: usize, n: usize, k: usize, a: Operand, b: Operand, accumulate: bool) -> bool {
+    assert!(dst.len() >= m * n && a.data.len() >= m * k && b.data.len() >= k * n, "matmul shapes");
+    if k == 0 && !accumulate {
+        dst[..m * n].fill(0.0);
+    }
+    m == 0 || n == 0 || k == 0
+}
+
 /// `dst (m × n, row-major) = a (m × k) · b (k × n)`, or `dst += a · b` with `accumulate`.
 ///
 /// On the calling thread: the network splits batches over threads itself (`parallel.rs`).
 pub(crate) fn matmul(dst: &mut [f32], m: usize, n: usize, k: usize, a: Operand, b: Operand, accumulate: bool) {
-    assert!(dst.len() >= m * n && a.data.len() >= m * k && b.data.len() >= k * n, "matmul shapes");
-    if m == 0 || n == 0 {
-        return;
-    }
-    if k == 0 {
-        if !accumulate {
-            dst[..m * n].fill(0.0);
-        }
+    if done_without_products(dst, m, n, k, a, b, accumulate) {
         return;
     }
     let (a_rs, a_cs) = a.strides(m, k);
