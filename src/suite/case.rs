@@ -232,6 +232,18 @@ impl SuiteContext {
         }
     }
 
+    /// Writes one of `case`'s files (`what`: its log, its path file) as `dir/name`. The folder is
+    /// made here, not before the suite starts, so a suite that cannot start leaves `out` alone. A
+    /// file that cannot be written is a warning: it costs the file, not the case's metrics.
+    fn write_case_file(&self, case: &Case, dir: &Path, name: &str, what: &str, write: impl FnOnce(&Path) -> Result<(), String>) {
+        let written = std::fs::create_dir_all(dir)
+            .map_err(|e| format!("{}: {e}", dir.display()))
+            .and_then(|()| write(&dir.join(name)));
+        if let Err(e) = written {
+            eprintln!("warning: {}: no {what} ({e})", case.key(&self.config));
+        }
+    }
+
     /// Runs `case`; a failure is a row with its reason, not an error.
     pub fn run(&self, case: &Case) -> CaseRecord {
         let mut record = CaseRecord {
@@ -259,14 +271,9 @@ impl SuiteContext {
         let path = self.plan(case, &part, &expert)?;
         m.insert("plan_s".into(), started.elapsed().as_secs_f64());
         if let Some(dir) = &self.paths_dir {
-            // As with logs: a path that cannot be written costs the file, not the case's metrics.
-            let file = dir.join(path_file_name(&case.key(&self.config)));
-            let written = std::fs::create_dir_all(dir)
-                .map_err(|e| format!("{}: {e}", dir.display()))
-                .and_then(|()| write_path(&path, &file, &PathWriteOptions::default()).map_err(|e| e.to_string()));
-            if let Err(e) = written {
-                eprintln!("warning: {}: no path file ({e})", case.key(&self.config));
-            }
+            self.write_case_file(case, dir, &path_file_name(&case.key(&self.config)), "path file", |file| {
+                write_path(&path, file, &PathWriteOptions::default()).map_err(|e| e.to_string())
+            });
         }
         let normalization = Normalization::of_mesh(&part.mesh, ScaleSource::Category(part.category));
         let g = geometric_metrics(&part.mesh, &path, Some(&expert), &normalization, &GeometricOptions::default())
@@ -281,15 +288,9 @@ impl SuiteContext {
         let e = eval_metrics(&part, "", &path, &eval, None, &spec, scene.film.max_edge_mm).map_err(|e| e.to_string())?;
         let eval_s = started.elapsed().as_secs_f64();
         if let Some(dir) = &self.logs_dir {
-            // Made here, not before the suite starts: a suite that cannot start leaves `out` alone.
-            // A log that cannot be written costs the log, not the case's measured metrics.
-            let file = dir.join(log_file_name(&case.key(&self.config)));
-            let written = std::fs::create_dir_all(dir)
-                .map_err(|e| format!("{}: {e}", dir.display()))
-                .and_then(|()| write_rrd(&file, &eval, &path, None, &spec).map_err(|e| e.to_string()));
-            if let Err(e) = written {
-                eprintln!("warning: {}: no log ({e})", case.key(&self.config));
-            }
+            self.write_case_file(case, dir, &log_file_name(&case.key(&self.config)), "log", |file| {
+                write_rrd(file, &eval, &path, None, &spec).map_err(|e| e.to_string())
+            });
         }
         let r = &e.execution.report;
         let p = &e.paint;

@@ -1,7 +1,7 @@
 //! Dense f32 matrix products through the `gemm` crate (the kernels candle itself calls), with
 //! transposed operands read in place through strides instead of copied: the backward passes of
 //! training. Their order of summation depends on the CPU's kernels; the forward pass, which
-//! planning runs, uses `ordered_matmul` instead (the same bits on every CPU).
+//! planning runs, uses `forward_matmul.rs` instead (the same bits on every CPU).
 
 /// A row-major matrix operand: `rows × cols` stored as given, or, with `transposed`, the
 /// transpose of a stored row-major `cols × rows` matrix.
@@ -31,11 +31,6 @@ impl<'a> Operand<'a> {
     pub(crate) fn strides_of(&self, rows: usize, cols: usize) -> (usize, usize) {
         if self.transposed { (1, rows) } else { (cols, 1) }
     }
-
-    /// (row stride, column stride) of the logical `rows × cols` matrix.
-    fn strides(&self, rows: usize, cols: usize) -> (isize, isize) {
-        if self.transposed { (1, rows as isize) } else { (cols as isize, 1) }
-    }
 }
 
 /// Checks the shapes of `dst = a · b` (panics if a slice is too short) and does the products
@@ -56,8 +51,9 @@ pub(crate) fn matmul(dst: &mut [f32], m: usize, n: usize, k: usize, a: Operand, 
     if done_without_products(dst, m, n, k, a, b, accumulate) {
         return;
     }
-    let (a_rs, a_cs) = a.strides(m, k);
-    let (b_rs, b_cs) = b.strides(k, n);
+    let (a_rs, a_cs) = a.strides_of(m, k);
+    let (b_rs, b_cs) = b.strides_of(k, n);
+    let [a_rs, a_cs, b_rs, b_cs] = [a_rs, a_cs, b_rs, b_cs].map(|s| s as isize);
     // SAFETY: the asserts above bound every index the strides reach: a logical (i, j) of an
     // m × k operand lies at i·rs + j·cs < m·k for both layouts, likewise for b and dst.
     unsafe {
