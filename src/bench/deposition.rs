@@ -86,7 +86,7 @@ pub fn run_scene(
     let started = Instant::now();
     let eval = evaluate_path(&scene, &part, &path).map_err(|e| scene_error(scene_file, e))?;
     let spec = scene.film.spec();
-    let metrics = eval_metrics(&part, "expert", &path, &eval, None, &spec, scene.film.max_edge_mm)
+    let metrics = eval_metrics(&part, "expert", &path, &eval, None, &scene)
         .map_err(|e| scene_error(scene_file, e))?;
     let um: Vec<f64> = eval.deposition.thickness_m.iter().map(|t| t * 1e6).collect();
     let vertex = face_to_vertex(eval.surface.mesh(), eval.surface.areas(), &um);

@@ -22,8 +22,11 @@ use covsim::trajectory::{PathFormat, Trajectory, read_path};
 pub enum Planner {
     /// The expert raster planner (the scene part's demonstration).
     Expert,
-    /// The shipped diffusion policy.
+    /// The shipped diffusion policy, the paper's method.
     Policy,
+    /// The shipped policy through the deployable guided planner (surface guidance, bounded
+    /// repair, execution-aware choice among --candidates per chunk).
+    Guided,
 }
 
 #[derive(Debug, Args)]
@@ -44,9 +47,15 @@ pub struct EvalArgs {
     /// scene part's expert path. It is executed and painted too.
     #[arg(long)]
     reference: Option<String>,
-    /// DDIM steps K for --planner policy.
+    /// DDIM steps K for --planner policy|guided.
     #[arg(long, default_value_t = 100)]
     ddim_steps: usize,
+    /// Candidates per chunk of --planner guided.
+    #[arg(long, default_value_t = covsim::policy::GuidedOptions::default().candidates)]
+    candidates: usize,
+    /// Largest move of a planned pose onto the surface in --planner guided's repair, mm.
+    #[arg(long, default_value_t = covsim::policy::GuidedOptions::default().max_repair_m * 1e3)]
+    max_repair_mm: f64,
     /// Output folder (created): metrics.json, report.md, eval.rrd, thickness.png, program.csv.
     #[arg(long)]
     out: PathBuf,
@@ -104,36 +113,36 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
         scene.sim.engine = engine;
     }
     let part = load_part(&scene)?;
+    let mut repair_report = None;
     let (path, source) = match (&a.path, a.planner.unwrap_or(Planner::Expert)) {
         (Some(p), _) => (read_path(p, a.path_format)?, p.display().to_string()),
         (None, Planner::Expert) => (expert(&part, &a.scene)?, "expert".to_string()),
-        (None, Planner::Policy) => {
+        (None, planner @ (Planner::Policy | Planner::Guided)) => {
             let policy = covsim::policy::Policy::load(Path::new(super::plan::DEFAULT_MODEL))
                 .with_context(|| {
                     format!(
-                        "--planner policy: the shipped model {}",
+                        "--planner: the shipped model {}",
                         super::plan::DEFAULT_MODEL
                     )
                 })?;
-            let path = covsim::policy::plan_meshes(
-                &policy,
-                &[(&part.mesh, part.category)],
-                &covsim::policy::PlanOptions {
-                    ddim_steps: a.ddim_steps,
-                    ..Default::default()
-                },
-            )?
-            .pop()
-            .flatten()
-            .context("--planner policy: the policy produced no path")?;
-            (
-                path,
-                format!(
-                    "policy {} (K = {})",
-                    super::plan::DEFAULT_MODEL,
-                    a.ddim_steps
-                ),
-            )
+            let guided = (planner == Planner::Guided)
+                .then(|| super::plan::guided_options(a.candidates, a.max_repair_mm))
+                .transpose()?;
+            let options = covsim::policy::PlanOptions {
+                ddim_steps: a.ddim_steps,
+                ..Default::default()
+            };
+            let (path, repair) =
+                super::plan::plan_one(&policy, &part.mesh, part.category, &options, guided.as_ref())?;
+            let name = if guided.is_some() { "guided" } else { "policy" };
+            let source = format!(
+                "{name} {} (K = {}{})",
+                super::plan::DEFAULT_MODEL,
+                a.ddim_steps,
+                guided.map_or(String::new(), |g| format!(", {} candidates", g.candidates))
+            );
+            repair_report = repair;
+            (path, source)
         }
     };
     let reference = match a.reference.as_deref() {
@@ -156,18 +165,10 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
         &path,
         &eval,
         reference.as_ref().zip(reference_eval.as_ref()),
-        &spec,
-        scene.film.max_edge_mm,
+        &scene,
     )
     .with_context(|| source.clone())?;
-    // The verdict: the execution's, and the film's requirements of the scene.
-    let verdict = metrics.execution.report.verdict.clone().with_film(
-        metrics.paint.coverage.absolute,
-        metrics.paint.coverage.in_spec,
-        scene.film.min_coverage,
-        scene.film.min_in_spec,
-    );
-    metrics.execution.report.verdict = verdict;
+    metrics.repair = repair_report;
     let json = staged.path("metrics.json");
     write_json_atomically(&json, &metrics).with_context(|| json.display().to_string())?;
     let png = staged.path("thickness.png");

@@ -12,7 +12,8 @@ use covsim::dataset::layout::open_dataset;
 use covsim::geometry::{MeshReadOptions, Normalization, ScaleSource, read_mesh};
 use covsim::metrics::geometric::{GeometricOptions, geometric_metrics};
 use covsim::policy::data::{Split, load_parts};
-use covsim::policy::{PlanOptions, Policy, plan_meshes, plan_parts};
+use covsim::geometry::TriMesh;
+use covsim::policy::{GuidedOptions, PlanOptions, Policy, RepairReport, plan_meshes, plan_meshes_guided, plan_parts};
 use covsim::scene::Scene;
 use covsim::sim::program::load_part;
 use covsim::trajectory::{PathWriteOptions, Trajectory, write_path};
@@ -55,9 +56,62 @@ pub struct PlanArgs {
     /// first token as the first history and its length as the stopping rule.
     #[arg(long)]
     oracle: bool,
+    /// Plan with the deployable guided planner (`covdiff-guided`): N candidates per chunk,
+    /// surface guidance in the DDIM steps, the bounded repair and the execution-aware score
+    /// (docs/guided.md). Without it, the paper's plain policy.
+    #[arg(long, value_name = "N")]
+    guided: Option<usize>,
+    /// With --guided: the largest move of a planned pose onto the surface, mm; poses farther
+    /// off are rejected.
+    #[arg(long, default_value_t = GuidedOptions::default().max_repair_m * 1e3, requires = "guided")]
+    max_repair_mm: f64,
     /// Output: a path file (--mesh, --scene; format from the extension) or a folder (--data).
     #[arg(long)]
     out: PathBuf,
+}
+
+/// The guided planner's options for `candidates` and a repair bound in mm, checked.
+pub fn guided_options(candidates: usize, max_repair_mm: f64) -> anyhow::Result<GuidedOptions> {
+    if candidates == 0 {
+        bail!("--guided 0: the guided planner needs at least one candidate per chunk");
+    }
+    if !(max_repair_mm.is_finite() && max_repair_mm >= 0.0) {
+        bail!("--max-repair-mm {max_repair_mm}: must be a distance ≥ 0");
+    }
+    Ok(GuidedOptions {
+        candidates,
+        max_repair_m: max_repair_mm * 1e-3,
+        ..Default::default()
+    })
+}
+
+/// Plans `mesh` with the plain policy, or the guided planner when `guided` is given; prints
+/// what the guided planner's repair did.
+pub fn plan_one(policy: &Policy, mesh: &TriMesh, category: Category, options: &PlanOptions, guided: Option<&GuidedOptions>) -> anyhow::Result<(Trajectory, Option<RepairReport>)> {
+    let meshes = [(mesh, category)];
+    let Some(g) = guided else {
+        let path = plan_meshes(policy, &meshes, options)?.pop().flatten().context("the policy produced no path")?;
+        return Ok((path, None));
+    };
+    let planned = plan_meshes_guided(policy, &meshes, options, g)?
+        .pop()
+        .flatten()
+        .context("the guided planner kept no path (every pose rejected)")?;
+    let r = &planned.repair;
+    eprintln!(
+        "guided, {} candidates: the network's points {:.1} mm off the surface at the median ({:.1} % inside) before repair; {} of {} poses rejected ({} off the surface by more than {:.0} mm, {} with the gun touching the part); kept poses moved {:.1} mm at the median, {:.1} mm at most",
+        g.candidates,
+        r.raw_surface_median_mm,
+        100.0 * r.raw_inside_share,
+        r.rejected_off_surface + r.rejected_gun,
+        r.planned_poses,
+        r.rejected_off_surface,
+        r.max_repair_mm,
+        r.rejected_gun,
+        r.moved_median_mm,
+        r.moved_max_mm
+    );
+    Ok((planned.path, Some(planned.repair)))
 }
 
 /// Loads the model; the hint to train one only where there is none (a damaged model's error
@@ -80,6 +134,9 @@ pub fn run(a: &PlanArgs) -> anyhow::Result<()> {
         ..Default::default()
     };
     if let Some(data) = &a.data {
+        if a.guided.is_some() {
+            bail!("--guided plans a --mesh or a --scene; for a dataset's parts use a suite with a source of kind \"guided\" (docs/suites.md)");
+        }
         return plan_split(a, data, &options);
     }
     if a.oracle {
@@ -108,11 +165,9 @@ pub fn run(a: &PlanArgs) -> anyhow::Result<()> {
         }
         (None, None) => bail!("give --mesh, --scene or --data"),
     };
+    let guided = a.guided.map(|n| guided_options(n, a.max_repair_mm)).transpose()?;
     let started = Instant::now();
-    let path = plan_meshes(&policy, &[(&mesh, category)], &options)?
-        .pop()
-        .flatten()
-        .context("the policy produced no path")?;
+    let (path, _) = plan_one(&policy, &mesh, category, &options, guided.as_ref())?;
     write_path(&path, &a.out, &PathWriteOptions::default())?;
     println!(
         "{} poses in {} strokes, K = {}, {:.1} s; wrote {}",

@@ -77,6 +77,10 @@ pub struct TrainArgs {
     /// DDIM steps of the validation plans.
     #[arg(long, default_value_t = 10)]
     validate_ddim_steps: usize,
+    /// Warm start from a model folder (e.g. `models/covdiff`): its EMA weights and token
+    /// normaliser instead of seeded initial weights. Its network config must match the run's.
+    #[arg(long)]
+    init: Option<PathBuf>,
 }
 
 pub fn run(a: &TrainArgs) -> anyhow::Result<()> {
@@ -103,6 +107,7 @@ pub fn run(a: &TrainArgs) -> anyhow::Result<()> {
         seed: a.seed,
         checkpoint_every: a.checkpoint_every,
         history_noise: a.history_noise,
+        init: a.init.clone(),
         ..Default::default()
     };
     let parts = load_parts(

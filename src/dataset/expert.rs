@@ -22,6 +22,7 @@ use nalgebra::{Point3, Vector3};
 
 use super::{Category, CellGrid, PlanarRegion};
 use crate::geometry::MeshBvh;
+pub use crate::spray::GunBody;
 use crate::trajectory::{Trajectory, resample_equal_arc_length};
 
 /// Options of the expert planner.
@@ -43,44 +44,6 @@ pub struct ExpertOptions {
     /// The gun and wrist behind the nozzle, kept out of the part (none: only the nozzle and the
     /// spray line are checked, the planner before issue 13).
     pub gun_body: Option<GunBody>,
-}
-
-/// The gun and the wrist behind the nozzle along the spray axis, as cylinders of a radius
-/// between two distances behind the nozzle (m).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct GunBody {
-    /// (from, to, radius) behind the nozzle, m.
-    pub sections: [(f64, f64, f64); 3],
-    /// The body must also be free this far back along the spray axis: the robot program
-    /// approaches and retreats over it (a scene's `motion.clearance_mm`, 150 by default), m.
-    pub approach_m: f64,
-}
-
-impl Default for GunBody {
-    /// The shipped robots' shapes (robots/irb6700_205_280*.urdf): the gun, a 50 mm-radius
-    /// cylinder 0.03–0.33 m behind the nozzle; the flange, 100 mm radius at 0.33–0.36 m; the
-    /// wrist, a 120 mm sphere 0.55 m behind (as a cylinder 0.43–0.67 m).
-    fn default() -> Self {
-        Self {
-            sections: [(0.0, 0.33, 0.05), (0.33, 0.36, 0.10), (0.43, 0.67, 0.12)],
-            approach_m: 0.15,
-        }
-    }
-}
-
-impl GunBody {
-    /// Whether the body of a gun whose nozzle is at `nozzle`, spraying along `spray` (unit),
-    /// stays out of the part (its surface `part`): each section as a capsule, stretched back
-    /// by the approach, tested exactly against the mesh as the execution's collision check does.
-    fn is_free(&self, part: &MeshBvh, nozzle: &Point3<f64>, spray: &Vector3<f64>) -> bool {
-        let back = -spray;
-        self.sections.iter().all(|&(from, to, radius)| {
-            let (a, b) = (nozzle + back * from, nozzle + back * (to + self.approach_m));
-            let f = |p: Point3<f64>| parry3d::math::Vector::new(p.x as f32, p.y as f32, p.z as f32);
-            let capsule = parry3d::shape::Capsule::new(f(a), f(b), radius as f32);
-            !part.intersects(&capsule, &nalgebra::Isometry3::identity()) && !part.contains(&nalgebra::center(&a, &b))
-        })
-    }
 }
 
 impl Default for ExpertOptions {

@@ -9,7 +9,11 @@ use crate::metrics::execution::{
     FilmSpec, ThicknessCoverage, ThicknessStats, thickness_coverage, thickness_stats,
 };
 use crate::metrics::geometric::{GeometricMetrics, GeometricOptions, geometric_metrics};
+use crate::metrics::spray_pose::{SprayPoseMetrics, spray_pose_metrics};
+use crate::policy::RepairReport;
+use crate::scene::Scene;
 use crate::sim::expert_check::ExpertRobotCheck;
+use crate::spray::GunBody;
 use crate::sim::program::{ExecutionReport, ScenePart};
 use crate::trajectory::{Trajectory, TrajectoryError};
 
@@ -74,6 +78,11 @@ pub struct EvalMetrics {
     /// What the check of the part's expert path on the scene's robot left out (none for a mesh
     /// part, which has no expert).
     pub expert_robot_check: Option<ExpertRobotCheck>,
+    /// The planned poses as the gun meets them: spray angle to the surface normal and the gun
+    /// body's clearance (none for a path without directions).
+    pub planned_spray_poses: Option<SprayPoseMetrics>,
+    /// What the guided planner's bounded repair did to the network's poses (guided paths only).
+    pub repair: Option<RepairReport>,
 }
 
 /// Film metrics of `eval` against `spec`, with the reference's film for MaskPlanner's rule.
@@ -104,16 +113,17 @@ pub fn paint_metrics(
     }
 }
 
-/// All metrics of `eval` (and of `reference_eval`, the reference path's evaluation, when given).
+/// All metrics of `eval` on `scene` (and of the reference path's evaluation, when given); the
+/// execution's verdict with the scene's film requirements added.
 pub fn eval_metrics(
     part: &ScenePart,
     path_source: &str,
     path: &Trajectory,
     eval: &PathEvaluation,
     reference: Option<(&Trajectory, &PathEvaluation)>,
-    spec: &FilmSpec,
-    max_edge_mm: f64,
+    scene: &Scene,
 ) -> Result<EvalMetrics, TrajectoryError> {
+    let (spec, max_edge_mm) = (scene.film.spec(), scene.film.max_edge_mm);
     let normalization = Normalization::of_mesh(&part.mesh, ScaleSource::Category(part.category));
     let options = GeometricOptions::default();
     let ref_path = reference.map(|(p, _)| p);
@@ -127,17 +137,25 @@ pub fn eval_metrics(
     )?;
     let reference_um: Option<Vec<f64>> =
         reference.map(|(_, r)| r.deposition.thickness_m.iter().map(|t| t * 1e6).collect());
+    let paint = paint_metrics(eval, &spec, max_edge_mm, reference_um.as_deref());
+    let mut report = eval.run.report.clone();
+    report.verdict = report.verdict.with_film(
+        paint.coverage.absolute,
+        paint.coverage.in_spec,
+        scene.film.min_coverage,
+        scene.film.min_in_spec,
+    );
     Ok(EvalMetrics {
         schema: 1,
         category: part.category.name().to_string(),
         path_source: path_source.to_string(),
         planned,
         executed,
-        paint: paint_metrics(eval, spec, max_edge_mm, reference_um.as_deref()),
-        execution: ExecutionMetrics {
-            report: eval.run.report.clone(),
-        },
-        reference_paint: reference.map(|(_, r)| paint_metrics(r, spec, max_edge_mm, None)),
+        paint,
+        execution: ExecutionMetrics { report },
+        reference_paint: reference.map(|(_, r)| paint_metrics(r, &spec, max_edge_mm, None)),
         expert_robot_check: part.expert_robot_check,
+        planned_spray_poses: spray_pose_metrics(&part.mesh, path, scene.gun.standoff_m, &GunBody::default()),
+        repair: None,
     })
 }

@@ -71,6 +71,12 @@ impl MeshBvh {
         .unwrap_or(false)
     }
 
+    /// The distance from `shape` at `pose` (mesh frame) to the surface; 0 where they touch.
+    pub fn distance_to(&self, shape: &dyn parry3d::shape::Shape, pose: &nalgebra::Isometry3<f64>) -> f64 {
+        parry3d::query::distance(&parry3d::math::Pose::IDENTITY, &self.shape, &to_parry_pose(pose), shape)
+            .map_or(0.0, |d| f64::from(d.distance.max(0.0)))
+    }
+
     /// Builds the hierarchy over `mesh`.
     pub fn new(mesh: &TriMesh) -> Self {
         let vertices = mesh.vertices().iter().map(to_parry).collect();

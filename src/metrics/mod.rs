@@ -1,4 +1,6 @@
-//! Metrics of a path: the paper's geometric ones and the execution-aware ones.
+//! Metrics of a path: the paper's geometric ones, the planned poses as the gun meets them, and
+//! the execution-aware ones.
 
 pub mod execution;
 pub mod geometric;
+pub mod spray_pose;

@@ -21,8 +21,8 @@ pub mod validation;
 
 pub use config::PolicyConfig;
 pub use model::{Policy, PolicyError, PolicyMeta};
-pub use guided::GuidedOptions;
-pub use planner::{normalised_cloud, plan_meshes, plan_meshes_guided, plan_parts};
+pub use guided::{GuidedOptions, RepairReport};
+pub use planner::{GuidedPath, normalised_cloud, plan_meshes, plan_meshes_guided, plan_parts};
 pub use sample::{Oracle, PlanOptions, plan_tokens};
 pub use schedule::{NoiseSchedule, Prediction};
 pub use train::{TrainOptions, TrainReport, train, train_with_checkpoints};

@@ -1,11 +1,11 @@
 //! Whole paths from meshes or dataset parts: point clouds, batched rollouts, tokens back to
 //! part-frame trajectories.
 
-use super::guided::{GuideSurface, GuidedOptions, plan_tokens_guided};
+use super::guided::{GuideSurface, GuidedOptions, RepairReport, plan_tokens_guided};
 use super::data::PolicyPart;
 use super::model::{Policy, PolicyError};
 use super::sample::{Oracle, PlanOptions, plan_tokens};
-use super::tokens::tokens_to_path;
+use super::tokens::{tokens_to_path, tokens_to_path_kept};
 use crate::dataset::Category;
 use crate::geometry::{Normalization, PointCloudOptions, ScaleSource, TriMesh, sample_point_cloud};
 use crate::trajectory::Trajectory;
@@ -58,32 +58,38 @@ pub fn plan_meshes(
         .collect())
 }
 
-/// [`plan_meshes`] with the coverage-aware choice among candidates at every chunk
-/// ([`super::guided`]).
+/// A path of the guided planner with what its bounded repair did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GuidedPath {
+    /// The path (part frame), rejected poses left out.
+    pub path: Trajectory,
+    /// How far the network's poses were moved, and how many were rejected.
+    pub repair: RepairReport,
+}
+
+/// [`plan_meshes`] with surface guidance, the bounded repair and the execution-aware choice
+/// among candidates at every chunk ([`super::guided`]).
 pub fn plan_meshes_guided(
     policy: &Policy,
     meshes: &[(&TriMesh, Category)],
     options: &PlanOptions,
     guided: &GuidedOptions,
-) -> Result<Vec<Option<Trajectory>>, PolicyError> {
+) -> Result<Vec<Option<GuidedPath>>, PolicyError> {
     let (normalizations, clouds) = normalised_inputs(policy, meshes, options.seed);
     let surfaces: Vec<GuideSurface> = meshes
         .iter()
         .zip(&normalizations)
-        .map(|((m, _), n)| GuideSurface::new(&n.normalize_mesh(m), guided.spray_radius))
+        .map(|((m, _), n)| GuideSurface::new(&n.normalize_mesh(m), n.scale_m, guided.spray_radius))
         .collect();
-    let tokens = plan_tokens_guided(policy, &clouds, &surfaces, options, guided)?;
-    Ok(tokens
+    let plans = plan_tokens_guided(policy, &clouds, &surfaces, options, guided)?;
+    Ok(plans
         .iter()
         .zip(&normalizations)
-        .zip(meshes)
-        .map(|((t, n), (mesh, _))| {
-            let path = tokens_to_path(t, n, policy.config.spacing, true)?;
-            if !guided.project_to_surface {
-                return Some(path);
-            }
-            let bvh = crate::geometry::MeshBvh::new(mesh);
-            Some(path.map_points(|p| bvh.closest_point(p).point))
+        .map(|(plan, n)| {
+            Some(GuidedPath {
+                path: tokens_to_path_kept(&plan.tokens, Some(&plan.kept), n, policy.config.spacing, true)?,
+                repair: plan.report(n.scale_m, guided.max_repair_m),
+            })
         })
         .collect())
 }

@@ -8,7 +8,7 @@ use rand_chacha::ChaCha8Rng;
 
 use super::local_geometry::local_patches;
 use super::model::{Policy, PolicyError};
-use super::schedule::ddim_update;
+use super::schedule::ddim_update_guided;
 use super::tokens::{TOKEN_DIM, Token, absolute_from_history, reaches_end};
 
 /// Options of [`plan_tokens`].
@@ -57,19 +57,43 @@ pub(crate) fn noise(part: usize, chunk: usize, seed: u64, len: usize) -> Vec<f32
 /// One chunk denoised for each of `b` batch rows from their initial noise `x` ([b, 28, H]),
 /// geometry embeddings, histories and local patches: the rows' H tokens each, row-major,
 /// normalised (min-max) space.
-pub(crate) fn denoise_chunk(policy: &Policy, geometry: &[f32], hist: &[f32], local: &[f32], mut x: Vec<f32>, b: usize, ddim_steps: usize) -> Vec<f32> {
+pub(crate) fn denoise_chunk(policy: &Policy, geometry: &[f32], hist: &[f32], local: &[f32], x: Vec<f32>, b: usize, ddim_steps: usize) -> Vec<f32> {
+    denoise_chunk_guided(policy, geometry, hist, local, x, b, ddim_steps, |_| {})
+}
+
+/// [`denoise_chunk`] with `guide` applied to the clean estimate ([b, 28, H], min-max space) of
+/// every DDIM step but the last: the last step's estimate is the network's own, so what a
+/// guided planner does to it afterwards stays visible. Relative tokens are guided in their
+/// relative form, which only a guide that knows the history can read.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn denoise_chunk_guided(
+    policy: &Policy,
+    geometry: &[f32],
+    hist: &[f32],
+    local: &[f32],
+    mut x: Vec<f32>,
+    b: usize,
+    ddim_steps: usize,
+    mut guide: impl FnMut(&mut [f32]),
+) -> Vec<f32> {
     let (config, h) = (&policy.config, policy.config.chunk_tokens);
     let timesteps = policy.schedule.ddim_timesteps(ddim_steps);
     for (k, &t) in timesteps.iter().enumerate() {
         let steps = vec![t as f32; b];
         let output = policy.denoiser.forward(&x, &steps, geometry, hist, local);
-        let prev = timesteps.get(k + 1).map_or(-1, |&p| p as isize);
-        ddim_update(
+        let next = timesteps.get(k + 1);
+        let prev = next.map_or(-1, |&p| p as isize);
+        ddim_update_guided(
             config.prediction,
             &mut x,
             &output,
             policy.schedule.alpha_bar(t as isize),
             policy.schedule.alpha_bar(prev),
+            |x0| {
+                if next.is_some() {
+                    guide(x0);
+                }
+            },
         );
     }
     // (b, 28, H) → per row, H tokens.
@@ -164,6 +188,7 @@ mod tests {
     use crate::dataset::generate::{GenerateOptions, generate_part};
     use crate::geometry::{Normalization, ScaleSource};
     use crate::policy::network;
+    use crate::policy::schedule::ddim_update;
     use crate::policy::normalised_cloud;
 
     /// The chunks of one part planned as before this engine: the same DDIM loop with candle's

@@ -86,14 +86,29 @@ pub enum Prediction {
 /// network `output`. The clean estimate x̂₀ is clipped to [−1, 1] (the data's normalised range)
 /// and ε re-derived from it, so the step stays on the DDIM trajectory.
 pub fn ddim_update(prediction: Prediction, x_t: &mut [f32], output: &[f32], alpha_bar: f64, alpha_bar_prev: f64) {
+    ddim_update_guided(prediction, x_t, output, alpha_bar, alpha_bar_prev, |_| {});
+}
+
+/// [`ddim_update`] with `guide` applied to the clean estimate x̂₀ (clipped to [−1, 1]) before
+/// the step is taken from it: x̂₀ and the noise it implies are both taken from the guided
+/// estimate, so a guided position is carried into x_{t−1} (guidance by projecting x̂₀). With
+/// a `guide` that changes nothing, the step is [`ddim_update`]'s to the bit.
+pub fn ddim_update_guided(prediction: Prediction, x_t: &mut [f32], output: &[f32], alpha_bar: f64, alpha_bar_prev: f64, guide: impl FnOnce(&mut [f32])) {
     let (a, b) = (alpha_bar.sqrt() as f32, (1.0 - alpha_bar).sqrt() as f32);
     let (a_prev, b_prev) = (alpha_bar_prev.sqrt() as f32, (1.0 - alpha_bar_prev).sqrt() as f32);
-    for (x, &o) in x_t.iter_mut().zip(output) {
-        let x0 = match prediction {
-            Prediction::Epsilon => (*x - o * b) / a,
-            Prediction::Sample => o,
-        }
-        .clamp(-1.0, 1.0);
+    let mut x0: Vec<f32> = x_t
+        .iter()
+        .zip(output)
+        .map(|(x, &o)| {
+            match prediction {
+                Prediction::Epsilon => (*x - o * b) / a,
+                Prediction::Sample => o,
+            }
+            .clamp(-1.0, 1.0)
+        })
+        .collect();
+    guide(&mut x0);
+    for (x, x0) in x_t.iter_mut().zip(&x0) {
         let eps = (*x - x0 * a) / b;
         *x = x0 * a_prev + eps * b_prev;
     }

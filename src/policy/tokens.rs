@@ -70,29 +70,57 @@ pub fn path_tokens(path: &Trajectory, normalization: &Normalization, spacing: f6
 /// `cut_at_end`; the oracle's length is taken whole) and split into strokes at long steps; `None`
 /// if nothing is left.
 pub fn tokens_to_path(tokens: &[Token], normalization: &Normalization, spacing: f64, cut_at_end: bool) -> Option<Trajectory> {
+    tokens_to_path_kept(tokens, None, normalization, spacing, cut_at_end)
+}
+
+/// [`tokens_to_path`] leaving out the poses that `kept` (one flag per pose of each token, when
+/// given) rejects: the stroke is split where a pose was left out, so the gun does not spray
+/// across it.
+pub fn tokens_to_path_kept(tokens: &[Token], kept: Option<&[[bool; POSES_PER_TOKEN]]>, normalization: &Normalization, spacing: f64, cut_at_end: bool) -> Option<Trajectory> {
     let mut points = Vec::new();
     let mut dirs = Vec::new();
     let mut strokes = Vec::new();
     let mut stroke = 0u32;
-    'outer: for token in tokens {
+    let mut gap = false;
+    'outer: for (i, token) in tokens.iter().enumerate() {
         for k in 0..POSES_PER_TOKEN {
             let pose = &token[k * POSE_DIM..(k + 1) * POSE_DIM];
-            let p = Point3::new(f64::from(pose[0]), f64::from(pose[1]), f64::from(pose[2]));
-            let d = Vector3::new(f64::from(pose[3]), f64::from(pose[4]), f64::from(pose[5]));
-            let p = normalization.to_part_frame(&p);
-            if let Some(prev) = points.last() {
-                let prev: &Point3<f64> = prev;
-                if (p - prev).norm() > STROKE_BREAK * spacing * normalization.scale_m {
-                    stroke += 1;
+            let ends = cut_at_end && f64::from(pose[6]) >= END_PROGRESS;
+            if kept.is_some_and(|kept| !kept[i][k]) {
+                gap = true;
+            } else {
+                let p = Point3::new(f64::from(pose[0]), f64::from(pose[1]), f64::from(pose[2]));
+                let d = Vector3::new(f64::from(pose[3]), f64::from(pose[4]), f64::from(pose[5]));
+                let p = normalization.to_part_frame(&p);
+                if let Some(prev) = points.last() {
+                    let prev: &Point3<f64> = prev;
+                    if gap || (p - prev).norm() > STROKE_BREAK * spacing * normalization.scale_m {
+                        stroke += 1;
+                    }
                 }
+                gap = false;
+                points.push(p);
+                dirs.push(if d.norm() > 1e-6 { d } else { -Vector3::z() });
+                strokes.push(stroke);
             }
-            points.push(p);
-            dirs.push(if d.norm() > 1e-6 { d } else { -Vector3::z() });
-            strokes.push(stroke);
-            if cut_at_end && f64::from(pose[6]) >= END_PROGRESS {
+            if ends {
                 break 'outer;
             }
         }
+    }
+    // Strokes of one pose paint nothing and cannot be timed: dropped.
+    let mut counts = std::collections::HashMap::new();
+    for s in &strokes {
+        *counts.entry(*s).or_insert(0usize) += 1;
+    }
+    if kept.is_some() && counts.values().any(|&n| n < 2) {
+        let keep: Vec<bool> = strokes.iter().map(|s| counts[s] >= 2).collect();
+        fn filter<T>(v: Vec<T>, keep: &[bool]) -> Vec<T> {
+            v.into_iter().zip(keep).filter(|(_, k)| **k).map(|(x, _)| x).collect()
+        }
+        points = filter(points, &keep);
+        dirs = filter(dirs, &keep);
+        strokes = filter(strokes, &keep);
     }
     Trajectory::new(points, Some(dirs), strokes).ok()
 }

@@ -11,7 +11,7 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use super::{GuidedOptions, PlanOptions, Policy, PolicyError, plan_meshes, plan_meshes_guided};
+use super::{GuidedOptions, PlanOptions, Policy, PolicyError, RepairReport, plan_meshes, plan_meshes_guided};
 use crate::dataset::Category;
 use crate::dataset::layout::open_dataset;
 use crate::geometry::{Normalization, ScaleSource, TriMesh};
@@ -95,9 +95,10 @@ pub fn validate(policy: &Policy, set: &ValidationSet, ddim_steps: usize, guided:
         ddim_steps,
         ..Default::default()
     };
-    let paths = match guided {
-        Some(g) => plan_meshes_guided(policy, &meshes, &options, g)?,
-        None => plan_meshes(policy, &meshes, &options)?,
+    // A guided path's surface figures are the network's, before the repair moved its poses.
+    let paths: Vec<Option<(Trajectory, Option<RepairReport>)>> = match guided {
+        Some(g) => plan_meshes_guided(policy, &meshes, &options, g)?.into_iter().map(|p| p.map(|p| (p.path, Some(p.repair)))).collect(),
+        None => plan_meshes(policy, &meshes, &options)?.into_iter().map(|p| p.map(|p| (p, None))).collect(),
     };
     let mut rows = Vec::new();
     for category in Category::ALL {
@@ -105,7 +106,7 @@ pub fn validate(policy: &Policy, set: &ValidationSet, ddim_steps: usize, guided:
         let (mut n, mut failed) = (0, 0);
         for (part, path) in set.parts.iter().zip(&paths).filter(|(p, _)| p.category == category) {
             n += 1;
-            let Some(path) = path else {
+            let Some((path, repair)) = path else {
                 failed += 1;
                 continue;
             };
@@ -115,7 +116,8 @@ pub fn validate(policy: &Policy, set: &ValidationSet, ddim_steps: usize, guided:
                 continue;
             };
             let pcd = g.pcd.as_ref().map_or(f64::NAN, |p| p.release_1e4_mean);
-            for (s, v) in sums.iter_mut().zip([g.coverage.across_strokes.overlap, pcd, g.jerk.paper, g.surface.median_mm, g.surface.inside_share]) {
+            let (surface_mm, inside) = repair.map_or((g.surface.median_mm, g.surface.inside_share), |r| (r.raw_surface_median_mm, r.raw_inside_share));
+            for (s, v) in sums.iter_mut().zip([g.coverage.across_strokes.overlap, pcd, g.jerk.paper, surface_mm, inside]) {
                 *s += v;
             }
         }

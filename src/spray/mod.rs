@@ -3,8 +3,10 @@
 
 mod deposition;
 mod gun;
+mod gun_body;
 
 pub use deposition::{
     ConeQuadrature, Deposition, PaintSurface, SpraySample, Visited, deposit, face_to_vertex,
 };
 pub use gun::{FluxProfile, SprayGun};
+pub use gun_body::GunBody;

@@ -14,7 +14,9 @@ use crate::eval::{eval_metrics, evaluate_path};
 use crate::report::write_rrd;
 use crate::geometry::{Normalization, ScaleSource};
 use crate::metrics::geometric::{GeometricMetrics, GeometricOptions, geometric_metrics};
-use crate::policy::{GuidedOptions, PlanOptions, Policy, plan_meshes, plan_meshes_guided};
+use crate::metrics::spray_pose::spray_pose_metrics;
+use crate::policy::{GuidedOptions, PlanOptions, Policy, RepairReport, plan_meshes, plan_meshes_guided};
+use crate::spray::GunBody;
 use crate::scene::{PartSource, Scene};
 use crate::sim::program::{ScenePart, load_part};
 use crate::trajectory::{PathWriteOptions, Trajectory, read_path, write_path};
@@ -39,6 +41,14 @@ pub const METRICS: &[(&str, Option<Better>, &str)] = &[
     ("surface_median_mm", Some(Better::Lower), "median distance of the path's points from the part's surface, mm"),
     ("surface_p95_mm", Some(Better::Lower), "95th percentile of that distance, mm"),
     ("inside_share", Some(Better::Lower), "share of the path's points inside the part"),
+    ("planned_surface_median_mm", Some(Better::Lower), "median distance of the planner's own points from the surface, before any repair, mm"),
+    ("planned_inside_share", Some(Better::Lower), "share of the planner's own points inside the part, before any repair"),
+    ("repair_rejected_share", Some(Better::Lower), "share of the planned poses the bounded repair rejected (guided)"),
+    ("repair_moved_max_mm", None, "largest move of a kept pose onto the surface (guided), mm"),
+    ("spray_angle_median_deg", None, "median angle of the spray axis to the inward surface normal, degrees"),
+    ("spray_angle_p95_deg", Some(Better::Lower), "its 95th percentile, degrees"),
+    ("gun_clearance_min_mm", None, "smallest distance of the gun body from the part over the poses, mm"),
+    ("gun_within_10mm_share", Some(Better::Lower), "share of poses with the gun body within 10 mm of the part"),
     ("poses", None, "poses in the path"),
     ("strokes", None, "strokes in the path"),
     ("plan_s", None, "wall time to plan the path, s"),
@@ -56,6 +66,7 @@ pub const METRICS: &[(&str, Option<Better>, &str)] = &[
     ("film_cov", Some(Better::Lower), "film coefficient of variation"),
     ("transfer_efficiency", Some(Better::Higher), "landed / sprayed paint"),
     ("overspray", Some(Better::Lower), "paint that missed the part / sprayed"),
+    ("verdict_pass", Some(Better::Higher), "1 where the execution's verdict (robot and film) is PASS, else 0; its mean is the pass rate"),
     ("eval_s", None, "wall time of execution and deposition, s"),
 ];
 
@@ -165,7 +176,31 @@ impl SuiteContext {
         scene
     }
 
-    fn plan(&self, case: &Case, part: &ScenePart, expert: &Trajectory) -> Result<Trajectory, String> {
+    /// The case's path, with the guided planner's repair report.
+    fn plan(&self, case: &Case, part: &ScenePart, expert: &Trajectory) -> Result<(Trajectory, Option<RepairReport>), String> {
+        match &self.planners[case.source] {
+            Planner::Guided { policy, ddim_steps, candidates } => {
+                let options = PlanOptions {
+                    ddim_steps: *ddim_steps,
+                    seed: case.seed,
+                    ..Default::default()
+                };
+                let guided = GuidedOptions {
+                    candidates: *candidates,
+                    ..Default::default()
+                };
+                let planned = plan_meshes_guided(policy, &[(&part.mesh, part.category)], &options, &guided)
+                    .map_err(|e| e.to_string())?
+                    .pop()
+                    .flatten()
+                    .ok_or("the planner produced no path")?;
+                Ok((planned.path, Some(planned.repair)))
+            }
+            _ => self.plan_path(case, part, expert).map(|p| (p, None)),
+        }
+    }
+
+    fn plan_path(&self, case: &Case, part: &ScenePart, expert: &Trajectory) -> Result<Trajectory, String> {
         let no_path = || "the planner produced no path".to_string();
         let meshes = [(&part.mesh, part.category)];
         match &self.planners[case.source] {
@@ -205,22 +240,7 @@ impl SuiteContext {
                     .map(|(_, p)| p)
                     .ok_or_else(no_path)
             }
-            Planner::Guided { policy, ddim_steps, candidates } => {
-                let options = PlanOptions {
-                    ddim_steps: *ddim_steps,
-                    seed: case.seed,
-                    ..Default::default()
-                };
-                let guided = GuidedOptions {
-                    candidates: *candidates,
-                    ..Default::default()
-                };
-                plan_meshes_guided(policy, &meshes, &options, &guided)
-                    .map_err(|e| e.to_string())?
-                    .pop()
-                    .flatten()
-                    .ok_or_else(no_path)
-            }
+            Planner::Guided { .. } => unreachable!("planned by plan()"),
             Planner::Regressor(r, order) => r
                 .plan_mesh(&part.mesh, part.category, case.seed, *order)
                 .map_err(|e| e.to_string())?
@@ -268,8 +288,14 @@ impl SuiteContext {
         let part = load_part(&scene).map_err(|e| e.to_string())?;
         let expert = part.expert.clone().ok_or("the part has no expert path")?;
         let started = Instant::now();
-        let path = self.plan(case, &part, &expert)?;
+        let (path, repair) = self.plan(case, &part, &expert)?;
         m.insert("plan_s".into(), started.elapsed().as_secs_f64());
+        if let Some(s) = spray_pose_metrics(&part.mesh, &path, scene.gun.standoff_m, &GunBody::default()) {
+            m.insert("spray_angle_median_deg".into(), s.spray_angle_median_deg);
+            m.insert("spray_angle_p95_deg".into(), s.spray_angle_p95_deg);
+            m.insert("gun_clearance_min_mm".into(), s.gun_clearance_min_mm);
+            m.insert("gun_within_10mm_share".into(), s.gun_within_10mm_share);
+        }
         if let Some(dir) = &self.paths_dir {
             self.write_case_file(case, dir, &path_file_name(&case.key(&self.config)), "path file", |file| {
                 write_path(&path, file, &PathWriteOptions::default()).map_err(|e| e.to_string())
@@ -279,13 +305,21 @@ impl SuiteContext {
         let g = geometric_metrics(&part.mesh, &path, Some(&expert), &normalization, &GeometricOptions::default())
             .map_err(|e| e.to_string())?;
         insert_geometric(m, &g);
+        // The planner's own points: before the guided planner's repair, else the path's.
+        let (raw_median, raw_inside) = repair.map_or((g.surface.median_mm, g.surface.inside_share), |r| (r.raw_surface_median_mm, r.raw_inside_share));
+        m.insert("planned_surface_median_mm".into(), raw_median);
+        m.insert("planned_inside_share".into(), raw_inside);
+        if let Some(r) = &repair {
+            m.insert("repair_rejected_share".into(), r.rejected_share());
+            m.insert("repair_moved_max_mm".into(), r.moved_max_mm);
+        }
         if !self.config.execution {
             return Ok(());
         }
         let started = Instant::now();
         let eval = evaluate_path(&scene, &part, &path).map_err(|e| e.to_string())?;
         let spec = scene.film.spec();
-        let e = eval_metrics(&part, "", &path, &eval, None, &spec, scene.film.max_edge_mm).map_err(|e| e.to_string())?;
+        let e = eval_metrics(&part, "", &path, &eval, None, &scene).map_err(|e| e.to_string())?;
         let eval_s = started.elapsed().as_secs_f64();
         if let Some(dir) = &self.logs_dir {
             self.write_case_file(case, dir, &log_file_name(&case.key(&self.config)), "log", |file| {
@@ -309,6 +343,7 @@ impl SuiteContext {
             ("film_cov", p.thickness.cov),
             ("transfer_efficiency", p.transfer_efficiency),
             ("overspray", p.overspray_share),
+            ("verdict_pass", f64::from(u8::from(r.verdict.pass))),
             ("eval_s", eval_s),
         ] {
             m.insert(name.into(), v);

@@ -45,6 +45,11 @@ pub struct TrainOptions {
     /// generated itself (min-max mapped units; 0: none).
     #[serde(default)]
     pub history_noise: f64,
+    /// Warm start: a model folder (`covsim train` output, e.g. `models/covdiff`) whose EMA
+    /// weights and token normaliser a fresh run starts from instead of seeded initial weights;
+    /// its config must equal the run's. A resumed run takes its normaliser from its own folder.
+    #[serde(default)]
+    pub init: Option<std::path::PathBuf>,
 }
 
 impl Default for TrainOptions {
@@ -60,6 +65,7 @@ impl Default for TrainOptions {
             seed: 0,
             checkpoint_every: 100,
             history_noise: 0.0,
+            init: None,
         }
     }
 }
@@ -221,6 +227,14 @@ impl<'a> Trainer<'a> {
         }
     }
 
+    /// Starts from `params` (weights and EMA) with `normalizer` instead of the seeded initial
+    /// weights and the normaliser fitted to the parts (a warm start, or a resumed warm start).
+    pub fn start_from(&mut self, params: Vec<f32>, normalizer: TokenNormalizer) {
+        self.ema.clone_from(&params);
+        self.params = params;
+        self.normalizer = normalizer;
+    }
+
     /// The network's structure.
     pub fn network(&self) -> &Network {
         &self.network
@@ -328,13 +342,32 @@ pub fn train_with_checkpoints(
     };
     std::fs::create_dir_all(out).map_err(|e| file_err(out, e))?;
     let mut run = Trainer::new(parts, config, options);
-    let normalizer = run.normalizer().clone();
-    let layout = run.network().layout().clone();
     let checkpoint = out.join("checkpoint.safetensors");
     let state_path = out.join("train_state.json");
+    let resuming = checkpoint.is_file() && state_path.is_file();
+    if let Some(init) = &options.init {
+        // A resumed warm start keeps the normaliser it started with (saved in its folder), so
+        // that a later change of the init folder cannot change the run's token space.
+        let normalizer: TokenNormalizer = read_json(&if resuming { out.join("normalizer.json") } else { init.join("normalizer.json") })?;
+        if resuming {
+            run.start_from(run.params.clone(), normalizer);
+        } else {
+            let model = super::Policy::load(init)?;
+            if model.config != *config {
+                return Err(PolicyError::File {
+                    path: init.join("config.json"),
+                    message: "--init: the model's network config differs from the run's (give the same --unet-widths, --points, --prediction and conditioning flags)".into(),
+                });
+            }
+            eprintln!("warm start from {} ({} steps)", init.display(), model.meta.steps);
+            run.start_from(model.denoiser.params().to_vec(), normalizer);
+        }
+    }
+    let normalizer = run.normalizer().clone();
+    let layout = run.network().layout().clone();
     let mut start = 0;
     let mut wall_before = 0.0;
-    if checkpoint.is_file() && state_path.is_file() {
+    if resuming {
         let state: TrainState = read_json(&state_path)?;
         let changed = settings_changed(&state, config, options);
         if !changed.is_empty() {
