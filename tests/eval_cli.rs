@@ -127,7 +127,45 @@ fn a_mesh_part_without_a_path_asks_for_one() {
     ]);
     assert!(!o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("give --path"), "{err}");
+    assert!(err.contains("give --path") && err.contains("--planner guided"), "{err}");
+}
+
+/// A mesh part without a path, planned by the guided planner: the path executes, and
+/// metrics.json reports what the bounded repair did (every kept pose moved by at most the
+/// bound) and the planned poses' spray angle and gun clearance.
+#[test]
+fn the_guided_planner_plans_a_mesh_part_and_reports_its_repair() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let o = covsim(&[
+        "eval",
+        "--scene",
+        &demo("panel.toml"),
+        "--planner",
+        "guided",
+        "--ddim-steps",
+        "2",
+        "--candidates",
+        "2",
+        "--max-repair-mm",
+        "8",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    // The verdict may fail (a 2-step plan is rough); the run itself must complete.
+    assert!(o.status.success() || o.status.code() == Some(3), "{err}");
+    assert!(err.contains("before repair"), "{err}");
+    let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+    let repair = &m["repair"];
+    assert_eq!(repair["max_repair_mm"].as_f64(), Some(8.0), "{repair}");
+    assert!(repair["moved_max_mm"].as_f64().unwrap() <= 8.0 + 1e-6, "{repair}");
+    let planned = repair["planned_poses"].as_u64().unwrap();
+    let rejected = repair["rejected_off_surface"].as_u64().unwrap() + repair["rejected_gun"].as_u64().unwrap();
+    assert!(planned > rejected, "{repair}");
+    assert!(m["path_source"].as_str().unwrap().starts_with("guided"), "{}", m["path_source"]);
+    let poses = &m["planned_spray_poses"];
+    assert!(poses["gun_within_10mm_share"].as_f64().is_some_and(|s| (0.0..=1.0).contains(&s)), "{poses}");
 }
 
 #[test]

@@ -71,11 +71,11 @@ pub struct EvalArgs {
 
 fn expert(part: &ScenePart, scene: &Path) -> anyhow::Result<Trajectory> {
     if let Some(check) = &part.expert_robot_check {
-        eprintln!("{}", check.summary());
+        eprintln!("{}", check.summary("expert"));
     }
     part.expert.clone().with_context(|| {
         format!(
-            "{}: the part is a mesh file, so there is no expert path; give --path",
+            "{}: the part is a mesh file, so there is no expert path; give --path, or plan one with --planner guided (or policy)",
             scene.display()
         )
     })
@@ -114,6 +114,7 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
     }
     let part = load_part(&scene)?;
     let mut repair_report = None;
+    let mut robot_check = None;
     let (path, source) = match (&a.path, a.planner.unwrap_or(Planner::Expert)) {
         (Some(p), _) => (read_path(p, a.path_format)?, p.display().to_string()),
         (None, Planner::Expert) => (expert(&part, &a.scene)?, "expert".to_string()),
@@ -132,8 +133,17 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
                 ddim_steps: a.ddim_steps,
                 ..Default::default()
             };
-            let (path, repair) =
+            let (mut path, repair) =
                 super::plan::plan_one(&policy, &part.mesh, part.category, &options, guided.as_ref())?;
+            if guided.is_some() {
+                // The guided planner sees the robot as the expert does: poses where the arm
+                // would come within 10 mm of the part are left out (never moved).
+                let (kept, check) = covsim::sim::robot_check::check_path_on_robot(&scene, &part, &path)
+                    .with_context(|| a.scene.display().to_string())?;
+                eprintln!("{}", check.summary("guided"));
+                path = kept;
+                robot_check = Some(check);
+            }
             let name = if guided.is_some() { "guided" } else { "policy" };
             let source = format!(
                 "{name} {} (K = {}{})",
@@ -169,6 +179,7 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
     )
     .with_context(|| source.clone())?;
     metrics.repair = repair_report;
+    metrics.planned_robot_check = robot_check;
     let json = staged.path("metrics.json");
     write_json_atomically(&json, &metrics).with_context(|| json.display().to_string())?;
     let png = staged.path("thickness.png");

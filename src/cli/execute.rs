@@ -58,7 +58,7 @@ pub fn run(a: &ExecuteArgs) -> anyhow::Result<()> {
         Some(p) => read_path(p, a.path_format)?,
         None => {
             if let Some(check) = &part.expert_robot_check {
-                eprintln!("{}", check.summary());
+                eprintln!("{}", check.summary("expert"));
             }
             part.expert.clone().with_context(|| {
                 format!(

@@ -12,7 +12,7 @@ use crate::metrics::geometric::{GeometricMetrics, GeometricOptions, geometric_me
 use crate::metrics::spray_pose::{SprayPoseMetrics, spray_pose_metrics};
 use crate::policy::RepairReport;
 use crate::scene::Scene;
-use crate::sim::expert_check::ExpertRobotCheck;
+use crate::sim::robot_check::RobotCheck;
 use crate::spray::GunBody;
 use crate::sim::program::{ExecutionReport, ScenePart};
 use crate::trajectory::{Trajectory, TrajectoryError};
@@ -77,12 +77,14 @@ pub struct EvalMetrics {
     pub reference_paint: Option<PaintMetrics>,
     /// What the check of the part's expert path on the scene's robot left out (none for a mesh
     /// part, which has no expert).
-    pub expert_robot_check: Option<ExpertRobotCheck>,
+    pub expert_robot_check: Option<RobotCheck>,
     /// The planned poses as the gun meets them: spray angle to the surface normal and the gun
     /// body's clearance (none for a path without directions).
     pub planned_spray_poses: Option<SprayPoseMetrics>,
     /// What the guided planner's bounded repair did to the network's poses (guided paths only).
     pub repair: Option<RepairReport>,
+    /// What the check of the guided path on the scene's robot left out (guided paths only).
+    pub planned_robot_check: Option<RobotCheck>,
 }
 
 /// Film metrics of `eval` against `spec`, with the reference's film for MaskPlanner's rule.
@@ -157,5 +159,6 @@ pub fn eval_metrics(
         expert_robot_check: part.expert_robot_check,
         planned_spray_poses: spray_pose_metrics(&part.mesh, path, scene.gun.standoff_m, &GunBody::default()),
         repair: None,
+        planned_robot_check: None,
     })
 }

@@ -6,14 +6,18 @@
 //!   step is taken from the guided estimate, so the network goes on denoising from a path that
 //!   lies on the part. The last step is the network's own.
 //! - **Bounded repair.** A pose of the network's last estimate within `max_repair_m` of the
-//!   surface is moved onto it; one farther off, or whose gun body (nozzle at the standoff
-//!   behind it) would touch the part, is rejected: left out of the path, which is split there.
+//!   surface is moved onto it; one farther off (unless in free space past an edge, as the
+//!   expert's turnarounds are) is rejected: left out of the path, which goes on from the pose
+//!   before to the pose after, or splits where the gap is long. A pose whose gun body (nozzle
+//!   at the standoff behind it) would touch the part is rejected and the stroke split there.
 //!   How far poses were moved and how many were rejected is reported ([`RepairReport`]).
 //! - **Choice among candidates.** Several candidates per chunk are denoised in one batch and
 //!   scored on what execution will meet: the area newly within the spray radius of the kept
 //!   poses, less their mean distance off the surface before repair, the share rejected and the
-//!   spray angle to the surface normal. The best continues; the path ends by the model's own
-//!   rule or when coverage has stopped growing.
+//!   spray angle to the surface normal, plus an approximate film score (poses dosing the
+//!   faces in their footprint: area brought towards the dose of the expert's raster, less area
+//!   dosed past 1.5 × that). The best continues; the path ends by the model's own rule or when
+//!   neither coverage nor the film score has grown for a few chunks.
 //!
 //! The plain policy ([`super::plan_tokens`]) stays the paper's method.
 
@@ -22,7 +26,7 @@ use serde::Serialize;
 
 use super::local_geometry::local_patches;
 use super::sample::{denoise_chunk_guided, noise};
-use super::tokens::{POSE_DIM, POSES_PER_TOKEN, STROKE_BREAK, TOKEN_DIM, Token, TokenNormalizer, reaches_end};
+use super::tokens::{POSE_DIM, POSES_PER_TOKEN, PoseFate, STROKE_BREAK, TOKEN_DIM, Token, TokenNormalizer, reaches_end};
 use super::{PlanOptions, Policy, PolicyError};
 use crate::geometry::{MeshBvh, PointGrid, TriMesh};
 use crate::metrics::geometric::coverage_grid;
@@ -51,7 +55,8 @@ pub struct GuidedOptions {
     /// Half-angle of the spray cone, degrees (the expert's): with the standoff it sets the
     /// footprint of the film score.
     pub cone_half_angle_deg: f64,
-    /// The path ends after this many chunks in a row that cover less than `min_gain` more.
+    /// The path ends after this many chunks in a row that cover less than `min_gain` more and
+    /// bring less than `min_gain` of the area's film towards the target.
     pub stall_chunks: usize,
     /// Smallest share of the area a chunk must add to count as growth.
     pub min_gain: f64,
@@ -74,7 +79,8 @@ impl Default for GuidedOptions {
     /// surface (0.01 normalised) costs as much as 2 % of new area, every rejected pose 0.1 % per
     /// share point, 20° off the normal (1 − cos = 0.06) 0.6 %; stop after 3 chunks adding under
     /// 0.1 %; the film score as much as the new area; guidance within 0.1 normalised (the spray
-/// radius); repair up to 5 mm; the gun
+/// radius); repair up to 10 mm (4 % of the standoff: the film changes by about 8 %, within a
+/// ±30 % spec; at 5 mm the shipped model's paths lose half their poses, docs/guided.md); the gun
     /// body of the shipped robots at the expert's 0.25 m standoff.
     fn default() -> Self {
         Self {
@@ -90,7 +96,7 @@ impl Default for GuidedOptions {
             min_gain: 1e-3,
             surface_guidance: true,
             guidance_reach: 0.1,
-            max_repair_m: 0.005,
+            max_repair_m: 0.010,
             standoff_m: 0.25,
             gun_body: Some(GunBody::default()),
         }
@@ -165,8 +171,9 @@ impl RepairReport {
 pub struct GuidedTokens {
     /// The tokens, kept poses moved onto the surface, rejected ones as the network placed them.
     pub tokens: Vec<Token>,
-    /// Per token, which of its poses are kept.
-    pub kept: Vec<[bool; POSES_PER_TOKEN]>,
+    /// Per token, what becomes of each of its poses: kept, left out (off the surface: the stroke
+    /// goes on over the short gap) or cut (the gun would touch the part: the stroke is split).
+    pub fates: Vec<[PoseFate; POSES_PER_TOKEN]>,
     /// Per pose up to the end rule: the network's distance off the surface (normalised), and
     /// whether it was inside.
     raw: Vec<(f64, bool)>,
@@ -355,7 +362,9 @@ fn score_candidate(poses: &[RepairedPose], surface: &GuideSurface, covered: &[bo
     let (added, fill, over) = film_dose_change(poses, surface, dose, film.0, film.1);
     let score = gain - guided.surface_weight * off - guided.inside_weight * inside - guided.reject_weight * rejected - guided.angle_weight * angle + guided.film_weight * (fill - over);
     // A candidate with non-finite values never wins over a finite one.
-    (if score.is_nan() { f64::NEG_INFINITY } else { score }, new_faces, gain, added)
+    // Growth, for the stall rule: new area within the radius, or film brought towards the
+    // target (a thin frame is within the radius after its first passes, its film is not).
+    (if score.is_nan() { f64::NEG_INFINITY } else { score }, new_faces, gain.max(fill), added)
 }
 
 /// Plans every cloud like [`super::plan_tokens`] (no oracle), guided and repaired on
@@ -458,12 +467,12 @@ pub fn plan_tokens_guided(
             let mut done = false;
             for (t, poses) in repaired[k].chunks(POSES_PER_TOKEN).enumerate() {
                 let mut token = policy.normalizer.denormalize(&normalised_token(a * c + k, t));
-                let mut kept = [false; POSES_PER_TOKEN];
+                let mut fates = [PoseFate::LeftOut; POSES_PER_TOKEN];
                 for (j, pose) in poses.iter().enumerate() {
                     plan.raw.push((pose.raw_distance, pose.raw_inside));
                     match pose.verdict {
                         PoseVerdict::Kept => {
-                            kept[j] = true;
+                            fates[j] = PoseFate::Kept;
                             if pose.moved > 0.0 || pose.raw_distance * surfaces[i].scale_m <= guided.max_repair_m {
                                 plan.moved.push(pose.moved);
                             } else {
@@ -475,11 +484,14 @@ pub fn plan_tokens_guided(
                             last_point[i] = Some(pose.point);
                         }
                         PoseVerdict::OffSurface => plan.rejected_off_surface += 1,
-                        PoseVerdict::GunTouches => plan.rejected_gun += 1,
+                        PoseVerdict::GunTouches => {
+                            fates[j] = PoseFate::Cut;
+                            plan.rejected_gun += 1;
+                        }
                     }
                 }
                 plan.tokens.push(token);
-                plan.kept.push(kept);
+                plan.fates.push(fates);
                 // The history is the path as it will be painted: the repaired token.
                 if !options.zero_history {
                     history[i] = policy.normalizer.normalize(&token);
@@ -552,7 +564,7 @@ mod tests {
                 // Direction and progress are the network's.
                 assert_eq!(a[3..], b[3..], "token {t} pose {k}");
                 let step = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt() as f64;
-                if ours.kept[t][k] {
+                if ours.fates[t][k] == PoseFate::Kept {
                     kept += 1;
                     moved += usize::from(step > 0.0);
                     assert!(step <= bound + 1e-6, "token {t} pose {k} moved {step} > {bound}");

@@ -87,7 +87,7 @@ pub fn plan_meshes_guided(
         .zip(&normalizations)
         .map(|(plan, n)| {
             Some(GuidedPath {
-                path: tokens_to_path_kept(&plan.tokens, Some(&plan.kept), n, policy.config.spacing, true)?,
+                path: tokens_to_path_kept(&plan.tokens, Some(&plan.fates), n, policy.config.spacing, true)?,
                 repair: plan.report(n.scale_m, guided.max_repair_m),
             })
         })

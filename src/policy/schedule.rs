@@ -90,9 +90,10 @@ pub fn ddim_update(prediction: Prediction, x_t: &mut [f32], output: &[f32], alph
 }
 
 /// [`ddim_update`] with `guide` applied to the clean estimate x̂₀ (clipped to [−1, 1]) before
-/// the step is taken from it: x̂₀ and the noise it implies are both taken from the guided
-/// estimate, so a guided position is carried into x_{t−1} (guidance by projecting x̂₀). With
-/// a `guide` that changes nothing, the step is [`ddim_update`]'s to the bit.
+/// the step is taken: x_{t−1} = √ᾱ_{t−1}·guided x̂₀ + √(1 − ᾱ_{t−1})·ε̂, with ε̂ the noise the
+/// network's own estimate implies. Taking ε̂ from the guided estimate instead would re-inject
+/// the guidance's correction, amplified by √ᾱ_t / √(1 − ᾱ_t), as noise. With a `guide` that
+/// changes nothing, the step is [`ddim_update`]'s to the bit.
 pub fn ddim_update_guided(prediction: Prediction, x_t: &mut [f32], output: &[f32], alpha_bar: f64, alpha_bar_prev: f64, guide: impl FnOnce(&mut [f32])) {
     let (a, b) = (alpha_bar.sqrt() as f32, (1.0 - alpha_bar).sqrt() as f32);
     let (a_prev, b_prev) = (alpha_bar_prev.sqrt() as f32, (1.0 - alpha_bar_prev).sqrt() as f32);
@@ -107,9 +108,9 @@ pub fn ddim_update_guided(prediction: Prediction, x_t: &mut [f32], output: &[f32
             .clamp(-1.0, 1.0)
         })
         .collect();
+    let eps: Vec<f32> = x_t.iter().zip(&x0).map(|(x, x0)| (*x - x0 * a) / b).collect();
     guide(&mut x0);
-    for (x, x0) in x_t.iter_mut().zip(&x0) {
-        let eps = (*x - x0 * a) / b;
+    for ((x, x0), eps) in x_t.iter_mut().zip(&x0).zip(&eps) {
         *x = x0 * a_prev + eps * b_prev;
     }
 }

@@ -73,10 +73,23 @@ pub fn tokens_to_path(tokens: &[Token], normalization: &Normalization, spacing: 
     tokens_to_path_kept(tokens, None, normalization, spacing, cut_at_end)
 }
 
-/// [`tokens_to_path`] leaving out the poses that `kept` (one flag per pose of each token, when
-/// given) rejects: the stroke is split where a pose was left out, so the gun does not spray
-/// across it.
-pub fn tokens_to_path_kept(tokens: &[Token], kept: Option<&[[bool; POSES_PER_TOKEN]]>, normalization: &Normalization, spacing: f64, cut_at_end: bool) -> Option<Trajectory> {
+/// What becomes of a generated pose in the path.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum PoseFate {
+    /// In the path.
+    #[default]
+    Kept,
+    /// Left out; the stroke goes on from the pose before to the pose after, unless the step is
+    /// long (the usual stroke-break rule).
+    LeftOut,
+    /// Left out, and the stroke is split there: the gun must not travel across it.
+    Cut,
+}
+
+/// [`tokens_to_path`] with the fate of every pose of each token (when given): left-out poses
+/// are skipped, and the stroke is split at a cut one.
+pub fn tokens_to_path_kept(tokens: &[Token], fates: Option<&[[PoseFate; POSES_PER_TOKEN]]>, normalization: &Normalization, spacing: f64, cut_at_end: bool) -> Option<Trajectory> {
+    let kept = fates;
     let mut points = Vec::new();
     let mut dirs = Vec::new();
     let mut strokes = Vec::new();
@@ -86,8 +99,9 @@ pub fn tokens_to_path_kept(tokens: &[Token], kept: Option<&[[bool; POSES_PER_TOK
         for k in 0..POSES_PER_TOKEN {
             let pose = &token[k * POSE_DIM..(k + 1) * POSE_DIM];
             let ends = cut_at_end && f64::from(pose[6]) >= END_PROGRESS;
-            if kept.is_some_and(|kept| !kept[i][k]) {
-                gap = true;
+            let fate = kept.map_or(PoseFate::Kept, |f| f[i][k]);
+            if fate != PoseFate::Kept {
+                gap |= fate == PoseFate::Cut;
             } else {
                 let p = Point3::new(f64::from(pose[0]), f64::from(pose[1]), f64::from(pose[2]));
                 let d = Vector3::new(f64::from(pose[3]), f64::from(pose[4]), f64::from(pose[5]));

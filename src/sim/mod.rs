@@ -5,7 +5,7 @@ mod cell;
 pub mod engine;
 pub mod engine_comparison;
 mod execute;
-pub mod expert_check;
+pub mod robot_check;
 pub mod motion;
 mod nozzle_targets;
 pub mod program;

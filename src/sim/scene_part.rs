@@ -2,7 +2,7 @@
 //! checked on the scene's robot.
 
 use super::SimError;
-use super::expert_check::{ExpertRobotCheck, check_expert_on_robot};
+use super::robot_check::{RobotCheck, check_path_on_robot};
 use crate::dataset::Category;
 use crate::dataset::generate::{GenerateOptions, generate_part};
 use crate::dataset::layout::open_dataset;
@@ -20,15 +20,15 @@ pub struct ScenePart {
     /// The expert (or dataset) demonstration, checked on the scene's robot.
     pub expert: Option<Trajectory>,
     /// What that check left out of it.
-    pub expert_robot_check: Option<ExpertRobotCheck>,
+    pub expert_robot_check: Option<RobotCheck>,
 }
 
 /// Loads the scene's part; its expert path is checked on the scene's robot
-/// ([`check_expert_on_robot`]).
+/// ([`check_path_on_robot`]).
 pub fn load_part(scene: &Scene) -> Result<ScenePart, SimError> {
     let mut part = load_unchecked_part(scene)?;
     if let Some(expert) = part.expert.take() {
-        let (kept, check) = check_expert_on_robot(scene, &part, &expert)?;
+        let (kept, check) = check_path_on_robot(scene, &part, &expert)?;
         part.expert = Some(kept);
         part.expert_robot_check = Some(check);
     }

@@ -19,6 +19,7 @@ use crate::policy::{GuidedOptions, PlanOptions, Policy, RepairReport, plan_meshe
 use crate::spray::GunBody;
 use crate::scene::{PartSource, Scene};
 use crate::sim::program::{ScenePart, load_part};
+use crate::sim::robot_check::check_path_on_robot;
 use crate::trajectory::{PathWriteOptions, Trajectory, read_path, write_path};
 
 /// Which way a metric gets better.
@@ -45,6 +46,7 @@ pub const METRICS: &[(&str, Option<Better>, &str)] = &[
     ("planned_inside_share", Some(Better::Lower), "share of the planner's own points inside the part, before any repair"),
     ("repair_rejected_share", Some(Better::Lower), "share of the planned poses the bounded repair rejected (guided)"),
     ("repair_moved_max_mm", None, "largest move of a kept pose onto the surface (guided), mm"),
+    ("robot_check_left_out_share", Some(Better::Lower), "share of the guided path's poses the check on the scene's robot left out (arm within 10 mm of the part)"),
     ("spray_angle_median_deg", None, "median angle of the spray axis to the inward surface normal, degrees"),
     ("spray_angle_p95_deg", Some(Better::Lower), "its 95th percentile, degrees"),
     ("gun_clearance_min_mm", None, "smallest distance of the gun body from the part over the poses, mm"),
@@ -288,7 +290,13 @@ impl SuiteContext {
         let part = load_part(&scene).map_err(|e| e.to_string())?;
         let expert = part.expert.clone().ok_or("the part has no expert path")?;
         let started = Instant::now();
-        let (path, repair) = self.plan(case, &part, &expert)?;
+        let (mut path, repair) = self.plan(case, &part, &expert)?;
+        if repair.is_some() && self.config.execution {
+            // The guided planner sees the robot as the expert does (`covsim eval --planner guided`).
+            let (kept, check) = check_path_on_robot(&scene, &part, &path).map_err(|e| e.to_string())?;
+            m.insert("robot_check_left_out_share".into(), check.poses_left_out as f64 / (check.poses_left_out + check.poses_kept).max(1) as f64);
+            path = kept;
+        }
         m.insert("plan_s".into(), started.elapsed().as_secs_f64());
         if let Some(s) = spray_pose_metrics(&part.mesh, &path, scene.gun.standoff_m, &GunBody::default()) {
             m.insert("spray_angle_median_deg".into(), s.spray_angle_median_deg);

@@ -1,8 +1,9 @@
-//! The expert path checked on the scene's robot: the expert planner keeps the gun, flange and
-//! wrist out of the part along the spray axis, but deep in a cavity the forearm follows them in.
-//! With a scene the whole arm is known, so every pose is solved by the program's IK and the
-//! poses where any of the robot's shapes comes within a margin of the part are left out (their
-//! stroke split there), as the planner leaves out the poses its own check blocks.
+//! A planned path checked on the scene's robot: the expert planner and the guided policy keep
+//! the gun, flange and wrist out of the part along the spray axis, but deep in a cavity the
+//! forearm follows them in. With a scene the whole arm is known, so every pose is solved by the
+//! program's IK and the poses where any of the robot's shapes comes within a margin of the part
+//! are left out (their stroke split there), as the planners leave out the poses their own
+//! checks block. Poses are left out, never moved.
 
 use serde::Serialize;
 
@@ -13,9 +14,9 @@ use crate::robot::{IkOptions, RobotModel, solve_path};
 use crate::scene::Scene;
 use crate::trajectory::{StrokeJoin, Trajectory};
 
-/// What the robot check left out of the expert path.
+/// What the robot check left out of a path.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct ExpertRobotCheck {
+pub struct RobotCheck {
     /// Poses left out because the arm in their IK solution comes within the margin of the part.
     pub poses_left_out: usize,
     /// Poses kept.
@@ -30,11 +31,11 @@ pub struct ExpertRobotCheck {
 /// executed arm past the solved configuration by about that much.
 const MARGIN_M: f64 = 0.01;
 
-impl ExpertRobotCheck {
-    /// One line for the terminal.
-    pub fn summary(&self) -> String {
+impl RobotCheck {
+    /// One line for the terminal about the path of `what` ("expert", "guided").
+    pub fn summary(&self, what: &str) -> String {
         format!(
-            "expert: {} poses left out where the arm would come within {:.0} mm of the part or the turntable ({:.2} m of strokes), {} kept",
+            "{what}: {} poses left out where the arm would come within {:.0} mm of the part or the turntable ({:.2} m of strokes), {} kept",
             self.poses_left_out,
             MARGIN_M * 1e3,
             self.stroke_length_left_out_m,
@@ -48,11 +49,11 @@ impl ExpertRobotCheck {
 const ROUNDS: usize = 3;
 
 /// `path` without the poses whose IK solution in `scene` puts any robot shape in the part.
-pub fn check_expert_on_robot(
+pub fn check_path_on_robot(
     scene: &Scene,
     part: &ScenePart,
     path: &Trajectory,
-) -> Result<(Trajectory, ExpertRobotCheck), SimError> {
+) -> Result<(Trajectory, RobotCheck), SimError> {
     let robot = RobotModel::from_urdf(&scene.robot.urdf, &scene.robot.tool_link)?;
     let home = home_configuration(scene, &robot)?;
     let mut kept = path.clone();
@@ -85,7 +86,7 @@ pub fn check_expert_on_robot(
             None => break,
         }
     }
-    let check = ExpertRobotCheck {
+    let check = RobotCheck {
         poses_left_out: path.len() - kept.len(),
         poses_kept: kept.len(),
         stroke_length_left_out_m: (path.length(StrokeJoin::WithinStrokes)
