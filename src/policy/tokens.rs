@@ -233,6 +233,34 @@ mod tests {
         Trajectory::new(points, Some(vec![-Vector3::z(); n]), strokes).unwrap()
     }
 
+    /// Three tokens of one straight stroke, spacing 0.01 (break at 0.03): leaving out one pose
+    /// keeps one stroke, cutting one splits it in two, and a pose left alone between two cuts
+    /// is dropped (a one-pose stroke paints nothing).
+    #[test]
+    fn left_out_poses_bridge_the_stroke_and_cut_ones_split_it() {
+        let tokens: Vec<Token> = (0..3)
+            .map(|t| {
+                let mut token = [0.0; TOKEN_DIM];
+                for k in 0..POSES_PER_TOKEN {
+                    let pose = &mut token[k * POSE_DIM..(k + 1) * POSE_DIM];
+                    pose[0] = 0.01 * (t * POSES_PER_TOKEN + k) as f32;
+                    pose[5] = -1.0;
+                }
+                token
+            })
+            .collect();
+        let norm = Normalization { center_m: [0.0; 3], scale_m: 1.0 };
+        let strokes = |fates: &[[PoseFate; POSES_PER_TOKEN]]| {
+            let path = tokens_to_path_kept(&tokens, Some(fates), &norm, 0.01, false).unwrap();
+            (path.len(), path.strokes().len())
+        };
+        use PoseFate::{Cut, Kept, LeftOut};
+        assert_eq!(strokes(&[[Kept; 4]; 3]), (12, 1));
+        assert_eq!(strokes(&[[Kept; 4], [Kept, LeftOut, Kept, Kept], [Kept; 4]]), (11, 1));
+        assert_eq!(strokes(&[[Kept; 4], [Kept, Cut, Kept, Kept], [Kept; 4]]), (11, 2));
+        assert_eq!(strokes(&[[Kept; 4], [Cut, Kept, Cut, Kept], [Kept; 4]]), (9, 2));
+    }
+
     #[test]
     fn relative_tokens_are_undone_stay_in_range_and_move_positions_only() {
         let history: Token = std::array::from_fn(|i| 1.0 - i as f32 * 0.05);

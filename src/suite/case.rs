@@ -179,7 +179,7 @@ impl SuiteContext {
     }
 
     /// The case's path, with the guided planner's repair report.
-    fn plan(&self, case: &Case, part: &ScenePart, expert: &Trajectory) -> Result<(Trajectory, Option<RepairReport>), String> {
+    fn plan(&self, case: &Case, part: &ScenePart, expert: Option<&Trajectory>) -> Result<(Trajectory, Option<RepairReport>), String> {
         match &self.planners[case.source] {
             Planner::Guided { policy, ddim_steps, candidates } => {
                 let options = PlanOptions {
@@ -202,11 +202,11 @@ impl SuiteContext {
         }
     }
 
-    fn plan_path(&self, case: &Case, part: &ScenePart, expert: &Trajectory) -> Result<Trajectory, String> {
+    fn plan_path(&self, case: &Case, part: &ScenePart, expert: Option<&Trajectory>) -> Result<Trajectory, String> {
         let no_path = || "the planner produced no path".to_string();
         let meshes = [(&part.mesh, part.category)];
         match &self.planners[case.source] {
-            Planner::Expert => Ok(expert.clone()),
+            Planner::Expert => expert.cloned().ok_or_else(|| "the part is a mesh without an expert path".to_string()),
             Planner::Policy { policy, ddim_steps, history } => {
                 let options = PlanOptions {
                     ddim_steps: *ddim_steps,
@@ -288,9 +288,11 @@ impl SuiteContext {
     fn measure(&self, case: &Case, m: &mut BTreeMap<String, f64>) -> Result<(), String> {
         let scene = self.scene_of(&case.part);
         let part = load_part(&scene).map_err(|e| e.to_string())?;
-        let expert = part.expert.clone().ok_or("the part has no expert path")?;
+        // A user's mesh has no expert path: the expert source cannot run on it, and the other
+        // sources' rows have no PCD.
+        let expert = part.expert.clone();
         let started = Instant::now();
-        let (mut path, repair) = self.plan(case, &part, &expert)?;
+        let (mut path, repair) = self.plan(case, &part, expert.as_ref())?;
         if repair.is_some() && self.config.execution {
             // The guided planner sees the robot as the expert does (`covsim eval --planner guided`).
             let (kept, check) = check_path_on_robot(&scene, &part, &path).map_err(|e| e.to_string())?;
@@ -310,7 +312,7 @@ impl SuiteContext {
             });
         }
         let normalization = Normalization::of_mesh(&part.mesh, ScaleSource::Category(part.category));
-        let g = geometric_metrics(&part.mesh, &path, Some(&expert), &normalization, &GeometricOptions::default())
+        let g = geometric_metrics(&part.mesh, &path, expert.as_ref(), &normalization, &GeometricOptions::default())
             .map_err(|e| e.to_string())?;
         insert_geometric(m, &g);
         // The planner's own points: before the guided planner's repair, else the path's.

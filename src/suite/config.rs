@@ -84,6 +84,51 @@ pub struct PartSelection {
     /// Procedural parts, generated on the fly as `covsim dataset generate --seed 0` would.
     #[serde(default)]
     pub procedural: Vec<ProceduralPart>,
+    /// A folder of the user's meshes (relative to the suite file): `<category>/<name>.obj|stl|ply`,
+    /// each a part of that category (its scale normalises it), with no expert path: a suite of
+    /// them has no expert source and no PCD. Group `meshes` in the aggregates.
+    #[serde(default)]
+    pub meshes: Option<String>,
+    /// Unit of the files in `meshes`.
+    #[serde(default = "millimetres")]
+    pub meshes_unit: crate::units::LengthUnit,
+}
+
+fn millimetres() -> crate::units::LengthUnit {
+    crate::units::LengthUnit::Millimetre
+}
+
+/// The mesh parts of the folder `root` (`<category>/<name>.obj|stl|ply`), sorted by category and
+/// name; a folder that is not a category is an error naming it.
+fn mesh_parts(root: &Path, unit: crate::units::LengthUnit, categories: &[Category]) -> Result<Vec<PartSource>, SuiteError> {
+    let io = |path: &Path, source: std::io::Error| SuiteError::Io { path: path.to_path_buf(), source };
+    let mut parts = Vec::new();
+    let mut dirs: Vec<PathBuf> = std::fs::read_dir(root).map_err(|e| io(root, e))?.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.is_dir()).collect();
+    dirs.sort();
+    for dir in dirs {
+        let name = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        let category = Category::from_name(&name).ok_or_else(|| SuiteError::Config {
+            path: dir.clone(),
+            message: format!("`{name}` is not a category (windows, cuboids, shelves, containers): [parts] meshes holds one folder per category"),
+        })?;
+        if !categories.is_empty() && !categories.contains(&category) {
+            continue;
+        }
+        let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+            .map_err(|e| io(&dir, e))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().is_some_and(|x| ["obj", "stl", "ply"].contains(&x.to_string_lossy().to_lowercase().as_str())))
+            .collect();
+        files.sort();
+        parts.extend(files.into_iter().map(|file| PartSource::Mesh { file, unit, category }));
+    }
+    if parts.is_empty() {
+        return Err(SuiteError::Config {
+            path: root.to_path_buf(),
+            message: "no meshes (.obj, .stl, .ply) in its category folders".into(),
+        });
+    }
+    Ok(parts)
 }
 
 /// A procedural part of a suite.
@@ -373,6 +418,11 @@ impl SuiteConfig {
                 }
             }
         }
+        if let Some(dir) = &self.parts.meshes {
+            for part in mesh_parts(&base.join(dir), self.parts.meshes_unit, &self.parts.categories)? {
+                parts.push((part, "meshes".to_string()));
+            }
+        }
         for p in &self.parts.procedural {
             parts.push((
                 PartSource::Procedural {
@@ -387,6 +437,10 @@ impl SuiteConfig {
         for (part, domain) in &parts {
             for (s, source) in self.sources.iter().enumerate() {
                 if !source.categories.is_empty() && !source.categories.contains(&part.category()) {
+                    continue;
+                }
+                // A user's mesh has no expert path to run.
+                if matches!(part, PartSource::Mesh { .. }) && matches!(source.kind, SourceKind::Expert {}) {
                     continue;
                 }
                 let seeds = if source.deterministic() { &self.seeds[..1] } else { &self.seeds[..] };
@@ -468,6 +522,26 @@ mod tests {
         assert_eq!(config.tolerance("overlap_coverage").abs, 0.01);
         assert_eq!(config.parts.limits[&Category::Containers], 18);
         assert_eq!(config.tolerance("jerk"), Tolerance::default());
+    }
+
+    /// A folder of meshes gives one case per mesh and source, the expert left out (a mesh has
+    /// no expert path); a folder that is not a category is named.
+    #[test]
+    fn a_folder_of_meshes_gives_cases_without_the_expert() {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::create_dir_all(dir.path().join("meshes/cuboids")).unwrap();
+        for name in ["b.obj", "a.stl", "notes.txt"] {
+            std::fs::write(dir.path().join("meshes/cuboids").join(name), "").unwrap();
+        }
+        let config: SuiteConfig = toml::from_str(
+            "scene = \"s.toml\"\n[parts]\nmeshes = \"meshes\"\n[[sources]]\nname = \"expert\"\nkind = \"expert\"\n[[sources]]\nname = \"p\"\nkind = \"policy\"\nmodel = \"m\"\n",
+        )
+        .unwrap();
+        let keys: Vec<String> = config.cases(dir.path()).unwrap().iter().map(|c| c.key(&config)).collect();
+        assert_eq!(keys, ["cuboids/a/p/0", "cuboids/b/p/0"]);
+        std::fs::create_dir_all(dir.path().join("meshes/boats")).unwrap();
+        let err = config.cases(dir.path()).unwrap_err().to_string();
+        assert!(err.contains("boats") && err.contains("not a category"), "{err}");
     }
 
     #[test]
