@@ -126,9 +126,15 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
                         super::plan::DEFAULT_MODEL
                     )
                 })?;
+            // The scene's gun: its standoff and cone set the guided planner's nozzle.
             let guided = (planner == Planner::Guided)
                 .then(|| super::plan::guided_options(a.candidates, a.max_repair_mm))
-                .transpose()?;
+                .transpose()?
+                .map(|g| covsim::policy::GuidedOptions {
+                    standoff_m: scene.gun.standoff_m,
+                    cone_half_angle_deg: scene.gun.cone_half_angle_deg,
+                    ..g
+                });
             let options = covsim::policy::PlanOptions {
                 ddim_steps: a.ddim_steps,
                 ..Default::default()

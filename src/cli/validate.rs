@@ -1,5 +1,5 @@
 //! `covsim validate`: a model's figures on a validation dataset, as `train --validate` logs them
-//! at every checkpoint; with `--guided N`, the coverage-aware planner with N candidates.
+//! at every checkpoint; with `--guided N`, the deployable guided planner with N candidates (docs/guided.md).
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -19,7 +19,7 @@ pub struct ValidateArgs {
     /// DDIM steps K.
     #[arg(long, default_value_t = 10)]
     ddim_steps: usize,
-    /// Plan with the coverage-aware planner, this many candidates per chunk.
+    /// Plan with the deployable guided planner, this many candidates per chunk.
     #[arg(long)]
     guided: Option<usize>,
     /// With --guided: end the path after this many chunks in a row that add under --min-gain.

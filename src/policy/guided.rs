@@ -66,9 +66,10 @@ pub struct GuidedOptions {
     /// that far off is not near any surface it could belong to.
     pub guidance_reach: f64,
     /// Largest move of a pose onto the surface in the repair, metres; a pose farther off is
-    /// rejected (`f64::INFINITY`: every pose projected, the planner before issue 24).
+    /// rejected unless it is in the air past an edge.
     pub max_repair_m: f64,
-    /// Nozzle distance behind the deposit point along the spray axis, metres (the expert's).
+    /// Nozzle distance behind the deposit point along the spray axis, metres (the expert's;
+    /// planners with a scene set the scene's gun standoff).
     pub standoff_m: f64,
     /// The gun body checked at every kept pose (none: not checked).
     pub gun_body: Option<GunBody>,
@@ -233,7 +234,7 @@ enum PoseVerdict {
 
 /// The repair of pose `pose` (7 numbers, normalised space) on `surface`:
 /// - within the bound of the surface: moved onto it;
-/// - farther off, in free space, with the spray axis missing the part within the standoff: kept
+/// - farther off, in free space, with the spray axis from the nozzle missing the part: kept
 ///   where it is, as the expert's turnarounds beyond a region's edge are (the spray passes the
 ///   part's edge; its paint is measured like any other);
 /// - otherwise (inside the part, or in front of a face at the wrong standoff): rejected;
@@ -250,7 +251,9 @@ fn repair_pose(pose: &[f32], surface: &GuideSurface, guided: &GuidedOptions, bod
     let on_surface = near.distance * surface.scale_m <= guided.max_repair_m;
     let point = if on_surface { near.point } else { p };
     let nozzle = point - direction.into_inner() * standoff;
-    let in_air = !on_surface && !raw_inside && surface.bvh.cast_ray(&p, &direction, standoff).is_none();
+    // In the air: the spray axis from the nozzle meets no part within twice the standoff (a
+    // pose past a thin wall's far side has a wall in front of its nozzle, and is not).
+    let in_air = !on_surface && !raw_inside && surface.bvh.cast_ray(&(p - direction.into_inner() * standoff), &direction, 2.0 * standoff).is_none();
     let verdict = if !on_surface && !in_air {
         PoseVerdict::OffSurface
     } else if body.is_some_and(|b| !b.is_free(&surface.bvh, &nozzle, &direction)) {
@@ -278,8 +281,8 @@ fn repair_pose(pose: &[f32], surface: &GuideSurface, guided: &GuidedOptions, bod
 /// Pulls the positions of a clean estimate ([b, 28, H], min-max space) within `reach` of the
 /// surface of each row onto it.
 fn pull_onto_surfaces(x0: &mut [f32], h: usize, normalizer: &TokenNormalizer, row_surface: &[&GuideSurface], reach: f64) {
-    let value = |v: f32, c: usize| f64::from((v + 1.0) * 0.5 * (normalizer.max[c] - normalizer.min[c]).max(1e-12) + normalizer.min[c]);
-    let mapped = |v: f64, c: usize| (2.0 * (v as f32 - normalizer.min[c]) / (normalizer.max[c] - normalizer.min[c]).max(1e-12) - 1.0).clamp(-1.0, 1.0);
+    let value = |v: f32, c: usize| f64::from((v + 1.0) * 0.5 * normalizer.span(c) + normalizer.min[c]);
+    let mapped = |v: f64, c: usize| (2.0 * (v as f32 - normalizer.min[c]) / normalizer.span(c) - 1.0).clamp(-1.0, 1.0);
     for (row, surface) in row_surface.iter().enumerate() {
         for t in 0..h {
             for k in 0..POSES_PER_TOKEN {

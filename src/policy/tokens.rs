@@ -90,6 +90,7 @@ pub enum PoseFate {
 /// are skipped, and the stroke is split at a cut one.
 pub fn tokens_to_path_kept(tokens: &[Token], fates: Option<&[[PoseFate; POSES_PER_TOKEN]]>, normalization: &Normalization, spacing: f64, cut_at_end: bool) -> Option<Trajectory> {
     let kept = fates;
+    assert!(fates.is_none_or(|f| f.len() >= tokens.len()), "one fate per pose of every token");
     let mut points = Vec::new();
     let mut dirs = Vec::new();
     let mut strokes = Vec::new();
@@ -193,7 +194,8 @@ impl TokenNormalizer {
         Self { min, max }
     }
 
-    fn span(&self, c: usize) -> f32 {
+    /// The range of channel `c` (at least 1e-6).
+    pub(crate) fn span(&self, c: usize) -> f32 {
         (self.max[c] - self.min[c]).max(1e-6)
     }
 

@@ -20,7 +20,7 @@ pub struct GunBody {
 
 impl Default for GunBody {
     /// The shipped robots' shapes (robots/irb6700_205_280*.urdf): the gun, a 50 mm-radius
-    /// cylinder 0.03–0.33 m behind the nozzle; the flange, 100 mm radius at 0.33–0.36 m; the
+    /// cylinder from the nozzle to 0.33 m behind it; the flange, 100 mm radius at 0.33–0.36 m; the
     /// wrist, a 120 mm sphere 0.55 m behind (as a cylinder 0.43–0.67 m).
     fn default() -> Self {
         Self {

@@ -187,8 +187,11 @@ impl SuiteContext {
                     seed: case.seed,
                     ..Default::default()
                 };
+                let scene = self.scene_of(&case.part);
                 let guided = GuidedOptions {
                     candidates: *candidates,
+                    standoff_m: scene.gun.standoff_m,
+                    cone_half_angle_deg: scene.gun.cone_half_angle_deg,
                     ..Default::default()
                 };
                 let planned = plan_meshes_guided(policy, &[(&part.mesh, part.category)], &options, &guided)
@@ -293,13 +296,13 @@ impl SuiteContext {
         let expert = part.expert.clone();
         let started = Instant::now();
         let (mut path, repair) = self.plan(case, &part, expert.as_ref())?;
+        m.insert("plan_s".into(), started.elapsed().as_secs_f64());
         if repair.is_some() && self.config.execution {
             // The guided planner sees the robot as the expert does (`covsim eval --planner guided`).
             let (kept, check) = check_path_on_robot(&scene, &part, &path).map_err(|e| e.to_string())?;
             m.insert("robot_check_left_out_share".into(), check.poses_left_out as f64 / (check.poses_left_out + check.poses_kept).max(1) as f64);
             path = kept;
         }
-        m.insert("plan_s".into(), started.elapsed().as_secs_f64());
         if let Some(s) = spray_pose_metrics(&part.mesh, &path, scene.gun.standoff_m, &GunBody::default()) {
             m.insert("spray_angle_median_deg".into(), s.spray_angle_median_deg);
             m.insert("spray_angle_p95_deg".into(), s.spray_angle_p95_deg);

@@ -120,6 +120,13 @@ fn mesh_parts(root: &Path, unit: crate::units::LengthUnit, categories: &[Categor
             .filter(|p| p.extension().is_some_and(|x| ["obj", "stl", "ply"].contains(&x.to_string_lossy().to_lowercase().as_str())))
             .collect();
         files.sort();
+        // Case keys are `category/stem/…`: two files of one stem would share their rows and files.
+        if let Some(w) = files.windows(2).find(|w| w[0].file_stem() == w[1].file_stem()) {
+            return Err(SuiteError::Config {
+                path: w[1].clone(),
+                message: format!("has the same name as {} (a part's name is its file stem)", w[0].display()),
+            });
+        }
         parts.extend(files.into_iter().map(|file| PartSource::Mesh { file, unit, category }));
     }
     if parts.is_empty() {

@@ -345,23 +345,28 @@ pub fn train_with_checkpoints(
     let checkpoint = out.join("checkpoint.safetensors");
     let state_path = out.join("train_state.json");
     let resuming = checkpoint.is_file() && state_path.is_file();
-    if let Some(init) = &options.init {
-        // A resumed warm start keeps the normaliser it started with (saved in its folder), so
-        // that a later change of the init folder cannot change the run's token space.
-        let normalizer: TokenNormalizer = read_json(&if resuming { out.join("normalizer.json") } else { init.join("normalizer.json") })?;
-        if resuming {
-            run.start_from(run.params.clone(), normalizer);
-        } else {
-            let model = super::Policy::load(init)?;
-            if model.config != *config {
-                return Err(PolicyError::File {
-                    path: init.join("config.json"),
-                    message: "--init: the model's network config differs from the run's (give the same --unet-widths, --points, --prediction and conditioning flags)".into(),
-                });
+    if resuming {
+        // A resumed run keeps the token space it was trained in: a warm start's normaliser is
+        // the init model's, saved in the run's folder, whether or not --init is given again.
+        let state: TrainState = read_json(&state_path)?;
+        if let Some(init) = &state.options.init {
+            run.start_from(run.params.clone(), read_json(&out.join("normalizer.json"))?);
+            if options.init.as_ref().is_some_and(|i| i != init) {
+                eprintln!("warning: {} was warm-started from {}; resuming it, --init {} is ignored", out.display(), init.display(), options.init.as_ref().map_or(String::new(), |i| i.display().to_string()));
             }
-            eprintln!("warm start from {} ({} steps)", init.display(), model.meta.steps);
-            run.start_from(model.denoiser.params().to_vec(), normalizer);
+        } else if let Some(init) = &options.init {
+            eprintln!("warning: {} is a run from seeded weights; resuming it, --init {} is ignored", out.display(), init.display());
         }
+    } else if let Some(init) = &options.init {
+        let model = super::Policy::load(init)?;
+        if model.config != *config {
+            return Err(PolicyError::File {
+                path: init.join("config.json"),
+                message: "--init: the model's network config differs from the run's (give the same --unet-widths, --points, --prediction and conditioning flags)".into(),
+            });
+        }
+        eprintln!("warm start from {} ({} steps)", init.display(), model.meta.steps);
+        run.start_from(model.denoiser.params().to_vec(), model.normalizer.clone());
     }
     let normalizer = run.normalizer().clone();
     let layout = run.network().layout().clone();
