@@ -3,7 +3,7 @@
 use super::*;
 use crate::dataset::Category;
 use crate::geometry::Normalization;
-use crate::policy::tokens::{POSES_PER_TOKEN, POSE_DIM, Token};
+use crate::policy::tokens::{POSES_PER_TOKEN, POSE_DIM, Token, TokenNormalizer};
 
 /// A small config that trains in seconds.
 pub(crate) fn tiny_config() -> PolicyConfig {
@@ -212,4 +212,44 @@ fn a_resume_with_other_settings_is_refused_and_keeps_the_checkpoint() {
     assert_eq!(std::fs::read(dir.path().join("checkpoint.safetensors")).unwrap(), before);
     // A longer run with the same settings resumes.
     assert_eq!(train(&parts, &tiny_config(), &longer, dir.path(), |_, _| {}).unwrap().steps_this_run, 2);
+}
+
+/// A warm start begins from the init model's weights and token normaliser (a run on other
+/// parts, so its normaliser differs from one fitted to these), and a resumed warm start keeps
+/// that normaliser whether or not `init` is given again; a network config other than the
+/// init model's is refused, naming its config.json.
+#[test]
+fn a_warm_start_takes_the_init_models_weights_and_normaliser_and_keeps_them_on_resume() {
+    let (init, _, _) = two_step_run();
+    let init_policy = crate::policy::Policy::load(init.path()).unwrap();
+    // The same zig-zag at half the size: every channel's range differs from the init's.
+    let mut part = zigzag_part(12);
+    for token in &mut part.tokens {
+        token.iter_mut().for_each(|v| *v *= 0.5);
+    }
+    let parts = vec![part];
+    let fitted = TokenNormalizer::fit(parts.iter().flat_map(|p| &p.tokens));
+    assert_ne!(fitted, init_policy.normalizer, "the test needs parts of another range");
+    let warm = TrainOptions {
+        steps: 1,
+        parts_per_batch: 2,
+        chunks_per_part: 2,
+        checkpoint_every: 1,
+        init: Some(init.path().to_path_buf()),
+        ..Default::default()
+    };
+    let dir = tempfile::tempdir().unwrap();
+    // Zero steps would leave the weights as they start: one step moves them only a little.
+    train(&parts, &tiny_config(), &TrainOptions { learning_rate: 0.0, ..warm.clone() }, dir.path(), |_, _| {}).unwrap();
+    let started = crate::policy::Policy::load(dir.path()).unwrap();
+    assert_eq!(started.normalizer, init_policy.normalizer);
+    // At learning rate 0 the weights stay the init's; their EMA equals them up to rounding.
+    let worst = started.denoiser.params().iter().zip(init_policy.denoiser.params()).map(|(a, b)| (a - b).abs() / b.abs().max(1e-3)).fold(0.0f32, f32::max);
+    assert!(worst < 1e-5, "weights moved by up to {worst} (relative)");
+    let resumed = TrainOptions { steps: 2, init: None, ..warm.clone() };
+    train(&parts, &tiny_config(), &resumed, dir.path(), |_, _| {}).unwrap();
+    assert_eq!(crate::policy::Policy::load(dir.path()).unwrap().normalizer, init_policy.normalizer);
+    let wider = PolicyConfig { geometry_dim: 32, ..tiny_config() };
+    let e = train(&parts, &wider, &warm, tempfile::tempdir().unwrap().path(), |_, _| {}).unwrap_err().to_string();
+    assert!(e.contains("config.json") && e.contains("--init"), "{e}");
 }
