@@ -149,6 +149,8 @@ fn the_guided_planner_plans_a_mesh_part_and_reports_its_repair() {
         "2",
         "--max-repair-mm",
         "8",
+        "--fill-restarts",
+        "2",
         "--out",
         out.to_str().unwrap(),
     ]);

@@ -56,6 +56,9 @@ pub struct EvalArgs {
     /// Largest move of a planned pose onto the surface in --planner guided's repair, mm.
     #[arg(long, default_value_t = covsim::policy::GuidedOptions::default().max_repair_m * 1e3)]
     max_repair_mm: f64,
+    /// Restarts of --planner guided's policy where the path has left the film thin (0: none).
+    #[arg(long, default_value_t = covsim::policy::GuidedOptions::default().fill_restarts)]
+    fill_restarts: usize,
     /// Output folder (created): metrics.json, report.md, eval.rrd, thickness.png, program.csv.
     #[arg(long)]
     out: PathBuf,
@@ -128,7 +131,7 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
                 })?;
             // The scene's gun: its standoff and cone set the guided planner's nozzle.
             let guided = (planner == Planner::Guided)
-                .then(|| super::plan::guided_options(a.candidates, a.max_repair_mm))
+                .then(|| super::plan::guided_options(a.candidates, a.max_repair_mm, a.fill_restarts))
                 .transpose()?
                 .map(|g| covsim::policy::GuidedOptions {
                     standoff_m: scene.gun.standoff_m,

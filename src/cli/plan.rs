@@ -65,13 +65,18 @@ pub struct PlanArgs {
     /// off are rejected.
     #[arg(long, default_value_t = GuidedOptions::default().max_repair_m * 1e3, requires = "guided")]
     max_repair_mm: f64,
+    /// With --guided: restarts of the policy where the path has left the film thin (0: the
+    /// path as the policy ends it).
+    #[arg(long, default_value_t = GuidedOptions::default().fill_restarts, requires = "guided")]
+    fill_restarts: usize,
     /// Output: a path file (--mesh, --scene; format from the extension) or a folder (--data).
     #[arg(long)]
     out: PathBuf,
 }
 
-/// The guided planner's options for `candidates` and a repair bound in mm, checked.
-pub fn guided_options(candidates: usize, max_repair_mm: f64) -> anyhow::Result<GuidedOptions> {
+/// The guided planner's options for `candidates`, a repair bound in mm and `fill_restarts`
+/// restarts on thin film, checked.
+pub fn guided_options(candidates: usize, max_repair_mm: f64, fill_restarts: usize) -> anyhow::Result<GuidedOptions> {
     if candidates == 0 {
         bail!("--guided 0: the guided planner needs at least one candidate per chunk");
     }
@@ -81,6 +86,7 @@ pub fn guided_options(candidates: usize, max_repair_mm: f64) -> anyhow::Result<G
     Ok(GuidedOptions {
         candidates,
         max_repair_m: max_repair_mm * 1e-3,
+        fill_restarts,
         ..Default::default()
     })
 }
@@ -99,7 +105,7 @@ pub fn plan_one(policy: &Policy, mesh: &TriMesh, category: Category, options: &P
         .context("the guided planner kept no path (every pose rejected)")?;
     let r = &planned.repair;
     eprintln!(
-        "guided, {} candidates: the network's points {:.1} mm off the surface at the median ({:.1} % inside) before repair; {} of {} poses rejected ({} off the surface by more than {:.0} mm, {} with the gun touching the part); kept poses moved {:.1} mm at the median, {:.1} mm at most",
+        "guided, {} candidates: the network's points {:.1} mm off the surface at the median ({:.1} % inside) before repair; {} of {} poses rejected ({} off the surface by more than {:.0} mm, {} with the gun touching the part); kept poses moved {:.1} mm at the median, {:.1} mm at most; {} restarts on thin film ({} of the poses)",
         g.candidates,
         r.raw_surface_median_mm,
         100.0 * r.raw_inside_share,
@@ -109,7 +115,9 @@ pub fn plan_one(policy: &Policy, mesh: &TriMesh, category: Category, options: &P
         r.max_repair_mm,
         r.rejected_gun,
         r.moved_median_mm,
-        r.moved_max_mm
+        r.moved_max_mm,
+        r.fill_restarts,
+        r.fill_planned_poses
     );
     Ok((planned.path, Some(planned.repair)))
 }
@@ -165,7 +173,7 @@ pub fn run(a: &PlanArgs) -> anyhow::Result<()> {
         }
         (None, None) => bail!("give --mesh, --scene or --data"),
     };
-    let guided = a.guided.map(|n| guided_options(n, a.max_repair_mm)).transpose()?;
+    let guided = a.guided.map(|n| guided_options(n, a.max_repair_mm, a.fill_restarts)).transpose()?;
     let started = Instant::now();
     let (path, _) = plan_one(&policy, &mesh, category, &options, guided.as_ref())?;
     write_path(&path, &a.out, &PathWriteOptions::default())?;

@@ -32,6 +32,9 @@ pub struct ValidateArgs {
     /// the share of area newly covered.
     #[arg(long, default_value_t = GuidedOptions::default().surface_weight, requires = "guided")]
     surface_weight: f64,
+    /// With --guided: restarts of the policy where the path has left the film thin (0: none).
+    #[arg(long, default_value_t = GuidedOptions::default().fill_restarts, requires = "guided")]
+    fill_restarts: usize,
     /// Also write the figures as JSON here.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -51,6 +54,7 @@ pub fn run(a: &ValidateArgs) -> anyhow::Result<()> {
         stall_chunks: a.stall_chunks,
         min_gain: a.min_gain,
         surface_weight: a.surface_weight,
+        fill_restarts: a.fill_restarts,
         ..Default::default()
     });
     let started = Instant::now();

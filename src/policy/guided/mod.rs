@@ -1,0 +1,463 @@
+//! Deployable planning (`covdiff-guided`, beyond the paper, no ground truth): the policy's
+//! chunks made to meet the part the way the robot will.
+//!
+//! - **Guidance.** In every DDIM step but the last, the positions of the network's clean
+//!   estimate are pulled onto the part's surface (those within `guidance_reach`); the next
+//!   step is taken from the guided estimate, so the network goes on denoising from a path that
+//!   lies on the part. The last step is the network's own.
+//! - **Bounded repair.** A pose of the network's last estimate within `max_repair_m` of the
+//!   surface is moved onto it; one farther off (unless in free space past an edge, as the
+//!   expert's turnarounds are) is rejected: left out of the path, which goes on from the pose
+//!   before to the pose after, or splits where the gap is long. A pose whose gun body (nozzle
+//!   at the standoff behind it) would touch the part is rejected and the stroke split there.
+//!   How far poses were moved and how many were rejected is reported ([`RepairReport`]).
+//! - **Choice among candidates.** Several candidates per chunk are denoised in one batch and
+//!   scored on what execution will meet: the area newly within the spray radius of the kept
+//!   poses, less their mean distance off the surface before repair, the share rejected and the
+//!   spray angle to the surface normal, plus an approximate film score (poses dosing the
+//!   faces in their footprint: area brought towards the dose of the expert's raster, less area
+//!   dosed past 1.5 × that). The best continues; the path ends by the model's own rule or when
+//!   neither coverage nor the film score has grown for a few chunks.
+//! - **Filling thin film.** Where the path has left the approximate film thin, the policy is
+//!   restarted there: a new history on the thinnest area (as if the path had just come along
+//!   that face), one or two chunks denoised, guided, repaired and scored as above, kept only if
+//!   they bring film. Each restart is a new stroke. The network plans every pose; the planner
+//!   only chooses where it starts again.
+//!
+//! Files: [`repair`] (the bounded repair and its report), [`score`] (guidance, the approximate
+//! film, the candidates' score and where the film is thin).
+//! The plain policy ([`super::plan_tokens`]) stays the paper's method.
+
+mod repair;
+mod score;
+#[cfg(test)]
+mod tests;
+
+use nalgebra::{Point3, Unit, Vector3};
+
+pub use repair::{GuidedTokens, RepairReport};
+use repair::{PoseVerdict, RepairedPose, repair_pose};
+use score::{FilmTarget, pull_onto_surfaces, restart_history, score_candidate, thin_film_seed};
+
+use super::local_geometry::local_patches;
+use super::sample::{denoise_chunk_guided, noise};
+use super::tokens::{END_PROGRESS, POSE_DIM, POSES_PER_TOKEN, PoseFate, STROKE_BREAK, TOKEN_DIM, Token, reaches_end};
+use super::{PlanOptions, Policy, PolicyError};
+use crate::geometry::{MeshBvh, PointGrid, TriMesh};
+use crate::metrics::geometric::coverage_grid;
+use crate::spray::GunBody;
+
+/// Settings of the guided planner.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GuidedOptions {
+    /// Candidates denoised per chunk (1: the plain policy's noise, scored for nothing).
+    pub candidates: usize,
+    /// Spray radius of the coverage score, normalised (the paper's 0.1).
+    pub spray_radius: f64,
+    /// Weight of the candidate's mean distance off the surface before repair (normalised
+    /// units) against the share of the area newly covered.
+    pub surface_weight: f64,
+    /// Weight of the share of the candidate's points inside the part before repair.
+    pub inside_weight: f64,
+    /// Weight of the share of the candidate's poses rejected by the repair.
+    pub reject_weight: f64,
+    /// Weight of the mean of 1 − cos(angle of incidence where the spray axis meets the part) of
+    /// kept poses.
+    pub angle_weight: f64,
+    /// Weight of the film score: the area brought towards the target dose less the area pushed
+    /// past 1.5 × the target (see [`film_dose_change`]).
+    pub film_weight: f64,
+    /// Half-angle of the spray cone, degrees (the expert's): with the standoff it sets the
+    /// footprint of the film score.
+    pub cone_half_angle_deg: f64,
+    /// The path ends after this many chunks in a row that cover less than `min_gain` more and
+    /// bring less than `min_gain` of the area's film towards the target.
+    pub stall_chunks: usize,
+    /// Smallest share of the area a chunk must add to count as growth.
+    pub min_gain: f64,
+    /// Pull the clean estimate's positions onto the surface in every DDIM step but the last.
+    pub surface_guidance: bool,
+    /// Positions farther than this from the surface are not pulled (normalised units): a point
+    /// that far off is not near any surface it could belong to.
+    pub guidance_reach: f64,
+    /// Largest move of a pose onto the surface in the repair, metres; a pose farther off is
+    /// rejected unless it is in the air past an edge.
+    pub max_repair_m: f64,
+    /// Nozzle distance behind the deposit point along the spray axis, metres (the expert's;
+    /// planners with a scene set the scene's gun standoff).
+    pub standoff_m: f64,
+    /// The gun body checked at every kept pose (none: not checked).
+    pub gun_body: Option<GunBody>,
+    /// Restarts of the policy on thin film after the path ends (0, the default: none, the path
+    /// as the policy ends it; docs/guided.md gives what restarts gain and cost).
+    pub fill_restarts: usize,
+    /// Chunks a restart may run.
+    pub fill_chunks: usize,
+    /// Film counts as thin below this share of the target dose.
+    pub fill_below: f64,
+    /// A restart is tried only where the thin area within the spray radius is at least this
+    /// share of the part's, and its chunk is kept only if it adds as much (coverage or film).
+    pub fill_min_gain: f64,
+    /// A restart's chunk is kept only if the repair rejects at most this share of its poses:
+    /// rejections split its strokes, and every stroke that starts or ends on the part leaves a
+    /// thick spot where the gun slows down.
+    pub fill_max_rejected: f64,
+}
+
+impl Default for GuidedOptions {
+    /// 8 candidates; a chunk's 64 poses newly cover up to ~5–10 % of a part, and 10 mm off the
+    /// surface (0.01 normalised) costs as much as 2 % of new area, every rejected pose 0.1 % per
+    /// share point, 20° off the normal (1 − cos = 0.06) 0.6 %; stop after 3 chunks adding under
+    /// 0.1 %; the film score as much as the new area; guidance within 0.1 normalised (the spray
+/// radius); repair up to 10 mm (4 % of the standoff: the film changes by about 8 %, within a
+/// ±30 % spec; at 5 mm the shipped model's paths lose half their poses, docs/guided.md); the gun
+    /// body of the shipped robots at the expert's 0.25 m standoff; no restarts on thin film (they
+    /// trade film uniformity and cycle time for coverage, docs/guided.md), and when asked for,
+    /// up to 2 chunks each on film under half the target dose where the thin area is ≥ 0.2 %
+    /// of the part's (about a third of a footprint on a shipped part), kept if at most half of
+    /// a chunk's poses are rejected.
+    fn default() -> Self {
+        Self {
+            candidates: 8,
+            spray_radius: 0.1,
+            surface_weight: 2.0,
+            inside_weight: 0.05,
+            reject_weight: 0.1,
+            angle_weight: 0.1,
+            film_weight: 1.0,
+            cone_half_angle_deg: 15.0,
+            stall_chunks: 3,
+            min_gain: 1e-3,
+            surface_guidance: true,
+            guidance_reach: 0.1,
+            max_repair_m: 0.010,
+            standoff_m: 0.25,
+            gun_body: Some(GunBody::default()),
+            fill_restarts: 0,
+            fill_chunks: 2,
+            fill_below: 0.5,
+            fill_min_gain: 2e-3,
+            fill_max_rejected: 0.5,
+        }
+    }
+}
+
+/// A part as the guided planner scores it: its mesh in normalised space.
+pub struct GuideSurface {
+    bvh: MeshBvh,
+    /// Outward normals per face.
+    normals: Vec<Unit<Vector3<f64>>>,
+    /// The face centroids.
+    grid: PointGrid,
+    areas: Vec<f64>,
+    total_area: f64,
+    /// Metres per normalised unit.
+    scale_m: f64,
+}
+
+impl GuideSurface {
+    /// The surface of `mesh` (already normalised, `scale_m` metres per unit) for a spray
+    /// radius of `radius` (normalised).
+    pub fn new(mesh: &TriMesh, scale_m: f64, radius: f64) -> Self {
+        let areas = mesh.face_areas();
+        Self {
+            bvh: MeshBvh::new(mesh),
+            normals: mesh.face_normals(),
+            grid: coverage_grid(mesh.face_centroids(), radius),
+            total_area: areas.iter().sum::<f64>().max(1e-30),
+            areas,
+            scale_m,
+        }
+    }
+}
+
+/// Where one part's planning stands between chunks.
+struct PartPlan {
+    plan: GuidedTokens,
+    /// The next chunk's history (min-max mapped).
+    history: Token,
+    /// Faces within the spray radius of a kept segment so far.
+    covered: Vec<bool>,
+    /// Approximate film dose per face so far.
+    dose: Vec<f64>,
+    /// Chunks in a row without growth.
+    stalled: usize,
+    last_point: Option<Point3<f64>>,
+    /// Restart seeds tried (normalised).
+    tried: Vec<Point3<f64>>,
+}
+
+/// The chosen candidate of a chunk for one part.
+struct ChunkChoice {
+    /// Its tokens as the network gave them (part frame, normalised).
+    tokens: Vec<Token>,
+    /// Its poses repaired, up to the first that ends the path.
+    poses: Vec<RepairedPose>,
+    new_faces: Vec<usize>,
+    /// New coverage or film brought towards the target, whichever is larger (area share).
+    gain: f64,
+    /// Its approximate film per face.
+    added: Vec<(usize, f64)>,
+}
+
+/// What every chunk of [`plan_tokens_guided`] shares.
+struct ChunkPlanner<'a> {
+    policy: &'a Policy,
+    clouds: &'a [Vec<[f32; 3]>],
+    surfaces: &'a [GuideSurface],
+    options: &'a PlanOptions,
+    guided: &'a GuidedOptions,
+    geometry: Vec<f32>,
+    bodies: Vec<Option<GunBody>>,
+    film: Vec<FilmTarget>,
+    step_break: f64,
+}
+
+impl ChunkPlanner<'_> {
+    /// Denoises chunk number `chunk` for every part of `active` (candidates in one batch), repairs
+    /// and scores each candidate and returns each part's best.
+    fn choose(&self, parts: &[PartPlan], active: &[usize], chunk: usize) -> Vec<ChunkChoice> {
+        let (policy, guided) = (self.policy, self.guided);
+        let (h, c, gd) = (policy.config.chunk_tokens, guided.candidates.max(1), policy.config.geometry_dim);
+        // Rows: every active part × its candidates; candidate 0 draws the plain policy's noise.
+        let rows: Vec<(usize, usize)> = active.iter().flat_map(|&i| (0..c).map(move |k| (i, k))).collect();
+        let geometry: Vec<f32> = rows.iter().flat_map(|&(i, _)| self.geometry[i * gd..(i + 1) * gd].iter().copied()).collect();
+        let hist: Vec<f32> = rows.iter().flat_map(|&(i, _)| parts[i].history).collect();
+        let local = local_patches(&policy.normalizer, rows.iter().map(|&(i, _)| (self.clouds[i].as_slice(), &parts[i].history)), policy.config.local_points);
+        let x: Vec<f32> = rows
+            .iter()
+            .flat_map(|&(i, k)| noise(i, chunk, self.options.seed ^ (k as u64).wrapping_mul(0xD1B5_4A32_D192_ED03), TOKEN_DIM * h))
+            .collect();
+        let row_surface: Vec<&GuideSurface> = rows.iter().map(|&(i, _)| &self.surfaces[i]).collect();
+        // Relative tokens are guided in their relative form, which the surface cannot read.
+        let guide = guided.surface_guidance && !policy.config.relative_tokens;
+        let values = denoise_chunk_guided(policy, &geometry, &hist, &local, x, rows.len(), self.options.ddim_steps, |x0| {
+            if guide {
+                pull_onto_surfaces(x0, h, &policy.normalizer, &row_surface, guided.guidance_reach);
+            }
+        });
+        // The tokens of batch row `row`, part frame (normalised).
+        let row_tokens = |row: usize| -> Vec<Token> {
+            (0..h)
+                .map(|t| {
+                    let mut token = [0.0; TOKEN_DIM];
+                    token.copy_from_slice(&values[(row * h + t) * TOKEN_DIM..(row * h + t + 1) * TOKEN_DIM]);
+                    policy.normalizer.denormalize(&token)
+                })
+                .collect()
+        };
+        active
+            .iter()
+            .enumerate()
+            .map(|(a, &i)| {
+                let (surface, part) = (&self.surfaces[i], &parts[i]);
+                let mut best: Option<(f64, ChunkChoice)> = None;
+                for k in 0..c {
+                    let tokens = row_tokens(a * c + k);
+                    let mut poses = Vec::new();
+                    'tokens: for token in &tokens {
+                        for pose in token.chunks(POSE_DIM) {
+                            let r = repair_pose(pose, surface, guided, self.bodies[i].as_ref());
+                            poses.push(r);
+                            if r.ends_path {
+                                break 'tokens;
+                            }
+                        }
+                    }
+                    let (score, new_faces, gain, added) = score_candidate(&poses, surface, &part.covered, &part.dose, self.film[i], part.last_point, self.step_break, guided);
+                    if best.as_ref().is_none_or(|(s, _)| score > *s) {
+                        best = Some((score, ChunkChoice { tokens, poses, new_faces, gain, added }));
+                    }
+                }
+                best.expect("at least one candidate").1
+            })
+            .collect()
+    }
+
+    /// Appends `choice` to part `i`'s path; whether the path reached its end (the model's end
+    /// or the length cap).
+    fn commit(&self, part: &mut PartPlan, i: usize, choice: ChunkChoice) -> bool {
+        let (policy, guided) = (self.policy, self.guided);
+        let cap = policy.meta.max_tokens + policy.config.chunk_tokens;
+        for f in choice.new_faces {
+            part.covered[f] = true;
+        }
+        for (f, d) in choice.added {
+            part.dose[f] += d;
+        }
+        let plan = &mut part.plan;
+        for (poses, mut token) in choice.poses.chunks(POSES_PER_TOKEN).zip(choice.tokens) {
+            let mut fates = [PoseFate::LeftOut; POSES_PER_TOKEN];
+            for (j, pose) in poses.iter().enumerate() {
+                plan.raw.push((pose.raw_distance, pose.raw_inside));
+                match pose.verdict {
+                    PoseVerdict::Kept => {
+                        fates[j] = PoseFate::Kept;
+                        if pose.moved > 0.0 || pose.raw_distance * self.surfaces[i].scale_m <= guided.max_repair_m {
+                            plan.moved.push(pose.moved);
+                        } else {
+                            plan.kept_in_air += 1;
+                        }
+                        for ax in 0..3 {
+                            token[j * POSE_DIM + ax] = pose.point[ax] as f32;
+                        }
+                        part.last_point = Some(pose.point);
+                    }
+                    PoseVerdict::OffSurface => plan.rejected_off_surface += 1,
+                    PoseVerdict::GunTouches => {
+                        fates[j] = PoseFate::Cut;
+                        plan.rejected_gun += 1;
+                    }
+                }
+            }
+            plan.tokens.push(token);
+            plan.fates.push(fates);
+            // The history is the path as it will be painted: the repaired token.
+            if !self.options.zero_history {
+                part.history = policy.normalizer.normalize(&token);
+            }
+            if reaches_end(&token) || plan.tokens.len() >= cap {
+                return true;
+            }
+        }
+        false
+    }
+
+    /// Restarts the policy where part `i`'s film is thin: a new history there, or none when no
+    /// thin area is left worth a restart.
+    fn restart(&self, part: &mut PartPlan, i: usize) -> Option<()> {
+        let (surface, guided) = (&self.surfaces[i], self.guided);
+        // The history ablation gives the network no history, so there is no way to restart it.
+        if self.options.zero_history {
+            return None;
+        }
+        let standoff = guided.standoff_m / surface.scale_m;
+        let (point, normal) = thin_film_seed(surface, &part.dose, self.film[i], guided.fill_below, guided.fill_min_gain, &part.tried, guided.spray_radius, standoff, self.bodies[i].as_ref())?;
+        part.tried.push(point);
+        part.history = self.policy.normalizer.normalize(&restart_history(&point, &normal, self.policy.config.spacing));
+        part.last_point = None;
+        Some(())
+    }
+}
+
+/// Plans every cloud like [`super::plan_tokens`] (no oracle), guided and repaired on
+/// `surfaces[i]` (normalised meshes) and choosing among candidates at each chunk, then filling
+/// thin film by restarts; each part's tokens with the repair's verdicts.
+pub fn plan_tokens_guided(
+    policy: &Policy,
+    clouds: &[Vec<[f32; 3]>],
+    surfaces: &[GuideSurface],
+    options: &PlanOptions,
+    guided: &GuidedOptions,
+) -> Result<Vec<GuidedTokens>, PolicyError> {
+    let config = &policy.config;
+    let n = clouds.len();
+    if n == 0 {
+        return Ok(Vec::new());
+    }
+    let flat: Vec<f32> = clouds.iter().flatten().flatten().copied().collect();
+    let planner = ChunkPlanner {
+        policy,
+        clouds,
+        surfaces,
+        options,
+        guided,
+        geometry: policy.denoiser.encode_geometry(&flat, n),
+        bodies: surfaces.iter().map(|s| guided.gun_body.map(|b| b.scaled(1.0 / s.scale_m))).collect(),
+        // The film score's footprint radius and target dose per part (normalised units).
+        film: surfaces
+            .iter()
+            .map(|s| {
+                let footprint = guided.standoff_m * guided.cone_half_angle_deg.to_radians().tan() / s.scale_m;
+                FilmTarget {
+                    footprint,
+                    dose: std::f64::consts::PI * footprint / config.spacing,
+                }
+            })
+            .collect(),
+        step_break: STROKE_BREAK * config.spacing,
+    };
+    let mut parts: Vec<PartPlan> = surfaces
+        .iter()
+        .map(|s| PartPlan {
+            plan: GuidedTokens::default(),
+            history: [0.0; TOKEN_DIM],
+            covered: vec![false; s.areas.len()],
+            dose: vec![0.0; s.areas.len()],
+            stalled: 0,
+            last_point: None,
+            tried: Vec::new(),
+        })
+        .collect();
+    let mut active: Vec<usize> = (0..n).collect();
+    let mut chunk = 0;
+    while !active.is_empty() {
+        let choices = planner.choose(&parts, &active, chunk);
+        let mut still = Vec::new();
+        for (choice, &i) in choices.into_iter().zip(&active) {
+            let part = &mut parts[i];
+            part.stalled = if choice.gain < guided.min_gain { part.stalled + 1 } else { 0 };
+            if !planner.commit(part, i, choice) && part.stalled < guided.stall_chunks {
+                still.push(i);
+            }
+        }
+        active = still;
+        chunk += 1;
+    }
+    fill_thin_film(&planner, &mut parts, chunk);
+    Ok(parts.into_iter().map(|p| p.plan).collect())
+}
+
+/// The restarts on thin film: per part up to `fill_restarts` restarts of up to `fill_chunks`
+/// chunks each, every chunk kept only if it adds `fill_min_gain` and the repair rejects at most
+/// `fill_max_rejected` of its poses. A kept restart begins a new
+/// stroke: a token of cut poses separates it, and the path's progress is kept below the end
+/// so that the restarts are read as part of it.
+fn fill_thin_film(planner: &ChunkPlanner, parts: &mut [PartPlan], mut chunk: usize) {
+    let guided = planner.guided;
+    let cap = planner.policy.meta.max_tokens + planner.policy.config.chunk_tokens;
+    let n = parts.len();
+    let mut restarts_left = vec![guided.fill_restarts; n];
+    // Per part: chunks run in its current restart (0: it needs a new one).
+    let mut in_restart = vec![0usize; n];
+    loop {
+        let mut active = Vec::new();
+        for i in 0..n {
+            if in_restart[i] == 0 {
+                if restarts_left[i] == 0 || parts[i].plan.tokens.len() >= cap || planner.restart(&mut parts[i], i).is_none() {
+                    restarts_left[i] = 0;
+                    continue;
+                }
+                restarts_left[i] -= 1;
+            }
+            active.push(i);
+        }
+        if active.is_empty() {
+            return;
+        }
+        let choices = planner.choose(parts, &active, chunk);
+        for (choice, &i) in choices.into_iter().zip(&active) {
+            let rejected = choice.poses.iter().filter(|p| p.verdict != PoseVerdict::Kept).count();
+            if choice.gain < guided.fill_min_gain || rejected as f64 > guided.fill_max_rejected * choice.poses.len() as f64 {
+                in_restart[i] = 0;
+                continue;
+            }
+            let part = &mut parts[i];
+            if in_restart[i] == 0 {
+                for token in &mut part.plan.tokens {
+                    for k in 0..POSES_PER_TOKEN {
+                        let progress = &mut token[k * POSE_DIM + POSE_DIM - 1];
+                        *progress = progress.min((END_PROGRESS - 1e-3) as f32);
+                    }
+                }
+                part.plan.tokens.push([0.0; TOKEN_DIM]);
+                part.plan.fates.push([PoseFate::Cut; POSES_PER_TOKEN]);
+                part.plan.fill_restarts += 1;
+            }
+            part.plan.fill_planned_poses += choice.poses.len();
+            let ended = planner.commit(part, i, choice);
+            in_restart[i] = if ended || in_restart[i] + 1 >= guided.fill_chunks { 0 } else { in_restart[i] + 1 };
+        }
+        chunk += 1;
+    }
+}

@@ -1,0 +1,166 @@
+//! The bounded repair of the network's poses, and what it reports.
+
+use nalgebra::{Point3, Unit, Vector3};
+use serde::Serialize;
+
+use crate::policy::tokens::{END_PROGRESS, POSES_PER_TOKEN, PoseFate, Token};
+use super::{GuideSurface, GuidedOptions};
+use crate::spray::GunBody;
+
+/// What the bounded repair did to a planned path: how far the network's poses were moved onto
+/// the surface, and how many were rejected instead.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct RepairReport {
+    /// Poses the network planned (up to the end rule).
+    pub planned_poses: usize,
+    /// Poses rejected because they lay farther than the bound off the surface, inside the part
+    /// or in front of a face.
+    pub rejected_off_surface: usize,
+    /// Poses kept where the network put them: in free space, the spray axis missing the part
+    /// within the standoff (turnarounds beyond an edge).
+    pub kept_in_air: usize,
+    /// Poses rejected because the gun body would touch the part there.
+    pub rejected_gun: usize,
+    /// The bound, mm.
+    pub max_repair_mm: f64,
+    /// Median distance of the network's planned points from the surface, before repair, mm.
+    pub raw_surface_median_mm: f64,
+    /// Its 95th percentile, mm.
+    pub raw_surface_p95_mm: f64,
+    /// Share of the planned points inside the part before repair.
+    pub raw_inside_share: f64,
+    /// Median move of the kept poses on the surface, mm.
+    pub moved_median_mm: f64,
+    /// Largest move of a kept pose, mm.
+    pub moved_max_mm: f64,
+    /// Restarts of the policy where the path had left the film thin (each one or more chunks
+    /// from a new history on the thin area; their poses are counted above like the others).
+    pub fill_restarts: usize,
+    /// Poses the network planned in those restarts.
+    pub fill_planned_poses: usize,
+}
+
+impl RepairReport {
+    /// Share of the planned poses rejected.
+    pub fn rejected_share(&self) -> f64 {
+        (self.rejected_off_surface + self.rejected_gun) as f64 / self.planned_poses.max(1) as f64
+    }
+}
+
+/// A guided path as tokens (normalised space), each pose kept or rejected, with the repair's
+/// measurements per pose.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct GuidedTokens {
+    /// The tokens, kept poses moved onto the surface, rejected ones as the network placed them.
+    pub tokens: Vec<Token>,
+    /// Per token, what becomes of each of its poses: kept, left out (off the surface: the stroke
+    /// goes on over the short gap) or cut (the stroke is split: the gun would touch the part, or
+    /// a restart on thin film begins; a restart's separator token has only cut poses).
+    pub fates: Vec<[PoseFate; POSES_PER_TOKEN]>,
+    /// Per pose up to the end rule: the network's distance off the surface (normalised), and
+    /// whether it was inside.
+    pub(super) raw: Vec<(f64, bool)>,
+    /// Per kept pose: how far it was moved (normalised).
+    pub(super) moved: Vec<f64>,
+    pub(super) kept_in_air: usize,
+    pub(super) rejected_off_surface: usize,
+    pub(super) rejected_gun: usize,
+    pub(super) fill_restarts: usize,
+    pub(super) fill_planned_poses: usize,
+}
+
+impl GuidedTokens {
+    /// The repair's report, lengths in mm (`scale_m` metres per normalised unit).
+    pub fn report(&self, scale_m: f64, max_repair_m: f64) -> RepairReport {
+        let sorted = |mut v: Vec<f64>| {
+            v.sort_by(f64::total_cmp);
+            v
+        };
+        let q = |v: &[f64], q: f64| if v.is_empty() { 0.0 } else { v[((v.len() - 1) as f64 * q).round() as usize] * scale_m * 1e3 };
+        let raw = sorted(self.raw.iter().map(|r| r.0).collect());
+        let moved = sorted(self.moved.clone());
+        RepairReport {
+            planned_poses: self.raw.len(),
+            rejected_off_surface: self.rejected_off_surface,
+            kept_in_air: self.kept_in_air,
+            rejected_gun: self.rejected_gun,
+            max_repair_mm: max_repair_m * 1e3,
+            raw_surface_median_mm: q(&raw, 0.5),
+            raw_surface_p95_mm: q(&raw, 0.95),
+            raw_inside_share: self.raw.iter().filter(|r| r.1).count() as f64 / self.raw.len().max(1) as f64,
+            moved_median_mm: q(&moved, 0.5),
+            moved_max_mm: moved.last().map_or(0.0, |m| m * scale_m * 1e3),
+            fill_restarts: self.fill_restarts,
+            fill_planned_poses: self.fill_planned_poses,
+        }
+    }
+}
+
+/// One pose of a candidate after the repair.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct RepairedPose {
+    pub(super) point: Point3<f64>,
+    pub(super) direction: Unit<Vector3<f64>>,
+    /// The network's distance off the surface (normalised) and whether it was inside.
+    pub(super) raw_distance: f64,
+    pub(super) raw_inside: bool,
+    pub(super) moved: f64,
+    pub(super) verdict: PoseVerdict,
+    /// 1 − cos of the angle between the spray and the inward normal.
+    pub(super) angle_cost: f64,
+    pub(super) ends_path: bool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum PoseVerdict {
+    Kept,
+    OffSurface,
+    GunTouches,
+}
+
+/// The repair of pose `pose` (7 numbers, normalised space) on `surface`:
+/// - within the bound of the surface: moved onto it;
+/// - farther off, in free space, with the spray axis from the nozzle missing the part: kept
+///   where it is, as the expert's turnarounds beyond a region's edge are (the spray passes the
+///   part's edge; its paint is measured like any other);
+/// - otherwise (inside the part, or in front of a face at the wrong standoff): rejected;
+///
+/// and, kept, rejected as well where the gun body would touch the part.
+pub(super) fn repair_pose(pose: &[f32], surface: &GuideSurface, guided: &GuidedOptions, body: Option<&GunBody>) -> RepairedPose {
+    let p = Point3::new(f64::from(pose[0]), f64::from(pose[1]), f64::from(pose[2]));
+    let d = Vector3::new(f64::from(pose[3]), f64::from(pose[4]), f64::from(pose[5]));
+    let direction = Unit::new_normalize(if d.norm() > 1e-6 { d } else { -Vector3::z() });
+    let near = surface.bvh.closest_point(&p);
+    let raw_inside = surface.bvh.contains(&p);
+    let standoff = guided.standoff_m / surface.scale_m;
+    let ends_path = f64::from(pose[6]) >= END_PROGRESS;
+    let on_surface = near.distance * surface.scale_m <= guided.max_repair_m;
+    let point = if on_surface { near.point } else { p };
+    let nozzle = point - direction.into_inner() * standoff;
+    // In the air: the spray axis from the nozzle meets no part within twice the standoff (a
+    // pose past a thin wall's far side has a wall in front of its nozzle, and is not).
+    let in_air = !on_surface && !raw_inside && surface.bvh.cast_ray(&(p - direction.into_inner() * standoff), &direction, 2.0 * standoff).is_none();
+    let verdict = if !on_surface && !in_air {
+        PoseVerdict::OffSurface
+    } else if body.is_some_and(|b| !b.is_free(&surface.bvh, &nozzle, &direction)) {
+        PoseVerdict::GunTouches
+    } else {
+        PoseVerdict::Kept
+    };
+    // The angle of incidence where the spray axis meets the part (none: it passes by).
+    let angle_cost = surface
+        .bvh
+        .cast_ray(&nozzle, &direction, 2.0 * standoff)
+        .map_or(0.0, |hit| 1.0 - (-direction.dot(&surface.normals[hit.face])).clamp(-1.0, 1.0));
+    RepairedPose {
+        point,
+        direction,
+        raw_distance: near.distance,
+        raw_inside,
+        moved: if on_surface { near.distance } else { 0.0 },
+        verdict,
+        angle_cost,
+        ends_path,
+    }
+}
+

@@ -1,0 +1,169 @@
+//! What the guided planner measures of a candidate chunk: surface guidance of the network's
+//! estimate, the approximate film, the candidate's score, and where the film is still thin.
+
+use nalgebra::{Point3, Unit, Vector3};
+
+use super::repair::{PoseVerdict, RepairedPose};
+use super::{GuideSurface, GuidedOptions};
+use crate::policy::tokens::{POSE_DIM, POSES_PER_TOKEN, TOKEN_DIM, TokenNormalizer};
+use crate::spray::GunBody;
+
+/// Pulls the positions of a clean estimate ([b, 28, H], min-max space) within `reach` of the
+/// surface of each row onto it.
+pub(super) fn pull_onto_surfaces(x0: &mut [f32], h: usize, normalizer: &TokenNormalizer, row_surface: &[&GuideSurface], reach: f64) {
+    let value = |v: f32, c: usize| f64::from((v + 1.0) * 0.5 * normalizer.span(c) + normalizer.min[c]);
+    let mapped = |v: f64, c: usize| (2.0 * (v as f32 - normalizer.min[c]) / normalizer.span(c) - 1.0).clamp(-1.0, 1.0);
+    for (row, surface) in row_surface.iter().enumerate() {
+        for t in 0..h {
+            for k in 0..POSES_PER_TOKEN {
+                let at = |c: usize| (row * TOKEN_DIM + k * POSE_DIM + c) * h + t;
+                let p = Point3::new(value(x0[at(0)], k * POSE_DIM), value(x0[at(1)], k * POSE_DIM + 1), value(x0[at(2)], k * POSE_DIM + 2));
+                let near = surface.bvh.closest_point(&p);
+                if near.distance <= reach {
+                    for c in 0..3 {
+                        x0[at(c)] = mapped(near.point[c], k * POSE_DIM + c);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The film a chunk would add, approximately: every kept pose doses the faces within the spray
+/// footprint's radius r (`film.footprint`) that face it by one; a flat raster at 50 % overlap
+/// (the expert's) gives every face π·r / spacing doses, the target (`film.dose`). Returns the faces' dose
+/// increments and the change of two area shares against `dose` so far: the area brought
+/// towards the target (each face up to it) and the area pushed past 1.5 × the target, both in
+/// target-doses per the part's area.
+pub(super) fn film_dose_change(poses: &[RepairedPose], surface: &GuideSurface, dose: &[f64], film: FilmTarget) -> (Vec<(usize, f64)>, f64, f64) {
+    let (footprint, target) = (film.footprint, film.dose);
+    let mut added: Vec<(usize, f64)> = Vec::new();
+    for pose in poses.iter().filter(|p| p.verdict == PoseVerdict::Kept) {
+        surface.grid.for_each_near_segment(&pose.point, &pose.point, footprint, |f| {
+            if -pose.direction.dot(&surface.normals[f]) > 0.2 {
+                added.push((f, 1.0));
+            }
+        });
+    }
+    added.sort_unstable_by_key(|a| a.0);
+    // Merge the doses per face (a face can be reported more than once per pose as well).
+    let mut merged: Vec<(usize, f64)> = Vec::new();
+    for (f, d) in added {
+        match merged.last_mut() {
+            Some(last) if last.0 == f => last.1 += d,
+            _ => merged.push((f, d)),
+        }
+    }
+    let (mut fill, mut over) = (0.0, 0.0);
+    for &(f, d) in &merged {
+        let (before, after) = (dose[f], dose[f] + d);
+        fill += surface.areas[f] * (after.min(target) - before.min(target));
+        over += surface.areas[f] * ((after - 1.5 * target).max(0.0) - (before - 1.5 * target).max(0.0));
+    }
+    let norm = target * surface.total_area;
+    (merged, fill / norm, over / norm)
+}
+
+/// The score of a candidate's repaired poses: new area within the radius of its kept
+/// segments (joined to the path's last kept point), less the penalties; and the faces it adds.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn score_candidate(poses: &[RepairedPose], surface: &GuideSurface, covered: &[bool], dose: &[f64], film: FilmTarget, last_point: Option<Point3<f64>>, step_break: f64, guided: &GuidedOptions) -> (f64, Vec<usize>, f64, Vec<(usize, f64)>) {
+    let mut new_faces = Vec::new();
+    let mut previous = last_point;
+    let kept: Vec<&RepairedPose> = poses.iter().filter(|p| p.verdict == PoseVerdict::Kept).collect();
+    for pose in poses {
+        if pose.verdict != PoseVerdict::Kept {
+            previous = None;
+            continue;
+        }
+        let p = pose.point;
+        let a = previous.filter(|q| (p - q).norm() <= step_break).unwrap_or(p);
+        surface.grid.for_each_near_segment(&a, &p, guided.spray_radius, |f| {
+            if !covered[f] {
+                new_faces.push(f);
+            }
+        });
+        previous = Some(p);
+    }
+    new_faces.sort_unstable();
+    new_faces.dedup();
+    let n = poses.len().max(1) as f64;
+    let gain: f64 = new_faces.iter().map(|&f| surface.areas[f]).sum::<f64>() / surface.total_area;
+    let off = poses.iter().map(|p| p.raw_distance).sum::<f64>() / n;
+    let inside = poses.iter().filter(|p| p.raw_inside).count() as f64 / n;
+    let rejected = (poses.len() - kept.len()) as f64 / n;
+    let angle = kept.iter().map(|p| p.angle_cost).sum::<f64>() / kept.len().max(1) as f64;
+    let (added, fill, over) = film_dose_change(poses, surface, dose, film);
+    let score = gain - guided.surface_weight * off - guided.inside_weight * inside - guided.reject_weight * rejected - guided.angle_weight * angle + guided.film_weight * (fill - over);
+    // A candidate with non-finite values never wins over a finite one.
+    // Growth, for the stall rule: new area within the radius, or film brought towards the
+    // target (a thin frame is within the radius after its first passes, its film is not).
+    (if score.is_nan() { f64::NEG_INFINITY } else { score }, new_faces, gain.max(fill), added)
+}
+
+
+/// The film's dose target and footprint of a part: what [`film_dose_change`] and [`thin_film_seed`]
+/// measure against.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct FilmTarget {
+    /// Radius of a pose's spray footprint, normalised.
+    pub(super) footprint: f64,
+    /// Doses a face of the expert's raster gets.
+    pub(super) dose: f64,
+}
+
+/// Where to restart the policy to fill the film: the thin face (dose below `below` × the target)
+/// with the most thin area within the spray radius around it, among faces where a pose spraying
+/// straight at it leaves the gun free and that are not within the radius of a seed `tried`
+/// before. Its point and outward normal; none when the thin area near the best seed is under
+/// `min_area` of the part's.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn thin_film_seed(surface: &GuideSurface, dose: &[f64], target: FilmTarget, below: f64, min_area: f64, tried: &[Point3<f64>], radius: f64, standoff: f64, body: Option<&GunBody>) -> Option<(Point3<f64>, Unit<Vector3<f64>>)> {
+    let centroids = surface.grid.points();
+    let thin: Vec<usize> = (0..dose.len())
+        .filter(|&f| dose[f] < below * target.dose && tried.iter().all(|t| (centroids[f] - t).norm() > radius))
+        .collect();
+    // A bounded number of seeds is weighed (a part has up to ~10⁵ faces): every k-th thin face.
+    let stride = thin.len().div_ceil(400).max(1);
+    let mut best: Option<(f64, usize)> = None;
+    for &f in thin.iter().step_by(stride) {
+        let mut area = 0.0;
+        surface.grid.for_each_near_segment(&centroids[f], &centroids[f], radius, |g| {
+            if dose[g] < below * target.dose {
+                area += surface.areas[g];
+            }
+        });
+        if best.is_some_and(|(a, _)| area <= a) {
+            continue;
+        }
+        let normal = surface.normals[f];
+        let nozzle = centroids[f] + normal.into_inner() * standoff;
+        if body.is_some_and(|b| !b.is_free(&surface.bvh, &nozzle, &-normal)) {
+            continue;
+        }
+        best = Some((area, f));
+    }
+    let (area, f) = best?;
+    (area / surface.total_area >= min_area).then(|| (centroids[f], surface.normals[f]))
+}
+
+/// A history token for a restart at `point` on a face of outward `normal`: four poses a spacing
+/// apart ending at the point, along the face's most vertical tangent (the x axis on a
+/// horizontal face), spraying straight at it, at mid-path progress (so the network paints on
+/// rather than ends). Part-frame normalised values, not yet min-max mapped.
+pub(super) fn restart_history(point: &Point3<f64>, normal: &Unit<Vector3<f64>>, spacing: f64) -> [f32; TOKEN_DIM] {
+    let n = normal.into_inner();
+    let up = Vector3::z() - n * n.z;
+    let along = if up.norm() > 0.2 { up.normalize() } else { (Vector3::x() - n * n.x).normalize() };
+    let mut token = [0.0f32; TOKEN_DIM];
+    for k in 0..POSES_PER_TOKEN {
+        let p = point - along * (spacing * (POSES_PER_TOKEN - 1 - k) as f64);
+        let pose = &mut token[k * POSE_DIM..(k + 1) * POSE_DIM];
+        for c in 0..3 {
+            pose[c] = p[c] as f32;
+            pose[3 + c] = -n[c] as f32;
+        }
+        pose[6] = 0.5;
+    }
+    token
+}
