@@ -236,3 +236,33 @@ fn rapier_reports_the_contacts_of_a_raster_driven_through_the_panel() {
     assert!(r["collision_steps"].as_u64().unwrap() > 0, "covsim's check: {}", r["collision_steps"]);
     assert!(r["engine_contact_steps"].as_u64().unwrap() > 0, "rapier's narrow phase: {}", r["engine_contact_steps"]);
 }
+
+/// A link the collision check cannot see is never passed over: the shipped arm with a camera
+/// fixed to its flange that has a visual and no collision geometry runs the same clean front
+/// stroke, and the verdict fails naming the camera; report.json lists the checked links.
+#[test]
+fn a_link_without_collision_geometry_fails_the_verdict_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let urdf = std::fs::read_to_string(root.join("robots/irb6700_205_280_rail.urdf")).unwrap();
+    let camera = r#"<link name="camera"><visual><geometry><box size="0.1 0.1 0.1"/></geometry></visual></link>
+  <joint name="camera_mount" type="fixed"><parent link="link_6"/><child link="camera"/><origin xyz="0 0.15 0"/></joint>
+</robot>"#;
+    std::fs::write(dir.path().join("arm.urdf"), urdf.replacen("</robot>", camera, 1)).unwrap();
+    let scene = std::fs::read_to_string(root.join("scenes/cuboids.toml")).unwrap();
+    let ours = scene.replace("\"../robots/irb6700_205_280_rail.urdf\"", "\"arm.urdf\"");
+    assert_ne!(ours, scene);
+    std::fs::write(dir.path().join("scene.toml"), ours.replace("\"../", &format!("\"{}/", root.display()))).unwrap();
+    let path = dir.path().join("p.csv");
+    std::fs::write(&path, front_stroke("")).unwrap();
+    let out = dir.path().join("run");
+    let o = covsim(&["execute", "--scene", dir.path().join("scene.toml").to_str().unwrap(), "--path", path.to_str().unwrap(), "--strict", "--out", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(3), "{}", String::from_utf8_lossy(&o.stderr));
+    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!(r["unchecked_links"][0]["link"], "camera", "{}", r["unchecked_links"]);
+    let reasons = r["verdict"]["reasons"].to_string();
+    assert!(reasons.contains("link 'camera' was not checked"), "{reasons}");
+    assert_eq!(r["collision_steps"], 0, "the stroke itself is clean");
+    let checked: Vec<&str> = r["checked_links"].as_array().unwrap().iter().map(|l| l.as_str().unwrap()).collect();
+    assert_eq!(checked, ["rail", "base_link", "link_1", "link_2", "link_3", "link_4", "link_5", "link_6", "gun"]);
+}

@@ -270,6 +270,13 @@ fn log_all(
                     .with_colors([colour])
                     .with_fill_mode(rerun::FillMode::Solid),
             )?,
+            // A collision mesh's hull, by its vertices.
+            ShapeKind::ConvexHull { ref vertices, .. } => rec.log_static(
+                entity.as_str(),
+                &rerun::Points3D::new(vertices.iter().map(|p| [p.x as f32, p.y as f32, p.z as f32]))
+                    .with_colors([colour])
+                    .with_radii([0.005f32]),
+            )?,
         }
     }
     let strokes = path.strokes();

@@ -1,8 +1,8 @@
 //! Robot–part collision checking on the links' primitive shapes against the part's mesh
 //! (parry3d), independent of MuJoCo's contacts.
 
-use nalgebra::{Isometry3, UnitQuaternion, Vector3};
-use parry3d::shape::{Ball, Capsule, Cuboid, Cylinder, Shape};
+use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
+use parry3d::shape::{Ball, Capsule, ConvexPolyhedron, Cuboid, Cylinder, RoundShape, Shape};
 
 use super::RobotModel;
 use super::model::ShapeKind;
@@ -13,6 +13,9 @@ pub struct RobotCollider {
     shapes: Vec<Box<dyn Shape>>,
     /// parry's cylinders and capsules run along y, URDF's along z.
     z_to_y: Vec<Isometry3<f64>>,
+    /// A point inside each shape (its frame): a shape whose point is inside the part is buried
+    /// in it, touching no surface.
+    probes: Vec<Point3<f64>>,
 }
 
 impl RobotCollider {
@@ -29,6 +32,14 @@ impl RobotCollider {
             nalgebra::Translation3::identity(),
             UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2),
         );
+        let probes = model
+            .shapes
+            .iter()
+            .map(|s| match &s.kind {
+                ShapeKind::ConvexHull { vertices, .. } => Point3::from(vertices.iter().map(|p| p.coords).sum::<Vector3<f64>>() / vertices.len().max(1) as f64),
+                _ => Point3::origin(),
+            })
+            .collect();
         let (shapes, z_to_y) = model
             .shapes
             .iter()
@@ -64,10 +75,11 @@ impl RobotCollider {
                     ShapeKind::Sphere { radius } => {
                         (Box::new(Ball::new((radius + margin_m) as f32)), Isometry3::identity())
                     }
+                    ShapeKind::ConvexHull { ref vertices, .. } => (hull_shape(vertices, margin_m), Isometry3::identity()),
                 }
             })
             .unzip();
-        Self { shapes, z_to_y }
+        Self { shapes, z_to_y, probes }
     }
 
     /// Indices (into `model.shapes`) of the shapes touching `part` (a mesh in the robot's root
@@ -79,11 +91,25 @@ impl RobotCollider {
             .enumerate()
             .filter(|(i, pose)| {
                 let p = **pose * self.z_to_y[*i];
-                part.intersects(self.shapes[*i].as_ref(), &p)
-                    || part.contains(&nalgebra::Point3::from(p.translation.vector))
+                part.intersects(self.shapes[*i].as_ref(), &p) || part.contains(&(**pose * self.probes[*i]))
             })
             .map(|(i, _)| i)
             .collect()
+    }
+}
+
+/// A hull's parry shape, rounded by `margin_m` (a hull of vertices the model's loader made from
+/// a mesh with volume, so parry's hull of them exists).
+fn hull_shape(vertices: &[Point3<f64>], margin_m: f64) -> Box<dyn Shape> {
+    let points: Vec<parry3d::math::Vector> = vertices.iter().map(|p| parry3d::math::Vector::new(p.x as f32, p.y as f32, p.z as f32)).collect();
+    let hull = ConvexPolyhedron::from_convex_hull(&points).expect("the loader's hull has volume");
+    if margin_m > 0.0 {
+        Box::new(RoundShape {
+            inner_shape: hull,
+            border_radius: margin_m as f32,
+        })
+    } else {
+        Box::new(hull)
     }
 }
 
@@ -138,5 +164,35 @@ mod tests {
         assert!(RobotCollider::inflated(&model, 0.05).colliding_shapes(&model, &[0.0; 6], &clear).is_empty());
         let near = RobotCollider::inflated(&model, 0.10).colliding_shapes(&model, &[0.0; 6], &clear);
         assert!(near.iter().any(|&i| model.shapes[i].link == "gun"), "{near:?}");
+    }
+
+    /// A block through the elbow of the arm whose elbow is a `package://` STL mesh: the
+    /// collision is reported on that link, and only there.
+    #[test]
+    fn a_block_through_a_mesh_link_is_reported_on_that_link() {
+        let dir = tempfile::tempdir().unwrap();
+        let urdf = crate::robot::model::tests::ros_layout_arm(dir.path(), "");
+        let model = RobotModel::from_urdf(&urdf, "nozzle").unwrap();
+        let q = [0.0; 6];
+        let (i, elbow) = model.shapes.iter().enumerate().find(|(_, s)| s.link == "link_3").unwrap();
+        let ShapeKind::ConvexHull { vertices, .. } = &elbow.kind else { panic!("{:?}", elbow.kind) };
+        let centre = vertices.iter().map(|p| p.coords).sum::<Vector3<f64>>() / vertices.len() as f64;
+        let at = model.shape_poses(&q)[i] * Point3::from(centre);
+        // A 4 cm block in the hull's lower part (clear of the forearm's cylinder above it),
+        // and one 5 cm beyond its side face (0.175 m to the side of its centre).
+        let block = |c: Point3<f64>| {
+            let h = Vector3::new(0.02, 0.02, 0.02);
+            MeshBvh::new(&CellGrid::from_boxes(&[(c - h, c + h)], &[]).to_mesh(0.01))
+        };
+        let frame = model.shape_poses(&q)[i].rotation;
+        let (up, side) = (frame * Vector3::z(), frame * Vector3::y());
+        let hits = RobotCollider::new(&model).colliding_shapes(&model, &q, &block(at - up * 0.15));
+        assert!(!hits.is_empty() && hits.iter().all(|&h| model.shapes[h].link == "link_3"), "{hits:?}");
+        let beside = block(at + side * 0.245);
+        let free = RobotCollider::new(&model).colliding_shapes(&model, &q, &beside);
+        assert!(!free.contains(&i), "{free:?}");
+        // A 5 cm margin reaches it.
+        let near = RobotCollider::inflated(&model, 0.05).colliding_shapes(&model, &q, &beside);
+        assert!(near.contains(&i), "{near:?}");
     }
 }

@@ -105,6 +105,7 @@ mod tests {
                 com: Point3::new(length_m, 0.0, 0.0),
                 inertia_com: Matrix3::zeros(),
             }],
+            unchecked_links: Vec::new(),
         }
     }
 

@@ -5,11 +5,13 @@ mod collision;
 mod dynamics;
 mod inertia;
 mod ik;
+mod link_mesh;
 mod model;
 mod timing;
 
 pub use collision::RobotCollider;
 pub use inertia::BodyInertia;
 pub use ik::{IkError, IkOptions, JointPath, solve_path, solve_pose};
-pub use model::{Joint, JointKind, LinkShape, RobotError, RobotModel, ShapeKind};
+pub use link_mesh::{PackagePaths, resolve_mesh_uri};
+pub use model::{Joint, JointKind, LinkShape, RobotError, RobotModel, ShapeKind, UncheckedLink};
 pub use timing::{TimedPath, TimingOptions, time_parameterise, time_parameterise_at_speeds};

@@ -3,9 +3,12 @@
 
 use std::path::{Path, PathBuf};
 
-use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
+use std::sync::Arc;
+
+use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
 
 use super::BodyInertia;
+use super::link_mesh::{PackagePaths, hull_vertices, resolve_mesh_uri};
 
 /// An error loading a robot.
 #[derive(Debug, thiserror::Error)]
@@ -55,6 +58,16 @@ pub enum RobotError {
         /// The joint.
         joint: String,
         /// What is wrong with it.
+        problem: String,
+    },
+    /// A link's collision mesh cannot be found or read.
+    #[error("{path}: link '{link}': collision mesh {problem}", path = path.display())]
+    CollisionMesh {
+        /// The file.
+        path: PathBuf,
+        /// The link.
+        link: String,
+        /// What is wrong: the URI and where it was looked for, or the mesh file's error.
         problem: String,
     },
     /// The joints from the tool link up to the root come back to a link already passed.
@@ -125,8 +138,8 @@ impl Joint {
     }
 }
 
-/// A primitive collision shape of a link (URDF `<collision>`; meshes are not supported).
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// A collision shape of a link (URDF `<collision>`).
+#[derive(Debug, Clone, PartialEq)]
 pub enum ShapeKind {
     /// A box with these half-extents, m.
     Box {
@@ -152,6 +165,23 @@ pub enum ShapeKind {
         /// Radius, m.
         radius: f64,
     },
+    /// The convex hull of a collision mesh (URDF `<mesh>`, scaled): its vertices in the shape's
+    /// frame, m (see `link_mesh` for why a hull).
+    ConvexHull {
+        /// The hull's vertices.
+        vertices: Arc<[Point3<f64>]>,
+        /// The mesh file it was made from.
+        file: PathBuf,
+    },
+}
+
+/// A link that moves with the arm but is not checked for collisions, and why.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+pub struct UncheckedLink {
+    /// The link.
+    pub link: String,
+    /// Why it is not checked.
+    pub reason: String,
 }
 
 /// A collision shape and where it rides.
@@ -185,12 +215,22 @@ pub struct RobotModel {
     /// The mass each movable joint moves (its child link and the links fixed to it), in the
     /// joint's frame; one per joint.
     pub inertias: Vec<BodyInertia>,
+    /// Links with geometry that the collision check cannot see: on the chain with a visual
+    /// but no collision geometry, or off the root → tool chain (not modelled). A verdict
+    /// names them; it never passes over them.
+    pub unchecked_links: Vec<UncheckedLink>,
 }
 
-fn shapes_of(link: &urdf_rs::Link, joint: Option<usize>, frame: Isometry3<f64>) -> Vec<LinkShape> {
+/// Where a URDF's collision meshes are read from.
+struct MeshSource<'a> {
+    urdf: &'a Path,
+    packages: &'a PackagePaths,
+}
+
+fn shapes_of(link: &urdf_rs::Link, joint: Option<usize>, frame: Isometry3<f64>, meshes: &MeshSource) -> Result<Vec<LinkShape>, RobotError> {
     link.collision
         .iter()
-        .filter_map(|c| {
+        .map(|c| {
             let kind = match c.geometry {
                 urdf_rs::Geometry::Box { ref size } => ShapeKind::Box {
                     half_extents: [size[0] / 2.0, size[1] / 2.0, size[2] / 2.0],
@@ -204,9 +244,18 @@ fn shapes_of(link: &urdf_rs::Link, joint: Option<usize>, frame: Isometry3<f64>) 
                     half_length: length / 2.0,
                 },
                 urdf_rs::Geometry::Sphere { radius } => ShapeKind::Sphere { radius },
-                urdf_rs::Geometry::Mesh { .. } => return None,
+                urdf_rs::Geometry::Mesh { ref filename, ref scale } => {
+                    let problem = |problem: String| RobotError::CollisionMesh {
+                        path: meshes.urdf.into(),
+                        link: link.name.clone(),
+                        problem,
+                    };
+                    let file = resolve_mesh_uri(filename, meshes.urdf, meshes.packages).map_err(|e| problem(e.to_string()))?;
+                    let vertices = hull_vertices(&file, scale.as_ref().map_or([1.0; 3], |s| **s)).map_err(|e| problem(e.to_string()))?;
+                    ShapeKind::ConvexHull { vertices: vertices.into(), file }
+                }
             };
-            Some(LinkShape {
+            Ok(LinkShape {
                 link: link.name.clone(),
                 joint,
                 offset: frame * pose_of(&c.origin),
@@ -227,7 +276,7 @@ fn shape_problem(c: &urdf_rs::Collision) -> Option<String> {
         urdf_rs::Geometry::Box { ref size } => size.to_vec(),
         urdf_rs::Geometry::Cylinder { radius, length } | urdf_rs::Geometry::Capsule { radius, length } => vec![radius, length],
         urdf_rs::Geometry::Sphere { radius } => vec![radius],
-        urdf_rs::Geometry::Mesh { .. } => Vec::new(),
+        urdf_rs::Geometry::Mesh { ref scale, .. } => scale.as_ref().map_or_else(Vec::new, |s| s.to_vec()),
     };
     sizes
         .iter()
@@ -245,8 +294,15 @@ fn pose_of(origin: &urdf_rs::Pose) -> Isometry3<f64> {
 }
 
 impl RobotModel {
-    /// Reads the chain from `path` ending at link `tool_link`.
+    /// Reads the chain from `path` ending at link `tool_link`; `package://` meshes through
+    /// `ROS_PACKAGE_PATH` and the folders above the URDF.
     pub fn from_urdf(path: &Path, tool_link: &str) -> Result<Self, RobotError> {
+        Self::from_urdf_with(path, tool_link, &PackagePaths::with_dirs(Vec::new()))
+    }
+
+    /// [`Self::from_urdf`] with `package://` meshes looked up in `packages`.
+    pub fn from_urdf_with(path: &Path, tool_link: &str, packages: &PackagePaths) -> Result<Self, RobotError> {
+        let meshes = MeshSource { urdf: path, packages };
         let robot = urdf_rs::read_file(path).map_err(|e| RobotError::Urdf {
             path: path.into(),
             message: e.to_string(),
@@ -281,8 +337,15 @@ impl RobotModel {
         }
         let link_named = |name: &str| robot.links.iter().find(|l| l.name == name);
         let mut joints: Vec<Joint> = Vec::new();
-        let mut shapes = link_named(&root_link)
-            .map_or_else(Vec::new, |l| shapes_of(l, None, Isometry3::identity()));
+        let mut shapes = match link_named(&root_link) {
+            Some(l) => shapes_of(l, None, Isometry3::identity(), &meshes)?,
+            None => Vec::new(),
+        };
+        // Links that move with the arm (after its first movable joint).
+        let mut moving: Vec<&str> = Vec::new();
+        // Every modelled link: the movable joint carrying it (none: the root's frame) and its
+        // frame in that joint's.
+        let mut carried: Vec<(&str, Option<usize>, Isometry3<f64>)> = vec![(&root_link, None, Isometry3::identity())];
         let mut pending = Isometry3::identity();
         let mut inertias: Vec<BodyInertia> = Vec::new();
         let inertia_of = |link: &str, frame: &Isometry3<f64>| {
@@ -307,8 +370,12 @@ impl RobotModel {
                     pending = origin;
                     let carrier = joints.len().checked_sub(1);
                     if let Some(l) = link_named(&j.child.link) {
-                        shapes.extend(shapes_of(l, carrier, pending));
+                        shapes.extend(shapes_of(l, carrier, pending, &meshes)?);
                     }
+                    if carrier.is_some() {
+                        moving.push(&j.child.link);
+                    }
+                    carried.push((&j.child.link, carrier, pending));
                     if let Some(body) = inertias.last_mut() {
                         *body = body.merged(&inertia_of(&j.child.link, &pending));
                     }
@@ -349,11 +416,54 @@ impl RobotModel {
                 max_velocity: j.limit.velocity,
             });
             if let Some(l) = link_named(&j.child.link) {
-                shapes.extend(shapes_of(l, Some(joints.len() - 1), Isometry3::identity()));
+                shapes.extend(shapes_of(l, Some(joints.len() - 1), Isometry3::identity(), &meshes)?);
             }
+            moving.push(&j.child.link);
+            carried.push((&j.child.link, Some(joints.len() - 1), Isometry3::identity()));
             inertias.push(inertia_of(&j.child.link, &Isometry3::identity()));
             pending = Isometry3::identity();
         }
+        // Links fixed to a modelled link off the chain (a camera on the flange, a bracket on
+        // the base) ride with it: their shapes and mass join its joint's.
+        while let Some(j) = robot.joints.iter().find(|j| {
+            matches!(j.joint_type, urdf_rs::JointType::Fixed)
+                && carried.iter().any(|c| c.0 == j.parent.link)
+                && !carried.iter().any(|c| c.0 == j.child.link)
+        }) {
+            if !(j.origin.xyz.iter().chain(j.origin.rpy.iter()).all(|v| v.is_finite())) {
+                return Err(RobotError::BadJoint {
+                    path: path.into(),
+                    joint: j.name.clone(),
+                    problem: "its origin is not finite".into(),
+                });
+            }
+            let &(_, carrier, parent) = carried.iter().find(|c| c.0 == j.parent.link).expect("found above");
+            let frame = parent * pose_of(&j.origin);
+            if let Some(l) = link_named(&j.child.link) {
+                shapes.extend(shapes_of(l, carrier, frame, &meshes)?);
+            }
+            if let Some(c) = carrier {
+                moving.push(&j.child.link);
+                inertias[c] = inertias[c].merged(&inertia_of(&j.child.link, &frame));
+            }
+            carried.push((&j.child.link, carrier, frame));
+        }
+        let modelled = |name: &str| carried.iter().any(|c| c.0 == name);
+        let unchecked_links = robot
+            .links
+            .iter()
+            .filter_map(|l| {
+                let reason = if !modelled(&l.name) {
+                    (!l.visual.is_empty() || !l.collision.is_empty()).then_some("behind a joint off the root → tool chain: covsim does not model it, so it is not checked")
+                } else {
+                    (moving.contains(&l.name.as_str()) && !l.visual.is_empty() && l.collision.is_empty()).then_some("visual geometry but no collision geometry")
+                }?;
+                Some(UncheckedLink {
+                    link: l.name.clone(),
+                    reason: reason.into(),
+                })
+            })
+            .collect();
         Ok(Self {
             name: robot.name,
             root_link,
@@ -362,7 +472,19 @@ impl RobotModel {
             tool_offset: pending,
             shapes,
             inertias,
+            unchecked_links,
         })
+    }
+
+    /// The links whose collision shapes the check uses, each once, root first.
+    pub fn checked_links(&self) -> Vec<String> {
+        let mut links: Vec<String> = Vec::new();
+        for s in &self.shapes {
+            if !links.contains(&s.link) {
+                links.push(s.link.clone());
+            }
+        }
+        links
     }
 
     /// Number of movable joints.
@@ -448,7 +570,7 @@ impl RobotModel {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     fn shipped() -> String {
@@ -510,5 +632,74 @@ mod tests {
             Err(RobotError::Cycle { .. }) => {}
             other => panic!("{:?}", other.map(|r| r.joints.len())),
         }
+    }
+
+    /// The shipped arm in a ROS package's layout (`ws/src/arm_description/urdf/arm.urdf`), its
+    /// elbow's box replaced by a `package://` STL mesh of the same size (a unit cube, scaled).
+    pub(crate) fn ros_layout_arm(dir: &Path, extra_links: &str) -> PathBuf {
+        let pkg = dir.join("src/arm_description");
+        std::fs::create_dir_all(pkg.join("urdf")).unwrap();
+        std::fs::create_dir_all(pkg.join("meshes")).unwrap();
+        std::fs::write(pkg.join("meshes/elbow.stl"), super::super::link_mesh::tests::cube_stl(1.0)).unwrap();
+        let box_collision = r#"<collision><origin xyz="0.15 0 0.1"/><geometry><box size="0.5 0.35 0.4"/></geometry></collision>"#;
+        let text = shipped();
+        assert!(text.contains(box_collision));
+        // The cube spans 0–1 on each axis: scaled to the box and moved so that its centre is the box's.
+        let mesh = r#"<collision><origin xyz="-0.1 -0.175 -0.1"/><geometry><mesh filename="package://arm_description/meshes/elbow.stl" scale="0.5 0.35 0.4"/></geometry></collision>"#;
+        let urdf = pkg.join("urdf/arm.urdf");
+        std::fs::write(&urdf, text.replacen(box_collision, mesh, 1).replacen("</robot>", &format!("{extra_links}</robot>"), 1)).unwrap();
+        urdf
+    }
+
+    /// A `package://` collision mesh becomes a checked hull on its link, spanning the box it
+    /// replaces; a link with a visual and no collision geometry, and one off the chain, are
+    /// named as unchecked.
+    #[test]
+    fn mesh_links_are_checked_and_links_without_collision_geometry_are_named() {
+        let dir = tempfile::tempdir().unwrap();
+        let extra = r#"<link name="camera"><visual><geometry><box size="0.1 0.1 0.1"/></geometry></visual></link>
+            <joint name="camera_mount" type="fixed"><parent link="link_6"/><child link="camera"/></joint>
+            <link name="finger"><collision><geometry><box size="0.02 0.02 0.08"/></geometry></collision></link>
+            <joint name="finger_joint" type="prismatic"><parent link="nozzle"/><child link="finger"/><axis xyz="0 1 0"/><limit lower="0" upper="0.04" effort="10" velocity="0.1"/></joint>"#;
+        let urdf = ros_layout_arm(dir.path(), extra);
+        let model = RobotModel::from_urdf(&urdf, "nozzle").unwrap();
+        let elbow: Vec<&LinkShape> = model.shapes.iter().filter(|s| s.link == "link_3").collect();
+        let [elbow] = elbow[..] else { panic!("one shape on the elbow: {elbow:?}") };
+        let ShapeKind::ConvexHull { vertices, file } = &elbow.kind else { panic!("{:?}", elbow.kind) };
+        assert_eq!(vertices.len(), 8);
+        assert!(file.ends_with("meshes/elbow.stl"), "{}", file.display());
+        // In the link's frame the hull spans the box it replaced: 0.15 ± 0.25, ± 0.175, 0.1 ± 0.2.
+        let world: Vec<Point3<f64>> = vertices.iter().map(|p| elbow.offset * p).collect();
+        let span = |axis: usize| world.iter().map(|p| p[axis]).fold((f64::MAX, f64::MIN), |(a, b), v| (a.min(v), b.max(v)));
+        for (axis, (lo, hi)) in [(0, (-0.1, 0.4)), (1, (-0.175, 0.175)), (2, (-0.1, 0.3))] {
+            let (a, b) = span(axis);
+            assert!((a - lo).abs() < 1e-6 && (b - hi).abs() < 1e-6, "axis {axis}: {a}..{b}");
+        }
+        assert!(model.checked_links().contains(&"link_3".to_string()));
+        let unchecked: Vec<&str> = model.unchecked_links.iter().map(|u| u.link.as_str()).collect();
+        assert_eq!(unchecked, ["camera", "finger"], "{:?}", model.unchecked_links);
+        assert!(model.unchecked_links[0].reason.contains("no collision geometry"));
+        assert!(model.unchecked_links[1].reason.contains("off the root → tool chain"));
+        // A link fixed to the flange with collision geometry rides with it and is checked.
+        let bracket = r#"<link name="bracket"><visual><geometry><box size="0.1 0.1 0.1"/></geometry></visual><collision><geometry><box size="0.1 0.1 0.1"/></geometry></collision></link>
+            <joint name="bracket_mount" type="fixed"><parent link="link_6"/><child link="bracket"/><origin xyz="0 0.2 0"/></joint>"#;
+        let model = RobotModel::from_urdf(&ros_layout_arm(&dir.path().join("b"), bracket), "nozzle").unwrap();
+        assert!(model.unchecked_links.is_empty(), "{:?}", model.unchecked_links);
+        let on_flange = model.shapes.iter().find(|s| s.link == "bracket").expect("the bracket is checked");
+        assert_eq!(on_flange.joint, Some(5));
+        assert!((on_flange.offset.translation.vector - Vector3::new(0.0, 0.2, 0.0)).norm() < 1e-12);
+        // The shipped arm leaves nothing unchecked.
+        assert!(load(&shipped()).unwrap().unchecked_links.is_empty());
+    }
+
+    /// A `package://` URI that resolves nowhere is an error naming the link and the URI.
+    #[test]
+    fn an_unresolvable_mesh_uri_names_the_link_and_the_uri() {
+        let good = shipped();
+        let bad = good.replacen(r#"<geometry><box size="0.5 0.35 0.4"/></geometry>"#, r#"<geometry><mesh filename="package://nowhere/meshes/elbow.stl"/></geometry>"#, 1);
+        assert_ne!(bad, good);
+        let e = load(&bad).unwrap_err();
+        let message = e.to_string();
+        assert!(matches!(e, RobotError::CollisionMesh { .. }) && message.contains("link_3") && message.contains("package://nowhere/meshes/elbow.stl"), "{message}");
     }
 }

@@ -80,6 +80,18 @@ pub struct RobotConfig {
     /// Prismatic joint positions (a rail) before the program starts, in joint order, mm.
     #[serde(default)]
     pub home_mm: Vec<f64>,
+    /// Folders holding ROS packages for the URDF's `package://NAME/…` meshes (`DIR/NAME/…`),
+    /// relative to the scene file; looked in before `ROS_PACKAGE_PATH` and the folders above
+    /// the URDF.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub package_paths: Vec<PathBuf>,
+}
+
+impl RobotConfig {
+    /// The robot's kinematic and collision model, its meshes found through `package_paths`.
+    pub fn load_model(&self) -> Result<crate::robot::RobotModel, crate::robot::RobotError> {
+        crate::robot::RobotModel::from_urdf_with(&self.urdf, &self.tool_link, &crate::robot::PackagePaths::with_dirs(self.package_paths.clone()))
+    }
 }
 
 /// Where the part comes from.
@@ -363,6 +375,7 @@ impl Default for Scene {
                 },
                 home_deg: vec![0.0, 0.0, 0.0, 0.0, -30.0, 0.0],
                 home_mm: vec![0.0],
+                package_paths: Vec::new(),
             },
             part: PartConfig {
                 source: PartSource::Procedural {
@@ -428,6 +441,7 @@ impl Scene {
             }
         };
         resolve(&mut scene.robot.urdf);
+        scene.robot.package_paths.iter_mut().for_each(resolve);
         match &mut scene.part.source {
             PartSource::Dataset { root, .. } => resolve(root),
             PartSource::Mesh { file, .. } => resolve(file),

@@ -84,6 +84,10 @@ pub struct ExecutionReport {
     pub joint_acceleration_limit_deg_s2: f64,
     /// Links that touched the part.
     pub colliding_links: Vec<String>,
+    /// Every link whose collision geometry the check used.
+    pub checked_links: Vec<String>,
+    /// Links with geometry that the check could not see, and why; each fails the verdict.
+    pub unchecked_links: Vec<crate::robot::UncheckedLink>,
     /// Steps with a joint outside its range.
     pub joint_limit_events: usize,
     /// The joints that left their range, with the largest excursion beyond it (rad, or m for
@@ -246,7 +250,7 @@ pub fn run_program(
     part: &ScenePart,
     path: &Trajectory,
 ) -> Result<ProgramRun, SimError> {
-    let robot = RobotModel::from_urdf(&scene.robot.urdf, &scene.robot.tool_link)?;
+    let robot = scene.robot.load_model()?;
     let home = home_configuration(scene, &robot)?;
     let nozzle = NozzleTargets::new(scene, part, path)?;
     let (base, angles, targets) = (nozzle.base, &nozzle.angles, &nozzle.targets);
@@ -440,6 +444,8 @@ pub fn run_program(
             .to_degrees(),
         joint_acceleration_limit_deg_s2: m.joint_acceleration_deg_s2,
         colliding_links: colliding.into_iter().collect(),
+        checked_links: robot.checked_links(),
+        unchecked_links: robot.unchecked_links.clone(),
         joint_limit_events: execution.limit_events.len(),
         joint_limit_excursions: limit_excursions(&robot, &execution),
         sim_steps: execution.steps.len(),

@@ -146,6 +146,10 @@ impl RapierCell {
                 }
                 ShapeKind::Capsule { radius, half_length } => ColliderBuilder::capsule_z(half_length as f32, radius as f32).position(to_parry_pose(&shape.offset)),
                 ShapeKind::Sphere { radius } => ColliderBuilder::ball(radius as f32).position(to_parry_pose(&shape.offset)),
+                ShapeKind::ConvexHull { ref vertices, .. } => {
+                    let points: Vec<Vector> = vertices.iter().map(|p| Vector::new(p.x as f32, p.y as f32, p.z as f32)).collect();
+                    ColliderBuilder::convex_hull(&points).expect("the loader's hull has volume").position(to_parry_pose(&shape.offset))
+                }
             };
             let collider = builder.sensor(true).density(0.0).collision_groups(robot_groups).active_collision_types(ActiveCollisionTypes::all()).build();
             let parent = links[shape.joint.map_or(0, |j| j + 1)];
@@ -316,6 +320,7 @@ mod tests {
                 com: Point3::new(length_m, 0.0, 0.0),
                 inertia_com: Matrix3::identity() * 1e-6,
             }],
+            unchecked_links: Vec::new(),
         }
     }
 

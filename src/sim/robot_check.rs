@@ -10,7 +10,7 @@ use serde::Serialize;
 use super::SimError;
 use super::motion::CollisionChecker;
 use super::program::{NozzleTargets, ScenePart, home_configuration};
-use crate::robot::{IkOptions, RobotModel, solve_path};
+use crate::robot::{IkOptions, solve_path};
 use crate::scene::Scene;
 use crate::trajectory::{StrokeJoin, Trajectory};
 
@@ -54,7 +54,7 @@ pub fn check_path_on_robot(
     part: &ScenePart,
     path: &Trajectory,
 ) -> Result<(Trajectory, RobotCheck), SimError> {
-    let robot = RobotModel::from_urdf(&scene.robot.urdf, &scene.robot.tool_link)?;
+    let robot = scene.robot.load_model()?;
     let home = home_configuration(scene, &robot)?;
     let mut kept = path.clone();
     for _ in 0..ROUNDS {

@@ -72,6 +72,10 @@ impl Verdict {
             let joints: Vec<&str> = r.joint_limit_excursions.iter().map(|(j, _)| j.as_str()).collect();
             v.fail(format!("{} steps with a joint outside its range ({})", r.joint_limit_events, joints.join(", ")));
         }
+        // A link the check could not see may have been in the part: never a pass over it.
+        for u in &r.unchecked_links {
+            v.fail(format!("link '{}' was not checked for collisions: {}", u.link, u.reason));
+        }
         if r.max_transition_speed_mm_s > r.transition_speed_mm_s * TRANSITION_SPEED_MARGIN {
             v.fail(format!(
                 "executed nozzle speed {:.0} mm/s in a transition, programmed {:.0} mm/s",
