@@ -2,17 +2,24 @@
 
 use std::path::Path;
 
-use covsim::robot::RobotModel;
+use covsim::robot::{PackagePaths, RobotModel};
 use mujoco_rs::prelude::*;
 use mujoco_rs::wrappers::mj_model::MjtObjBase;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-/// Compares the nozzle pose of covsim's FK with MuJoCo's on 200 random configurations of `file`.
+/// Compares the nozzle pose of covsim's FK with MuJoCo's on 200 random configurations of
+/// shipped robot `file`.
 fn fk_agrees_with_mujoco(file: &str) {
-    let urdf = Path::new(env!("CARGO_MANIFEST_DIR")).join("robots").join(file);
-    let arm = RobotModel::from_urdf(&urdf, "nozzle").unwrap();
-    let model = MjModel::from_xml(&urdf).expect("MuJoCo loads the URDF");
+    fk_of_urdf_agrees_with_mujoco(&Path::new(env!("CARGO_MANIFEST_DIR")).join("robots").join(file));
+}
+
+/// [`fk_agrees_with_mujoco`] for any URDF, as covsim gives it to MuJoCo.
+fn fk_of_urdf_agrees_with_mujoco(urdf: &Path) {
+    let file = urdf.display();
+    let arm = RobotModel::from_urdf(urdf, "nozzle").unwrap();
+    let xml = covsim::sim::mujoco_urdf(urdf, &PackagePaths::default()).unwrap();
+    let model = MjModel::from_xml_string(&xml).expect("MuJoCo loads the URDF");
     assert_eq!(
         model.ffi().nq as usize,
         arm.dof(),
@@ -56,6 +63,52 @@ fn fk_of_the_arm_on_its_rail_agrees_with_mujoco() {
     fk_agrees_with_mujoco("irb6700_205_280_rail.urdf");
 }
 
+/// A URDF as a ROS description package has it, which MuJoCo cannot read as it is: no `<mujoco>`
+/// tag (MuJoCo would fuse the fixed tool link away), a world root link, a `package://` OBJ
+/// collision mesh and a COLLADA visual. covsim checks the mesh link, and MuJoCo's reading of
+/// covsim's in-memory copy has covsim's kinematics; the user's file is not touched.
+#[test]
+fn a_ros_layout_urdf_loads_untouched_and_its_fk_agrees_with_mujoco() {
+    let dir = tempfile::tempdir().unwrap();
+    let pkg = dir.path().join("src/arm_description");
+    std::fs::create_dir_all(pkg.join("urdf")).unwrap();
+    std::fs::create_dir_all(pkg.join("meshes")).unwrap();
+    // A unit cube as OBJ, 8 vertices and 12 triangles.
+    let mut obj: String = (0..8).map(|i| format!("v {} {} {}\n", i & 1, (i >> 1) & 1, (i >> 2) & 1)).collect();
+    for f in [[1, 3, 2], [2, 3, 4], [5, 6, 7], [6, 8, 7], [1, 2, 5], [2, 6, 5], [3, 7, 4], [4, 7, 8], [1, 5, 3], [3, 5, 7], [2, 4, 6], [4, 8, 6]] {
+        obj += &format!("f {} {} {}\n", f[0], f[1], f[2]);
+    }
+    std::fs::write(pkg.join("meshes/elbow.obj"), obj).unwrap();
+    std::fs::write(pkg.join("meshes/upper_arm.dae"), "<COLLADA/>").unwrap();
+    let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("robots/irb6700_205_280.urdf")).unwrap();
+    let tag = text.find("  <mujoco>").unwrap();
+    let end = text.find("</mujoco>").unwrap() + "</mujoco>".len();
+    let stock = format!("{}{}", &text[..tag], &text[end..])
+        .replacen(
+            r#"<collision><origin xyz="0.15 0 0.1"/><geometry><box size="0.5 0.35 0.4"/></geometry></collision>"#,
+            r#"<collision><origin xyz="-0.1 -0.175 -0.1"/><geometry><mesh filename="package://arm_description/meshes/elbow.obj" scale="0.5 0.35 0.4"/></geometry></collision>"#,
+            1,
+        )
+        .replacen(
+            r#"<link name="link_2">"#,
+            r#"<link name="link_2"><visual><geometry><mesh filename="package://arm_description/meshes/upper_arm.dae"/></geometry></visual>"#,
+            1,
+        )
+        .replacen(
+            r#"<link name="base_link">"#,
+            r#"<link name="world"/><joint name="world_joint" type="fixed"><parent link="world"/><child link="base_link"/></joint><link name="base_link">"#,
+            1,
+        );
+    assert!(!stock.contains("<mujoco") && stock.contains("package://") && stock.contains(".dae"));
+    let urdf = pkg.join("urdf/arm.urdf");
+    std::fs::write(&urdf, &stock).unwrap();
+    let arm = RobotModel::from_urdf(&urdf, "nozzle").unwrap();
+    assert_eq!(arm.root_link, "world");
+    assert!(arm.checked_links().contains(&"link_3".to_string()) && arm.unchecked_links.is_empty(), "{:?}", arm.unchecked_links);
+    fk_of_urdf_agrees_with_mujoco(&urdf);
+    assert_eq!(std::fs::read_to_string(&urdf).unwrap(), stock, "the user's file is not edited");
+}
+
 /// covsim's Newton–Euler dynamics (what the rapier cell's servo uses) against MuJoCo's M(q) and
 /// bias forces (what the MuJoCo cell's servo uses) of the same URDF: at rest at 50 random
 /// configurations, the torques for random accelerations agree, so both cells apply the same
@@ -65,7 +118,7 @@ fn newton_euler_torques_agree_with_mujocos_mass_matrix_and_gravity() {
     use covsim::sim::{JointEngine, MujocoEngine, ServoOptions, build_cell};
     let urdf = Path::new(env!("CARGO_MANIFEST_DIR")).join("robots/irb6700_205_280_rail.urdf");
     let arm = RobotModel::from_urdf(&urdf, "nozzle").unwrap();
-    let cell = build_cell(&urdf, &arm, &ServoOptions::default()).unwrap();
+    let cell = build_cell(&urdf, &PackagePaths::default(), &arm, &ServoOptions::default()).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let gravity = nalgebra::Vector3::new(0.0, 0.0, -9.81);
     let mut worst: f64 = 0.0;

@@ -15,13 +15,20 @@ use nalgebra::Point3;
 use crate::geometry::{DegenerateFaces, MeshReadOptions, read_mesh};
 use crate::units::LengthUnit;
 
-/// Where `package://NAME/…` URIs are looked up, in order.
-#[derive(Debug, Clone, PartialEq, Default)]
+/// Where `package://NAME/…` URIs are looked up, in order (then the folders above the URDF).
+#[derive(Debug, Clone, PartialEq)]
 pub struct PackagePaths {
     /// Folders holding package folders (`DIR/NAME/…`), first; a scene's `robot.package_paths`.
     pub dirs: Vec<PathBuf>,
     /// Then the folders of the `ROS_PACKAGE_PATH` environment variable.
     pub ros_package_path: bool,
+}
+
+impl Default for PackagePaths {
+    /// `ROS_PACKAGE_PATH`, then the folders above the URDF.
+    fn default() -> Self {
+        Self::with_dirs(Vec::new())
+    }
 }
 
 impl PackagePaths {
@@ -137,7 +144,10 @@ pub(crate) mod tests {
         std::fs::create_dir_all(pkg.join("meshes")).unwrap();
         std::fs::write(pkg.join("meshes/link.stl"), cube_stl(1.0)).unwrap();
         let urdf = pkg.join("urdf/arm.urdf");
-        let none = PackagePaths::default();
+        let none = PackagePaths {
+            dirs: Vec::new(),
+            ros_package_path: false,
+        };
         // Found above the URDF: src/ holds the package folder.
         assert_eq!(resolve_mesh_uri("package://arm_description/meshes/link.stl", &urdf, &none).unwrap(), dir.path().join("src/arm_description/meshes/link.stl"));
         // A scene dir comes first.

@@ -297,7 +297,7 @@ impl RobotModel {
     /// Reads the chain from `path` ending at link `tool_link`; `package://` meshes through
     /// `ROS_PACKAGE_PATH` and the folders above the URDF.
     pub fn from_urdf(path: &Path, tool_link: &str) -> Result<Self, RobotError> {
-        Self::from_urdf_with(path, tool_link, &PackagePaths::with_dirs(Vec::new()))
+        Self::from_urdf_with(path, tool_link, &PackagePaths::default())
     }
 
     /// [`Self::from_urdf`] with `package://` meshes looked up in `packages`.

@@ -1,7 +1,10 @@
 //! The MuJoCo model of the robot cell: the arm from its URDF with a servo per joint.
 //!
 //! MuJoCo loads the URDF itself (so its kinematics and dynamics are MuJoCo's own reading of the
-//! file). The joints are driven by a computed-torque controller (see [`super::execute`]), so the
+//! file), as covsim prepares it in memory ([`mujoco_urdf`]; the user's file is never edited):
+//! mesh URIs resolved to absolute paths (MuJoCo reads no `package://`), visuals dropped (MuJoCo
+//! reads no COLLADA; covsim draws and checks from its own model), and MuJoCo's compiler told not
+//! to fuse fixed links, so that the tool link stays a body. The joints are driven by a computed-torque controller (see [`super::execute`]), so the
 //! model carries no actuators. The part is not in MuJoCo: robot–part collisions are checked on the
 //! part's mesh (MuJoCo would collide with its convex hull), and contacts are disabled.
 
@@ -14,7 +17,7 @@ use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion};
 
 use super::SimError;
 use super::engine::JointEngine;
-use crate::robot::RobotModel;
+use crate::robot::{PackagePaths, RobotModel, resolve_mesh_uri};
 
 /// Servo and integrator settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -58,13 +61,41 @@ fn model_error(e: impl std::fmt::Display, urdf: &Path) -> SimError {
     }
 }
 
-/// Compiles the cell for `robot` (read from `urdf`) with `options`.
+/// MuJoCo's compiler settings for a URDF: fixed links kept as bodies (the tool link is one),
+/// inertias MuJoCo would reject balanced.
+const MUJOCO_COMPILER: &str = r#"<mujoco><compiler fusestatic="false" discardvisual="true" balanceinertia="true"/></mujoco>"#;
+
+/// The URDF at `urdf` as MuJoCo is given it: every mesh URI resolved through `packages` to an
+/// absolute path, the visuals dropped, and [`MUJOCO_COMPILER`]'s settings.
+pub fn mujoco_urdf(urdf: &Path, packages: &PackagePaths) -> Result<String, SimError> {
+    let mut robot = urdf_rs::read_file(urdf).map_err(|e| model_error(e, urdf))?;
+    for link in &mut robot.links {
+        link.visual.clear();
+        for c in &mut link.collision {
+            if let urdf_rs::Geometry::Mesh { filename, .. } = &mut c.geometry {
+                let file = resolve_mesh_uri(filename, urdf, packages).map_err(|e| model_error(format!("link '{}': collision mesh {e}", link.name), urdf))?;
+                let file = file.canonicalize().unwrap_or(file);
+                *filename = file.to_string_lossy().into_owned();
+            }
+        }
+    }
+    let xml = urdf_rs::write_to_string(&robot).map_err(|e| model_error(e, urdf))?;
+    let open_end = xml
+        .find("<robot")
+        .and_then(|s| xml[s..].find('>').map(|e| s + e + 1))
+        .ok_or_else(|| model_error("the URDF has no <robot> element", urdf))?;
+    Ok(format!("{}{MUJOCO_COMPILER}{}", &xml[..open_end], &xml[open_end..]))
+}
+
+/// Compiles the cell for `robot` (read from `urdf`, its meshes found through `packages`) with
+/// `options`.
 pub fn build_cell(
     urdf: &Path,
+    packages: &PackagePaths,
     robot: &RobotModel,
     options: &ServoOptions,
 ) -> Result<Cell, SimError> {
-    let mut spec = MjSpec::from_xml(urdf).map_err(|e| model_error(e, urdf))?;
+    let mut spec = MjSpec::from_xml_string(&mujoco_urdf(urdf, packages)?).map_err(|e| model_error(e, urdf))?;
     spec.compile().map_err(|e| model_error(e, urdf))?;
     let xml = spec
         .save_xml_string(1 << 22)

@@ -17,7 +17,7 @@ mod verdict;
 
 use std::path::PathBuf;
 
-pub use cell::{Cell, MujocoEngine, ServoOptions, build_cell};
+pub use cell::{Cell, MujocoEngine, ServoOptions, build_cell, mujoco_urdf};
 pub use engine::{EngineKind, JointEngine};
 pub use rapier_cell::{RapierCell, RapierObstacles};
 pub use execute::{ExecutedStep, Execution, execute};
