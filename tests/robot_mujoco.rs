@@ -18,7 +18,7 @@ fn fk_agrees_with_mujoco(file: &str) {
 fn fk_of_urdf_agrees_with_mujoco(urdf: &Path) {
     let file = urdf.display();
     let arm = RobotModel::from_urdf(urdf, "nozzle").unwrap();
-    let xml = covsim::sim::mujoco_urdf(urdf, &PackagePaths::default()).unwrap();
+    let xml = covsim::sim::mujoco_urdf(urdf, &PackagePaths::default(), &arm.held_joints).unwrap();
     let model = MjModel::from_xml_string(&xml).expect("MuJoCo loads the URDF");
     assert_eq!(
         model.ffi().nq as usize,
@@ -163,4 +163,32 @@ fn newton_euler_velocity_terms_agree_with_mujocos_bias_forces() {
     }
     eprintln!("largest bias difference {worst:.3e} of biases up to {scale:.1}");
     assert!(worst < 1e-6 * scale, "{worst} against {scale}");
+}
+
+/// A 7-axis arm (the shipped arm on its rail) with two gripper fingers on prismatic joints off
+/// the root → tool chain: the fingers are held at zero, in covsim's model and in MuJoCo's
+/// reading alike, so MuJoCo has the chain's 7 degrees of freedom, the FK agrees, and the
+/// fingers' boxes are checked on the flange.
+#[test]
+fn gripper_fingers_off_the_chain_are_held_and_checked() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("robots/irb6700_205_280_rail.urdf")).unwrap();
+    let finger = |side: &str, y: f64| {
+        format!(
+            r#"<link name="finger_{side}"><inertial><mass value="0.1"/><inertia ixx="1e-4" iyy="1e-4" izz="1e-4" ixy="0" ixz="0" iyz="0"/></inertial><collision><geometry><box size="0.02 0.02 0.08"/></geometry></collision></link>
+  <joint name="finger_{side}_joint" type="prismatic"><parent link="link_6"/><child link="finger_{side}"/><origin xyz="0.05 {y} 0"/><axis xyz="0 1 0"/><limit lower="-0.04" upper="0.04" effort="10" velocity="0.1"/></joint>
+"#
+        )
+    };
+    let urdf = dir.path().join("gripper.urdf");
+    std::fs::write(&urdf, text.replacen("</robot>", &format!("{}{}</robot>", finger("left", 0.12), finger("right", -0.12)), 1)).unwrap();
+    let arm = RobotModel::from_urdf(&urdf, "nozzle").unwrap();
+    assert_eq!(arm.dof(), 7);
+    assert_eq!(arm.held_joints, ["finger_left_joint", "finger_right_joint"]);
+    assert!(arm.unchecked_links.is_empty(), "{:?}", arm.unchecked_links);
+    let on_flange: Vec<Option<usize>> = arm.shapes.iter().filter(|s| s.link.starts_with("finger")).map(|s| s.joint).collect();
+    assert_eq!(on_flange, [Some(6), Some(6)]);
+    fk_of_urdf_agrees_with_mujoco(&urdf);
+    let cell = covsim::sim::build_cell(&urdf, &PackagePaths::default(), &arm, &covsim::sim::ServoOptions::default()).expect("MuJoCo has the chain's joints only");
+    assert_eq!(cell.qpos_address.len(), 7);
 }

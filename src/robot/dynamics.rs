@@ -106,6 +106,7 @@ mod tests {
                 inertia_com: Matrix3::zeros(),
             }],
             unchecked_links: Vec::new(),
+            held_joints: Vec::new(),
         }
     }
 

@@ -219,6 +219,9 @@ pub struct RobotModel {
     /// but no collision geometry, or off the root → tool chain (not modelled). A verdict
     /// names them; it never passes over them.
     pub unchecked_links: Vec<UncheckedLink>,
+    /// Movable joints off the root → tool chain (grippers, fingers, a second arm), held at
+    /// their zero: the links behind them ride, checked, with the chain link they hang from.
+    pub held_joints: Vec<String>,
 }
 
 /// Where a URDF's collision meshes are read from.
@@ -423,13 +426,18 @@ impl RobotModel {
             inertias.push(inertia_of(&j.child.link, &Isometry3::identity()));
             pending = Isometry3::identity();
         }
-        // Links fixed to a modelled link off the chain (a camera on the flange, a bracket on
-        // the base) ride with it: their shapes and mass join its joint's.
-        while let Some(j) = robot.joints.iter().find(|j| {
-            matches!(j.joint_type, urdf_rs::JointType::Fixed)
-                && carried.iter().any(|c| c.0 == j.parent.link)
-                && !carried.iter().any(|c| c.0 == j.child.link)
-        }) {
+        // Links hanging off the chain (a camera on the flange, a bracket on the base, gripper
+        // fingers behind their own joints, held at zero) ride with the chain link they hang
+        // from: their shapes and mass join its joint's.
+        let mut held_joints = Vec::new();
+        while let Some(j) = robot
+            .joints
+            .iter()
+            .find(|j| carried.iter().any(|c| c.0 == j.parent.link) && !carried.iter().any(|c| c.0 == j.child.link))
+        {
+            if !matches!(j.joint_type, urdf_rs::JointType::Fixed) {
+                held_joints.push(j.name.clone());
+            }
             if !(j.origin.xyz.iter().chain(j.origin.rpy.iter()).all(|v| v.is_finite())) {
                 return Err(RobotError::BadJoint {
                     path: path.into(),
@@ -454,7 +462,7 @@ impl RobotModel {
             .iter()
             .filter_map(|l| {
                 let reason = if !modelled(&l.name) {
-                    (!l.visual.is_empty() || !l.collision.is_empty()).then_some("behind a joint off the root → tool chain: covsim does not model it, so it is not checked")
+                    (!l.visual.is_empty() || !l.collision.is_empty()).then_some("not connected to the root → tool chain: covsim does not model it, so it is not checked")
                 } else {
                     (moving.contains(&l.name.as_str()) && !l.visual.is_empty() && l.collision.is_empty()).then_some("visual geometry but no collision geometry")
                 }?;
@@ -473,6 +481,7 @@ impl RobotModel {
             shapes,
             inertias,
             unchecked_links,
+            held_joints,
         })
     }
 
@@ -652,8 +661,8 @@ pub(crate) mod tests {
     }
 
     /// A `package://` collision mesh becomes a checked hull on its link, spanning the box it
-    /// replaces; a link with a visual and no collision geometry, and one off the chain, are
-    /// named as unchecked.
+    /// replaces; a link with a visual and no collision geometry is named as unchecked; a finger
+    /// behind a joint off the chain is held and checked.
     #[test]
     fn mesh_links_are_checked_and_links_without_collision_geometry_are_named() {
         let dir = tempfile::tempdir().unwrap();
@@ -677,9 +686,12 @@ pub(crate) mod tests {
         }
         assert!(model.checked_links().contains(&"link_3".to_string()));
         let unchecked: Vec<&str> = model.unchecked_links.iter().map(|u| u.link.as_str()).collect();
-        assert_eq!(unchecked, ["camera", "finger"], "{:?}", model.unchecked_links);
+        assert_eq!(unchecked, ["camera"], "{:?}", model.unchecked_links);
         assert!(model.unchecked_links[0].reason.contains("no collision geometry"));
-        assert!(model.unchecked_links[1].reason.contains("off the root → tool chain"));
+        // The finger's joint is off the chain: held at zero, its box checked on the flange's joint.
+        assert_eq!(model.held_joints, ["finger_joint"]);
+        assert_eq!(model.dof(), 6);
+        assert_eq!(model.shapes.iter().find(|s| s.link == "finger").map(|s| s.joint), Some(Some(5)));
         // A link fixed to the flange with collision geometry rides with it and is checked.
         let bracket = r#"<link name="bracket"><visual><geometry><box size="0.1 0.1 0.1"/></geometry></visual><collision><geometry><box size="0.1 0.1 0.1"/></geometry></collision></link>
             <joint name="bracket_mount" type="fixed"><parent link="link_6"/><child link="bracket"/><origin xyz="0 0.2 0"/></joint>"#;

@@ -66,9 +66,13 @@ fn model_error(e: impl std::fmt::Display, urdf: &Path) -> SimError {
 const MUJOCO_COMPILER: &str = r#"<mujoco><compiler fusestatic="false" discardvisual="true" balanceinertia="true"/></mujoco>"#;
 
 /// The URDF at `urdf` as MuJoCo is given it: every mesh URI resolved through `packages` to an
-/// absolute path, the visuals dropped, and [`MUJOCO_COMPILER`]'s settings.
-pub fn mujoco_urdf(urdf: &Path, packages: &PackagePaths) -> Result<String, SimError> {
+/// absolute path, the visuals dropped, the `held` joints (off the chain) fixed at their zero,
+/// and [`MUJOCO_COMPILER`]'s settings.
+pub fn mujoco_urdf(urdf: &Path, packages: &PackagePaths, held: &[String]) -> Result<String, SimError> {
     let mut robot = urdf_rs::read_file(urdf).map_err(|e| model_error(e, urdf))?;
+    for j in robot.joints.iter_mut().filter(|j| held.contains(&j.name)) {
+        j.joint_type = urdf_rs::JointType::Fixed;
+    }
     for link in &mut robot.links {
         link.visual.clear();
         for c in &mut link.collision {
@@ -95,7 +99,7 @@ pub fn build_cell(
     robot: &RobotModel,
     options: &ServoOptions,
 ) -> Result<Cell, SimError> {
-    let mut spec = MjSpec::from_xml_string(&mujoco_urdf(urdf, packages)?).map_err(|e| model_error(e, urdf))?;
+    let mut spec = MjSpec::from_xml_string(&mujoco_urdf(urdf, packages, &robot.held_joints)?).map_err(|e| model_error(e, urdf))?;
     spec.compile().map_err(|e| model_error(e, urdf))?;
     let xml = spec
         .save_xml_string(1 << 22)
@@ -127,8 +131,8 @@ pub fn build_cell(
         .iter()
         .map(|&j| model.jnt_dofadr()[j] as usize)
         .collect();
-    // The servo drives the chain's joints only; a joint MuJoCo has beyond them (a side branch of
-    // the URDF) would get no torque and fall, so such a model is refused.
+    // The servo drives the chain's joints only and the joints off it are fixed above; a joint
+    // MuJoCo has beyond them would get no torque and fall, so such a model is refused.
     let nv = model.ffi().nv as usize;
     if nv != robot.dof() {
         return Err(model_error(

@@ -88,6 +88,8 @@ pub struct ExecutionReport {
     pub checked_links: Vec<String>,
     /// Links with geometry that the check could not see, and why; each fails the verdict.
     pub unchecked_links: Vec<crate::robot::UncheckedLink>,
+    /// Joints off the root → tool chain, held at their zero (their links checked there).
+    pub held_joints: Vec<String>,
     /// Steps with a joint outside its range.
     pub joint_limit_events: usize,
     /// The joints that left their range, with the largest excursion beyond it (rad, or m for
@@ -446,6 +448,7 @@ pub fn run_program(
         colliding_links: colliding.into_iter().collect(),
         checked_links: robot.checked_links(),
         unchecked_links: robot.unchecked_links.clone(),
+        held_joints: robot.held_joints.clone(),
         joint_limit_events: execution.limit_events.len(),
         joint_limit_excursions: limit_excursions(&robot, &execution),
         sim_steps: execution.steps.len(),

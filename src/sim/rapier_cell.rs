@@ -321,6 +321,7 @@ mod tests {
                 inertia_com: Matrix3::identity() * 1e-6,
             }],
             unchecked_links: Vec::new(),
+            held_joints: Vec::new(),
         }
     }
 
