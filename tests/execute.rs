@@ -3,14 +3,14 @@
 
 mod common;
 
-use covsim::robot::PackagePaths;
+use covsim::robot::RobotSource;
 use covsim::sim::{MujocoEngine, ServoOptions, build_cell, execute};
 
 #[test]
 fn straight_stroke_is_tracked_within_two_millimetres() {
     let common::PlateStroke { urdf, robot, tcp, joints, times_s } = common::plate_stroke();
     let servo = ServoOptions::default();
-    let cell = build_cell(&urdf, &PackagePaths::default(), &robot, &servo).unwrap();
+    let cell = build_cell(&RobotSource::urdf(&urdf), &robot, &servo).unwrap();
     let run = execute(&mut MujocoEngine::new(&cell, &joints[0]), &servo, &robot, &joints, &times_s, 0.5);
     eprintln!(
         "cycle {:.2} s, max tracking error {:.3} mm, rms {:.3} mm, {} steps in {:.3} s",

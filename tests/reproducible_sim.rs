@@ -16,7 +16,7 @@ use std::path::{Path, PathBuf};
 mod common;
 
 use covsim::geometry::primitives::grid_plane;
-use covsim::robot::PackagePaths;
+use covsim::robot::RobotSource;
 use covsim::sim::{Execution, MujocoEngine, RapierCell, ServoOptions, build_cell, execute};
 use covsim::spray::{ConeQuadrature, PaintSurface, SprayGun, SpraySample, deposit};
 use nalgebra::{Point3, Unit, Vector3};
@@ -60,7 +60,7 @@ fn execution_hash(run: &Execution) -> String {
 fn stroke_in_both_engines() -> (Execution, Execution) {
     let common::PlateStroke { urdf, robot, joints, times_s, .. } = common::plate_stroke();
     let servo = ServoOptions::default();
-    let cell = build_cell(&urdf, &PackagePaths::default(), &robot, &servo).unwrap();
+    let cell = build_cell(&RobotSource::urdf(&urdf), &robot, &servo).unwrap();
     let q0 = &joints[0];
     let mujoco = execute(&mut MujocoEngine::new(&cell, q0), &servo, &robot, &joints, &times_s, 0.5);
     let mut rapier = RapierCell::new(&robot, q0, servo.timestep_s, None);

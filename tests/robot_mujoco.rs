@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use covsim::robot::{PackagePaths, RobotModel};
+use covsim::robot::{RobotModel, RobotSource};
 use mujoco_rs::prelude::*;
 use mujoco_rs::wrappers::mj_model::MjtObjBase;
 use rand::{Rng, SeedableRng};
@@ -18,7 +18,7 @@ fn fk_agrees_with_mujoco(file: &str) {
 fn fk_of_urdf_agrees_with_mujoco(urdf: &Path) {
     let file = urdf.display();
     let arm = RobotModel::from_urdf(urdf, "nozzle").unwrap();
-    let xml = covsim::sim::mujoco_urdf(urdf, &PackagePaths::default(), &arm.held_joints).unwrap();
+    let xml = covsim::sim::mujoco_urdf(&RobotSource::urdf(urdf), "nozzle", &arm.held_joints).unwrap();
     let model = MjModel::from_xml_string(&xml).expect("MuJoCo loads the URDF");
     assert_eq!(
         model.ffi().nq as usize,
@@ -118,7 +118,7 @@ fn newton_euler_torques_agree_with_mujocos_mass_matrix_and_gravity() {
     use covsim::sim::{JointEngine, MujocoEngine, ServoOptions, build_cell};
     let urdf = Path::new(env!("CARGO_MANIFEST_DIR")).join("robots/irb6700_205_280_rail.urdf");
     let arm = RobotModel::from_urdf(&urdf, "nozzle").unwrap();
-    let cell = build_cell(&urdf, &PackagePaths::default(), &arm, &ServoOptions::default()).unwrap();
+    let cell = build_cell(&RobotSource::urdf(&urdf), &arm, &ServoOptions::default()).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let gravity = nalgebra::Vector3::new(0.0, 0.0, -9.81);
     let mut worst: f64 = 0.0;
@@ -189,6 +189,62 @@ fn gripper_fingers_off_the_chain_are_held_and_checked() {
     let on_flange: Vec<Option<usize>> = arm.shapes.iter().filter(|s| s.link.starts_with("finger")).map(|s| s.joint).collect();
     assert_eq!(on_flange, [Some(6), Some(6)]);
     fk_of_urdf_agrees_with_mujoco(&urdf);
-    let cell = covsim::sim::build_cell(&urdf, &PackagePaths::default(), &arm, &covsim::sim::ServoOptions::default()).expect("MuJoCo has the chain's joints only");
+    let cell = covsim::sim::build_cell(&RobotSource::urdf(&urdf), &arm, &covsim::sim::ServoOptions::default()).expect("MuJoCo has the chain's joints only");
     assert_eq!(cell.qpos_address.len(), 7);
+}
+
+/// The tool as scene data: the shipped arm with its gun and nozzle links taken out, and the
+/// nozzle mounted back by `robot.tool` on the flange where the URDF had it (0.35 m along x).
+/// covsim's tool pose is the shipped arm's, the gun becomes a cylinder from the flange to the
+/// nozzle, MuJoCo's reading agrees, and a tool link the URDF already has is refused.
+#[test]
+fn a_tool_mounted_from_the_scene_is_the_nozzle_the_urdf_had() {
+    use covsim::robot::{ShapeKind, ToolMount};
+    let dir = tempfile::tempdir().unwrap();
+    let shipped_urdf = Path::new(env!("CARGO_MANIFEST_DIR")).join("robots/irb6700_205_280.urdf");
+    let text = std::fs::read_to_string(&shipped_urdf).unwrap();
+    let cut = |s: &str, from: &str, to: &str| {
+        let a = s.find(from).unwrap();
+        let b = a + s[a..].find(to).unwrap() + to.len();
+        format!("{}{}", &s[..a], &s[b..])
+    };
+    let bare = cut(&cut(&cut(&cut(&text, "<link name=\"gun\">", "</link>"), "<link name=\"nozzle\"/>", "/>"), "<joint name=\"flange_gun\"", "</joint>"), "<joint name=\"gun_nozzle\"", "</joint>");
+    assert!(!bare.contains("<link name=\"nozzle\"") && !bare.contains("<link name=\"gun\">"));
+    let urdf = dir.path().join("bare.urdf");
+    std::fs::write(&urdf, &bare).unwrap();
+    let source = RobotSource {
+        tool: Some(ToolMount {
+            parent_link: "link_6".into(),
+            xyz_m: [0.35, 0.0, 0.0],
+            rpy_deg: [0.0; 3],
+            gun_radius_m: 0.05,
+        }),
+        ..RobotSource::urdf(&urdf)
+    };
+    let ours = RobotModel::from_source(&source, "nozzle").unwrap();
+    let shipped = RobotModel::from_urdf(&shipped_urdf, "nozzle").unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    for _ in 0..50 {
+        let q: Vec<f64> = shipped.joints.iter().map(|j| rng.random_range(j.lower..=j.upper)).collect();
+        let (a, b) = (ours.tool_pose(&q), shipped.tool_pose(&q));
+        assert!((a.translation.vector - b.translation.vector).norm() < 1e-9 && a.rotation.angle_to(&b.rotation) < 1e-9);
+    }
+    let gun: Vec<_> = ours.shapes.iter().filter(|s| s.link == "nozzle").collect();
+    let [gun] = gun[..] else { panic!("{gun:?}") };
+    assert!(matches!(gun.kind, ShapeKind::Cylinder { radius, half_length } if radius == 0.05 && (half_length - 0.175).abs() < 1e-12), "{:?}", gun.kind);
+    // In the flange's frame the cylinder's centre is halfway to the nozzle, its axis along x.
+    assert!((gun.offset.translation.vector - nalgebra::Vector3::new(0.175, 0.0, 0.0)).norm() < 1e-9, "{}", gun.offset.translation.vector);
+    assert!((gun.offset.rotation * nalgebra::Vector3::z()).x.abs() > 1.0 - 1e-9);
+    let xml = covsim::sim::mujoco_urdf(&source, "nozzle", &[]).unwrap();
+    let model = MjModel::from_xml_string(&xml).expect("MuJoCo loads the URDF with the tool");
+    let nozzle = model.name_to_id(MjtObjBase::mjOBJ_BODY, "nozzle").expect("the nozzle body is there");
+    let mut data = MjData::new(&model);
+    let q = [0.3, -0.2, 0.4, 0.5, -0.6, 0.7];
+    data.qpos_mut().copy_from_slice(&q);
+    data.forward();
+    let theirs = nalgebra::Vector3::from(data.xpos()[nozzle]);
+    assert!((ours.tool_pose(&q).translation.vector - theirs).norm() < 1e-6);
+    // A tool link the URDF already has is refused, naming it.
+    let e = RobotModel::from_source(&RobotSource { urdf: shipped_urdf, ..source }, "nozzle").unwrap_err().to_string();
+    assert!(e.contains("already has a link 'nozzle'"), "{e}");
 }

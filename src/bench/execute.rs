@@ -9,7 +9,7 @@ use mujoco_rs::prelude::*;
 use nalgebra::{Point3, Unit, Vector3};
 use serde::Serialize;
 
-use crate::robot::{IkOptions, PackagePaths, RobotModel, TimingOptions, solve_path, time_parameterise};
+use crate::robot::{IkOptions, RobotModel, RobotSource, TimingOptions, solve_path, time_parameterise};
 use crate::sim::{MujocoEngine, RapierCell, ServoOptions, SimError, build_cell, execute};
 
 /// Results of the execution benchmark.
@@ -74,7 +74,7 @@ pub fn run(urdf: &Path, program_s: f64) -> Result<ExecuteBenchReport, SimError> 
         prismatic_acceleration_m_s2: 1.0,
     };
     let timed = time_parameterise(&robot, &joints.positions, &tcp, &transitions, &timing);
-    let cell = build_cell(urdf, &PackagePaths::default(), &robot, &ServoOptions::default())?;
+    let cell = build_cell(&RobotSource::urdf(urdf), &robot, &ServoOptions::default())?;
     let servo = ServoOptions::default();
     let run = execute(&mut MujocoEngine::new(&cell, &joints.positions[0]), &servo, &robot, &joints.positions, &timed.times_s, 0.0);
     let steps = run.steps.len();

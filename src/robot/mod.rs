@@ -7,6 +7,7 @@ mod inertia;
 mod ik;
 mod link_mesh;
 mod model;
+mod source;
 mod timing;
 
 pub use collision::RobotCollider;
@@ -14,4 +15,5 @@ pub use inertia::BodyInertia;
 pub use ik::{IkError, IkOptions, JointPath, solve_path, solve_pose};
 pub use link_mesh::{PackagePaths, resolve_mesh_uri};
 pub use model::{Joint, JointKind, LinkShape, RobotError, RobotModel, ShapeKind, UncheckedLink};
+pub use source::{RobotSource, ToolMount};
 pub use timing::{TimedPath, TimingOptions, time_parameterise, time_parameterise_at_speeds};

@@ -9,6 +9,7 @@ use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
 
 use super::BodyInertia;
 use super::link_mesh::{PackagePaths, hull_vertices, resolve_mesh_uri};
+use super::source::RobotSource;
 
 /// An error loading a robot.
 #[derive(Debug, thiserror::Error)]
@@ -58,6 +59,14 @@ pub enum RobotError {
         /// The joint.
         joint: String,
         /// What is wrong with it.
+        problem: String,
+    },
+    /// The scene's `robot.tool` cannot be mounted.
+    #[error("{path}: {problem}", path = path.display())]
+    BadTool {
+        /// The URDF.
+        path: PathBuf,
+        /// What is wrong.
         problem: String,
     },
     /// A link's collision mesh cannot be found or read.
@@ -300,16 +309,15 @@ impl RobotModel {
     /// Reads the chain from `path` ending at link `tool_link`; `package://` meshes through
     /// `ROS_PACKAGE_PATH` and the folders above the URDF.
     pub fn from_urdf(path: &Path, tool_link: &str) -> Result<Self, RobotError> {
-        Self::from_urdf_with(path, tool_link, &PackagePaths::default())
+        Self::from_source(&RobotSource::urdf(path), tool_link)
     }
 
-    /// [`Self::from_urdf`] with `package://` meshes looked up in `packages`.
-    pub fn from_urdf_with(path: &Path, tool_link: &str, packages: &PackagePaths) -> Result<Self, RobotError> {
-        let meshes = MeshSource { urdf: path, packages };
-        let robot = urdf_rs::read_file(path).map_err(|e| RobotError::Urdf {
-            path: path.into(),
-            message: e.to_string(),
-        })?;
+    /// The chain of `source` (its tool mounted, its `package://` meshes found through its
+    /// package paths) ending at link `tool_link`.
+    pub fn from_source(source: &RobotSource, tool_link: &str) -> Result<Self, RobotError> {
+        let path = source.urdf.as_path();
+        let meshes = MeshSource { urdf: path, packages: &source.packages };
+        let robot = source.read(tool_link)?;
         if !robot.links.iter().any(|l| l.name == tool_link) {
             return Err(RobotError::MissingLink {
                 path: path.into(),

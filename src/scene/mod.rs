@@ -85,12 +85,26 @@ pub struct RobotConfig {
     /// the URDF.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub package_paths: Vec<PathBuf>,
+    /// A spray tool to mount on a URDF that has no nozzle link: `tool_link` then names the
+    /// nozzle frame covsim adds.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tool: Option<crate::robot::ToolMount>,
 }
 
 impl RobotConfig {
-    /// The robot's kinematic and collision model, its meshes found through `package_paths`.
+    /// Where the robot comes from: the URDF, its package paths, the tool.
+    pub fn source(&self) -> crate::robot::RobotSource {
+        crate::robot::RobotSource {
+            urdf: self.urdf.clone(),
+            packages: crate::robot::PackagePaths::with_dirs(self.package_paths.clone()),
+            tool: self.tool.clone(),
+        }
+    }
+
+    /// The robot's kinematic and collision model, its tool mounted, its meshes found through
+    /// `package_paths`.
     pub fn load_model(&self) -> Result<crate::robot::RobotModel, crate::robot::RobotError> {
-        crate::robot::RobotModel::from_urdf_with(&self.urdf, &self.tool_link, &crate::robot::PackagePaths::with_dirs(self.package_paths.clone()))
+        crate::robot::RobotModel::from_source(&self.source(), &self.tool_link)
     }
 }
 
@@ -376,6 +390,7 @@ impl Default for Scene {
                 home_deg: vec![0.0, 0.0, 0.0, 0.0, -30.0, 0.0],
                 home_mm: vec![0.0],
                 package_paths: Vec::new(),
+                tool: None,
             },
             part: PartConfig {
                 source: PartSource::Procedural {
@@ -577,6 +592,9 @@ tool_link = "{tool}"                                   # nozzle TCP link; its x 
 home_deg = {home:?}              # revolute joint positions before the program starts, degrees
 home_mm = {home_mm:?}                 # prismatic joints (the rail, see robots/README.md), mm
 base = {{ xyz_m = {bx:?}, rpy_deg = {br:?} }}   # root link pose in the world (rpy: URDF convention)
+# package_paths = ["ros_ws/src"]          # folders holding ROS packages for package:// mesh URIs
+# tool = {{ parent_link = "tool0", xyz_m = [0.3, 0, 0], rpy_deg = [0, 0, 0], gun_radius_m = 0.03 }}
+#                                          # a gun for a URDF without a nozzle link: tool_link names the frame it adds
 
 [part]
 # kind = "procedural": category, seed and index as in `covsim dataset generate`

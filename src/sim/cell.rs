@@ -17,7 +17,7 @@ use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion};
 
 use super::SimError;
 use super::engine::JointEngine;
-use crate::robot::{PackagePaths, RobotModel, resolve_mesh_uri};
+use crate::robot::{RobotModel, RobotSource, resolve_mesh_uri};
 
 /// Servo and integrator settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -65,11 +65,12 @@ fn model_error(e: impl std::fmt::Display, urdf: &Path) -> SimError {
 /// inertias MuJoCo would reject balanced.
 const MUJOCO_COMPILER: &str = r#"<mujoco><compiler fusestatic="false" discardvisual="true" balanceinertia="true"/></mujoco>"#;
 
-/// The URDF at `urdf` as MuJoCo is given it: every mesh URI resolved through `packages` to an
-/// absolute path, the visuals dropped, the `held` joints (off the chain) fixed at their zero,
-/// and [`MUJOCO_COMPILER`]'s settings.
-pub fn mujoco_urdf(urdf: &Path, packages: &PackagePaths, held: &[String]) -> Result<String, SimError> {
-    let mut robot = urdf_rs::read_file(urdf).map_err(|e| model_error(e, urdf))?;
+/// The URDF of `source` as MuJoCo is given it: its tool mounted as `tool_link`, every mesh URI
+/// resolved through its package paths to an absolute path, the visuals dropped, the `held`
+/// joints (off the chain) fixed at their zero, and [`MUJOCO_COMPILER`]'s settings.
+pub fn mujoco_urdf(source: &RobotSource, tool_link: &str, held: &[String]) -> Result<String, SimError> {
+    let (urdf, packages) = (source.urdf.as_path(), &source.packages);
+    let mut robot = source.read(tool_link)?;
     for j in robot.joints.iter_mut().filter(|j| held.contains(&j.name)) {
         j.joint_type = urdf_rs::JointType::Fixed;
     }
@@ -91,15 +92,10 @@ pub fn mujoco_urdf(urdf: &Path, packages: &PackagePaths, held: &[String]) -> Res
     Ok(format!("{}{MUJOCO_COMPILER}{}", &xml[..open_end], &xml[open_end..]))
 }
 
-/// Compiles the cell for `robot` (read from `urdf`, its meshes found through `packages`) with
-/// `options`.
-pub fn build_cell(
-    urdf: &Path,
-    packages: &PackagePaths,
-    robot: &RobotModel,
-    options: &ServoOptions,
-) -> Result<Cell, SimError> {
-    let mut spec = MjSpec::from_xml_string(&mujoco_urdf(urdf, packages, &robot.held_joints)?).map_err(|e| model_error(e, urdf))?;
+/// Compiles the cell for `robot` (read from `source`) with `options`.
+pub fn build_cell(source: &RobotSource, robot: &RobotModel, options: &ServoOptions) -> Result<Cell, SimError> {
+    let urdf = source.urdf.as_path();
+    let mut spec = MjSpec::from_xml_string(&mujoco_urdf(source, &robot.tool_link, &robot.held_joints)?).map_err(|e| model_error(e, urdf))?;
     spec.compile().map_err(|e| model_error(e, urdf))?;
     let xml = spec
         .save_xml_string(1 << 22)

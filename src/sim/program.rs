@@ -15,7 +15,7 @@ use super::verdict::Verdict;
 use super::{EngineKind, Execution, MujocoEngine, RapierCell, RapierObstacles, ServoOptions, SimError, build_cell, execute};
 use crate::limits::{MAX_SIM_STEPS, ResourceLimit};
 use crate::robot::{
-    IkOptions, JointKind, PackagePaths, RobotModel, TimingOptions, solve_path, time_parameterise_at_speeds,
+    IkOptions, JointKind, RobotModel, TimingOptions, solve_path, time_parameterise_at_speeds,
 };
 use crate::scene::Scene;
 use crate::trajectory::Trajectory;
@@ -347,7 +347,7 @@ pub fn run_program(
     )?;
     let execution = match scene.sim.engine {
         EngineKind::Mujoco => {
-            let cell = build_cell(&scene.robot.urdf, &PackagePaths::with_dirs(scene.robot.package_paths.clone()), &robot, &servo)?;
+            let cell = build_cell(&scene.robot.source(), &robot, &servo)?;
             execute(&mut MujocoEngine::new(&cell, &positions[0]), &servo, &robot, &positions, times, 0.5)
         }
         EngineKind::Rapier => {
