@@ -8,6 +8,7 @@ mod execute;
 pub mod robot_check;
 pub mod motion;
 mod nozzle_targets;
+pub mod placement;
 pub mod program;
 pub mod rapier_cell;
 pub mod rrt;

@@ -1,0 +1,46 @@
+//! `covsim scene place` end to end: a part stood too far from the robot is moved back into its
+//! reach, and the scene it writes loads, with the part where the search put it.
+
+use std::path::Path;
+use std::process::Command;
+
+fn place(scene: &Path, out: &Path) -> String {
+    let o = Command::new(env!("CARGO_BIN_EXE_covsim"))
+        .args(["scene", "place", "--scene", scene.to_str().unwrap(), "--reach-m", "0.4", "--grid", "3", "--out", out.to_str().unwrap()])
+        .output()
+        .expect("covsim runs");
+    let err = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(o.status.success(), "{err}");
+    err
+}
+
+/// The IK share after "before:" or "after:" in place's report.
+fn reach(report: &str, which: &str) -> f64 {
+    let line = report.lines().find(|l| l.starts_with(which)).unwrap_or_else(|| panic!("no {which} in {report}"));
+    let at = line.find("IK reaches ").unwrap() + "IK reaches ".len();
+    line[at..].split(' ').next().unwrap().parse().unwrap()
+}
+
+#[test]
+fn a_part_out_of_reach_is_moved_back_and_the_written_scene_loads() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(root.join("scenes/shelves.toml")).unwrap();
+    // 0.8 m farther from the robot and 0.4 m to the side than the shipped scene has it.
+    let far = text
+        .replace("pose = { xyz_m = [2.5, 0.0, 1.8]", "pose = { xyz_m = [3.3, 0.4, 1.8]")
+        .replace("\"../", &format!("\"{}/", root.display()));
+    assert!(far.contains("[3.3, 0.4, 1.8]"));
+    let scene = dir.path().join("far.toml");
+    std::fs::write(&scene, far).unwrap();
+    let out = dir.path().join("placed/shelves.toml");
+    std::fs::create_dir_all(out.parent().unwrap()).unwrap();
+    let report = place(&scene, &out);
+    let (before, after) = (reach(&report, "before:"), reach(&report, "after:"));
+    assert!(before < 95.0 && after > before && after >= 99.0, "{report}");
+    // Placed again, the written scene is where the search left it: nothing better nearby.
+    let again = place(&out, &dir.path().join("again.toml"));
+    assert_eq!(reach(&again, "before:"), after, "{again}");
+    let written = std::fs::read_to_string(&out).unwrap();
+    assert!(written.contains("[part.pose]") && !written.contains("[3.3, 0.4, 1.8]"), "the part was moved: {written}");
+}
