@@ -14,10 +14,10 @@ fn place(scene: &Path, out: &Path) -> String {
     err
 }
 
-/// The IK share after "before:" or "after:" in place's report.
+/// The share reached clear of the part after "before:" or "after:" in place's report.
 fn reach(report: &str, which: &str) -> f64 {
     let line = report.lines().find(|l| l.starts_with(which)).unwrap_or_else(|| panic!("no {which} in {report}"));
-    let at = line.find("IK reaches ").unwrap() + "IK reaches ".len();
+    let at = line.find("°: ").unwrap() + "°: ".len();
     line[at..].split(' ').next().unwrap().parse().unwrap()
 }
 

@@ -56,9 +56,10 @@ pub fn run(cmd: &SceneCommand) -> anyhow::Result<()> {
 
 fn describe(p: &Placement) -> String {
     format!(
-        "part at xyz {:.3?} m, rpy {:.1?}°: IK reaches {:.1} % of the path's poses, {} with the robot touching the part",
+        "part at xyz {:.3?} m, rpy {:.1?}°: {:.1} % of the path's poses reached clear of the part (IK reaches {:.1} %, {} with the robot touching the part)",
         p.pose.xyz_m,
         p.pose.rpy_deg,
+        100.0 * p.reached_clear(),
         100.0 * p.ik_success,
         p.colliding_poses
     )

@@ -68,8 +68,9 @@ pub fn resolve_mesh_uri(uri: &str, urdf: &Path, packages: &PackagePaths) -> Resu
         {
             roots.extend(std::env::split_paths(&ros));
         }
-        // A package folder above the URDF: `…/NAME/urdf/robot.urdf` has `…` as a root.
-        roots.extend(here.ancestors().skip(1).map(Path::to_path_buf));
+        // A package folder beside or above the URDF: `…/NAME/urdf/robot.urdf` has `…` as a
+        // root; a URDF kept beside its package folder (`DIR/robot.urdf`, `DIR/NAME/…`) has DIR.
+        roots.extend(here.ancestors().map(Path::to_path_buf));
         let candidates: Vec<PathBuf> = roots.iter().map(|r| r.join(name).join(inner)).collect();
         return candidates.iter().find(|c| c.is_file()).cloned().ok_or_else(|| {
             MeshProblem::Unresolved(format!(

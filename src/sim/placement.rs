@@ -5,9 +5,10 @@
 //! height is kept: the part stands where it stands), and, without a turntable, its yaw about the
 //! vertical in equal steps (with one, the turntable sets the yaw stroke by stroke). Each pose is
 //! judged as the program would meet it: the path's nozzle targets solved by the same IK as
-//! `covsim execute`. It picks the pose with the most reachable path poses; among equals, the
-//! fewest IK configurations with the robot touching the part, then the nearest to where the part
-//! stood. Cost: one IK pass over the path per candidate (grid² × yaw steps, 9 × 9 × 8 = 648 by
+//! `covsim execute`. It picks the pose with the most path poses reached, a pose counting as
+//! reached when IK solves it with the robot clear of the part (a placement that reaches more
+//! poses by pushing the arm through the part is no better); among equals, the one with more IK
+//! solutions, then the nearest to where the part stood. Cost: one IK pass over the path per candidate (grid² × yaw steps, 9 × 9 × 8 = 648 by
 //! default), a few ms to 100 ms each.
 
 use std::time::Instant;
@@ -53,6 +54,15 @@ pub struct Placement {
     pub ik_success: f64,
     /// Path poses whose IK configuration has the robot touching the part.
     pub colliding_poses: usize,
+    /// Poses in the path.
+    pub poses: usize,
+}
+
+impl Placement {
+    /// Share of the path's poses that IK solves with the robot clear of the part.
+    pub fn reached_clear(&self) -> f64 {
+        self.ik_success - self.colliding_poses as f64 / self.poses.max(1) as f64
+    }
 }
 
 /// The search's result: the scene's placement and the best one found.
@@ -90,6 +100,7 @@ fn judge(scene: &Scene, part: &ScenePart, path: &Trajectory, pose: PoseConfig, r
         pose,
         ik_success: joints.success_rate(),
         colliding_poses,
+        poses: path.len(),
     })
 }
 
@@ -120,8 +131,8 @@ pub fn place_part(scene: &Scene, part: &ScenePart, path: &Trajectory, options: &
                 candidates += 1;
                 let p = judge(scene, part, path, pose, &robot, &collider, &home)?;
                 let shift = offset(i).hypot(offset(j)) + (k as f64).min((yaws - k) as f64) * 1e-3;
-                let better = (p.ik_success, std::cmp::Reverse(p.colliding_poses)) > (best.ik_success, std::cmp::Reverse(best.colliding_poses))
-                    || ((p.ik_success, p.colliding_poses) == (best.ik_success, best.colliding_poses) && shift < best_shift);
+                let better = (p.reached_clear(), p.ik_success) > (best.reached_clear(), best.ik_success)
+                    || ((p.reached_clear(), p.ik_success) == (best.reached_clear(), best.ik_success) && shift < best_shift);
                 if better {
                     best = p;
                     best_shift = shift;
