@@ -2,6 +2,7 @@
 //! whole painting program in a scene.
 
 mod cell;
+mod collision_checker;
 pub mod engine;
 pub mod engine_comparison;
 mod execute;

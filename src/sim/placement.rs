@@ -16,10 +16,11 @@ use std::time::Instant;
 use serde::Serialize;
 
 use super::SimError;
+use super::collision_checker::CollisionChecker;
 use super::nozzle_targets::NozzleTargets;
 use super::program::home_configuration;
 use super::scene_part::ScenePart;
-use crate::robot::{IkOptions, RobotCollider, solve_path};
+use crate::robot::{IkOptions, solve_path};
 use crate::scene::{PoseConfig, Scene};
 use crate::trajectory::Trajectory;
 
@@ -79,22 +80,18 @@ pub struct PlacementReport {
 }
 
 /// How the robot of `scene` meets `path` with `part` standing at `pose`.
-fn judge(scene: &Scene, part: &ScenePart, path: &Trajectory, pose: PoseConfig, robot: &crate::robot::RobotModel, collider: &RobotCollider, home: &[f64]) -> Result<Placement, SimError> {
+fn judge(scene: &Scene, part: &ScenePart, path: &Trajectory, pose: PoseConfig, robot: &crate::robot::RobotModel, home: &[f64]) -> Result<Placement, SimError> {
     let mut placed = scene.clone();
     placed.part.pose = pose;
     let nozzle = NozzleTargets::new(&placed, part, path)?;
     let joints = solve_path(robot, &nozzle.targets, &path.strokes(), home, &IkOptions::default());
     let failed: std::collections::HashSet<usize> = joints.failures.iter().map(|(i, _)| *i).collect();
-    // One placement of the part per turntable angle met.
-    let mut by_angle: Vec<(f64, crate::geometry::MeshBvh)> = Vec::new();
+    let place = |angle: f64| nozzle.obstacles_at(&part.mesh, angle);
+    let mut checker = CollisionChecker::new(robot, &place, 0.0);
     let mut colliding_poses = 0;
     for (s, stroke) in path.strokes().iter().enumerate() {
         let angle = nozzle.angles[s];
-        if !by_angle.iter().any(|(a, _)| *a == angle) {
-            by_angle.push((angle, nozzle.obstacles_at(&part.mesh, angle)));
-        }
-        let obstacles = &by_angle.iter().find(|(a, _)| *a == angle).expect("added above").1;
-        colliding_poses += stroke.clone().filter(|i| !failed.contains(i) && !collider.colliding_shapes(robot, &joints.positions[*i], obstacles).is_empty()).count();
+        colliding_poses += stroke.clone().filter(|i| !failed.contains(i) && !checker.colliding_shapes(&joints.positions[*i], angle).is_empty()).count();
     }
     Ok(Placement {
         pose,
@@ -109,9 +106,8 @@ pub fn place_part(scene: &Scene, part: &ScenePart, path: &Trajectory, options: &
     let started = Instant::now();
     let robot = scene.robot.load_model()?;
     let home = home_configuration(scene, &robot)?;
-    let collider = RobotCollider::new(&robot);
     let original = scene.part.pose;
-    let before = judge(scene, part, path, original, &robot, &collider, &home)?;
+    let before = judge(scene, part, path, original, &robot, &home)?;
     let n = options.grid.max(1);
     let offset = |k: usize| if n == 1 { 0.0 } else { options.reach_m * (2.0 * k as f64 / (n - 1) as f64 - 1.0) };
     let yaws = if scene.part.turntable.is_some() { 1 } else { options.yaw_steps.max(1) };
@@ -129,7 +125,7 @@ pub fn place_part(scene: &Scene, part: &ScenePart, path: &Trajectory, options: &
                     continue;
                 }
                 candidates += 1;
-                let p = judge(scene, part, path, pose, &robot, &collider, &home)?;
+                let p = judge(scene, part, path, pose, &robot, &home)?;
                 let shift = offset(i).hypot(offset(j)) + (k as f64).min((yaws - k) as f64) * 1e-3;
                 let better = (p.reached_clear(), p.ik_success) > (best.reached_clear(), best.ik_success)
                     || ((p.reached_clear(), p.ik_success) == (best.reached_clear(), best.ik_success) && shift < best_shift);
