@@ -6,6 +6,8 @@ mod collision_checker;
 pub mod engine;
 pub mod engine_comparison;
 mod execute;
+mod execution_report;
+mod home;
 pub mod robot_check;
 pub mod motion;
 mod nozzle_targets;

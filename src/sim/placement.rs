@@ -18,7 +18,7 @@ use serde::Serialize;
 use super::SimError;
 use super::collision_checker::CollisionChecker;
 use super::nozzle_targets::NozzleTargets;
-use super::program::home_configuration;
+use super::home::home_configuration;
 use super::scene_part::ScenePart;
 use crate::robot::{IkOptions, solve_path};
 use crate::scene::{PoseConfig, Scene};

@@ -3,124 +3,23 @@
 //! in an [`ExecutionReport`].
 
 use nalgebra::{Isometry3, Point3};
-use serde::Serialize;
 
+pub use super::execution_report::{CycleTime, ExecutionReport};
+pub use super::home::home_configuration;
 pub use super::scene_part::{ScenePart, load_part};
 use super::motion::{
-    CollisionChecker, MotionOptions, RobotProgram, Route, SegmentKind, ShortClearance,
-    TransitionReport, build_program,
+    CollisionChecker, MotionOptions, RobotProgram, Route, SegmentKind, build_program,
 };
 pub use super::nozzle_targets::NozzleTargets;
 use super::verdict::Verdict;
 use super::{EngineKind, Execution, MujocoEngine, RapierCell, RapierObstacles, ServoOptions, SimError, build_cell, execute};
 use crate::limits::{MAX_SIM_STEPS, ResourceLimit};
 use crate::robot::{
-    IkOptions, JointKind, RobotModel, TimingOptions, solve_path, time_parameterise_at_speeds,
+    IkOptions, RobotModel, TimingOptions, solve_path, time_parameterise_at_speeds,
 };
 use crate::scene::Scene;
 use crate::trajectory::Trajectory;
 
-/// What `covsim execute` reports.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct ExecutionReport {
-    /// The physics engine that ran the program.
-    pub engine: EngineKind,
-    /// Poses in the path.
-    pub poses: usize,
-    /// Share of poses with an IK solution.
-    pub ik_success_rate: f64,
-    /// How many poses had none.
-    pub unreachable_poses: usize,
-    /// The first unreachable poses (indices), at most 20.
-    pub first_unreachable: Vec<usize>,
-    /// Unreachable poses in each stroke.
-    pub unreachable_per_stroke: Vec<usize>,
-    /// Poses where a joint jumped more than the IK's threshold.
-    pub ik_jumps: usize,
-    /// Programmed duration from home to home, s.
-    pub cycle_time_s: f64,
-    /// The cycle time by segment kind.
-    pub cycle: CycleTime,
-    /// Time spent waiting for the turntable, s (also in `cycle`).
-    pub turntable_wait_s: f64,
-    /// Turntable angle of every stroke, degrees.
-    pub turntable_angles_deg: Vec<f64>,
-    /// Segments slowed below the programmed speed by joint limits.
-    pub slowed_segments: usize,
-    /// Lowest speed as a share of the programmed one.
-    pub min_speed_share: f64,
-    /// Largest nozzle tracking error, m.
-    pub max_tracking_error_m: f64,
-    /// RMS nozzle tracking error, m.
-    pub rms_tracking_error_m: f64,
-    /// Simulation steps checked for collisions that had one.
-    pub collision_steps: usize,
-    /// Of those, the steps while a stroke was painted.
-    pub collision_steps_painting: usize,
-    /// Of those, the steps of the moves the program inserted (home, approaches, retreats,
-    /// turntable waits, transitions).
-    pub collision_steps_program: usize,
-    /// Collision steps by the kind of segment running then.
-    pub collision_steps_by_segment: std::collections::BTreeMap<String, usize>,
-    /// Simulation steps (every step, not every checked one) where the engine's own collision
-    /// detection saw a robot shape touch the part's surface; `None` for MuJoCo (contacts
-    /// disabled; covsim's check above is the one that counts).
-    pub engine_contact_steps: Option<usize>,
-    /// The planned moves between strokes and from and to home.
-    pub transitions: Vec<TransitionReport>,
-    /// Moves with no collision-free route found.
-    pub failed_transitions: usize,
-    /// Time spent planning them, s.
-    pub transition_planning_s: f64,
-    /// Approaches and retreats shorter than the clearance (IK failed further out).
-    pub short_clearances: Vec<ShortClearance>,
-    /// Programmed nozzle speed of transitions and home moves, mm/s.
-    pub transition_speed_mm_s: f64,
-    /// The largest nozzle speed of the executed motion in transitions and home moves, mm/s.
-    pub max_transition_speed_mm_s: f64,
-    /// The largest acceleration of the executed revolute joints (velocities over 10 ms), deg/s².
-    pub max_joint_acceleration_deg_s2: f64,
-    /// The scene's joint acceleration limit the program is timed to, deg/s².
-    pub joint_acceleration_limit_deg_s2: f64,
-    /// Links that touched the part.
-    pub colliding_links: Vec<String>,
-    /// Every link whose collision geometry the check used.
-    pub checked_links: Vec<String>,
-    /// Links with geometry that the check could not see, and why; each fails the verdict.
-    pub unchecked_links: Vec<crate::robot::UncheckedLink>,
-    /// Joints off the root → tool chain, held at their zero (their links checked there).
-    pub held_joints: Vec<String>,
-    /// Steps with a joint outside its range.
-    pub joint_limit_events: usize,
-    /// The joints that left their range, with the largest excursion beyond it (rad, or m for
-    /// prismatic joints).
-    pub joint_limit_excursions: Vec<(String, f64)>,
-    /// Simulation steps.
-    pub sim_steps: usize,
-    /// Wall time of the simulation loop, s.
-    pub sim_wall_s: f64,
-    /// Simulated seconds per wall-clock second.
-    pub real_time_factor: f64,
-    /// Whether the program is fit to deploy, and why not.
-    pub verdict: Verdict,
-}
-
-/// The programmed duration by segment kind, s.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
-pub struct CycleTime {
-    /// Leaving home and going back.
-    pub home_s: f64,
-    /// Approaches.
-    pub approach_s: f64,
-    /// Painting.
-    pub stroke_s: f64,
-    /// Retreats.
-    pub retreat_s: f64,
-    /// Transitions between strokes.
-    pub transition_s: f64,
-    /// Waiting while the turntable turns.
-    pub turntable_wait_s: f64,
-}
 
 /// The executed program: the report, the per-step record and what is needed to place it in the
 /// part's frame.
@@ -167,35 +66,6 @@ impl ProgramRun {
             .checked_sub(1)?;
         (t_s <= self.pose_times_s[strokes[k].end - 1]).then_some(k)
     }
-}
-
-/// The scene's home configuration in the robot's joint order and units (rad, m): revolute joints
-/// from `robot.home_deg`, prismatic ones from `robot.home_mm`.
-pub fn home_configuration(scene: &Scene, robot: &RobotModel) -> Result<Vec<f64>, SimError> {
-    let revolute = robot
-        .joints
-        .iter()
-        .filter(|j| j.kind == JointKind::Revolute)
-        .count();
-    let prismatic = robot.dof() - revolute;
-    let (deg, mm) = (&scene.robot.home_deg, &scene.robot.home_mm);
-    if deg.len() != revolute || mm.len() != prismatic {
-        return Err(SimError::HomeLength {
-            got_deg: deg.len(),
-            revolute,
-            got_mm: mm.len(),
-            prismatic,
-        });
-    }
-    let (mut deg, mut mm) = (deg.iter(), mm.iter());
-    Ok(robot
-        .joints
-        .iter()
-        .map(|j| match j.kind {
-            JointKind::Revolute => deg.next().expect("counted").to_radians(),
-            JointKind::Prismatic => mm.next().expect("counted") * 1e-3,
-        })
-        .collect())
 }
 
 /// The largest excursion beyond its range of every joint that left it.

@@ -8,8 +8,10 @@
 use serde::Serialize;
 
 use super::SimError;
-use super::motion::CollisionChecker;
-use super::program::{NozzleTargets, ScenePart, home_configuration};
+use super::collision_checker::CollisionChecker;
+use super::home::home_configuration;
+use super::nozzle_targets::NozzleTargets;
+use super::scene_part::ScenePart;
 use crate::robot::{IkOptions, solve_path};
 use crate::scene::Scene;
 use crate::trajectory::{StrokeJoin, Trajectory};
