@@ -6,7 +6,8 @@ use nalgebra::{Isometry3, Point3};
 
 pub use super::execution_report::{CycleTime, ExecutionReport};
 pub use super::home::home_configuration;
-pub use super::scene_part::{ScenePart, load_part};
+pub use super::robot_check::load_part;
+pub use super::scene_part::ScenePart;
 use super::motion::{
     CollisionChecker, MotionOptions, RobotProgram, Route, SegmentKind, build_program,
 };

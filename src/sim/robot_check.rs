@@ -5,28 +5,15 @@
 //! are left out (their stroke split there), as the planners leave out the poses their own
 //! checks block. Poses are left out, never moved.
 
-use serde::Serialize;
-
 use super::SimError;
 use super::collision_checker::CollisionChecker;
 use super::home::home_configuration;
 use super::nozzle_targets::NozzleTargets;
-use super::scene_part::ScenePart;
+pub use super::scene_part::RobotCheck;
+use super::scene_part::{ScenePart, read_part};
 use crate::robot::{IkOptions, solve_path};
 use crate::scene::Scene;
 use crate::trajectory::{StrokeJoin, Trajectory};
-
-/// What the robot check left out of a path.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct RobotCheck {
-    /// Poses left out because the arm in their IK solution comes within the margin of the part.
-    pub poses_left_out: usize,
-    /// Poses kept.
-    pub poses_kept: usize,
-    /// Stroke length those poses spanned (to their neighbours within a stroke), m: times the
-    /// raster's pass spacing, about the area they would have painted.
-    pub stroke_length_left_out_m: f64,
-}
 
 /// How close to the part the arm may come at a pose: the servo's tracking error (up to 9 mm at
 /// turnarounds on the shipped scenes) and the joint-space interpolation between poses carry the
@@ -44,6 +31,18 @@ impl RobotCheck {
             self.poses_kept
         )
     }
+}
+
+/// Loads the scene's part; its expert path is checked on the scene's robot
+/// ([`check_path_on_robot`]).
+pub fn load_part(scene: &Scene) -> Result<ScenePart, SimError> {
+    let mut part = read_part(scene)?;
+    if let Some(expert) = part.expert.take() {
+        let (kept, check) = check_path_on_robot(scene, &part, &expert)?;
+        part.expert = Some(kept);
+        part.expert_robot_check = Some(check);
+    }
+    Ok(part)
 }
 
 /// Checks rounds: leaving poses out splits strokes, which restarts their IK elsewhere, so the

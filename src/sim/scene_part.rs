@@ -1,14 +1,27 @@
-//! The scene's part: its mesh, its category and, where the source has one, the expert path,
-//! checked on the scene's robot.
+//! The scene's part: its mesh, its category and, where the source has one, the expert path
+//! (checked on the scene's robot by `robot_check::load_part`).
+
+use serde::Serialize;
 
 use super::SimError;
-use super::robot_check::{RobotCheck, check_path_on_robot};
 use crate::dataset::Category;
 use crate::dataset::generate::{GenerateOptions, generate_part};
 use crate::dataset::layout::open_dataset;
 use crate::geometry::{MeshReadOptions, TriMesh, read_mesh};
 use crate::scene::{PartSource, Scene};
 use crate::trajectory::Trajectory;
+
+/// What the robot check left out of a path.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct RobotCheck {
+    /// Poses left out because the arm in their IK solution comes within the margin of the part.
+    pub poses_left_out: usize,
+    /// Poses kept.
+    pub poses_kept: usize,
+    /// Stroke length those poses spanned (to their neighbours within a stroke), m: times the
+    /// raster's pass spacing, about the area they would have painted.
+    pub stroke_length_left_out_m: f64,
+}
 
 /// The scene's part: its mesh (part frame, metres), its category and, where the source has one,
 /// the expert path.
@@ -23,19 +36,9 @@ pub struct ScenePart {
     pub expert_robot_check: Option<RobotCheck>,
 }
 
-/// Loads the scene's part; its expert path is checked on the scene's robot
-/// ([`check_path_on_robot`]).
-pub fn load_part(scene: &Scene) -> Result<ScenePart, SimError> {
-    let mut part = load_unchecked_part(scene)?;
-    if let Some(expert) = part.expert.take() {
-        let (kept, check) = check_path_on_robot(scene, &part, &expert)?;
-        part.expert = Some(kept);
-        part.expert_robot_check = Some(check);
-    }
-    Ok(part)
-}
-
-fn load_unchecked_part(scene: &Scene) -> Result<ScenePart, SimError> {
+/// Reads the scene's part: its mesh, category and expert path as the source has them, not yet
+/// checked on the robot (`robot_check::load_part` does that).
+pub(super) fn read_part(scene: &Scene) -> Result<ScenePart, SimError> {
     Ok(match &scene.part.source {
         PartSource::Procedural {
             category,
