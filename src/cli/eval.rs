@@ -72,17 +72,8 @@ pub struct EvalArgs {
     engine: Option<covsim::sim::EngineKind>,
 }
 
-fn expert(part: &ScenePart, scene: &Path) -> anyhow::Result<Trajectory> {
-    if let Some(check) = &part.expert_robot_check {
-        eprintln!("{}", check.summary("expert"));
-    }
-    part.expert.clone().with_context(|| {
-        format!(
-            "{}: the part is a mesh file, so there is no expert path; give --path, or plan one with --planner guided (or policy)",
-            scene.display()
-        )
-    })
-}
+/// What to give instead of a mesh part's missing expert path.
+const EXPERT_HINT: &str = "give --path, or plan one with --planner guided (or policy)";
 
 /// Executes and paints `path`, saying how long it took.
 fn evaluate(
@@ -120,7 +111,7 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
     let mut robot_check = None;
     let (path, source) = match (&a.path, a.planner.unwrap_or(Planner::Expert)) {
         (Some(p), _) => (read_path(p, a.path_format)?, p.display().to_string()),
-        (None, Planner::Expert) => (expert(&part, &a.scene)?, "expert".to_string()),
+        (None, Planner::Expert) => (super::execute::scene_expert(&part, &a.scene, EXPERT_HINT)?, "expert".to_string()),
         (None, planner @ (Planner::Policy | Planner::Guided)) => {
             let policy = covsim::policy::Policy::load(Path::new(super::plan::DEFAULT_MODEL))
                 .with_context(|| {
@@ -166,7 +157,7 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
     };
     let reference = match a.reference.as_deref() {
         None => None,
-        Some("expert") => Some(expert(&part, &a.scene)?),
+        Some("expert") => Some(super::execute::scene_expert(&part, &a.scene, EXPERT_HINT)?),
         Some(file) => Some(read_path(Path::new(file), a.path_format)?),
     };
     // Everything is written to a staging folder and moved into --out at the end: a run that

@@ -11,7 +11,7 @@ use covsim::scene::Scene;
 use covsim::report::write_engines_rrd;
 use covsim::sim::EngineKind;
 use covsim::sim::engine_comparison::compare_engines;
-use covsim::sim::program::{ExecutionReport, ProgramRun, load_part, run_program};
+use covsim::sim::program::{ExecutionReport, ProgramRun, ScenePart, load_part, run_program};
 use covsim::trajectory::{PathFormat, read_path};
 use nalgebra::Vector3;
 
@@ -51,22 +51,23 @@ pub enum EngineChoice {
     Both,
 }
 
+/// The expert path of the part of the scene at `scene` (printing what the robot check left out
+/// of it), or an error saying that a mesh part has none and what to `give` instead.
+pub fn scene_expert(part: &ScenePart, scene: &std::path::Path, give: &str) -> anyhow::Result<covsim::trajectory::Trajectory> {
+    if let Some(check) = &part.expert_robot_check {
+        eprintln!("{}", check.summary("expert"));
+    }
+    part.expert
+        .clone()
+        .with_context(|| format!("{}: the part is a mesh file, so there is no expert path; {give}", scene.display()))
+}
+
 pub fn run(a: &ExecuteArgs) -> anyhow::Result<()> {
     let scene = Scene::load(&a.scene)?;
     let part = load_part(&scene)?;
     let path = match &a.path {
         Some(p) => read_path(p, a.path_format)?,
-        None => {
-            if let Some(check) = &part.expert_robot_check {
-                eprintln!("{}", check.summary("expert"));
-            }
-            part.expert.clone().with_context(|| {
-                format!(
-                    "{}: the part is a mesh file, so there is no expert path; give --path",
-                    a.scene.display()
-                )
-            })?
-        }
+        None => scene_expert(&part, &a.scene, "give --path")?,
     };
     eprintln!(
         "executing {} poses on {} ...",

@@ -73,7 +73,7 @@ fn place(a: &PlaceArgs) -> anyhow::Result<()> {
     let part = load_part(&scene)?;
     let path = match &a.path {
         Some(p) => read_path(p, a.path_format)?,
-        None => part.expert.clone().with_context(|| format!("{}: the part is a mesh file, so there is no expert path; give --path", a.scene.display()))?,
+        None => super::execute::scene_expert(&part, &a.scene, "give --path")?,
     };
     let options = PlacementOptions {
         reach_m: a.reach_m,

@@ -352,10 +352,8 @@ impl RobotModel {
             Some(l) => shapes_of(l, None, Isometry3::identity(), &meshes)?,
             None => Vec::new(),
         };
-        // Links that move with the arm (after its first movable joint).
-        let mut moving: Vec<&str> = Vec::new();
-        // Every modelled link: the movable joint carrying it (none: the root's frame) and its
-        // frame in that joint's.
+        // Every modelled link: the movable joint carrying it (none: the root's frame, so it does
+        // not move with the arm) and its frame in that joint's.
         let mut carried: Vec<(&str, Option<usize>, Isometry3<f64>)> = vec![(&root_link, None, Isometry3::identity())];
         let mut pending = Isometry3::identity();
         let mut inertias: Vec<BodyInertia> = Vec::new();
@@ -382,9 +380,6 @@ impl RobotModel {
                     let carrier = joints.len().checked_sub(1);
                     if let Some(l) = link_named(&j.child.link) {
                         shapes.extend(shapes_of(l, carrier, pending, &meshes)?);
-                    }
-                    if carrier.is_some() {
-                        moving.push(&j.child.link);
                     }
                     carried.push((&j.child.link, carrier, pending));
                     if let Some(body) = inertias.last_mut() {
@@ -429,7 +424,6 @@ impl RobotModel {
             if let Some(l) = link_named(&j.child.link) {
                 shapes.extend(shapes_of(l, Some(joints.len() - 1), Isometry3::identity(), &meshes)?);
             }
-            moving.push(&j.child.link);
             carried.push((&j.child.link, Some(joints.len() - 1), Isometry3::identity()));
             inertias.push(inertia_of(&j.child.link, &Isometry3::identity()));
             pending = Isometry3::identity();
@@ -459,12 +453,12 @@ impl RobotModel {
                 shapes.extend(shapes_of(l, carrier, frame, &meshes)?);
             }
             if let Some(c) = carrier {
-                moving.push(&j.child.link);
                 inertias[c] = inertias[c].merged(&inertia_of(&j.child.link, &frame));
             }
             carried.push((&j.child.link, carrier, frame));
         }
         let modelled = |name: &str| carried.iter().any(|c| c.0 == name);
+        let moving = |name: &str| carried.iter().any(|c| c.0 == name && c.1.is_some());
         let unchecked_links = robot
             .links
             .iter()
@@ -472,7 +466,7 @@ impl RobotModel {
                 let reason = if !modelled(&l.name) {
                     (!l.visual.is_empty() || !l.collision.is_empty()).then_some("not connected to the root → tool chain: covsim does not model it, so it is not checked")
                 } else {
-                    (moving.contains(&l.name.as_str()) && !l.visual.is_empty() && l.collision.is_empty()).then_some("visual geometry but no collision geometry")
+                    (moving(&l.name) && !l.visual.is_empty() && l.collision.is_empty()).then_some("visual geometry but no collision geometry")
                 }?;
                 Some(UncheckedLink {
                     link: l.name.clone(),

@@ -214,6 +214,11 @@ struct ChunkPlanner<'a> {
 }
 
 impl ChunkPlanner<'_> {
+    /// The most tokens a path may have: one chunk past the longest training path.
+    fn cap(&self) -> usize {
+        self.policy.meta.max_tokens + self.policy.config.chunk_tokens
+    }
+
     /// Denoises chunk number `chunk` for every part of `active` (candidates in one batch), repairs
     /// and scores each candidate and returns each part's best.
     fn choose(&self, parts: &[PartPlan], active: &[usize], chunk: usize) -> Vec<ChunkChoice> {
@@ -278,7 +283,7 @@ impl ChunkPlanner<'_> {
     /// or the length cap).
     fn commit(&self, part: &mut PartPlan, i: usize, choice: ChunkChoice) -> bool {
         let (policy, guided) = (self.policy, self.guided);
-        let cap = policy.meta.max_tokens + policy.config.chunk_tokens;
+        let cap = self.cap();
         for f in choice.new_faces {
             part.covered[f] = true;
         }
@@ -415,7 +420,7 @@ pub fn plan_tokens_guided(
 /// so that the restarts are read as part of it.
 fn fill_thin_film(planner: &ChunkPlanner, parts: &mut [PartPlan], mut chunk: usize) {
     let guided = planner.guided;
-    let cap = planner.policy.meta.max_tokens + planner.policy.config.chunk_tokens;
+    let cap = planner.cap();
     let n = parts.len();
     let mut restarts_left = vec![guided.fill_restarts; n];
     // Per part: chunks run in its current restart (0: it needs a new one).

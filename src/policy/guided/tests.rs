@@ -15,6 +15,16 @@ fn chunk_points(tokens: &[Token]) -> (Vec<Point3<f64>>, ()) {
     (points, ())
 }
 
+/// Generated part `index` of `category`: its normalisation, its normalised cloud of the
+/// policy's size (seed 0) and its normalised mesh.
+fn normalised_part(policy: &Policy, category: Category, index: usize) -> (Normalization, Vec<[f32; 3]>, TriMesh) {
+    let part = generate_part(category, index, &GenerateOptions::default());
+    let norm = Normalization::of_mesh(&part.mesh, ScaleSource::Category(category));
+    let cloud = normalised_cloud(&part.mesh, &norm, policy.config.points, 0);
+    let mesh = norm.normalize_mesh(&part.mesh);
+    (norm, cloud, mesh)
+}
+
 fn shipped() -> Policy {
     Policy::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models/covdiff")).unwrap()
 }
@@ -27,15 +37,12 @@ fn shipped() -> Policy {
 fn one_unguided_candidate_repairs_the_plain_policys_first_chunk_within_the_bound() {
     let policy = shipped();
     let h = policy.config.chunk_tokens;
-    let part = generate_part(Category::Windows, 3, &GenerateOptions::default());
-    let norm = Normalization::of_mesh(&part.mesh, ScaleSource::Category(Category::Windows));
-    let cloud = normalised_cloud(&part.mesh, &norm, policy.config.points, 0);
+    let (norm, cloud, mesh) = normalised_part(&policy, Category::Windows, 3);
     let options = PlanOptions {
         ddim_steps: 4,
         ..Default::default()
     };
     let plain = plan_tokens(&policy, &[cloud.clone()], None, &options).unwrap().pop().unwrap();
-    let mesh = norm.normalize_mesh(&part.mesh);
     let guided = GuidedOptions {
         candidates: 1,
         stall_chunks: usize::MAX,
@@ -71,14 +78,11 @@ fn one_unguided_candidate_repairs_the_plain_policys_first_chunk_within_the_bound
 fn the_first_chunk_is_at_least_as_close_to_the_surface_as_the_plain_one() {
     let policy = shipped();
     let h = policy.config.chunk_tokens;
-    let part = generate_part(Category::Cuboids, 2, &GenerateOptions::default());
-    let norm = Normalization::of_mesh(&part.mesh, ScaleSource::Category(Category::Cuboids));
-    let cloud = normalised_cloud(&part.mesh, &norm, policy.config.points, 0);
+    let (norm, cloud, mesh) = normalised_part(&policy, Category::Cuboids, 2);
     let options = PlanOptions {
         ddim_steps: 4,
         ..Default::default()
     };
-    let mesh = norm.normalize_mesh(&part.mesh);
     let bvh = MeshBvh::new(&mesh);
     let plain = plan_tokens(&policy, &[cloud.clone()], None, &options).unwrap().pop().unwrap();
     let (points, ()) = chunk_points(&plain[..h]);
@@ -104,10 +108,7 @@ fn the_first_chunk_is_at_least_as_close_to_the_surface_as_the_plain_one() {
 #[test]
 fn guidance_brings_the_networks_points_nearer_the_surface() {
     let policy = shipped();
-    let part = generate_part(Category::Shelves, 1, &GenerateOptions::default());
-    let norm = Normalization::of_mesh(&part.mesh, ScaleSource::Category(Category::Shelves));
-    let cloud = normalised_cloud(&part.mesh, &norm, policy.config.points, 0);
-    let mesh = norm.normalize_mesh(&part.mesh);
+    let (norm, cloud, mesh) = normalised_part(&policy, Category::Shelves, 1);
     let options = PlanOptions {
         ddim_steps: 10,
         ..Default::default()
@@ -135,10 +136,7 @@ fn guidance_brings_the_networks_points_nearer_the_surface() {
 fn restarts_on_thin_film_paint_what_a_short_path_left_thin() {
     let policy = shipped();
     let h = policy.config.chunk_tokens;
-    let part = generate_part(Category::Windows, 5, &GenerateOptions::default());
-    let norm = Normalization::of_mesh(&part.mesh, ScaleSource::Category(Category::Windows));
-    let cloud = normalised_cloud(&part.mesh, &norm, policy.config.points, 0);
-    let mesh = norm.normalize_mesh(&part.mesh);
+    let (norm, cloud, mesh) = normalised_part(&policy, Category::Windows, 5);
     let surface = GuideSurface::new(&mesh, norm.scale_m, 0.1);
     let options = PlanOptions {
         ddim_steps: 4,
