@@ -2,6 +2,6 @@
 //! measured in the same run and reports the ratio.
 
 pub mod coverage;
-pub mod deposition;
+pub mod eval;
 pub mod execute;
 pub mod policy;

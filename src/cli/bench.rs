@@ -9,9 +9,9 @@ pub enum BenchCommand {
     Coverage(CoverageArgs),
     /// A 60 s program through covsim's MuJoCo servo loop against bare MuJoCo stepping.
     Execute(ExecuteArgs),
-    /// Paint deposition throughput against testing every face, and whole-eval wall time
-    /// against the program's real duration, on scenes.
-    Deposition(DepositionArgs),
+    /// The whole eval of each scene's expert path, phase by phase, against the program's real
+    /// duration; the film's cone query against the previous one and against testing every face.
+    Eval(EvalArgs),
     /// Policy speed: training steps/s, DDIM step latency (batch 1 vs batched), planning time per
     /// category at K = 10 and K = 100.
     Policy(PolicyArgs),
@@ -56,13 +56,17 @@ pub struct PolicyArgs {
 }
 
 #[derive(Debug, Args)]
-pub struct DepositionArgs {
+pub struct EvalArgs {
     /// Scenes to run [default: the four shipped category scenes].
     #[arg(long, num_args = 1..)]
     scenes: Vec<std::path::PathBuf>,
-    /// Spray samples timed for throughput (spread over the program).
+    /// Spray samples (spread over the program) on which the cone query is checked against
+    /// testing every face.
     #[arg(long, default_value_t = 100)]
     samples: usize,
+    /// Also write the table (Markdown) to this file and the numbers beside it (.json).
+    #[arg(long)]
+    out: Option<std::path::PathBuf>,
     /// Print JSON instead of text.
     #[arg(long)]
     json: bool,
@@ -133,7 +137,7 @@ pub fn run(cmd: &BenchCommand) -> anyhow::Result<()> {
             }
             Ok(())
         }
-        BenchCommand::Deposition(a) => {
+        BenchCommand::Eval(a) => {
             let scenes = if a.scenes.is_empty() {
                 ["windows", "cuboids", "shelves", "containers"]
                     .iter()
@@ -143,32 +147,37 @@ pub fn run(cmd: &BenchCommand) -> anyhow::Result<()> {
                 a.scenes.clone()
             };
             let scratch = std::env::temp_dir().join(format!("covsim-bench-{}", std::process::id()));
+            let progress = indicatif::ProgressBar::new(scenes.len() as u64).with_style(
+                indicatif::ProgressStyle::with_template("eval benchmark {pos}/{len} {wide_msg} [{elapsed}]")?,
+            );
             let mut results = Vec::new();
             for scene in &scenes {
-                eprintln!("deposition benchmark: {} ...", scene.display());
-                let r = covsim::bench::deposition::run_scene(scene, a.samples, &scratch)?;
-                if !a.json {
-                    println!(
-                        "{}: {} faces, {} samples; cone query {:.3e} face-samples/s vs every face {:.3e}: {:.0}x, same film: {}; whole eval {:.1} s for a {:.1} s program ({:.1}x faster than real time)",
-                        r.scene.display(),
-                        r.faces,
-                        r.samples,
-                        r.grid_face_samples_per_s,
-                        r.brute_force_face_samples_per_s,
-                        r.speedup,
-                        if r.agree { "yes" } else { "NO" },
-                        r.eval_wall_s,
-                        r.program_s,
-                        r.faster_than_real_time
-                    );
-                }
-                anyhow::ensure!(r.agree, "{}: the cone query and the full scan disagree", scene.display());
+                progress.set_message(scene.display().to_string());
+                let r = covsim::bench::eval::run_scene(scene, a.samples, &scratch)?;
+                progress.inc(1);
+                progress.println(format!(
+                    "{}: eval {:.2} s for a {:.1} s program ({:.1}x real time); deposition {:.2} s, {:.1}x the previous query's",
+                    r.scene.display(),
+                    r.eval_wall_s,
+                    r.program_s,
+                    r.real_time_factor,
+                    r.phases.deposition_s,
+                    r.deposition_speedup
+                ));
                 results.push(r);
             }
+            progress.finish_and_clear();
             // Best effort: the scratch outputs are only there to be timed.
             let _ = std::fs::remove_dir_all(&scratch);
+            let table = covsim::bench::eval::markdown(&results);
+            if let Some(out) = &a.out {
+                covsim::atomic_write::write_atomically(out, |w| w.write_all(table.as_bytes()))?;
+                covsim::atomic_write::write_json_atomically(&out.with_extension("json"), &results)?;
+            }
             if a.json {
                 println!("{}", serde_json::to_string_pretty(&results)?);
+            } else {
+                print!("{table}");
             }
             Ok(())
         }

@@ -3,6 +3,8 @@
 
 mod metrics;
 
+use std::time::Instant;
+
 use nalgebra::{Isometry3, Point3, Unit, Vector3};
 
 pub use metrics::{EvalMetrics, ExecutionMetrics, PaintMetrics, eval_metrics};
@@ -11,7 +13,7 @@ use crate::geometry::{refine_to_max_edge, refined_faces_bound};
 use crate::limits::{MAX_FILM_FACES, ResourceLimit};
 use crate::scene::Scene;
 use crate::sim::SimError;
-use crate::sim::program::{ProgramRun, ScenePart, run_program};
+use crate::sim::program::{ProgramRun, ProgramTimings, ScenePart, run_program};
 use crate::spray::{ConeQuadrature, Deposition, PaintSurface, SprayGun, SpraySample, deposit};
 use crate::trajectory::Trajectory;
 
@@ -33,6 +35,21 @@ pub struct PathEvaluation {
     /// The executed path: the executed deposit point and spray axis at each pose's planned time
     /// (part frame), with the planned strokes.
     pub executed: Trajectory,
+    /// Wall time of each phase.
+    pub timings: EvalTimings,
+}
+
+/// Wall time of each phase of [`evaluate_path`], s (`covsim bench eval` reports them).
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct EvalTimings {
+    /// The program: IK, motion planning, stepping, collision checks.
+    pub program: ProgramTimings,
+    /// Refining the part's mesh and indexing it for deposition.
+    pub surface_s: f64,
+    /// Spray samples from the executed steps, and the executed path.
+    pub samples_s: f64,
+    /// Depositing the film (and the paint landed in collision).
+    pub deposition_s: f64,
 }
 
 /// The part frame in the robot's root frame while stroke `k` is painted.
@@ -103,9 +120,19 @@ pub fn evaluate_path(
         "the part refined to that edge length for the film",
     )?;
     let run = run_program(scene, part, path)?;
+    let mut timings = EvalTimings {
+        program: run.timings,
+        ..Default::default()
+    };
+    let clock = Instant::now();
     let surface = PaintSurface::new(refine_to_max_edge(&part.mesh, max_edge_m));
+    timings.surface_s = clock.elapsed().as_secs_f64();
+    let clock = Instant::now();
     let gun = scene.gun.spray_gun();
     let samples = spray_samples(scene, path, &run);
+    let executed = executed_path(scene, path, &run);
+    timings.samples_s = clock.elapsed().as_secs_f64();
+    let clock = Instant::now();
     let deposition = deposit(
         &surface,
         &gun,
@@ -131,7 +158,7 @@ pub fn evaluate_path(
         )
         .landed_m3
     };
-    let executed = executed_path(scene, path, &run);
+    timings.deposition_s = clock.elapsed().as_secs_f64();
     Ok(PathEvaluation {
         run,
         surface,
@@ -140,5 +167,6 @@ pub fn evaluate_path(
         landed_in_collision_m3,
         samples,
         executed,
+        timings,
     })
 }

@@ -14,6 +14,7 @@ use super::TriMesh;
 pub struct MeshBvh {
     shape: ParryTriMesh,
     mesh: TriMesh,
+    bounds: (Point3<f64>, Point3<f64>),
 }
 
 /// The closest surface point to a query point.
@@ -85,8 +86,17 @@ impl MeshBvh {
                 .expect("a validated TriMesh is a valid parry mesh");
         Self {
             shape,
+            bounds: mesh.bounds(),
             mesh: mesh.clone(),
         }
+    }
+
+    /// Whether the ball of `centre` and `radius` may touch the mesh's bounding box (a
+    /// conservative test: a ball it turns down is clear of the mesh and every point inside it).
+    pub fn ball_may_touch(&self, centre: &Point3<f64>, radius: f64) -> bool {
+        let (lo, hi) = &self.bounds;
+        let nearest = centre.sup(lo).inf(hi);
+        (centre - nearest).norm() <= radius
     }
 
     /// Number of faces.

@@ -243,6 +243,25 @@ impl TriMesh {
             .sum()
     }
 
+    /// Whether the mesh is closed and consistently oriented with its normals outwards: every
+    /// directed edge appears once and its reverse once (so every edge joins exactly two faces
+    /// that agree on its direction), and the enclosed volume is positive. A segment between two
+    /// points outside such a surface that crosses it leaves the solid through a face whose
+    /// normal points along the segment's end.
+    pub fn is_closed_outward(&self) -> bool {
+        let mut edges: Vec<u64> = self
+            .faces
+            .iter()
+            .flat_map(|f| (0..3).map(move |k| (u64::from(f[k]) << 32) | u64::from(f[(k + 1) % 3])))
+            .collect();
+        edges.sort_unstable();
+        if edges.windows(2).any(|w| w[0] == w[1]) {
+            return false;
+        }
+        let reversed = |e: u64| (e << 32) | (e >> 32);
+        edges.iter().all(|&e| edges.binary_search(&reversed(e)).is_ok()) && self.signed_volume() > 0.0
+    }
+
     /// This mesh and `other` as one mesh (two bodies; a closed pair stays closed).
     pub fn merged(&self, other: &TriMesh) -> Self {
         let offset = self.vertices.len() as u32;
@@ -290,6 +309,18 @@ pub fn point_bounds(points: &[Point3<f64>]) -> (Point3<f64>, Point3<f64>) {
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn a_closed_box_is_closed_and_a_plane_or_a_flipped_box_is_not() {
+        let (lo, hi) = (Point3::new(0.0, 0.0, 0.0), Point3::new(1.0, 0.5, 0.25));
+        let closed = crate::dataset::CellGrid::from_boxes(&[(lo, hi)], &[]).to_mesh(0.2);
+        assert!(closed.is_closed_outward());
+        let flipped = TriMesh::new(closed.vertices().to_vec(), closed.faces().iter().map(|[a, b, c]| [*a, *c, *b]).collect()).unwrap();
+        assert!(!flipped.is_closed_outward(), "inward normals");
+        let open = TriMesh::new(closed.vertices().to_vec(), closed.faces()[1..].to_vec()).unwrap();
+        assert!(!open.is_closed_outward(), "a face missing");
+        assert!(!crate::geometry::primitives::grid_plane(1.0, 1.0, 4, 4).is_closed_outward());
+    }
     use super::*;
 
     fn unit_square() -> TriMesh {

@@ -2,6 +2,7 @@
 //! BVH-backed spatial queries.
 
 pub mod bvh;
+pub mod face_tree;
 mod mesh;
 pub mod mesh_io;
 pub mod normalization;

@@ -16,6 +16,9 @@ pub struct RobotCollider {
     /// A point inside each shape (its frame): a shape whose point is inside the part is buried
     /// in it, touching no surface.
     probes: Vec<Point3<f64>>,
+    /// A ball around each shape (its frame, after `z_to_y`) holding the shape and its probe: a
+    /// shape whose ball is clear of the part's bounding box can neither touch it nor be inside.
+    bounds: Vec<(Point3<f64>, f64)>,
 }
 
 impl RobotCollider {
@@ -32,7 +35,7 @@ impl RobotCollider {
             nalgebra::Translation3::identity(),
             UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2),
         );
-        let probes = model
+        let probes: Vec<Point3<f64>> = model
             .shapes
             .iter()
             .map(|s| match &s.kind {
@@ -40,7 +43,7 @@ impl RobotCollider {
                 _ => Point3::origin(),
             })
             .collect();
-        let (shapes, z_to_y) = model
+        let (shapes, z_to_y): (Vec<Box<dyn Shape>>, Vec<Isometry3<f64>>) = model
             .shapes
             .iter()
             .map(|s| -> (Box<dyn Shape>, Isometry3<f64>) {
@@ -79,19 +82,51 @@ impl RobotCollider {
                 }
             })
             .unzip();
-        Self { shapes, z_to_y, probes }
+        let bounds = shapes
+            .iter()
+            .zip(&z_to_y)
+            .zip(&probes)
+            .map(|((shape, z_to_y), probe)| {
+                let sphere = shape.compute_local_bounding_sphere();
+                let c = sphere.center();
+                let centre: Point3<f64> = z_to_y * Point3::new(f64::from(c.x), f64::from(c.y), f64::from(c.z));
+                // parry works in f32: a little more, so rounding never turns down a touch.
+                let radius = f64::from(sphere.radius()).max((*probe - centre).norm()) * (1.0 + 1e-5) + 1e-6;
+                (centre, radius)
+            })
+            .collect();
+        Self { shapes, z_to_y, probes, bounds }
     }
 
     /// Indices (into `model.shapes`) of the shapes touching `part` (a mesh in the robot's root
     /// frame) or lying inside it, at joint positions `q`.
     pub fn colliding_shapes(&self, model: &RobotModel, q: &[f64], part: &MeshBvh) -> Vec<usize> {
+        self.colliding_shapes_among(model, q, &[(part, Isometry3::identity())])
+    }
+
+    /// Indices (into `model.shapes`) of the shapes touching or lying inside any of `obstacles`
+    /// at joint positions `q`; each obstacle is a mesh with the transform from the robot's root
+    /// frame to the mesh's frame (so a turning part is moved by a pose, never rebuilt).
+    pub fn colliding_shapes_among(
+        &self,
+        model: &RobotModel,
+        q: &[f64],
+        obstacles: &[(&MeshBvh, Isometry3<f64>)],
+    ) -> Vec<usize> {
         model
             .shape_poses(q)
             .iter()
             .enumerate()
             .filter(|(i, pose)| {
-                let p = **pose * self.z_to_y[*i];
-                part.intersects(self.shapes[*i].as_ref(), &p) || part.contains(&(**pose * self.probes[*i]))
+                let (centre, radius) = &self.bounds[*i];
+                obstacles.iter().any(|(mesh, root_to_mesh)| {
+                    let pose = root_to_mesh * **pose;
+                    if !mesh.ball_may_touch(&(pose * centre), *radius) {
+                        return false;
+                    }
+                    mesh.intersects(self.shapes[*i].as_ref(), &(pose * self.z_to_y[*i]))
+                        || mesh.contains(&(pose * self.probes[*i]))
+                })
             })
             .map(|(i, _)| i)
             .collect()

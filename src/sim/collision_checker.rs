@@ -2,11 +2,15 @@
 //! turntable angle: the program's transition planner, the robot checks of planned paths and
 //! the placement search share them.
 
-use crate::geometry::MeshBvh;
+use nalgebra::Isometry3;
+
+use super::nozzle_targets::NozzleTargets;
+use crate::geometry::{MeshBvh, TriMesh};
 use crate::robot::{RobotCollider, RobotModel};
 
-/// Collision checks of joint configurations against the part at a turntable angle, with the
-/// meshes built once per angle.
+/// Collision checks of joint configurations against the part at a turntable angle: the part's
+/// hierarchy is built once in the part's frame and the robot's shapes are moved into it, so a
+/// part turning through any number of angles costs no rebuild.
 pub struct CollisionChecker<'a> {
     robot: &'a RobotModel,
     collider: RobotCollider,
@@ -14,53 +18,50 @@ pub struct CollisionChecker<'a> {
     inflated: RobotCollider,
     /// Whether the planner's checks use the grown shapes.
     pub(super) use_margin: bool,
-    placements: Vec<(f64, MeshBvh)>,
-    place: &'a dyn Fn(f64) -> MeshBvh,
+    /// The part, in its own frame.
+    part: MeshBvh,
+    /// The turntable's plate, in the robot's root frame (it turns about its own axis).
+    table: Option<MeshBvh>,
+    placement: &'a NozzleTargets,
 }
 
 impl<'a> CollisionChecker<'a> {
-    /// A checker of `robot` against the part placed by `place(angle)`; the planner keeps
-    /// `margin_m` from the part where it can.
-    pub fn new(robot: &'a RobotModel, place: &'a dyn Fn(f64) -> MeshBvh, margin_m: f64) -> Self {
+    /// A checker of `robot` against `part_mesh` (part frame) placed as `placement` places it,
+    /// with the scene's turntable plate; the planner keeps `margin_m` from the part where it can.
+    pub fn new(robot: &'a RobotModel, placement: &'a NozzleTargets, part_mesh: &TriMesh, margin_m: f64) -> Self {
         Self {
             robot,
             collider: RobotCollider::new(robot),
             inflated: RobotCollider::inflated(robot, margin_m),
             use_margin: false,
-            placements: Vec::new(),
-            place,
+            part: MeshBvh::new(part_mesh),
+            table: placement.table().map(MeshBvh::new),
+            placement,
         }
+    }
+
+    fn shapes_touching(&self, collider: &RobotCollider, q: &[f64], angle: f64) -> Vec<usize> {
+        let root_to_part: Isometry3<f64> = self.placement.part_in_root_at(angle).inverse();
+        let mut obstacles = vec![(&self.part, root_to_part)];
+        if let Some(table) = &self.table {
+            obstacles.push((table, Isometry3::identity()));
+        }
+        collider.colliding_shapes_among(self.robot, q, &obstacles)
     }
 
     /// Indices of the robot's shapes touching the part at `angle` in configuration `q`.
     pub fn colliding_shapes(&mut self, q: &[f64], angle: f64) -> Vec<usize> {
-        let i = self.placement(angle);
-        self.collider.colliding_shapes(self.robot, q, &self.placements[i].1)
-    }
-
-    /// The part's placement at `angle`, built on first use.
-    fn placement(&mut self, angle: f64) -> usize {
-        // Angles are compared to a microradian so that repeated angles share their mesh.
-        let key = (angle * 1e6).round() / 1e6;
-        match self.placements.iter().position(|(a, _)| *a == key) {
-            Some(i) => i,
-            None => {
-                self.placements.push((key, (self.place)(key)));
-                self.placements.len() - 1
-            }
-        }
+        self.shapes_touching(&self.collider, q, angle)
     }
 
     /// Whether `q` comes within the margin of the part at `angle`.
     pub fn within_margin(&mut self, q: &[f64], angle: f64) -> bool {
-        let i = self.placement(angle);
-        !self.inflated.colliding_shapes(self.robot, q, &self.placements[i].1).is_empty()
+        !self.shapes_touching(&self.inflated, q, angle).is_empty()
     }
 
     /// Whether `q` touches the part at `angle` (with the margin while the planner uses it).
     pub(super) fn collides(&mut self, q: &[f64], angle: f64) -> bool {
-        let i = self.placement(angle);
         let collider = if self.use_margin { &self.inflated } else { &self.collider };
-        !collider.colliding_shapes(self.robot, q, &self.placements[i].1).is_empty()
+        !self.shapes_touching(collider, q, angle).is_empty()
     }
 }

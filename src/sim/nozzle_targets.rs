@@ -7,7 +7,7 @@ use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
 use super::SimError;
 use super::scene_part::ScenePart;
 use super::turntable::table_mesh;
-use crate::geometry::{MeshBvh, TriMesh};
+use crate::geometry::TriMesh;
 use crate::scene::Scene;
 use crate::trajectory::Trajectory;
 
@@ -119,17 +119,6 @@ impl NozzleTargets {
             }
         }
         Ok(this)
-    }
-
-    /// What the robot must not touch with the turntable at `angle` (rad), in its root frame: the
-    /// part (`mesh`, part frame) turned to the angle, and the table's plate when modelled.
-    pub fn obstacles_at(&self, mesh: &TriMesh, angle: f64) -> MeshBvh {
-        let frame = self.part_in_root_at(angle);
-        let part = mesh.map_vertices(|p| frame * p);
-        MeshBvh::new(&match &self.table {
-            Some(table) => part.merged(table),
-            None => part,
-        })
     }
 
     /// The turntable's plate in the robot's root frame, when the scene models it.

@@ -2,6 +2,8 @@
 //! robot's frame, IK, time-parameterisation, execution in the scene's engine and collision checks, summarised
 //! in an [`ExecutionReport`].
 
+use std::time::Instant;
+
 use nalgebra::{Isometry3, Point3};
 
 pub use super::execution_report::{CycleTime, ExecutionReport};
@@ -48,6 +50,28 @@ pub struct ProgramRun {
     pub collision_times_s: Vec<f64>,
     /// Time between collision checks, s.
     pub collision_check_interval_s: f64,
+    /// Wall time of each phase.
+    pub timings: ProgramTimings,
+}
+
+/// Wall time of each phase of [`run_program`], s (`covsim bench eval` reports them).
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct ProgramTimings {
+    /// Loading the robot, nozzle targets and IK of every pose.
+    pub ik_s: f64,
+    /// The program around the strokes: approaches, retreats, transitions (routes, RRT) and their
+    /// collision checks.
+    pub motion_planning_s: f64,
+    /// Time-parameterisation.
+    pub timing_s: f64,
+    /// Building the engine's model of the cell.
+    pub cell_build_s: f64,
+    /// The servo loop in the engine.
+    pub stepping_s: f64,
+    /// Collision checks of the executed steps.
+    pub collision_checks_s: f64,
+    /// The report's passes over the steps (speeds, accelerations, limits).
+    pub report_s: f64,
 }
 
 impl ProgramRun {
@@ -123,15 +147,18 @@ pub fn run_program(
     part: &ScenePart,
     path: &Trajectory,
 ) -> Result<ProgramRun, SimError> {
+    let mut timings = ProgramTimings::default();
+    let clock = Instant::now();
     let robot = scene.robot.load_model()?;
     let home = home_configuration(scene, &robot)?;
     let nozzle = NozzleTargets::new(scene, part, path)?;
     let (base, angles, targets) = (nozzle.base, &nozzle.angles, &nozzle.targets);
     let strokes = path.strokes();
     let joints = solve_path(&robot, targets, &strokes, &home, &IkOptions::default());
-    let place = |angle: f64| nozzle.obstacles_at(&part.mesh, angle);
+    timings.ik_s = clock.elapsed().as_secs_f64();
+    let clock = Instant::now();
     let m = &scene.motion;
-    let mut checker = CollisionChecker::new(&robot, &place, m.planning_margin_mm * 1e-3);
+    let mut checker = CollisionChecker::new(&robot, &nozzle, &part.mesh, m.planning_margin_mm * 1e-3);
     let motion = MotionOptions {
         clearance_m: m.clearance_mm * 1e-3,
         ..Default::default()
@@ -146,6 +173,8 @@ pub fn run_program(
         angles,
         &motion,
     );
+    timings.motion_planning_s = clock.elapsed().as_secs_f64();
+    let clock = Instant::now();
     let timing = TimingOptions {
         tcp_speed_m_s: m.tcp_speed_mm_s * 1e-3,
         transition_speed_m_s: m.transition_speed_mm_s * 1e-3,
@@ -185,6 +214,7 @@ pub fn run_program(
         }
     }
     let times = &timed.times_s;
+    timings.timing_s = clock.elapsed().as_secs_f64();
     let mut cycle = CycleTime::default();
     for j in 1..points.len() {
         let d = times[j] - times[j - 1];
@@ -216,9 +246,11 @@ pub fn run_program(
         MAX_SIM_STEPS,
         &format!("a {duration_s:.3e} s program; poses far apart, or a timestep too small"),
     )?;
+    let clock = Instant::now();
     let execution = match scene.sim.engine {
         EngineKind::Mujoco => {
             let cell = build_cell(&scene.robot.source(), &robot, &servo)?;
+            timings.cell_build_s = clock.elapsed().as_secs_f64();
             execute(&mut MujocoEngine::new(&cell, &positions[0]), &servo, &robot, &positions, times, 0.5)
         }
         EngineKind::Rapier => {
@@ -229,9 +261,12 @@ pub fn run_program(
                 table: nozzle.table().cloned(),
             };
             let mut cell = RapierCell::new(&robot, &positions[0], servo.timestep_s, Some(obstacles));
+            timings.cell_build_s = clock.elapsed().as_secs_f64();
             execute(&mut cell, &servo, &robot, &positions, times, 0.5)
         }
     };
+    timings.stepping_s = execution.wall_s;
+    let clock = Instant::now();
     let mut colliding = std::collections::BTreeSet::new();
     let (mut collision_steps, mut collision_steps_painting, mut collision_steps_program) =
         (0, 0, 0);
@@ -254,6 +289,8 @@ pub fn run_program(
             colliding.extend(hits.into_iter().map(|i| robot.shapes[i].link.clone()));
         }
     }
+    timings.collision_checks_s = clock.elapsed().as_secs_f64();
+    let clock = Instant::now();
     // The executed nozzle speed in the moves between strokes.
     let mut max_transition_speed = 0.0f64;
     for w in execution.steps.windows(2) {
@@ -328,6 +365,7 @@ pub fn run_program(
         verdict: Verdict::default(),
     };
     report.verdict = Verdict::of_execution(&report);
+    timings.report_s = clock.elapsed().as_secs_f64();
     let joint_path = joints.positions;
     Ok(ProgramRun {
         report,
@@ -341,5 +379,6 @@ pub fn run_program(
         program,
         collision_times_s,
         collision_check_interval_s: COLLISION_STRIDE as f64 * scene.sim.timestep_s,
+        timings,
     })
 }

@@ -60,8 +60,7 @@ pub fn check_path_on_robot(
     let mut kept = path.clone();
     for _ in 0..ROUNDS {
         let nozzle = NozzleTargets::new(scene, part, &kept)?;
-        let place = |angle: f64| nozzle.obstacles_at(&part.mesh, angle);
-        let mut checker = CollisionChecker::new(&robot, &place, MARGIN_M);
+        let mut checker = CollisionChecker::new(&robot, &nozzle, &part.mesh, MARGIN_M);
         let strokes = kept.strokes();
         let joints = solve_path(
             &robot,

@@ -4,26 +4,61 @@
 //! segment from the centroid to the nozzle is blocked by the part (self-occlusion: inside shelves
 //! and containers a wall shadows the faces behind it). Independently, a quadrature of rays over
 //! the cone measures the paint that hits nothing within range (overspray); the two together
-//! account for the paint sprayed, which a test checks.
+//! account for the paint sprayed, which a test checks. [`ConeView`] answers both for one spray
+//! sample from the faces in the cone; [`PaintSurface::face_growth`] and
+//! [`PaintSurface::missed_share`] are the same definitions on the whole mesh's hierarchy, the
+//! reference the tests and `covsim bench eval` hold it to.
 
-use nalgebra::{Point3, Unit, Vector3};
+use nalgebra::{Point3, Unit, UnitQuaternion, Vector3};
 use rayon::prelude::*;
 
-use super::SprayGun;
-use crate::geometry::{MeshBvh, PointGrid, TriMesh};
+use super::{ConeFlux, SprayGun};
+use super::cone_view::ConeView;
+use crate::geometry::face_tree::FaceTree;
+use crate::geometry::{MeshBvh, TriMesh};
+
+/// A face as the cone query reads it, stored in the [`FaceTree`]'s order so that the faces of
+/// a leaf are read side by side.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct FaceRecord {
+    /// The face's index in the mesh.
+    pub face: usize,
+    /// Its corners.
+    pub corners: [Point3<f64>; 3],
+    /// Its unit normal.
+    pub normal: Vector3<f64>,
+    /// `normal · corner`: the plane is `normal · x = plane_offset`.
+    pub plane_offset: f64,
+    /// Its centroid.
+    pub centroid: Point3<f64>,
+    /// Distance from the centroid to the farthest corner, m.
+    pub radius: f64,
+}
 
 /// A part surface prepared for deposition: its mesh, face data and the spatial indexes.
 pub struct PaintSurface {
     mesh: TriMesh,
     bvh: MeshBvh,
-    centroids: PointGrid,
+    tree: FaceTree,
+    /// The faces in the tree's order.
+    records: Vec<FaceRecord>,
+    centroids: Vec<Point3<f64>>,
     areas: Vec<f64>,
     normals: Vec<Unit<Vector3<f64>>>,
+    closed_outward: bool,
+    mean_edge_m: f64,
 }
 
 /// Occlusion rays start this far off the face along its normal, so that they do not hit the face
 /// itself (parry works in f32), m.
-const RAY_OFFSET_M: f64 = 1e-4;
+pub(super) const RAY_OFFSET_M: f64 = 1e-4;
+
+/// The rotation taking the quadrature's frame (z = spray axis) to `axis`.
+pub(super) fn quadrature_rotation(axis: &Unit<Vector3<f64>>) -> UnitQuaternion<f64> {
+    UnitQuaternion::rotation_between(&Vector3::z(), axis).unwrap_or_else(|| {
+        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
+    })
+}
 
 impl PaintSurface {
     /// Prepares `mesh` (part frame, metres; refine it first for resolved maps).
@@ -31,12 +66,34 @@ impl PaintSurface {
         let centroids = mesh.face_centroids();
         let areas = mesh.face_areas();
         let normals = mesh.face_normals();
-        let mean_edge = (mesh.total_area() / mesh.num_faces() as f64).sqrt();
+        let tree = FaceTree::new(&mesh, &normals);
+        let records = tree
+            .order()
+            .iter()
+            .map(|&f| {
+                let face = f as usize;
+                let corners = mesh.triangle(face);
+                let (normal, centroid) = (normals[face].into_inner(), centroids[face]);
+                FaceRecord {
+                    face,
+                    corners,
+                    normal,
+                    plane_offset: normal.dot(&corners[0].coords),
+                    centroid,
+                    radius: corners.iter().map(|v| (v - centroid).norm()).fold(0.0, f64::max),
+                }
+            })
+            .collect();
+        let mean_edge_m = (mesh.total_area() / mesh.num_faces() as f64).sqrt();
         Self {
             bvh: MeshBvh::new(&mesh),
-            centroids: PointGrid::new(centroids, 4.0 * mean_edge),
+            tree,
+            records,
+            closed_outward: mesh.is_closed_outward(),
+            centroids,
             areas,
             normals,
+            mean_edge_m,
             mesh,
         }
     }
@@ -51,68 +108,80 @@ impl PaintSurface {
         &self.areas
     }
 
-    /// Calls `f(face, rate)` with the film growth rate (m/s of dry film) of every face the spray
-    /// from `nozzle` along `axis` reaches; `visited` (one entry per face, any content) keeps a
-    /// face from being counted twice. Returns the dry-film volume rate landing, m³/s.
-    pub fn for_each_deposit(
-        &self,
-        gun: &SprayGun,
+    pub(super) fn face_tree(&self) -> &FaceTree {
+        &self.tree
+    }
+
+    pub(super) fn centroid(&self, face: usize) -> Point3<f64> {
+        self.centroids[face]
+    }
+
+    pub(super) fn normal(&self, face: usize) -> Unit<Vector3<f64>> {
+        self.normals[face]
+    }
+
+    /// The face in slot `slot` of the tree's order.
+    pub(super) fn record(&self, slot: usize) -> &FaceRecord {
+        &self.records[slot]
+    }
+
+    /// The side of a square of a face's mean area, m.
+    pub(super) fn mean_edge_m(&self) -> f64 {
+        self.mean_edge_m
+    }
+
+    /// Whether the mesh is closed with its normals outwards (then faces turned away from an
+    /// outside nozzle can block nothing).
+    pub(super) fn closed_outward(&self) -> bool {
+        self.closed_outward
+    }
+
+    /// Whether `nozzle` is inside the closed surface: the first face its axis ray meets is
+    /// left, not entered.
+    pub(super) fn encloses_nozzle(&self, nozzle: &Point3<f64>, axis: &Unit<Vector3<f64>>) -> bool {
+        self.bvh
+            .cast_ray(nozzle, axis, f64::from(f32::MAX))
+            .is_some_and(|hit| self.normals[hit.face].dot(axis) > 0.0)
+    }
+
+    /// The film growth rate (m/s) of a face at `centroid` with unit `normal` sprayed from
+    /// `nozzle` along `axis` if nothing shadows it: `None` outside the cone or range, or facing
+    /// away.
+    pub(super) fn unshadowed_growth(
+        flux: &ConeFlux,
         nozzle: &Point3<f64>,
         axis: &Unit<Vector3<f64>>,
-        visited: &mut Visited,
-        mut f: impl FnMut(usize, f64),
-    ) -> f64 {
-        visited.next_round(self.areas.len());
-        let tan_alpha = gun.cone_half_angle_deg.to_radians().tan();
-        let range = gun.max_range_m;
-        let mut landed = 0.0;
-        // The cone is searched as a few capsules along its axis, each as wide as the cone at its
-        // far end, so the candidate set stays close to the cone.
-        const PIECES: usize = 4;
-        for piece in 0..PIECES {
-            let t0 = range * piece as f64 / PIECES as f64;
-            let t1 = range * (piece + 1) as f64 / PIECES as f64;
-            let (a, b) = (nozzle + axis.into_inner() * t0, nozzle + axis.into_inner() * t1);
-            self.centroids
-                .for_each_near_segment(&a, &b, t1 * tan_alpha, |face| {
-                    if !visited.first_visit(face) {
-                        return;
-                    }
-                    let Some(growth) = self.face_growth(gun, nozzle, axis, face) else {
-                        return;
-                    };
-                    landed += growth * self.areas[face];
-                    f(face, growth);
-                });
+        centroid: &Point3<f64>,
+        normal: &Vector3<f64>,
+    ) -> Option<f64> {
+        let w = centroid - nozzle;
+        let d = w.norm();
+        if d > flux.max_range_m() || d <= 0.0 {
+            return None;
         }
-        landed
+        let cos_theta = w.dot(axis) / d;
+        if cos_theta < flux.cos_half_angle() {
+            return None;
+        }
+        let cos_psi = -normal.dot(&w) / d;
+        if cos_psi <= 0.0 {
+            return None;
+        }
+        Some(flux.growth_rate(cos_theta, cos_psi, d))
     }
 
     /// The film growth rate of `face` (m/s) sprayed from `nozzle` along `axis`: `None` outside
-    /// the cone or range, facing away, or shadowed by the part.
+    /// the cone or range, facing away, or shadowed by the part (an occlusion ray on the whole
+    /// mesh's hierarchy: the reference for [`ConeView`]).
     pub fn face_growth(
         &self,
-        gun: &SprayGun,
+        flux: &ConeFlux,
         nozzle: &Point3<f64>,
         axis: &Unit<Vector3<f64>>,
         face: usize,
     ) -> Option<f64> {
-        let c = self.centroids.points()[face];
-        let w = c - nozzle;
-        let d = w.norm();
-        if d > gun.max_range_m || d <= 0.0 {
-            return None;
-        }
-        let cos_theta = w.dot(axis) / d;
-        if cos_theta < gun.cos_half_angle() {
-            return None;
-        }
-        let n = self.normals[face].into_inner();
-        let cos_psi = -n.dot(&w) / d;
-        if cos_psi <= 0.0 {
-            return None;
-        }
-        let origin = c + n * RAY_OFFSET_M;
+        let rate = Self::unshadowed_growth(flux, nozzle, axis, &self.centroids[face], &self.normals[face])?;
+        let origin = self.centroids[face] + self.normals[face].into_inner() * RAY_OFFSET_M;
         let to_nozzle = nozzle - origin;
         let length = to_nozzle.norm();
         let blocked = self
@@ -123,7 +192,7 @@ impl PaintSurface {
                 length - RAY_OFFSET_M,
             )
             .is_some();
-        (!blocked).then(|| gun.solids_rate_m3_s() * gun.angular_density(cos_theta) * cos_psi / (d * d))
+        (!blocked).then_some(rate)
     }
 
     /// Share of the cone's paint that hits nothing within the gun's range, by `quadrature`.
@@ -134,10 +203,7 @@ impl PaintSurface {
         axis: &Unit<Vector3<f64>>,
         quadrature: &ConeQuadrature,
     ) -> f64 {
-        let rotation = nalgebra::UnitQuaternion::rotation_between(&Vector3::z(), axis)
-            .unwrap_or_else(|| {
-                nalgebra::UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
-            });
+        let rotation = quadrature_rotation(axis);
         quadrature
             .rays
             .iter()
@@ -147,29 +213,6 @@ impl PaintSurface {
             })
             .map(|(_, w)| w)
             .sum()
-    }
-}
-
-/// Per-face visit marks for one cone query after another, without clearing between them.
-#[derive(Debug, Default)]
-pub struct Visited {
-    round: u32,
-    marks: Vec<u32>,
-}
-
-impl Visited {
-    fn next_round(&mut self, faces: usize) {
-        if self.marks.len() != faces || self.round == u32::MAX {
-            self.marks = vec![0; faces];
-            self.round = 0;
-        }
-        self.round += 1;
-    }
-
-    fn first_visit(&mut self, face: usize) -> bool {
-        let fresh = self.marks[face] != self.round;
-        self.marks[face] = self.round;
-        fresh
     }
 }
 
@@ -203,6 +246,11 @@ impl ConeQuadrature {
             *w /= total;
         }
         Self { rays }
+    }
+
+    /// The rays: direction in the cone's frame (z = spray axis) and share of the paint.
+    pub fn rays(&self) -> &[(Unit<Vector3<f64>>, f64)] {
+        &self.rays
     }
 }
 
@@ -272,16 +320,14 @@ pub fn deposit(
         .par_chunks(per_chunk)
         .map(|chunk| {
             let mut film = vec![0.0; faces];
-            let mut visited = Visited::default();
+            let mut view = ConeView::new(surface, gun, quadrature);
             let (mut landed, mut missed) = (0.0, 0.0);
             for s in chunk {
-                landed += s.duration_s
-                    * surface.for_each_deposit(gun, &s.nozzle, &s.axis, &mut visited, |f, rate| {
-                        film[f] += rate * s.duration_s;
-                    });
-                missed += s.duration_s
-                    * gun.solids_rate_m3_s()
-                    * surface.missed_share(gun, &s.nozzle, &s.axis, quadrature);
+                let (landed_rate, missed_share) = view.spray(surface, gun, &s.nozzle, &s.axis, |f, rate| {
+                    film[f] += rate * s.duration_s;
+                });
+                landed += s.duration_s * landed_rate;
+                missed += s.duration_s * gun.solids_rate_m3_s() * missed_share;
             }
             let end = chunk.last().map_or(0.0, |s| s.time_s + s.duration_s);
             (end, film, landed, missed)

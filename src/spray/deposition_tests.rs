@@ -167,3 +167,62 @@ fn paint_on_the_part_plus_paint_that_missed_is_paint_sprayed() {
         );
     }
 }
+
+/// An open-topped box (a container): walls shadow each other and the floor, seen from inside
+/// and outside. Closed and outward-oriented, as the generator's parts are.
+fn container() -> TriMesh {
+    use crate::dataset::CellGrid;
+    let solid = (Point3::new(-0.3, -0.25, 0.0), Point3::new(0.3, 0.25, 0.35));
+    let cavity = (Point3::new(-0.25, -0.2, 0.05), Point3::new(0.25, 0.2, 0.35));
+    CellGrid::from_boxes(&[solid], &[cavity]).to_mesh(0.03)
+}
+
+/// The cone view gives exactly what the whole-mesh definitions give, face by face and for the
+/// missed share, from nozzles all around a container (inside it, outside it, grazing its
+/// walls, and one buried in a wall) and over an open plate.
+#[test]
+fn the_cone_view_matches_the_whole_mesh_definitions() {
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+    let gun = gun();
+    let flux = gun.flux();
+    let quadrature = ConeQuadrature::new(&gun, 8, 16);
+    let closed = container();
+    assert!(closed.is_closed_outward());
+    let open = grid_plane(0.6, 0.4, 30, 20);
+    assert!(!open.is_closed_outward());
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let (mut compared, mut shadowed) = (0, 0);
+    for mesh in [closed, open] {
+        let surface = PaintSurface::new(mesh);
+        let mut view = ConeView::new(&surface, &gun, &quadrature);
+        for k in 0..300 {
+            let nozzle = if k == 0 {
+                Point3::new(-0.275, 0.0, 0.2) // inside the wall
+            } else {
+                Point3::new(rng.random_range(-0.6..0.6), rng.random_range(-0.5..0.5), rng.random_range(0.02..0.8))
+            };
+            let target = Point3::new(rng.random_range(-0.3..0.3), rng.random_range(-0.25..0.25), rng.random_range(0.0..0.3));
+            let axis = Unit::new_normalize(target - nozzle);
+            let mut got = vec![None; surface.areas().len()];
+            let (landed, missed) = view.spray(&surface, &gun, &nozzle, &axis, |f, rate| {
+                assert!(got[f].is_none(), "face {f} painted twice");
+                got[f] = Some(rate);
+            });
+            let mut expected_landed = 0.0;
+            for (f, g) in got.iter().enumerate() {
+                let want = surface.face_growth(&flux, &nozzle, &axis, f);
+                assert_eq!(*g, want, "face {f} from {nozzle:?} along {axis:?}");
+                if let Some(rate) = want {
+                    expected_landed += rate * surface.areas()[f];
+                    compared += 1;
+                } else if PaintSurface::unshadowed_growth(&flux, &nozzle, &axis, &surface.centroid(f), &surface.normal(f).into_inner()).is_some() {
+                    shadowed += 1;
+                }
+            }
+            assert!((landed - expected_landed).abs() <= 1e-12 * expected_landed.max(1e-30));
+            assert_eq!(missed, surface.missed_share(&gun, &nozzle, &axis, &quadrature), "missed share from {nozzle:?}");
+        }
+    }
+    assert!(compared > 10_000 && shadowed > 1_000, "the nozzles paint and shadow: {compared} painted, {shadowed} shadowed");
+}

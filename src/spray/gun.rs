@@ -87,34 +87,25 @@ impl SprayGun {
     /// The footprint on the reference plane as a share of the paint per unit area, 1/m²
     /// (integrates to 1 over the disc of radius R; zero outside it).
     pub fn footprint_density(&self, r_m: f64) -> f64 {
-        let big_r = self.footprint_radius_m();
-        if r_m > big_r {
-            return 0.0;
-        }
-        let s = r_m * r_m / (big_r * big_r);
-        match self.profile {
-            FluxProfile::Beta { beta } => {
-                beta / (std::f64::consts::PI * big_r * big_r) * (1.0 - s).max(0.0).powf(beta - 1.0)
-            }
-            FluxProfile::Gaussian { sigma_share } => {
-                let sigma = sigma_share * big_r;
-                let two_var = 2.0 * sigma * sigma;
-                let norm =
-                    std::f64::consts::PI * two_var * (1.0 - (-(big_r * big_r) / two_var).exp());
-                (-(r_m * r_m) / two_var).exp() / norm
-            }
-        }
+        self.flux().footprint_density(r_m)
     }
 
     /// Flux per solid angle at angle θ from the spray axis, as a share of the paint, 1/sr;
     /// zero outside the cone.
     pub fn angular_density(&self, cos_theta: f64) -> f64 {
-        if cos_theta < self.cos_half_angle() {
-            return 0.0;
+        self.flux().angular_density(cos_theta)
+    }
+
+    /// The flux with its trigonometry evaluated once, for evaluating it face by face.
+    pub fn flux(&self) -> ConeFlux {
+        ConeFlux {
+            standoff_m: self.standoff_m,
+            cos_half: self.cos_half_angle(),
+            footprint_radius_m: self.footprint_radius_m(),
+            profile: self.profile,
+            solids_rate_m3_s: self.solids_rate_m3_s(),
+            max_range_m: self.max_range_m,
         }
-        let tan = (1.0 - cos_theta * cos_theta).max(0.0).sqrt() / cos_theta;
-        let h = self.standoff_m;
-        self.footprint_density(h * tan) * h * h / cos_theta.powi(3)
     }
 
     /// Checks every parameter, naming the first bad one.
@@ -155,6 +146,70 @@ impl SprayGun {
             }
             _ => Ok(()),
         }
+    }
+}
+
+/// A gun's flux with the cone's trigonometry done once ([`SprayGun::flux`]): the same
+/// arithmetic as the gun's own methods, which call it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ConeFlux {
+    standoff_m: f64,
+    cos_half: f64,
+    footprint_radius_m: f64,
+    profile: FluxProfile,
+    solids_rate_m3_s: f64,
+    max_range_m: f64,
+}
+
+impl ConeFlux {
+    /// Cosine of the cone's half-angle.
+    pub fn cos_half_angle(&self) -> f64 {
+        self.cos_half
+    }
+
+    /// Paint travelling farther than this from the nozzle is lost, m.
+    pub fn max_range_m(&self) -> f64 {
+        self.max_range_m
+    }
+
+    /// See [`SprayGun::footprint_density`].
+    pub fn footprint_density(&self, r_m: f64) -> f64 {
+        let big_r = self.footprint_radius_m;
+        if r_m > big_r {
+            return 0.0;
+        }
+        let s = r_m * r_m / (big_r * big_r);
+        match self.profile {
+            FluxProfile::Beta { beta } => {
+                let base = (1.0 - s).max(0.0);
+                // x¹ is x exactly; the common β = 2 skips the libm call.
+                let shape = if beta == 2.0 { base } else { base.powf(beta - 1.0) };
+                beta / (std::f64::consts::PI * big_r * big_r) * shape
+            }
+            FluxProfile::Gaussian { sigma_share } => {
+                let sigma = sigma_share * big_r;
+                let two_var = 2.0 * sigma * sigma;
+                let norm =
+                    std::f64::consts::PI * two_var * (1.0 - (-(big_r * big_r) / two_var).exp());
+                (-(r_m * r_m) / two_var).exp() / norm
+            }
+        }
+    }
+
+    /// See [`SprayGun::angular_density`].
+    pub fn angular_density(&self, cos_theta: f64) -> f64 {
+        if cos_theta < self.cos_half {
+            return 0.0;
+        }
+        let tan = (1.0 - cos_theta * cos_theta).max(0.0).sqrt() / cos_theta;
+        let h = self.standoff_m;
+        self.footprint_density(h * tan) * h * h / cos_theta.powi(3)
+    }
+
+    /// Film growth rate (m/s) of a surface element at distance `d_m` from the nozzle, at angle θ
+    /// from the axis, its normal at ψ to the incoming spray: `F(θ)·cos ψ / d²`.
+    pub fn growth_rate(&self, cos_theta: f64, cos_psi: f64, d_m: f64) -> f64 {
+        self.solids_rate_m3_s * self.angular_density(cos_theta) * cos_psi / (d_m * d_m)
     }
 }
 

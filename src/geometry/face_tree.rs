@@ -1,0 +1,296 @@
+//! A bounding-volume hierarchy over a mesh's faces in `f64`, each node with a bounding sphere
+//! and a cone bounding its faces' normals: the faces a cone from a point can reach, with whole
+//! clusters skipped when they lie outside the cone or beyond its range, or, on request, when
+//! every face in them turns its back to the apex.
+
+use nalgebra::{Point3, Unit, Vector3};
+
+use super::TriMesh;
+
+/// Faces per leaf.
+const LEAF_FACES: usize = 8;
+
+/// Slack of the conservative node tests, m: a node is skipped only when it is farther than this
+/// from the cone (rounding in the bounds can never drop a face).
+const SLACK_M: f64 = 1e-6;
+
+#[derive(Debug, Clone)]
+struct Node {
+    centre: Point3<f64>,
+    radius: f64,
+    /// Mean normal of the node's faces; zero when their normals span 90° or more.
+    normal_axis: Vector3<f64>,
+    /// Cosine and sine of the normal cone's half-angle.
+    normal_cos: f64,
+    normal_sin: f64,
+    /// Leaf: `order[start..start + count]`; inner node: children `start` and `start + 1`.
+    start: u32,
+    count: u32,
+}
+
+/// A cone from `apex` along `axis` with half-angle `half_angle_rad`, cut at `range_m` from the
+/// apex.
+#[derive(Debug, Clone, Copy)]
+pub struct RangeCone {
+    /// The apex.
+    pub apex: Point3<f64>,
+    /// The axis.
+    pub axis: Unit<Vector3<f64>>,
+    /// Cosine of the half-angle.
+    pub cos_half: f64,
+    /// Sine of the half-angle.
+    pub sin_half: f64,
+    /// Range from the apex, m.
+    pub range_m: f64,
+}
+
+impl RangeCone {
+    /// The cone of half-angle `half_angle_rad` (below π/2) and range `range_m`.
+    pub fn new(apex: Point3<f64>, axis: Unit<Vector3<f64>>, half_angle_rad: f64, range_m: f64) -> Self {
+        Self {
+            apex,
+            axis,
+            cos_half: half_angle_rad.cos(),
+            sin_half: half_angle_rad.sin(),
+            range_m,
+        }
+    }
+
+    /// Whether the ball of `centre` and `radius` may reach into the cone (conservative: it
+    /// may say yes for a ball just outside).
+    pub fn may_touch_ball(&self, centre: &Point3<f64>, radius: f64) -> bool {
+        let radius = radius + SLACK_M;
+        let v = centre - self.apex;
+        let dist = v.norm();
+        if dist <= radius {
+            return true;
+        }
+        if dist - radius > self.range_m {
+            return false;
+        }
+        // The ball subtends an angle β around v; it meets the cone when the angle between v and
+        // the axis is at most α + β.
+        let sin_beta = radius / dist;
+        let cos_beta = (1.0 - sin_beta * sin_beta).sqrt();
+        let cos_limit = self.cos_half * cos_beta - self.sin_half * sin_beta;
+        v.dot(&self.axis) >= cos_limit * dist
+    }
+}
+
+/// The hierarchy.
+pub struct FaceTree {
+    nodes: Vec<Node>,
+    order: Vec<u32>,
+}
+
+impl FaceTree {
+    /// Builds the tree over `mesh`'s faces with their unit `normals`.
+    pub fn new(mesh: &TriMesh, normals: &[Unit<Vector3<f64>>]) -> Self {
+        let centroids = mesh.face_centroids();
+        let mut order: Vec<u32> = (0..mesh.num_faces() as u32).collect();
+        let mut tree = Self {
+            nodes: Vec::new(),
+            order: Vec::new(),
+        };
+        if !order.is_empty() {
+            tree.nodes.push(leaf_node(mesh, normals, &order, 0));
+            tree.split(0, mesh, normals, &centroids, &mut order, 0);
+        }
+        tree.order = order;
+        tree
+    }
+
+    /// Splits node `index` (covering `order[offset..offset + count]`) at the median of its
+    /// centroids along their widest axis, recursively.
+    fn split(
+        &mut self,
+        index: usize,
+        mesh: &TriMesh,
+        normals: &[Unit<Vector3<f64>>],
+        centroids: &[Point3<f64>],
+        order: &mut [u32],
+        offset: usize,
+    ) {
+        let count = self.nodes[index].count as usize;
+        if count <= LEAF_FACES {
+            return;
+        }
+        let faces = &mut order[offset..offset + count];
+        let (lo, hi) = faces.iter().fold(
+            (Point3::from(Vector3::repeat(f64::MAX)), Point3::from(Vector3::repeat(f64::MIN))),
+            |(lo, hi), &f| (lo.inf(&centroids[f as usize]), hi.sup(&centroids[f as usize])),
+        );
+        let axis = (hi - lo).imax();
+        let half = count / 2;
+        faces.select_nth_unstable_by(half, |a, b| {
+            centroids[*a as usize][axis].total_cmp(&centroids[*b as usize][axis])
+        });
+        let first = self.nodes.len();
+        self.nodes.push(leaf_node(mesh, normals, &faces[..half], offset));
+        self.nodes.push(leaf_node(mesh, normals, &faces[half..], offset + half));
+        self.nodes[index].start = first as u32;
+        self.nodes[index].count = 0;
+        self.split(first, mesh, normals, centroids, order, offset);
+        self.split(first + 1, mesh, normals, centroids, order, offset + half);
+    }
+
+    /// The faces in the tree's order (leaf by leaf): the order of the slots
+    /// [`Self::for_each_face_in_cone`] reports.
+    pub fn order(&self) -> &[u32] {
+        &self.order
+    }
+
+    /// Calls `f(slot)` once for every face of every leaf that may reach into `cone`, `slot`
+    /// being the face's position in [`Self::order`] (faces of a leaf are neighbours there); with
+    /// `front_only`, leaves whose faces all turn their back to the apex (normal · (apex − x) ≤ 0
+    /// over the whole leaf) are skipped too. `stack` is scratch space.
+    pub fn for_each_face_in_cone(
+        &self,
+        cone: &RangeCone,
+        front_only: bool,
+        stack: &mut Vec<u32>,
+        mut f: impl FnMut(usize),
+    ) {
+        stack.clear();
+        if !self.nodes.is_empty() {
+            stack.push(0);
+        }
+        while let Some(i) = stack.pop() {
+            let node = &self.nodes[i as usize];
+            if !cone.may_touch_ball(&node.centre, node.radius) {
+                continue;
+            }
+            if front_only && turns_its_back(node, &cone.apex) {
+                continue;
+            }
+            if node.count == 0 {
+                stack.push(node.start);
+                stack.push(node.start + 1);
+            } else {
+                for slot in node.start as usize..(node.start + node.count) as usize {
+                    f(slot);
+                }
+            }
+        }
+    }
+}
+
+/// Whether every face of `node` turns its back to `apex` for every point of the node's ball.
+fn turns_its_back(node: &Node, apex: &Point3<f64>) -> bool {
+    if node.normal_cos <= 0.0 {
+        return false;
+    }
+    let w = apex - node.centre;
+    let dist = w.norm();
+    let radius = node.radius + SLACK_M;
+    if dist <= radius {
+        return false;
+    }
+    // The directions from the ball to the apex lie within β of w; the normals within θ of the
+    // axis; all back-facing when the angle between axis and w is at least 90° + θ + β.
+    let sin_beta = radius / dist;
+    let cos_beta = (1.0 - sin_beta * sin_beta).sqrt();
+    // cos(θ + β) > 0 keeps θ + β below 90°.
+    let cos_sum = node.normal_cos * cos_beta - node.normal_sin * sin_beta;
+    if cos_sum <= 0.0 {
+        return false;
+    }
+    let sin_sum = node.normal_sin * cos_beta + node.normal_cos * sin_beta;
+    node.normal_axis.dot(&w) <= -(sin_sum + 1e-9) * dist
+}
+
+/// A node over `faces` (a leaf until split) starting at `offset` in the tree's order.
+fn leaf_node(mesh: &TriMesh, normals: &[Unit<Vector3<f64>>], faces: &[u32], offset: usize) -> Node {
+    let (lo, hi) = faces.iter().flat_map(|&f| mesh.triangle(f as usize)).fold(
+        (Point3::from(Vector3::repeat(f64::MAX)), Point3::from(Vector3::repeat(f64::MIN))),
+        |(lo, hi), v| (lo.inf(&v), hi.sup(&v)),
+    );
+    let centre = nalgebra::center(&lo, &hi);
+    let radius = faces
+        .iter()
+        .flat_map(|&f| mesh.triangle(f as usize))
+        .map(|v| (v - centre).norm())
+        .fold(0.0, f64::max);
+    let sum: Vector3<f64> = faces.iter().map(|&f| normals[f as usize].into_inner()).sum();
+    let (normal_axis, normal_cos) = match Unit::try_new(sum, 1e-12) {
+        Some(axis) => {
+            let cos = faces
+                .iter()
+                .map(|&f| normals[f as usize].dot(&axis))
+                .fold(1.0, f64::min);
+            // A little looser than measured, so rounding never tightens the cone.
+            (axis.into_inner(), cos - 1e-9)
+        }
+        None => (Vector3::zeros(), -1.0),
+    };
+    Node {
+        centre,
+        radius,
+        normal_axis,
+        normal_cos,
+        normal_sin: (1.0 - normal_cos * normal_cos).max(0.0).sqrt(),
+        start: offset as u32,
+        count: faces.len() as u32,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::primitives::grid_plane;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// A closed unit box centred on the origin, edges at most `edge_m`, normals outwards.
+    fn closed_box(edge_m: f64) -> TriMesh {
+        let (lo, hi) = (Point3::new(-0.5, -0.5, -0.5), Point3::new(0.5, 0.5, 0.5));
+        crate::dataset::cell_grid::CellGrid::from_boxes(&[(lo, hi)], &[]).to_mesh(edge_m)
+    }
+
+    #[test]
+    fn the_cone_query_finds_every_face_whose_centroid_is_in_the_cone() {
+        let mesh = closed_box(0.09);
+        let normals = mesh.face_normals();
+        let centroids = mesh.face_centroids();
+        let tree = FaceTree::new(&mesh, &normals);
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let mut stack = Vec::new();
+        for _ in 0..200 {
+            let apex = Point3::new(rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0));
+            let axis = Unit::new_normalize(Point3::origin() - apex + Vector3::new(rng.random_range(-0.5..0.5), 0.2, -0.1));
+            let cone = RangeCone::new(apex, axis, rng.random_range(0.05..0.6), rng.random_range(0.5..3.0));
+            for front_only in [false, true] {
+                let mut found = vec![0u32; mesh.num_faces()];
+                tree.for_each_face_in_cone(&cone, front_only, &mut stack, |slot| found[tree.order()[slot] as usize] += 1);
+                for (f, c) in centroids.iter().enumerate() {
+                    assert!(found[f] <= 1, "face {f} reported twice");
+                    let w = c - apex;
+                    let d = w.norm();
+                    let inside = d <= cone.range_m && w.dot(&axis) >= cone.cos_half * d;
+                    let front = normals[f].dot(&(apex - c)) > 0.0;
+                    if inside && (front || !front_only) {
+                        assert_eq!(found[f], 1, "face {f} in the cone was not reported");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn back_facing_leaves_are_skipped() {
+        let plane = grid_plane(1.0, 1.0, 40, 40);
+        let normals = plane.face_normals();
+        let tree = FaceTree::new(&plane, &normals);
+        let below = RangeCone::new(Point3::new(0.0, 0.0, -0.5), Unit::new_normalize(Vector3::z()), 0.4, 2.0);
+        let above = RangeCone::new(Point3::new(0.0, 0.0, 0.5), Unit::new_normalize(-Vector3::z()), 0.4, 2.0);
+        let count = |cone: &RangeCone, front_only| {
+            let mut n = 0;
+            tree.for_each_face_in_cone(cone, front_only, &mut Vec::new(), |_| n += 1);
+            n
+        };
+        assert!(normals[0].z > 0.0, "the plane faces +z");
+        assert_eq!(count(&below, true), 0, "seen from below, every face turns its back");
+        assert!(count(&below, false) > 0);
+        assert_eq!(count(&above, true), count(&above, false));
+    }
+}
