@@ -17,7 +17,12 @@
 use std::path::Path;
 
 use nalgebra::{Isometry3, Point3, Vector3};
-use rerun::{RecordingStream, RecordingStreamBuilder};
+use re_sdk::{RecordingStream, RecordingStreamBuilder, RecordingStreamError};
+use re_sdk_types::archetypes::{
+    Boxes3D, Cylinders3D, Ellipsoids3D, LineStrips3D, Mesh3D, Points3D, Scalars, Transform3D, ViewCoordinates,
+};
+use re_sdk_types::components::{Color, FillMode};
+use re_sdk_types::datatypes::Quaternion;
 
 use crate::eval::PathEvaluation;
 use crate::metrics::execution::FilmSpec;
@@ -44,29 +49,29 @@ fn f32x3(p: &Point3<f64>) -> [f32; 3] {
     [p.x as f32, p.y as f32, p.z as f32]
 }
 
-fn transform(pose: &Isometry3<f64>) -> rerun::Transform3D {
+fn transform(pose: &Isometry3<f64>) -> Transform3D {
     let q = pose.rotation.coords;
-    rerun::Transform3D::from_translation_rotation(
+    Transform3D::from_translation_rotation(
         f32x3(&Point3::from(pose.translation.vector)),
-        rerun::Quaternion::from_xyzw([q.x as f32, q.y as f32, q.z as f32, q.w as f32]),
+        Quaternion::from_xyzw([q.x as f32, q.y as f32, q.z as f32, q.w as f32]),
     )
 }
 
 /// Viridis-like colour of `share` in [0, 1] (the PNG's scale); grey for nothing.
-fn thickness_colour(um: f64, scale_max_um: f64) -> rerun::Color {
+fn thickness_colour(um: f64, scale_max_um: f64) -> Color {
     if um <= 0.0 {
-        return rerun::Color::from_rgb(150, 150, 150);
+        return Color::from_rgb(150, 150, 150);
     }
     let [r, g, b] = super::thickness_png::colormap(um / scale_max_um);
-    rerun::Color::from_rgb(r as u8, g as u8, b as u8)
+    Color::from_rgb(r as u8, g as u8, b as u8)
 }
 
 /// Time colours along a path: dark blue at the start, yellow at the end.
-fn time_colours(n: usize) -> Vec<rerun::Color> {
+fn time_colours(n: usize) -> Vec<Color> {
     (0..n)
         .map(|i| {
             let [r, g, b] = super::thickness_png::colormap(i as f64 / (n.max(2) - 1) as f64);
-            rerun::Color::from_rgb(r as u8, g as u8, b as u8)
+            Color::from_rgb(r as u8, g as u8, b as u8)
         })
         .collect()
 }
@@ -83,7 +88,7 @@ fn strips(path: &Trajectory) -> Vec<Vec<[f32; 3]>> {
 fn save_log(
     file: &Path,
     builder: RecordingStreamBuilder,
-    fill: impl FnOnce(&RecordingStream) -> Result<(), rerun::RecordingStreamError>,
+    fill: impl FnOnce(&RecordingStream) -> Result<(), RecordingStreamError>,
 ) -> Result<(), RrdError> {
     let err = |e: &dyn std::fmt::Display| RrdError {
         path: file.into(),
@@ -113,8 +118,8 @@ pub fn write_rrd(
 /// The layout: the finished film with the program and the executed path (no robot, no planned
 /// path over the film) on the left; the simulation (everything but the finished film) above
 /// the series on the right.
-fn eval_blueprint() -> rerun::blueprint::Blueprint {
-    use rerun::blueprint::{Blueprint, Horizontal, Spatial3DView, TimePanel, TimeSeriesView, Vertical};
+fn eval_blueprint() -> re_sdk::blueprint::Blueprint {
+    use re_sdk::blueprint::{Blueprint, Horizontal, Spatial3DView, TimePanel, TimeSeriesView, Vertical};
     let result = Spatial3DView::new("finished film")
         .with_origin("/world")
         .with_contents([
@@ -144,12 +149,12 @@ fn eval_blueprint() -> rerun::blueprint::Blueprint {
     .with_time_panel(
         TimePanel::new()
             .with_timeline("sim_time")
-            .with_play_state(rerun::blueprint::components::PlayState::Following),
+            .with_play_state(re_sdk::blueprint::components::PlayState::Following),
     )
 }
 
 /// Colour of a program segment in the log.
-fn segment_colour(kind: SegmentKind) -> rerun::Color {
+fn segment_colour(kind: SegmentKind) -> Color {
     let (r, g, b) = match kind {
         SegmentKind::Home => (130, 130, 130),
         SegmentKind::Approach => (40, 170, 70),
@@ -158,7 +163,7 @@ fn segment_colour(kind: SegmentKind) -> rerun::Color {
         SegmentKind::TurntableWait => (0, 0, 0),
         SegmentKind::Transition => (170, 60, 190),
     };
-    rerun::Color::from_rgb(r, g, b)
+    Color::from_rgb(r, g, b)
 }
 
 /// The program's nozzle path split into runs of one segment kind (a segment takes the kind of
@@ -193,9 +198,9 @@ fn log_all(
     path: &Trajectory,
     reference: Option<&Trajectory>,
     spec: &FilmSpec,
-) -> Result<(), rerun::RecordingStreamError> {
+) -> Result<(), RecordingStreamError> {
     let run = &eval.run;
-    rec.log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())?;
+    rec.log_static("world", &ViewCoordinates::RIGHT_HAND_Z_UP())?;
     // The part: geometry once, colours at every film snapshot.
     let mesh = eval.surface.mesh();
     let positions: Vec<[f32; 3]> = mesh.vertices().iter().map(f32x3).collect();
@@ -203,41 +208,41 @@ fn log_all(
     let scale_max_um = 2.0 * spec.target_um;
     // The geometry is static; the colours are not, even the first grey ones: a static component
     // would hide every later value of it (rerun's static data shadows temporal data).
-    rec.log_static("world/part/mesh", &rerun::Mesh3D::new(positions).with_triangle_indices(triangles))?;
+    rec.log_static("world/part/mesh", &Mesh3D::new(positions).with_triangle_indices(triangles))?;
     rec.set_time_sequence("step", 0);
     rec.set_duration_secs("sim_time", 0.0);
     rec.log(
         "world/part/mesh",
-        &rerun::Mesh3D::update_fields().with_vertex_colors(vec![rerun::Color::from_rgb(150, 150, 150); mesh.vertices().len()]),
+        &Mesh3D::update_fields().with_vertex_colors(vec![Color::from_rgb(150, 150, 150); mesh.vertices().len()]),
     )?;
     rec.log_static(
         "world/part/planned",
-        &rerun::Points3D::new(path.points().iter().map(f32x3))
+        &Points3D::new(path.points().iter().map(f32x3))
             .with_colors(time_colours(path.len()))
             .with_radii([0.004f32]),
     )?;
     rec.log_static(
         "world/part/planned_strokes",
-        &rerun::LineStrips3D::new(strips(path)).with_radii([0.001f32]),
+        &LineStrips3D::new(strips(path)).with_radii([0.001f32]),
     )?;
     rec.log_static(
         "world/part/executed",
-        &rerun::LineStrips3D::new(strips(&eval.executed))
-            .with_colors([rerun::Color::from_rgb(220, 40, 40)])
+        &LineStrips3D::new(strips(&eval.executed))
+            .with_colors([Color::from_rgb(220, 40, 40)])
             .with_radii([0.002f32]),
     )?;
     if let Some(reference) = reference {
         rec.log_static(
             "world/part/reference",
-            &rerun::LineStrips3D::new(strips(reference))
-                .with_colors([rerun::Color::from_rgb(40, 160, 220)])
+            &LineStrips3D::new(strips(reference))
+                .with_colors([Color::from_rgb(40, 160, 220)])
                 .with_radii([0.0015f32]),
         )?;
     }
     for (kind, strips) in program_strips(run) {
         rec.log_static(
             format!("world/program/{}", kind.name()),
-            &rerun::LineStrips3D::new(strips)
+            &LineStrips3D::new(strips)
                 .with_colors([segment_colour(kind)])
                 .with_radii([0.0025f32]),
         )?;
@@ -245,35 +250,35 @@ fn log_all(
     // The robot's shapes, static in their own frames.
     for (n, shape) in run.robot.shapes.iter().enumerate() {
         let entity = format!("world/robot/{n}_{}", shape.link);
-        let colour = rerun::Color::from_rgb(230, 140, 30);
+        let colour = Color::from_rgb(230, 140, 30);
         match shape.kind {
             ShapeKind::Box { half_extents } => rec.log_static(
                 entity.as_str(),
-                &rerun::Boxes3D::from_half_sizes([half_extents.map(|v| v as f32)])
+                &Boxes3D::from_half_sizes([half_extents.map(|v| v as f32)])
                     .with_colors([colour])
-                    .with_fill_mode(rerun::FillMode::Solid),
+                    .with_fill_mode(FillMode::Solid),
             )?,
             ShapeKind::Cylinder { radius, half_length } | ShapeKind::Capsule { radius, half_length } => {
                 rec.log_static(
                     entity.as_str(),
-                    &rerun::Cylinders3D::from_lengths_and_radii(
+                    &Cylinders3D::from_lengths_and_radii(
                         [2.0 * half_length as f32],
                         [radius as f32],
                     )
                     .with_colors([colour])
-                    .with_fill_mode(rerun::FillMode::Solid),
+                    .with_fill_mode(FillMode::Solid),
                 )?
             }
             ShapeKind::Sphere { radius } => rec.log_static(
                 entity.as_str(),
-                &rerun::Ellipsoids3D::from_radii([radius as f32])
+                &Ellipsoids3D::from_radii([radius as f32])
                     .with_colors([colour])
-                    .with_fill_mode(rerun::FillMode::Solid),
+                    .with_fill_mode(FillMode::Solid),
             )?,
             // A collision mesh's hull, by its vertices.
             ShapeKind::ConvexHull { ref vertices, .. } => rec.log_static(
                 entity.as_str(),
-                &rerun::Points3D::new(vertices.iter().map(|p| [p.x as f32, p.y as f32, p.z as f32]))
+                &Points3D::new(vertices.iter().map(|p| [p.x as f32, p.y as f32, p.z as f32]))
                     .with_colors([colour])
                     .with_radii([0.005f32]),
             )?,
@@ -329,11 +334,11 @@ fn log_all(
         };
         rec.log(
             "world/gun/cone",
-            &rerun::LineStrips3D::new(cone).with_colors([rerun::Color::from_rgb(30, 120, 255)]),
+            &LineStrips3D::new(cone).with_colors([Color::from_rgb(30, 120, 255)]),
         )?;
         rec.log(
             "series/tracking_error_mm",
-            &rerun::Scalars::new([step.tracking_error_m * 1e3]),
+            &Scalars::new([step.tracking_error_m * 1e3]),
         )?;
     }
     // The film as it builds up.
@@ -347,7 +352,7 @@ fn log_all(
         let vertex = face_to_vertex(mesh, areas, &face);
         rec.log(
             "world/part/mesh",
-            &rerun::Mesh3D::update_fields()
+            &Mesh3D::update_fields()
                 .with_vertex_colors(vertex.iter().map(|v| thickness_colour(*v, scale_max_um))),
         )?;
         let covered: f64 = face
@@ -357,15 +362,15 @@ fn log_all(
             .map(|(_, a)| a)
             .sum();
         let mean: f64 = face.iter().zip(areas).map(|(v, a)| v * a).sum::<f64>() / total_area;
-        rec.log("series/thickness_coverage", &rerun::Scalars::new([covered / total_area]))?;
-        rec.log("series/mean_thickness_um", &rerun::Scalars::new([mean]))?;
+        rec.log("series/thickness_coverage", &Scalars::new([covered / total_area]))?;
+        rec.log("series/mean_thickness_um", &Scalars::new([mean]))?;
     }
     // The finished film, there at every time.
     let final_um: Vec<f64> = eval.deposition.thickness_m.iter().map(|t| t * 1e6).collect();
     let vertex = face_to_vertex(mesh, areas, &final_um);
     rec.log_static(
         "world/part/final_film",
-        &rerun::Mesh3D::new(mesh.vertices().iter().map(f32x3))
+        &Mesh3D::new(mesh.vertices().iter().map(f32x3))
             .with_triangle_indices(mesh.faces().to_vec())
             .with_vertex_colors(vertex.iter().map(|v| thickness_colour(*v, scale_max_um))),
     )?;
@@ -381,14 +386,14 @@ pub fn write_loss_rrd(
     save_log(file, RecordingStreamBuilder::new("covsim_train"), |rec| {
         for p in history {
             rec.set_time_sequence("step", p.step as i64);
-            rec.log("series/loss", &rerun::Scalars::new([p.loss]))?;
+            rec.log("series/loss", &Scalars::new([p.loss]))?;
         }
         // The validation curve on the same step timeline, and on a timeline of training CPU time.
         for p in curve {
             rec.set_time_sequence("step", p.step as i64);
             rec.set_duration_secs("training_cpu", p.cpu_s);
             for c in &p.categories {
-                let log = |what: &str, v: f64| rec.log(format!("validation/{what}/{}", c.category), &rerun::Scalars::new([v]));
+                let log = |what: &str, v: f64| rec.log(format!("validation/{what}/{}", c.category), &Scalars::new([v]));
                 log("overlap_coverage", c.overlap_coverage)?;
                 log("surface_median_mm", c.surface_median_mm)?;
                 log("inside_share", c.inside_share)?;
@@ -404,20 +409,20 @@ pub fn write_loss_rrd(
 /// (`series/nozzle_difference_mm`).
 pub fn write_engines_rrd(file: &Path, part: &crate::geometry::TriMesh, a: &ProgramRun, b: &ProgramRun) -> Result<(), RrdError> {
     save_log(file, RecordingStreamBuilder::new("covsim_engines"), |rec| {
-        rec.log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())?;
+        rec.log_static("world", &ViewCoordinates::RIGHT_HAND_Z_UP())?;
         let placed = a.base * a.nozzle.part_in_root_at(a.nozzle.angles.first().copied().unwrap_or(0.0));
         rec.log_static(
             "world/part",
-            &rerun::Mesh3D::new(part.vertices().iter().map(|p| f32x3(&(placed * p))))
+            &Mesh3D::new(part.vertices().iter().map(|p| f32x3(&(placed * p))))
                 .with_triangle_indices(part.faces().to_vec())
-                .with_vertex_colors(vec![rerun::Color::from_rgb(150, 150, 150); part.vertices().len()]),
+                .with_vertex_colors(vec![Color::from_rgb(150, 150, 150); part.vertices().len()]),
         )?;
-        let colours = [rerun::Color::from_rgb(220, 40, 40), rerun::Color::from_rgb(40, 120, 230)];
+        let colours = [Color::from_rgb(220, 40, 40), Color::from_rgb(40, 120, 230)];
         for (run, colour) in [a, b].into_iter().zip(colours) {
             let path: Vec<[f32; 3]> = run.execution.steps.iter().map(|s| f32x3(&Point3::from((run.base * s.nozzle).translation.vector))).collect();
             rec.log_static(
                 format!("world/{}/executed", run.report.engine.name()),
-                &rerun::LineStrips3D::new([path]).with_colors([colour]).with_radii([0.0015f32]),
+                &LineStrips3D::new([path]).with_colors([colour]).with_radii([0.0015f32]),
             )?;
         }
         let steps = a.execution.steps.len().min(b.execution.steps.len());
@@ -430,11 +435,11 @@ pub fn write_engines_rrd(file: &Path, part: &crate::geometry::TriMesh, a: &Progr
             for (run, s) in [(a, x), (b, y)] {
                 rec.log(
                     format!("world/{}/nozzle", run.report.engine.name()),
-                    &rerun::Points3D::new([f32x3(&Point3::from((run.base * s.nozzle).translation.vector))]).with_radii([0.01f32]),
+                    &Points3D::new([f32x3(&Point3::from((run.base * s.nozzle).translation.vector))]).with_radii([0.01f32]),
                 )?;
             }
             let d = (x.nozzle.translation.vector - y.nozzle.translation.vector).norm() * 1e3;
-            rec.log("series/nozzle_difference_mm", &rerun::Scalars::new([d]))?;
+            rec.log("series/nozzle_difference_mm", &Scalars::new([d]))?;
         }
         Ok(())
     })
