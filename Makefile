@@ -9,9 +9,12 @@ CARGO ?= cargo
 setup:
 	@tools/fetch-mujoco.sh
 
-## demo: the main job: covsim eval of the expert path on the shipped cuboid scene (results/demo)
+## demo: the main job: covsim eval of the expert path on the shipped cuboid scene (results/demo).
+## The build is not quiet: on a fresh clone it is most of the wait, and Cargo shows its progress.
 demo: setup
-	$(CARGO) run --release --quiet -- eval --scene scenes/cuboids.toml --out results/demo
+	@test -x target/release/covsim || echo "make demo: building covsim in release mode first (about 14 min on a fresh clone on 2 cores; later runs start at once) ..."
+	$(CARGO) build --release
+	./target/release/covsim eval --scene scenes/cuboids.toml --out results/demo
 
 ## test: the whole test suite (what CI runs); examples are built, they have no tests. Every test
 ## binary runs even after one fails (--no-fail-fast), so one run reports every failure.

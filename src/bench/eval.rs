@@ -59,6 +59,9 @@ pub struct SceneEvalBench {
     /// The largest difference of a face's film from the baseline's, as a share of the thickest
     /// face's film.
     pub baseline_max_difference: f64,
+    /// The relative difference of the paint that missed the part (the quadrature) from the
+    /// baseline's.
+    pub baseline_missed_difference: f64,
     /// Samples of the agreement test against every face.
     pub brute_force_samples: usize,
     /// The largest difference of the cone query's film from testing every face on those
@@ -139,10 +142,12 @@ pub fn run_scene(
     let gun = scene.gun.spray_gun();
     let surface = &eval.surface;
     let clock = Instant::now();
-    let baseline = capsule_query_film(surface, &gun, &eval.samples);
+    let (baseline, baseline_missed_m3) = capsule_query_film(surface, &gun, &eval.samples);
     let baseline_deposition_s = seconds_since(clock);
     let film = &eval.deposition.thickness_m;
     let baseline_max_difference = max_relative_difference(film, &baseline);
+    let baseline_missed_difference =
+        (eval.deposition.missed_m3 - baseline_missed_m3).abs() / baseline_missed_m3.max(1e-30);
 
     let stride = (eval.samples.len() / brute_force_samples.max(1)).max(1);
     let sampled: Vec<SpraySample> = eval
@@ -176,6 +181,7 @@ pub fn run_scene(
         baseline_deposition_s,
         deposition_speedup: baseline_deposition_s / eval.timings.deposition_s.max(1e-12),
         baseline_max_difference,
+        baseline_missed_difference,
         brute_force_samples: sampled.len(),
         brute_force_max_difference: max_relative_difference(&cone_film, &brute_film),
     })
@@ -203,10 +209,13 @@ fn every_face_film(surface: &PaintSurface, gun: &SprayGun, samples: &[SpraySampl
         .collect()
 }
 
-/// The film of `samples` by the cone query covsim used before: the cone searched as four
-/// capsules along its axis on a grid of the face centroids, every candidate face tested
-/// exactly (an occlusion ray each); in parallel over chunks of samples as `deposit` does.
-fn capsule_query_film(surface: &PaintSurface, gun: &SprayGun, samples: &[SpraySample]) -> Vec<f64> {
+/// The film of `samples` and the paint that missed the part (m³) by the deposition covsim used
+/// before: the cone searched as four capsules along its axis on a grid of the face centroids,
+/// every candidate face tested exactly (an occlusion ray each on the whole mesh's hierarchy),
+/// the quadrature's rays cast on that hierarchy too; in parallel over chunks of samples as
+/// `deposit` does.
+fn capsule_query_film(surface: &PaintSurface, gun: &SprayGun, samples: &[SpraySample]) -> (Vec<f64>, f64) {
+    let quadrature = ConeQuadrature::new(gun, 16, 32);
     let mesh = surface.mesh();
     let mean_edge = (mesh.total_area() / mesh.num_faces() as f64).sqrt();
     let grid = PointGrid::new(mesh.face_centroids(), 4.0 * mean_edge);
@@ -215,12 +224,14 @@ fn capsule_query_film(surface: &PaintSurface, gun: &SprayGun, samples: &[SpraySa
     let flux = gun.flux();
     let range = gun.max_range_m;
     let per_chunk = samples.len().div_ceil(60).max(1);
-    let partial: Vec<Vec<f64>> = samples
+    let partial: Vec<(Vec<f64>, f64)> = samples
         .par_chunks(per_chunk)
         .map(|chunk| {
             let mut film = vec![0.0; faces];
             let mut seen = vec![usize::MAX; faces];
+            let mut missed = 0.0;
             for (i, s) in chunk.iter().enumerate() {
+                missed += s.duration_s * gun.solids_rate_m3_s() * surface.missed_share(gun, &s.nozzle, &s.axis, &quadrature);
                 const PIECES: usize = 4;
                 for piece in 0..PIECES {
                     let t0 = range * piece as f64 / PIECES as f64;
@@ -238,16 +249,18 @@ fn capsule_query_film(surface: &PaintSurface, gun: &SprayGun, samples: &[SpraySa
                     });
                 }
             }
-            film
+            (film, missed)
         })
         .collect();
     let mut film = vec![0.0; faces];
-    for p in partial {
+    let mut missed_m3 = 0.0;
+    for (p, missed) in partial {
         for (t, d) in film.iter_mut().zip(p) {
             *t += d;
         }
+        missed_m3 += missed;
     }
-    film
+    (film, missed_m3)
 }
 
 /// A Markdown table of the results: phases, their sum against the program, the deposition's
@@ -286,16 +299,17 @@ pub fn markdown(results: &[SceneEvalBench]) -> String {
         );
     }
     s += "\nPhases in wall seconds. Deposition against the previous cone query in the same run (same samples, same threads):\n\n\
-          | scene | deposition, s | previous query, s | speed-up | largest face difference (share of the thickest) | against every face: samples, largest difference |\n\
-          |---|---|---|---|---|---|\n";
+          | scene | deposition, s | previous query, s | speed-up | largest face difference (share of the thickest) | missed paint, relative difference | against every face: samples, largest difference |\n\
+          |---|---|---|---|---|---|---|\n";
     for r in results {
         s += &format!(
-            "| {} | {:.2} | {:.2} | {:.1}× | {:.1e} | {}, {:.1e} |\n",
+            "| {} | {:.2} | {:.2} | {:.1}× | {:.1e} | {:.1e} | {}, {:.1e} |\n",
             r.scene.display(),
             r.phases.deposition_s,
             r.baseline_deposition_s,
             r.deposition_speedup,
             r.baseline_max_difference,
+            r.baseline_missed_difference,
             r.brute_force_samples,
             r.brute_force_max_difference,
         );

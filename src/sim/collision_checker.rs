@@ -65,3 +65,47 @@ impl<'a> CollisionChecker<'a> {
         !self.shapes_touching(collider, q, angle).is_empty()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::robot::solve_path;
+    use crate::scene::Scene;
+    use crate::sim::program::load_part;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// Moving the robot into the part's frame finds the shapes that moving the part to the
+    /// robot (the part's mesh turned and rebuilt at every angle, as before) finds, at turntable
+    /// angles on and off the 90° steps, for configurations around the expert's path.
+    #[test]
+    fn the_part_frame_checks_agree_with_moving_the_part() {
+        let scene = Scene::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/shelves.toml")).unwrap();
+        let part = load_part(&scene).unwrap();
+        let path = part.expert.clone().unwrap();
+        let robot = scene.robot.load_model().unwrap();
+        let nozzle = NozzleTargets::new(&scene, &part, &path).unwrap();
+        let home = crate::sim::program::home_configuration(&scene, &robot).unwrap();
+        let joints = solve_path(&robot, &nozzle.targets, &path.strokes(), &home, &Default::default());
+        let mut checker = CollisionChecker::new(&robot, &nozzle, &part.mesh, 0.0);
+        let collider = RobotCollider::new(&robot);
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let (mut compared, mut colliding) = (0, 0);
+        for angle in [0.0, 0.3, std::f64::consts::FRAC_PI_2, 2.0] {
+            let frame = nozzle.part_in_root_at(angle);
+            let moved = part.mesh.map_vertices(|p| frame * p);
+            let moved = MeshBvh::new(&match nozzle.table() {
+                Some(table) => moved.merged(table),
+                None => moved,
+            });
+            for q in joints.positions.iter().step_by(20) {
+                let q: Vec<f64> = q.iter().map(|v| v + rng.random_range(-0.6..0.6)).collect();
+                let now = checker.colliding_shapes(&q, angle);
+                assert_eq!(now, collider.colliding_shapes(&robot, &q, &moved), "at {angle} rad, q = {q:?}");
+                compared += 1;
+                colliding += usize::from(!now.is_empty());
+            }
+        }
+        assert!(compared > 50 && colliding > 5 && colliding < compared, "{colliding} of {compared} configurations collide");
+    }
+}
