@@ -124,7 +124,7 @@ pub struct ConeView {
     rects: Vec<Option<[u16; 4]>>,
     near: Vec<u32>,
     /// The targets by increasing depth.
-    by_depth: Vec<u32>,
+    by_depth: Vec<(u64, u32)>,
     bin_start: Vec<u32>,
     /// Every bin's entries, nearest first: what a ray's first tests need, side by side.
     bin_entries: Vec<BinEntry>,
@@ -243,13 +243,16 @@ impl ConeView {
         self.bin_entries.clear();
         self.bin_entries.resize(self.bin_start[n * n] as usize, BinEntry::default());
         // Each bin's targets nearest first, so a sight line stops at its own depth.
+        // Sorted on the depth's bits with the index beside it: for the positive depths of the
+        // projected targets the bits order as the numbers do (the unprojected ones, which may
+        // be negative, are not binned), and sorting the pairs themselves avoids an indirect
+        // comparison.
         self.by_depth.clear();
-        self.by_depth.extend(0..self.targets.len() as u32);
-        let targets = &self.targets;
         self.by_depth
-            .sort_unstable_by(|a, b| targets[*a as usize].nearest_z.total_cmp(&targets[*b as usize].nearest_z));
+            .extend(self.targets.iter().enumerate().map(|(t, target)| (target.nearest_z.to_bits(), t as u32)));
+        self.by_depth.sort_unstable();
         let mut next = self.bin_start.clone();
-        for &t in &self.by_depth {
+        for &(_, t) in &self.by_depth {
             let Some([i0, i1, j0, j1]) = self.rects[t as usize] else { continue };
             for j in j0..=j1 {
                 for i in i0..=i1 {
