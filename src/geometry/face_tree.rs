@@ -42,6 +42,8 @@ pub struct RangeCone {
     pub sin_half: f64,
     /// Range from the apex, m.
     pub range_m: f64,
+    /// Balls this much outside the cone or beyond its range still count as touching it, m.
+    pub slack_m: f64,
 }
 
 impl RangeCone {
@@ -53,13 +55,23 @@ impl RangeCone {
             cos_half: half_angle_rad.cos(),
             sin_half: half_angle_rad.sin(),
             range_m,
+            slack_m: SLACK_M,
+        }
+    }
+
+    /// The same cone, counting balls within `slack_m` of it as touching (at least the
+    /// rounding slack).
+    pub fn with_slack(self, slack_m: f64) -> Self {
+        Self {
+            slack_m: slack_m.max(SLACK_M),
+            ..self
         }
     }
 
     /// Whether the ball of `centre` and `radius` may reach into the cone (conservative: it
     /// may say yes for a ball just outside).
     pub fn may_touch_ball(&self, centre: &Point3<f64>, radius: f64) -> bool {
-        let radius = radius + SLACK_M;
+        let radius = radius + self.slack_m;
         let v = centre - self.apex;
         let dist = v.norm();
         if dist <= radius {

@@ -245,7 +245,7 @@ impl TriMesh {
 
     /// Whether the mesh is closed and consistently oriented with its normals outwards: every
     /// directed edge appears once and its reverse once (so every edge joins exactly two faces
-    /// that agree on its direction), and the enclosed volume is positive. A segment between two
+    /// that agree on its direction), and every connected body encloses a positive volume. A segment between two
     /// points outside such a surface that crosses it leaves the solid through a face whose
     /// normal points along the segment's end.
     pub fn is_closed_outward(&self) -> bool {
@@ -259,7 +259,31 @@ impl TriMesh {
             return false;
         }
         let reversed = |e: u64| (e << 32) | (e >> 32);
-        edges.iter().all(|&e| edges.binary_search(&reversed(e)).is_ok()) && self.signed_volume() > 0.0
+        if !edges.iter().all(|&e| edges.binary_search(&reversed(e)).is_ok()) {
+            return false;
+        }
+        // Every connected body must enclose a positive volume: a flipped body inside a larger
+        // outward one would leave the total positive.
+        let mut parent: Vec<u32> = (0..self.vertices.len() as u32).collect();
+        fn root(parent: &mut [u32], mut v: u32) -> u32 {
+            while parent[v as usize] != v {
+                parent[v as usize] = parent[parent[v as usize] as usize];
+                v = parent[v as usize];
+            }
+            v
+        }
+        for f in &self.faces {
+            for k in 1..3 {
+                let (a, b) = (root(&mut parent, f[0]), root(&mut parent, f[k]));
+                parent[a as usize] = b;
+            }
+        }
+        let mut volume = std::collections::HashMap::<u32, f64>::new();
+        for (i, f) in self.faces.iter().enumerate() {
+            let [a, b, c] = self.triangle(i).map(|v| v.coords);
+            *volume.entry(root(&mut parent, f[0])).or_default() += a.dot(&b.cross(&c)) / 6.0;
+        }
+        volume.values().all(|&v| v > 0.0)
     }
 
     /// This mesh and `other` as one mesh (two bodies; a closed pair stays closed).
@@ -320,6 +344,10 @@ mod tests {
         let open = TriMesh::new(closed.vertices().to_vec(), closed.faces()[1..].to_vec()).unwrap();
         assert!(!open.is_closed_outward(), "a face missing");
         assert!(!crate::geometry::primitives::grid_plane(1.0, 1.0, 4, 4).is_closed_outward());
+        let small = crate::dataset::CellGrid::from_boxes(&[(Point3::new(0.4, 0.2, 0.1), Point3::new(0.6, 0.3, 0.15))], &[]).to_mesh(0.2);
+        let small_flipped = TriMesh::new(small.vertices().to_vec(), small.faces().iter().map(|[a, b, c]| [*a, *c, *b]).collect()).unwrap();
+        assert!(closed.merged(&small).is_closed_outward(), "two outward bodies");
+        assert!(!closed.merged(&small_flipped).is_closed_outward(), "a flipped body inside an outward one");
     }
     use super::*;
 

@@ -170,7 +170,10 @@ impl ConeView {
         axis: &Unit<Vector3<f64>>,
         to_gun: &Matrix3<f64>,
     ) {
-        let cone = RangeCone::new(*nozzle, *axis, gun.cone_half_angle_deg.to_radians(), gun.max_range_m);
+        // A receiver's sight line starts off its face by the ray offset, so it may leave the cone
+        // (or the range) by that much: occluders that near the cone are gathered too.
+        let cone = RangeCone::new(*nozzle, *axis, gun.cone_half_angle_deg.to_radians(), gun.max_range_m)
+            .with_slack(2.0 * RAY_OFFSET_M);
         let front_only = surface.closed_outward() && !surface.encloses_nozzle(nozzle, axis);
         self.faces.clear();
         let faces = &mut self.faces;
