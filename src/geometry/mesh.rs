@@ -333,22 +333,6 @@ pub fn point_bounds(points: &[Point3<f64>]) -> (Point3<f64>, Point3<f64>) {
 
 #[cfg(test)]
 mod tests {
-
-    #[test]
-    fn a_closed_box_is_closed_and_a_plane_or_a_flipped_box_is_not() {
-        let (lo, hi) = (Point3::new(0.0, 0.0, 0.0), Point3::new(1.0, 0.5, 0.25));
-        let closed = crate::dataset::CellGrid::from_boxes(&[(lo, hi)], &[]).to_mesh(0.2);
-        assert!(closed.is_closed_outward());
-        let flipped = TriMesh::new(closed.vertices().to_vec(), closed.faces().iter().map(|[a, b, c]| [*a, *c, *b]).collect()).unwrap();
-        assert!(!flipped.is_closed_outward(), "inward normals");
-        let open = TriMesh::new(closed.vertices().to_vec(), closed.faces()[1..].to_vec()).unwrap();
-        assert!(!open.is_closed_outward(), "a face missing");
-        assert!(!crate::geometry::primitives::grid_plane(1.0, 1.0, 4, 4).is_closed_outward());
-        let small = crate::dataset::CellGrid::from_boxes(&[(Point3::new(0.4, 0.2, 0.1), Point3::new(0.6, 0.3, 0.15))], &[]).to_mesh(0.2);
-        let small_flipped = TriMesh::new(small.vertices().to_vec(), small.faces().iter().map(|[a, b, c]| [*a, *c, *b]).collect()).unwrap();
-        assert!(closed.merged(&small).is_closed_outward(), "two outward bodies");
-        assert!(!closed.merged(&small_flipped).is_closed_outward(), "a flipped body inside an outward one");
-    }
     use super::*;
 
     fn unit_square() -> TriMesh {
@@ -411,5 +395,21 @@ mod tests {
         )
         .unwrap();
         assert_eq!(dropped.num_faces(), 1);
+    }
+
+    #[test]
+    fn a_closed_box_is_closed_and_a_plane_or_a_flipped_box_is_not() {
+        let (lo, hi) = (Point3::new(0.0, 0.0, 0.0), Point3::new(1.0, 0.5, 0.25));
+        let closed = crate::dataset::CellGrid::from_boxes(&[(lo, hi)], &[]).to_mesh(0.2);
+        assert!(closed.is_closed_outward());
+        let flipped = TriMesh::new(closed.vertices().to_vec(), closed.faces().iter().map(|[a, b, c]| [*a, *c, *b]).collect()).unwrap();
+        assert!(!flipped.is_closed_outward(), "inward normals");
+        let open = TriMesh::new(closed.vertices().to_vec(), closed.faces()[1..].to_vec()).unwrap();
+        assert!(!open.is_closed_outward(), "a face missing");
+        assert!(!crate::geometry::primitives::grid_plane(1.0, 1.0, 4, 4).is_closed_outward());
+        let small = crate::dataset::CellGrid::from_boxes(&[(Point3::new(0.4, 0.2, 0.1), Point3::new(0.6, 0.3, 0.15))], &[]).to_mesh(0.2);
+        let small_flipped = TriMesh::new(small.vertices().to_vec(), small.faces().iter().map(|[a, b, c]| [*a, *c, *b]).collect()).unwrap();
+        assert!(closed.merged(&small).is_closed_outward(), "two outward bodies");
+        assert!(!closed.merged(&small_flipped).is_closed_outward(), "a flipped body inside an outward one");
     }
 }

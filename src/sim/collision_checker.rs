@@ -41,12 +41,12 @@ impl<'a> CollisionChecker<'a> {
     }
 
     fn shapes_touching(&self, collider: &RobotCollider, q: &[f64], angle: f64) -> Vec<usize> {
-        let root_to_part: Isometry3<f64> = self.placement.part_in_root_at(angle).inverse();
-        let mut obstacles = vec![(&self.part, root_to_part)];
-        if let Some(table) = &self.table {
-            obstacles.push((table, Isometry3::identity()));
+        let part = (&self.part, self.placement.part_in_root_at(angle).inverse());
+        // No allocation: the planner checks thousands of configurations.
+        match &self.table {
+            Some(table) => collider.colliding_shapes_among(self.robot, q, &[part, (table, Isometry3::identity())]),
+            None => collider.colliding_shapes_among(self.robot, q, &[part]),
         }
-        collider.colliding_shapes_among(self.robot, q, &obstacles)
     }
 
     /// Indices of the robot's shapes touching the part at `angle` in configuration `q`.

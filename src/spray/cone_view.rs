@@ -83,11 +83,13 @@ struct BinEntry {
     target: u32,
 }
 
-/// A face that receives paint unless something blocks its occlusion ray.
+/// A face that receives paint unless something blocks its occlusion ray, which starts at
+/// `origin` (off the centroid along the normal by the ray offset).
 #[derive(Debug, Clone, Copy)]
 struct Receiver {
     face: usize,
     rate: f64,
+    origin: Point3<f64>,
 }
 
 /// Square bins over the image plane `z = 1` of the gun's frame, `[-half, half]²`.
@@ -186,14 +188,16 @@ impl ConeView {
             let record = surface.record(slot);
             let (face, normal, plane_offset) = (record.face, record.normal, record.plane_offset);
             let [a, b, c] = record.corners;
-            if front_only && normal.dot(&nozzle.coords) - plane_offset <= 0.0 {
+            let nozzle_side = normal.dot(&nozzle.coords) - plane_offset;
+            if front_only && nozzle_side <= 0.0 {
                 continue;
             }
             if !cone.may_touch_ball(&record.centroid, record.radius) {
                 continue;
             }
             if let Some(rate) = PaintSurface::unshadowed_growth(&self.flux, nozzle, axis, &record.centroid, &normal) {
-                self.receivers.push(Receiver { face, rate });
+                let origin = record.centroid + normal * RAY_OFFSET_M;
+                self.receivers.push(Receiver { face, rate, origin });
             }
             let local = [a, b, c].map(|v| to_gun * (v - nozzle));
             let (mut lo, mut hi) = ([f64::NEG_INFINITY; 2], [f64::INFINITY; 2]);
@@ -223,7 +227,7 @@ impl ConeView {
                 e2: c - a,
                 normal,
                 plane_offset,
-                nozzle_side: normal.dot(&nozzle.coords) - plane_offset,
+                nozzle_side,
                 nearest_z: local.iter().map(|q| q.z).fold(f64::MAX, f64::min),
                 image: [lo[0], hi[0], lo[1], hi[1]],
             });
@@ -308,22 +312,17 @@ impl ConeView {
         self.gather(surface, gun, nozzle, axis, &to_gun);
         let mut landed = 0.0;
         for r in &self.receivers {
-            let n = surface.normal(r.face).into_inner();
-            let origin = surface.centroid(r.face) + n * RAY_OFFSET_M;
+            let origin = r.origin;
             let to_nozzle = nozzle - origin;
             let length = to_nozzle.norm();
             let dir = to_nozzle / length;
             let t_max = length - RAY_OFFSET_M;
+            let sight = |t: &Target| !one_side(t.side(&origin), t.nozzle_side) && t.crossed_by(&origin, &dir, t_max);
             let q = to_gun * (origin - nozzle);
             let blocked = if q.z > MIN_DEPTH_M {
-                let (u, v) = (q.x / q.z, q.y / q.z);
-                self.any_candidate(u, v, q.z, |t| {
-                    !one_side(t.side(&origin), t.nozzle_side) && t.crossed_by(&origin, &dir, t_max)
-                })
+                self.any_candidate(q.x / q.z, q.y / q.z, q.z, sight)
             } else {
-                self.targets
-                    .iter()
-                    .any(|t| !one_side(t.side(&origin), t.nozzle_side) && t.crossed_by(&origin, &dir, t_max))
+                self.targets.iter().any(sight)
             };
             if !blocked {
                 landed += r.rate * surface.areas()[r.face];

@@ -111,15 +111,6 @@ impl PaintSurface {
     pub(super) fn face_tree(&self) -> &FaceTree {
         &self.tree
     }
-
-    pub(super) fn centroid(&self, face: usize) -> Point3<f64> {
-        self.centroids[face]
-    }
-
-    pub(super) fn normal(&self, face: usize) -> Unit<Vector3<f64>> {
-        self.normals[face]
-    }
-
     /// The face in slot `slot` of the tree's order.
     pub(super) fn record(&self, slot: usize) -> &FaceRecord {
         &self.records[slot]

@@ -194,6 +194,7 @@ fn the_cone_view_matches_the_whole_mesh_definitions() {
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     let (mut compared, mut shadowed) = (0, 0);
     for mesh in [closed, open] {
+        let (centroids, normals) = (mesh.face_centroids(), mesh.face_normals());
         let surface = PaintSurface::new(mesh);
         let mut view = ConeView::new(&surface, &gun, &quadrature);
         for k in 0..300 {
@@ -216,7 +217,7 @@ fn the_cone_view_matches_the_whole_mesh_definitions() {
                 if let Some(rate) = want {
                     expected_landed += rate * surface.areas()[f];
                     compared += 1;
-                } else if PaintSurface::unshadowed_growth(&flux, &nozzle, &axis, &surface.centroid(f), &surface.normal(f).into_inner()).is_some() {
+                } else if PaintSurface::unshadowed_growth(&flux, &nozzle, &axis, &centroids[f], &normals[f].into_inner()).is_some() {
                     shadowed += 1;
                 }
             }
