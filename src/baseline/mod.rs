@@ -3,6 +3,7 @@
 //! stitching. The Multi-Path variant samples the policy several times and is a suite source
 //! (`crate::suite`), not a model of its own.
 
+pub mod chamfer;
 pub mod ordering;
 pub mod regressor;
 

@@ -6,23 +6,22 @@
 use std::path::Path;
 use std::time::Instant;
 
-use candle_core::{D, DType, Device, Tensor};
-use candle_nn::{Linear, Module, VarBuilder, VarMap};
 use nalgebra::{Point3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use super::chamfer::chamfer_loss;
 use super::ordering::{Pose, order_segments};
 use crate::dataset::Category;
 use crate::geometry::{Normalization, ScaleSource, TriMesh};
 use crate::policy::data::PolicyPart;
+use crate::policy::denoiser::{Linear, ParamLayout, PointNet, Scope};
 use crate::policy::model::{read_json, write_json};
-use crate::policy::network::PointNetEncoder;
-use crate::policy::tokens::{POSE_DIM, POSES_PER_TOKEN, STROKE_BREAK};
-use crate::policy::candle_vars::FlatVars;
 use crate::policy::optim::AdamW;
-use crate::policy::train::{LossPoint, save_tensors, write_loss_csv};
+use crate::policy::tokens::{POSE_DIM, POSES_PER_TOKEN, STROKE_BREAK};
+use crate::policy::train::{LossPoint, write_loss_csv};
+use crate::policy::weights_file::{read_weights, write_weights};
 use crate::policy::{PolicyError, normalised_cloud};
 use crate::trajectory::Trajectory;
 
@@ -84,42 +83,65 @@ impl RegressorConfig {
     }
 }
 
-/// The network: PointNet → MLP → `segments` × λ poses.
+/// The network: PointNet → Linear → ReLU → Linear → `segments` × λ poses, on the policy's
+/// hand-differentiated layers (`policy::denoiser`), its parameters in one flat buffer.
 pub struct RegressorNet {
-    encoder: PointNetEncoder,
+    encoder: PointNet,
     hidden: Linear,
     out: Linear,
+    layout: ParamLayout,
     config: RegressorConfig,
 }
 
 impl RegressorNet {
-    /// Builds the network's variables in `vb`.
-    pub fn new(config: &RegressorConfig, vb: VarBuilder) -> candle_core::Result<Self> {
-        Ok(Self {
-            encoder: PointNetEncoder::new(&config.pointnet_widths, config.geometry_dim, vb.pp("geometry"))?,
-            hidden: candle_nn::linear(config.geometry_dim, config.hidden, vb.pp("hidden"))?,
-            out: candle_nn::linear(config.hidden, config.segments * config.segment_dim(), vb.pp("out"))?,
+    /// The network of `config`; its tensors are named `geometry.*`, `hidden.*` and `out.*`.
+    pub fn new(config: &RegressorConfig) -> Self {
+        let mut layout = ParamLayout::default();
+        let mut root = Scope::root(&mut layout);
+        let encoder = PointNet::new(&mut root.pp("geometry"), &config.pointnet_widths, config.geometry_dim);
+        let hidden = Linear::new(&mut root.pp("hidden"), config.geometry_dim, config.hidden);
+        let out = Linear::new(&mut root.pp("out"), config.hidden, config.segments * config.segment_dim());
+        Self {
+            encoder,
+            hidden,
+            out,
+            layout,
             config: config.clone(),
-        })
+        }
     }
 
-    /// (B, points, 3) → (B, segments, segment_dim).
-    pub fn forward(&self, points: &Tensor) -> candle_core::Result<Tensor> {
-        let g = self.encoder.forward(points)?;
-        let h = self.hidden.forward(&g)?.relu()?;
-        let b = points.dim(0)?;
-        self.out.forward(&h)?.reshape((b, self.config.segments, self.config.segment_dim()))
+    /// Where every parameter lies.
+    pub fn layout(&self) -> &ParamLayout {
+        &self.layout
     }
-}
 
-/// Symmetric Chamfer loss between sets: mean over `pred` (B, N, D) of the squared distance to
-/// the nearest of `target` (B, M, D), plus the same the other way.
-pub fn chamfer_loss(pred: &Tensor, target: &Tensor) -> candle_core::Result<Tensor> {
-    let pp = pred.sqr()?.sum_keepdim(D::Minus1)?; // (B, N, 1)
-    let tt = target.sqr()?.sum_keepdim(D::Minus1)?.transpose(1, 2)?; // (B, 1, M)
-    let cross = pred.matmul(&target.transpose(1, 2)?.contiguous()?)?; // (B, N, M)
-    let d = (pp.broadcast_add(&tt)? - (cross * 2.0)?)?.relu()?;
-    d.min(D::Minus1)?.mean_all()? + d.min(1)?.mean_all()?
+    /// `parts` clouds [parts, points, 3] → [parts, segments, segment_dim].
+    pub fn forward(&self, params: &[f32], points: &[f32], parts: usize) -> Vec<f32> {
+        let g = self.encoder.encode(params, points, parts);
+        let mut h = self.hidden.forward(params, &g, parts);
+        h.iter_mut().for_each(|v| *v = v.max(0.0));
+        self.out.forward(params, &h, parts)
+    }
+
+    /// The Chamfer loss of the prediction for `parts` clouds against `target` [parts,
+    /// segments, segment_dim], and its gradient with respect to every parameter.
+    pub fn loss_and_gradient(&self, params: &[f32], points: &[f32], parts: usize, target: &[f32]) -> (f32, Vec<f32>) {
+        let (g, cache) = self.encoder.forward(params, points, parts);
+        let z = self.hidden.forward(params, &g, parts);
+        let h: Vec<f32> = z.iter().map(|v| v.max(0.0)).collect();
+        let y = self.out.forward(params, &h, parts);
+        let (loss, dy) = chamfer_loss(&y, target, parts, self.config.segment_dim());
+        let mut grad = vec![0.0; self.layout.len()];
+        let mut dh = self.out.backward(params, &mut grad, &h, &dy, parts, true).expect("input gradient requested");
+        dh.iter_mut().zip(&z).for_each(|(d, &z)| {
+            if z <= 0.0 {
+                *d = 0.0;
+            }
+        });
+        let dg = self.hidden.backward(params, &mut grad, &g, &dh, parts, true).expect("input gradient requested");
+        self.encoder.backward(params, &mut grad, &cache, &dg);
+        (loss, grad)
+    }
 }
 
 /// The demonstration of `part` as segments of λ poses (position, direction), normalised space.
@@ -180,17 +202,12 @@ pub fn train_regressor(
     out: &Path,
     progress: impl Fn(usize, f64),
 ) -> Result<RegressorMeta, PolicyError> {
-    let ctx = PolicyError::candle;
     std::fs::create_dir_all(out).map_err(|e| PolicyError::File {
         path: out.into(),
         message: e.to_string(),
     })?;
-    let device = Device::Cpu;
-    let varmap = VarMap::new();
-    let net = RegressorNet::new(config, VarBuilder::from_varmap(&varmap, DType::F32, &device)).map_err(ctx("building"))?;
-    let vars = FlatVars::new(&varmap);
-    let mut params = vars.layout().initial_values(options.seed);
-    vars.set(&params).map_err(ctx("initialising"))?;
+    let net = RegressorNet::new(config);
+    let mut params = net.layout().initial_values(options.seed);
     let mut adam = AdamW::new(params.len(), options.learning_rate, 0.0);
     let targets: Vec<Vec<Vec<f32>>> = parts.iter().map(|p| target_segments(p, config.poses_per_segment)).collect();
     let mut rng = ChaCha8Rng::seed_from_u64(options.seed.wrapping_add(1));
@@ -208,13 +225,9 @@ pub fn train_regressor(
                 target.extend_from_slice(&targets[i][rng.random_range(0..targets[i].len())]);
             }
         }
-        let points = Tensor::from_vec(points, (b, config.points, 3), &device).map_err(ctx("points"))?;
-        let target = Tensor::from_vec(target, (b, n, dim), &device).map_err(ctx("targets"))?;
-        let loss = net.forward(&points).and_then(|p| chamfer_loss(&p, &target)).map_err(ctx("forward"))?;
-        let grads = loss.backward().map_err(ctx("backward"))?;
-        adam.step(&mut params, &vars.gradient(&grads).map_err(ctx("backward"))?);
-        vars.set(&params).map_err(ctx("optimiser step"))?;
-        let value = f64::from(loss.to_scalar::<f32>().map_err(ctx("loss"))?);
+        let (loss, grad) = net.loss_and_gradient(&params, &points, b, &target);
+        adam.step(&mut params, &grad);
+        let value = f64::from(loss);
         history.push(LossPoint {
             step: step + 1,
             loss: value,
@@ -222,7 +235,7 @@ pub fn train_regressor(
         });
         progress(step + 1, value);
     }
-    save_tensors(&vars.tensors(), &out.join("model.safetensors"))?;
+    write_weights(&net.layout().to_tensors(&params, ""), &out.join("model.safetensors"))?;
     write_loss_csv(&out.join("loss.csv"), &history)?;
     let mean = |s: &[LossPoint]| s.iter().map(|p| p.loss).sum::<f64>() / s.len().max(1) as f64;
     let k = history.len().min(50);
@@ -248,7 +261,7 @@ pub struct Regressor {
     /// What training recorded.
     pub meta: RegressorMeta,
     net: RegressorNet,
-    device: Device,
+    params: Vec<f32>,
 }
 
 impl Regressor {
@@ -257,21 +270,20 @@ impl Regressor {
         let config: RegressorConfig = read_json(&dir.join("config.json"))?;
         let meta: RegressorMeta = read_json(&dir.join("meta.json"))?;
         let weights = dir.join("model.safetensors");
-        let device = Device::Cpu;
-        // SAFETY: the file is mapped read-only and not modified while the regressor lives.
-        let vb = unsafe { VarBuilder::from_mmaped_safetensors(&[&weights], DType::F32, &device) }
-            .map_err(PolicyError::candle(weights.display().to_string()))?;
-        let net = RegressorNet::new(&config, vb).map_err(PolicyError::candle(weights.display().to_string()))?;
-        Ok(Self { config, meta, net, device })
+        let net = RegressorNet::new(&config);
+        let params = net.layout().from_tensors(&read_weights(&weights)?, "").map_err(|e| PolicyError::File {
+            path: weights.clone(),
+            message: format!("{e} (is config.json the one these weights were trained with?)"),
+        })?;
+        Ok(Self { config, meta, net, params })
     }
 
-    /// The predicted segments for normalised `clouds`, normalised space, unit directions.
+    /// The predicted segments for normalised `clouds` (each of `config.points` points),
+    /// normalised space, unit directions.
     pub fn predict(&self, clouds: &[Vec<[f32; 3]>]) -> Result<Vec<Vec<Vec<Pose>>>, PolicyError> {
-        let ctx = PolicyError::candle;
+        assert!(clouds.iter().all(|c| c.len() == self.config.points), "clouds of the configured size");
         let flat: Vec<f32> = clouds.iter().flatten().flatten().copied().collect();
-        let points = Tensor::from_vec(flat, (clouds.len(), self.config.points, 3), &self.device).map_err(ctx("clouds"))?;
-        let out = self.net.forward(&points).map_err(ctx("forward"))?;
-        let values: Vec<f32> = out.flatten_all().and_then(|t| t.to_vec1()).map_err(ctx("output"))?;
+        let values = self.net.forward(&self.params, &flat, clouds.len());
         let lambda = self.config.poses_per_segment;
         Ok(values
             .chunks(self.config.segments * self.config.segment_dim())
@@ -334,42 +346,81 @@ fn in_output_order(segments: &[Vec<Pose>], break_distance: f64) -> (Vec<Pose>, V
 mod tests {
     use super::*;
 
-    #[test]
-    fn chamfer_loss_is_zero_for_the_same_set_in_another_order_and_matches_a_hand_value() {
-        let device = Device::Cpu;
-        let a = Tensor::from_vec(vec![0f32, 0.0, 1.0, 0.0, 0.0, 2.0], (1, 3, 2), &device).unwrap();
-        let shuffled = Tensor::from_vec(vec![0f32, 2.0, 0.0, 0.0, 1.0, 0.0], (1, 3, 2), &device).unwrap();
-        let zero = chamfer_loss(&a, &shuffled).unwrap().to_scalar::<f32>().unwrap();
-        assert!(zero.abs() < 1e-6, "{zero}");
-        // pred {(0,0)}, target {(0,1), (3,0)}: pred→target 1; target→pred (1 + 9) / 2 = 5.
-        let p = Tensor::from_vec(vec![0f32, 0.0], (1, 1, 2), &device).unwrap();
-        let t = Tensor::from_vec(vec![0f32, 1.0, 3.0, 0.0], (1, 2, 2), &device).unwrap();
-        let v = chamfer_loss(&p, &t).unwrap().to_scalar::<f32>().unwrap();
-        assert!((v - 6.0).abs() < 1e-5, "{v}");
+    fn tiny_config() -> RegressorConfig {
+        RegressorConfig {
+            poses_per_segment: 2,
+            segments: 3,
+            points: 16,
+            pointnet_widths: vec![8, 12],
+            geometry_dim: 6,
+            hidden: 10,
+            spacing: 0.05,
+            order: true,
+        }
+    }
+
+    fn random(n: usize, rng: &mut impl Rng) -> Vec<f32> {
+        (0..n).map(|_| rng.random_range(-1.0..1.0)).collect()
     }
 
     #[test]
-    fn chamfer_training_pulls_free_points_onto_a_target_set() {
-        // The loss's gradient flows through the minima: 8 free points fitted to 8 targets.
-        let device = Device::Cpu;
-        let varmap = VarMap::new();
-        let vb = VarBuilder::from_varmap(&varmap, DType::F32, &device);
-        let free = vb.get_with_hints((1, 8, 2), "free", candle_nn::Init::Const(0.0)).unwrap();
-        let vars = FlatVars::new(&varmap);
-        let mut rng = ChaCha8Rng::seed_from_u64(3);
-        let mut params: Vec<f32> = (0..16).map(|_| rng.random_range(-1.0..1.0)).collect();
-        vars.set(&params).unwrap();
-        let target: Vec<f32> = (0..8).flat_map(|i| [(i as f32 / 7.0) * 2.0 - 1.0, 0.5]).collect();
-        let target = Tensor::from_vec(target, (1, 8, 2), &device).unwrap();
-        let mut adam = AdamW::new(16, 0.05, 0.0);
-        let first = chamfer_loss(&free, &target).unwrap().to_scalar::<f32>().unwrap();
-        for _ in 0..300 {
-            let loss = chamfer_loss(&free, &target).unwrap();
-            adam.step(&mut params, &vars.gradient(&loss.backward().unwrap()).unwrap());
-            vars.set(&params).unwrap();
+    fn the_gradient_matches_finite_differences_through_the_whole_network() {
+        let config = tiny_config();
+        let net = RegressorNet::new(&config);
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let params: Vec<f32> = net.layout().initial_values(1).iter().map(|v| v + rng.random_range(-0.1..0.1)).collect();
+        let parts = 2;
+        let points = random(parts * config.points * 3, &mut rng);
+        let target = random(parts * config.segments * config.segment_dim(), &mut rng);
+        let (_, grad) = net.loss_and_gradient(&params, &points, parts, &target);
+        let loss = |p: &[f32]| f64::from(net.loss_and_gradient(p, &points, parts, &target).0);
+        let h = 1e-3;
+        let (mut checked, mut worst) = (0, 0.0f64);
+        for k in (0..params.len()).step_by(7) {
+            let (mut up, mut down) = (params.clone(), params.clone());
+            up[k] += h;
+            down[k] -= h;
+            let numeric = (loss(&up) - loss(&down)) / (2.0 * f64::from(h));
+            let error = (numeric - f64::from(grad[k])).abs() / (1.0 + numeric.abs());
+            worst = worst.max(error);
+            checked += 1;
         }
-        let last = chamfer_loss(&free, &target).unwrap().to_scalar::<f32>().unwrap();
-        assert!(last < 0.05 * first, "{first} → {last}");
+        // f32 central differences at h = 1e-3 resolve a gradient to about 1e-3 of the loss's scale;
+        // a max or a ReLU switching within the step shows as one outlier, not as a pattern.
+        assert!(checked > 50 && worst < 2e-2, "{checked} parameters checked, worst relative error {worst}");
+    }
+
+    #[test]
+    fn the_shipped_paintnet_weights_predict_what_candle_predicted() {
+        use candle_core::{DType, Device, Module, Tensor};
+        use candle_nn::VarBuilder;
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/paintnet");
+        let regressor = Regressor::load(&dir).unwrap();
+        let config = &regressor.config;
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        let clouds: Vec<Vec<[f32; 3]>> = (0..2)
+            .map(|_| (0..config.points).map(|_| [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)]).collect())
+            .collect();
+        let flat: Vec<f32> = clouds.iter().flatten().flatten().copied().collect();
+        let ours = regressor.net.forward(&regressor.params, &flat, 2);
+        // The candle network the baselines were trained with, on the same file.
+        let device = Device::Cpu;
+        let vb = unsafe { VarBuilder::from_mmaped_safetensors(&[dir.join("model.safetensors")], DType::F32, &device) }.unwrap();
+        let encoder = crate::policy::network::PointNetEncoder::new(&config.pointnet_widths, config.geometry_dim, vb.pp("geometry")).unwrap();
+        let hidden = candle_nn::linear(config.geometry_dim, config.hidden, vb.pp("hidden")).unwrap();
+        let out = candle_nn::linear(config.hidden, config.segments * config.segment_dim(), vb.pp("out")).unwrap();
+        let points = Tensor::from_vec(flat, (2, config.points, 3), &device).unwrap();
+        let theirs: Vec<f32> = out
+            .forward(&hidden.forward(&encoder.forward(&points).unwrap()).unwrap().relu().unwrap())
+            .unwrap()
+            .flatten_all()
+            .unwrap()
+            .to_vec1()
+            .unwrap();
+        assert_eq!(ours.len(), theirs.len());
+        let worst = ours.iter().zip(&theirs).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+        // Different summation orders of the same f32 products: a few ulps of values of order 1.
+        assert!(worst < 1e-4, "largest difference {worst}");
     }
 
     #[test]

@@ -5,3 +5,4 @@ pub mod coverage;
 pub mod eval;
 pub mod execute;
 pub mod policy;
+mod policy_candle;

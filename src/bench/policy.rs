@@ -12,8 +12,6 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;
 
-use candle_core::{DType, Device, Tensor};
-use candle_nn::VarBuilder;
 use serde::{Deserialize, Serialize};
 
 use crate::dataset::Category;
@@ -21,10 +19,12 @@ use crate::dataset::generate::{GenerateOptions, generate_part};
 use crate::geometry::{Normalization, ScaleSource};
 use crate::policy::data::PolicyPart;
 use crate::policy::denoiser::{MatmulKernel, PhaseTimes};
-use crate::policy::network;
 use crate::policy::tokens::{TOKEN_DIM, path_tokens};
 use crate::policy::train::{NoisedBatch, Trainer};
+use crate::policy::weights_file::{NamedTensor, NamedTensors, write_weights};
 use crate::policy::{PlanOptions, Policy, PolicyError, TrainOptions, plan_meshes};
+
+use super::policy_candle::CandleReference;
 
 /// What to measure.
 #[derive(Debug, Clone)]
@@ -45,7 +45,8 @@ pub struct PolicyBenchOptions {
     pub batched_calls: usize,
     /// A Python with torch and safetensors (`tools/torch-reference/setup.sh`); none skips PyTorch.
     pub torch_python: Option<PathBuf>,
-    /// Also time candle's autograd (slow: about a second per training step).
+    /// Also time candle's autograd (slow: about a second per training step). Needs a build
+    /// with the `candle-reference` feature; without it the candle column stays empty.
     pub candle: bool,
     /// Also time whole-path planning per category.
     pub planning: bool,
@@ -64,7 +65,7 @@ impl Default for PolicyBenchOptions {
             batched: 32,
             batched_calls: 40,
             torch_python: None,
-            candle: true,
+            candle: cfg!(feature = "candle-reference"),
             planning: true,
             scratch: std::env::temp_dir().join(format!("covsim-bench-policy-{}", std::process::id())),
         }
@@ -224,7 +225,7 @@ fn bench_parts(policy: &Policy) -> Vec<(Category, crate::dataset::generate::Gene
         .collect()
 }
 
-fn ms_since(started: Instant, n: usize) -> f64 {
+pub(super) fn ms_since(started: Instant, n: usize) -> f64 {
     started.elapsed().as_secs_f64() * 1e3 / n.max(1) as f64
 }
 
@@ -244,73 +245,8 @@ fn time_covsim_calls(policy: &Policy, n: usize, calls: usize) -> f64 {
     ms_since(started, calls)
 }
 
-/// The candle network on the model's weights.
-fn candle_network(policy: &Policy) -> Result<network::Denoiser, PolicyError> {
-    let ctx = PolicyError::candle("policy benchmark: candle network");
-    let layout = policy.denoiser.network().layout();
-    let tensors = layout.to_tensors(policy.denoiser.params(), "").map_err(ctx)?;
-    let vars = candle_nn::VarMap::new();
-    {
-        let mut data = vars.data().lock().expect("the var map is not poisoned");
-        for (name, t) in tensors {
-            data.insert(name, candle_core::Var::from_tensor(&t).map_err(PolicyError::candle("candle network"))?);
-        }
-    }
-    network::Denoiser::new(&policy.config, VarBuilder::from_varmap(&vars, DType::F32, &Device::Cpu))
-        .map_err(PolicyError::candle("candle network"))
-}
-
-/// candle: forward, loss and backward of `batch` (no optimiser), ms per step.
-fn time_candle_steps(net: &network::Denoiser, policy: &Policy, batch: &NoisedBatch, steps: usize) -> Result<f64, PolicyError> {
-    let ctx = |what: &'static str| PolicyError::candle(format!("candle reference: {what}"));
-    let dev = Device::Cpu;
-    let (chunks, h, n) = (batch.steps.len(), policy.config.chunk_tokens, policy.config.points);
-    let started = Instant::now();
-    for _ in 0..steps {
-        let points = Tensor::from_slice(&batch.points, (batch.parts, n, 3), &dev).map_err(ctx("points"))?;
-        let index = Tensor::from_slice(&batch.part_of_chunk, chunks, &dev).map_err(ctx("index"))?;
-        let g = net.encode_geometry(&points).and_then(|g| g.index_select(&index, 0)).map_err(ctx("geometry"))?;
-        let x = Tensor::from_slice(&batch.noisy, (chunks, TOKEN_DIM, h), &dev).map_err(ctx("x"))?;
-        let t = Tensor::from_slice(&batch.steps, chunks, &dev).map_err(ctx("t"))?;
-        let hist = Tensor::from_slice(&batch.history, (chunks, TOKEN_DIM), &dev).map_err(ctx("history"))?;
-        let target = Tensor::from_slice(&batch.clean, (chunks, TOKEN_DIM, h), &dev).map_err(ctx("target"))?;
-        let local = local_tensor(&batch.local, chunks, policy.config.local_points).map_err(ctx("local"))?;
-        let loss = net
-            .forward(&x, &t, &g, &hist, local.as_ref())
-            .and_then(|o| (o - target)?.sqr()?.mean_all())
-            .map_err(ctx("forward"))?;
-        std::hint::black_box(loss.backward().map_err(ctx("backward"))?);
-    }
-    Ok(ms_since(started, steps))
-}
-
-/// candle: one denoiser call at batch `n`, ms.
-fn time_candle_calls(net: &network::Denoiser, policy: &Policy, n: usize, calls: usize) -> Result<f64, PolicyError> {
-    let ctx = PolicyError::candle("candle reference call");
-    let dev = Device::Cpu;
-    let h = policy.config.chunk_tokens;
-    let x = Tensor::randn(0f32, 1.0, (n, TOKEN_DIM, h), &dev).map_err(ctx)?;
-    let t = Tensor::full(50f32, n, &dev).map_err(PolicyError::candle("steps"))?;
-    let g = Tensor::zeros((n, policy.config.geometry_dim), DType::F32, &dev).map_err(PolicyError::candle("geometry"))?;
-    let hist = Tensor::zeros((n, TOKEN_DIM), DType::F32, &dev).map_err(PolicyError::candle("history"))?;
-    let local = local_tensor(&vec![0.0; n * 3 * policy.config.local_points], n, policy.config.local_points)
-        .map_err(PolicyError::candle("local"))?;
-    net.forward(&x, &t, &g, &hist, local.as_ref()).map_err(PolicyError::candle("warm-up"))?;
-    let started = Instant::now();
-    for _ in 0..calls {
-        std::hint::black_box(net.forward(&x, &t, &g, &hist, local.as_ref()).map_err(PolicyError::candle("call"))?);
-    }
-    Ok(ms_since(started, calls))
-}
-
-/// Local patches (rows, points, 3) as a tensor; none without local geometry.
-fn local_tensor(local: &[f32], rows: usize, points: usize) -> candle_core::Result<Option<Tensor>> {
-    (points > 0).then(|| Tensor::from_slice(local, (rows, points, 3), &Device::Cpu)).transpose()
-}
-
 /// Writes the shared batch, with covsim's output on it, for the PyTorch replica.
 fn write_batch_file(policy: &Policy, batch: &NoisedBatch, path: &Path) -> Result<f64, PolicyError> {
-    let ctx = |what: &'static str| PolicyError::candle(format!("policy benchmark batch: {what}"));
     let (chunks, h, n, gd) = (batch.steps.len(), policy.config.chunk_tokens, policy.config.points, policy.config.geometry_dim);
     let parts_geometry = policy.denoiser.encode_geometry(&batch.points, batch.parts);
     let geometry: Vec<f32> = batch
@@ -321,20 +257,21 @@ fn write_batch_file(policy: &Policy, batch: &NoisedBatch, path: &Path) -> Result
     let output = policy.denoiser.forward(&batch.noisy, &batch.steps, &geometry, &batch.history, &batch.local);
     let target = batch.as_training(policy.config.prediction).target;
     let loss = output.iter().zip(target).map(|(o, t)| f64::from(o - t).powi(2)).sum::<f64>() / output.len() as f64;
-    let dev = Device::Cpu;
-    let chunk = (chunks, TOKEN_DIM, h);
-    let index: Vec<i64> = batch.part_of_chunk.iter().map(|&p| i64::from(p)).collect();
-    let map = std::collections::HashMap::from([
-        ("points".to_string(), Tensor::from_slice(&batch.points, (batch.parts, n, 3), &dev).map_err(ctx("points"))?),
-        ("part_of_chunk".to_string(), Tensor::from_vec(index, chunks, &dev).map_err(ctx("index"))?),
-        ("history".to_string(), Tensor::from_slice(&batch.history, (chunks, TOKEN_DIM), &dev).map_err(ctx("history"))?),
-        ("noisy".to_string(), Tensor::from_slice(&batch.noisy, chunk, &dev).map_err(ctx("noisy"))?),
-        ("clean".to_string(), Tensor::from_slice(&batch.clean, chunk, &dev).map_err(ctx("clean"))?),
-        ("noise".to_string(), Tensor::from_slice(&batch.noise, chunk, &dev).map_err(ctx("noise"))?),
-        ("steps".to_string(), Tensor::from_slice(&batch.steps, chunks, &dev).map_err(ctx("steps"))?),
-        ("covsim_output".to_string(), Tensor::from_slice(&output, chunk, &dev).map_err(ctx("output"))?),
+    let chunk = vec![chunks, TOKEN_DIM, h];
+    // Indices as f32 (exact below 2^24); the replica reads them with `.long()`.
+    let index: Vec<f32> = batch.part_of_chunk.iter().map(|&p| p as f32).collect();
+    let tensor = |shape: Vec<usize>, values: &[f32]| NamedTensor::new(shape, values.to_vec());
+    let map = NamedTensors::from([
+        ("points".to_string(), tensor(vec![batch.parts, n, 3], &batch.points)),
+        ("part_of_chunk".to_string(), tensor(vec![chunks], &index)),
+        ("history".to_string(), tensor(vec![chunks, TOKEN_DIM], &batch.history)),
+        ("noisy".to_string(), tensor(chunk.clone(), &batch.noisy)),
+        ("clean".to_string(), tensor(chunk.clone(), &batch.clean)),
+        ("noise".to_string(), tensor(chunk.clone(), &batch.noise)),
+        ("steps".to_string(), tensor(vec![chunks], &batch.steps)),
+        ("covsim_output".to_string(), tensor(chunk, &output)),
     ]);
-    crate::policy::train::save_tensors(&map, path)?;
+    write_weights(&map, path)?;
     Ok(loss)
 }
 
@@ -394,7 +331,7 @@ pub fn run(options: &PolicyBenchOptions, progress: impl Fn(&str) + Sync) -> Resu
     })?;
     let batch_file = options.scratch.join("batch.safetensors");
     let covsim_loss = write_batch_file(&policy, &shared, &batch_file)?;
-    let reference = if options.candle { Some(candle_network(&policy)?) } else { None };
+    let reference = if options.candle { CandleReference::new(&policy)? } else { None };
     let names = ["training step (batch 16 × 8)", "denoiser call, batch 1", "denoiser call, batched"];
     let mut times: Vec<[Vec<f64>; 3]> = vec![Default::default(); options.threads.len() * names.len()];
     let mut last_torch = None;
@@ -416,9 +353,9 @@ pub fn run(options: &PolicyBenchOptions, progress: impl Fn(&str) + Sync) -> Resu
                 times[ti * 3 + 2][0].push(time_covsim_calls(&policy, options.batched, options.batched_calls));
                 if let Some(net) = &reference {
                     progress(&format!("round {}/{}, {threads} thread(s): candle", round + 1, options.rounds));
-                    times[ti * 3][1].push(time_candle_steps(net, &policy, &shared, 2)?);
-                    times[ti * 3 + 1][1].push(time_candle_calls(net, &policy, 1, options.calls / 4)?);
-                    times[ti * 3 + 2][1].push(time_candle_calls(net, &policy, options.batched, options.batched_calls / 4)?);
+                    times[ti * 3][1].push(net.time_steps(&policy, &shared, 2)?);
+                    times[ti * 3 + 1][1].push(net.time_calls(&policy, 1, options.calls / 4)?);
+                    times[ti * 3 + 2][1].push(net.time_calls(&policy, options.batched, options.batched_calls / 4)?);
                 }
                 Ok(())
             })?;

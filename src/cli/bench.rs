@@ -42,6 +42,8 @@ pub struct PolicyArgs {
     #[arg(long)]
     torch: Option<std::path::PathBuf>,
     /// Skip candle's autograd (the engine covsim used before; about 1 s per training step).
+    /// It is timed only in a build with the `candle-reference` feature
+    /// (`cargo run --release --features candle-reference -- bench policy`).
     #[arg(long)]
     no_candle: bool,
     /// Skip whole-path planning per category.
@@ -119,10 +121,13 @@ pub fn run(cmd: &BenchCommand) -> anyhow::Result<()> {
                 batched: a.batch,
                 batched_calls: (a.calls / 5).max(1),
                 torch_python: a.torch.clone(),
-                candle: !a.no_candle,
+                candle: !a.no_candle && cfg!(feature = "candle-reference"),
                 planning: !a.no_planning,
                 ..Default::default()
             };
+            if !a.no_candle && !options.candle {
+                eprintln!("no candle column: this build lacks the `candle-reference` feature (cargo run --release --features candle-reference -- bench policy)");
+            }
             eprintln!("policy benchmark with {} ...", a.model.display());
             let r = covsim::bench::policy::run(&options, |what| eprintln!("  {what}"))?;
             let table = covsim::bench::policy::markdown(&r);

@@ -1,14 +1,15 @@
 //! The 3D-CovDiffusion policy: tokens of ordered poses, a geometry- and history-conditioned
 //! denoiser (differentiated by hand, `denoiser/`; its candle definition in `network.rs` is the
-//! reference it is tested against), DDPM training with EMA, and chunked DDIM planning.
+//! reference it is tested against, built for tests and with the `candle-reference` feature),
+//! DDPM training with EMA, and chunked DDIM planning.
 
-pub mod candle_vars;
 pub mod config;
 pub mod data;
 pub mod denoiser;
 pub mod guided;
 pub mod local_geometry;
 pub mod model;
+#[cfg(any(test, feature = "candle-reference"))]
 pub mod network;
 pub mod optim;
 pub mod planner;
@@ -18,6 +19,7 @@ pub mod schedule;
 pub mod tokens;
 pub mod train;
 pub mod validation;
+pub mod weights_file;
 
 pub use config::PolicyConfig;
 pub use model::{Policy, PolicyError, PolicyMeta};

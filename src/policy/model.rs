@@ -9,6 +9,7 @@ use super::config::PolicyConfig;
 use super::denoiser::{Denoiser, Network};
 use super::schedule::NoiseSchedule;
 use super::tokens::{TOKEN_DIM, TokenNormalizer};
+use super::weights_file::read_weights;
 
 /// What training recorded about the model.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -34,7 +35,8 @@ pub enum PolicyError {
         /// What went wrong.
         message: String,
     },
-    /// candle failed.
+    /// candle failed (`covsim bench policy`'s candle column).
+    #[cfg(feature = "candle-reference")]
     #[error("{context}: {source}")]
     Candle {
         /// What was being done.
@@ -44,6 +46,7 @@ pub enum PolicyError {
     },
 }
 
+#[cfg(feature = "candle-reference")]
 impl PolicyError {
     pub(crate) fn candle(context: impl Into<String>) -> impl FnOnce(candle_core::Error) -> Self {
         let context = context.into();
@@ -115,8 +118,7 @@ impl Policy {
         };
         config.validate().map_err(invalid)?;
         let network = Network::new(&config);
-        let tensors = candle_core::safetensors::load(&weights, &candle_core::Device::Cpu)
-            .map_err(PolicyError::candle(weights.display().to_string()))?;
+        let tensors = read_weights(&weights)?;
         let params = network.layout().from_tensors(&tensors, "").map_err(|e| PolicyError::File {
             path: weights.clone(),
             message: format!("{e} (is config.json the one these weights were trained with?)"),

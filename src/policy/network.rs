@@ -6,11 +6,26 @@
 //! output (B, 28, H). Upsampling is nearest ×2 followed by a convolution (candle 0.11 has no
 //! backward pass for ConvTranspose1d).
 
-use candle_core::{D, DType, Module, Result, Tensor};
-use candle_nn::{GroupNorm, Linear, VarBuilder};
+use candle_core::{D, DType, Device, Module, Result, Tensor, Var};
+use candle_nn::{GroupNorm, Linear, VarBuilder, VarMap};
 
 use super::config::PolicyConfig;
 use super::tokens::TOKEN_DIM;
+use super::weights_file::NamedTensors;
+
+/// candle variables holding `tensors` (named as in the file), for a `VarBuilder` to build a
+/// network on and for candle's autograd to differentiate.
+pub fn var_map(tensors: &NamedTensors) -> Result<VarMap> {
+    let varmap = VarMap::new();
+    {
+        let mut data = varmap.data().lock().expect("a new var map is not poisoned");
+        for (name, t) in tensors {
+            let tensor = Tensor::from_slice(&t.values, t.shape.as_slice(), &Device::Cpu)?;
+            data.insert(name.clone(), Var::from_tensor(&tensor)?);
+        }
+    }
+    Ok(varmap)
+}
 
 /// A 1-D convolution written as shifted slices and one matrix product ("im2col"), so that its
 /// backward pass is built from primitive operations (candle's conv1d backward diverged on a

@@ -32,8 +32,9 @@ pub use params::{ParamEntry, ParamError, ParamLayout};
 use condition::{HistoryMlp, StepEmbedding};
 use rayon::prelude::*;
 use std::time::Instant;
-use params::Scope;
-use pointnet::PointNet;
+pub(crate) use layers::Linear;
+pub(crate) use params::Scope;
+pub(crate) use pointnet::PointNet;
 use unet::Unet;
 
 use super::config::PolicyConfig;
@@ -54,7 +55,7 @@ pub struct Network {
     time_multiple: usize,
 }
 
-/// One training batch, in candle's shapes (see the module documentation).
+/// One training batch, in the shapes of the module documentation.
 pub struct TrainingBatch<'a> {
     /// Point clouds [parts, points, 3].
     pub points: &'a [f32],

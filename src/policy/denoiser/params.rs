@@ -3,11 +3,10 @@
 //! safetensors files of models and checkpoints keep their names and shapes, and the optimiser,
 //! the EMA and the gradient are single loops over one buffer.
 
-use std::collections::HashMap;
-
-use candle_core::{Device, Tensor};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+
+use crate::policy::weights_file::{NamedTensor, NamedTensors};
 
 /// Where one tensor lies in the flat buffer.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -108,14 +107,6 @@ pub enum ParamError {
         /// What the config implies.
         expected: Vec<usize>,
     },
-    /// Not readable as f32 values.
-    #[error("tensor {name}: {message}")]
-    Values {
-        /// The tensor.
-        name: String,
-        /// candle's message.
-        message: String,
-    },
 }
 
 impl ParamLayout {
@@ -134,43 +125,31 @@ impl ParamLayout {
         &self.entries
     }
 
-    /// The values of `buffer` as named candle tensors under `prefix` (for safetensors files).
-    pub fn to_tensors(&self, buffer: &[f32], prefix: &str) -> candle_core::Result<HashMap<String, Tensor>> {
+    /// The values of `buffer` as named tensors under `prefix` (for safetensors files).
+    pub fn to_tensors(&self, buffer: &[f32], prefix: &str) -> NamedTensors {
         self.entries
             .iter()
-            .map(|e| {
-                let t = Tensor::from_slice(e.slot.of(buffer), e.shape.as_slice(), &Device::Cpu)?;
-                Ok((format!("{prefix}{}", e.name), t))
-            })
+            .map(|e| (format!("{prefix}{}", e.name), NamedTensor::new(e.shape.clone(), e.slot.of(buffer).to_vec())))
             .collect()
     }
 
     /// A flat buffer filled from the tensors named `prefix` + name in `tensors`.
-    pub fn from_tensors(&self, tensors: &HashMap<String, Tensor>, prefix: &str) -> Result<Vec<f32>, ParamError> {
+    pub fn from_tensors(&self, tensors: &NamedTensors, prefix: &str) -> Result<Vec<f32>, ParamError> {
         // Every name and shape first: the buffer is allocated only for a layout the file holds.
         for e in &self.entries {
             let name = format!("{prefix}{}", e.name);
             let t = tensors.get(&name).ok_or_else(|| ParamError::Missing { name: name.clone() })?;
-            if t.dims() != e.shape.as_slice() {
+            if t.shape != e.shape {
                 return Err(ParamError::Shape {
                     name,
-                    found: t.dims().to_vec(),
+                    found: t.shape.clone(),
                     expected: e.shape.clone(),
                 });
             }
         }
         let mut buffer = vec![0.0; self.len];
         for e in &self.entries {
-            let name = format!("{prefix}{}", e.name);
-            let t = &tensors[&name];
-            let values = t
-                .to_dtype(candle_core::DType::F32)
-                .and_then(|t| t.flatten_all()?.to_vec1::<f32>())
-                .map_err(|err| ParamError::Values {
-                    name: name.clone(),
-                    message: err.to_string(),
-                })?;
-            e.slot.of_mut(&mut buffer).copy_from_slice(&values);
+            e.slot.of_mut(&mut buffer).copy_from_slice(&tensors[&format!("{prefix}{}", e.name)].values);
         }
         Ok(buffer)
     }
@@ -198,7 +177,7 @@ impl ParamLayout {
 
 impl ParamLayout {
     /// A layout of the given tensors, in that order (for networks declared elsewhere, such as
-    /// the candle baselines).
+    /// the baselines).
     pub fn from_shapes(shapes: impl IntoIterator<Item = (String, Vec<usize>)>) -> Self {
         let mut layout = Self::default();
         for (name, shape) in shapes {

@@ -1,7 +1,7 @@
 //! The hand-written network against the candle definition (`policy::network`) and candle's
 //! autograd, on the same weights and batch: output, loss and every parameter's gradient.
 
-use candle_core::{DType, Device, Tensor, Var};
+use candle_core::{DType, Device, Tensor};
 use candle_nn::{VarBuilder, VarMap};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -36,14 +36,7 @@ fn random(n: usize, rng: &mut impl Rng) -> Vec<f32> {
 
 /// The candle network on the same weights.
 fn candle_net(config: &PolicyConfig, layout: &ParamLayout, params: &[f32]) -> (network::Denoiser, VarMap) {
-    let varmap = VarMap::new();
-    let tensors = layout.to_tensors(params, "").unwrap();
-    {
-        let mut data = varmap.data().lock().unwrap();
-        for (name, t) in tensors {
-            data.insert(name, Var::from_tensor(&t).unwrap());
-        }
-    }
+    let varmap = network::var_map(&layout.to_tensors(params, "")).unwrap();
     let net = network::Denoiser::new(config, VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu)).unwrap();
     assert_eq!(varmap.all_vars().len(), layout.entries().len(), "both networks have the same tensors");
     (net, varmap)
@@ -160,7 +153,7 @@ fn the_shipped_shapes_match_candle() {
 fn tensors_round_trip_through_names() {
     let net = Network::new(&tiny_config(true));
     let params = net.layout().initial_values(5);
-    let tensors = net.layout().to_tensors(&params, "model.").unwrap();
+    let tensors = net.layout().to_tensors(&params, "model.");
     assert_eq!(net.layout().from_tensors(&tensors, "model.").unwrap(), params);
     let mut missing = tensors.clone();
     missing.remove("model.unet.out.bias");

@@ -5,11 +5,9 @@
 //! resumed from a checkpoint takes the same steps as one that was never interrupted. A
 //! checkpoint holds the weights, the EMA weights and AdamW's moments.
 
-use std::collections::HashMap;
 use std::path::Path;
 use std::time::Instant;
 
-use candle_core::Tensor;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -21,6 +19,7 @@ use super::denoiser::{Gradients, Network, PhaseTimes, TrainingBatch};
 use super::optim::{AdamW, ema_update};
 use super::schedule::{NoiseSchedule, Prediction, normal};
 use super::tokens::{TOKEN_DIM, TokenNormalizer};
+use super::weights_file::{read_weights, write_weights};
 
 /// Optimisation settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -107,7 +106,7 @@ pub struct TrainReport {
     pub steps_per_s: f64,
 }
 
-/// One drawn batch with its diffusion steps and noise, in candle's shapes.
+/// One drawn batch with its diffusion steps and noise, in the denoiser's shapes.
 #[derive(Debug, Clone, PartialEq)]
 pub struct NoisedBatch {
     /// Point clouds (parts, points, 3).
@@ -273,15 +272,6 @@ impl<'a> Trainer<'a> {
     }
 }
 
-pub(crate) fn save_tensors(map: &HashMap<String, Tensor>, path: &Path) -> Result<(), PolicyError> {
-    let tmp = path.with_extension("safetensors.partial");
-    candle_core::safetensors::save(map, &tmp).map_err(PolicyError::candle(tmp.display().to_string()))?;
-    std::fs::rename(&tmp, path).map_err(|e| PolicyError::File {
-        path: path.into(),
-        message: e.to_string(),
-    })
-}
-
 pub(crate) fn write_loss_csv(path: &Path, history: &[LossPoint]) -> Result<(), PolicyError> {
     crate::atomic_write::write_atomically(path, |w| {
         writeln!(w, "step,loss,wall_s")?;
@@ -385,8 +375,7 @@ pub fn train_with_checkpoints(
                 ),
             });
         }
-        let saved = candle_core::safetensors::load(&checkpoint, &candle_core::Device::Cpu)
-            .map_err(PolicyError::candle(checkpoint.display().to_string()))?;
+        let saved = read_weights(&checkpoint)?;
         let restore = |prefix: &str| {
             layout.from_tensors(&saved, prefix).map_err(|e| PolicyError::File {
                 path: checkpoint.clone(),
@@ -409,18 +398,14 @@ pub fn train_with_checkpoints(
     categories.sort();
     categories.dedup();
     let started = Instant::now();
-    let tensors = |values: &[f32], prefix: &str| {
-        layout
-            .to_tensors(values, prefix)
-            .map_err(PolicyError::candle(format!("saving {}", out.display())))
-    };
+    let tensors = |values: &[f32], prefix: &str| layout.to_tensors(values, prefix);
     let save = |step: usize, params: &[f32], adam: &AdamW, ema: &[f32], history: &[LossPoint], wall_s: f64| -> Result<(), PolicyError> {
-        let mut map = tensors(params, "model.")?;
-        map.extend(tensors(ema, "ema.")?);
-        map.extend(tensors(&adam.m, "adam_m.")?);
-        map.extend(tensors(&adam.v, "adam_v.")?);
-        save_tensors(&map, &checkpoint)?;
-        save_tensors(&tensors(ema, "")?, &out.join("model.safetensors"))?;
+        let mut map = tensors(params, "model.");
+        map.extend(tensors(ema, "ema."));
+        map.extend(tensors(&adam.m, "adam_m."));
+        map.extend(tensors(&adam.v, "adam_v."));
+        write_weights(&map, &checkpoint)?;
+        write_weights(&tensors(ema, ""), &out.join("model.safetensors"))?;
         write_json(&out.join("config.json"), config)?;
         write_json(&out.join("normalizer.json"), &normalizer)?;
         write_json(
