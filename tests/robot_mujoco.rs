@@ -65,8 +65,9 @@ fn fk_of_the_arm_on_its_rail_agrees_with_mujoco() {
 
 /// A URDF as a ROS description package has it, which MuJoCo cannot read as it is: no `<mujoco>`
 /// tag (MuJoCo would fuse the fixed tool link away), a world root link, a `package://` OBJ
-/// collision mesh and a COLLADA visual. covsim checks the mesh link, and MuJoCo's reading of
-/// covsim's in-memory copy has covsim's kinematics; the user's file is not touched.
+/// collision mesh, a COLLADA collision mesh in millimetres and a COLLADA visual. covsim checks
+/// both mesh links, and MuJoCo's reading of covsim's in-memory copy (the COLLADA mesh as an OBJ
+/// copy) has covsim's kinematics; the user's file is not touched.
 #[test]
 fn a_ros_layout_urdf_loads_untouched_and_its_fk_agrees_with_mujoco() {
     let dir = tempfile::tempdir().unwrap();
@@ -80,6 +81,16 @@ fn a_ros_layout_urdf_loads_untouched_and_its_fk_agrees_with_mujoco() {
     }
     std::fs::write(pkg.join("meshes/elbow.obj"), obj).unwrap();
     std::fs::write(pkg.join("meshes/upper_arm.dae"), "<COLLADA/>").unwrap();
+    // The same cube as COLLADA triangles, 1000 mm of edge in a millimetre file.
+    let corners: Vec<String> = (0..8).map(|i| format!("{} {} {}", (i & 1) * 1000, ((i >> 1) & 1) * 1000, ((i >> 2) & 1) * 1000)).collect();
+    let triangles = "0 2 1 1 2 3 4 5 6 5 7 6 0 1 4 1 5 4 2 6 3 3 6 7 0 4 2 2 4 6 1 3 5 3 7 5";
+    let dae = format!(
+        r##"<COLLADA><asset><unit meter="0.001"/></asset><library_geometries><geometry id="g"><mesh>
+<source id="p"><float_array count="24">{}</float_array></source><vertices id="v"><input semantic="POSITION" source="#p"/></vertices>
+<triangles count="12"><input semantic="VERTEX" source="#v" offset="0"/><p>{triangles}</p></triangles></mesh></geometry></library_geometries></COLLADA>"##,
+        corners.join(" ")
+    );
+    std::fs::write(pkg.join("meshes/upper_arm_collision.dae"), dae).unwrap();
     let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("robots/irb6700_205_280.urdf")).unwrap();
     let tag = text.find("  <mujoco>").unwrap();
     let end = text.find("</mujoco>").unwrap() + "</mujoco>".len();
@@ -87,6 +98,11 @@ fn a_ros_layout_urdf_loads_untouched_and_its_fk_agrees_with_mujoco() {
         .replacen(
             r#"<collision><origin xyz="0.15 0 0.1"/><geometry><box size="0.5 0.35 0.4"/></geometry></collision>"#,
             r#"<collision><origin xyz="-0.1 -0.175 -0.1"/><geometry><mesh filename="package://arm_description/meshes/elbow.obj" scale="0.5 0.35 0.4"/></geometry></collision>"#,
+            1,
+        )
+        .replacen(
+            r#"<collision><origin xyz="0 0 0.64"/><geometry><box size="0.25 0.3 1.5"/></geometry></collision>"#,
+            r#"<collision><origin xyz="-0.125 -0.15 -0.11"/><geometry><mesh filename="package://arm_description/meshes/upper_arm_collision.dae" scale="0.25 0.3 1.5"/></geometry></collision>"#,
             1,
         )
         .replacen(
@@ -104,7 +120,17 @@ fn a_ros_layout_urdf_loads_untouched_and_its_fk_agrees_with_mujoco() {
     std::fs::write(&urdf, &stock).unwrap();
     let arm = RobotModel::from_urdf(&urdf, "nozzle").unwrap();
     assert_eq!(arm.root_link, "world");
-    assert!(arm.checked_links().contains(&"link_3".to_string()) && arm.unchecked_links.is_empty(), "{:?}", arm.unchecked_links);
+    let checked = arm.checked_links();
+    assert!(checked.contains(&"link_2".to_string()) && checked.contains(&"link_3".to_string()) && arm.unchecked_links.is_empty(), "{checked:?} {:?}", arm.unchecked_links);
+    // The COLLADA hull is the box it replaced: 0.25 × 0.3 × 1.5 m about (0, 0, 0.64) in link_2.
+    let hull = arm.shapes.iter().find(|s| s.link == "link_2").expect("link_2 has a shape");
+    let covsim::robot::ShapeKind::ConvexHull { vertices, .. } = &hull.kind else { panic!("link_2's mesh became {:?}", hull.kind) };
+    assert_eq!(vertices.len(), 8);
+    for v in vertices.iter() {
+        let p = hull.offset * v;
+        let off = [(p.x.abs() - 0.125).abs(), (p.y.abs() - 0.15).abs(), ((p.z - 0.64).abs() - 0.75).abs()];
+        assert!(off.iter().all(|d| *d < 1e-6), "corner {p}");
+    }
     fk_of_urdf_agrees_with_mujoco(&urdf);
     assert_eq!(std::fs::read_to_string(&urdf).unwrap(), stock, "the user's file is not edited");
 }

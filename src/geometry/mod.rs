@@ -13,7 +13,7 @@ pub mod sampling;
 
 pub use bvh::{MeshBvh, to_parry_pose};
 pub use mesh::{DegenerateFaces, MeshError, TriMesh, point_bounds};
-pub use mesh_io::{MeshFileError, MeshReadOptions, read_mesh, save_obj};
+pub use mesh_io::{ColladaMesh, MeshFileError, MeshReadOptions, read_collada, read_mesh, save_obj};
 pub use normalization::{Normalization, ScaleSource};
 pub use point_grid::PointGrid;
 pub use refine::{refine_to_max_edge, refined_faces_bound};

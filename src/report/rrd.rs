@@ -6,7 +6,10 @@
 //! film as it builds up), `final_film` (the finished film, static, so it is there at every
 //! time), `planned`, `executed`, `reference`; `world/program/<segment>` the robot program's
 //! nozzle path coloured by what each part does (approach, stroke, retreat, transition, home);
-//! `world/robot/<n>_<link>` one per collision shape; `world/gun/cone`; `series/*` scalars.
+//! `world/robot/visual/<n>_<link>` one per visual mesh of a link (`robot::visual`), and
+//! `world/robot/<n>_<link>` one per collision shape of the links drawn without one (a collision
+//! mesh as the hull the check uses), with a warning naming each link whose visual is not drawn;
+//! `world/gun/cone`; `series/*` scalars.
 //! Timelines: `sim_time` (seconds) and `step` (simulation step index).
 //!
 //! The log carries a blueprint (the Rust SDK sends layouts, views' contents and the time
@@ -19,14 +22,14 @@ use std::path::Path;
 use nalgebra::{Isometry3, Point3, Vector3};
 use re_sdk::{RecordingStream, RecordingStreamBuilder, RecordingStreamError};
 use re_sdk_types::archetypes::{
-    Boxes3D, Cylinders3D, Ellipsoids3D, LineStrips3D, Mesh3D, Points3D, Scalars, Transform3D, ViewCoordinates,
+    Boxes3D, Cylinders3D, Ellipsoids3D, LineStrips3D, Mesh3D, Points3D, Scalars, TextLog, Transform3D, ViewCoordinates,
 };
-use re_sdk_types::components::{Color, FillMode};
+use re_sdk_types::components::{Color, FillMode, TextLogLevel};
 use re_sdk_types::datatypes::Quaternion;
 
 use crate::eval::PathEvaluation;
 use crate::metrics::execution::FilmSpec;
-use crate::robot::ShapeKind;
+use crate::robot::{DEFAULT_LINK_COLOR, RobotModel, ShapeKind, robot_visuals};
 use crate::sim::motion::SegmentKind;
 use crate::sim::program::ProgramRun;
 use crate::spray::face_to_vertex;
@@ -154,6 +157,12 @@ fn eval_blueprint() -> re_sdk::blueprint::Blueprint {
 }
 
 /// Colour of a program segment in the log.
+/// The colour of links drawn by their collision shapes.
+fn robot_colour() -> Color {
+    let [r, g, b, a] = DEFAULT_LINK_COLOR;
+    Color::from_unmultiplied_rgba(r, g, b, a)
+}
+
 fn segment_colour(kind: SegmentKind) -> Color {
     let (r, g, b) = match kind {
         SegmentKind::Home => (130, 130, 130),
@@ -247,10 +256,23 @@ fn log_all(
                 .with_radii([0.0025f32]),
         )?;
     }
-    // The robot's shapes, static in their own frames.
-    for (n, shape) in run.robot.shapes.iter().enumerate() {
+    // The robot: each link by its visual meshes where they could be read, else by its collision
+    // shapes, static in their own frames (moved below at every logged step).
+    let visuals = robot_visuals(&run.robot_source, &run.robot);
+    for (n, v) in visuals.meshes.iter().enumerate() {
+        rec.log_static(
+            format!("world/robot/visual/{n}_{}", v.link),
+            &Mesh3D::new(v.vertices.iter().copied())
+                .with_triangle_indices(v.triangles.iter().copied())
+                .with_vertex_colors(v.vertex_colors.iter().map(|&[r, g, b, a]| Color::from_unmultiplied_rgba(r, g, b, a))),
+        )?;
+    }
+    for (link, why) in &visuals.not_drawn {
+        rec.log_static("world/robot", &TextLog::new(format!("link '{link}': {why}")).with_level(TextLogLevel::WARN))?;
+    }
+    for (n, shape) in run.robot.shapes.iter().enumerate().filter(|(_, s)| !visuals.draws(&s.link)) {
         let entity = format!("world/robot/{n}_{}", shape.link);
-        let colour = Color::from_rgb(230, 140, 30);
+        let colour = robot_colour();
         match shape.kind {
             ShapeKind::Box { half_extents } => rec.log_static(
                 entity.as_str(),
@@ -275,13 +297,17 @@ fn log_all(
                     .with_colors([colour])
                     .with_fill_mode(FillMode::Solid),
             )?,
-            // A collision mesh's hull, by its vertices.
-            ShapeKind::ConvexHull { ref vertices, .. } => rec.log_static(
-                entity.as_str(),
-                &Points3D::new(vertices.iter().map(|p| [p.x as f32, p.y as f32, p.z as f32]))
-                    .with_colors([colour])
-                    .with_radii([0.005f32]),
-            )?,
+            // A collision mesh: the hull the check uses, as triangles.
+            ShapeKind::ConvexHull { ref vertices, .. } => {
+                let points: Vec<parry3d::math::Vector> = vertices.iter().map(|p| parry3d::math::Vector::new(p.x as f32, p.y as f32, p.z as f32)).collect();
+                let (hull, triangles) = parry3d::transformation::convex_hull(&points);
+                rec.log_static(
+                    entity.as_str(),
+                    &Mesh3D::new(hull.iter().map(|p| [p.x, p.y, p.z]))
+                        .with_triangle_indices(triangles)
+                        .with_vertex_colors(vec![colour; hull.len()]),
+                )?
+            }
         }
     }
     let strokes = path.strokes();
@@ -305,17 +331,14 @@ fn log_all(
             rec.log("world/part", &transform(&(run.base * gun.part_in_root_at(gun.angles[k]))))?;
             last_stroke = k;
         }
-        for (n, (shape, pose)) in run
-            .robot
-            .shapes
-            .iter()
-            .zip(run.robot.shape_poses(&step.joints))
-            .enumerate()
-        {
-            rec.log(
-                format!("world/robot/{n}_{}", shape.link),
-                &transform(&(run.base * pose)),
-            )?;
+        let frames = run.robot.joint_frames(&step.joints);
+        for (n, shape) in run.robot.shapes.iter().enumerate().filter(|(_, s)| !visuals.draws(&s.link)) {
+            let pose = RobotModel::riding_pose(&frames, shape.joint, &shape.offset);
+            rec.log(format!("world/robot/{n}_{}", shape.link), &transform(&(run.base * pose)))?;
+        }
+        for (n, v) in visuals.meshes.iter().enumerate() {
+            let pose = RobotModel::riding_pose(&frames, v.joint, &v.offset);
+            rec.log(format!("world/robot/visual/{n}_{}", v.link), &transform(&(run.base * pose)))?;
         }
         // The cone: rays from the nozzle to a circle 1.2 standoffs out, drawn only while painting.
         let nozzle = run.base * step.nozzle;

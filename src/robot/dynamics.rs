@@ -100,6 +100,7 @@ mod tests {
             }],
             tool_offset: Isometry3::translation(length_m, 0.0, 0.0),
             shapes: Vec::new(),
+            link_frames: Vec::new(),
             inertias: vec![BodyInertia {
                 mass_kg,
                 com: Point3::new(length_m, 0.0, 0.0),

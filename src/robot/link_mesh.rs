@@ -1,6 +1,7 @@
 //! The mesh collision geometry of a URDF link: its URI resolved to a file (`package://`,
-//! `file://`, or a path relative to the URDF), read (STL, OBJ, PLY; metres, as URDF meshes
-//! are), scaled, and reduced to its convex hull's vertices.
+//! `file://`, or a path relative to the URDF), read (STL, OBJ, PLY, COLLADA; metres, as URDF
+//! meshes are, a COLLADA file by its own unit), scaled, and reduced to its convex hull's
+//! vertices.
 //!
 //! A hull, not the triangles: the check asks whether a link's volume meets the part, and a
 //! link's collision mesh is a closed shell that a hull bounds from outside, so a hull never
@@ -93,13 +94,6 @@ pub fn resolve_mesh_uri(uri: &str, urdf: &Path, packages: &PackagePaths) -> Resu
 /// The convex hull's vertices of the mesh at `file`, scaled per axis by `scale`, in the
 /// link's collision frame (metres).
 pub fn hull_vertices(file: &Path, scale: [f64; 3]) -> Result<Vec<Point3<f64>>, MeshProblem> {
-    let ext = file.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
-    if ext.as_deref() == Some("dae") {
-        return Err(MeshProblem::Unreadable(format!(
-            "{}: COLLADA (.dae) collision meshes are not read yet; give the link an STL, OBJ or PLY collision mesh",
-            file.display()
-        )));
-    }
     let options = MeshReadOptions {
         unit: LengthUnit::Metre,
         degenerate_faces: DegenerateFaces::Drop,
@@ -175,7 +169,12 @@ pub(crate) mod tests {
         assert_eq!(hull.len(), 8, "{hull:?}");
         let max = hull.iter().fold([0.0f64; 3], |m, p| [m[0].max(p.x), m[1].max(p.y), m[2].max(p.z)]);
         assert!((max[0] - 0.1).abs() < 1e-6 && (max[1] - 0.2).abs() < 1e-6 && (max[2] - 0.3).abs() < 1e-6, "{max:?}");
-        let e = hull_vertices(&dir.path().join("v.dae"), [1.0; 3]).unwrap_err().to_string();
-        assert!(e.contains("COLLADA"), "{e}");
+        // The same cube as COLLADA in millimetres, placed 1 m along x by its node.
+        let dae = dir.path().join("c.dae");
+        std::fs::write(&dae, crate::geometry::mesh_io::dae_tests::cube_dae(1000.0, [1000.0, 0.0, 0.0], 0.001)).unwrap();
+        let hull = hull_vertices(&dae, [0.1, 0.2, 0.3]).unwrap();
+        assert_eq!(hull.len(), 8, "{hull:?}");
+        let min_x = hull.iter().map(|p| p.x).fold(f64::MAX, f64::min);
+        assert!((min_x - 0.1).abs() < 1e-6, "{hull:?}");
     }
 }

@@ -206,6 +206,18 @@ pub struct LinkShape {
     pub kind: ShapeKind,
 }
 
+/// Where a modelled link rides: on the frame of a movable joint (none: the root), at a fixed
+/// offset from it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LinkFrame {
+    /// The link.
+    pub link: String,
+    /// The movable joint whose frame carries it (none: the root frame).
+    pub joint: Option<usize>,
+    /// The link's origin in that frame.
+    pub offset: Isometry3<f64>,
+}
+
 /// A serial arm: the movable joints from the root to the tool frame.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RobotModel {
@@ -231,6 +243,8 @@ pub struct RobotModel {
     /// Movable joints off the root → tool chain (grippers, fingers, a second arm), held at
     /// their zero: the links behind them ride, checked, with the chain link they hang from.
     pub held_joints: Vec<String>,
+    /// Every modelled link (the chain's and those riding on it) and where it rides, root first.
+    pub link_frames: Vec<LinkFrame>,
 }
 
 /// Where a URDF's collision meshes are read from.
@@ -474,6 +488,14 @@ impl RobotModel {
                 })
             })
             .collect();
+        let link_frames = carried
+            .iter()
+            .map(|&(link, joint, offset)| LinkFrame {
+                link: link.to_string(),
+                joint,
+                offset,
+            })
+            .collect();
         Ok(Self {
             name: robot.name,
             root_link,
@@ -484,6 +506,7 @@ impl RobotModel {
             inertias,
             unchecked_links,
             held_joints,
+            link_frames,
         })
     }
 
@@ -551,12 +574,18 @@ impl RobotModel {
             .collect()
     }
 
+    /// The pose (root frame) of a frame riding on `joint` (none: the root) at `offset`, given
+    /// the joint frames of [`Self::joint_frames`].
+    pub fn riding_pose(frames: &[Isometry3<f64>], joint: Option<usize>, offset: &Isometry3<f64>) -> Isometry3<f64> {
+        joint.map_or(Isometry3::identity(), |j| frames[j]) * offset
+    }
+
     /// The pose of every collision shape (root frame) at joint positions `q`.
     pub fn shape_poses(&self, q: &[f64]) -> Vec<Isometry3<f64>> {
         let frames = self.joint_frames(q);
         self.shapes
             .iter()
-            .map(|s| s.joint.map_or(Isometry3::identity(), |j| frames[j]) * s.offset)
+            .map(|s| Self::riding_pose(&frames, s.joint, &s.offset))
             .collect()
     }
 

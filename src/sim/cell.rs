@@ -2,8 +2,9 @@
 //!
 //! MuJoCo loads the URDF itself (so its kinematics and dynamics are MuJoCo's own reading of the
 //! file), as covsim prepares it in memory ([`mujoco_urdf`]; the user's file is never edited):
-//! mesh URIs resolved to absolute paths (MuJoCo reads no `package://`), visuals dropped (MuJoCo
-//! reads no COLLADA; covsim draws and checks from its own model), and MuJoCo's compiler told not
+//! mesh URIs resolved to absolute paths (MuJoCo reads no `package://`), COLLADA collision meshes
+//! converted to OBJ (MuJoCo reads no COLLADA), visuals dropped (covsim draws and checks from its
+//! own model), and MuJoCo's compiler told not
 //! to fuse fixed links, so that the tool link stays a body. The joints are driven by a computed-torque controller (see [`super::execute`]), so the
 //! model carries no actuators. The part is not in MuJoCo: robot–part collisions are checked on the
 //! part's mesh (MuJoCo would collide with its convex hull), and contacts are disabled.
@@ -66,8 +67,9 @@ fn model_error(e: impl std::fmt::Display, urdf: &Path) -> SimError {
 const MUJOCO_COMPILER: &str = r#"<mujoco><compiler fusestatic="false" discardvisual="true" balanceinertia="true"/></mujoco>"#;
 
 /// The URDF of `source` as MuJoCo is given it: its tool mounted as `tool_link`, every mesh URI
-/// resolved through its package paths to an absolute path, the visuals dropped, the `held`
-/// joints (off the chain) fixed at their zero, and [`MUJOCO_COMPILER`]'s settings.
+/// resolved through its package paths to an absolute path (a COLLADA mesh to its OBJ copy,
+/// [`mujoco_readable`]), the visuals dropped, the `held` joints (off the chain) fixed at their
+/// zero, and [`MUJOCO_COMPILER`]'s settings.
 pub fn mujoco_urdf(source: &RobotSource, tool_link: &str, held: &[String]) -> Result<String, SimError> {
     let (urdf, packages) = (source.urdf.as_path(), &source.packages);
     let mut robot = source.read(tool_link)?;
@@ -80,6 +82,7 @@ pub fn mujoco_urdf(source: &RobotSource, tool_link: &str, held: &[String]) -> Re
             if let urdf_rs::Geometry::Mesh { filename, .. } = &mut c.geometry {
                 let file = resolve_mesh_uri(filename, urdf, packages).map_err(|e| model_error(format!("link '{}': collision mesh {e}", link.name), urdf))?;
                 let file = file.canonicalize().unwrap_or(file);
+                let file = mujoco_readable(&file).map_err(|e| model_error(format!("link '{}': collision mesh {e}", link.name), urdf))?;
                 *filename = file.to_string_lossy().into_owned();
             }
         }
@@ -90,6 +93,33 @@ pub fn mujoco_urdf(source: &RobotSource, tool_link: &str, held: &[String]) -> Re
         .and_then(|s| xml[s..].find('>').map(|e| s + e + 1))
         .ok_or_else(|| model_error("the URDF has no <robot> element", urdf))?;
     Ok(format!("{}{MUJOCO_COMPILER}{}", &xml[..open_end], &xml[open_end..]))
+}
+
+/// The mesh file MuJoCo is given for `file`: the file itself, or for COLLADA an OBJ copy (metres,
+/// the file's own transforms and unit applied; the URDF's `scale` stays on the element) in
+/// covsim's mesh cache under the system's temporary folder, named by the source's path, size and
+/// modification time, so a changed file gets a new copy and an unchanged one is converted once.
+fn mujoco_readable(file: &Path) -> Result<std::path::PathBuf, String> {
+    use std::hash::{Hash, Hasher};
+    if !file.extension().is_some_and(|e| e.eq_ignore_ascii_case("dae")) {
+        return Ok(file.into());
+    }
+    let meta = std::fs::metadata(file).map_err(|e| format!("{}: {e}", file.display()))?;
+    // SipHash with fixed keys: the same name in every run.
+    let mut hasher = std::hash::DefaultHasher::new();
+    (file, meta.len(), meta.modified().ok()).hash(&mut hasher);
+    let cache = std::env::temp_dir().join("covsim-mesh-cache");
+    let copy = cache.join(format!("{:016x}.obj", hasher.finish()));
+    if !copy.is_file() {
+        let options = crate::geometry::MeshReadOptions {
+            unit: crate::units::LengthUnit::Metre,
+            degenerate_faces: crate::geometry::DegenerateFaces::Drop,
+        };
+        let mesh = crate::geometry::read_mesh(file, &options).map_err(|e| e.to_string())?;
+        std::fs::create_dir_all(&cache).map_err(|e| format!("{}: {e}", cache.display()))?;
+        crate::geometry::save_obj(&mesh, &copy, crate::units::LengthUnit::Metre).map_err(|e| e.to_string())?;
+    }
+    Ok(copy)
 }
 
 /// Compiles the cell for `robot` (read from `source`) with `options`.

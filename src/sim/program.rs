@@ -18,7 +18,7 @@ use super::verdict::Verdict;
 use super::{EngineKind, Execution, MujocoEngine, RapierCell, RapierObstacles, ServoOptions, SimError, build_cell, execute};
 use crate::limits::{MAX_SIM_STEPS, ResourceLimit};
 use crate::robot::{
-    IkOptions, RobotModel, TimingOptions, solve_path, time_parameterise_at_speeds,
+    IkOptions, RobotModel, RobotSource, TimingOptions, solve_path, time_parameterise_at_speeds,
 };
 use crate::scene::Scene;
 use crate::trajectory::Trajectory;
@@ -35,6 +35,9 @@ pub struct ProgramRun {
     pub base: Isometry3<f64>,
     /// The robot.
     pub robot: RobotModel,
+    /// Where the robot was read from (its URDF, package paths and tool): the log reads its
+    /// visual meshes from there.
+    pub robot_source: RobotSource,
     /// The nozzle targets, turntable angles and part placement.
     pub nozzle: NozzleTargets,
     /// Planned time of every pose, s.
@@ -372,6 +375,7 @@ pub fn run_program(
         execution,
         base,
         robot,
+        robot_source: scene.robot.source(),
         pose_times_s,
         joint_path,
         nozzle,

@@ -1,9 +1,13 @@
-//! Reading part meshes from OBJ, STL (ASCII and binary), PLY (ASCII and binary) and the authors'
-//! NPZ (`mesh_vertices`, `mesh_faces`), and writing OBJ.
+//! Reading part meshes from OBJ, STL (ASCII and binary), PLY (ASCII and binary), COLLADA (`.dae`,
+//! robot description packages' meshes) and the authors' NPZ (`mesh_vertices`, `mesh_faces`), and
+//! writing OBJ.
 //!
 //! The format follows the file extension. Readers return raw vertices and faces; [`read_mesh`]
 //! converts them to metres and validates them into a [`TriMesh`], naming the file in every error.
 
+mod dae;
+#[cfg(test)]
+pub(crate) use dae::tests as dae_tests;
 mod npz;
 mod obj;
 mod ply;
@@ -17,6 +21,7 @@ use super::mesh::{DegenerateFaces, MeshError, TriMesh};
 use crate::atomic_write::write_atomically;
 use crate::units::LengthUnit;
 
+pub use dae::ColladaMesh;
 pub use obj::write_obj;
 
 /// An error reading or writing a mesh file, naming the file.
@@ -31,7 +36,7 @@ pub enum MeshFileError {
         source: std::io::Error,
     },
     /// The extension names no supported format.
-    #[error("{path}: unsupported mesh format (expected .obj, .stl, .ply or .npz)", path = path.display())]
+    #[error("{path}: unsupported mesh format (expected .obj, .stl, .ply, .dae or .npz)", path = path.display())]
     UnsupportedFormat {
         /// The file.
         path: PathBuf,
@@ -60,7 +65,8 @@ pub enum MeshFileError {
 /// How to interpret a mesh file.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct MeshReadOptions {
-    /// The unit the file's coordinates are in (PaintNet meshes are in millimetres).
+    /// The unit the file's coordinates are in (PaintNet meshes are in millimetres). A COLLADA
+    /// file states its own (`<unit meter>`, metres when absent), which wins.
     pub unit: LengthUnit,
     /// What to do with degenerate triangles.
     pub degenerate_faces: DegenerateFaces,
@@ -82,6 +88,7 @@ struct RawMesh {
 }
 
 /// A format reader's error: a message and, for text formats, the line.
+#[derive(Debug)]
 struct ParseError {
     line: Option<usize>,
     message: String,
@@ -96,7 +103,7 @@ impl ParseError {
     }
 }
 
-/// Reads a mesh (format by extension: `.obj`, `.stl`, `.ply`) into metres.
+/// Reads a mesh (format by extension: `.obj`, `.stl`, `.ply`, `.dae`, `.npz`) into metres.
 pub fn read_mesh(path: &Path, options: &MeshReadOptions) -> Result<TriMesh, MeshFileError> {
     let ext = path
         .extension()
@@ -111,6 +118,7 @@ pub fn read_mesh(path: &Path, options: &MeshReadOptions) -> Result<TriMesh, Mesh
         Some("stl") => stl::parse(&bytes),
         Some("ply") => ply::parse(&bytes),
         Some("npz") => npz::parse(&bytes),
+        Some("dae") => dae::parse(&bytes),
         _ => return Err(MeshFileError::UnsupportedFormat { path: path.into() }),
     }
     .map_err(|e| MeshFileError::Parse {
@@ -143,9 +151,23 @@ pub fn read_mesh(path: &Path, options: &MeshReadOptions) -> Result<TriMesh, Mesh
         })
         .collect::<Result<Vec<_>, MeshError>>()
         .map_err(invalid)?;
-    let k = options.unit.metres_per_unit();
+    let k = if ext.as_deref() == Some("dae") { 1.0 } else { options.unit.metres_per_unit() };
     let vertices = raw.vertices.into_iter().map(|p| p * k).collect();
     TriMesh::with_degenerate_faces(vertices, faces, options.degenerate_faces).map_err(invalid)
+}
+
+/// Reads a COLLADA file with its faces' colours (in metres, by the file's own unit); the
+/// colours are what [`read_mesh`] drops.
+pub fn read_collada(path: &Path) -> Result<ColladaMesh, MeshFileError> {
+    let bytes = std::fs::read(path).map_err(|source| MeshFileError::Io {
+        path: path.into(),
+        source,
+    })?;
+    dae::parse_collada(&bytes).map_err(|e| MeshFileError::Parse {
+        path: path.into(),
+        line: e.line,
+        message: e.message,
+    })
 }
 
 /// Writes a mesh as OBJ in the given unit, atomically.
