@@ -18,10 +18,14 @@ pub fn write_atomically(
     let name = path
         .file_name()
         .ok_or_else(|| io::Error::new(io::ErrorKind::InvalidInput, "path has no file name"))?;
+    // The process id and a per-process count: two threads writing the same file each have a
+    // temporary of their own, and the last rename wins with a whole file.
+    static WRITES: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
     let tmp = dir.join(format!(
-        ".{}.tmp{}",
+        ".{}.tmp{}.{}",
         name.to_string_lossy(),
-        std::process::id()
+        std::process::id(),
+        WRITES.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
     ));
     let result = (|| {
         let mut writer = BufWriter::new(File::create(&tmp)?);
@@ -122,7 +126,8 @@ fn remove_orphans(dir: &Path, name: &str) {
     let Ok(entries) = std::fs::read_dir(dir) else { return };
     for entry in entries.flatten() {
         let file = entry.file_name();
-        let Some(pid) = file.to_str().and_then(|f| f.strip_prefix(&prefix)) else { continue };
+        // `.NAME.tmpPID` (a staging folder) or `.NAME.tmpPID.N` (a file).
+        let Some(pid) = file.to_str().and_then(|f| f.strip_prefix(&prefix)).and_then(|rest| rest.split('.').next()) else { continue };
         if pid.parse::<u32>().is_ok() && !proc.join(pid).exists() {
             let path = entry.path();
             let _ = if path.is_dir() { std::fs::remove_dir_all(path) } else { std::fs::remove_file(path) };
@@ -164,13 +169,30 @@ mod tests {
         let path = dir.path().join("aggregate.json");
         // A pid above Linux's largest (2^22) never runs; our own one does.
         let dead = dir.path().join(".aggregate.json.tmp4294967");
+        let dead_numbered = dir.path().join(".aggregate.json.tmp4294967.3");
         let other = dir.path().join(".other.json.tmp4294967");
         std::fs::write(&dead, "partial").unwrap();
+        std::fs::write(&dead_numbered, "partial").unwrap();
         std::fs::write(&other, "partial").unwrap();
         write_atomically(&path, |w| w.write_all(b"whole")).unwrap();
-        assert!(!dead.exists() || !Path::new("/proc").is_dir(), "the orphan is removed");
+        assert!((!dead.exists() && !dead_numbered.exists()) || !Path::new("/proc").is_dir(), "the orphans are removed");
         assert!(other.exists(), "another file's temp file is its own writer's to clean");
         assert_eq!(std::fs::read_to_string(&path).unwrap(), "whole");
+    }
+
+    #[test]
+    fn threads_writing_one_file_at_once_all_succeed_and_leave_a_whole_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("mesh.obj");
+        std::thread::scope(|s| {
+            for k in 0..8u8 {
+                let path = &path;
+                s.spawn(move || write_atomically(path, |w| w.write_all(&[b'a' + k; 4096])).unwrap());
+            }
+        });
+        let bytes = std::fs::read(&path).unwrap();
+        assert!(bytes.len() == 4096 && bytes.iter().all(|&b| b == bytes[0]), "one writer's whole file");
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1, "no temporary left");
     }
 
     #[test]

@@ -36,8 +36,8 @@ impl NamedTensor {
 /// Tensors by name, as a file holds them.
 pub type NamedTensors = HashMap<String, NamedTensor>;
 
-/// The tensors of the safetensors file at `path`. F32 tensors are read as they are and F64 ones
-/// rounded to f32; any other type is an error naming the tensor.
+/// The tensors of the safetensors file at `path`. F32 tensors are read as they are, F16 and BF16
+/// ones exactly and F64 ones rounded to f32; any other type is an error naming the tensor.
 pub fn read_weights(path: &Path) -> Result<NamedTensors, PolicyError> {
     let err = |message: String| PolicyError::File {
         path: path.into(),
@@ -54,11 +54,31 @@ pub fn read_weights(path: &Path) -> Result<NamedTensors, PolicyError> {
                     .chunks_exact(8)
                     .map(|b| f64::from_le_bytes(b.try_into().expect("8 bytes")) as f32)
                     .collect(),
-                other => return Err(err(format!("tensor {name} holds {other:?} values; covsim reads F32 or F64"))),
+                Dtype::F16 => data.chunks_exact(2).map(|b| f16_to_f32(u16::from_le_bytes([b[0], b[1]]))).collect(),
+                Dtype::BF16 => data.chunks_exact(2).map(|b| f32::from_bits(u32::from(u16::from_le_bytes([b[0], b[1]])) << 16)).collect(),
+                other => return Err(err(format!("tensor {name} holds {other:?} values; covsim reads F32, F64, F16 or BF16"))),
             };
             Ok((name.to_string(), NamedTensor::new(view.shape().to_vec(), values)))
         })
         .collect()
+}
+
+/// An IEEE half-precision value as f32 (exact: every f16 is an f32).
+fn f16_to_f32(h: u16) -> f32 {
+    let sign = u32::from(h >> 15) << 31;
+    let exponent = u32::from((h >> 10) & 0x1f);
+    let mantissa = u32::from(h & 0x3ff);
+    let bits = match exponent {
+        0 if mantissa == 0 => sign,
+        // Subnormal: mantissa × 2^-24.
+        0 => {
+            let magnitude = mantissa as f32 * 2f32.powi(-24);
+            return if sign == 0 { magnitude } else { -magnitude };
+        }
+        0x1f => sign | 0x7f80_0000 | (mantissa << 13),
+        _ => sign | ((exponent + 127 - 15) << 23) | (mantissa << 13),
+    };
+    f32::from_bits(bits)
 }
 
 /// Writes `tensors` (as F32) to `path` atomically: a reader sees the old file or the new one,
@@ -98,6 +118,14 @@ mod tests {
         ]);
         write_weights(&tensors, &path).unwrap();
         assert_eq!(read_weights(&path).unwrap(), tensors);
+    }
+
+    #[test]
+    fn half_precision_values_convert_exactly() {
+        for (bits, want) in [(0x3c00u16, 1.0f32), (0xc000, -2.0), (0x3555, 0.333_251_95), (0x0001, 5.960_464_5e-8), (0x8001, -5.960_464_5e-8), (0x7bff, 65504.0), (0x0000, 0.0)] {
+            assert_eq!(f16_to_f32(bits), want, "{bits:#06x}");
+        }
+        assert!(f16_to_f32(0x7c00).is_infinite() && f16_to_f32(0x7e00).is_nan());
     }
 
     #[test]

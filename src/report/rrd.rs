@@ -8,7 +8,8 @@
 //! nozzle path coloured by what each part does (approach, stroke, retreat, transition, home);
 //! `world/robot/visual/<n>_<link>` one per visual mesh of a link (`robot::visual`), and
 //! `world/robot/<n>_<link>` one per collision shape of the links drawn without one (a collision
-//! mesh as the hull the check uses), with a warning naming each link whose visual is not drawn;
+//! mesh as the hull the check uses), and `world/robot/not_drawn/<n>_<link>` a warning for each
+//! link whose visual is not drawn;
 //! `world/gun/cone`; `series/*` scalars.
 //! Timelines: `sim_time` (seconds) and `step` (simulation step index).
 //!
@@ -267,8 +268,11 @@ fn log_all(
                 .with_vertex_colors(v.vertex_colors.iter().map(|&[r, g, b, a]| Color::from_unmultiplied_rgba(r, g, b, a))),
         )?;
     }
-    for (link, why) in &visuals.not_drawn {
-        rec.log_static("world/robot", &TextLog::new(format!("link '{link}': {why}")).with_level(TextLogLevel::WARN))?;
+    for (n, (link, why)) in visuals.not_drawn.iter().enumerate() {
+        rec.log_static(
+            format!("world/robot/not_drawn/{n}_{link}"),
+            &TextLog::new(format!("link '{link}': {why}")).with_level(TextLogLevel::WARN),
+        )?;
     }
     for (n, shape) in run.robot.shapes.iter().enumerate().filter(|(_, s)| !visuals.draws(&s.link)) {
         let entity = format!("world/robot/{n}_{}", shape.link);
@@ -297,16 +301,24 @@ fn log_all(
                     .with_colors([colour])
                     .with_fill_mode(FillMode::Solid),
             )?,
-            // A collision mesh: the hull the check uses, as triangles.
+            // A collision mesh: the hull the check uses, as triangles (as points if parry cannot
+            // triangulate it again).
             ShapeKind::ConvexHull { ref vertices, .. } => {
                 let points: Vec<parry3d::math::Vector> = vertices.iter().map(|p| parry3d::math::Vector::new(p.x as f32, p.y as f32, p.z as f32)).collect();
-                let (hull, triangles) = parry3d::transformation::convex_hull(&points);
-                rec.log_static(
-                    entity.as_str(),
-                    &Mesh3D::new(hull.iter().map(|p| [p.x, p.y, p.z]))
-                        .with_triangle_indices(triangles)
-                        .with_vertex_colors(vec![colour; hull.len()]),
-                )?
+                match parry3d::transformation::try_convex_hull(&points) {
+                    Ok((hull, triangles)) => rec.log_static(
+                        entity.as_str(),
+                        &Mesh3D::new(hull.iter().map(|p| [p.x, p.y, p.z]))
+                            .with_triangle_indices(triangles)
+                            .with_vertex_colors(vec![colour; hull.len()]),
+                    )?,
+                    Err(_) => rec.log_static(
+                        entity.as_str(),
+                        &Points3D::new(points.iter().map(|p| [p.x, p.y, p.z]))
+                            .with_colors([colour])
+                            .with_radii([0.005f32]),
+                    )?,
+                }
             }
         }
     }

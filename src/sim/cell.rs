@@ -95,20 +95,25 @@ pub fn mujoco_urdf(source: &RobotSource, tool_link: &str, held: &[String]) -> Re
     Ok(format!("{}{MUJOCO_COMPILER}{}", &xml[..open_end], &xml[open_end..]))
 }
 
+/// The version of the COLLADA → OBJ conversion: part of a cached copy's name, so that a change
+/// of the reader never serves copies the old one made.
+const COLLADA_COPY_VERSION: u32 = 1;
+
 /// The mesh file MuJoCo is given for `file`: the file itself, or for COLLADA an OBJ copy (metres,
 /// the file's own transforms and unit applied; the URDF's `scale` stays on the element) in
-/// covsim's mesh cache under the system's temporary folder, named by the source's path, size and
-/// modification time, so a changed file gets a new copy and an unchanged one is converted once.
+/// covsim's mesh cache, a folder of the user's own under the system's temporary folder. A copy
+/// is named by a hash of the source's bytes and [`COLLADA_COPY_VERSION`], so a changed file or
+/// reader gets a new copy and an unchanged one is converted once.
 fn mujoco_readable(file: &Path) -> Result<std::path::PathBuf, String> {
     use std::hash::{Hash, Hasher};
     if !file.extension().is_some_and(|e| e.eq_ignore_ascii_case("dae")) {
         return Ok(file.into());
     }
-    let meta = std::fs::metadata(file).map_err(|e| format!("{}: {e}", file.display()))?;
+    let bytes = std::fs::read(file).map_err(|e| format!("{}: {e}", file.display()))?;
     // SipHash with fixed keys: the same name in every run.
     let mut hasher = std::hash::DefaultHasher::new();
-    (file, meta.len(), meta.modified().ok()).hash(&mut hasher);
-    let cache = std::env::temp_dir().join("covsim-mesh-cache");
+    (COLLADA_COPY_VERSION, &bytes).hash(&mut hasher);
+    let cache = mesh_cache_dir();
     let copy = cache.join(format!("{:016x}.obj", hasher.finish()));
     if !copy.is_file() {
         let options = crate::geometry::MeshReadOptions {
@@ -120,6 +125,19 @@ fn mujoco_readable(file: &Path) -> Result<std::path::PathBuf, String> {
         crate::geometry::save_obj(&mesh, &copy, crate::units::LengthUnit::Metre).map_err(|e| e.to_string())?;
     }
     Ok(copy)
+}
+
+/// `covsim-mesh-cache-UID` in the system's temporary folder: one per user, so nobody reads
+/// copies another user could have placed.
+fn mesh_cache_dir() -> std::path::PathBuf {
+    #[cfg(unix)]
+    let owner = {
+        use std::os::unix::fs::MetadataExt;
+        std::fs::metadata("/proc/self").map(|m| m.uid().to_string()).unwrap_or_else(|_| "user".into())
+    };
+    #[cfg(not(unix))]
+    let owner = std::env::var("USERNAME").unwrap_or_else(|_| "user".into());
+    std::env::temp_dir().join(format!("covsim-mesh-cache-{owner}"))
 }
 
 /// Compiles the cell for `robot` (read from `source`) with `options`.

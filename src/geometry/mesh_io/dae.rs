@@ -19,6 +19,12 @@ use quick_xml::events::Event;
 
 use super::{ParseError, RawMesh};
 
+/// Elements nested deeper than this are refused (the tree is walked recursively).
+const MAX_DEPTH: usize = 256;
+/// Triangles a document may place in all (instances multiply a geometry's): beyond, it is refused
+/// rather than allowed to fill the memory.
+const MAX_TRIANGLES: usize = 20_000_000;
+
 /// The triangles of a COLLADA file in metres, with the diffuse colour (linear RGBA) of each
 /// where its material has one.
 #[derive(Debug, Clone, PartialEq)]
@@ -90,7 +96,12 @@ fn parse_tree(text: &str) -> Result<Element, ParseError> {
         let at = reader.buffer_position();
         let event = reader.read_event().map_err(|e| ParseError::new(format!("invalid XML at byte {at}: {e}")))?;
         match event {
-            Event::Start(e) => stack.push(open(&e)?),
+            Event::Start(e) => {
+                if stack.len() > MAX_DEPTH {
+                    return Err(ParseError::new(format!("XML nested deeper than {MAX_DEPTH} elements")));
+                }
+                stack.push(open(&e)?)
+            }
             Event::Empty(e) => {
                 let element = open(&e)?;
                 stack.last_mut().expect("the document element").children.push(element);
@@ -241,7 +252,12 @@ fn add_geometry(
             continue;
         }
         let inputs: Vec<&Element> = primitive.children_named("input").collect();
-        let stride = inputs.iter().filter_map(|i| i.attribute("offset")?.parse::<usize>().ok()).max().map_or(1, |m| m + 1);
+        // An index tuple holds one index per distinct offset, so no offset reaches the inputs' count.
+        let offsets: Vec<usize> = inputs.iter().filter_map(|i| i.attribute("offset")?.parse::<usize>().ok()).collect();
+        if let Some(bad) = offsets.iter().find(|&&o| o >= inputs.len()) {
+            return Err(ParseError::new(format!("geometry '{id}': a <{kind}> input at offset {bad} of {} inputs", inputs.len())));
+        }
+        let stride = offsets.iter().max().map_or(1, |m| m + 1);
         let Some(vertex_input) = inputs.iter().find(|i| i.attribute("semantic") == Some("VERTEX")) else {
             return Err(ParseError::new(format!("geometry '{id}': a <{kind}> without a VERTEX input")));
         };
@@ -262,9 +278,9 @@ fn add_geometry(
             "polylist" => {
                 let p: Vec<usize> = primitive.child("p").map(|p| numbers(p, "p")).transpose()?.unwrap_or_default();
                 let counts: Vec<usize> = primitive.child("vcount").map(|v| numbers(v, "vcount")).transpose()?.unwrap_or_default();
-                let mut at = 0;
+                let mut at = 0usize;
                 for n in counts {
-                    if (at + n) * stride > p.len() {
+                    if at.checked_add(n).and_then(|end| end.checked_mul(stride)).is_none_or(|end| end > p.len()) {
                         return Err(ParseError::new(format!("geometry '{id}': <vcount> asks for more indices than <p> holds")));
                     }
                     polygons.push((0..n).map(|k| corner(&p, at + k)).collect());
@@ -287,6 +303,9 @@ fn add_geometry(
         // A mirroring transform flips the winding; flip it back so outward stays outward.
         let mirrored = to_root.fixed_view::<3, 3>(0, 0).determinant() < 0.0;
         for polygon in polygons {
+            if out.faces.len() + polygon.len() > MAX_TRIANGLES {
+                return Err(ParseError::new(format!("more than {MAX_TRIANGLES} triangles (nodes instancing each other many times?)")));
+            }
             if let Some(&bad) = polygon.iter().find(|&&i| i >= count) {
                 return Err(ParseError::new(format!("geometry '{id}': index {bad} past its {count} positions")));
             }
@@ -348,7 +367,12 @@ pub(super) fn parse_collada(bytes: &[u8]) -> Result<ColladaMesh, ParseError> {
         .child("asset")
         .and_then(|a| a.child("unit"))
         .and_then(|u| u.attribute("meter"))
-        .map(|m| m.parse::<f64>().map_err(|_| ParseError::new(format!("<unit meter=\"{m}\"> is not a number"))))
+        .map(|m| {
+            m.parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite() && *v > 0.0)
+                .ok_or_else(|| ParseError::new(format!("<unit meter=\"{m}\"> is not a positive number")))
+        })
         .transpose()?
         .unwrap_or(1.0);
     let mut out = ColladaMesh {
@@ -377,6 +401,9 @@ pub(super) fn parse_collada(bytes: &[u8]) -> Result<ColladaMesh, ParseError> {
     }
     if out.faces.is_empty() {
         return Err(ParseError::new("no triangles (the scene instantiates no <triangles>, <polylist> or <polygons>)"));
+    }
+    if let Some(bad) = out.vertices.iter().find(|p| !p.coords.iter().all(|c| c.is_finite())) {
+        return Err(ParseError::new(format!("a vertex that is not finite: {bad}")));
     }
     Ok(out)
 }
@@ -466,5 +493,16 @@ pub(crate) mod tests {
         }
         let bad_index = cube_dae(1.0, [0.0; 3], 1.0).replace("<p>0 2 3 1", "<p>0 2 3 9");
         assert!(parse_collada(bad_index.as_bytes()).unwrap_err().message.contains("index 9"));
+        let cube = cube_dae(1.0, [0.0; 3], 1.0);
+        for (hostile, says) in [
+            (cube.replace(r#"offset="0""#, r#"offset="18446744073709551615""#), "offset"),
+            (cube.replace("<vcount>4 4", "<vcount>9223372036854775808 4"), "more indices"),
+            (cube.replace(r#"meter="1""#, r#"meter="-1""#), "positive"),
+            (cube.replace("0 0 0 1 0 0", "0 0 0 NaN 0 0"), "not finite"),
+            (format!("{}{}", "<a>".repeat(300), "</a>".repeat(300)), "nested deeper"),
+        ] {
+            let e = parse_collada(hostile.as_bytes()).unwrap_err();
+            assert!(e.message.contains(says), "{says}: {}", e.message);
+        }
     }
 }
