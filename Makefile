@@ -12,7 +12,7 @@ setup:
 ## demo: the main job: covsim eval of the expert path on the shipped cuboid scene (results/demo).
 ## The build is not quiet: on a fresh clone it is most of the wait, and Cargo shows its progress.
 demo: setup
-	@test -x target/release/covsim || echo "make demo: building covsim in release mode first (about 14 min on a fresh clone on 2 cores; later runs start at once) ..."
+	@test -x target/release/covsim || echo "make demo: building covsim in release mode first (about 8 to 11 min on a fresh clone on 2 cores; later runs start at once) ..."
 	$(CARGO) build --release
 	./target/release/covsim eval --scene scenes/cuboids.toml --out results/demo
 

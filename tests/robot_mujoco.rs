@@ -14,43 +14,14 @@ fn fk_agrees_with_mujoco(file: &str) {
     fk_of_urdf_agrees_with_mujoco(&Path::new(env!("CARGO_MANIFEST_DIR")).join("robots").join(file));
 }
 
-/// [`fk_agrees_with_mujoco`] for any URDF, as covsim gives it to MuJoCo.
+/// [`fk_agrees_with_mujoco`] for any URDF, as covsim gives it to MuJoCo (`sim::fk_agreement`:
+/// MuJoCo's cell, which also checks that MuJoCo has the chain's joints and the nozzle body).
 fn fk_of_urdf_agrees_with_mujoco(urdf: &Path) {
-    let file = urdf.display();
     let arm = RobotModel::from_urdf(urdf, "nozzle").unwrap();
-    let xml = covsim::sim::mujoco_urdf(&RobotSource::urdf(urdf), "nozzle", &arm.held_joints).unwrap();
-    let model = MjModel::from_xml_string(&xml).expect("MuJoCo loads the URDF");
-    assert_eq!(
-        model.ffi().nq as usize,
-        arm.dof(),
-        "MuJoCo sees the same movable joints"
-    );
-    let nozzle = model
-        .name_to_id(MjtObjBase::mjOBJ_BODY, "nozzle")
-        .expect("the nozzle body is kept");
-    let mut data = MjData::new(&model);
-    let mut rng = ChaCha8Rng::seed_from_u64(42);
-    let mut worst: f64 = 0.0;
-    for _ in 0..200 {
-        let q: Vec<f64> = arm
-            .joints
-            .iter()
-            .map(|j| rng.random_range(j.lower..=j.upper))
-            .collect();
-        data.qpos_mut().copy_from_slice(&q);
-        data.forward();
-        let ours = arm.tool_pose(&q);
-        let theirs = data.xpos()[nozzle];
-        let dp = (ours.translation.vector - nalgebra::Vector3::from(theirs)).norm();
-        // Orientation: MuJoCo's xmat is row-major.
-        let m = data.xmat()[nozzle];
-        let r = nalgebra::Matrix3::new(m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7], m[8]);
-        let dr = (ours.rotation.to_rotation_matrix().matrix() - r).norm();
-        assert!(dr < 1e-9, "orientation differs by {dr} at {q:?}");
-        worst = worst.max(dp);
-    }
-    eprintln!("{file}: largest nozzle position difference over 200 configurations: {worst:e} m");
-    assert!(worst < 1e-6, "nozzle position differs by up to {worst} m");
+    let agreement = covsim::sim::fk_agreement(&RobotSource::urdf(urdf), &arm, 200, 42).expect("MuJoCo loads the URDF");
+    eprintln!("{}: {agreement:?}", urdf.display());
+    assert!(agreement.max_position_m < 1e-6, "nozzle position differs by up to {} m", agreement.max_position_m);
+    assert!(agreement.max_angle_rad < 1e-9, "orientation differs by up to {} rad", agreement.max_angle_rad);
 }
 
 #[test]

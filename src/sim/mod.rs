@@ -7,6 +7,7 @@ pub mod engine;
 pub mod engine_comparison;
 mod execute;
 mod execution_report;
+mod fk_agreement;
 mod home;
 pub mod robot_check;
 pub mod motion;
@@ -25,6 +26,7 @@ pub use cell::{Cell, MujocoEngine, ServoOptions, build_cell, mujoco_urdf};
 pub use engine::{EngineKind, JointEngine};
 pub use rapier_cell::{RapierCell, RapierObstacles};
 pub use execute::{ExecutedStep, Execution, execute};
+pub use fk_agreement::{FkAgreement, fk_agreement};
 pub use verdict::{TRANSITION_SPEED_MARGIN, Verdict};
 
 /// An error building or running the simulation.
