@@ -206,7 +206,7 @@ mod tests {
     #[test]
     fn a_block_through_a_mesh_link_is_reported_on_that_link() {
         let dir = tempfile::tempdir().unwrap();
-        let urdf = crate::robot::model::tests::ros_layout_arm(dir.path(), "");
+        let urdf = crate::robot::urdf_reader::tests::ros_layout_arm(dir.path(), "");
         let model = RobotModel::from_urdf(&urdf, "nozzle").unwrap();
         let q = [0.0; 6];
         let (i, elbow) = model.shapes.iter().enumerate().find(|(_, s)| s.link == "link_3").unwrap();

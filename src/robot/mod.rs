@@ -9,6 +9,7 @@ mod link_mesh;
 mod model;
 mod source;
 mod timing;
+mod urdf_reader;
 mod visual;
 
 pub use collision::RobotCollider;
