@@ -129,14 +129,17 @@ pub fn eval_metrics(
     let normalization = Normalization::of_mesh(&part.mesh, ScaleSource::Category(part.category));
     let options = GeometricOptions::default();
     let ref_path = reference.map(|(p, _)| p);
-    let planned = geometric_metrics(&part.mesh, path, ref_path, &normalization, &options)?;
-    let executed = geometric_metrics(
-        &part.mesh,
-        &eval.executed,
-        ref_path,
-        &normalization,
-        &options,
-    )?;
+    // Three independent passes, run side by side (each one's numbers do not depend on it).
+    let ((planned, executed), planned_spray_poses) = rayon::join(
+        || {
+            rayon::join(
+                || geometric_metrics(&part.mesh, path, ref_path, &normalization, &options),
+                || geometric_metrics(&part.mesh, &eval.executed, ref_path, &normalization, &options),
+            )
+        },
+        || spray_pose_metrics(&part.mesh, path, scene.gun.standoff_m, &GunBody::default()),
+    );
+    let (planned, executed) = (planned?, executed?);
     let reference_um: Option<Vec<f64>> =
         reference.map(|(_, r)| r.deposition.thickness_m.iter().map(|t| t * 1e6).collect());
     let paint = paint_metrics(eval, &spec, max_edge_mm, reference_um.as_deref());
@@ -157,7 +160,7 @@ pub fn eval_metrics(
         execution: ExecutionMetrics { report },
         reference_paint: reference.map(|(_, r)| paint_metrics(r, &spec, max_edge_mm, None)),
         expert_robot_check: part.expert_robot_check,
-        planned_spray_poses: spray_pose_metrics(&part.mesh, path, scene.gun.standoff_m, &GunBody::default()),
+        planned_spray_poses,
         repair: None,
         planned_robot_check: None,
     })

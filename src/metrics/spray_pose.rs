@@ -2,6 +2,7 @@
 //! the surface normal (film goes on thin and uneven far from the normal) and the gun body's
 //! clearance from the part (a gun that grazes the part collides once tracking error is added).
 
+use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::geometry::{MeshBvh, TriMesh};
@@ -43,16 +44,22 @@ pub fn spray_pose_metrics(mesh: &TriMesh, path: &Trajectory, standoff_m: f64, bo
     }
     let bvh = MeshBvh::new(mesh);
     let normals = mesh.face_normals();
-    let mut angles = Vec::with_capacity(path.len());
-    let mut clearances = Vec::with_capacity(path.len());
-    for (p, d) in path.points().iter().zip(dirs) {
-        let nozzle = p - d.into_inner() * standoff_m;
-        if let Some(hit) = bvh.cast_ray(&nozzle, d, 2.0 * standoff_m) {
-            let cos = (-d.dot(&normals[hit.face])).clamp(-1.0, 1.0);
-            angles.push(cos.acos().to_degrees());
-        }
-        clearances.push(body.clearance(&bvh, &nozzle, d));
-    }
+    // Poses in parallel, collected in their order: the same numbers on any number of threads.
+    let per_pose: Vec<(Option<f64>, f64)> = path
+        .points()
+        .par_iter()
+        .zip(dirs.par_iter())
+        .map(|(p, d)| {
+            let nozzle = p - d.into_inner() * standoff_m;
+            let angle = bvh.cast_ray(&nozzle, d, 2.0 * standoff_m).map(|hit| {
+                let cos = (-d.dot(&normals[hit.face])).clamp(-1.0, 1.0);
+                cos.acos().to_degrees()
+            });
+            (angle, body.clearance(&bvh, &nozzle, d))
+        })
+        .collect();
+    let mut angles: Vec<f64> = per_pose.iter().filter_map(|(a, _)| *a).collect();
+    let clearances: Vec<f64> = per_pose.iter().map(|(_, c)| *c).collect();
     angles.sort_by(f64::total_cmp);
     if angles.is_empty() {
         angles.push(f64::NAN);
