@@ -57,7 +57,8 @@ pub fn run(a: &PaperTablesArgs) -> anyhow::Result<()> {
          Tables III/IV area column); PCD is the ×1e4 mean form against the expert path; smoothness is the\n\
          paper's jerk. \"n\" is parts × seeds. Execution-aware columns: share of the area with a dry film ≥ 25 µm\n\
          and within 50 ± 15 µm, the paper's jerk of the executed path, simulation steps with the robot\n\
-         touching the part while painting, share of poses the IK reached.\n\n",
+         touching the part while painting, share of poses the IK reached, share of cases whose execution\n\
+         verdict (robot and film) is PASS.\n\n",
         describe(&a.geometric, &stamp(&a.geometric)?),
         describe(&a.execution, &stamp(&a.execution)?),
     );

@@ -71,6 +71,7 @@ const EXECUTION: &[(&str, &str)] = &[
     ("executed_jerk", "executed jerk"),
     ("collision_steps_painting", "collisions painting"),
     ("ik_success", "IK"),
+    ("verdict_pass", "verdict PASS"),
 ];
 
 fn paper_cell(c: &Cell, percent: bool) -> String {
@@ -323,3 +324,35 @@ const WHY_DIFFERENT: &str = r#"## Where covsim's setting differs from the paper'
   refined to 30 mm) because each case runs the robot and the spray simulation. Point-Wise in output
   order is not executed: its poses in no order would be about a thousand one-pose strokes.
 "#;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::suite::MeanStd;
+
+    fn row(source: &str, category: &str, metrics: &[(&str, f64)]) -> AggregateRow {
+        AggregateRow {
+            source: source.into(),
+            category: category.into(),
+            domain: "all".into(),
+            parts: 2,
+            failed: 0,
+            metrics: metrics.iter().map(|&(m, v)| (m.to_string(), MeanStd { mean: v, std: 0.0, seeds: 1 })).collect(),
+        }
+    }
+
+    /// The execution-aware table gives every method's verdict pass rate, the expert's included,
+    /// as a share of its cases.
+    #[test]
+    fn the_execution_table_has_a_verdict_pass_rate_per_method() {
+        let execution = vec![
+            row("expert", "cuboids", &[("thickness_coverage", 1.0), ("verdict_pass", 1.0)]),
+            row("covdiff", "cuboids", &[("thickness_coverage", 0.9), ("verdict_pass", 0.5)]),
+        ];
+        let mut out = String::new();
+        execution_table(&mut out, &[("Expert", "expert"), ("Ours", "covdiff")], &["cuboids"], &execution);
+        assert!(out.contains("| verdict PASS |"), "{out}");
+        assert!(out.contains("| Expert | cuboids | 100.0 % |") && out.contains(" 100.0 % | 2 |"), "{out}");
+        assert!(out.contains("| Ours | cuboids | 90.0 % |") && out.contains(" 50.0 % | 2 |"), "{out}");
+    }
+}

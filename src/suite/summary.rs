@@ -21,6 +21,7 @@ const SHARES: &[&str] = &[
     "in_spec",
     "transfer_efficiency",
     "overspray",
+    "verdict_pass",
 ];
 
 /// Columns of the summary tables, in order, where the rows have them.
