@@ -5,8 +5,14 @@ use std::path::Path;
 use std::process::Command;
 
 fn place(scene: &Path, out: &Path) -> String {
+    place_with(scene, out, &["--reach-m", "0.4", "--grid", "3"])
+}
+
+fn place_with(scene: &Path, out: &Path, search: &[&str]) -> String {
     let o = Command::new(env!("CARGO_BIN_EXE_covsim"))
-        .args(["scene", "place", "--scene", scene.to_str().unwrap(), "--reach-m", "0.4", "--grid", "3", "--out", out.to_str().unwrap()])
+        .args(["scene", "place", "--scene", scene.to_str().unwrap()])
+        .args(search)
+        .args(["--out", out.to_str().unwrap()])
         .output()
         .expect("covsim runs");
     let err = String::from_utf8_lossy(&o.stderr).to_string();
@@ -43,4 +49,24 @@ fn a_part_out_of_reach_is_moved_back_and_the_written_scene_loads() {
     assert_eq!(reach(&again, "before:"), after, "{again}");
     let written = std::fs::read_to_string(&out).unwrap();
     assert!(written.contains("[part.pose]") && !written.contains("[3.3, 0.4, 1.8]"), "the part was moved: {written}");
+}
+
+/// With `--heights`, the search also moves the part up and down: a part stood 1.4 m too high for
+/// the arm is lowered back, where a search at its own height finds nothing better.
+#[test]
+fn a_part_too_high_is_lowered_back_when_heights_are_searched() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(root.join("scenes/shelves.toml")).unwrap();
+    let high = text
+        .replace("pose = { xyz_m = [2.5, 0.0, 1.8]", "pose = { xyz_m = [2.5, 0.0, 3.2]")
+        .replace("\"../", &format!("\"{}/", root.display()));
+    assert!(high.contains("[2.5, 0.0, 3.2]"));
+    let scene = dir.path().join("high.toml");
+    std::fs::write(&scene, high).unwrap();
+    let flat = place_with(&scene, &dir.path().join("flat.toml"), &["--grid", "1"]);
+    assert_eq!(reach(&flat, "after:"), reach(&flat, "before:"), "one position, the part's own: {flat}");
+    let lowered = place_with(&scene, &dir.path().join("lowered.toml"), &["--grid", "1", "--heights", "3", "--height-m", "1.4"]);
+    let (before, after) = (reach(&lowered, "before:"), reach(&lowered, "after:"));
+    assert!(before < 50.0 && after >= 99.0 && lowered.contains("[2.500, 0.000, 1.800] m"), "{lowered}");
 }

@@ -39,6 +39,12 @@ pub struct PlaceArgs {
     /// Yaws tried without a turntable, in equal steps of a turn.
     #[arg(long, default_value_t = PlacementOptions::default().yaw_steps)]
     yaw_steps: usize,
+    /// Heights tried, in equal steps within ±--height-m of the part's (1: its own height only).
+    #[arg(long, default_value_t = PlacementOptions::default().heights)]
+    heights: usize,
+    /// Half of the range of heights searched around the part's, m.
+    #[arg(long, default_value_t = PlacementOptions::default().height_m)]
+    height_m: f64,
     /// The scene written with the new part pose (TOML).
     #[arg(long)]
     out: PathBuf,
@@ -66,8 +72,8 @@ fn describe(p: &Placement) -> String {
 }
 
 fn place(a: &PlaceArgs) -> anyhow::Result<()> {
-    if !(a.reach_m.is_finite() && a.reach_m >= 0.0) || a.grid == 0 || a.yaw_steps == 0 {
-        anyhow::bail!("--reach-m must be ≥ 0, --grid and --yaw-steps ≥ 1");
+    if !(a.reach_m.is_finite() && a.reach_m >= 0.0) || !(a.height_m.is_finite() && a.height_m >= 0.0) || a.grid == 0 || a.yaw_steps == 0 || a.heights == 0 {
+        anyhow::bail!("--reach-m and --height-m must be ≥ 0, --grid, --yaw-steps and --heights ≥ 1");
     }
     let scene = Scene::load(&a.scene)?;
     let part = load_part(&scene)?;
@@ -79,9 +85,17 @@ fn place(a: &PlaceArgs) -> anyhow::Result<()> {
         reach_m: a.reach_m,
         grid: a.grid,
         yaw_steps: a.yaw_steps,
+        heights: a.heights,
+        height_m: a.height_m,
     };
     let yaws = if scene.part.turntable.is_some() { 1 } else { a.yaw_steps };
-    eprintln!("scene place: {} placements of {} poses ({} positions × {yaws} yaws) ...", a.grid * a.grid * yaws, path.len(), a.grid * a.grid);
+    eprintln!(
+        "scene place: {} placements of {} poses ({} positions × {} heights × {yaws} yaws) ...",
+        a.grid * a.grid * a.heights * yaws,
+        path.len(),
+        a.grid * a.grid,
+        a.heights
+    );
     let report = place_part(&scene, &part, &path, &options)?;
     eprintln!("before: {}", describe(&report.before));
     eprintln!("after:  {}", describe(&report.after));

@@ -1,15 +1,18 @@
 //! Where to stand the part in the cell (`covsim scene place`): a search over the part's pose in
 //! the robot's workspace for the one that lets the robot reach the most of the path.
 //!
-//! What it searches: the part's position on a square grid around its pose in the scene (the
-//! height is kept: the part stands where it stands), and, without a turntable, its yaw about the
-//! vertical in equal steps (with one, the turntable sets the yaw stroke by stroke). Each pose is
+//! What it searches: the part's position on a square grid around its pose in the scene, by
+//! default at its height (with `heights` > 1, also at that many heights in equal steps within
+//! ±`height_m`: for an arm whose shoulder is far above or below the part), and, without a
+//! turntable, its yaw about the vertical in equal steps (with one, the turntable sets the yaw
+//! stroke by stroke). Each pose is
 //! judged as the program would meet it: the path's nozzle targets solved by the same IK as
 //! `covsim execute`. It picks the pose with the most path poses reached, a pose counting as
 //! reached when IK solves it with the robot clear of the part (a placement that reaches more
 //! poses by pushing the arm through the part is no better); among equals, the one with more IK
-//! solutions, then the nearest to where the part stood. Cost: one IK pass over the path per candidate (grid² × yaw steps, 9 × 9 × 8 = 648 by
-//! default), a few ms to 100 ms each.
+//! solutions, then the nearest to where the part stood. Cost: one IK pass over the path per
+//! candidate (grid² × heights × yaw steps, 9 × 9 × 1 × 8 = 648 by default), a few ms to 100 ms
+//! each.
 
 use std::time::Instant;
 
@@ -33,15 +36,21 @@ pub struct PlacementOptions {
     pub grid: usize,
     /// Yaws tried without a turntable, in equal steps of a turn.
     pub yaw_steps: usize,
+    /// Heights tried (odd keeps the original among them; 1: the part's own height only).
+    pub heights: usize,
+    /// Half of the range of heights searched around the part's, m.
+    pub height_m: f64,
 }
 
 impl Default for PlacementOptions {
-    /// ±0.8 m in 9 × 9 positions (0.2 m apart), 8 yaws (45° apart).
+    /// ±0.8 m in 9 × 9 positions (0.2 m apart) at the part's height, 8 yaws (45° apart).
     fn default() -> Self {
         Self {
             reach_m: 0.8,
             grid: 9,
             yaw_steps: 8,
+            heights: 1,
+            height_m: 0.4,
         }
     }
 }
@@ -108,29 +117,35 @@ pub fn place_part(scene: &Scene, part: &ScenePart, path: &Trajectory, options: &
     let original = scene.part.pose;
     let before = judge(scene, part, path, original, &robot, &home)?;
     let n = options.grid.max(1);
-    let offset = |k: usize| if n == 1 { 0.0 } else { options.reach_m * (2.0 * k as f64 / (n - 1) as f64 - 1.0) };
+    let steps = |count: usize, half: f64, k: usize| if count == 1 { 0.0 } else { half * (2.0 * k as f64 / (count - 1) as f64 - 1.0) };
+    let offset = |k: usize| steps(n, options.reach_m, k);
+    let levels = options.heights.max(1);
+    let lift = |l: usize| steps(levels, options.height_m, l);
     let yaws = if scene.part.turntable.is_some() { 1 } else { options.yaw_steps.max(1) };
     let mut best = before.clone();
     let mut best_shift = 0.0;
     let mut candidates = 1;
-    for i in 0..n {
-        for j in 0..n {
-            for k in 0..yaws {
-                let mut pose = original;
-                pose.xyz_m[0] += offset(i);
-                pose.xyz_m[1] += offset(j);
-                pose.rpy_deg[2] += 360.0 * k as f64 / yaws as f64;
-                if pose == original {
-                    continue;
-                }
-                candidates += 1;
-                let p = judge(scene, part, path, pose, &robot, &home)?;
-                let shift = offset(i).hypot(offset(j)) + (k as f64).min((yaws - k) as f64) * 1e-3;
-                let better = (p.reached_clear(), p.ik_success) > (best.reached_clear(), best.ik_success)
-                    || ((p.reached_clear(), p.ik_success) == (best.reached_clear(), best.ik_success) && shift < best_shift);
-                if better {
-                    best = p;
-                    best_shift = shift;
+    for l in 0..levels {
+        for i in 0..n {
+            for j in 0..n {
+                for k in 0..yaws {
+                    let mut pose = original;
+                    pose.xyz_m[0] += offset(i);
+                    pose.xyz_m[1] += offset(j);
+                    pose.xyz_m[2] += lift(l);
+                    pose.rpy_deg[2] += 360.0 * k as f64 / yaws as f64;
+                    if pose == original {
+                        continue;
+                    }
+                    candidates += 1;
+                    let p = judge(scene, part, path, pose, &robot, &home)?;
+                    let shift = offset(i).hypot(offset(j)).hypot(lift(l)) + (k as f64).min((yaws - k) as f64) * 1e-3;
+                    let better = (p.reached_clear(), p.ik_success) > (best.reached_clear(), best.ik_success)
+                        || ((p.reached_clear(), p.ik_success) == (best.reached_clear(), best.ik_success) && shift < best_shift);
+                    if better {
+                        best = p;
+                        best_shift = shift;
+                    }
                 }
             }
         }
