@@ -199,12 +199,14 @@ pub fn paper_tables_markdown(header: &str, geometric: &[AggregateRow], execution
     pcd_cov_smooth(&mut out, "Table I — windows, cuboids, shelves", TABLE_I, &[guided], &main, geometric);
     let mut sources: Vec<(&str, &str)> = TABLE_I.iter().map(|m| (m.name, m.source)).collect();
     sources.insert(1, ("Point-Wise, ordered", "point-wise-ordered"));
+    sources.push(guided);
     sources.push(("expert", "expert"));
     execution_table(&mut out, &sources, &main, execution);
     pcd_cov_smooth(&mut out, "Table II — containers, low data (covsim: 70 training parts for 3D-CovDiffusion)", TABLE_II, &[("3D-CovDiffusion, joint model", "covdiff"), guided], &["containers"], geometric);
     let mut sources: Vec<(&str, &str)> = TABLE_II.iter().map(|m| (m.name, m.source)).collect();
     sources.insert(1, ("Point-Wise, ordered", "point-wise-ordered"));
     sources.push(("3D-CovDiffusion, joint model", "covdiff"));
+    sources.push(guided);
     sources.push(("expert", "expert"));
     execution_table(&mut out, &sources, &["containers"], execution);
     windows_table(&mut out, "Table III — geometry encoder (windows)", TABLE_III, geometric);
