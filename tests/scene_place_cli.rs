@@ -27,18 +27,25 @@ fn reach(report: &str, which: &str) -> f64 {
     line[at..].split(' ').next().unwrap().parse().unwrap()
 }
 
+/// The shipped shelves scene with its part at `xyz` (written as in the TOML, e.g. "3.3, 0.4, 1.8")
+/// instead of [2.5, 0.0, 1.8], saved as `dir/name` with its paths made absolute.
+fn shelves_with_part_at(dir: &Path, name: &str, xyz: &str) -> std::path::PathBuf {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(root.join("scenes/shelves.toml")).unwrap();
+    let moved = text
+        .replace("pose = { xyz_m = [2.5, 0.0, 1.8]", &format!("pose = {{ xyz_m = [{xyz}]"))
+        .replace("\"../", &format!("\"{}/", root.display()));
+    assert!(moved.contains(&format!("[{xyz}]")));
+    let scene = dir.join(name);
+    std::fs::write(&scene, moved).unwrap();
+    scene
+}
+
 #[test]
 fn a_part_out_of_reach_is_moved_back_and_the_written_scene_loads() {
     let dir = tempfile::tempdir().unwrap();
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let text = std::fs::read_to_string(root.join("scenes/shelves.toml")).unwrap();
     // 0.8 m farther from the robot and 0.4 m to the side than the shipped scene has it.
-    let far = text
-        .replace("pose = { xyz_m = [2.5, 0.0, 1.8]", "pose = { xyz_m = [3.3, 0.4, 1.8]")
-        .replace("\"../", &format!("\"{}/", root.display()));
-    assert!(far.contains("[3.3, 0.4, 1.8]"));
-    let scene = dir.path().join("far.toml");
-    std::fs::write(&scene, far).unwrap();
+    let scene = shelves_with_part_at(dir.path(), "far.toml", "3.3, 0.4, 1.8");
     let out = dir.path().join("placed/shelves.toml");
     std::fs::create_dir_all(out.parent().unwrap()).unwrap();
     let report = place(&scene, &out);
@@ -56,14 +63,7 @@ fn a_part_out_of_reach_is_moved_back_and_the_written_scene_loads() {
 #[test]
 fn a_part_too_high_is_lowered_back_when_heights_are_searched() {
     let dir = tempfile::tempdir().unwrap();
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let text = std::fs::read_to_string(root.join("scenes/shelves.toml")).unwrap();
-    let high = text
-        .replace("pose = { xyz_m = [2.5, 0.0, 1.8]", "pose = { xyz_m = [2.5, 0.0, 3.2]")
-        .replace("\"../", &format!("\"{}/", root.display()));
-    assert!(high.contains("[2.5, 0.0, 3.2]"));
-    let scene = dir.path().join("high.toml");
-    std::fs::write(&scene, high).unwrap();
+    let scene = shelves_with_part_at(dir.path(), "high.toml", "2.5, 0.0, 3.2");
     let flat = place_with(&scene, &dir.path().join("flat.toml"), &["--grid", "1"]);
     assert_eq!(reach(&flat, "after:"), reach(&flat, "before:"), "one position, the part's own: {flat}");
     let lowered = place_with(&scene, &dir.path().join("lowered.toml"), &["--grid", "1", "--heights", "3", "--height-m", "1.4"]);

@@ -30,7 +30,7 @@ use re_sdk_types::datatypes::Quaternion;
 
 use crate::eval::PathEvaluation;
 use crate::metrics::execution::FilmSpec;
-use crate::robot::{DEFAULT_LINK_COLOR, RobotModel, ShapeKind, robot_visuals};
+use crate::robot::{DEFAULT_LINK_COLOR, LinkShape, RobotModel, ShapeKind, robot_visuals};
 use crate::sim::motion::SegmentKind;
 use crate::sim::program::ProgramRun;
 use crate::spray::face_to_vertex;
@@ -274,7 +274,9 @@ fn log_all(
             &TextLog::new(format!("link '{link}': {why}")).with_level(TextLogLevel::WARN),
         )?;
     }
-    for (n, shape) in run.robot.shapes.iter().enumerate().filter(|(_, s)| !visuals.draws(&s.link)) {
+    // The shapes of the links drawn without visual meshes, with their index among all shapes.
+    let drawn_shapes: Vec<(usize, &LinkShape)> = run.robot.shapes.iter().enumerate().filter(|(_, s)| !visuals.draws(&s.link)).collect();
+    for &(n, shape) in &drawn_shapes {
         let entity = format!("world/robot/{n}_{}", shape.link);
         let colour = robot_colour();
         match shape.kind {
@@ -344,7 +346,7 @@ fn log_all(
             last_stroke = k;
         }
         let frames = run.robot.joint_frames(&step.joints);
-        for (n, shape) in run.robot.shapes.iter().enumerate().filter(|(_, s)| !visuals.draws(&s.link)) {
+        for &(n, shape) in &drawn_shapes {
             let pose = RobotModel::riding_pose(&frames, shape.joint, &shape.offset);
             rec.log(format!("world/robot/{n}_{}", shape.link), &transform(&(run.base * pose)))?;
         }

@@ -29,13 +29,7 @@ impl BodyInertia {
     pub fn of_urdf(inertial: &urdf_rs::Inertial, frame: &Isometry3<f64>) -> Self {
         let i = &inertial.inertia;
         let local = Matrix3::new(i.ixx, i.ixy, i.ixz, i.ixy, i.iyy, i.iyz, i.ixz, i.iyz, i.izz);
-        let [x, y, z] = *inertial.origin.xyz;
-        let [r, p, yaw] = *inertial.origin.rpy;
-        let origin = Isometry3::from_parts(
-            nalgebra::Translation3::new(x, y, z),
-            nalgebra::UnitQuaternion::from_euler_angles(r, p, yaw),
-        );
-        let placed = frame * origin;
+        let placed = frame * super::urdf_reader::pose_of(&inertial.origin);
         let rotation = placed.rotation.to_rotation_matrix();
         Self {
             mass_kg: inertial.mass.value,

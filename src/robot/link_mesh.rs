@@ -91,14 +91,17 @@ pub fn resolve_mesh_uri(uri: &str, urdf: &Path, packages: &PackagePaths) -> Resu
     }
 }
 
+/// How a URDF's mesh files are read: in metres (a COLLADA file by its own unit), degenerate
+/// triangles dropped (they carry no volume or surface).
+pub const URDF_MESH_OPTIONS: MeshReadOptions = MeshReadOptions {
+    unit: LengthUnit::Metre,
+    degenerate_faces: DegenerateFaces::Drop,
+};
+
 /// The convex hull's vertices of the mesh at `file`, scaled per axis by `scale`, in the
 /// link's collision frame (metres).
 pub fn hull_vertices(file: &Path, scale: [f64; 3]) -> Result<Vec<Point3<f64>>, MeshProblem> {
-    let options = MeshReadOptions {
-        unit: LengthUnit::Metre,
-        degenerate_faces: DegenerateFaces::Drop,
-    };
-    let mesh = read_mesh(file, &options).map_err(|e| MeshProblem::Unreadable(e.to_string()))?;
+    let mesh = read_mesh(file, &URDF_MESH_OPTIONS).map_err(|e| MeshProblem::Unreadable(e.to_string()))?;
     let points: Vec<parry3d::math::Vector> = mesh
         .vertices()
         .iter()

@@ -15,7 +15,7 @@ mod visual;
 pub use collision::RobotCollider;
 pub use inertia::BodyInertia;
 pub use ik::{IkError, IkOptions, JointPath, solve_path, solve_pose};
-pub use link_mesh::{PackagePaths, resolve_mesh_uri};
+pub use link_mesh::{PackagePaths, URDF_MESH_OPTIONS, resolve_mesh_uri};
 pub use model::{Joint, JointKind, LinkFrame, LinkShape, RobotError, RobotModel, ShapeKind, UncheckedLink};
 pub use source::{RobotSource, ToolMount};
 pub use timing::{TimedPath, TimingOptions, time_parameterise, time_parameterise_at_speeds};

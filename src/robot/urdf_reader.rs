@@ -96,7 +96,8 @@ fn shape_problem(c: &urdf_rs::Collision) -> Option<String> {
         .map(|v| format!("has a size of {v}, which must be positive"))
 }
 
-fn pose_of(origin: &urdf_rs::Pose) -> Isometry3<f64> {
+/// A URDF `<origin>` as an isometry (rpy: fixed-axis roll, pitch, yaw).
+pub(super) fn pose_of(origin: &urdf_rs::Pose) -> Isometry3<f64> {
     let [x, y, z] = *origin.xyz;
     let [r, p, yaw] = *origin.rpy;
     Isometry3::from_parts(

@@ -7,12 +7,12 @@
 //! be read is drawn by its collision shapes instead; [`RobotVisuals::not_drawn`] says which and
 //! why, and the log shows that text.
 
-use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+use nalgebra::Isometry3;
 
-use super::link_mesh::resolve_mesh_uri;
+use super::link_mesh::{URDF_MESH_OPTIONS, resolve_mesh_uri};
+use super::urdf_reader::pose_of;
 use super::{RobotModel, RobotSource};
-use crate::geometry::{DegenerateFaces, MeshReadOptions, read_collada, read_mesh};
-use crate::units::LengthUnit;
+use crate::geometry::{read_collada, read_mesh};
 
 /// The colour of a visual that states none (covsim's robot orange), RGBA.
 pub const DEFAULT_LINK_COLOR: [u8; 4] = [230, 140, 30, 255];
@@ -88,11 +88,7 @@ pub fn robot_visuals(source: &RobotSource, model: &RobotModel) -> RobotVisuals {
                 if is_dae {
                     read_collada(&file).map(|m| (m.vertices, m.faces, m.face_colors)).map_err(|e| e.to_string())
                 } else {
-                    let options = MeshReadOptions {
-                        unit: LengthUnit::Metre,
-                        degenerate_faces: DegenerateFaces::Drop,
-                    };
-                    read_mesh(&file, &options).map(|m| (m.vertices().to_vec(), m.faces().to_vec(), Vec::new())).map_err(|e| e.to_string())
+                    read_mesh(&file, &URDF_MESH_OPTIONS).map(|m| (m.vertices().to_vec(), m.faces().to_vec(), Vec::new())).map_err(|e| e.to_string())
                 }
             });
             let (vertices, faces, face_colors) = match read {
@@ -115,13 +111,10 @@ pub fn robot_visuals(source: &RobotSource, model: &RobotModel) -> RobotVisuals {
                     }
                 }
             }
-            let [x, y, z] = *visual.origin.xyz;
-            let [r, p, yaw] = *visual.origin.rpy;
-            let origin = Isometry3::from_parts(Translation3::new(x, y, z), UnitQuaternion::from_euler_angles(r, p, yaw));
             link_meshes.push(LinkVisual {
                 link: link.name.clone(),
                 joint: frame.joint,
-                offset: frame.offset * origin,
+                offset: frame.offset * pose_of(&visual.origin),
                 vertices: vertices.iter().map(|v| [(v.x * s[0]) as f32, (v.y * s[1]) as f32, (v.z * s[2]) as f32]).collect(),
                 triangles: faces,
                 vertex_colors,

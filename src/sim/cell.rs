@@ -116,11 +116,7 @@ fn mujoco_readable(file: &Path) -> Result<std::path::PathBuf, String> {
     let cache = mesh_cache_dir();
     let copy = cache.join(format!("{:016x}.obj", hasher.finish()));
     if !copy.is_file() {
-        let options = crate::geometry::MeshReadOptions {
-            unit: crate::units::LengthUnit::Metre,
-            degenerate_faces: crate::geometry::DegenerateFaces::Drop,
-        };
-        let mesh = crate::geometry::read_mesh(file, &options).map_err(|e| e.to_string())?;
+        let mesh = crate::geometry::read_mesh(file, &crate::robot::URDF_MESH_OPTIONS).map_err(|e| e.to_string())?;
         std::fs::create_dir_all(&cache).map_err(|e| format!("{}: {e}", cache.display()))?;
         crate::geometry::save_obj(&mesh, &copy, crate::units::LengthUnit::Metre).map_err(|e| e.to_string())?;
     }

@@ -101,6 +101,15 @@ impl ParseError {
             message: message.into(),
         }
     }
+
+    /// The error as the file at `path` gives it.
+    fn in_file(self, path: &Path) -> MeshFileError {
+        MeshFileError::Parse {
+            path: path.into(),
+            line: self.line,
+            message: self.message,
+        }
+    }
 }
 
 /// Reads a mesh (format by extension: `.obj`, `.stl`, `.ply`, `.dae`, `.npz`) into metres.
@@ -109,10 +118,7 @@ pub fn read_mesh(path: &Path, options: &MeshReadOptions) -> Result<TriMesh, Mesh
         .extension()
         .and_then(|e| e.to_str())
         .map(str::to_ascii_lowercase);
-    let bytes = std::fs::read(path).map_err(|source| MeshFileError::Io {
-        path: path.into(),
-        source,
-    })?;
+    let bytes = read_file(path)?;
     let raw = match ext.as_deref() {
         Some("obj") => obj::parse(&bytes),
         Some("stl") => stl::parse(&bytes),
@@ -121,11 +127,7 @@ pub fn read_mesh(path: &Path, options: &MeshReadOptions) -> Result<TriMesh, Mesh
         Some("dae") => dae::parse(&bytes),
         _ => return Err(MeshFileError::UnsupportedFormat { path: path.into() }),
     }
-    .map_err(|e| MeshFileError::Parse {
-        path: path.into(),
-        line: e.line,
-        message: e.message,
-    })?;
+    .map_err(|e| e.in_file(path))?;
     let invalid = |source| MeshFileError::Invalid {
         path: path.into(),
         source,
@@ -159,14 +161,14 @@ pub fn read_mesh(path: &Path, options: &MeshReadOptions) -> Result<TriMesh, Mesh
 /// Reads a COLLADA file with its faces' colours (in metres, by the file's own unit); the
 /// colours are what [`read_mesh`] drops.
 pub fn read_collada(path: &Path) -> Result<ColladaMesh, MeshFileError> {
-    let bytes = std::fs::read(path).map_err(|source| MeshFileError::Io {
+    dae::parse_collada(&read_file(path)?).map_err(|e| e.in_file(path))
+}
+
+/// The bytes of the mesh file at `path`.
+fn read_file(path: &Path) -> Result<Vec<u8>, MeshFileError> {
+    std::fs::read(path).map_err(|source| MeshFileError::Io {
         path: path.into(),
         source,
-    })?;
-    dae::parse_collada(&bytes).map_err(|e| MeshFileError::Parse {
-        path: path.into(),
-        line: e.line,
-        message: e.message,
     })
 }
 
