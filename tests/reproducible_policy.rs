@@ -91,7 +91,7 @@ fn denoiser_call(policy: &Policy) -> Vec<f32> {
     let geometry = policy.denoiser.encode_geometry(&flat, 1).repeat(rows);
     let local = inputs(rows * 3 * policy.denoiser.network().local_points(), 3);
     let (history, x) = (inputs(rows * TOKEN_DIM, 1), inputs(rows * TOKEN_DIM * h, 2));
-    policy.denoiser.forward(&x, &[99.0, 37.0, 0.0], &geometry, &history, &local)
+    policy.denoiser.forward(&x, &[99.0, 37.0, 0.0], &geometry, &history, &local, &[])
 }
 
 fn short_path(policy: &Policy) -> Vec<f32> {
@@ -103,7 +103,7 @@ fn short_path(policy: &Policy) -> Vec<f32> {
         ddim_steps: 10,
         ..Default::default()
     };
-    let tokens = plan_tokens(policy, &[cloud(policy, Category::Cuboids, 0)], Some(&[oracle]), &options).unwrap();
+    let tokens = plan_tokens(policy, &[cloud(policy, Category::Cuboids, 0)], &[], Some(&[oracle]), &options).unwrap();
     tokens.into_iter().flatten().flatten().collect()
 }
 

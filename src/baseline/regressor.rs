@@ -438,6 +438,7 @@ mod tests {
                 center_m: [0.0; 3],
                 scale_m: 1.0,
             },
+            mesh: None,
         };
         let pairs = target_segments(&part, 2);
         assert_eq!(pairs.len(), 4);

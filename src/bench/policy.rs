@@ -218,6 +218,7 @@ fn bench_parts(policy: &Policy) -> Vec<(Category, crate::dataset::generate::Gene
                     .collect(),
                 tokens: path_tokens(&g.trajectory, &normalization, policy.config.spacing)
                     .expect("expert paths have directions"),
+                mesh: Some(normalization.normalize_mesh(&g.mesh)),
                 normalization,
             };
             (c, g, part)
@@ -237,10 +238,11 @@ fn time_covsim_calls(policy: &Policy, n: usize, calls: usize) -> f64 {
     let g = vec![0.0; n * policy.config.geometry_dim];
     let hist = vec![0.0; n * TOKEN_DIM];
     let local = vec![0.0; n * 3 * policy.config.local_points];
-    policy.denoiser.forward(&x, &t, &g, &hist, &local);
+    let surface = vec![0.0; n * policy.denoiser.network().surface_dim() * h];
+    policy.denoiser.forward(&x, &t, &g, &hist, &local, &surface);
     let started = Instant::now();
     for _ in 0..calls {
-        std::hint::black_box(policy.denoiser.forward(&x, &t, &g, &hist, &local));
+        std::hint::black_box(policy.denoiser.forward(&x, &t, &g, &hist, &local, &surface));
     }
     ms_since(started, calls)
 }
@@ -254,7 +256,7 @@ fn write_batch_file(policy: &Policy, batch: &NoisedBatch, path: &Path) -> Result
         .iter()
         .flat_map(|&p| parts_geometry[p as usize * gd..(p as usize + 1) * gd].iter().copied())
         .collect();
-    let output = policy.denoiser.forward(&batch.noisy, &batch.steps, &geometry, &batch.history, &batch.local);
+    let output = policy.denoiser.forward(&batch.noisy, &batch.steps, &geometry, &batch.history, &batch.local, &batch.surface);
     let target = batch.as_training(policy.config.prediction).target;
     let loss = output.iter().zip(target).map(|(o, t)| f64::from(o - t).powi(2)).sum::<f64>() / output.len() as f64;
     let chunk = vec![chunks, TOKEN_DIM, h];

@@ -66,6 +66,11 @@ pub struct TrainArgs {
     /// Chunk positions relative to the last generated pose instead of absolute.
     #[arg(long)]
     relative_tokens: bool,
+    /// The U-Net also reads, for every pose it denoises, the offset to the part's nearest
+    /// surface point and that point's normal (planning then needs the part's mesh). May be added
+    /// to an --init model that lacks it: the new inputs start at zero weight.
+    #[arg(long)]
+    surface_features: bool,
     /// At most this many training parts per category.
     #[arg(long)]
     limit_per_category: Option<usize>,
@@ -78,7 +83,8 @@ pub struct TrainArgs {
     #[arg(long, default_value_t = 10)]
     validate_ddim_steps: usize,
     /// Warm start from a model folder (e.g. `models/covdiff`): its EMA weights and token
-    /// normaliser instead of seeded initial weights. Its network config must match the run's.
+    /// normaliser instead of seeded initial weights. Its network config must match the run's,
+    /// but for --surface-features, which may be added.
     #[arg(long)]
     init: Option<PathBuf>,
 }
@@ -93,6 +99,7 @@ pub fn run(a: &TrainArgs) -> anyhow::Result<()> {
         geometry_dim: a.geometry_dim,
         local_points: a.local_points,
         relative_tokens: a.relative_tokens,
+        surface_features: a.surface_features,
         ..Default::default()
     };
     config.validate().map_err(|e| anyhow::anyhow!("covsim train: {e}"))?;

@@ -50,6 +50,11 @@ pub struct PolicyConfig {
     /// (`tokens::relative_to_history`); the history itself stays absolute.
     #[serde(default)]
     pub relative_tokens: bool,
+    /// The U-Net also reads, for every pose of the chunk it denoises, the offset to the part's
+    /// nearest surface point and that point's normal (`policy::surface_features`); planning then
+    /// needs the part's mesh, not only its cloud.
+    #[serde(default)]
+    pub surface_features: bool,
 }
 
 fn default_local_widths() -> Vec<usize> {
@@ -94,6 +99,9 @@ impl PolicyConfig {
         }
         if self.relative_tokens && !self.use_history {
             return Err("relative_tokens needs the history (use_history): chunks are generated relative to the last pose".into());
+        }
+        if self.surface_features && self.relative_tokens {
+            return Err("surface_features needs absolute positions: it cannot be combined with relative_tokens".into());
         }
         if self.local_points > 0 {
             if self.local_points > self.points {
@@ -176,6 +184,7 @@ impl Default for PolicyConfig {
             local_widths: default_local_widths(),
             local_dim: default_local_dim(),
             relative_tokens: false,
+            surface_features: false,
         }
     }
 }
@@ -187,7 +196,7 @@ mod tests {
     #[test]
     fn the_default_is_valid_and_each_bad_setting_is_named() {
         assert_eq!(PolicyConfig::default().validate(), Ok(()));
-        let bad: [(&str, fn(&mut PolicyConfig)); 12] = [
+        let bad: [(&str, fn(&mut PolicyConfig)); 13] = [
             ("pointnet_widths", |c| c.pointnet_widths = vec![64, 1 << 40]),
             ("unet_widths", |c| c.unet_widths.clear()),
             ("divisible by groups", |c| c.unet_widths = vec![30, 64]),
@@ -206,6 +215,10 @@ mod tests {
                 c.local_points = 64;
                 c.local_dim = 0
             }),
+            ("surface_features needs absolute positions", |c| {
+                c.surface_features = true;
+                c.relative_tokens = true
+            }),
         ];
         for (key, spoil) in bad {
             let mut c = PolicyConfig::default();
@@ -219,7 +232,7 @@ mod tests {
     #[test]
     fn an_older_config_has_no_local_geometry() {
         let mut json = serde_json::to_value(PolicyConfig::default()).unwrap();
-        for key in ["local_points", "local_widths", "local_dim", "relative_tokens"] {
+        for key in ["local_points", "local_widths", "local_dim", "relative_tokens", "surface_features"] {
             json.as_object_mut().unwrap().remove(key);
         }
         let config: PolicyConfig = serde_json::from_value(json).unwrap();

@@ -12,7 +12,7 @@ use super::local_geometry::{append_local_patch, history_position};
 use super::tokens::{TOKEN_DIM, Token, TokenNormalizer, path_tokens, relative_to_history};
 use crate::dataset::Category;
 use crate::dataset::layout::{CategoryDir, DatasetError, open_dataset};
-use crate::geometry::{Normalization, ScaleSource};
+use crate::geometry::{Normalization, ScaleSource, TriMesh};
 
 /// One part ready for training or planning.
 #[derive(Debug, Clone, PartialEq)]
@@ -27,6 +27,9 @@ pub struct PolicyPart {
     pub tokens: Vec<Token>,
     /// Its normalisation.
     pub normalization: Normalization,
+    /// Its mesh in the normalised space, for the surface features (`None` in fixtures without
+    /// one).
+    pub mesh: Option<TriMesh>,
 }
 
 /// Which split to load.
@@ -109,6 +112,7 @@ fn load_part(
         id: id.to_string(),
         points: cloud[..points].to_vec(),
         tokens,
+        mesh: Some(normalization.normalize_mesh(&sample.mesh)),
         normalization,
     }))
 }
@@ -165,6 +169,8 @@ pub struct Batch {
     pub parts: usize,
     /// For every chunk, the index of its part in the batch.
     pub part_of_chunk: Vec<u32>,
+    /// For every part of the batch, its index in the parts drawn from.
+    pub drawn: Vec<usize>,
     /// (chunks, 28) flattened: the token before the chunk (with the history noise), zeros at
     /// the start of a path.
     pub history: Vec<f32>,
@@ -203,12 +209,15 @@ pub fn draw_batch(parts: &[PolicyPart], normalizer: &TokenNormalizer, shape: &Ba
         points: Vec::with_capacity(shape.parts_per_batch * n_points * 3),
         parts: shape.parts_per_batch,
         part_of_chunk: Vec::new(),
+        drawn: Vec::new(),
         history: Vec::new(),
         local: Vec::new(),
         target: Vec::new(),
     };
     for p in 0..shape.parts_per_batch {
-        let part = &parts[rng.random_range(0..parts.len())];
+        let drawn = rng.random_range(0..parts.len());
+        batch.drawn.push(drawn);
+        let part = &parts[drawn];
         batch.points.extend(part.points.iter().flatten());
         let n = part.tokens.len();
         for _ in 0..shape.chunks_per_part {

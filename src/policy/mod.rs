@@ -16,6 +16,7 @@ pub mod planner;
 pub mod run_comparison;
 pub mod sample;
 pub mod schedule;
+pub mod surface_features;
 pub mod tokens;
 pub mod train;
 pub mod validation;

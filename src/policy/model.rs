@@ -35,6 +35,12 @@ pub enum PolicyError {
         /// What went wrong.
         message: String,
     },
+    /// The model reads surface features and a part came without its mesh.
+    #[error("{part}: the model reads surface features (config.surface_features), so it needs the part's mesh, not only its point cloud")]
+    NeedsMesh {
+        /// The part.
+        part: String,
+    },
     /// candle failed (`covsim bench policy`'s candle column).
     #[cfg(feature = "candle-reference")]
     #[error("{context}: {source}")]

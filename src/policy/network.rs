@@ -10,6 +10,7 @@ use candle_core::{D, DType, Device, Module, Result, Tensor, Var};
 use candle_nn::{GroupNorm, Linear, VarBuilder, VarMap};
 
 use super::config::PolicyConfig;
+use super::surface_features::SURFACE_DIM;
 use super::tokens::TOKEN_DIM;
 use super::weights_file::NamedTensors;
 
@@ -277,7 +278,7 @@ impl ConditionalUnet1d {
         let widths = &config.unet_widths;
         let levels = widths.len();
         let mut down = Vec::new();
-        let mut input = TOKEN_DIM;
+        let mut input = TOKEN_DIM + if config.surface_features { SURFACE_DIM } else { 0 };
         for (i, &w) in widths.iter().enumerate() {
             let vb = vb.pp(format!("down{i}"));
             down.push(Level {
@@ -389,7 +390,8 @@ impl Denoiser {
         self.geometry.forward(points)
     }
 
-    /// The network output for noisy chunks `x` (B, 28, H) at diffusion steps `steps` (B,), with
+    /// The network output for noisy chunks `x` (B, 28, H; with surface features, the chunk and
+    /// its features joined along the channels, (B, 56, H)) at diffusion steps `steps` (B,), with
     /// geometry embeddings (B, geometry_dim), history tokens (B, 28) and, for a network with local
     /// geometry, local patches (B, local points, 3).
     pub fn forward(&self, x: &Tensor, steps: &Tensor, geometry: &Tensor, history: &Tensor, local: Option<&Tensor>) -> Result<Tensor> {

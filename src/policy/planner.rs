@@ -5,6 +5,7 @@ use super::guided::{GuideSurface, GuidedOptions, RepairReport, plan_tokens_guide
 use super::data::PolicyPart;
 use super::model::{Policy, PolicyError};
 use super::sample::{Oracle, PlanOptions, plan_tokens};
+use super::surface_features::PartSurface;
 use super::tokens::{tokens_to_path, tokens_to_path_kept};
 use crate::dataset::Category;
 use crate::geometry::{Normalization, PointCloudOptions, ScaleSource, TriMesh, sample_point_cloud};
@@ -50,12 +51,25 @@ pub fn plan_meshes(
     options: &PlanOptions,
 ) -> Result<Vec<Option<Trajectory>>, PolicyError> {
     let (normalizations, clouds) = normalised_inputs(policy, meshes, options.seed);
-    let tokens = plan_tokens(policy, &clouds, None, options)?;
+    let surfaces = part_surfaces(policy, meshes.iter().zip(&normalizations).map(|((m, _), n)| Some(n.normalize_mesh(m))), "mesh")?;
+    let tokens = plan_tokens(policy, &clouds, &surfaces, None, options)?;
     Ok(tokens
         .iter()
         .zip(&normalizations)
         .map(|(t, n)| tokens_to_path(t, n, policy.config.spacing, true))
         .collect())
+}
+
+/// The surfaces of the parts' normalised meshes for a model that reads surface features (none
+/// for one that does not); a part without its mesh is an error.
+fn part_surfaces(policy: &Policy, meshes: impl Iterator<Item = Option<TriMesh>>, what: &str) -> Result<Vec<PartSurface>, PolicyError> {
+    if !policy.config.surface_features {
+        return Ok(Vec::new());
+    }
+    meshes
+        .enumerate()
+        .map(|(i, m)| m.map(|m| PartSurface::new(&m)).ok_or_else(|| PolicyError::NeedsMesh { part: format!("{what} {i}") }))
+        .collect()
 }
 
 /// A path of the guided planner with what its bounded repair did.
@@ -115,7 +129,8 @@ pub fn plan_parts(
             })
             .collect()
     });
-    let tokens = plan_tokens(policy, &clouds, oracles.as_deref(), options)?;
+    let surfaces = part_surfaces(policy, parts.iter().map(|p| p.mesh.clone()), "dataset part")?;
+    let tokens = plan_tokens(policy, &clouds, &surfaces, oracles.as_deref(), options)?;
     Ok(tokens
         .iter()
         .zip(parts)

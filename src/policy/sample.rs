@@ -9,6 +9,7 @@ use rand_chacha::ChaCha8Rng;
 use super::local_geometry::local_patches;
 use super::model::{Policy, PolicyError};
 use super::schedule::ddim_update_guided;
+use super::surface_features::{PartSurface, chunk_features};
 use super::tokens::{TOKEN_DIM, Token, absolute_from_history, reaches_end};
 
 /// Options of [`plan_tokens`].
@@ -55,10 +56,11 @@ pub(crate) fn noise(part: usize, chunk: usize, seed: u64, len: usize) -> Vec<f32
 }
 
 /// One chunk denoised for each of `b` batch rows from their initial noise `x` ([b, 28, H]),
-/// geometry embeddings, histories and local patches: the rows' H tokens each, row-major,
-/// normalised (min-max) space.
-pub(crate) fn denoise_chunk(policy: &Policy, geometry: &[f32], hist: &[f32], local: &[f32], x: Vec<f32>, b: usize, ddim_steps: usize) -> Vec<f32> {
-    denoise_chunk_guided(policy, geometry, hist, local, x, b, ddim_steps, |_| {})
+/// geometry embeddings, histories, local patches and surfaces (one per row when the model reads
+/// surface features, else none): the rows' H tokens each, row-major, normalised (min-max) space.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn denoise_chunk(policy: &Policy, geometry: &[f32], hist: &[f32], local: &[f32], surfaces: &[&PartSurface], x: Vec<f32>, b: usize, ddim_steps: usize) -> Vec<f32> {
+    denoise_chunk_guided(policy, geometry, hist, local, surfaces, x, b, ddim_steps, |_| {})
 }
 
 /// [`denoise_chunk`] with `guide` applied to the clean estimate ([b, 28, H], min-max space) of
@@ -71,6 +73,7 @@ pub(crate) fn denoise_chunk_guided(
     geometry: &[f32],
     hist: &[f32],
     local: &[f32],
+    surfaces: &[&PartSurface],
     mut x: Vec<f32>,
     b: usize,
     ddim_steps: usize,
@@ -80,7 +83,8 @@ pub(crate) fn denoise_chunk_guided(
     let timesteps = policy.schedule.ddim_timesteps(ddim_steps);
     for (k, &t) in timesteps.iter().enumerate() {
         let steps = vec![t as f32; b];
-        let output = policy.denoiser.forward(&x, &steps, geometry, hist, local);
+        let surface = if config.surface_features { chunk_features(&x, h, &policy.normalizer, surfaces) } else { Vec::new() };
+        let output = policy.denoiser.forward(&x, &steps, geometry, hist, local, &surface);
         let next = timesteps.get(k + 1);
         let prev = next.map_or(-1, |&p| p as isize);
         ddim_update_guided(
@@ -114,10 +118,13 @@ pub(crate) fn denoise_chunk_guided(
 }
 
 /// Plans every cloud (normalised, `config.points` points each); returns each part's tokens
-/// (normalised space). `oracles`, when given, holds one per cloud.
+/// (normalised space). `surfaces` holds each part's surface (normalised) for a model that reads
+/// surface features, and may be empty for one that does not. `oracles`, when given, holds one
+/// per cloud.
 pub fn plan_tokens(
     policy: &Policy,
     clouds: &[Vec<[f32; 3]>],
+    surfaces: &[PartSurface],
     oracles: Option<&[Oracle]>,
     options: &PlanOptions,
 ) -> Result<Vec<Vec<Token>>, PolicyError> {
@@ -126,6 +133,11 @@ pub fn plan_tokens(
     let n = clouds.len();
     if n == 0 {
         return Ok(Vec::new());
+    }
+    if config.surface_features && surfaces.len() != n {
+        return Err(PolicyError::NeedsMesh {
+            part: format!("part {} of {n}", surfaces.len().min(n - 1)),
+        });
     }
     let flat: Vec<f32> = clouds.iter().flatten().flatten().copied().collect();
     let gd = config.geometry_dim;
@@ -149,7 +161,8 @@ pub fn plan_tokens(
             .iter()
             .flat_map(|&i| noise(i, chunk, options.seed, TOKEN_DIM * h))
             .collect();
-        let values = denoise_chunk(policy, &geometry, &hist, &local, x, b, options.ddim_steps);
+        let row_surfaces: Vec<&PartSurface> = if config.surface_features { active.iter().map(|&i| &surfaces[i]).collect() } else { Vec::new() };
+        let values = denoise_chunk(policy, &geometry, &hist, &local, &row_surfaces, x, b, options.ddim_steps);
         let mut still = Vec::new();
         for (j, &i) in active.iter().enumerate() {
             let mut done = false;
@@ -236,7 +249,7 @@ mod tests {
             first_token: policy.normalizer.denormalize(&[0.0; TOKEN_DIM]),
             tokens: 3 * h,
         };
-        let ours = plan_tokens(&policy, &[cloud.clone()], Some(&[oracle]), &PlanOptions { ddim_steps: 10, ..Default::default() })
+        let ours = plan_tokens(&policy, &[cloud.clone()], &[], Some(&[oracle]), &PlanOptions { ddim_steps: 10, ..Default::default() })
             .unwrap()
             .pop()
             .unwrap();

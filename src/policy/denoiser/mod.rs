@@ -13,7 +13,9 @@
 //! tested against (`tests.rs`), and its tensor names are the ones the files use.
 //!
 //! Shapes at the boundary follow candle's: points (B, N, 3); history (B, 28); noisy chunk
-//! (B, 28, H) with H tokens along time; output (B, 28, H).
+//! (B, 28, H) with H tokens along time; surface features (B, 28, H) when the config has them
+//! (`policy::surface_features`), joined to the chunk's channels at the U-Net's input; output
+//! (B, 28, H).
 
 mod condition;
 mod layers;
@@ -38,6 +40,7 @@ pub(crate) use pointnet::PointNet;
 use unet::Unet;
 
 use super::config::PolicyConfig;
+use super::surface_features::SURFACE_DIM;
 use super::tokens::TOKEN_DIM;
 
 /// The network's structure: layers and where their parameters lie in the flat buffer.
@@ -51,6 +54,8 @@ pub struct Network {
     layout: ParamLayout,
     geometry_dim: usize,
     local_dim: usize,
+    /// Surface feature channels per token at the U-Net's input (0: none).
+    surface_dim: usize,
     /// Chunks must be a multiple of this many tokens (2^(levels − 1)).
     time_multiple: usize,
 }
@@ -67,6 +72,8 @@ pub struct TrainingBatch<'a> {
     pub history: &'a [f32],
     /// Local patches [chunks, local points, 3]; empty without local geometry.
     pub local: &'a [f32],
+    /// Surface features of the noised chunks (chunks, 28, H); empty without them.
+    pub surface: &'a [f32],
     /// Noised chunks (chunks, 28, H).
     pub noisy: &'a [f32],
     /// The diffusion step of each chunk.
@@ -105,7 +112,8 @@ impl Network {
         });
         let local_dim = if local.is_some() { config.local_dim } else { 0 };
         let cond_dim = config.step_embed_dim + config.geometry_dim + history.as_ref().map_or(0, HistoryMlp::dim) + local_dim;
-        let unet = Unet::new(&mut root.pp("unet"), config, cond_dim);
+        let surface_dim = if config.surface_features { SURFACE_DIM } else { 0 };
+        let unet = Unet::new(&mut root.pp("unet"), config, TOKEN_DIM + surface_dim, cond_dim);
         Self {
             geometry,
             history,
@@ -115,6 +123,7 @@ impl Network {
             layout,
             geometry_dim: config.geometry_dim,
             local_dim,
+            surface_dim,
             time_multiple: config.time_multiple(),
         }
     }
@@ -173,20 +182,37 @@ impl Network {
         let batch = rows.steps.len();
         let time = rows.x.len() / (batch * TOKEN_DIM);
         let (cond, condition) = self.condition(params, rows);
-        let tokens = transpose_last(rows.x, TOKEN_DIM, time);
+        let mut tokens = transpose_last(rows.x, TOKEN_DIM, time);
+        if self.surface_dim > 0 {
+            let surface = transpose_last(rows.surface, self.surface_dim, time);
+            tokens = tokens
+                .chunks(TOKEN_DIM)
+                .zip(surface.chunks(self.surface_dim))
+                .flat_map(|(a, b)| a.iter().chain(b).copied())
+                .collect();
+        }
         let (y, unet) = self.unet.forward(params, &tokens, &cond, batch, time);
         (y, ShardCache { condition, unet })
     }
 
+    /// Surface feature channels per token the network reads (0: none).
+    pub fn surface_dim(&self) -> usize {
+        self.surface_dim
+    }
+
     /// The network output (B, 28, H) for noisy chunks `x` (B, 28, H) at diffusion steps
-    /// `steps` (B), with geometry embeddings (B, geometry_dim), history tokens (B, 28) and local
-    /// patches (B, local points, 3; empty without local geometry).
-    pub fn forward(&self, params: &[f32], x: &[f32], steps: &[f32], geometry: &[f32], history: &[f32], local: &[f32]) -> Vec<f32> {
+    /// `steps` (B), with geometry embeddings (B, geometry_dim), history tokens (B, 28), local
+    /// patches (B, local points, 3; empty without local geometry) and the surface features of
+    /// `x` (B, 28, H; empty without them).
+    #[allow(clippy::too_many_arguments)]
+    pub fn forward(&self, params: &[f32], x: &[f32], steps: &[f32], geometry: &[f32], history: &[f32], local: &[f32], surface: &[f32]) -> Vec<f32> {
         let batch = steps.len();
         let time = x.len() / (batch.max(1) * TOKEN_DIM);
         assert!(time.is_multiple_of(self.time_multiple), "chunks of {time} tokens: need a multiple of {}", self.time_multiple);
         let per_local = 3 * self.local_points();
         assert_eq!(local.len(), batch * per_local, "one local patch per row");
+        let per_surface = self.surface_dim * time;
+        assert_eq!(surface.len(), batch * per_surface, "surface features for every row, or none without them");
         let (per_x, gd) = (TOKEN_DIM * time, self.geometry_dim);
         parallel::map_ranges(&parallel::inference_shards(batch), |r| {
             let (y, _) = self.forward_shard(
@@ -197,6 +223,7 @@ impl Network {
                     geometry: &geometry[r.start * gd..r.end * gd],
                     history: &history[r.start * TOKEN_DIM..r.end * TOKEN_DIM],
                     local: &local[r.start * per_local..r.end * per_local],
+                    surface: &surface[r.start * per_surface..r.end * per_surface],
                 },
             );
             transpose_last(&y, time, TOKEN_DIM)
@@ -224,6 +251,8 @@ impl Network {
         let (gd, per_x) = (self.geometry_dim, TOKEN_DIM * time);
         let per_local = 3 * self.local_points();
         assert_eq!(batch.local.len(), chunks * per_local, "one local patch per chunk");
+        let per_surface = self.surface_dim * time;
+        assert_eq!(batch.surface.len(), chunks * per_surface, "surface features for every chunk, or none without them");
         let per_part = batch.points.len() / batch.parts.max(1);
         let part_shards = parallel::ranges(batch.parts, parallel::TRAINING_SHARDS);
         let encoded = parallel::map_ranges(&part_shards, |r| {
@@ -251,6 +280,7 @@ impl Network {
                         geometry: &geometry,
                         history: &batch.history[r.start * TOKEN_DIM..r.end * TOKEN_DIM],
                         local: &batch.local[r.start * per_local..r.end * per_local],
+                        surface: &batch.surface[r.start * per_surface..r.end * per_surface],
                     },
                 );
                 let target = transpose_last(&batch.target[r.start * per_x..r.end * per_x], TOKEN_DIM, time);
@@ -381,6 +411,7 @@ struct ShardRows<'a> {
     geometry: &'a [f32],
     history: &'a [f32],
     local: &'a [f32],
+    surface: &'a [f32],
 }
 
 /// What the backward of the condition encoders needs.
@@ -425,7 +456,7 @@ impl Denoiser {
     }
 
     /// See [`Network::forward`].
-    pub fn forward(&self, x: &[f32], steps: &[f32], geometry: &[f32], history: &[f32], local: &[f32]) -> Vec<f32> {
-        self.network.forward(&self.params, x, steps, geometry, history, local)
+    pub fn forward(&self, x: &[f32], steps: &[f32], geometry: &[f32], history: &[f32], local: &[f32], surface: &[f32]) -> Vec<f32> {
+        self.network.forward(&self.params, x, steps, geometry, history, local, surface)
     }
 }

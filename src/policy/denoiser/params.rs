@@ -192,6 +192,34 @@ impl ParamLayout {
         layout
     }
 
+    /// A buffer of this layout from `buffer`, laid out by `other` (the same names): a tensor of
+    /// the same shape is copied; a convolution weight (out, in, k) that reads more input channels
+    /// here gets the old weights on its first input channels and zeros on the new ones. The
+    /// network then computes what `other`'s did, whatever the new inputs hold: a warm start
+    /// that adds inputs (the surface features) starts from the old model's output.
+    pub fn widened_from(&self, other: &ParamLayout, buffer: &[f32]) -> Result<Vec<f32>, ParamError> {
+        let mut out = vec![0.0; self.len];
+        for e in &self.entries {
+            let old = other.entries.iter().find(|o| o.name == e.name).ok_or_else(|| ParamError::Missing { name: e.name.clone() })?;
+            let src = old.slot.of(buffer);
+            let dst = e.slot.of_mut(&mut out);
+            if old.shape == e.shape {
+                dst.copy_from_slice(src);
+            } else if let (&[o, i_old, k], &[o2, i_new, k2]) = (&old.shape[..], &e.shape[..]) && o == o2 && k == k2 && i_new > i_old {
+                for (row_new, row_old) in dst.chunks_mut(i_new * k).zip(src.chunks(i_old * k)) {
+                    row_new[..i_old * k].copy_from_slice(row_old);
+                }
+            } else {
+                return Err(ParamError::Shape {
+                    name: e.name.clone(),
+                    found: old.shape.clone(),
+                    expected: e.shape.clone(),
+                });
+            }
+        }
+        Ok(out)
+    }
+
     /// The values of tensor `name` in `buffer`.
     pub fn values<'a>(&self, buffer: &'a [f32], name: &str) -> Option<&'a [f32]> {
         self.entries.iter().find(|e| e.name == name).map(|e| e.slot.of(buffer))

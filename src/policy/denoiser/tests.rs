@@ -58,6 +58,8 @@ fn check_against_candle(config: &PolicyConfig, parts: usize, points: usize, chun
     let history = random(chunks * TOKEN_DIM, &mut rng);
     let local = random(chunks * config.local_points * 3, &mut rng);
     let noisy = random(chunks * TOKEN_DIM * h, &mut rng);
+    let surface_dim = net.surface_dim();
+    let surface = random(chunks * surface_dim * h, &mut rng);
     let target = random(chunks * TOKEN_DIM * h, &mut rng);
     let steps: Vec<f32> = (0..chunks).map(|_| rng.random_range(0..100) as f32).collect();
     let batch = TrainingBatch {
@@ -66,6 +68,7 @@ fn check_against_candle(config: &PolicyConfig, parts: usize, points: usize, chun
         part_of_chunk: &part_of_chunk,
         history: &history,
         local: &local,
+        surface: &surface,
         noisy: &noisy,
         steps: &steps,
         target: &target,
@@ -77,7 +80,11 @@ fn check_against_candle(config: &PolicyConfig, parts: usize, points: usize, chun
     let dev = Device::Cpu;
     let g_parts = reference.encode_geometry(&Tensor::from_slice(&cloud, (parts, points, 3), &dev).unwrap()).unwrap();
     let g = g_parts.index_select(&Tensor::from_slice(&part_of_chunk, chunks, &dev).unwrap(), 0).unwrap();
-    let x = Tensor::from_slice(&noisy, (chunks, TOKEN_DIM, h), &dev).unwrap();
+    let mut x = Tensor::from_slice(&noisy, (chunks, TOKEN_DIM, h), &dev).unwrap();
+    if surface_dim > 0 {
+        let features = Tensor::from_slice(&surface, (chunks, surface_dim, h), &dev).unwrap();
+        x = Tensor::cat(&[&x, &features], 1).unwrap();
+    }
     let t = Tensor::from_slice(&steps, chunks, &dev).unwrap();
     let hist = Tensor::from_slice(&history, (chunks, TOKEN_DIM), &dev).unwrap();
     let local_tensor = (config.local_points > 0).then(|| Tensor::from_slice(&local, (chunks, config.local_points, 3), &dev).unwrap());
@@ -97,7 +104,7 @@ fn check_against_candle(config: &PolicyConfig, parts: usize, points: usize, chun
         .iter()
         .flat_map(|&p| geometry[p as usize * config.geometry_dim..][..config.geometry_dim].to_vec())
         .collect();
-    let ours = net.forward(&params, &noisy, &steps, &geometry, &history, &local);
+    let ours = net.forward(&params, &noisy, &steps, &geometry, &history, &local, &surface);
     let theirs: Vec<f32> = out.flatten_all().unwrap().to_vec1().unwrap();
     let scale = max_abs(&theirs);
     let worst = ours.iter().zip(&theirs).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
@@ -141,6 +148,47 @@ fn with_local_geometry_the_gradients_match_candle_too() {
         ..tiny_config(true)
     };
     check_against_candle(&config, 2, 48, 3);
+}
+
+/// The surface features (`policy::surface_features`) as extra input channels of the U-Net.
+#[test]
+fn with_surface_features_the_gradients_match_candle_too() {
+    let config = PolicyConfig {
+        surface_features: true,
+        ..tiny_config(true)
+    };
+    check_against_candle(&config, 2, 48, 3);
+}
+
+/// A network widened to read surface features from one that does not
+/// (`ParamLayout::widened_from`, the warm start) outputs what the narrow one did, whatever the
+/// features hold; a layout that changes more than the inputs is refused.
+#[test]
+fn a_widened_network_starts_from_the_narrow_ones_output() {
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let narrow_config = tiny_config(true);
+    let wide_config = PolicyConfig {
+        surface_features: true,
+        ..narrow_config.clone()
+    };
+    let (narrow, wide) = (Network::new(&narrow_config), Network::new(&wide_config));
+    let params = random_params(narrow.layout(), &mut rng);
+    let widened = wide.layout().widened_from(narrow.layout(), &params).unwrap();
+    let (b, h) = (3, narrow_config.chunk_tokens);
+    let x = random(b * TOKEN_DIM * h, &mut rng);
+    let steps = [3.0, 40.0, 99.0];
+    let geometry = random(b * narrow_config.geometry_dim, &mut rng);
+    let history = random(b * TOKEN_DIM, &mut rng);
+    let features = random(b * SURFACE_DIM * h, &mut rng);
+    let want = narrow.forward(&params, &x, &steps, &geometry, &history, &[], &[]);
+    let got = wide.forward(&widened, &x, &steps, &geometry, &history, &[], &features);
+    let worst = got.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+    assert!(worst <= 1e-6 * max_abs(&want), "outputs differ by {worst}");
+    let other = Network::new(&PolicyConfig {
+        unet_widths: vec![16, 32, 64],
+        ..narrow_config
+    });
+    assert!(matches!(other.layout().widened_from(narrow.layout(), &params), Err(ParamError::Shape { .. })));
 }
 
 #[test]

@@ -191,11 +191,13 @@ impl UnetCache {
 }
 
 impl Unet {
-    pub(crate) fn new(scope: &mut Scope, config: &PolicyConfig, cond_dim: usize) -> Self {
+    /// The U-Net of `config` reading `input` channels per token (the 28 of a token, and the
+    /// surface features when the config has them) and writing 28.
+    pub(crate) fn new(scope: &mut Scope, config: &PolicyConfig, input: usize, cond_dim: usize) -> Self {
         let widths = &config.unet_widths;
         let levels = widths.len();
         let mut down = Vec::new();
-        let mut input = TOKEN_DIM;
+        let mut input = input;
         for (i, &w) in widths.iter().enumerate() {
             let mut s = scope.pp(format!("down{i}"));
             down.push(Level {
@@ -234,7 +236,7 @@ impl Unet {
         }
     }
 
-    /// x [batch, time, 28], cond [batch, cond_dim] → [batch, time, 28]. The time must be
+    /// x [batch, time, input channels], cond [batch, cond_dim] → [batch, time, 28]. The time must be
     /// divisible by 2^(levels − 1).
     pub(crate) fn forward(&self, params: &[f32], x: &[f32], cond: &[f32], batch: usize, time: usize) -> (Vec<f32>, UnetCache) {
         let mish_cond = mish_all(cond);

@@ -33,7 +33,7 @@ mod score;
 #[cfg(test)]
 mod tests;
 
-use nalgebra::{Point3, Unit, Vector3};
+use nalgebra::Point3;
 
 pub use repair::{GuidedTokens, RepairReport};
 use repair::{PoseVerdict, RepairedPose, repair_pose};
@@ -41,9 +41,10 @@ use score::{FilmTarget, pull_onto_surfaces, restart_history, score_candidate, th
 
 use super::local_geometry::local_patches;
 use super::sample::{denoise_chunk_guided, noise};
+use super::surface_features::PartSurface;
 use super::tokens::{END_PROGRESS, POSE_DIM, POSES_PER_TOKEN, PoseFate, STROKE_BREAK, TOKEN_DIM, Token, reaches_end};
 use super::{PlanOptions, Policy, PolicyError};
-use crate::geometry::{MeshBvh, PointGrid, TriMesh};
+use crate::geometry::{PointGrid, TriMesh};
 use crate::metrics::geometric::coverage_grid;
 use crate::spray::GunBody;
 
@@ -144,9 +145,8 @@ impl Default for GuidedOptions {
 
 /// A part as the guided planner scores it: its mesh in normalised space.
 pub struct GuideSurface {
-    bvh: MeshBvh,
-    /// Outward normals per face.
-    normals: Vec<Unit<Vector3<f64>>>,
+    /// The mesh's BVH and outward face normals, which the surface features read too.
+    part: PartSurface,
     /// The face centroids.
     grid: PointGrid,
     areas: Vec<f64>,
@@ -161,8 +161,7 @@ impl GuideSurface {
     pub fn new(mesh: &TriMesh, scale_m: f64, radius: f64) -> Self {
         let areas = mesh.face_areas();
         Self {
-            bvh: MeshBvh::new(mesh),
-            normals: mesh.face_normals(),
+            part: PartSurface::new(mesh),
             grid: coverage_grid(mesh.face_centroids(), radius),
             total_area: areas.iter().sum::<f64>().max(1e-30),
             areas,
@@ -236,7 +235,8 @@ impl ChunkPlanner<'_> {
         let row_surface: Vec<&GuideSurface> = rows.iter().map(|&(i, _)| &self.surfaces[i]).collect();
         // Relative tokens are guided in their relative form, which the surface cannot read.
         let guide = guided.surface_guidance && !policy.config.relative_tokens;
-        let values = denoise_chunk_guided(policy, &geometry, &hist, &local, x, rows.len(), self.options.ddim_steps, |x0| {
+        let row_part: Vec<&PartSurface> = row_surface.iter().map(|s| &s.part).collect();
+        let values = denoise_chunk_guided(policy, &geometry, &hist, &local, &row_part, x, rows.len(), self.options.ddim_steps, |x0| {
             if guide {
                 pull_onto_surfaces(x0, h, &policy.normalizer, &row_surface, guided.guidance_reach);
             }

@@ -130,8 +130,8 @@ pub(super) fn repair_pose(pose: &[f32], surface: &GuideSurface, guided: &GuidedO
     let p = Point3::new(f64::from(pose[0]), f64::from(pose[1]), f64::from(pose[2]));
     let d = Vector3::new(f64::from(pose[3]), f64::from(pose[4]), f64::from(pose[5]));
     let direction = Unit::new_normalize(if d.norm() > 1e-6 { d } else { -Vector3::z() });
-    let near = surface.bvh.closest_point(&p);
-    let raw_inside = surface.bvh.contains(&p);
+    let near = surface.part.bvh.closest_point(&p);
+    let raw_inside = surface.part.bvh.contains(&p);
     let standoff = guided.standoff_m / surface.scale_m;
     let ends_path = f64::from(pose[6]) >= END_PROGRESS;
     let on_surface = near.distance * surface.scale_m <= guided.max_repair_m;
@@ -139,19 +139,20 @@ pub(super) fn repair_pose(pose: &[f32], surface: &GuideSurface, guided: &GuidedO
     let nozzle = point - direction.into_inner() * standoff;
     // In the air: the spray axis from the nozzle meets no part within twice the standoff (a
     // pose past a thin wall's far side has a wall in front of its nozzle, and is not).
-    let in_air = !on_surface && !raw_inside && surface.bvh.cast_ray(&(p - direction.into_inner() * standoff), &direction, 2.0 * standoff).is_none();
+    let in_air = !on_surface && !raw_inside && surface.part.bvh.cast_ray(&(p - direction.into_inner() * standoff), &direction, 2.0 * standoff).is_none();
     let verdict = if !on_surface && !in_air {
         PoseVerdict::OffSurface
-    } else if body.is_some_and(|b| !b.is_free(&surface.bvh, &nozzle, &direction)) {
+    } else if body.is_some_and(|b| !b.is_free(&surface.part.bvh, &nozzle, &direction)) {
         PoseVerdict::GunTouches
     } else {
         PoseVerdict::Kept
     };
     // The angle of incidence where the spray axis meets the part (none: it passes by).
     let angle_cost = surface
+        .part
         .bvh
         .cast_ray(&nozzle, &direction, 2.0 * standoff)
-        .map_or(0.0, |hit| 1.0 - (-direction.dot(&surface.normals[hit.face])).clamp(-1.0, 1.0));
+        .map_or(0.0, |hit| 1.0 - (-direction.dot(&surface.part.normals[hit.face])).clamp(-1.0, 1.0));
     RepairedPose {
         point,
         direction,

@@ -18,7 +18,7 @@ pub(super) fn pull_onto_surfaces(x0: &mut [f32], h: usize, normalizer: &TokenNor
             for k in 0..POSES_PER_TOKEN {
                 let at = |c: usize| (row * TOKEN_DIM + k * POSE_DIM + c) * h + t;
                 let p = Point3::new(value(x0[at(0)], k * POSE_DIM), value(x0[at(1)], k * POSE_DIM + 1), value(x0[at(2)], k * POSE_DIM + 2));
-                let near = surface.bvh.closest_point(&p);
+                let near = surface.part.bvh.closest_point(&p);
                 if near.distance <= reach {
                     for c in 0..3 {
                         x0[at(c)] = mapped(near.point[c], k * POSE_DIM + c);
@@ -40,7 +40,7 @@ pub(super) fn film_dose_change(poses: &[RepairedPose], surface: &GuideSurface, d
     let mut added: Vec<(usize, f64)> = Vec::new();
     for pose in poses.iter().filter(|p| p.verdict == PoseVerdict::Kept) {
         surface.grid.for_each_near_segment(&pose.point, &pose.point, footprint, |f| {
-            if -pose.direction.dot(&surface.normals[f]) > 0.2 {
+            if -pose.direction.dot(&surface.part.normals[f]) > 0.2 {
                 added.push((f, 1.0));
             }
         });
@@ -136,15 +136,15 @@ pub(super) fn thin_film_seed(surface: &GuideSurface, dose: &[f64], target: FilmT
         if best.is_some_and(|(a, _)| area <= a) {
             continue;
         }
-        let normal = surface.normals[f];
+        let normal = surface.part.normals[f];
         let nozzle = centroids[f] + normal.into_inner() * standoff;
-        if body.is_some_and(|b| !b.is_free(&surface.bvh, &nozzle, &-normal)) {
+        if body.is_some_and(|b| !b.is_free(&surface.part.bvh, &nozzle, &-normal)) {
             continue;
         }
         best = Some((area, f));
     }
     let (area, f) = best?;
-    (area / surface.total_area >= min_area).then(|| (centroids[f], surface.normals[f]))
+    (area / surface.total_area >= min_area).then(|| (centroids[f], surface.part.normals[f]))
 }
 
 /// A history token for a restart at `point` on a face of outward `normal`: four poses a spacing

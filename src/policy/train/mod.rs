@@ -10,6 +10,7 @@ use std::time::Instant;
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::config::PolicyConfig;
@@ -18,6 +19,7 @@ use super::model::{PolicyError, PolicyMeta, read_json, write_json};
 use super::denoiser::{Gradients, Network, PhaseTimes, TrainingBatch};
 use super::optim::{AdamW, ema_update};
 use super::schedule::{NoiseSchedule, Prediction, normal};
+use super::surface_features::{PartSurface, chunk_features};
 use super::tokens::{TOKEN_DIM, TokenNormalizer};
 use super::weights_file::{read_weights, write_weights};
 
@@ -119,6 +121,8 @@ pub struct NoisedBatch {
     pub history: Vec<f32>,
     /// Local patches (chunks, local points, 3); empty without local geometry.
     pub local: Vec<f32>,
+    /// Surface features of the noisy chunks (chunks, 28, H); empty without them.
+    pub surface: Vec<f32>,
     /// Clean chunks x₀ (chunks, 28, H).
     pub clean: Vec<f32>,
     /// The noise ε, same shape.
@@ -130,9 +134,12 @@ pub struct NoisedBatch {
 }
 
 impl NoisedBatch {
-    /// Draws a batch of `parts` and its noise from `rng`.
+    /// Draws a batch of `parts` and its noise from `rng`; with the parts' `surfaces` (one per
+    /// part, or none without surface features), the features of the noisy chunks.
+    #[allow(clippy::too_many_arguments)]
     fn draw(
         parts: &[PolicyPart],
+        surfaces: &[PartSurface],
         normalizer: &TokenNormalizer,
         config: &PolicyConfig,
         options: &TrainOptions,
@@ -159,7 +166,14 @@ impl NoisedBatch {
                 batch.target[i] * ab.sqrt() as f32 + noise[i] * (1.0 - ab).sqrt() as f32
             })
             .collect();
+        let surface = if surfaces.is_empty() {
+            Vec::new()
+        } else {
+            let rows: Vec<&PartSurface> = batch.part_of_chunk.iter().map(|&p| &surfaces[batch.drawn[p as usize]]).collect();
+            chunk_features(&noisy, h, normalizer, &rows)
+        };
         Self {
+            surface,
             points: batch.points,
             parts: batch.parts,
             part_of_chunk: batch.part_of_chunk,
@@ -180,6 +194,7 @@ impl NoisedBatch {
             part_of_chunk: &self.part_of_chunk,
             history: &self.history,
             local: &self.local,
+            surface: &self.surface,
             noisy: &self.noisy,
             steps: &self.steps,
             target: match prediction {
@@ -193,6 +208,8 @@ impl NoisedBatch {
 /// The optimisation state of a run: weights, AdamW, EMA, and the data it draws from.
 pub struct Trainer<'a> {
     parts: &'a [PolicyPart],
+    /// The parts' surfaces, with surface features (else empty).
+    surfaces: Vec<PartSurface>,
     config: PolicyConfig,
     options: TrainOptions,
     normalizer: TokenNormalizer,
@@ -212,8 +229,17 @@ impl<'a> Trainer<'a> {
     pub fn new(parts: &'a [PolicyPart], config: &PolicyConfig, options: &TrainOptions) -> Self {
         let network = Network::new(config);
         let params = network.layout().initial_values(options.seed);
+        let surfaces = if config.surface_features {
+            parts
+                .par_iter()
+                .map(|p| PartSurface::new(p.mesh.as_ref().expect("surface features need every part's mesh (checked by `train`)")))
+                .collect()
+        } else {
+            Vec::new()
+        };
         Self {
             parts,
+            surfaces,
             normalizer: TokenNormalizer::fit(parts.iter().flat_map(|p| &p.tokens)),
             schedule: NoiseSchedule::cosine(config.diffusion_steps),
             adam: AdamW::new(params.len(), options.learning_rate, options.weight_decay),
@@ -248,7 +274,7 @@ impl<'a> Trainer<'a> {
     /// resumed run draws what an uninterrupted one would.
     pub fn batch(&self, step: usize) -> NoisedBatch {
         let mut rng = ChaCha8Rng::seed_from_u64(self.options.seed.wrapping_mul(0x9E37_79B9).wrapping_add(step as u64 + 1));
-        NoisedBatch::draw(self.parts, &self.normalizer, &self.config, &self.options, &self.schedule, &mut rng)
+        NoisedBatch::draw(self.parts, &self.surfaces, &self.normalizer, &self.config, &self.options, &self.schedule, &mut rng)
     }
 
     /// Takes step `step`: loss, gradient, AdamW, EMA; returns the loss.
@@ -330,6 +356,13 @@ pub fn train_with_checkpoints(
         path: path.into(),
         message: e.to_string(),
     };
+    if config.surface_features
+        && let Some(p) = parts.iter().find(|p| p.mesh.is_none())
+    {
+        return Err(PolicyError::NeedsMesh {
+            part: format!("{}/{}", p.category.name(), p.id),
+        });
+    }
     std::fs::create_dir_all(out).map_err(|e| file_err(out, e))?;
     let mut run = Trainer::new(parts, config, options);
     let checkpoint = out.join("checkpoint.safetensors");
@@ -349,14 +382,37 @@ pub fn train_with_checkpoints(
         }
     } else if let Some(init) = &options.init {
         let model = super::Policy::load(init)?;
-        if model.config != *config {
+        // A model without surface features may start a run with them: its weights are widened
+        // (zeros on the new inputs), so the run starts from the model's own output.
+        let adds_surface = config.surface_features && !model.config.surface_features;
+        let comparable = PolicyConfig {
+            surface_features: config.surface_features,
+            ..model.config.clone()
+        };
+        if comparable != *config || (model.config.surface_features && !config.surface_features) {
             return Err(PolicyError::File {
                 path: init.join("config.json"),
-                message: "--init: the model's network config differs from the run's (give the same --unet-widths, --points, --prediction and conditioning flags)".into(),
+                message: "--init: the model's network config differs from the run's (give the same --unet-widths, --points, --prediction and conditioning flags; only --surface-features may be added)".into(),
             });
         }
-        eprintln!("warm start from {} ({} steps)", init.display(), model.meta.steps);
-        run.start_from(model.denoiser.params().to_vec(), model.normalizer.clone());
+        let params = if adds_surface {
+            run.network()
+                .layout()
+                .widened_from(model.denoiser.network().layout(), model.denoiser.params())
+                .map_err(|e| PolicyError::File {
+                    path: init.join("model.safetensors"),
+                    message: format!("--init: {e}"),
+                })?
+        } else {
+            model.denoiser.params().to_vec()
+        };
+        eprintln!(
+            "warm start from {} ({} steps){}",
+            init.display(),
+            model.meta.steps,
+            if adds_surface { ", surface-feature inputs added at zero weight" } else { "" }
+        );
+        run.start_from(params, model.normalizer.clone());
     }
     let normalizer = run.normalizer().clone();
     let layout = run.network().layout().clone();

@@ -44,6 +44,7 @@ pub(crate) fn zigzag_part(tokens: usize) -> PolicyPart {
             center_m: [0.0; 3],
             scale_m: 1.0,
         },
+        mesh: Some(crate::geometry::primitives::grid_plane(2.0, 2.0, 4, 4)),
     }
 }
 
@@ -74,9 +75,24 @@ fn overfitting_with_every_conditioning_option_on_still_plans_the_demonstration()
     overfit_one_part(&config, 0.02, 2000);
 }
 
+/// Surface features on: the trainer computes them on the noisy chunks, the planner on its own,
+/// and a plan without the part's surface is refused. The tiny net needs more steps here to stop
+/// where the demonstration does: 27 tokens for 24 after 600 steps, within ±2 after 1200.
+#[test]
+fn overfitting_with_surface_features_still_plans_the_demonstration() {
+    let config = PolicyConfig {
+        prediction: Prediction::Sample,
+        surface_features: true,
+        ..tiny_config()
+    };
+    let policy = overfit_one_part(&config, 0.0, 1200);
+    let refused = crate::policy::plan_tokens(&policy, &[zigzag_part(24).points], &[], None, &Default::default());
+    assert!(matches!(refused, Err(PolicyError::NeedsMesh { .. })), "{:?}", refused.err());
+}
+
 /// Trains `steps` steps on one zig-zag part; the loss falls 20-fold and the plan (own
 /// stopping rule) is the demonstration to 0.1 and ±2 tokens.
-fn overfit_one_part(config: &PolicyConfig, history_noise: f64, steps: usize) {
+fn overfit_one_part(config: &PolicyConfig, history_noise: f64, steps: usize) -> crate::policy::Policy {
     let dir = tempfile::tempdir().unwrap();
     let parts = vec![zigzag_part(24)];
     let options = TrainOptions {
@@ -99,9 +115,15 @@ fn overfit_one_part(config: &PolicyConfig, history_noise: f64, steps: usize) {
     );
     // The sampled path, with the model's own stopping rule, lies close to the demonstration.
     let policy = crate::policy::Policy::load(dir.path()).unwrap();
+    let surfaces: Vec<_> = if config.surface_features {
+        vec![crate::policy::surface_features::PartSurface::new(parts[0].mesh.as_ref().unwrap())]
+    } else {
+        Vec::new()
+    };
     let planned = crate::policy::plan_tokens(
         &policy,
         &[parts[0].points.clone()],
+        &surfaces,
         None,
         &crate::policy::PlanOptions {
             ddim_steps: 10,
@@ -124,6 +146,7 @@ fn overfit_one_part(config: &PolicyConfig, history_noise: f64, steps: usize) {
         .flat_map(|(a, b)| a.iter().zip(b).map(|(x, y)| (x - y).abs()))
         .fold(0.0f32, f32::max);
     assert!(worst < 0.1, "largest deviation from the demonstration {worst}");
+    policy
 }
 
 #[test]
@@ -181,11 +204,12 @@ fn the_network_keeps_the_chunk_shape_and_planning_is_seeded() {
     assert_eq!(geometry.len(), 3 * 16);
     let t = [0f32, 50.0, 99.0];
     let h = vec![0.0; 3 * TOKEN_DIM];
-    assert_eq!(policy.denoiser.forward(&x, &t, &geometry, &h, &[]).len(), 3 * TOKEN_DIM * 8);
+    assert_eq!(policy.denoiser.forward(&x, &t, &geometry, &h, &[], &[]).len(), 3 * TOKEN_DIM * 8);
     let plan = |seed| {
         crate::policy::plan_tokens(
             &policy,
             &[parts[0].points.clone(), parts[0].points.clone()],
+            &[],
             None,
             &crate::policy::PlanOptions { ddim_steps: 3, seed, ..Default::default() },
         )
