@@ -12,6 +12,11 @@ use super::RobotModel;
 pub struct IkOptions {
     /// Iteration cap per pose.
     pub max_iterations: usize,
+    /// The solver gives a pose up once its position error has shrunk by less than
+    /// [`STALL_SHRINK`] over this many iterations while still above [`STALL_FLOOR_M`]: a pose
+    /// out of reach stalls there (the spray axis may go on turning) and would otherwise run
+    /// every iteration, for each stroke restart (0: never give up before the cap).
+    pub stall_iterations: usize,
     /// Position tolerance, m.
     pub position_tolerance_m: f64,
     /// Spray-axis tolerance, rad.
@@ -42,6 +47,7 @@ impl Default for IkOptions {
     fn default() -> Self {
         Self {
             max_iterations: 300,
+            stall_iterations: 20,
             position_tolerance_m: 1e-5,
             angle_tolerance_rad: 1e-4,
             damping: 0.02,
@@ -75,6 +81,13 @@ pub enum IkError {
 
 /// Combined task error (m + rad) below which damping and secondary objectives fade out.
 const FADE_ERROR: f64 = 1e-2;
+/// A pose whose best position error over [`IkOptions::stall_iterations`] shrank to more than
+/// this share of what it was has stalled: converging poses shrink it geometrically, by far
+/// more than 1 % per window.
+pub const STALL_SHRINK: f64 = 0.99;
+/// Position errors below this never count as stalled: near the solution the spray axis may
+/// still be converging while the position waits for it.
+pub const STALL_FLOOR_M: f64 = 1e-3;
 
 /// The spray axis of the tool frame: its x axis.
 fn spray_axis(model: &RobotModel, q: &[f64]) -> (Point3<f64>, Vector3<f64>) {
@@ -133,6 +146,9 @@ pub fn solve_pose(
         }
     });
     let mut errors = (f64::INFINITY, f64::INFINITY);
+    // The best position error after each iteration, for the stall test.
+    let mut best = Vec::with_capacity(options.max_iterations);
+    let mut iterations = options.max_iterations;
     for iteration in 0..options.max_iterations {
         let (p, a) = spray_axis(model, q.as_slice());
         let e_p = position - p;
@@ -140,6 +156,12 @@ pub fn solve_pose(
         errors = (e_p.norm(), e_r.norm());
         if errors.0 < options.position_tolerance_m && errors.1 < options.angle_tolerance_rad {
             return Ok(q.iter().copied().collect());
+        }
+        best.push(best.last().map_or(errors.0, |&b: &f64| b.min(errors.0)));
+        let w = options.stall_iterations;
+        if w > 0 && iteration >= w && errors.0 > STALL_FLOOR_M && best[iteration] > STALL_SHRINK * best[iteration - w] {
+            iterations = iteration;
+            break;
         }
         // Task Jacobian: linear rows, and angular rows without the free roll about the spray axis.
         let full = model.jacobian(q.as_slice());
@@ -181,7 +203,7 @@ pub fn solve_pose(
     Err(IkError::Unreachable {
         position_error_m: errors.0,
         angle_error_rad: errors.1,
-        iterations: options.max_iterations,
+        iterations,
     })
 }
 
@@ -370,10 +392,18 @@ mod tests {
         assert!((Point3::from(t.translation.vector) - target).norm() < 1e-5);
         assert!((t.rotation * Vector3::x() - down.into_inner()).norm() < 2e-4);
         let far = Point3::new(6.0, 0.0, 1.0);
-        assert!(matches!(
-            solve_pose(&m, &far, &down, &home, &IkOptions::default()),
-            Err(IkError::Unreachable { .. })
-        ));
+        let Err(IkError::Unreachable { iterations, position_error_m, .. }) = solve_pose(&m, &far, &down, &home, &IkOptions::default()) else {
+            panic!("a point 6 m away is out of reach");
+        };
+        // Stretched out towards it, the arm stalls and is given up well before the cap, no
+        // farther short than the cap leaves it (measured: 2.83 m at 100 iterations, 2.90 at 300).
+        let capped = IkOptions { stall_iterations: 0, ..Default::default() };
+        let Err(IkError::Unreachable { iterations: all, position_error_m: capped_error, .. }) = solve_pose(&m, &far, &down, &home, &capped) else {
+            panic!("still out of reach");
+        };
+        assert_eq!(all, capped.max_iterations);
+        assert!(iterations < all / 2, "gave up after {iterations} iterations");
+        assert!(position_error_m <= 1.01 * capped_error, "{position_error_m} vs {capped_error}");
     }
 
     #[test]
