@@ -128,6 +128,9 @@ pub struct ConeView {
     /// The targets by increasing depth.
     by_depth: Vec<(u64, u32)>,
     bin_start: Vec<u32>,
+    /// Each bin's next free entry while the bins are filled (kept to save a 64 KB allocation,
+    /// and the kernel's page zeroing, per sample).
+    bin_next: Vec<u32>,
     /// Every bin's entries, nearest first: what a ray's first tests need, side by side.
     bin_entries: Vec<BinEntry>,
     receivers: Vec<Receiver>,
@@ -157,6 +160,7 @@ impl ConeView {
             near: Vec::new(),
             by_depth: Vec::new(),
             bin_start: Vec::new(),
+            bin_next: Vec::new(),
             bin_entries: Vec::new(),
             receivers: Vec::new(),
         }
@@ -258,7 +262,8 @@ impl ConeView {
         self.by_depth
             .extend(self.targets.iter().enumerate().map(|(t, target)| (target.nearest_z.to_bits(), t as u32)));
         self.by_depth.sort_unstable();
-        let mut next = self.bin_start.clone();
+        self.bin_next.clone_from(&self.bin_start);
+        let next = &mut self.bin_next;
         for &(_, t) in &self.by_depth {
             let Some([i0, i1, j0, j1]) = self.rects[t as usize] else { continue };
             for j in j0..=j1 {
