@@ -63,6 +63,14 @@ pub struct TrainArgs {
     /// units, tokens span [-1, 1]; 0: none).
     #[arg(long, default_value_t = 0.0)]
     history_noise: f64,
+    /// Share of the chunks whose diffusion step is drawn from the lowest --low-steps (0: all
+    /// steps alike, the paper): weight on the last denoising steps, which set how close to the
+    /// surface a pose ends.
+    #[arg(long, default_value_t = 0.0)]
+    low_step_share: f64,
+    /// The lowest diffusion steps --low-step-share draws from.
+    #[arg(long, default_value_t = 10)]
+    low_steps: usize,
     /// Chunk positions relative to the last generated pose instead of absolute.
     #[arg(long)]
     relative_tokens: bool,
@@ -106,6 +114,9 @@ pub fn run(a: &TrainArgs) -> anyhow::Result<()> {
     if !(a.history_noise.is_finite() && a.history_noise >= 0.0) {
         anyhow::bail!("covsim train: --history-noise {} must be a standard deviation ≥ 0", a.history_noise);
     }
+    if !(0.0..=1.0).contains(&a.low_step_share) || a.low_steps == 0 {
+        anyhow::bail!("covsim train: --low-step-share {} must lie in [0, 1] and --low-steps {} be at least 1", a.low_step_share, a.low_steps);
+    }
     let options = TrainOptions {
         steps: a.steps,
         parts_per_batch: a.parts_per_batch,
@@ -115,6 +126,8 @@ pub fn run(a: &TrainArgs) -> anyhow::Result<()> {
         checkpoint_every: a.checkpoint_every,
         history_noise: a.history_noise,
         init: a.init.clone(),
+        low_step_share: a.low_step_share,
+        low_steps: a.low_steps,
         ..Default::default()
     };
     let parts = load_parts(

@@ -51,6 +51,19 @@ pub struct TrainOptions {
     /// its config must equal the run's. A resumed run takes its normaliser from its own folder.
     #[serde(default)]
     pub init: Option<std::path::PathBuf>,
+    /// Share of the chunks whose diffusion step is drawn from the lowest [`Self::low_steps`]
+    /// instead of all of them (0: uniform, the paper). The last DDIM steps decide how close to
+    /// the surface a pose ends, and their loss is small beside the noisy steps' in a uniform
+    /// draw.
+    #[serde(default)]
+    pub low_step_share: f64,
+    /// The lowest diffusion steps that [`Self::low_step_share`] draws from.
+    #[serde(default = "default_low_steps")]
+    pub low_steps: usize,
+}
+
+fn default_low_steps() -> usize {
+    10
 }
 
 impl Default for TrainOptions {
@@ -67,6 +80,8 @@ impl Default for TrainOptions {
             checkpoint_every: 100,
             history_noise: 0.0,
             init: None,
+            low_step_share: 0.0,
+            low_steps: default_low_steps(),
         }
     }
 }
@@ -157,7 +172,17 @@ impl NoisedBatch {
         };
         let batch = draw_batch(parts, normalizer, &shape, rng);
         let chunks = batch.part_of_chunk.len();
-        let steps: Vec<usize> = (0..chunks).map(|_| rng.random_range(0..schedule.steps())).collect();
+        let low = options.low_steps.clamp(1, schedule.steps());
+        let steps: Vec<usize> = (0..chunks)
+            .map(|_| {
+                // No extra random number without the option: a uniform run draws what it drew.
+                if options.low_step_share > 0.0 && rng.random_bool(options.low_step_share.min(1.0)) {
+                    rng.random_range(0..low)
+                } else {
+                    rng.random_range(0..schedule.steps())
+                }
+            })
+            .collect();
         let noise: Vec<f32> = (0..chunks * TOKEN_DIM * h).map(|_| normal(rng)).collect();
         let per_chunk = TOKEN_DIM * h;
         let noisy: Vec<f32> = (0..chunks * per_chunk)
@@ -534,6 +559,12 @@ fn settings_changed(state: &TrainState, config: &PolicyConfig, options: &TrainOp
     }
     if state.options.history_noise != options.history_noise {
         changed.push(format!("history_noise: {} → {}", state.options.history_noise, options.history_noise));
+    }
+    if (state.options.low_step_share, state.options.low_steps) != (options.low_step_share, options.low_steps) {
+        changed.push(format!(
+            "low steps: {} of {} → {} of {}",
+            state.options.low_step_share, state.options.low_steps, options.low_step_share, options.low_steps
+        ));
     }
     changed
 }

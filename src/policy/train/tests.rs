@@ -277,3 +277,25 @@ fn a_warm_start_takes_the_init_models_weights_and_normaliser_and_keeps_them_on_r
     let e = train(&parts, &wider, &warm, tempfile::tempdir().unwrap().path(), |_, _| {}).unwrap_err().to_string();
     assert!(e.contains("config.json") && e.contains("--init"), "{e}");
 }
+
+/// `low_step_share` 1 draws every chunk's step from the lowest `low_steps`; 0 draws exactly what
+/// a run without the option drew.
+#[test]
+fn low_steps_are_drawn_when_asked_and_a_uniform_draw_is_unchanged() {
+    let parts = vec![zigzag_part(12)];
+    let config = tiny_config();
+    let uniform = TrainOptions::default();
+    let low = TrainOptions {
+        low_step_share: 1.0,
+        low_steps: 5,
+        ..Default::default()
+    };
+    let steps = |o: &TrainOptions| Trainer::new(&parts, &config, o).batch(3).steps;
+    assert!(steps(&low).iter().all(|&s| s < 5.0), "{:?}", steps(&low));
+    assert!(steps(&uniform).iter().any(|&s| s >= 5.0), "{:?}", steps(&uniform));
+    let same = TrainOptions {
+        low_steps: 5,
+        ..Default::default()
+    };
+    assert_eq!(Trainer::new(&parts, &config, &same).batch(3), Trainer::new(&parts, &config, &uniform).batch(3));
+}
