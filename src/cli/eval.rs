@@ -50,6 +50,9 @@ pub struct EvalArgs {
     /// DDIM steps K for --planner policy|guided.
     #[arg(long, default_value_t = 100)]
     ddim_steps: usize,
+    /// The policy of --planner policy|guided: a model folder (`covsim train` output).
+    #[arg(long, default_value = super::plan::DEFAULT_MODEL)]
+    model: PathBuf,
     /// Candidates per chunk of --planner guided.
     #[arg(long, default_value_t = covsim::policy::GuidedOptions::default().candidates)]
     candidates: usize,
@@ -113,13 +116,7 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
         (Some(p), _) => (read_path(p, a.path_format)?, p.display().to_string()),
         (None, Planner::Expert) => (super::execute::scene_expert(&part, &a.scene, EXPERT_HINT)?, "expert".to_string()),
         (None, planner @ (Planner::Policy | Planner::Guided)) => {
-            let policy = covsim::policy::Policy::load(Path::new(super::plan::DEFAULT_MODEL))
-                .with_context(|| {
-                    format!(
-                        "--planner: the shipped model {}",
-                        super::plan::DEFAULT_MODEL
-                    )
-                })?;
+            let policy = covsim::policy::Policy::load(&a.model).with_context(|| format!("--model {}", a.model.display()))?;
             // The scene's gun: its standoff and cone set the guided planner's nozzle.
             let guided = (planner == Planner::Guided)
                 .then(|| super::plan::guided_options(a.candidates, a.max_repair_mm, a.fill_restarts))
@@ -147,7 +144,7 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
             let name = if guided.is_some() { "guided" } else { "policy" };
             let source = format!(
                 "{name} {} (K = {}{})",
-                super::plan::DEFAULT_MODEL,
+                a.model.display(),
                 a.ddim_steps,
                 guided.map_or(String::new(), |g| format!(", {} candidates", g.candidates))
             );
