@@ -79,6 +79,10 @@ pub struct TrainArgs {
     /// to an --init model that lacks it: the new inputs start at zero weight.
     #[arg(long)]
     surface_features: bool,
+    /// A 1×1 convolution from the U-Net's input straight to its output (per-pose corrections
+    /// at full resolution). May be added to an --init model that lacks it.
+    #[arg(long)]
+    direct_path: bool,
     /// At most this many training parts per category.
     #[arg(long)]
     limit_per_category: Option<usize>,
@@ -108,6 +112,7 @@ pub fn run(a: &TrainArgs) -> anyhow::Result<()> {
         local_points: a.local_points,
         relative_tokens: a.relative_tokens,
         surface_features: a.surface_features,
+        direct_path: a.direct_path,
         ..Default::default()
     };
     config.validate().map_err(|e| anyhow::anyhow!("covsim train: {e}"))?;

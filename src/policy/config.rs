@@ -55,6 +55,12 @@ pub struct PolicyConfig {
     /// needs the part's mesh, not only its cloud.
     #[serde(default)]
     pub surface_features: bool,
+    /// A 1×1 convolution from the U-Net's input (the noisy chunk, and its surface features)
+    /// straight to its output, added to the U-Net's: per-pose corrections at the chunk's full
+    /// resolution, which the U-Net passes only through its downsampled levels (its shallowest
+    /// skip is not used, as in Diffusion Policy).
+    #[serde(default)]
+    pub direct_path: bool,
 }
 
 fn default_local_widths() -> Vec<usize> {
@@ -185,6 +191,7 @@ impl Default for PolicyConfig {
             local_dim: default_local_dim(),
             relative_tokens: false,
             surface_features: false,
+            direct_path: false,
         }
     }
 }
@@ -232,7 +239,7 @@ mod tests {
     #[test]
     fn an_older_config_has_no_local_geometry() {
         let mut json = serde_json::to_value(PolicyConfig::default()).unwrap();
-        for key in ["local_points", "local_widths", "local_dim", "relative_tokens", "surface_features"] {
+        for key in ["local_points", "local_widths", "local_dim", "relative_tokens", "surface_features", "direct_path"] {
             json.as_object_mut().unwrap().remove(key);
         }
         let config: PolicyConfig = serde_json::from_value(json).unwrap();

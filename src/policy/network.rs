@@ -271,6 +271,7 @@ pub struct ConditionalUnet1d {
     up: Vec<Level>,
     head: ConvBlock,
     out: Conv1d,
+    direct: Option<Conv1d>,
 }
 
 impl ConditionalUnet1d {
@@ -318,6 +319,11 @@ impl ConditionalUnet1d {
             up,
             head: ConvBlock::new(first, first, config.kernel, config.groups, vb.pp("head"))?,
             out: Conv1d::new(first, TOKEN_DIM, 1, 1, vb.pp("out"))?,
+            direct: if config.direct_path {
+                Some(Conv1d::new(TOKEN_DIM + if config.surface_features { SURFACE_DIM } else { 0 }, TOKEN_DIM, 1, 1, vb.pp("direct"))?)
+            } else {
+                None
+            },
         })
     }
 
@@ -348,7 +354,11 @@ impl ConditionalUnet1d {
                 h = conv.forward(&h.upsample_nearest1d(2 * t)?)?;
             }
         }
-        self.out.forward(&self.head.forward(&h)?)
+        let y = self.out.forward(&self.head.forward(&h)?)?;
+        match &self.direct {
+            Some(direct) => y + direct.forward(x)?,
+            None => Ok(y),
+        }
     }
 }
 

@@ -192,15 +192,18 @@ impl ParamLayout {
         layout
     }
 
-    /// A buffer of this layout from `buffer`, laid out by `other` (the same names): a tensor of
-    /// the same shape is copied; a convolution weight (out, in, k) that reads more input channels
-    /// here gets the old weights on its first input channels and zeros on the new ones. The
-    /// network then computes what `other`'s did, whatever the new inputs hold: a warm start
-    /// that adds inputs (the surface features) starts from the old model's output.
+    /// A buffer of this layout from `buffer`, laid out by `other`: a tensor of the same name and
+    /// shape is copied; a convolution weight (out, in, k) that reads more input channels here
+    /// gets the old weights on its first input channels and zeros on the new ones; a tensor
+    /// `other` lacks starts at zero. For the networks here, whose added paths (the surface
+    /// features, the direct path) are sums of such tensors, the widened network then computes
+    /// what `other`'s did: a warm start that adds them starts from the old model's output.
     pub fn widened_from(&self, other: &ParamLayout, buffer: &[f32]) -> Result<Vec<f32>, ParamError> {
         let mut out = vec![0.0; self.len];
         for e in &self.entries {
-            let old = other.entries.iter().find(|o| o.name == e.name).ok_or_else(|| ParamError::Missing { name: e.name.clone() })?;
+            let Some(old) = other.entries.iter().find(|o| o.name == e.name) else {
+                continue;
+            };
             let src = old.slot.of(buffer);
             let dst = e.slot.of_mut(&mut out);
             if old.shape == e.shape {

@@ -160,15 +160,29 @@ fn with_surface_features_the_gradients_match_candle_too() {
     check_against_candle(&config, 2, 48, 3);
 }
 
-/// A network widened to read surface features from one that does not
-/// (`ParamLayout::widened_from`, the warm start) outputs what the narrow one did, whatever the
-/// features hold; a layout that changes more than the inputs is refused.
+/// The direct path from the input to the output, with and without surface features.
+#[test]
+fn with_the_direct_path_the_gradients_match_candle_too() {
+    for surface_features in [false, true] {
+        let config = PolicyConfig {
+            surface_features,
+            direct_path: true,
+            ..tiny_config(true)
+        };
+        check_against_candle(&config, 2, 48, 3);
+    }
+}
+
+/// A network widened to read surface features and to add the direct path, from one that does
+/// neither (`ParamLayout::widened_from`, the warm start), outputs what the narrow one did,
+/// whatever the features hold; a layout that changes more than that is refused.
 #[test]
 fn a_widened_network_starts_from_the_narrow_ones_output() {
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     let narrow_config = tiny_config(true);
     let wide_config = PolicyConfig {
         surface_features: true,
+        direct_path: true,
         ..narrow_config.clone()
     };
     let (narrow, wide) = (Network::new(&narrow_config), Network::new(&wide_config));

@@ -168,6 +168,8 @@ pub(crate) struct Unet {
     up: Vec<Level>,
     head: ConvBlock,
     out: Conv1d,
+    /// The direct path from the input to the output (`config.direct_path`).
+    direct: Option<Conv1d>,
 }
 
 /// What the U-Net's backward needs.
@@ -177,6 +179,7 @@ pub(crate) struct UnetCache {
     up: Vec<LevelCache>,
     head: ConvBlockCache,
     out: ConvCache,
+    direct: Option<ConvCache>,
     cond: Vec<f32>,
     mish_cond: Vec<f32>,
     batch: usize,
@@ -197,6 +200,7 @@ impl Unet {
         let widths = &config.unet_widths;
         let levels = widths.len();
         let mut down = Vec::new();
+        let in_channels = input;
         let mut input = input;
         for (i, &w) in widths.iter().enumerate() {
             let mut s = scope.pp(format!("down{i}"));
@@ -233,6 +237,7 @@ impl Unet {
             up,
             head: ConvBlock::new(&mut scope.pp("head"), first, first, config.kernel, config.groups),
             out: Conv1d::new(&mut scope.pp("out"), first, TOKEN_DIM, 1, 1),
+            direct: config.direct_path.then(|| Conv1d::new(&mut scope.pp("direct"), in_channels, TOKEN_DIM, 1, 1)),
         }
     }
 
@@ -291,8 +296,13 @@ impl Unet {
             up.push(LevelCache { blocks, resample, time: level_time });
         }
         let (h, head) = self.head.forward(params, &h, t);
-        let (y, out) = self.out.forward(params, &h, t);
-        let cache = UnetCache { down, mid, up, head, out, cond: cond.to_vec(), mish_cond, batch, time };
+        let (mut y, out) = self.out.forward(params, &h, t);
+        let direct = self.direct.as_ref().map(|conv| {
+            let (d, cache) = conv.forward(params, x, time);
+            y.iter_mut().zip(&d).for_each(|(a, b)| *a += b);
+            cache
+        });
+        let cache = UnetCache { down, mid, up, head, out, direct, cond: cond.to_vec(), mish_cond, batch, time };
         (y, cache)
     }
 
@@ -302,6 +312,9 @@ impl Unet {
         let mc = &cache.mish_cond;
         let mut d_mc = vec![0.0; mc.len()];
         let t_top = cache.up.last().map_or(cache.time, |l| l.time * 2);
+        if let (Some(conv), Some(dc)) = (&self.direct, &cache.direct) {
+            conv.backward(params, grad, dc, d_y, cache.time, false);
+        }
         let dh = self.out.backward(params, grad, &cache.out, d_y, t_top, true).expect("input gradient requested");
         let mut dh = self.head.backward(params, grad, &cache.head, &dh, t_top, true).expect("input gradient requested");
         let mut d_skips: Vec<Option<Vec<f32>>> = vec![None; self.down.len()];

@@ -407,19 +407,23 @@ pub fn train_with_checkpoints(
         }
     } else if let Some(init) = &options.init {
         let model = super::Policy::load(init)?;
-        // A model without surface features may start a run with them: its weights are widened
-        // (zeros on the new inputs), so the run starts from the model's own output.
-        let adds_surface = config.surface_features && !model.config.surface_features;
+        // A run may add the surface features or the direct path to its init model: the weights
+        // are widened (zeros on what is new), so the run starts from the model's own output.
+        let adds = |run: bool, init: bool| run && !init;
+        let drops = |run: bool, init: bool| !run && init;
+        let (m, c) = (&model.config, config);
         let comparable = PolicyConfig {
-            surface_features: config.surface_features,
-            ..model.config.clone()
+            surface_features: c.surface_features,
+            direct_path: c.direct_path,
+            ..m.clone()
         };
-        if comparable != *config || (model.config.surface_features && !config.surface_features) {
+        if comparable != *c || drops(c.surface_features, m.surface_features) || drops(c.direct_path, m.direct_path) {
             return Err(PolicyError::File {
                 path: init.join("config.json"),
-                message: "--init: the model's network config differs from the run's (give the same --unet-widths, --points, --prediction and conditioning flags; only --surface-features may be added)".into(),
+                message: "--init: the model's network config differs from the run's (give the same --unet-widths, --points, --prediction and conditioning flags; only --surface-features and --direct-path may be added)".into(),
             });
         }
+        let adds_surface = adds(c.surface_features, m.surface_features) || adds(c.direct_path, m.direct_path);
         let params = if adds_surface {
             run.network()
                 .layout()
@@ -435,7 +439,7 @@ pub fn train_with_checkpoints(
             "warm start from {} ({} steps){}",
             init.display(),
             model.meta.steps,
-            if adds_surface { ", surface-feature inputs added at zero weight" } else { "" }
+            if adds_surface { ", the added inputs and paths at zero weight" } else { "" }
         );
         run.start_from(params, model.normalizer.clone());
     }

@@ -75,7 +75,7 @@ fn overfitting_with_every_conditioning_option_on_still_plans_the_demonstration()
     overfit_one_part(&config, 0.02, 2000);
 }
 
-/// Surface features on: the trainer computes them on the noisy chunks, the planner on its own,
+/// Surface features and the direct path on: the trainer computes the features on the noisy chunks, the planner on its own,
 /// and a plan without the part's surface is refused. The tiny net needs more steps here to stop
 /// where the demonstration does: 27 tokens for 24 after 600 steps, within ±2 after 1200.
 #[test]
@@ -83,6 +83,7 @@ fn overfitting_with_surface_features_still_plans_the_demonstration() {
     let config = PolicyConfig {
         prediction: Prediction::Sample,
         surface_features: true,
+        direct_path: true,
         ..tiny_config()
     };
     let policy = overfit_one_part(&config, 0.0, 1200);
