@@ -22,6 +22,7 @@ use covsim::dataset::Category;
 use covsim::dataset::generate::{GenerateOptions, generate_part};
 use covsim::geometry::{Normalization, ScaleSource};
 use covsim::policy::denoiser::{KERNEL_ENV, MatmulKernel};
+use covsim::policy::surface_features::PartSurface;
 use covsim::policy::tokens::TOKEN_DIM;
 use covsim::policy::{Oracle, PlanOptions, Policy, normalised_cloud, plan_tokens};
 use serde::{Deserialize, Serialize};
@@ -91,7 +92,8 @@ fn denoiser_call(policy: &Policy) -> Vec<f32> {
     let geometry = policy.denoiser.encode_geometry(&flat, 1).repeat(rows);
     let local = inputs(rows * 3 * policy.denoiser.network().local_points(), 3);
     let (history, x) = (inputs(rows * TOKEN_DIM, 1), inputs(rows * TOKEN_DIM * h, 2));
-    policy.denoiser.forward(&x, &[99.0, 37.0, 0.0], &geometry, &history, &local, &[])
+    let surface = inputs(rows * policy.denoiser.network().surface_dim() * h, 4);
+    policy.denoiser.forward(&x, &[99.0, 37.0, 0.0], &geometry, &history, &local, &surface)
 }
 
 fn short_path(policy: &Policy) -> Vec<f32> {
@@ -103,7 +105,15 @@ fn short_path(policy: &Policy) -> Vec<f32> {
         ddim_steps: 10,
         ..Default::default()
     };
-    let tokens = plan_tokens(policy, &[cloud(policy, Category::Cuboids, 0)], &[], Some(&[oracle]), &options).unwrap();
+    // A model that reads surface features plans from the part's mesh too.
+    let surfaces: Vec<PartSurface> = if policy.config.surface_features {
+        let part = generate_part(Category::Cuboids, 0, &GenerateOptions::default());
+        let normalization = Normalization::of_mesh(&part.mesh, ScaleSource::Category(Category::Cuboids));
+        vec![PartSurface::new(&normalization.normalize_mesh(&part.mesh))]
+    } else {
+        Vec::new()
+    };
+    let tokens = plan_tokens(policy, &[cloud(policy, Category::Cuboids, 0)], &surfaces, Some(&[oracle]), &options).unwrap();
     tokens.into_iter().flatten().flatten().collect()
 }
 
