@@ -83,6 +83,10 @@ pub struct TrainArgs {
     /// at full resolution). May be added to an --init model that lacks it.
     #[arg(long)]
     direct_path: bool,
+    /// Learning-rate multiplier of the direct path, so that one added to an --init model at zero
+    /// weight catches up with the trained network.
+    #[arg(long, default_value_t = 1.0)]
+    direct_lr_scale: f64,
     /// At most this many training parts per category.
     #[arg(long)]
     limit_per_category: Option<usize>,
@@ -119,6 +123,9 @@ pub fn run(a: &TrainArgs) -> anyhow::Result<()> {
     if !(a.history_noise.is_finite() && a.history_noise >= 0.0) {
         anyhow::bail!("covsim train: --history-noise {} must be a standard deviation ≥ 0", a.history_noise);
     }
+    if !(a.direct_lr_scale.is_finite() && a.direct_lr_scale > 0.0) {
+        anyhow::bail!("covsim train: --direct-lr-scale {} must be positive", a.direct_lr_scale);
+    }
     if !(0.0..=1.0).contains(&a.low_step_share) || a.low_steps == 0 {
         anyhow::bail!("covsim train: --low-step-share {} must lie in [0, 1] and --low-steps {} be at least 1", a.low_step_share, a.low_steps);
     }
@@ -133,6 +140,7 @@ pub fn run(a: &TrainArgs) -> anyhow::Result<()> {
         init: a.init.clone(),
         low_step_share: a.low_step_share,
         low_steps: a.low_steps,
+        direct_lr_scale: a.direct_lr_scale,
         ..Default::default()
     };
     let parts = load_parts(

@@ -12,6 +12,8 @@ pub struct AdamW {
     pub step: usize,
     lr: f64,
     weight_decay: f64,
+    /// Learning rate per parameter where some ranges learn faster (`None`: `lr` everywhere).
+    per_param_lr: Option<Vec<f32>>,
 }
 
 const BETA1: f64 = 0.9;
@@ -27,7 +29,22 @@ impl AdamW {
             step: 0,
             lr,
             weight_decay,
+            per_param_lr: None,
         }
+    }
+
+    /// The parameters in each of `ranges` learn at `scale` × the learning rate (and decay by
+    /// that much more): a path added to a trained network catches up with it.
+    pub fn with_scaled_ranges(mut self, ranges: &[std::ops::Range<usize>], scale: f64) -> Self {
+        if ranges.is_empty() || scale == 1.0 {
+            return self;
+        }
+        let mut lr = vec![self.lr as f32; self.m.len()];
+        for r in ranges {
+            lr[r.clone()].fill((self.lr * scale) as f32);
+        }
+        self.per_param_lr = Some(lr);
+        self
     }
 
     /// One update of `params` along `grad`.
@@ -37,6 +54,16 @@ impl AdamW {
         let c1 = (1.0 - BETA1.powi(self.step as i32)) as f32;
         let c2 = (1.0 - BETA2.powi(self.step as i32)) as f32;
         let (b1, b2, eps) = (BETA1 as f32, BETA2 as f32, EPS as f32);
+        if let Some(per_param) = &self.per_param_lr {
+            let wd = self.weight_decay as f32;
+            for ((((w, g), m), v), &lr) in params.iter_mut().zip(grad).zip(&mut self.m).zip(&mut self.v).zip(per_param) {
+                *m = b1 * *m + (1.0 - b1) * g;
+                *v = b2 * *v + (1.0 - b2) * g * g;
+                let update = (*m / c1) / ((*v / c2).sqrt() + eps);
+                *w = *w * (1.0 - lr * wd) - lr * update;
+            }
+            return;
+        }
         let decay = (1.0 - self.lr * self.weight_decay) as f32;
         let lr = self.lr as f32;
         for (((w, g), m), v) in params.iter_mut().zip(grad).zip(&mut self.m).zip(&mut self.v) {
@@ -69,6 +96,15 @@ mod tests {
         for (a, b) in w.iter().zip(want) {
             assert!((a - b).abs() < 1e-5, "{a} vs {b}");
         }
+    }
+
+    /// A scaled range takes steps `scale` times as long; the rest is untouched.
+    #[test]
+    fn a_scaled_range_learns_faster() {
+        let mut adam = AdamW::new(3, 0.1, 0.0).with_scaled_ranges(&[1..2], 10.0);
+        let mut w = vec![0.0f32; 3];
+        adam.step(&mut w, &[1.0, 1.0, 1.0]);
+        assert!((w[0] + 0.1).abs() < 1e-6 && (w[1] + 1.0).abs() < 1e-5 && (w[2] + 0.1).abs() < 1e-6, "{w:?}");
     }
 
     /// Minimising (w − 3)² drives w to 3.

@@ -109,6 +109,13 @@ pub enum ParamError {
     },
 }
 
+impl ParamEntry {
+    /// Where its values lie in the flat buffer.
+    pub fn range(&self) -> std::ops::Range<usize> {
+        self.slot.offset..self.slot.offset + self.slot.len
+    }
+}
+
 impl ParamLayout {
     /// The number of parameters.
     pub fn len(&self) -> usize {

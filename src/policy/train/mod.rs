@@ -60,6 +60,14 @@ pub struct TrainOptions {
     /// The lowest diffusion steps that [`Self::low_step_share`] draws from.
     #[serde(default = "default_low_steps")]
     pub low_steps: usize,
+    /// Learning-rate multiplier of the direct path (`config.direct_path`), so that a path added
+    /// to a trained network at zero weight catches up with it (1: none).
+    #[serde(default = "default_direct_lr_scale")]
+    pub direct_lr_scale: f64,
+}
+
+fn default_direct_lr_scale() -> f64 {
+    1.0
 }
 
 fn default_low_steps() -> usize {
@@ -82,6 +90,7 @@ impl Default for TrainOptions {
             init: None,
             low_step_share: 0.0,
             low_steps: default_low_steps(),
+            direct_lr_scale: default_direct_lr_scale(),
         }
     }
 }
@@ -267,7 +276,10 @@ impl<'a> Trainer<'a> {
             surfaces,
             normalizer: TokenNormalizer::fit(parts.iter().flat_map(|p| &p.tokens)),
             schedule: NoiseSchedule::cosine(config.diffusion_steps),
-            adam: AdamW::new(params.len(), options.learning_rate, options.weight_decay),
+            adam: AdamW::new(params.len(), options.learning_rate, options.weight_decay).with_scaled_ranges(
+                &network.layout().entries().iter().filter(|e| e.name.starts_with("unet.direct.")).map(|e| e.range()).collect::<Vec<_>>(),
+                options.direct_lr_scale,
+            ),
             ema: params.clone(),
             grads: Gradients::new(&network),
             params,
@@ -563,6 +575,9 @@ fn settings_changed(state: &TrainState, config: &PolicyConfig, options: &TrainOp
     }
     if state.options.history_noise != options.history_noise {
         changed.push(format!("history_noise: {} → {}", state.options.history_noise, options.history_noise));
+    }
+    if state.options.direct_lr_scale != options.direct_lr_scale {
+        changed.push(format!("direct_lr_scale: {} → {}", state.options.direct_lr_scale, options.direct_lr_scale));
     }
     if (state.options.low_step_share, state.options.low_steps) != (options.low_step_share, options.low_steps) {
         changed.push(format!(
