@@ -206,7 +206,7 @@ mod tests {
 
     /// The chunks of one part planned as before this engine: the same DDIM loop with candle's
     /// forward pass of the network (`policy::network`) on the same weights.
-    fn candle_rollout(policy: &Policy, dir: &std::path::Path, cloud: &[[f32; 3]], chunks: usize, k: usize) -> Vec<f32> {
+    fn candle_rollout(policy: &Policy, dir: &std::path::Path, cloud: &[[f32; 3]], surface: &PartSurface, chunks: usize, k: usize) -> Vec<f32> {
         let dev = Device::Cpu;
         // SAFETY: the shipped weights are read-only for the test's duration.
         let vb = unsafe { VarBuilder::from_mmaped_safetensors(&[dir.join("model.safetensors")], DType::F32, &dev) }.unwrap();
@@ -221,7 +221,12 @@ mod tests {
             let mut x = noise(0, chunk, 0, TOKEN_DIM * h);
             let hist = Tensor::from_slice(&history, (1, TOKEN_DIM), &dev).unwrap();
             for (i, &t) in timesteps.iter().enumerate() {
-                let xt = Tensor::from_slice(&x, (1, TOKEN_DIM, h), &dev).unwrap();
+                let mut xt = Tensor::from_slice(&x, (1, TOKEN_DIM, h), &dev).unwrap();
+                if policy.config.surface_features {
+                    let f = chunk_features(&x, h, &policy.normalizer, &[surface]);
+                    let f = Tensor::from_slice(&f, (1, f.len() / h, h), &dev).unwrap();
+                    xt = Tensor::cat(&[&xt, &f], 1).unwrap();
+                }
                 let steps = Tensor::full(t as f32, 1, &dev).unwrap();
                 let o: Vec<f32> = net.forward(&xt, &steps, &g, &hist, None).unwrap().flatten_all().unwrap().to_vec1().unwrap();
                 let prev = timesteps.get(i + 1).map_or(-1, |&p| p as isize);
@@ -244,16 +249,18 @@ mod tests {
         let part = generate_part(Category::Cuboids, 0, &GenerateOptions::default());
         let normalization = Normalization::of_mesh(&part.mesh, ScaleSource::Category(Category::Cuboids));
         let cloud = normalised_cloud(&part.mesh, &normalization, policy.config.points, 0);
+        let surface = PartSurface::new(&normalization.normalize_mesh(&part.mesh));
+        let surfaces: Vec<PartSurface> = if policy.config.surface_features { vec![PartSurface::new(&normalization.normalize_mesh(&part.mesh))] } else { Vec::new() };
         let h = policy.config.chunk_tokens;
         let oracle = Oracle {
             first_token: policy.normalizer.denormalize(&[0.0; TOKEN_DIM]),
             tokens: 3 * h,
         };
-        let ours = plan_tokens(&policy, &[cloud.clone()], &[], Some(&[oracle]), &PlanOptions { ddim_steps: 10, ..Default::default() })
+        let ours = plan_tokens(&policy, &[cloud.clone()], &surfaces, Some(&[oracle]), &PlanOptions { ddim_steps: 10, ..Default::default() })
             .unwrap()
             .pop()
             .unwrap();
-        let theirs = candle_rollout(&policy, &dir, &cloud, 3, 10);
+        let theirs = candle_rollout(&policy, &dir, &cloud, &surface, 3, 10);
         assert_eq!(ours.len(), 3 * h);
         let worst = ours
             .iter()
