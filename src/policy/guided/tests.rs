@@ -42,7 +42,7 @@ fn one_unguided_candidate_repairs_the_plain_policys_first_chunk_within_the_bound
         ddim_steps: 4,
         ..Default::default()
     };
-    let plain = plan_tokens(&policy, &[cloud.clone()], &[], None, &options).unwrap().pop().unwrap();
+    let plain = plan_tokens(&policy, &[cloud.clone()], &[PartSurface::new(&mesh)], None, &options).unwrap().pop().unwrap();
     let guided = GuidedOptions {
         candidates: 1,
         stall_chunks: usize::MAX,
@@ -84,7 +84,7 @@ fn the_first_chunk_is_at_least_as_close_to_the_surface_as_the_plain_one() {
         ..Default::default()
     };
     let bvh = MeshBvh::new(&mesh);
-    let plain = plan_tokens(&policy, &[cloud.clone()], &[], None, &options).unwrap().pop().unwrap();
+    let plain = plan_tokens(&policy, &[cloud.clone()], &[PartSurface::new(&mesh)], None, &options).unwrap().pop().unwrap();
     let (points, ()) = chunk_points(&plain[..h]);
     let a = points.iter().map(|p| bvh.closest_point(p).distance).sum::<f64>() / points.len() as f64;
     let guided = GuidedOptions {
