@@ -76,6 +76,11 @@ fn default_local_dim() -> usize {
 const MAX_WIDTH: usize = 8192;
 
 impl PolicyConfig {
+    /// Surface feature channels per token at the U-Net's input (0 without surface features).
+    pub fn surface_channels(&self) -> usize {
+        if self.surface_features { super::surface_features::SURFACE_DIM } else { 0 }
+    }
+
     /// Chunks must hold a multiple of this many tokens: 2 to the number of U-Net levels minus one.
     pub fn time_multiple(&self) -> usize {
         1 << self.unet_widths.len().saturating_sub(1)

@@ -10,7 +10,6 @@ use candle_core::{D, DType, Device, Module, Result, Tensor, Var};
 use candle_nn::{GroupNorm, Linear, VarBuilder, VarMap};
 
 use super::config::PolicyConfig;
-use super::surface_features::SURFACE_DIM;
 use super::tokens::TOKEN_DIM;
 use super::weights_file::NamedTensors;
 
@@ -279,7 +278,8 @@ impl ConditionalUnet1d {
         let widths = &config.unet_widths;
         let levels = widths.len();
         let mut down = Vec::new();
-        let mut input = TOKEN_DIM + if config.surface_features { SURFACE_DIM } else { 0 };
+        let in_channels = TOKEN_DIM + config.surface_channels();
+        let mut input = in_channels;
         for (i, &w) in widths.iter().enumerate() {
             let vb = vb.pp(format!("down{i}"));
             down.push(Level {
@@ -320,7 +320,7 @@ impl ConditionalUnet1d {
             head: ConvBlock::new(first, first, config.kernel, config.groups, vb.pp("head"))?,
             out: Conv1d::new(first, TOKEN_DIM, 1, 1, vb.pp("out"))?,
             direct: if config.direct_path {
-                Some(Conv1d::new(TOKEN_DIM + if config.surface_features { SURFACE_DIM } else { 0 }, TOKEN_DIM, 1, 1, vb.pp("direct"))?)
+                Some(Conv1d::new(in_channels, TOKEN_DIM, 1, 1, vb.pp("direct"))?)
             } else {
                 None
             },

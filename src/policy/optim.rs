@@ -12,8 +12,9 @@ pub struct AdamW {
     pub step: usize,
     lr: f64,
     weight_decay: f64,
-    /// Learning rate per parameter where some ranges learn faster (`None`: `lr` everywhere).
-    per_param_lr: Option<Vec<f32>>,
+    /// Learning rate and decay factor per parameter where some ranges learn faster (`None`:
+    /// `lr` everywhere).
+    per_param: Option<Vec<(f32, f32)>>,
 }
 
 const BETA1: f64 = 0.9;
@@ -29,7 +30,7 @@ impl AdamW {
             step: 0,
             lr,
             weight_decay,
-            per_param_lr: None,
+            per_param: None,
         }
     }
 
@@ -39,12 +40,17 @@ impl AdamW {
         if ranges.is_empty() || scale == 1.0 {
             return self;
         }
-        let mut lr = vec![self.lr as f32; self.m.len()];
+        let mut rates = vec![self.rate(self.lr); self.m.len()];
         for r in ranges {
-            lr[r.clone()].fill((self.lr * scale) as f32);
+            rates[r.clone()].fill(self.rate(self.lr * scale));
         }
-        self.per_param_lr = Some(lr);
+        self.per_param = Some(rates);
         self
+    }
+
+    /// A learning rate and its decoupled decay factor, 1 − lr·λ, as the update uses them.
+    fn rate(&self, lr: f64) -> (f32, f32) {
+        (lr as f32, (1.0 - lr * self.weight_decay) as f32)
     }
 
     /// One update of `params` along `grad`.
@@ -53,25 +59,24 @@ impl AdamW {
         self.step += 1;
         let c1 = (1.0 - BETA1.powi(self.step as i32)) as f32;
         let c2 = (1.0 - BETA2.powi(self.step as i32)) as f32;
-        let (b1, b2, eps) = (BETA1 as f32, BETA2 as f32, EPS as f32);
-        if let Some(per_param) = &self.per_param_lr {
-            let wd = self.weight_decay as f32;
-            for ((((w, g), m), v), &lr) in params.iter_mut().zip(grad).zip(&mut self.m).zip(&mut self.v).zip(per_param) {
-                *m = b1 * *m + (1.0 - b1) * g;
-                *v = b2 * *v + (1.0 - b2) * g * g;
-                let update = (*m / c1) / ((*v / c2).sqrt() + eps);
-                *w = *w * (1.0 - lr * wd) - lr * update;
-            }
-            return;
+        let uniform = self.rate(self.lr);
+        let moments = (&mut self.m[..], &mut self.v[..], c1, c2);
+        match &self.per_param {
+            Some(rates) => adam_update(params, grad, moments, rates.iter().copied()),
+            None => adam_update(params, grad, moments, std::iter::repeat(uniform)),
         }
-        let decay = (1.0 - self.lr * self.weight_decay) as f32;
-        let lr = self.lr as f32;
-        for (((w, g), m), v) in params.iter_mut().zip(grad).zip(&mut self.m).zip(&mut self.v) {
-            *m = b1 * *m + (1.0 - b1) * g;
-            *v = b2 * *v + (1.0 - b2) * g * g;
-            let update = (*m / c1) / ((*v / c2).sqrt() + eps);
-            *w = *w * decay - lr * update;
-        }
+    }
+}
+
+/// The AdamW update of every parameter with its (learning rate, decay factor), given the moments
+/// and their bias corrections `(m, v, c1, c2)`.
+fn adam_update(params: &mut [f32], grad: &[f32], (m, v, c1, c2): (&mut [f32], &mut [f32], f32, f32), rates: impl Iterator<Item = (f32, f32)>) {
+    let (b1, b2, eps) = (BETA1 as f32, BETA2 as f32, EPS as f32);
+    for ((((w, g), m), v), (lr, decay)) in params.iter_mut().zip(grad).zip(m).zip(v).zip(rates) {
+        *m = b1 * *m + (1.0 - b1) * g;
+        *v = b2 * *v + (1.0 - b2) * g * g;
+        let update = (*m / c1) / ((*v / c2).sqrt() + eps);
+        *w = *w * decay - lr * update;
     }
 }
 

@@ -51,7 +51,7 @@ pub fn plan_meshes(
     options: &PlanOptions,
 ) -> Result<Vec<Option<Trajectory>>, PolicyError> {
     let (normalizations, clouds) = normalised_inputs(policy, meshes, options.seed);
-    let surfaces = part_surfaces(policy, meshes.iter().zip(&normalizations).map(|((m, _), n)| Some(n.normalize_mesh(m))), "mesh")?;
+    let surfaces = part_surfaces(policy, meshes.iter().zip(&normalizations).map(|((m, _), n)| Some(PartSurface::new(&n.normalize_mesh(m)))), "mesh")?;
     let tokens = plan_tokens(policy, &clouds, &surfaces, None, options)?;
     Ok(tokens
         .iter()
@@ -60,15 +60,15 @@ pub fn plan_meshes(
         .collect())
 }
 
-/// The surfaces of the parts' normalised meshes for a model that reads surface features (none
-/// for one that does not); a part without its mesh is an error.
-fn part_surfaces(policy: &Policy, meshes: impl Iterator<Item = Option<TriMesh>>, what: &str) -> Result<Vec<PartSurface>, PolicyError> {
+/// The parts' surfaces (`None` where a part has no mesh) for a model that reads surface
+/// features, built only then (none for one that does not); a part without its mesh is an error.
+fn part_surfaces(policy: &Policy, surfaces: impl Iterator<Item = Option<PartSurface>>, what: &str) -> Result<Vec<PartSurface>, PolicyError> {
     if !policy.config.surface_features {
         return Ok(Vec::new());
     }
-    meshes
+    surfaces
         .enumerate()
-        .map(|(i, m)| m.map(|m| PartSurface::new(&m)).ok_or_else(|| PolicyError::NeedsMesh { part: format!("{what} {i}") }))
+        .map(|(i, s)| s.ok_or_else(|| PolicyError::NeedsMesh { part: format!("{what} {i}") }))
         .collect()
 }
 
@@ -129,7 +129,7 @@ pub fn plan_parts(
             })
             .collect()
     });
-    let surfaces = part_surfaces(policy, parts.iter().map(|p| p.mesh.clone()), "dataset part")?;
+    let surfaces = part_surfaces(policy, parts.iter().map(|p| p.mesh.as_ref().map(PartSurface::new)), "dataset part")?;
     let tokens = plan_tokens(policy, &clouds, &surfaces, oracles.as_deref(), options)?;
     Ok(tokens
         .iter()

@@ -249,8 +249,8 @@ mod tests {
         let part = generate_part(Category::Cuboids, 0, &GenerateOptions::default());
         let normalization = Normalization::of_mesh(&part.mesh, ScaleSource::Category(Category::Cuboids));
         let cloud = normalised_cloud(&part.mesh, &normalization, policy.config.points, 0);
-        let surface = PartSurface::new(&normalization.normalize_mesh(&part.mesh));
-        let surfaces: Vec<PartSurface> = if policy.config.surface_features { vec![PartSurface::new(&normalization.normalize_mesh(&part.mesh))] } else { Vec::new() };
+        // plan_tokens reads the surface only for a model with surface features.
+        let surfaces = [PartSurface::new(&normalization.normalize_mesh(&part.mesh))];
         let h = policy.config.chunk_tokens;
         let oracle = Oracle {
             first_token: policy.normalizer.denormalize(&[0.0; TOKEN_DIM]),
@@ -260,7 +260,7 @@ mod tests {
             .unwrap()
             .pop()
             .unwrap();
-        let theirs = candle_rollout(&policy, &dir, &cloud, &surface, 3, 10);
+        let theirs = candle_rollout(&policy, &dir, &cloud, &surfaces[0], 3, 10);
         assert_eq!(ours.len(), 3 * h);
         let worst = ours
             .iter()

@@ -40,7 +40,6 @@ pub(crate) use pointnet::PointNet;
 use unet::Unet;
 
 use super::config::PolicyConfig;
-use super::surface_features::SURFACE_DIM;
 use super::tokens::TOKEN_DIM;
 
 /// The network's structure: layers and where their parameters lie in the flat buffer.
@@ -112,7 +111,7 @@ impl Network {
         });
         let local_dim = if local.is_some() { config.local_dim } else { 0 };
         let cond_dim = config.step_embed_dim + config.geometry_dim + history.as_ref().map_or(0, HistoryMlp::dim) + local_dim;
-        let surface_dim = if config.surface_features { SURFACE_DIM } else { 0 };
+        let surface_dim = config.surface_channels();
         let unet = Unet::new(&mut root.pp("unet"), config, TOKEN_DIM + surface_dim, cond_dim);
         Self {
             geometry,
@@ -184,12 +183,7 @@ impl Network {
         let (cond, condition) = self.condition(params, rows);
         let mut tokens = transpose_last(rows.x, TOKEN_DIM, time);
         if self.surface_dim > 0 {
-            let surface = transpose_last(rows.surface, self.surface_dim, time);
-            tokens = tokens
-                .chunks(TOKEN_DIM)
-                .zip(surface.chunks(self.surface_dim))
-                .flat_map(|(a, b)| a.iter().chain(b).copied())
-                .collect();
+            tokens = unet::concat_channels(&tokens, &transpose_last(rows.surface, self.surface_dim, time), TOKEN_DIM, self.surface_dim);
         }
         let (y, unet) = self.unet.forward(params, &tokens, &cond, batch, time);
         (y, ShardCache { condition, unet })

@@ -193,7 +193,7 @@ fn a_widened_network_starts_from_the_narrow_ones_output() {
     let steps = [3.0, 40.0, 99.0];
     let geometry = random(b * narrow_config.geometry_dim, &mut rng);
     let history = random(b * TOKEN_DIM, &mut rng);
-    let features = random(b * SURFACE_DIM * h, &mut rng);
+    let features = random(b * wide_config.surface_channels() * h, &mut rng);
     let want = narrow.forward(&params, &x, &steps, &geometry, &history, &[], &[]);
     let got = wide.forward(&widened, &x, &steps, &geometry, &history, &[], &features);
     let worst = got.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);

@@ -356,7 +356,7 @@ impl Unet {
 }
 
 /// [rows, a] and [rows, b] → [rows, a + b].
-fn concat_channels(x: &[f32], y: &[f32], a: usize, b: usize) -> Vec<f32> {
+pub(super) fn concat_channels(x: &[f32], y: &[f32], a: usize, b: usize) -> Vec<f32> {
     let mut out = Vec::with_capacity(x.len() + y.len());
     for (rx, ry) in x.chunks(a).zip(y.chunks(b)) {
         out.extend_from_slice(rx);

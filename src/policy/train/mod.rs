@@ -421,22 +421,22 @@ pub fn train_with_checkpoints(
         let model = super::Policy::load(init)?;
         // A run may add the surface features or the direct path to its init model: the weights
         // are widened (zeros on what is new), so the run starts from the model's own output.
-        let adds = |run: bool, init: bool| run && !init;
-        let drops = |run: bool, init: bool| !run && init;
         let (m, c) = (&model.config, config);
         let comparable = PolicyConfig {
             surface_features: c.surface_features,
             direct_path: c.direct_path,
             ..m.clone()
         };
-        if comparable != *c || drops(c.surface_features, m.surface_features) || drops(c.direct_path, m.direct_path) {
+        let drops = (m.surface_features && !c.surface_features) || (m.direct_path && !c.direct_path);
+        if comparable != *c || drops {
             return Err(PolicyError::File {
                 path: init.join("config.json"),
                 message: "--init: the model's network config differs from the run's (give the same --unet-widths, --points, --prediction and conditioning flags; only --surface-features and --direct-path may be added)".into(),
             });
         }
-        let adds_surface = adds(c.surface_features, m.surface_features) || adds(c.direct_path, m.direct_path);
-        let params = if adds_surface {
+        // Neither is dropped, so the configs differ exactly where the run adds one.
+        let widens = m != c;
+        let params = if widens {
             run.network()
                 .layout()
                 .widened_from(model.denoiser.network().layout(), model.denoiser.params())
@@ -451,7 +451,7 @@ pub fn train_with_checkpoints(
             "warm start from {} ({} steps){}",
             init.display(),
             model.meta.steps,
-            if adds_surface { ", the added inputs and paths at zero weight" } else { "" }
+            if widens { ", the added inputs and paths at zero weight" } else { "" }
         );
         run.start_from(params, model.normalizer.clone());
     }
