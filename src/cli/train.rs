@@ -87,6 +87,11 @@ pub struct TrainArgs {
     /// weight catches up with the trained network.
     #[arg(long, default_value_t = 1.0)]
     direct_lr_scale: f64,
+    /// Weight of the surface term: each predicted pose's squared distance to the part's mesh
+    /// (min-max mapped units, × the chunk's ᾱ) added to the loss (0: none, the paper). Needs
+    /// --prediction sample and the parts' meshes.
+    #[arg(long, default_value_t = 0.0)]
+    surface_loss: f64,
     /// At most this many training parts per category.
     #[arg(long)]
     limit_per_category: Option<usize>,
@@ -126,6 +131,9 @@ pub fn run(a: &TrainArgs) -> anyhow::Result<()> {
     if !(a.direct_lr_scale.is_finite() && a.direct_lr_scale > 0.0) {
         anyhow::bail!("covsim train: --direct-lr-scale {} must be positive", a.direct_lr_scale);
     }
+    if !(a.surface_loss.is_finite() && a.surface_loss >= 0.0) {
+        anyhow::bail!("covsim train: --surface-loss {} must be a weight ≥ 0", a.surface_loss);
+    }
     if !(0.0..=1.0).contains(&a.low_step_share) || a.low_steps == 0 {
         anyhow::bail!("covsim train: --low-step-share {} must lie in [0, 1] and --low-steps {} be at least 1", a.low_step_share, a.low_steps);
     }
@@ -141,6 +149,7 @@ pub fn run(a: &TrainArgs) -> anyhow::Result<()> {
         low_step_share: a.low_step_share,
         low_steps: a.low_steps,
         direct_lr_scale: a.direct_lr_scale,
+        surface_loss: a.surface_loss,
         ..Default::default()
     };
     let parts = load_parts(

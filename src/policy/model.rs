@@ -35,11 +35,20 @@ pub enum PolicyError {
         /// What went wrong.
         message: String,
     },
-    /// The model reads surface features and a part came without its mesh.
-    #[error("{part}: the model reads surface features (config.surface_features), so it needs the part's mesh, not only its point cloud")]
+    /// The model reads surface features (or a run trains with the surface term) and a part
+    /// came without its mesh.
+    #[error("{part}: {needs}, so it needs the part's mesh, not only its point cloud")]
     NeedsMesh {
         /// The part.
         part: String,
+        /// What needs it.
+        needs: &'static str,
+    },
+    /// Training settings that do not go together.
+    #[error("training settings: {message}")]
+    Settings {
+        /// What is wrong.
+        message: String,
     },
     /// candle failed (`covsim bench policy`'s candle column).
     #[cfg(feature = "candle-reference")]
@@ -50,6 +59,16 @@ pub enum PolicyError {
         /// The error.
         source: candle_core::Error,
     },
+}
+
+impl PolicyError {
+    /// [`PolicyError::NeedsMesh`] of a model with surface features.
+    pub(crate) fn features_need_mesh(part: String) -> Self {
+        Self::NeedsMesh {
+            part,
+            needs: "the model reads surface features (config.surface_features)",
+        }
+    }
 }
 
 #[cfg(feature = "candle-reference")]

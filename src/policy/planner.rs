@@ -68,7 +68,7 @@ fn part_surfaces(policy: &Policy, surfaces: impl Iterator<Item = Option<PartSurf
     }
     surfaces
         .enumerate()
-        .map(|(i, s)| s.ok_or_else(|| PolicyError::NeedsMesh { part: format!("{what} {i}") }))
+        .map(|(i, s)| s.ok_or_else(|| PolicyError::features_need_mesh(format!("{what} {i}"))))
         .collect()
 }
 

@@ -135,9 +135,7 @@ pub fn plan_tokens(
         return Ok(Vec::new());
     }
     if config.surface_features && surfaces.len() != n {
-        return Err(PolicyError::NeedsMesh {
-            part: format!("part {} of {n}", surfaces.len().min(n - 1)),
-        });
+        return Err(PolicyError::features_need_mesh(format!("part {} of {n}", surfaces.len().min(n - 1))));
     }
     let flat: Vec<f32> = clouds.iter().flatten().flatten().copied().collect();
     let gd = config.geometry_dim;

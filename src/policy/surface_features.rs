@@ -60,7 +60,7 @@ impl PartSurface {
 pub fn chunk_features(x: &[f32], h: usize, normalizer: &TokenNormalizer, surfaces: &[&PartSurface]) -> Vec<f32> {
     let per_row = TOKEN_DIM * h;
     assert_eq!(x.len(), surfaces.len() * per_row, "one surface per row");
-    let value = |v: f32, c: usize| f64::from((v + 1.0) * 0.5 * normalizer.span(c) + normalizer.min[c]);
+    let value = |v: f32, c: usize| normalizer.channel_value(v, c);
     let mut out = vec![0.0f32; surfaces.len() * SURFACE_DIM * h];
     out.par_chunks_mut(SURFACE_DIM * h)
         .zip(x.par_chunks(per_row))

@@ -199,6 +199,17 @@ impl TokenNormalizer {
         (self.max[c] - self.min[c]).max(1e-6)
     }
 
+    /// Channel `c`'s value of a mapped number `v` (one channel of [`Self::denormalize`], in the
+    /// same f32 arithmetic).
+    pub(crate) fn channel_value(&self, v: f32, c: usize) -> f64 {
+        f64::from((v + 1.0) * 0.5 * self.span(c) + self.min[c])
+    }
+
+    /// Channel `c`'s mapped number of a value (the inverse of [`Self::channel_value`], in f64).
+    pub(crate) fn channel_mapped(&self, value: f64, c: usize) -> f64 {
+        2.0 * (value - f64::from(self.min[c])) / f64::from(self.span(c)) - 1.0
+    }
+
     /// `token` mapped to [−1, 1].
     pub fn normalize(&self, token: &Token) -> Token {
         let mut out = [0.0; TOKEN_DIM];

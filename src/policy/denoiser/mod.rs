@@ -79,6 +79,17 @@ pub struct TrainingBatch<'a> {
     pub steps: &'a [f32],
     /// What the network should output (chunks, 28, H).
     pub target: &'a [f32],
+    /// An extra term on the output, added to the loss (none: the plain DDPM objective).
+    pub penalty: Option<&'a (dyn OutputPenalty + Sync)>,
+}
+
+/// A term on the network's output added to the DDPM loss, which only the caller can compute
+/// (e.g. how far the predicted poses lie from the part's surface).
+pub trait OutputPenalty {
+    /// For chunk `chunk` of the batch and its output `y` (H, 28), time-major: adds `scale` ×
+    /// the term's gradient with respect to `y` into `d_y` and returns the term (unscaled). The
+    /// loss is (squared error + terms) / the batch's output count.
+    fn add(&self, chunk: usize, y: &[f32], d_y: &mut [f32], scale: f64) -> f64;
 }
 
 /// (B, a, b) → (B, b, a).
@@ -288,6 +299,13 @@ impl Network {
                         (2.0 * d / n) as f32
                     })
                     .collect();
+                let mut d_y = d_y;
+                if let Some(penalty) = batch.penalty {
+                    for (i, c) in r.clone().enumerate() {
+                        let at = i * per_x..(i + 1) * per_x;
+                        loss += penalty.add(c, &y[at.clone()], &mut d_y[at], 1.0 / n);
+                    }
+                }
                 let d_geometry = self.backward_shard(params, shard_grad, &cache, &d_y);
                 (loss, d_geometry)
             })

@@ -72,6 +72,7 @@ fn check_against_candle(config: &PolicyConfig, parts: usize, points: usize, chun
         noisy: &noisy,
         steps: &steps,
         target: &target,
+        penalty: None,
     };
     let mut grads = Gradients::new(&net);
     let loss = net.loss_and_gradient(&params, &batch, &mut grads);

@@ -16,12 +16,15 @@ use serde::{Deserialize, Serialize};
 use super::config::PolicyConfig;
 use super::data::{BatchShape, PolicyPart, draw_batch};
 use super::model::{PolicyError, PolicyMeta, read_json, write_json};
-use super::denoiser::{Gradients, Network, PhaseTimes, TrainingBatch};
+use super::denoiser::{Gradients, Network, OutputPenalty, PhaseTimes, TrainingBatch};
 use super::optim::{AdamW, ema_update};
 use super::schedule::{NoiseSchedule, Prediction, normal};
 use super::surface_features::{PartSurface, chunk_features};
 use super::tokens::{TOKEN_DIM, TokenNormalizer};
 use super::weights_file::{read_weights, write_weights};
+use surface_loss::SurfacePenalty;
+
+pub mod surface_loss;
 
 /// Optimisation settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -64,6 +67,11 @@ pub struct TrainOptions {
     /// to a trained network at zero weight catches up with it (1: none).
     #[serde(default = "default_direct_lr_scale")]
     pub direct_lr_scale: f64,
+    /// Weight of the surface term ([`surface_loss`]): each predicted pose's squared distance to
+    /// the part's surface, × the chunk's ᾱ, beside the DDPM loss (0: none, the paper). Needs
+    /// sample prediction and every part's mesh.
+    #[serde(default)]
+    pub surface_loss: f64,
 }
 
 fn default_direct_lr_scale() -> f64 {
@@ -91,6 +99,7 @@ impl Default for TrainOptions {
             low_step_share: 0.0,
             low_steps: default_low_steps(),
             direct_lr_scale: default_direct_lr_scale(),
+            surface_loss: 0.0,
         }
     }
 }
@@ -155,6 +164,8 @@ pub struct NoisedBatch {
     pub steps: Vec<f32>,
     /// √ᾱ·x₀ + √(1 − ᾱ)·ε, same shape.
     pub noisy: Vec<f32>,
+    /// The index in the training parts of each chunk's part.
+    pub part_index: Vec<usize>,
 }
 
 impl NoisedBatch {
@@ -200,11 +211,12 @@ impl NoisedBatch {
                 batch.target[i] * ab.sqrt() as f32 + noise[i] * (1.0 - ab).sqrt() as f32
             })
             .collect();
-        let surface = if surfaces.is_empty() {
-            Vec::new()
-        } else {
-            let rows: Vec<&PartSurface> = batch.part_of_chunk.iter().map(|&p| &surfaces[batch.drawn[p as usize]]).collect();
+        let part_index: Vec<usize> = batch.part_of_chunk.iter().map(|&p| batch.drawn[p as usize]).collect();
+        let surface = if config.surface_features {
+            let rows: Vec<&PartSurface> = part_index.iter().map(|&i| &surfaces[i]).collect();
             chunk_features(&noisy, h, normalizer, &rows)
+        } else {
+            Vec::new()
         };
         Self {
             surface,
@@ -217,6 +229,7 @@ impl NoisedBatch {
             noise,
             steps: steps.iter().map(|&s| s as f32).collect(),
             noisy,
+            part_index,
         }
     }
 
@@ -235,6 +248,7 @@ impl NoisedBatch {
                 Prediction::Epsilon => &self.noise,
                 Prediction::Sample => &self.clean,
             },
+            penalty: None,
         }
     }
 }
@@ -242,7 +256,7 @@ impl NoisedBatch {
 /// The optimisation state of a run: weights, AdamW, EMA, and the data it draws from.
 pub struct Trainer<'a> {
     parts: &'a [PolicyPart],
-    /// The parts' surfaces, with surface features (else empty).
+    /// The parts' surfaces, with surface features or the surface term (else empty).
     surfaces: Vec<PartSurface>,
     config: PolicyConfig,
     options: TrainOptions,
@@ -263,10 +277,10 @@ impl<'a> Trainer<'a> {
     pub fn new(parts: &'a [PolicyPart], config: &PolicyConfig, options: &TrainOptions) -> Self {
         let network = Network::new(config);
         let params = network.layout().initial_values(options.seed);
-        let surfaces = if config.surface_features {
+        let surfaces = if needs_meshes(config, options) {
             parts
                 .par_iter()
-                .map(|p| PartSurface::new(p.mesh.as_ref().expect("surface features need every part's mesh (checked by `train`)")))
+                .map(|p| PartSurface::new(p.mesh.as_ref().expect("the surface features and term need every part's mesh (checked by `train`)")))
                 .collect()
         } else {
             Vec::new()
@@ -322,17 +336,24 @@ impl<'a> Trainer<'a> {
     /// [`Trainer::step`], adding the network's phase times to `times`.
     pub fn step_timed(&mut self, step: usize, times: &mut PhaseTimes) -> f32 {
         let batch = self.batch(step);
-        let loss = self.network.loss_and_gradient_timed(
-            &self.params,
-            &batch.as_training(self.config.prediction),
-            &mut self.grads,
-            times,
-        );
+        let penalty = (self.options.surface_loss > 0.0).then(|| SurfacePenalty {
+            rows: batch.part_index.iter().map(|&i| &self.surfaces[i]).collect(),
+            weights: batch.steps.iter().map(|&t| self.options.surface_loss * self.schedule.alphas_cumprod[t as usize]).collect(),
+            normalizer: &self.normalizer,
+        });
+        let mut training = batch.as_training(self.config.prediction);
+        training.penalty = penalty.as_ref().map(|p| p as &(dyn OutputPenalty + Sync));
+        let loss = self.network.loss_and_gradient_timed(&self.params, &training, &mut self.grads, times);
         self.adam.step(&mut self.params, self.grads.sum());
         let decay = self.options.ema_decay.min((1.0 + step as f64) / (10.0 + step as f64));
         ema_update(&mut self.ema, &self.params, decay);
         loss
     }
+}
+
+/// Whether a run needs its parts' meshes: for the surface features or the surface term.
+fn needs_meshes(config: &PolicyConfig, options: &TrainOptions) -> bool {
+    config.surface_features || options.surface_loss > 0.0
 }
 
 pub(crate) fn write_loss_csv(path: &Path, history: &[LossPoint]) -> Result<(), PolicyError> {
@@ -393,11 +414,17 @@ pub fn train_with_checkpoints(
         path: path.into(),
         message: e.to_string(),
     };
-    if config.surface_features
+    if options.surface_loss > 0.0 && config.prediction != Prediction::Sample {
+        return Err(PolicyError::Settings {
+            message: "the surface term (--surface-loss) needs sample prediction (--prediction sample): it acts on the predicted poses".into(),
+        });
+    }
+    if needs_meshes(config, options)
         && let Some(p) = parts.iter().find(|p| p.mesh.is_none())
     {
         return Err(PolicyError::NeedsMesh {
             part: format!("{}/{}", p.category.name(), p.id),
+            needs: if config.surface_features { "the model reads surface features (--surface-features)" } else { "the run trains with the surface term (--surface-loss)" },
         });
     }
     std::fs::create_dir_all(out).map_err(|e| file_err(out, e))?;
@@ -578,6 +605,9 @@ fn settings_changed(state: &TrainState, config: &PolicyConfig, options: &TrainOp
     }
     if state.options.direct_lr_scale != options.direct_lr_scale {
         changed.push(format!("direct_lr_scale: {} → {}", state.options.direct_lr_scale, options.direct_lr_scale));
+    }
+    if state.options.surface_loss != options.surface_loss {
+        changed.push(format!("surface_loss: {} → {}", state.options.surface_loss, options.surface_loss));
     }
     if (state.options.low_step_share, state.options.low_steps) != (options.low_step_share, options.low_steps) {
         changed.push(format!(

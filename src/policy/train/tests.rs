@@ -300,3 +300,64 @@ fn low_steps_are_drawn_when_asked_and_a_uniform_draw_is_unchanged() {
     };
     assert_eq!(Trainer::new(&parts, &config, &same).batch(3), Trainer::new(&parts, &config, &uniform).batch(3));
 }
+
+/// The surface term pulls the predicted poses onto the mesh, against a demonstration that
+/// lies off it: a part's poses on a ramp z = −0.1 … 0.3 across its plane z = 0 (mean |z|
+/// 0.125). Per pose the optimum of (z − z_demo)² + w ᾱ z² is z_demo / (1 + w ᾱ), a mean |z| of
+/// 0.025 at w = 4 and ᾱ ≈ 1 (the last DDIM steps); without the term the plan keeps the
+/// demonstration's heights. The ramp crosses the plane so that the optimum lies inside the
+/// token range (the sampler clips x̂₀ to it). Without the history condition, so that a plan
+/// pulled off the demonstration is not also fed a history unlike any it was trained on.
+#[test]
+fn the_surface_term_pulls_the_plan_onto_the_mesh() {
+    let mut part = zigzag_part(16);
+    for token in &mut part.tokens {
+        for k in 0..POSES_PER_TOKEN {
+            token[k * POSE_DIM + 2] = 0.4 * token[k * POSE_DIM + 6] - 0.1;
+        }
+    }
+    let parts = vec![part];
+    let config = PolicyConfig {
+        prediction: Prediction::Sample,
+        use_history: false,
+        ..tiny_config()
+    };
+    let mean_abs_height = |surface_loss: f64| {
+        let dir = tempfile::tempdir().unwrap();
+        let options = TrainOptions {
+            steps: 600,
+            parts_per_batch: 2,
+            chunks_per_part: 8,
+            learning_rate: 3e-3,
+            checkpoint_every: 600,
+            low_step_share: 0.5,
+            surface_loss,
+            ..Default::default()
+        };
+        train(&parts, &config, &options, dir.path(), |_, _| {}).unwrap();
+        let policy = crate::policy::Policy::load(dir.path()).unwrap();
+        let plan_options = crate::policy::PlanOptions { ddim_steps: 10, ..Default::default() };
+        let planned = crate::policy::plan_tokens(&policy, &[parts[0].points.clone()], &[], None, &plan_options).unwrap().pop().unwrap();
+        let z: Vec<f32> = planned.iter().flat_map(|t| (0..POSES_PER_TOKEN).map(move |k| t[k * POSE_DIM + 2])).collect();
+        z.iter().map(|z| z.abs()).sum::<f32>() / z.len() as f32
+    };
+    let (plain, pulled) = (mean_abs_height(0.0), mean_abs_height(4.0));
+    eprintln!("mean |z| {plain} without the term, {pulled} with it");
+    assert!((0.1..=0.15).contains(&plain), "without the term the plan keeps the demonstration's mean |z| 0.125: {plain}");
+    assert!(pulled < 0.06, "with w = 4 the optimum's mean |z| is 0.025: {pulled}");
+}
+
+/// The surface term acts on the predicted poses, so it needs sample prediction, and a part
+/// without its mesh is refused by name.
+#[test]
+fn the_surface_term_needs_sample_prediction_and_meshes() {
+    let dir = tempfile::tempdir().unwrap();
+    let options = TrainOptions { steps: 1, surface_loss: 1.0, ..Default::default() };
+    let epsilon = train(&[zigzag_part(8)], &tiny_config(), &options, dir.path(), |_, _| {});
+    assert!(matches!(epsilon, Err(PolicyError::Settings { .. })), "{:?}", epsilon.err());
+    let mut meshless = zigzag_part(8);
+    meshless.mesh = None;
+    let sample = PolicyConfig { prediction: Prediction::Sample, ..tiny_config() };
+    let refused = train(&[meshless], &sample, &options, dir.path(), |_, _| {});
+    assert!(matches!(refused, Err(PolicyError::NeedsMesh { .. })), "{:?}", refused.err());
+}
