@@ -16,8 +16,6 @@ pub struct CollisionChecker<'a> {
     collider: RobotCollider,
     /// The shapes grown by the planning margin.
     inflated: RobotCollider,
-    /// Whether the planner's checks use the grown shapes.
-    pub(super) use_margin: bool,
     /// The part, in its own frame.
     part: MeshBvh,
     /// The turntable's plate, in the robot's root frame (it turns about its own axis).
@@ -33,7 +31,6 @@ impl<'a> CollisionChecker<'a> {
             robot,
             collider: RobotCollider::new(robot),
             inflated: RobotCollider::inflated(robot, margin_m),
-            use_margin: false,
             part: MeshBvh::new(part_mesh),
             table: placement.table().map(MeshBvh::new),
             placement,
@@ -50,18 +47,19 @@ impl<'a> CollisionChecker<'a> {
     }
 
     /// Indices of the robot's shapes touching the part at `angle` in configuration `q`.
-    pub fn colliding_shapes(&mut self, q: &[f64], angle: f64) -> Vec<usize> {
+    pub fn colliding_shapes(&self, q: &[f64], angle: f64) -> Vec<usize> {
         self.shapes_touching(&self.collider, q, angle)
     }
 
     /// Whether `q` comes within the margin of the part at `angle`.
-    pub fn within_margin(&mut self, q: &[f64], angle: f64) -> bool {
+    pub fn within_margin(&self, q: &[f64], angle: f64) -> bool {
         !self.shapes_touching(&self.inflated, q, angle).is_empty()
     }
 
-    /// Whether `q` touches the part at `angle` (with the margin while the planner uses it).
-    pub(super) fn collides(&mut self, q: &[f64], angle: f64) -> bool {
-        let collider = if self.use_margin { &self.inflated } else { &self.collider };
+    /// Whether `q` touches the part at `angle`, with the shapes grown by the margin when
+    /// `margin` is set. Shared across threads: the program's routes are searched in parallel.
+    pub(super) fn collides(&self, q: &[f64], angle: f64, margin: bool) -> bool {
+        let collider = if margin { &self.inflated } else { &self.collider };
         !self.shapes_touching(collider, q, angle).is_empty()
     }
 }
@@ -87,7 +85,7 @@ mod tests {
         let nozzle = NozzleTargets::new(&scene, &part, &path).unwrap();
         let home = crate::sim::program::home_configuration(&scene, &robot).unwrap();
         let joints = solve_path(&robot, &nozzle.targets, &path.strokes(), &home, &Default::default());
-        let mut checker = CollisionChecker::new(&robot, &nozzle, &part.mesh, 0.0);
+        let checker = CollisionChecker::new(&robot, &nozzle, &part.mesh, 0.0);
         let collider = RobotCollider::new(&robot);
         let mut rng = ChaCha8Rng::seed_from_u64(5);
         let (mut compared, mut colliding) = (0, 0);

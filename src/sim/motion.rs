@@ -12,6 +12,7 @@
 use std::time::Instant;
 
 use nalgebra::{Point3, Unit, Vector3};
+use rayon::prelude::*;
 use serde::Serialize;
 
 pub use super::collision_checker::CollisionChecker;
@@ -229,10 +230,14 @@ fn fk_nozzle(robot: &RobotModel, q: &[f64]) -> NozzlePose {
 /// `targets` and `joints` are the nozzle targets and IK solutions of every path pose,
 /// `strokes` their ranges, `angles` the turntable angle of every stroke, `home` the home
 /// configuration.
+///
+/// The move to stroke k starts where stroke k − 1's retreat ends (or at home), whichever route
+/// any move takes, so the strokes' clearance lines and then their routes are searched in
+/// parallel; the program is the same as a search one stroke after another.
 #[allow(clippy::too_many_arguments)]
 pub fn build_program(
     robot: &RobotModel,
-    checker: &mut CollisionChecker,
+    checker: &CollisionChecker,
     home: &[f64],
     targets: &[NozzlePose],
     joints: &[Vec<f64>],
@@ -241,7 +246,67 @@ pub fn build_program(
     options: &MotionOptions,
 ) -> RobotProgram {
     let start_angle = angles.first().copied().unwrap_or(0.0);
-    let mut points = vec![point(home, SegmentKind::Home, 0, None, fk_nozzle(robot, home), start_angle)];
+    let home_point = point(home, SegmentKind::Home, 0, None, fk_nozzle(robot, home), start_angle);
+    let lines: Vec<StrokeLines> = strokes
+        .par_iter()
+        .map(|range| {
+            let (first, last) = (range.start, range.end - 1);
+            let (approach, reach_in) = clearance_line(robot, &targets[first], &joints[first], options);
+            let (retreat, reach_out) = clearance_line(robot, &targets[last], &joints[last], options);
+            StrokeLines {
+                entry: approach.last().map_or(joints[first].clone(), |(q, _)| q.clone()),
+                entry_pose: approach.last().map_or(targets[first], |(_, p)| *p),
+                approach,
+                reach_in,
+                retreat,
+                reach_out,
+            }
+        })
+        .collect();
+    // Where each stroke's move starts: the last point the program has then.
+    let starts: Vec<CommandedPoint> = (0..strokes.len())
+        .map(|k| match k.checked_sub(1) {
+            None => home_point.clone(),
+            Some(j) => {
+                let last = strokes[j].end - 1;
+                match lines[j].retreat.last() {
+                    Some((q, pose)) => point(q, SegmentKind::Retreat, j, None, *pose, angles[j]),
+                    None => point(&joints[last], SegmentKind::Stroke, j, Some(last), targets[last], angles[j]),
+                }
+            }
+        })
+        .collect();
+    let searches: Vec<(RouteSearch, f64)> = (0..strokes.len())
+        .into_par_iter()
+        .map(|k| {
+            let started = Instant::now();
+            let (from, line, angle) = (&starts[k], &lines[k], angles[k]);
+            let ends = RouteEnds {
+                from,
+                entry: &line.entry,
+                entry_pose: line.entry_pose,
+                angle,
+                home,
+                from_stroke: k > 0,
+            };
+            // With room for the servo's tracking error first (the executed motion cuts the
+            // planned corners), exactly where no route leaves that room.
+            let mut search = RouteSearch::default();
+            for margin in [true, false] {
+                let checks = Checks { checker, margin };
+                if margin && (checks.collides(&from.joints, from.turntable_rad) || checks.collides(&line.entry, angle)) {
+                    continue;
+                }
+                search = search_routes(robot, &checks, &ends, options);
+                if search.chosen.is_some() || search.sampled.is_some() {
+                    break;
+                }
+            }
+            (search, started.elapsed().as_secs_f64())
+        })
+        .collect();
+    let exact = Checks { checker, margin: false };
+    let mut points = vec![home_point];
     let mut transitions = Vec::new();
     let mut short_clearances = Vec::new();
     let push_line = |points: &mut Vec<CommandedPoint>, to: &[f64], kind: SegmentKind, stroke: usize, angle: f64| {
@@ -250,12 +315,10 @@ pub fn build_program(
             points.push(point(&q, kind, stroke, None, fk_nozzle(robot, &q), angle));
         }
     };
-    for (k, range) in strokes.iter().enumerate() {
+    for (k, ((range, line), (search, planning_s))) in strokes.iter().zip(&lines).zip(searches).enumerate() {
         let angle = angles[k];
-        let (first, last) = (range.start, range.end - 1);
-        let (approach, reach_in) = clearance_line(robot, &targets[first], &joints[first], options);
-        let (retreat, reach_out) = clearance_line(robot, &targets[last], &joints[last], options);
-        for (reached_m, approach) in [(reach_in, true), (reach_out, false)] {
+        let (first, entry) = (range.start, &line.entry);
+        for (reached_m, approach) in [(line.reach_in, true), (line.reach_out, false)] {
             if reached_m + 1e-9 < options.clearance_m {
                 short_clearances.push(ShortClearance {
                     stroke: k,
@@ -264,35 +327,9 @@ pub fn build_program(
                 });
             }
         }
-        let entry = approach.last().map_or(joints[first].clone(), |(q, _)| q.clone());
-        // The move to this stroke's clearance point: from home, or from the previous stroke's.
-        let started = Instant::now();
-        let from_stroke = k.checked_sub(1);
         let from = points.last().expect("the program starts at home").clone();
+        debug_assert_eq!(from.joints, starts[k].joints, "stroke {k}'s move starts where it was searched from");
         let kind = if k == 0 { SegmentKind::Home } else { SegmentKind::Transition };
-        let entry_pose = approach.last().map_or(targets[first], |(_, p)| *p);
-        let ends = RouteEnds {
-            from: &from,
-            entry: &entry,
-            entry_pose,
-            angle,
-            home,
-            from_stroke: k > 0,
-        };
-        // With room for the servo's tracking error first (the executed motion cuts the planned
-        // corners), exactly where no route leaves that room.
-        let mut search = RouteSearch::default();
-        for margin in [true, false] {
-            checker.use_margin = margin;
-            if margin && (checker.collides(&from.joints, from.turntable_rad) || checker.collides(&entry, angle)) {
-                continue;
-            }
-            search = search_routes(robot, checker, &ends, options);
-            if search.chosen.is_some() || search.sampled.is_some() {
-                break;
-            }
-        }
-        checker.use_margin = false;
         let RouteSearch {
             chosen,
             sampled,
@@ -335,24 +372,24 @@ pub fn build_program(
         }
         let colliding = if route == Route::Failed { direct_collisions } else { 0 };
         let end_in_collision = route == Route::Failed
-            && (checker.collides(&from.joints, from_angle) || checker.collides(&entry, angle));
+            && (exact.collides(&from.joints, from_angle) || exact.collides(entry, angle));
         transitions.push(TransitionReport {
-            from_stroke,
+            from_stroke: k.checked_sub(1),
             to_stroke: Some(k),
             route,
             colliding_samples: colliding,
             end_in_collision,
-            planning_s: started.elapsed().as_secs_f64(),
+            planning_s,
         });
         // Approach (farthest first), the stroke, the retreat.
-        for (q, pose) in approach.iter().rev().skip(1) {
+        for (q, pose) in line.approach.iter().rev().skip(1) {
             points.push(point(q, SegmentKind::Approach, k, None, *pose, angle));
         }
         for i in range.clone() {
             let kind = if i == first { SegmentKind::Approach } else { SegmentKind::Stroke };
             points.push(point(&joints[i], kind, k, Some(i), targets[i], angle));
         }
-        for (q, pose) in &retreat {
+        for (q, pose) in &line.retreat {
             points.push(point(q, SegmentKind::Retreat, k, None, *pose, angle));
         }
     }
@@ -361,20 +398,43 @@ pub fn build_program(
     let started = Instant::now();
     let from = points.last().expect("home").joints.clone();
     let angle = points.last().expect("home").turntable_rad;
-    let colliding = route_collisions(robot, checker, &[&from, home], 0, angle, angle, options);
+    let colliding = route_collisions(robot, &exact, &[&from, home], 0, angle, angle, options);
     push_line(&mut points, home, SegmentKind::Home, last_stroke, angle);
     transitions.push(TransitionReport {
         from_stroke: strokes.len().checked_sub(1),
         to_stroke: None,
         route: if colliding == 0 { Route::Direct } else { Route::Failed },
         colliding_samples: colliding,
-        end_in_collision: colliding > 0 && (checker.collides(&from, angle) || checker.collides(home, angle)),
+        end_in_collision: colliding > 0 && (exact.collides(&from, angle) || exact.collides(home, angle)),
         planning_s: started.elapsed().as_secs_f64(),
     });
     RobotProgram {
         points,
         transitions,
         short_clearances,
+    }
+}
+
+/// A stroke's clearance lines (nearest point first) and the clearance each reached.
+struct StrokeLines {
+    approach: Vec<(Vec<f64>, NozzlePose)>,
+    reach_in: f64,
+    retreat: Vec<(Vec<f64>, NozzlePose)>,
+    reach_out: f64,
+    /// The approach's far end (the stroke's first pose if it has none): where the move ends.
+    entry: Vec<f64>,
+    entry_pose: NozzlePose,
+}
+
+/// The collision checks of one route search: with the planning margin or without.
+struct Checks<'c, 'a> {
+    checker: &'c CollisionChecker<'a>,
+    margin: bool,
+}
+
+impl Checks<'_, '_> {
+    fn collides(&self, q: &[f64], angle: f64) -> bool {
+        self.checker.collides(q, angle, self.margin)
     }
 }
 
@@ -411,7 +471,7 @@ struct RouteSearch {
 /// spray axis at either end (2× and 4× the clearance) first; then RRT-Connect.
 fn search_routes(
     robot: &RobotModel,
-    checker: &mut CollisionChecker,
+    checker: &Checks,
     ends: &RouteEnds,
     options: &MotionOptions,
 ) -> RouteSearch {
@@ -471,20 +531,20 @@ fn search_routes(
     // None of the waypoint routes is free: RRT-Connect from where the robot waits for the turn
     // (the retreat's end, or home if the turning part hits it there) to the entry.
     let bounds: Vec<(f64, f64)> = robot.joints.iter().map(Joint::sampling_range).collect();
-    let plan = |checker: &mut CollisionChecker, a: &[f64], b: &[f64], at: f64| {
+    let plan = |a: &[f64], b: &[f64], at: f64| {
         let edge_free = |x: &[f64], y: &[f64]| joint_line(robot, x, y, options).iter().all(|q| !checker.collides(q, at));
         let path = rrt_connect(a, b, &bounds, edge_free, &RrtOptions::default())?;
         Some(smoothed(robot, checker, &path, at, options)[1..].to_vec())
     };
-    let turning_free = |checker: &mut CollisionChecker, q: &[f64]| {
+    let turning_free = |q: &[f64]| {
         turning_angles(from.turntable_rad, angle, options).into_iter().all(|a| !checker.collides(q, a))
     };
-    if turning_free(checker, &from.joints) {
-        search.sampled = plan(checker, &from.joints, entry, angle).map(|after| (Vec::new(), after));
-    } else if turning_free(checker, home) {
+    if turning_free(&from.joints) {
+        search.sampled = plan(&from.joints, entry, angle).map(|after| (Vec::new(), after));
+    } else if turning_free(home) {
         // Home first, with the part still at its old angle; it turns while the robot is home.
-        if let Some(before) = plan(checker, &from.joints, home, from.turntable_rad) {
-            search.sampled = plan(checker, home, entry, angle).map(|after| (before, after));
+        if let Some(before) = plan(&from.joints, home, from.turntable_rad) {
+            search.sampled = plan(home, entry, angle).map(|after| (before, after));
         }
     }
     search
@@ -526,7 +586,7 @@ fn push_wait(points: &mut Vec<CommandedPoint>, stroke: usize, angle: f64) {
 /// q ← (q₋ + 2q + q₊)/4 over the inner samples, each kept only while every sample stays free. The
 /// servo follows a rounded path more closely (the executed motion cuts sharp corners) and
 /// without the nozzle overshooting its programmed speed there.
-fn smoothed(robot: &RobotModel, checker: &mut CollisionChecker, path: &[Vec<f64>], angle: f64, options: &MotionOptions) -> Vec<Vec<f64>> {
+fn smoothed(robot: &RobotModel, checker: &Checks, path: &[Vec<f64>], angle: f64, options: &MotionOptions) -> Vec<Vec<f64>> {
     let mut dense = vec![path[0].clone()];
     for pair in path.windows(2) {
         dense.extend(joint_line(robot, &pair[0], &pair[1], options));
@@ -550,7 +610,7 @@ fn smoothed(robot: &RobotModel, checker: &mut CollisionChecker, path: &[Vec<f64>
 /// robot reaches waypoint `turn_at`, where it waits while the part turns to `to_angle`.
 fn route_collisions(
     robot: &RobotModel,
-    checker: &mut CollisionChecker,
+    checker: &Checks,
     waypoints: &[&[f64]],
     turn_at: usize,
     from_angle: f64,

@@ -161,14 +161,14 @@ pub fn run_program(
     timings.ik_s = clock.elapsed().as_secs_f64();
     let clock = Instant::now();
     let m = &scene.motion;
-    let mut checker = CollisionChecker::new(&robot, &nozzle, &part.mesh, m.planning_margin_mm * 1e-3);
+    let checker = CollisionChecker::new(&robot, &nozzle, &part.mesh, m.planning_margin_mm * 1e-3);
     let motion = MotionOptions {
         clearance_m: m.clearance_mm * 1e-3,
         ..Default::default()
     };
     let program = build_program(
         &robot,
-        &mut checker,
+        &checker,
         &home,
         targets,
         &joints.positions,

@@ -60,7 +60,7 @@ pub fn check_path_on_robot(
     let mut kept = path.clone();
     for _ in 0..ROUNDS {
         let nozzle = NozzleTargets::new(scene, part, &kept)?;
-        let mut checker = CollisionChecker::new(&robot, &nozzle, &part.mesh, MARGIN_M);
+        let checker = CollisionChecker::new(&robot, &nozzle, &part.mesh, MARGIN_M);
         let strokes = kept.strokes();
         let joints = solve_path(
             &robot,
