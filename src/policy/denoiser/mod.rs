@@ -86,10 +86,10 @@ pub struct TrainingBatch<'a> {
 /// A term on the network's output added to the DDPM loss, which only the caller can compute
 /// (e.g. how far the predicted poses lie from the part's surface).
 pub trait OutputPenalty {
-    /// For chunk `chunk` of the batch and its output `y` (H, 28), time-major: adds `scale` ×
-    /// the term's gradient with respect to `y` into `d_y` and returns the term (unscaled). The
-    /// loss is (squared error + terms) / the batch's output count.
-    fn add(&self, chunk: usize, y: &[f32], d_y: &mut [f32], scale: f64) -> f64;
+    /// For chunk `chunk` of the batch, its output `y` and its target (both (H, 28), time-major):
+    /// adds `scale` × the term's gradient with respect to `y` into `d_y` and returns the term
+    /// (unscaled). The loss is (squared error + terms) / the batch's output count.
+    fn add(&self, chunk: usize, y: &[f32], target: &[f32], d_y: &mut [f32], scale: f64) -> f64;
 }
 
 /// (B, a, b) → (B, b, a).
@@ -303,7 +303,7 @@ impl Network {
                 if let Some(penalty) = batch.penalty {
                     for (i, c) in r.clone().enumerate() {
                         let at = i * per_x..(i + 1) * per_x;
-                        loss += penalty.add(c, &y[at.clone()], &mut d_y[at], 1.0 / n);
+                        loss += penalty.add(c, &y[at.clone()], &target[at.clone()], &mut d_y[at], 1.0 / n);
                     }
                 }
                 let d_geometry = self.backward_shard(params, shard_grad, &cache, &d_y);

@@ -301,50 +301,63 @@ fn low_steps_are_drawn_when_asked_and_a_uniform_draw_is_unchanged() {
     assert_eq!(Trainer::new(&parts, &config, &same).batch(3), Trainer::new(&parts, &config, &uniform).batch(3));
 }
 
-/// The surface term pulls the predicted poses onto the mesh, against a demonstration that
-/// lies off it: a part's poses on a ramp z = −0.1 … 0.3 across its plane z = 0 (mean |z|
-/// 0.125). Per pose the optimum of (z − z_demo)² + w ᾱ z² is z_demo / (1 + w ᾱ), a mean |z| of
-/// 0.025 at w = 4 and ᾱ ≈ 1 (the last DDIM steps); without the term the plan keeps the
-/// demonstration's heights. The ramp crosses the plane so that the optimum lies inside the
-/// token range (the sampler clips x̂₀ to it). Without the history condition, so that a plan
-/// pulled off the demonstration is not also fed a history unlike any it was trained on.
-#[test]
-fn the_surface_term_pulls_the_plan_onto_the_mesh() {
+/// The surface term on a tiny run: `zigzag_part(16)` with its poses lifted to `height(x, s)` and
+/// its mesh, the plane z = 0, tilted to z = 0.3 x. Returns the plan's mean distance from the
+/// tilted plane (vertically, in normalised units) and the plan itself.
+fn plan_with_surface_term(height: impl Fn(f32, f32) -> f32, surface_loss: f64) -> (f32, Vec<Token>) {
     let mut part = zigzag_part(16);
     for token in &mut part.tokens {
         for k in 0..POSES_PER_TOKEN {
-            token[k * POSE_DIM + 2] = 0.4 * token[k * POSE_DIM + 6] - 0.1;
+            token[k * POSE_DIM + 2] = height(token[k * POSE_DIM], token[k * POSE_DIM + 6]);
         }
     }
+    part.mesh = part.mesh.map(|m| m.map_vertices(|p| nalgebra::Point3::new(p.x, p.y, 0.3 * p.x)));
     let parts = vec![part];
     let config = PolicyConfig {
         prediction: Prediction::Sample,
-        use_history: false,
         ..tiny_config()
     };
-    let mean_abs_height = |surface_loss: f64| {
-        let dir = tempfile::tempdir().unwrap();
-        let options = TrainOptions {
-            steps: 600,
-            parts_per_batch: 2,
-            chunks_per_part: 8,
-            learning_rate: 3e-3,
-            checkpoint_every: 600,
-            low_step_share: 0.5,
-            surface_loss,
-            ..Default::default()
-        };
-        train(&parts, &config, &options, dir.path(), |_, _| {}).unwrap();
-        let policy = crate::policy::Policy::load(dir.path()).unwrap();
-        let plan_options = crate::policy::PlanOptions { ddim_steps: 10, ..Default::default() };
-        let planned = crate::policy::plan_tokens(&policy, &[parts[0].points.clone()], &[], None, &plan_options).unwrap().pop().unwrap();
-        let z: Vec<f32> = planned.iter().flat_map(|t| (0..POSES_PER_TOKEN).map(move |k| t[k * POSE_DIM + 2])).collect();
-        z.iter().map(|z| z.abs()).sum::<f32>() / z.len() as f32
+    let dir = tempfile::tempdir().unwrap();
+    let options = TrainOptions {
+        steps: 600,
+        parts_per_batch: 2,
+        chunks_per_part: 8,
+        learning_rate: 3e-3,
+        checkpoint_every: 600,
+        low_step_share: 0.5,
+        surface_loss,
+        ..Default::default()
     };
-    let (plain, pulled) = (mean_abs_height(0.0), mean_abs_height(4.0));
-    eprintln!("mean |z| {plain} without the term, {pulled} with it");
-    assert!((0.1..=0.15).contains(&plain), "without the term the plan keeps the demonstration's mean |z| 0.125: {plain}");
-    assert!(pulled < 0.06, "with w = 4 the optimum's mean |z| is 0.025: {pulled}");
+    train(&parts, &config, &options, dir.path(), |_, _| {}).unwrap();
+    let policy = crate::policy::Policy::load(dir.path()).unwrap();
+    let plan_options = crate::policy::PlanOptions { ddim_steps: 10, ..Default::default() };
+    let planned = crate::policy::plan_tokens(&policy, &[parts[0].points.clone()], &[], None, &plan_options).unwrap().pop().unwrap();
+    let off: Vec<f32> = planned
+        .iter()
+        .flat_map(|t| (0..POSES_PER_TOKEN).map(move |k| (t[k * POSE_DIM + 2] - 0.3 * t[k * POSE_DIM]).abs()))
+        .collect();
+    (off.iter().sum::<f32>() / off.len() as f32, planned)
+}
+
+/// A demonstration on the mesh: the term brings the plan nearer the surface than the DDPM loss
+/// alone does after the same steps (measured 0.0059 → 0.0031 normalised units at w = 4; the
+/// tiny net's precision, not the term, sets the rest, and w = 20 gives 0.0044).
+#[test]
+fn the_surface_term_pulls_the_plan_onto_the_mesh() {
+    let on = |x: f32, _| 0.3 * x;
+    let ((plain, _), (pulled, _)) = (plan_with_surface_term(on, 0.0), plan_with_surface_term(on, 4.0));
+    eprintln!("mean distance from the surface {plain} without the term, {pulled} with it");
+    assert!(pulled < 0.7 * plain, "{pulled} with the term, {plain} without");
+}
+
+/// A demonstration that stays 0.1 … 0.3 above the mesh (every pose an overshoot, farther than
+/// `ON_SURFACE`): the term leaves it alone, and the run is the one without it, bit for bit.
+#[test]
+fn the_surface_term_leaves_overshoots_alone() {
+    let above = |x: f32, s: f32| 0.3 * x + 0.1 + 0.2 * s;
+    let ((plain, a), (with_term, b)) = (plan_with_surface_term(above, 0.0), plan_with_surface_term(above, 4.0));
+    assert!(plain > 0.05, "the plan follows the demonstration above the mesh: {plain}");
+    assert_eq!(a, b);
 }
 
 /// The surface term acts on the predicted poses, so it needs sample prediction, and a part
