@@ -2,7 +2,7 @@
 //!
 //! Why: the DDPM loss weighs a pose's error along the surface, where the demonstrations are
 //! ambiguous (a stroke may lie a little to either side), the same as its error across it, where
-//! they are not (every expert deposit point is on the part). The network learns the mean of the
+//! they are not (an expert deposit point is on the part or past its edge). The network learns the mean of the
 //! ambiguity well and the surface poorly: its last DDIM step leaves poses 6–24 mm off the part
 //! (docs/guided.md, "The limit"). This term adds, for every predicted pose x̂₀, its squared
 //! distance to the nearest surface point q (held fixed, so the gradient is 2 (x̂₀ − q), the
@@ -10,9 +10,10 @@
 //! mapped units as the DDPM loss. It is weighted by the chunk's ᾱ: a noisy step's x̂₀ is a mean
 //! over many paths and need not lie on the part; a nearly clean one's must.
 //!
-//! Only where the demonstration's own pose is on the surface (within [`ON_SURFACE`]): the
-//! expert's strokes run past the part's edges on purpose (an even film up to the edge), and
-//! those poses are off the part by design. A first run that pulled every pose (weight 10)
+//! Only where the demonstration's own pose is on the surface (within [`ON_SURFACE`]; 71 % of
+//! the gun-aware expert's poses, 70 % within a quarter of that): the expert's strokes run past
+//! the part's edges on purpose (an even film up to the edge), and those poses are off the part
+//! by design. A first run that pulled every pose (weight 10)
 //! halved the surface median but doubled the Chamfer distance to the expert on windows and
 //! containers (18 → 36 and 28 → 73 mm): it folded the overshoots onto the edges.
 
