@@ -161,6 +161,32 @@ fn every_shipped_experts_program_is_collision_free() {
     }
 }
 
+/// The move home is routed as transitions are. One stroke along a container's inner wall (the
+/// guided planner's last stroke on test part 8, `tests/fixtures/containers-8-last-stroke.csv`):
+/// the straight joint move from its retreat to home puts the gun through the rim (14 checked
+/// steps in collision when that move was not searched), and a searched route is free.
+#[test]
+fn the_move_home_is_routed_around_the_part() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(root.join("scenes/containers.toml")).unwrap();
+    let part_8 = text
+        .replace("\"../robots", &format!("\"{}/robots", root.display()))
+        .replace("index = 0 }", "index = 8 }");
+    assert_ne!(part_8, text);
+    let scene = dir.path().join("containers-8.toml");
+    std::fs::write(&scene, part_8).unwrap();
+    let out = dir.path().join("run");
+    let path = root.join("tests/fixtures/containers-8-last-stroke.csv");
+    let o = covsim(&["execute", "--scene", scene.to_str().unwrap(), "--path", path.to_str().unwrap(), "--strict", "--out", out.to_str().unwrap()]);
+    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!(o.status.code(), Some(0), "{}", r["verdict"]);
+    assert_eq!(r["collision_steps"], 0, "{}", r["collision_steps_by_segment"]);
+    let home = r["transitions"].as_array().unwrap().last().unwrap().clone();
+    assert!(home["to_stroke"].is_null(), "the last move goes home: {home}");
+    assert!(home["route"] != "direct" && home["route"] != "failed", "a searched route home: {home}");
+}
+
 /// A turntable plate under the cuboid: the expert's bottom strokes would put the gun into it, so
 /// the robot check leaves them out, and the program that remains is collision-free against part
 /// and plate.

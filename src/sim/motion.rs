@@ -279,45 +279,25 @@ pub fn build_program(
     let searches: Vec<(RouteSearch, f64)> = (0..strokes.len())
         .into_par_iter()
         .map(|k| {
-            let started = Instant::now();
-            let (from, line, angle) = (&starts[k], &lines[k], angles[k]);
+            let line = &lines[k];
             let ends = RouteEnds {
-                from,
+                from: &starts[k],
                 entry: &line.entry,
                 entry_pose: line.entry_pose,
-                angle,
+                angle: angles[k],
                 home,
                 from_stroke: k > 0,
             };
-            // With room for the servo's tracking error first (the executed motion cuts the
-            // planned corners), exactly where no route leaves that room.
-            let mut search = RouteSearch::default();
-            for margin in [true, false] {
-                let checks = Checks { checker, margin };
-                if margin && (checks.collides(&from.joints, from.turntable_rad) || checks.collides(&line.entry, angle)) {
-                    continue;
-                }
-                search = search_routes(robot, &checks, &ends, options);
-                if search.chosen.is_some() || search.sampled.is_some() {
-                    break;
-                }
-            }
-            (search, started.elapsed().as_secs_f64())
+            search_move(robot, checker, &ends, options)
         })
         .collect();
     let exact = Checks { checker, margin: false };
     let mut points = vec![home_point];
     let mut transitions = Vec::new();
     let mut short_clearances = Vec::new();
-    let push_line = |points: &mut Vec<CommandedPoint>, to: &[f64], kind: SegmentKind, stroke: usize, angle: f64| {
-        let from = points.last().expect("the program starts at home").joints.clone();
-        for q in joint_line(robot, &from, to, options) {
-            points.push(point(&q, kind, stroke, None, fk_nozzle(robot, &q), angle));
-        }
-    };
     for (k, ((range, line), (search, planning_s))) in strokes.iter().zip(&lines).zip(searches).enumerate() {
         let angle = angles[k];
-        let (first, entry) = (range.start, &line.entry);
+        let first = range.start;
         for (reached_m, approach) in [(line.reach_in, true), (line.reach_out, false)] {
             if reached_m + 1e-9 < options.clearance_m {
                 short_clearances.push(ShortClearance {
@@ -327,59 +307,14 @@ pub fn build_program(
                 });
             }
         }
-        let from = points.last().expect("the program starts at home").clone();
-        debug_assert_eq!(from.joints, starts[k].joints, "stroke {k}'s move starts where it was searched from");
+        debug_assert_eq!(points.last().map(|p| &p.joints), Some(&starts[k].joints), "stroke {k}'s move starts where it was searched from");
         let kind = if k == 0 { SegmentKind::Home } else { SegmentKind::Transition };
-        let RouteSearch {
-            chosen,
-            sampled,
-            direct_collisions,
-        } = search;
-        let route = match &chosen {
-            None if sampled.is_some() => Route::Sampled,
-            None => Route::Failed,
-            Some((None, false, None)) => Route::Direct,
-            Some((_, true, _)) => Route::ViaHome,
-            Some(_) => Route::BackedOut,
-        };
-        let (exit, via_home, enter) = chosen.unwrap_or((None, false, None));
-        let from_angle = from.turntable_rad;
-        let mut legs: Vec<Vec<f64>> = Vec::new();
-        let turn_leg;
-        if let Some((before, after)) = &sampled {
-            legs.extend(before.iter().cloned());
-            turn_leg = legs.len();
-            legs.extend(after.iter().cloned());
-        } else {
-            if let Some((q, _)) = &exit {
-                legs.push(q.clone());
-            }
-            if via_home {
-                legs.push(home.to_vec());
-            }
-            turn_leg = legs.len();
-            if let Some((q, _)) = &enter {
-                legs.push(q.clone());
-            }
-            legs.push(entry.clone());
-        }
-        for (i, q) in legs.iter().enumerate() {
-            if i == turn_leg {
-                push_wait(&mut points, k, angle);
-            }
-            let a = if i < turn_leg { from_angle } else { angle };
-            push_line(&mut points, q, kind, k, a);
-        }
-        let colliding = if route == Route::Failed { direct_collisions } else { 0 };
-        let end_in_collision = route == Route::Failed
-            && (exact.collides(&from.joints, from_angle) || exact.collides(entry, angle));
+        let report = push_move(robot, &exact, &mut points, search, &line.entry, angle, home, kind, k, options);
         transitions.push(TransitionReport {
             from_stroke: k.checked_sub(1),
             to_stroke: Some(k),
-            route,
-            colliding_samples: colliding,
-            end_in_collision,
             planning_s,
+            ..report
         });
         // Approach (farthest first), the stroke, the retreat.
         for (q, pose) in line.approach.iter().rev().skip(1) {
@@ -393,25 +328,119 @@ pub fn build_program(
             points.push(point(q, SegmentKind::Retreat, k, None, *pose, angle));
         }
     }
-    // Home again.
+    // Home again, routed as a transition is (the part stays at its last angle).
     let last_stroke = strokes.len().saturating_sub(1);
-    let started = Instant::now();
-    let from = points.last().expect("home").joints.clone();
-    let angle = points.last().expect("home").turntable_rad;
-    let colliding = route_collisions(robot, &exact, &[&from, home], 0, angle, angle, options);
-    push_line(&mut points, home, SegmentKind::Home, last_stroke, angle);
+    let from = points.last().expect("home").clone();
+    let angle = from.turntable_rad;
+    let ends = RouteEnds {
+        from: &from,
+        entry: home,
+        entry_pose: fk_nozzle(robot, home),
+        angle,
+        home,
+        from_stroke: !strokes.is_empty(),
+    };
+    let (search, planning_s) = search_move(robot, checker, &ends, options);
+    let report = push_move(robot, &exact, &mut points, search, home, angle, home, SegmentKind::Home, last_stroke, options);
     transitions.push(TransitionReport {
         from_stroke: strokes.len().checked_sub(1),
         to_stroke: None,
-        route: if colliding == 0 { Route::Direct } else { Route::Failed },
-        colliding_samples: colliding,
-        end_in_collision: colliding > 0 && (exact.collides(&from, angle) || exact.collides(home, angle)),
-        planning_s: started.elapsed().as_secs_f64(),
+        planning_s,
+        ..report
     });
     RobotProgram {
         points,
         transitions,
         short_clearances,
+    }
+}
+
+/// The route search of one move: with room for the servo's tracking error first (the executed
+/// motion cuts the planned corners), exactly where no route leaves that room; and its wall
+/// time, s.
+fn search_move(robot: &RobotModel, checker: &CollisionChecker, ends: &RouteEnds, options: &MotionOptions) -> (RouteSearch, f64) {
+    let started = Instant::now();
+    let mut search = RouteSearch::default();
+    for margin in [true, false] {
+        let checks = Checks { checker, margin };
+        if margin && (checks.collides(&ends.from.joints, ends.from.turntable_rad) || checks.collides(ends.entry, ends.angle)) {
+            continue;
+        }
+        search = search_routes(robot, &checks, ends, options);
+        if search.chosen.is_some() || search.sampled.is_some() {
+            break;
+        }
+    }
+    (search, started.elapsed().as_secs_f64())
+}
+
+/// Appends the move `search` found from the program's last point to `entry` (the part turning
+/// to `angle` where the route says; the straight move when none was found) as points of
+/// `kind`, and reports it (its strokes and planning time left for the caller).
+#[allow(clippy::too_many_arguments)]
+fn push_move(
+    robot: &RobotModel,
+    exact: &Checks,
+    points: &mut Vec<CommandedPoint>,
+    search: RouteSearch,
+    entry: &[f64],
+    angle: f64,
+    home: &[f64],
+    kind: SegmentKind,
+    stroke: usize,
+    options: &MotionOptions,
+) -> TransitionReport {
+    let from = points.last().expect("the program starts at home").clone();
+    let RouteSearch {
+        chosen,
+        sampled,
+        direct_collisions,
+    } = search;
+    let route = match &chosen {
+        None if sampled.is_some() => Route::Sampled,
+        None => Route::Failed,
+        Some((None, false, None)) => Route::Direct,
+        Some((_, true, _)) => Route::ViaHome,
+        Some(_) => Route::BackedOut,
+    };
+    let (exit, via_home, enter) = chosen.unwrap_or((None, false, None));
+    let from_angle = from.turntable_rad;
+    let mut legs: Vec<Vec<f64>> = Vec::new();
+    let turn_leg;
+    if let Some((before, after)) = &sampled {
+        legs.extend(before.iter().cloned());
+        turn_leg = legs.len();
+        legs.extend(after.iter().cloned());
+    } else {
+        if let Some((q, _)) = &exit {
+            legs.push(q.clone());
+        }
+        if via_home {
+            legs.push(home.to_vec());
+        }
+        turn_leg = legs.len();
+        if let Some((q, _)) = &enter {
+            legs.push(q.clone());
+        }
+        legs.push(entry.to_vec());
+    }
+    for (i, q) in legs.iter().enumerate() {
+        if i == turn_leg {
+            push_wait(points, stroke, angle);
+        }
+        let a = if i < turn_leg { from_angle } else { angle };
+        let start = points.last().expect("the program starts at home").joints.clone();
+        for q in joint_line(robot, &start, q, options) {
+            points.push(point(&q, kind, stroke, None, fk_nozzle(robot, &q), a));
+        }
+    }
+    TransitionReport {
+        from_stroke: None,
+        to_stroke: None,
+        route,
+        colliding_samples: if route == Route::Failed { direct_collisions } else { 0 },
+        end_in_collision: route == Route::Failed && (exact.collides(&from.joints, from_angle) || exact.collides(entry, angle)),
+        planning_s: 0.0,
     }
 }
 
