@@ -355,7 +355,7 @@ fn the_surface_term_pulls_the_plan_onto_the_mesh() {
 #[test]
 fn the_surface_term_leaves_overshoots_alone() {
     let above = |x: f32, s: f32| 0.3 * x + 0.1 + 0.2 * s;
-    let ((plain, a), (with_term, b)) = (plan_with_surface_term(above, 0.0), plan_with_surface_term(above, 4.0));
+    let ((plain, a), (_, b)) = (plan_with_surface_term(above, 0.0), plan_with_surface_term(above, 4.0));
     assert!(plain > 0.05, "the plan follows the demonstration above the mesh: {plain}");
     assert_eq!(a, b);
 }
