@@ -419,6 +419,11 @@ pub fn train_with_checkpoints(
             message: "the surface term (--surface-loss) needs sample prediction (--prediction sample): it acts on the predicted poses".into(),
         });
     }
+    if options.surface_loss > 0.0 && config.relative_tokens {
+        return Err(PolicyError::Settings {
+            message: "the surface term (--surface-loss) needs absolute positions: it cannot be combined with relative tokens (--relative-tokens)".into(),
+        });
+    }
     if needs_meshes(config, options)
         && let Some(p) = parts.iter().find(|p| p.mesh.is_none())
     {

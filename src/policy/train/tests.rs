@@ -360,8 +360,8 @@ fn the_surface_term_leaves_overshoots_alone() {
     assert_eq!(a, b);
 }
 
-/// The surface term acts on the predicted poses, so it needs sample prediction, and a part
-/// without its mesh is refused by name.
+/// The surface term acts on the predicted poses, so it needs sample prediction and absolute
+/// positions, and a part without its mesh is refused by name.
 #[test]
 fn the_surface_term_needs_sample_prediction_and_meshes() {
     let dir = tempfile::tempdir().unwrap();
@@ -371,6 +371,9 @@ fn the_surface_term_needs_sample_prediction_and_meshes() {
     let mut meshless = zigzag_part(8);
     meshless.mesh = None;
     let sample = PolicyConfig { prediction: Prediction::Sample, ..tiny_config() };
+    let relative = PolicyConfig { relative_tokens: true, ..sample.clone() };
+    let refused_relative = train(&[zigzag_part(8)], &relative, &options, dir.path(), |_, _| {});
+    assert!(matches!(refused_relative, Err(PolicyError::Settings { .. })), "{:?}", refused_relative.err());
     let refused = train(&[meshless], &sample, &options, dir.path(), |_, _| {});
     assert!(matches!(refused, Err(PolicyError::NeedsMesh { .. })), "{:?}", refused.err());
 }
