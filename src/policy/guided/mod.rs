@@ -89,6 +89,11 @@ pub struct GuidedOptions {
     pub standoff_m: f64,
     /// The gun body checked at every kept pose (none: not checked).
     pub gun_body: Option<GunBody>,
+    /// Clearance the gun body keeps from the part at a kept pose while it sprays, metres: room
+    /// for the servo's tracking error and the motion between poses (a window's guided path
+    /// grazed the part for 8 checked steps while painting without it; 10 mm, as the robot check
+    /// of expert paths keeps).
+    pub gun_margin_m: f64,
     /// Restarts of the policy on thin film after the path ends (0, the default: none, the path
     /// as the policy ends it; docs/guided.md gives what restarts gain and cost).
     pub fill_restarts: usize,
@@ -134,6 +139,7 @@ impl Default for GuidedOptions {
             max_repair_m: 0.010,
             standoff_m: 0.25,
             gun_body: Some(GunBody::default()),
+            gun_margin_m: 0.010,
             fill_restarts: 0,
             fill_chunks: 2,
             fill_below: 0.5,

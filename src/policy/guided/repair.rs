@@ -125,7 +125,8 @@ pub(super) enum PoseVerdict {
 ///   part's edge; its paint is measured like any other);
 /// - otherwise (inside the part, or in front of a face at the wrong standoff): rejected;
 ///
-/// and, kept, rejected as well where the gun body would touch the part.
+/// and, kept, rejected as well where the gun body would touch the part, or come within
+/// `guided.gun_margin_m` of it while spraying.
 pub(super) fn repair_pose(pose: &[f32], surface: &GuideSurface, guided: &GuidedOptions, body: Option<&GunBody>) -> RepairedPose {
     let p = Point3::new(f64::from(pose[0]), f64::from(pose[1]), f64::from(pose[2]));
     let d = Vector3::new(f64::from(pose[3]), f64::from(pose[4]), f64::from(pose[5]));
@@ -142,7 +143,7 @@ pub(super) fn repair_pose(pose: &[f32], surface: &GuideSurface, guided: &GuidedO
     let in_air = !on_surface && !raw_inside && surface.part.bvh.cast_ray(&(p - direction.into_inner() * standoff), &direction, 2.0 * standoff).is_none();
     let verdict = if !on_surface && !in_air {
         PoseVerdict::OffSurface
-    } else if body.is_some_and(|b| !b.is_free(&surface.part.bvh, &nozzle, &direction)) {
+    } else if body.is_some_and(|b| !b.is_free(&surface.part.bvh, &nozzle, &direction) || b.clearance(&surface.part.bvh, &nozzle, &direction) * surface.scale_m < guided.gun_margin_m) {
         PoseVerdict::GunTouches
     } else {
         PoseVerdict::Kept
@@ -165,3 +166,27 @@ pub(super) fn repair_pose(pose: &[f32], surface: &GuideSurface, guided: &GuidedO
     }
 }
 
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::primitives::grid_plane;
+
+    /// A pose on the plane z = 0 sprayed at a grazing angle, so that the gun's nozzle end passes
+    /// 5 mm over the plane (nozzle 0.25 m back along the axis at height 0.055 m, gun radius
+    /// 0.05 m): the gun does not touch the part, so it is kept without a margin, and rejected with
+    /// the default 10 mm one. Sprayed straight down (200 mm clear) it is kept either way.
+    #[test]
+    fn a_gun_passing_within_the_margin_is_rejected() {
+        let plane = grid_plane(4.0, 4.0, 8, 8);
+        let surface = GuideSurface::new(&plane, 1.0, 0.1);
+        let body = GunBody::default();
+        let sin = 0.055 / 0.25;
+        let grazing = [0.5f32, 0.0, 0.0, (1.0f64 - sin * sin).sqrt() as f32, 0.0, -sin as f32, 0.5];
+        let down = [0.5f32, 0.0, 0.0, 0.0, 0.0, -1.0, 0.5];
+        let (with, without) = (GuidedOptions::default(), GuidedOptions { gun_margin_m: 0.0, ..Default::default() });
+        assert_eq!(repair_pose(&grazing, &surface, &without, Some(&body)).verdict, PoseVerdict::Kept);
+        assert_eq!(repair_pose(&grazing, &surface, &with, Some(&body)).verdict, PoseVerdict::GunTouches);
+        assert_eq!(repair_pose(&down, &surface, &with, Some(&body)).verdict, PoseVerdict::Kept);
+    }
+}
