@@ -290,7 +290,7 @@ impl Network {
                 );
                 let target = transpose_last(&batch.target[r.start * per_x..r.end * per_x], TOKEN_DIM, time);
                 let mut loss = 0.0f64;
-                let d_y: Vec<f32> = y
+                let mut d_y: Vec<f32> = y
                     .iter()
                     .zip(&target)
                     .map(|(o, t)| {
@@ -299,7 +299,6 @@ impl Network {
                         (2.0 * d / n) as f32
                     })
                     .collect();
-                let mut d_y = d_y;
                 if let Some(penalty) = batch.penalty {
                     for (i, c) in r.clone().enumerate() {
                         let at = i * per_x..(i + 1) * per_x;
