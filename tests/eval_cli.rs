@@ -151,6 +151,8 @@ fn the_guided_planner_plans_a_mesh_part_and_reports_its_repair() {
         "8",
         "--fill-restarts",
         "2",
+        "--smooth-passes",
+        "3",
         "--out",
         out.to_str().unwrap(),
     ]);
@@ -162,6 +164,9 @@ fn the_guided_planner_plans_a_mesh_part_and_reports_its_repair() {
     let repair = &m["repair"];
     assert_eq!(repair["max_repair_mm"].as_f64(), Some(8.0), "{repair}");
     assert!(repair["moved_max_mm"].as_f64().unwrap() <= 8.0 + 1e-6, "{repair}");
+    // The smoothing moves a pose by at most the same bound from its repaired place.
+    assert!(repair["smooth_moved_max_mm"].as_f64().unwrap() <= 8.0 + 1e-6, "{repair}");
+    assert!(repair["smoothed_poses"].as_u64().is_some(), "{repair}");
     let planned = repair["planned_poses"].as_u64().unwrap();
     let rejected = repair["rejected_off_surface"].as_u64().unwrap() + repair["rejected_gun"].as_u64().unwrap();
     assert!(planned > rejected, "{repair}");

@@ -62,6 +62,9 @@ pub struct EvalArgs {
     /// Restarts of --planner guided's policy where the path has left the film thin (0: none).
     #[arg(long, default_value_t = covsim::policy::GuidedOptions::default().fill_restarts)]
     fill_restarts: usize,
+    /// Passes of --planner guided's stroke smoothing after planning (0: none).
+    #[arg(long, default_value_t = covsim::policy::GuidedOptions::default().smooth_passes)]
+    smooth_passes: usize,
     /// Output folder (created): metrics.json, report.md, eval.rrd, thickness.png, program.csv.
     #[arg(long)]
     out: PathBuf,
@@ -119,7 +122,7 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
             let policy = covsim::policy::Policy::load(&a.model).with_context(|| format!("--model {}", a.model.display()))?;
             // The scene's gun: its standoff and cone set the guided planner's nozzle.
             let guided = (planner == Planner::Guided)
-                .then(|| super::plan::guided_options(a.candidates, a.max_repair_mm, a.fill_restarts))
+                .then(|| super::plan::guided_options(a.candidates, a.max_repair_mm, a.fill_restarts, a.smooth_passes))
                 .transpose()?
                 .map(|g| covsim::policy::GuidedOptions {
                     standoff_m: scene.gun.standoff_m,

@@ -69,6 +69,10 @@ pub struct PlanArgs {
     /// path as the policy ends it).
     #[arg(long, default_value_t = GuidedOptions::default().fill_restarts, requires = "guided")]
     fill_restarts: usize,
+    /// With --guided: passes of the stroke smoothing after planning (0: none; each pose moves
+    /// at most --max-repair-mm, docs/guided.md).
+    #[arg(long, default_value_t = GuidedOptions::default().smooth_passes, requires = "guided")]
+    smooth_passes: usize,
     /// Output: a path file (--mesh, --scene; format from the extension) or a folder (--data).
     #[arg(long)]
     out: PathBuf,
@@ -76,7 +80,7 @@ pub struct PlanArgs {
 
 /// The guided planner's options for `candidates`, a repair bound in mm and `fill_restarts`
 /// restarts on thin film, checked.
-pub fn guided_options(candidates: usize, max_repair_mm: f64, fill_restarts: usize) -> anyhow::Result<GuidedOptions> {
+pub fn guided_options(candidates: usize, max_repair_mm: f64, fill_restarts: usize, smooth_passes: usize) -> anyhow::Result<GuidedOptions> {
     if candidates == 0 {
         bail!("--guided 0: the guided planner needs at least one candidate per chunk");
     }
@@ -87,6 +91,7 @@ pub fn guided_options(candidates: usize, max_repair_mm: f64, fill_restarts: usiz
         candidates,
         max_repair_m: max_repair_mm * 1e-3,
         fill_restarts,
+        smooth_passes,
         ..Default::default()
     })
 }
@@ -105,7 +110,7 @@ pub fn plan_one(policy: &Policy, mesh: &TriMesh, category: Category, options: &P
         .context("the guided planner kept no path (every pose rejected)")?;
     let r = &planned.repair;
     eprintln!(
-        "guided, {} candidates: the network's points {:.1} mm off the surface at the median ({:.1} % inside) before repair; {} of {} poses rejected ({} off the surface by more than {:.0} mm, {} with the gun touching the part); kept poses moved {:.1} mm at the median, {:.1} mm at most; {} restarts on thin film ({} of the poses)",
+        "guided, {} candidates: the network's points {:.1} mm off the surface at the median ({:.1} % inside) before repair; {} of {} poses rejected ({} off the surface by more than {:.0} mm, {} with the gun touching the part); kept poses moved {:.1} mm at the median, {:.1} mm at most; {} restarts on thin film ({} of the poses); strokes smoothed: {} poses moved {:.1} mm at the median, {:.1} mm at most",
         g.candidates,
         r.raw_surface_median_mm,
         100.0 * r.raw_inside_share,
@@ -117,7 +122,10 @@ pub fn plan_one(policy: &Policy, mesh: &TriMesh, category: Category, options: &P
         r.moved_median_mm,
         r.moved_max_mm,
         r.fill_restarts,
-        r.fill_planned_poses
+        r.fill_planned_poses,
+        r.smoothed_poses,
+        r.smooth_moved_median_mm,
+        r.smooth_moved_max_mm
     );
     Ok((planned.path, Some(planned.repair)))
 }
@@ -173,7 +181,7 @@ pub fn run(a: &PlanArgs) -> anyhow::Result<()> {
         }
         (None, None) => bail!("give --mesh, --scene or --data"),
     };
-    let guided = a.guided.map(|n| guided_options(n, a.max_repair_mm, a.fill_restarts)).transpose()?;
+    let guided = a.guided.map(|n| guided_options(n, a.max_repair_mm, a.fill_restarts, a.smooth_passes)).transpose()?;
     let started = Instant::now();
     let (path, _) = plan_one(&policy, &mesh, category, &options, guided.as_ref())?;
     write_path(&path, &a.out, &PathWriteOptions::default())?;

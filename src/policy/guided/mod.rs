@@ -30,6 +30,7 @@
 
 mod repair;
 mod score;
+mod smooth;
 #[cfg(test)]
 mod tests;
 
@@ -38,6 +39,7 @@ use nalgebra::Point3;
 pub use repair::{GuidedTokens, RepairReport};
 use repair::{PoseVerdict, RepairedPose, repair_pose};
 use score::{FilmTarget, pull_onto_surfaces, restart_history, score_candidate, thin_film_seed};
+use smooth::smooth_strokes;
 
 use super::local_geometry::local_patches;
 use super::sample::{denoise_chunk_guided, noise};
@@ -108,6 +110,9 @@ pub struct GuidedOptions {
     /// rejections split its strokes, and every stroke that starts or ends on the part leaves a
     /// thick spot where the gun slows down.
     pub fill_max_rejected: f64,
+    /// Passes of the stroke smoothing after planning (0: none; [`smooth`]): the repair leaves
+    /// the network's scatter along the surface, and the robot slows at every kink of it.
+    pub smooth_passes: usize,
 }
 
 impl Default for GuidedOptions {
@@ -145,6 +150,7 @@ impl Default for GuidedOptions {
             fill_below: 0.5,
             fill_min_gain: 2e-3,
             fill_max_rejected: 0.5,
+            smooth_passes: 4,
         }
     }
 }
@@ -416,6 +422,9 @@ pub fn plan_tokens_guided(
         chunk += 1;
     }
     fill_thin_film(&planner, &mut parts, chunk);
+    for (i, part) in parts.iter_mut().enumerate() {
+        part.plan.smoothed = smooth_strokes(&mut part.plan, &surfaces[i], guided, planner.bodies[i].as_ref(), planner.step_break, guided.smooth_passes);
+    }
     Ok(parts.into_iter().map(|p| p.plan).collect())
 }
 

@@ -38,6 +38,12 @@ pub struct RepairReport {
     pub fill_restarts: usize,
     /// Poses the network planned in those restarts.
     pub fill_planned_poses: usize,
+    /// Kept poses moved by the stroke smoothing (after the repair).
+    pub smoothed_poses: usize,
+    /// Median move of those poses, mm.
+    pub smooth_moved_median_mm: f64,
+    /// Largest move of a pose by the smoothing, mm (never more than the repair's bound).
+    pub smooth_moved_max_mm: f64,
 }
 
 impl RepairReport {
@@ -67,6 +73,8 @@ pub struct GuidedTokens {
     pub(super) rejected_gun: usize,
     pub(super) fill_restarts: usize,
     pub(super) fill_planned_poses: usize,
+    /// Per pose moved by the stroke smoothing: how far (normalised).
+    pub(super) smoothed: Vec<f64>,
 }
 
 impl GuidedTokens {
@@ -79,6 +87,7 @@ impl GuidedTokens {
         let q = |v: &[f64], q: f64| if v.is_empty() { 0.0 } else { v[((v.len() - 1) as f64 * q).round() as usize] * scale_m * 1e3 };
         let raw = sorted(self.raw.iter().map(|r| r.0).collect());
         let moved = sorted(self.moved.clone());
+        let smoothed = sorted(self.smoothed.clone());
         RepairReport {
             planned_poses: self.raw.len(),
             rejected_off_surface: self.rejected_off_surface,
@@ -92,6 +101,9 @@ impl GuidedTokens {
             moved_max_mm: moved.last().map_or(0.0, |m| m * scale_m * 1e3),
             fill_restarts: self.fill_restarts,
             fill_planned_poses: self.fill_planned_poses,
+            smoothed_poses: smoothed.len(),
+            smooth_moved_median_mm: q(&smoothed, 0.5),
+            smooth_moved_max_mm: smoothed.last().map_or(0.0, |m| m * scale_m * 1e3),
         }
     }
 }
@@ -118,6 +130,14 @@ pub(super) enum PoseVerdict {
     GunTouches,
 }
 
+/// Whether a pose at `point` (outside the part) spraying along `direction` from the nozzle
+/// `standoff` behind it sprays past the part: its axis meets no part within twice the standoff
+/// (a pose past a thin wall's far side has a wall in front of its nozzle, and does not). Off
+/// the surface, such a pose is a turnaround beyond an edge, as the expert's are.
+pub(super) fn sprays_past_the_part(surface: &GuideSurface, point: &Point3<f64>, direction: &Unit<Vector3<f64>>, standoff: f64) -> bool {
+    surface.part.bvh.cast_ray(&(point - direction.into_inner() * standoff), direction, 2.0 * standoff).is_none()
+}
+
 /// The repair of pose `pose` (7 numbers, normalised space) on `surface`:
 /// - within the bound of the surface: moved onto it;
 /// - farther off, in free space, with the spray axis from the nozzle missing the part: kept
@@ -138,9 +158,7 @@ pub(super) fn repair_pose(pose: &[f32], surface: &GuideSurface, guided: &GuidedO
     let on_surface = near.distance * surface.scale_m <= guided.max_repair_m;
     let point = if on_surface { near.point } else { p };
     let nozzle = point - direction.into_inner() * standoff;
-    // In the air: the spray axis from the nozzle meets no part within twice the standoff (a
-    // pose past a thin wall's far side has a wall in front of its nozzle, and is not).
-    let in_air = !on_surface && !raw_inside && surface.part.bvh.cast_ray(&(p - direction.into_inner() * standoff), &direction, 2.0 * standoff).is_none();
+    let in_air = !on_surface && !raw_inside && sprays_past_the_part(surface, &p, &direction, standoff);
     let verdict = if !on_surface && !in_air {
         PoseVerdict::OffSurface
     } else if body.is_some_and(|b| !b.is_free(&surface.part.bvh, &nozzle, &direction) || b.clearance(&surface.part.bvh, &nozzle, &direction) * surface.scale_m < guided.gun_margin_m) {

@@ -47,6 +47,8 @@ fn one_unguided_candidate_repairs_the_plain_policys_first_chunk_within_the_bound
         candidates: 1,
         stall_chunks: usize::MAX,
         surface_guidance: false,
+        // The repair alone (the smoothing moves kept poses on by up to the bound again).
+        smooth_passes: 0,
         ..Default::default()
     };
     let ours = plan_tokens_guided(&policy, &[cloud], &[GuideSurface::new(&mesh, norm.scale_m, 0.1)], &options, &guided).unwrap().pop().unwrap();

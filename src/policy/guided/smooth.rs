@@ -1,0 +1,201 @@
+//! Smoothing of the guided path's strokes before the robot runs them.
+//!
+//! The repair moves a pose onto the surface along the normal and leaves its position along the
+//! surface where the network put it, so a stroke carries the network's few millimetres of
+//! tangential scatter: on the shipped shelf scene its nozzle turned by 11.5° at the median from
+//! one pose to the next (the expert's by 0°), and the robot, slowed at every kink by its joint
+//! limits, ran the strokes at 0.18 m/s instead of the programmed 0.4. The film grows with the
+//! time the gun dwells, so the path painted twice the expert's film over the same length.
+//!
+//! Each stroke's kept poses are smoothed by a few passes of the mean of their neighbours
+//! (positions and spray axes; the stroke's ends stay), and a pose that the repair put on the
+//! surface is put back onto it. The move is bounded as the repair's is: a pose that would still
+//! move farther than `max_repair_m` from the network's repaired pose, that would leave the air for a
+//! surface it did not spray, or whose gun would come within the margin of the part keeps its
+//! repaired place; a pose is moved towards its smoothed place by at most the bound. How far poses moved is reported.
+
+use nalgebra::{Point3, Unit, Vector3};
+
+use super::repair::{GuidedTokens, sprays_past_the_part};
+use super::{GuideSurface, GuidedOptions};
+use crate::policy::tokens::{POSE_DIM, POSES_PER_TOKEN, PoseFate};
+use crate::spray::GunBody;
+
+/// A repaired pose on the surface lies this near it (normalised units): the token stores the
+/// nearest point in `f32`.
+const ON_SURFACE: f64 = 1e-5;
+
+/// Share of the way to its neighbours' mean a pose moves in each pass.
+const PASS_WEIGHT: f64 = 0.5;
+
+/// One kept pose of a stroke: where it is in the tokens and what the repair made of it.
+#[derive(Debug, Clone, Copy)]
+struct StrokePose {
+    token: usize,
+    pose: usize,
+    point: Point3<f64>,
+    direction: Vector3<f64>,
+    on_surface: bool,
+}
+
+/// The kept poses of `plan` grouped into the strokes the path will have: split where a pose was
+/// cut and at steps longer than `step_break` (normalised), as `tokens_to_path_kept` splits them.
+fn strokes(plan: &GuidedTokens, surface: &GuideSurface, step_break: f64) -> Vec<Vec<StrokePose>> {
+    let mut strokes: Vec<Vec<StrokePose>> = Vec::new();
+    let mut cut = true;
+    for (t, (token, fates)) in plan.tokens.iter().zip(&plan.fates).enumerate() {
+        for (k, fate) in fates.iter().enumerate().take(POSES_PER_TOKEN) {
+            match fate {
+                PoseFate::Cut => cut = true,
+                PoseFate::LeftOut => {}
+                PoseFate::Kept => {
+                    let at = k * POSE_DIM;
+                    let v = |c: usize| f64::from(token[at + c]);
+                    let point = Point3::new(v(0), v(1), v(2));
+                    let pose = StrokePose {
+                        token: t,
+                        pose: k,
+                        point,
+                        direction: Vector3::new(v(3), v(4), v(5)),
+                        on_surface: surface.part.bvh.closest_point(&point).distance <= ON_SURFACE,
+                    };
+                    let long = strokes.last().and_then(|s| s.last()).is_some_and(|p| (point - p.point).norm() > step_break);
+                    if cut || long || strokes.is_empty() {
+                        strokes.push(Vec::new());
+                    }
+                    cut = false;
+                    strokes.last_mut().expect("a stroke was just opened").push(pose);
+                }
+            }
+        }
+    }
+    strokes
+}
+
+/// Smooths the strokes of `plan` in place (module docs) with `passes` passes on `surface`, the
+/// gun `body` checked at every moved pose; the moves of the poses that moved (normalised).
+pub(super) fn smooth_strokes(plan: &mut GuidedTokens, surface: &GuideSurface, guided: &GuidedOptions, body: Option<&GunBody>, step_break: f64, passes: usize) -> Vec<f64> {
+    let standoff = guided.standoff_m / surface.scale_m;
+    let max_move = guided.max_repair_m / surface.scale_m;
+    let mut moves = Vec::new();
+    for stroke in strokes(plan, surface, step_break) {
+        if stroke.len() < 3 || passes == 0 {
+            continue;
+        }
+        let mut points: Vec<Point3<f64>> = stroke.iter().map(|p| p.point).collect();
+        let mut directions: Vec<Vector3<f64>> = stroke.iter().map(|p| p.direction).collect();
+        for _ in 0..passes {
+            let (p0, d0) = (points.clone(), directions.clone());
+            for j in 1..stroke.len() - 1 {
+                let mean = Point3::from((p0[j - 1].coords + p0[j + 1].coords) * 0.5);
+                points[j] = p0[j] + (mean - p0[j]) * PASS_WEIGHT;
+                let axis = d0[j] + ((d0[j - 1] + d0[j + 1]) * 0.5 - d0[j]) * PASS_WEIGHT;
+                directions[j] = if axis.norm() > 1e-9 { axis.normalize() } else { d0[j] };
+            }
+        }
+        for (j, original) in stroke.iter().enumerate().take(stroke.len() - 1).skip(1) {
+            // Moved towards the smoothed place by at most the bound (the surface's nearest point
+            // to a point within the bound is within twice the bound; the check below holds it).
+            let step = points[j] - original.point;
+            let toward = original.point + step * (max_move / step.norm().max(max_move));
+            let point = if original.on_surface { surface.part.bvh.closest_point(&toward).point } else { toward };
+            let direction = Unit::new_normalize(directions[j]);
+            let moved = (point - original.point).norm();
+            if moved == 0.0 && direction.into_inner() == original.direction {
+                continue;
+            }
+            // An in-air pose stays in the air, past the bound and spraying past the part, as the
+            // repair keeps them: not moved off its turnaround towards a face it would spray at
+            // some other standoff.
+            let stays = original.on_surface
+                || (surface.part.bvh.closest_point(&point).distance > max_move && !surface.part.bvh.contains(&point) && sprays_past_the_part(surface, &point, &direction, standoff));
+            let nozzle = point - direction.into_inner() * standoff;
+            let gun_clear = body.is_none_or(|b| b.is_free(&surface.part.bvh, &nozzle, &direction) && b.clearance(&surface.part.bvh, &nozzle, &direction) * surface.scale_m >= guided.gun_margin_m);
+            if moved > max_move || !stays || !gun_clear {
+                continue;
+            }
+            let token = &mut plan.tokens[original.token];
+            let at = original.pose * POSE_DIM;
+            for c in 0..3 {
+                token[at + c] = point[c] as f32;
+                token[at + 3 + c] = direction[c] as f32;
+            }
+            moves.push(moved);
+        }
+    }
+    moves
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::primitives::grid_plane;
+    use crate::policy::tokens::{TOKEN_DIM, Token};
+
+    /// A stroke along x over the plane z = 0 whose poses scatter ±3 mm across it (y), spraying
+    /// straight down with the axis tilted ±2° the same way: smoothed, its turn from pose to pose
+    /// falls, every pose stays on the plane, no pose moves more than the bound and the ends stay.
+    #[test]
+    fn a_scattered_stroke_is_straightened_on_the_surface_within_the_bound() {
+        let plane = grid_plane(4.0, 4.0, 16, 16);
+        let surface = GuideSurface::new(&plane, 1.0, 0.1);
+        let tilt = 2f64.to_radians();
+        let poses: Vec<[f32; POSE_DIM]> = (0..24)
+            .map(|i| {
+                let s = if i % 2 == 0 { 1.0 } else { -1.0 };
+                [-0.5 + 0.02 * i as f32, (0.003 * s) as f32, 0.0, 0.0, (tilt.sin() * s) as f32, -tilt.cos() as f32, 0.5]
+            })
+            .collect();
+        let mut plan = GuidedTokens::default();
+        for chunk in poses.chunks(POSES_PER_TOKEN) {
+            let mut token: Token = [0.0; TOKEN_DIM];
+            for (k, p) in chunk.iter().enumerate() {
+                token[k * POSE_DIM..(k + 1) * POSE_DIM].copy_from_slice(p);
+            }
+            plan.tokens.push(token);
+            plan.fates.push([PoseFate::Kept; POSES_PER_TOKEN]);
+        }
+        let before = plan.clone();
+        let turn = |plan: &GuidedTokens| {
+            let points: Vec<Vector3<f64>> = plan.tokens.iter().flat_map(|t| t.chunks(POSE_DIM).map(|p| Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2])))).collect();
+            points.windows(3).map(|w| (w[1] - w[0]).angle(&(w[2] - w[1])).to_degrees()).sum::<f64>() / (points.len() - 2) as f64
+        };
+        let guided = GuidedOptions::default();
+        let moves = smooth_strokes(&mut plan, &surface, &guided, None, 0.1, 4);
+        assert_eq!(moves.len(), 22, "every pose but the stroke's ends moves");
+        assert!(moves.iter().all(|&m| m <= guided.max_repair_m), "{moves:?}");
+        let (was, is) = (turn(&before), turn(&plan));
+        assert!(is < 0.25 * was, "mean turn {was:.1}° → {is:.1}°");
+        for token in &plan.tokens {
+            for k in 0..POSES_PER_TOKEN {
+                assert!(token[k * POSE_DIM + 2].abs() < 1e-6, "on the plane");
+            }
+        }
+        let first = |p: &GuidedTokens| p.tokens[0][..POSE_DIM].to_vec();
+        let last = |p: &GuidedTokens| p.tokens[5][(POSES_PER_TOKEN - 1) * POSE_DIM..].to_vec();
+        assert_eq!(first(&plan), first(&before));
+        assert_eq!(last(&plan), last(&before));
+    }
+
+    /// A cut pose splits the stroke: each half keeps its own ends.
+    #[test]
+    fn a_cut_splits_the_strokes_that_are_smoothed() {
+        let plane = grid_plane(4.0, 4.0, 16, 16);
+        let surface = GuideSurface::new(&plane, 1.0, 0.1);
+        let mut plan = GuidedTokens::default();
+        for t in 0..2 {
+            let mut token: Token = [0.0; TOKEN_DIM];
+            for k in 0..POSES_PER_TOKEN {
+                let i = t * POSES_PER_TOKEN + k;
+                let pose = [0.02 * i as f32, if i % 2 == 0 { 0.003 } else { -0.003 }, 0.0, 0.0, 0.0, -1.0, 0.5];
+                token[k * POSE_DIM..(k + 1) * POSE_DIM].copy_from_slice(&pose);
+            }
+            plan.tokens.push(token);
+        }
+        plan.fates.push([PoseFate::Kept; POSES_PER_TOKEN]);
+        plan.fates.push([PoseFate::Cut, PoseFate::Kept, PoseFate::Kept, PoseFate::Kept]);
+        let moves = smooth_strokes(&mut plan, &surface, &GuidedOptions::default(), None, 0.1, 4);
+        // Strokes of 4 and 3 poses: 2 + 1 interior poses.
+        assert_eq!(moves.len(), 3);
+    }
+}
