@@ -18,7 +18,7 @@ use nalgebra::{Point3, Unit, Vector3};
 
 use super::repair::{GuidedTokens, sprays_past_the_part};
 use super::{GuideSurface, GuidedOptions};
-use crate::policy::tokens::{POSE_DIM, POSES_PER_TOKEN, PoseFate};
+use crate::policy::tokens::{END_PROGRESS, POSE_DIM, POSES_PER_TOKEN, PoseFate};
 use crate::spray::GunBody;
 
 /// A repaired pose on the surface lies this near it (normalised units): the token stores the
@@ -39,12 +39,14 @@ struct StrokePose {
 }
 
 /// The kept poses of `plan` grouped into the strokes the path will have: split where a pose was
-/// cut and at steps longer than `step_break` (normalised), as `tokens_to_path_kept` splits them.
+/// cut and at steps longer than `step_break` (normalised), and ended at the end rule, as
+/// `tokens_to_path_kept` makes them.
 fn strokes(plan: &GuidedTokens, surface: &GuideSurface, step_break: f64) -> Vec<Vec<StrokePose>> {
     let mut strokes: Vec<Vec<StrokePose>> = Vec::new();
     let mut cut = true;
     for (t, (token, fates)) in plan.tokens.iter().zip(&plan.fates).enumerate() {
         for (k, fate) in fates.iter().enumerate().take(POSES_PER_TOKEN) {
+            let ends = f64::from(token[k * POSE_DIM + POSE_DIM - 1]) >= END_PROGRESS;
             match fate {
                 PoseFate::Cut => cut = true,
                 PoseFate::LeftOut => {}
@@ -66,6 +68,9 @@ fn strokes(plan: &GuidedTokens, surface: &GuideSurface, step_break: f64) -> Vec<
                     cut = false;
                     strokes.last_mut().expect("a stroke was just opened").push(pose);
                 }
+            }
+            if ends {
+                return strokes;
             }
         }
     }
@@ -175,6 +180,30 @@ mod tests {
         let last = |p: &GuidedTokens| p.tokens[5][(POSES_PER_TOKEN - 1) * POSE_DIM..].to_vec();
         assert_eq!(first(&plan), first(&before));
         assert_eq!(last(&plan), last(&before));
+    }
+
+    /// Poses past the end rule are not in the path: they are neither smoothed nor pull the
+    /// stroke's last poses towards them.
+    #[test]
+    fn poses_past_the_end_rule_are_left_alone() {
+        let plane = grid_plane(4.0, 4.0, 16, 16);
+        let surface = GuideSurface::new(&plane, 1.0, 0.1);
+        let mut plan = GuidedTokens::default();
+        for t in 0..2 {
+            let mut token: Token = [0.0; TOKEN_DIM];
+            for k in 0..POSES_PER_TOKEN {
+                let i = t * POSES_PER_TOKEN + k;
+                let progress = if i == 3 { 0.995 } else { 0.5 };
+                let pose = [0.02 * i as f32, if i % 2 == 0 { 0.003 } else { -0.003 }, 0.0, 0.0, 0.0, -1.0, progress];
+                token[k * POSE_DIM..(k + 1) * POSE_DIM].copy_from_slice(&pose);
+            }
+            plan.tokens.push(token);
+            plan.fates.push([PoseFate::Kept; POSES_PER_TOKEN]);
+        }
+        let after_end = plan.tokens[1];
+        let moves = smooth_strokes(&mut plan, &surface, &GuidedOptions::default(), None, 0.1, 4);
+        assert_eq!(moves.len(), 2, "the interior of the 4 poses up to the end");
+        assert_eq!(plan.tokens[1], after_end);
     }
 
     /// A cut pose splits the stroke: each half keeps its own ends.
