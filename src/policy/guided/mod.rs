@@ -24,8 +24,12 @@
 //!   they bring film. Each restart is a new stroke. The network plans every pose; the planner
 //!   only chooses where it starts again.
 //!
+//! - **Smoothing the strokes.** The repair keeps the network's scatter along the surface, at
+//!   whose kinks the robot slows and the film thickens: each stroke's kept poses are moved a few
+//!   passes towards their neighbours' mean, back onto the surface, by at most the repair's bound.
+//!
 //! Files: [`repair`] (the bounded repair and its report), [`score`] (guidance, the approximate
-//! film, the candidates' score and where the film is thin).
+//! film, the candidates' score and where the film is thin), [`smooth`] (the stroke smoothing).
 //! The plain policy ([`super::plan_tokens`]) stays the paper's method.
 
 mod repair;

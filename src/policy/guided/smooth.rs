@@ -4,15 +4,18 @@
 //! surface where the network put it, so a stroke carries the network's few millimetres of
 //! tangential scatter: on the shipped shelf scene its nozzle turned by 11.5° at the median from
 //! one pose to the next (the expert's by 0°), and the robot, slowed at every kink by its joint
-//! limits, ran the strokes at 0.18 m/s instead of the programmed 0.4. The film grows with the
-//! time the gun dwells, so the path painted twice the expert's film over the same length.
+//! limits, ran the strokes at 0.16 m/s on average instead of the programmed 0.4. The film grows
+//! with the time the gun dwells, so the path painted twice the expert's film over the same length.
 //!
 //! Each stroke's kept poses are smoothed by a few passes of the mean of their neighbours
 //! (positions and spray axes; the stroke's ends stay), and a pose that the repair put on the
-//! surface is put back onto it. The move is bounded as the repair's is: a pose that would still
-//! move farther than `max_repair_m` from the network's repaired pose, that would leave the air for a
-//! surface it did not spray, or whose gun would come within the margin of the part keeps its
-//! repaired place; a pose is moved towards its smoothed place by at most the bound. How far poses moved is reported.
+//! surface is put back onto it. The move is bounded as the repair's is: a pose moves towards its
+//! smoothed place by at most `max_repair_m` from its repaired place, and keeps its repaired
+//! place where it would still land farther (the surface bending), where an in-air pose would
+//! leave the air for a surface it did not spray, where its gun would come within the margin of
+//! the part, or where a step to its neighbour would grow past the stroke break (the path would
+//! split there). The spray axes are smoothed likewise, unbounded: their scatter is a fraction of
+//! a degree. How far poses moved is reported.
 
 use nalgebra::{Point3, Unit, Vector3};
 
@@ -58,7 +61,11 @@ fn strokes(plan: &GuidedTokens, surface: &GuideSurface, step_break: f64) -> Vec<
                         token: t,
                         pose: k,
                         point,
-                        direction: Vector3::new(v(3), v(4), v(5)),
+                        // The repair's reading of the network's axis.
+                        direction: {
+                            let d = Vector3::new(v(3), v(4), v(5));
+                            if d.norm() > 1e-6 { d.normalize() } else { -Vector3::z() }
+                        },
                         on_surface: surface.part.bvh.closest_point(&point).distance <= ON_SURFACE,
                     };
                     let long = strokes.last().and_then(|s| s.last()).is_some_and(|p| (point - p.point).norm() > step_break);
@@ -83,8 +90,12 @@ pub(super) fn smooth_strokes(plan: &mut GuidedTokens, surface: &GuideSurface, gu
     let standoff = guided.standoff_m / surface.scale_m;
     let max_move = guided.max_repair_m / surface.scale_m;
     let mut moves = Vec::new();
+    // With no room to move (a zero bound) the strokes stay as repaired, axes included.
+    if passes == 0 || max_move <= 0.0 {
+        return moves;
+    }
     for stroke in strokes(plan, surface, step_break) {
-        if stroke.len() < 3 || passes == 0 {
+        if stroke.len() < 3 {
             continue;
         }
         let mut points: Vec<Point3<f64>> = stroke.iter().map(|p| p.point).collect();
@@ -98,37 +109,71 @@ pub(super) fn smooth_strokes(plan: &mut GuidedTokens, surface: &GuideSurface, gu
                 directions[j] = if axis.norm() > 1e-9 { axis.normalize() } else { d0[j] };
             }
         }
-        for (j, original) in stroke.iter().enumerate().take(stroke.len() - 1).skip(1) {
-            // Moved towards the smoothed place by at most the bound (the surface's nearest point
-            // to a point within the bound is within twice the bound; the check below holds it).
-            let step = points[j] - original.point;
-            let toward = original.point + step * (max_move / step.norm().max(max_move));
-            let point = if original.on_surface { surface.part.bvh.closest_point(&toward).point } else { toward };
-            let direction = Unit::new_normalize(directions[j]);
-            let moved = (point - original.point).norm();
-            if moved == 0.0 && direction.into_inner() == original.direction {
-                continue;
+        // Each pose's place, or none where it keeps its repaired one.
+        let mut placed: Vec<Option<(Point3<f64>, Unit<Vector3<f64>>)>> = vec![None; stroke.len()];
+        for j in 1..stroke.len() - 1 {
+            placed[j] = place(&stroke[j], &points[j], &directions[j], surface, guided, body, max_move, standoff);
+        }
+        // The path splits a stroke at a step longer than the break: a pose whose smoothed step
+        // to a neighbour would be keeps its repaired place (which may lengthen its neighbours'
+        // steps in turn; each pose goes back at most once).
+        let at = |placed: &[Option<(Point3<f64>, Unit<Vector3<f64>>)>], j: usize| placed[j].map_or(stroke[j].point, |(p, _)| p);
+        let mut reverted = true;
+        while reverted {
+            reverted = false;
+            for j in 1..stroke.len() - 1 {
+                if placed[j].is_some() && ((at(&placed, j) - at(&placed, j - 1)).norm() > step_break || (at(&placed, j + 1) - at(&placed, j)).norm() > step_break) {
+                    placed[j] = None;
+                    reverted = true;
+                }
             }
-            // An in-air pose stays in the air, past the bound and spraying past the part, as the
-            // repair keeps them: not moved off its turnaround towards a face it would spray at
-            // some other standoff.
-            let stays = original.on_surface
-                || (surface.part.bvh.closest_point(&point).distance > max_move && !surface.part.bvh.contains(&point) && sprays_past_the_part(surface, &point, &direction, standoff));
-            let nozzle = point - direction.into_inner() * standoff;
-            let gun_clear = body.is_none_or(|b| b.is_free(&surface.part.bvh, &nozzle, &direction) && b.clearance(&surface.part.bvh, &nozzle, &direction) * surface.scale_m >= guided.gun_margin_m);
-            if moved > max_move || !stays || !gun_clear {
-                continue;
-            }
+        }
+        for (original, place) in stroke.iter().zip(&placed) {
+            let Some((point, direction)) = place else { continue };
             let token = &mut plan.tokens[original.token];
-            let at = original.pose * POSE_DIM;
+            let k = original.pose * POSE_DIM;
             for c in 0..3 {
-                token[at + c] = point[c] as f32;
-                token[at + 3 + c] = direction[c] as f32;
+                token[k + c] = point[c] as f32;
+                token[k + 3 + c] = direction[c] as f32;
             }
-            moves.push(moved);
+            let moved = (point - original.point).norm();
+            if moved > 0.0 {
+                moves.push(moved);
+            }
         }
     }
     moves
+}
+
+/// Where `original` goes given its smoothed `point` and `axis`: towards the point by at most
+/// `max_move` (normalised), back onto the surface if it was on it, or none where it keeps its
+/// repaired place (the module docs' rules).
+#[allow(clippy::too_many_arguments)]
+fn place(original: &StrokePose, point: &Point3<f64>, axis: &Vector3<f64>, surface: &GuideSurface, guided: &GuidedOptions, body: Option<&GunBody>, max_move: f64, standoff: f64) -> Option<(Point3<f64>, Unit<Vector3<f64>>)> {
+    let direction = Unit::new_normalize(*axis);
+    let step = point - original.point;
+    let length = step.norm();
+    // Within the bound by a margin, so that parry's f32 projection does not land just past it;
+    // a projection that lands farther (the surface bends) is tried again from half as far.
+    let mut reach = if length > 0.0 { (max_move * (1.0 - 1e-4) / length).min(1.0) } else { 0.0 };
+    let mut placed = None;
+    for _ in 0..3 {
+        let toward = original.point + step * reach;
+        let at = if original.on_surface { surface.part.bvh.closest_point(&toward).point } else { toward };
+        if (at - original.point).norm() <= max_move {
+            placed = Some(at);
+            break;
+        }
+        reach *= 0.5;
+    }
+    let point = placed?;
+    // An in-air pose stays in the air, past the bound and spraying past the part, as the repair
+    // keeps them: not moved off its turnaround towards a face it would spray at another standoff.
+    let stays = original.on_surface
+        || (surface.part.bvh.closest_point(&point).distance > max_move && !surface.part.bvh.contains(&point) && sprays_past_the_part(surface, &point, &direction, standoff));
+    let nozzle = point - direction.into_inner() * standoff;
+    let gun_clear = body.is_none_or(|b| b.is_free(&surface.part.bvh, &nozzle, &direction) && b.clearance(&surface.part.bvh, &nozzle, &direction) * surface.scale_m >= guided.gun_margin_m);
+    (stays && gun_clear).then_some((point, direction))
 }
 
 #[cfg(test)]
@@ -168,7 +213,7 @@ mod tests {
         let guided = GuidedOptions::default();
         let moves = smooth_strokes(&mut plan, &surface, &guided, None, 0.1, 4);
         assert_eq!(moves.len(), 22, "every pose but the stroke's ends moves");
-        assert!(moves.iter().all(|&m| m <= guided.max_repair_m), "{moves:?}");
+        assert!(moves.iter().all(|&m| m <= guided.max_repair_m / surface.scale_m), "{moves:?}");
         let (was, is) = (turn(&before), turn(&plan));
         assert!(is < 0.25 * was, "mean turn {was:.1}° → {is:.1}°");
         for token in &plan.tokens {
@@ -204,6 +249,22 @@ mod tests {
         let moves = smooth_strokes(&mut plan, &surface, &GuidedOptions::default(), None, 0.1, 4);
         assert_eq!(moves.len(), 2, "the interior of the 4 poses up to the end");
         assert_eq!(plan.tokens[1], after_end);
+    }
+
+    /// With a zero bound nothing may move: the strokes stay as repaired, axes included.
+    #[test]
+    fn a_zero_bound_leaves_the_strokes_as_repaired() {
+        let plane = grid_plane(4.0, 4.0, 16, 16);
+        let surface = GuideSurface::new(&plane, 1.0, 0.1);
+        let mut token: Token = [0.0; TOKEN_DIM];
+        for k in 0..POSES_PER_TOKEN {
+            let pose = [0.02 * k as f32, if k % 2 == 0 { 0.003 } else { -0.003 }, 0.0, 0.0, 0.01 * k as f32, -1.0, 0.5];
+            token[k * POSE_DIM..(k + 1) * POSE_DIM].copy_from_slice(&pose);
+        }
+        let mut plan = GuidedTokens { tokens: vec![token], fates: vec![[PoseFate::Kept; POSES_PER_TOKEN]], ..Default::default() };
+        let guided = GuidedOptions { max_repair_m: 0.0, ..Default::default() };
+        assert!(smooth_strokes(&mut plan, &surface, &guided, None, 0.1, 4).is_empty());
+        assert_eq!(plan.tokens[0], token);
     }
 
     /// A cut pose splits the stroke: each half keeps its own ends.
