@@ -138,6 +138,20 @@ pub(super) fn sprays_past_the_part(surface: &GuideSurface, point: &Point3<f64>, 
     surface.part.bvh.cast_ray(&(point - direction.into_inner() * standoff), direction, 2.0 * standoff).is_none()
 }
 
+/// The position and spray axis of a pose (7 numbers, normalised space) as the guided planner
+/// reads them: an axis of (almost) zero length sprays straight down.
+pub(super) fn pose_point_and_axis(pose: &[f32]) -> (Point3<f64>, Unit<Vector3<f64>>) {
+    let v = |c: usize| f64::from(pose[c]);
+    let d = Vector3::new(v(3), v(4), v(5));
+    (Point3::new(v(0), v(1), v(2)), Unit::new_normalize(if d.norm() > 1e-6 { d } else { -Vector3::z() }))
+}
+
+/// Whether the gun `body` (none: not checked) with its nozzle at `nozzle` spraying along
+/// `direction` stays free of the part and `guided.gun_margin_m` clear of it.
+pub(super) fn gun_keeps_margin(surface: &GuideSurface, guided: &GuidedOptions, body: Option<&GunBody>, nozzle: &Point3<f64>, direction: &Unit<Vector3<f64>>) -> bool {
+    body.is_none_or(|b| b.is_free(&surface.part.bvh, nozzle, direction) && b.clearance(&surface.part.bvh, nozzle, direction) * surface.scale_m >= guided.gun_margin_m)
+}
+
 /// The repair of pose `pose` (7 numbers, normalised space) on `surface`:
 /// - within the bound of the surface: moved onto it;
 /// - farther off, in free space, with the spray axis from the nozzle missing the part: kept
@@ -148,9 +162,7 @@ pub(super) fn sprays_past_the_part(surface: &GuideSurface, point: &Point3<f64>, 
 /// and, kept, rejected as well where the gun body would touch the part, or come within
 /// `guided.gun_margin_m` of it while spraying.
 pub(super) fn repair_pose(pose: &[f32], surface: &GuideSurface, guided: &GuidedOptions, body: Option<&GunBody>) -> RepairedPose {
-    let p = Point3::new(f64::from(pose[0]), f64::from(pose[1]), f64::from(pose[2]));
-    let d = Vector3::new(f64::from(pose[3]), f64::from(pose[4]), f64::from(pose[5]));
-    let direction = Unit::new_normalize(if d.norm() > 1e-6 { d } else { -Vector3::z() });
+    let (p, direction) = pose_point_and_axis(pose);
     let near = surface.part.bvh.closest_point(&p);
     let raw_inside = surface.part.bvh.contains(&p);
     let standoff = guided.standoff_m / surface.scale_m;
@@ -161,7 +173,7 @@ pub(super) fn repair_pose(pose: &[f32], surface: &GuideSurface, guided: &GuidedO
     let in_air = !on_surface && !raw_inside && sprays_past_the_part(surface, &p, &direction, standoff);
     let verdict = if !on_surface && !in_air {
         PoseVerdict::OffSurface
-    } else if body.is_some_and(|b| !b.is_free(&surface.part.bvh, &nozzle, &direction) || b.clearance(&surface.part.bvh, &nozzle, &direction) * surface.scale_m < guided.gun_margin_m) {
+    } else if !gun_keeps_margin(surface, guided, body, &nozzle, &direction) {
         PoseVerdict::GunTouches
     } else {
         PoseVerdict::Kept

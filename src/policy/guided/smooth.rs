@@ -19,7 +19,7 @@
 
 use nalgebra::{Point3, Unit, Vector3};
 
-use super::repair::{GuidedTokens, sprays_past_the_part};
+use super::repair::{GuidedTokens, gun_keeps_margin, pose_point_and_axis, sprays_past_the_part};
 use super::{GuideSurface, GuidedOptions};
 use crate::policy::tokens::{END_PROGRESS, POSE_DIM, POSES_PER_TOKEN, PoseFate};
 use crate::spray::GunBody;
@@ -54,18 +54,12 @@ fn strokes(plan: &GuidedTokens, surface: &GuideSurface, step_break: f64) -> Vec<
                 PoseFate::Cut => cut = true,
                 PoseFate::LeftOut => {}
                 PoseFate::Kept => {
-                    let at = k * POSE_DIM;
-                    let v = |c: usize| f64::from(token[at + c]);
-                    let point = Point3::new(v(0), v(1), v(2));
+                    let (point, direction) = pose_point_and_axis(&token[k * POSE_DIM..(k + 1) * POSE_DIM]);
                     let pose = StrokePose {
                         token: t,
                         pose: k,
                         point,
-                        // The repair's reading of the network's axis.
-                        direction: {
-                            let d = Vector3::new(v(3), v(4), v(5));
-                            if d.norm() > 1e-6 { d.normalize() } else { -Vector3::z() }
-                        },
+                        direction: direction.into_inner(),
                         on_surface: surface.part.bvh.closest_point(&point).distance <= ON_SURFACE,
                     };
                     let long = strokes.last().and_then(|s| s.last()).is_some_and(|p| (point - p.point).norm() > step_break);
@@ -172,8 +166,7 @@ fn place(original: &StrokePose, point: &Point3<f64>, axis: &Vector3<f64>, surfac
     let stays = original.on_surface
         || (surface.part.bvh.closest_point(&point).distance > max_move && !surface.part.bvh.contains(&point) && sprays_past_the_part(surface, &point, &direction, standoff));
     let nozzle = point - direction.into_inner() * standoff;
-    let gun_clear = body.is_none_or(|b| b.is_free(&surface.part.bvh, &nozzle, &direction) && b.clearance(&surface.part.bvh, &nozzle, &direction) * surface.scale_m >= guided.gun_margin_m);
-    (stays && gun_clear).then_some((point, direction))
+    (stays && gun_keeps_margin(surface, guided, body, &nozzle, &direction)).then_some((point, direction))
 }
 
 #[cfg(test)]
@@ -196,15 +189,7 @@ mod tests {
                 [-0.5 + 0.02 * i as f32, (0.003 * s) as f32, 0.0, 0.0, (tilt.sin() * s) as f32, -tilt.cos() as f32, 0.5]
             })
             .collect();
-        let mut plan = GuidedTokens::default();
-        for chunk in poses.chunks(POSES_PER_TOKEN) {
-            let mut token: Token = [0.0; TOKEN_DIM];
-            for (k, p) in chunk.iter().enumerate() {
-                token[k * POSE_DIM..(k + 1) * POSE_DIM].copy_from_slice(p);
-            }
-            plan.tokens.push(token);
-            plan.fates.push([PoseFate::Kept; POSES_PER_TOKEN]);
-        }
+        let mut plan = plan_of(&poses, vec![[PoseFate::Kept; POSES_PER_TOKEN]; poses.len() / POSES_PER_TOKEN]);
         let before = plan.clone();
         let turn = |plan: &GuidedTokens| {
             let points: Vec<Vector3<f64>> = plan.tokens.iter().flat_map(|t| t.chunks(POSE_DIM).map(|p| Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2])))).collect();
@@ -227,24 +212,34 @@ mod tests {
         assert_eq!(last(&plan), last(&before));
     }
 
+    /// A plan of `poses` (4 to a token, the last token padded with zeros) with `fates`.
+    fn plan_of(poses: &[[f32; POSE_DIM]], fates: Vec<[PoseFate; POSES_PER_TOKEN]>) -> GuidedTokens {
+        let tokens = poses
+            .chunks(POSES_PER_TOKEN)
+            .map(|chunk| {
+                let mut token: Token = [0.0; TOKEN_DIM];
+                for (k, p) in chunk.iter().enumerate() {
+                    token[k * POSE_DIM..(k + 1) * POSE_DIM].copy_from_slice(p);
+                }
+                token
+            })
+            .collect();
+        GuidedTokens { tokens, fates, ..Default::default() }
+    }
+
+    /// Poses zigzagging ±3 mm across x at 20 mm steps over the plane z = 0, spraying straight
+    /// down, with progress from `progress(i)`.
+    fn zigzag(n: usize, progress: impl Fn(usize) -> f32) -> Vec<[f32; POSE_DIM]> {
+        (0..n).map(|i| [0.02 * i as f32, if i % 2 == 0 { 0.003 } else { -0.003 }, 0.0, 0.0, 0.0, -1.0, progress(i)]).collect()
+    }
+
     /// Poses past the end rule are not in the path: they are neither smoothed nor pull the
     /// stroke's last poses towards them.
     #[test]
     fn poses_past_the_end_rule_are_left_alone() {
         let plane = grid_plane(4.0, 4.0, 16, 16);
         let surface = GuideSurface::new(&plane, 1.0, 0.1);
-        let mut plan = GuidedTokens::default();
-        for t in 0..2 {
-            let mut token: Token = [0.0; TOKEN_DIM];
-            for k in 0..POSES_PER_TOKEN {
-                let i = t * POSES_PER_TOKEN + k;
-                let progress = if i == 3 { 0.995 } else { 0.5 };
-                let pose = [0.02 * i as f32, if i % 2 == 0 { 0.003 } else { -0.003 }, 0.0, 0.0, 0.0, -1.0, progress];
-                token[k * POSE_DIM..(k + 1) * POSE_DIM].copy_from_slice(&pose);
-            }
-            plan.tokens.push(token);
-            plan.fates.push([PoseFate::Kept; POSES_PER_TOKEN]);
-        }
+        let mut plan = plan_of(&zigzag(8, |i| if i == 3 { 0.995 } else { 0.5 }), vec![[PoseFate::Kept; POSES_PER_TOKEN]; 2]);
         let after_end = plan.tokens[1];
         let moves = smooth_strokes(&mut plan, &surface, &GuidedOptions::default(), None, 0.1, 4);
         assert_eq!(moves.len(), 2, "the interior of the 4 poses up to the end");
@@ -256,12 +251,12 @@ mod tests {
     fn a_zero_bound_leaves_the_strokes_as_repaired() {
         let plane = grid_plane(4.0, 4.0, 16, 16);
         let surface = GuideSurface::new(&plane, 1.0, 0.1);
-        let mut token: Token = [0.0; TOKEN_DIM];
-        for k in 0..POSES_PER_TOKEN {
-            let pose = [0.02 * k as f32, if k % 2 == 0 { 0.003 } else { -0.003 }, 0.0, 0.0, 0.01 * k as f32, -1.0, 0.5];
-            token[k * POSE_DIM..(k + 1) * POSE_DIM].copy_from_slice(&pose);
+        let mut tilted = zigzag(4, |_| 0.5);
+        for (k, pose) in tilted.iter_mut().enumerate() {
+            pose[4] = 0.01 * k as f32;
         }
-        let mut plan = GuidedTokens { tokens: vec![token], fates: vec![[PoseFate::Kept; POSES_PER_TOKEN]], ..Default::default() };
+        let mut plan = plan_of(&tilted, vec![[PoseFate::Kept; POSES_PER_TOKEN]]);
+        let token = plan.tokens[0];
         let guided = GuidedOptions { max_repair_m: 0.0, ..Default::default() };
         assert!(smooth_strokes(&mut plan, &surface, &guided, None, 0.1, 4).is_empty());
         assert_eq!(plan.tokens[0], token);
@@ -272,18 +267,8 @@ mod tests {
     fn a_cut_splits_the_strokes_that_are_smoothed() {
         let plane = grid_plane(4.0, 4.0, 16, 16);
         let surface = GuideSurface::new(&plane, 1.0, 0.1);
-        let mut plan = GuidedTokens::default();
-        for t in 0..2 {
-            let mut token: Token = [0.0; TOKEN_DIM];
-            for k in 0..POSES_PER_TOKEN {
-                let i = t * POSES_PER_TOKEN + k;
-                let pose = [0.02 * i as f32, if i % 2 == 0 { 0.003 } else { -0.003 }, 0.0, 0.0, 0.0, -1.0, 0.5];
-                token[k * POSE_DIM..(k + 1) * POSE_DIM].copy_from_slice(&pose);
-            }
-            plan.tokens.push(token);
-        }
-        plan.fates.push([PoseFate::Kept; POSES_PER_TOKEN]);
-        plan.fates.push([PoseFate::Cut, PoseFate::Kept, PoseFate::Kept, PoseFate::Kept]);
+        let fates = vec![[PoseFate::Kept; POSES_PER_TOKEN], [PoseFate::Cut, PoseFate::Kept, PoseFate::Kept, PoseFate::Kept]];
+        let mut plan = plan_of(&zigzag(8, |_| 0.5), fates);
         let moves = smooth_strokes(&mut plan, &surface, &GuidedOptions::default(), None, 0.1, 4);
         // Strokes of 4 and 3 poses: 2 + 1 interior poses.
         assert_eq!(moves.len(), 3);
