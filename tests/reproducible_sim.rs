@@ -18,7 +18,7 @@ mod common;
 use covsim::geometry::primitives::grid_plane;
 use covsim::robot::RobotSource;
 use covsim::sim::{Execution, MujocoEngine, RapierCell, ServoOptions, build_cell, execute};
-use covsim::spray::{ConeQuadrature, PaintSurface, SprayGun, SpraySample, deposit};
+use covsim::spray::{ConeQuadrature, PaintSurface, SprayGun, SpraySample, SweepOptions, deposit};
 use nalgebra::{Point3, Unit, Vector3};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
@@ -87,7 +87,7 @@ fn film(run: &Execution, threads: usize) -> Vec<f64> {
         .collect();
     let quadrature = ConeQuadrature::new(&gun, 4, 12);
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-    pool.install(|| deposit(&surface, &gun, &samples, 8, &quadrature)).thickness_m
+    pool.install(|| deposit(&surface, &gun, &samples, 8, &quadrature, &SweepOptions::default())).thickness_m
 }
 
 #[test]

@@ -1,29 +1,29 @@
 //! The whole evaluation of the shipped scenes, phase by phase, against the painting program's
-//! real duration; the film's cone query against a baseline in the same run.
+//! real duration; the deposition in sweeps against every sample on its own in the same run.
 //!
 //! Per scene: the wall time of every phase of `covsim eval` on the scene's expert path (IK,
 //! motion planning, stepping, collision checks, deposition, metrics, the PNG, the rerun log, the
 //! program CSV), the ratio of the program's duration to the whole; then the deposition again
-//! with the cone query covsim used before (capsules on the face-centroid grid, an exact
-//! occlusion ray per face), on every sample and on the same threads, for the speed-up and the
-//! films' agreement; and on a sample of spray samples, every face tested for every sample (the
-//! exact definition) for the agreement of the cone query with it.
+//! with every spray sample painted on its own ([`SweepOptions::per_sample`], the deposition
+//! covsim used before sweeps), on every sample and on the same threads, for the speed-up and
+//! the films' agreement (per face, and the film coverage and in-spec shares); and on a sample of
+//! spray samples, every face tested for every sample (the exact definition) for the agreement of
+//! the cone view with it.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use nalgebra::Point3;
 use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::eval::{EvalTimings, eval_metrics, evaluate_path};
-use crate::geometry::PointGrid;
 use crate::report::thickness_png::film_caption;
 use crate::report::program_csv::write_program_csv;
 use crate::report::{write_rrd, write_thickness_png};
 use crate::scene::Scene;
 use crate::sim::program::load_part;
-use crate::spray::{ConeQuadrature, ConeView, PaintSurface, SprayGun, SpraySample, face_to_vertex};
+use crate::metrics::execution::thickness_coverage;
+use crate::spray::{ConeQuadrature, ConeView, PaintSurface, SprayGun, SpraySample, SweepOptions, deposit, face_to_vertex};
 
 /// One scene's numbers.
 #[derive(Debug, Clone, Serialize)]
@@ -52,7 +52,7 @@ pub struct SceneEvalBench {
     pub eval_wall_s: f64,
     /// program_s / eval_wall_s.
     pub real_time_factor: f64,
-    /// The previous cone query's deposition of the same samples on the same threads, s.
+    /// The deposition of the same samples, each painted on its own, on the same threads, s.
     pub baseline_deposition_s: f64,
     /// baseline_deposition_s / the deposition phase's.
     pub deposition_speedup: f64,
@@ -62,6 +62,10 @@ pub struct SceneEvalBench {
     /// The relative difference of the paint that missed the part (the quadrature) from the
     /// baseline's.
     pub baseline_missed_difference: f64,
+    /// The share of the area at or above the film threshold, sweeps and baseline.
+    pub thickness_coverage: [f64; 2],
+    /// The share of the area in spec, sweeps and baseline.
+    pub in_spec: [f64; 2],
     /// Samples of the agreement test against every face.
     pub brute_force_samples: usize,
     /// The largest difference of the cone query's film from testing every face on those
@@ -142,12 +146,24 @@ pub fn run_scene(
     let gun = scene.gun.spray_gun();
     let surface = &eval.surface;
     let clock = Instant::now();
-    let (baseline, baseline_missed_m3) = capsule_query_film(surface, &gun, &eval.samples);
+    let baseline = deposit(
+        surface,
+        &gun,
+        &eval.samples,
+        scene.film.snapshots,
+        &ConeQuadrature::new(&gun, 16, 32),
+        &SweepOptions::per_sample(),
+    );
     let baseline_deposition_s = seconds_since(clock);
     let film = &eval.deposition.thickness_m;
-    let baseline_max_difference = max_relative_difference(film, &baseline);
+    let baseline_max_difference = max_relative_difference(film, &baseline.thickness_m);
     let baseline_missed_difference =
-        (eval.deposition.missed_m3 - baseline_missed_m3).abs() / baseline_missed_m3.max(1e-30);
+        (eval.deposition.missed_m3 - baseline.missed_m3).abs() / baseline.missed_m3.max(1e-30);
+    let coverage = |thickness_m: &[f64]| {
+        let um: Vec<f64> = thickness_m.iter().map(|t| t * 1e6).collect();
+        thickness_coverage(&um, surface.areas(), &spec, None)
+    };
+    let (swept, single) = (coverage(film), coverage(&baseline.thickness_m));
 
     let stride = (eval.samples.len() / brute_force_samples.max(1)).max(1);
     let sampled: Vec<SpraySample> = eval
@@ -182,6 +198,8 @@ pub fn run_scene(
         deposition_speedup: baseline_deposition_s / eval.timings.deposition_s.max(1e-12),
         baseline_max_difference,
         baseline_missed_difference,
+        thickness_coverage: [swept.absolute, single.absolute],
+        in_spec: [swept.in_spec, single.in_spec],
         brute_force_samples: sampled.len(),
         brute_force_max_difference: max_relative_difference(&cone_film, &brute_film),
     })
@@ -207,60 +225,6 @@ fn every_face_film(surface: &PaintSurface, gun: &SprayGun, samples: &[SpraySampl
                 .sum()
         })
         .collect()
-}
-
-/// The film of `samples` and the paint that missed the part (m³) by the deposition covsim used
-/// before: the cone searched as four capsules along its axis on a grid of the face centroids,
-/// every candidate face tested exactly (an occlusion ray each on the whole mesh's hierarchy),
-/// the quadrature's rays cast on that hierarchy too; in parallel over chunks of samples as
-/// `deposit` does.
-fn capsule_query_film(surface: &PaintSurface, gun: &SprayGun, samples: &[SpraySample]) -> (Vec<f64>, f64) {
-    let quadrature = ConeQuadrature::new(gun, 16, 32);
-    let mesh = surface.mesh();
-    let mean_edge = (mesh.total_area() / mesh.num_faces() as f64).sqrt();
-    let grid = PointGrid::new(mesh.face_centroids(), 4.0 * mean_edge);
-    let faces = surface.areas().len();
-    let tan_alpha = gun.cone_half_angle_deg.to_radians().tan();
-    let flux = gun.flux();
-    let range = gun.max_range_m;
-    let per_chunk = samples.len().div_ceil(60).max(1);
-    let partial: Vec<(Vec<f64>, f64)> = samples
-        .par_chunks(per_chunk)
-        .map(|chunk| {
-            let mut film = vec![0.0; faces];
-            let mut seen = vec![usize::MAX; faces];
-            let mut missed = 0.0;
-            for (i, s) in chunk.iter().enumerate() {
-                missed += s.duration_s * gun.solids_rate_m3_s() * surface.missed_share(gun, &s.nozzle, &s.axis, &quadrature);
-                const PIECES: usize = 4;
-                for piece in 0..PIECES {
-                    let t0 = range * piece as f64 / PIECES as f64;
-                    let t1 = range * (piece + 1) as f64 / PIECES as f64;
-                    let a: Point3<f64> = s.nozzle + s.axis.into_inner() * t0;
-                    let b: Point3<f64> = s.nozzle + s.axis.into_inner() * t1;
-                    grid.for_each_near_segment(&a, &b, t1 * tan_alpha, |face| {
-                        if seen[face] == i {
-                            return;
-                        }
-                        seen[face] = i;
-                        if let Some(rate) = surface.face_growth(&flux, &s.nozzle, &s.axis, face) {
-                            film[face] += rate * s.duration_s;
-                        }
-                    });
-                }
-            }
-            (film, missed)
-        })
-        .collect();
-    let mut film = vec![0.0; faces];
-    let mut missed_m3 = 0.0;
-    for (p, missed) in partial {
-        for (t, d) in film.iter_mut().zip(p) {
-            *t += d;
-        }
-        missed_m3 += missed;
-    }
-    (film, missed_m3)
 }
 
 /// A Markdown table of the results: phases, their sum against the program, the deposition's
@@ -298,17 +262,21 @@ pub fn markdown(results: &[SceneEvalBench]) -> String {
             r.real_time_factor,
         );
     }
-    s += "\nPhases in wall seconds. Deposition against the previous cone query in the same run (same samples, same threads):\n\n\
-          | scene | deposition, s | previous query, s | speed-up | largest face difference (share of the thickest) | missed paint, relative difference | against every face: samples, largest difference |\n\
-          |---|---|---|---|---|---|---|\n";
+    s += "\nPhases in wall seconds. Deposition in sweeps against every sample painted on its own, in the same run (same samples, same threads):\n\n\
+          | scene | deposition, s | each sample on its own, s | speed-up | largest face difference (share of the thickest) | film ≥ threshold, sweeps / each | in spec, sweeps / each | missed paint, relative difference | against every face: samples, largest difference |\n\
+          |---|---|---|---|---|---|---|---|---|\n";
     for r in results {
         s += &format!(
-            "| {} | {:.2} | {:.2} | {:.1}× | {:.1e} | {:.1e} | {}, {:.1e} |\n",
+            "| {} | {:.2} | {:.2} | {:.1}× | {:.1e} | {:.3} / {:.3} % | {:.3} / {:.3} % | {:.1e} | {}, {:.1e} |\n",
             r.scene.display(),
             r.phases.deposition_s,
             r.baseline_deposition_s,
             r.deposition_speedup,
             r.baseline_max_difference,
+            100.0 * r.thickness_coverage[0],
+            100.0 * r.thickness_coverage[1],
+            100.0 * r.in_spec[0],
+            100.0 * r.in_spec[1],
             r.baseline_missed_difference,
             r.brute_force_samples,
             r.brute_force_max_difference,

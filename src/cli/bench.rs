@@ -10,7 +10,7 @@ pub enum BenchCommand {
     /// A 60 s program through covsim's MuJoCo servo loop against bare MuJoCo stepping.
     Execute(ExecuteArgs),
     /// The whole eval of each scene's expert path, phase by phase, against the program's real
-    /// duration; the film's cone query against the previous one and against testing every face.
+    /// duration; the deposition in sweeps against every sample on its own and against testing every face.
     Eval(EvalArgs),
     /// Policy speed: training steps/s, DDIM step latency (batch 1 vs batched), planning time per
     /// category at K = 10 and K = 100.
@@ -161,7 +161,7 @@ pub fn run(cmd: &BenchCommand) -> anyhow::Result<()> {
                 let r = covsim::bench::eval::run_scene(scene, a.samples, &scratch)?;
                 progress.inc(1);
                 progress.println(format!(
-                    "{}: eval {:.2} s for a {:.1} s program ({:.1}x real time); deposition {:.2} s, {:.1}x the previous query's",
+                    "{}: eval {:.2} s for a {:.1} s program ({:.1}x real time); deposition {:.2} s, {:.1}x faster than each sample on its own",
                     r.scene.display(),
                     r.eval_wall_s,
                     r.program_s,

@@ -14,7 +14,7 @@ use crate::limits::{MAX_FILM_FACES, ResourceLimit};
 use crate::scene::Scene;
 use crate::sim::SimError;
 use crate::sim::program::{ProgramRun, ProgramTimings, ScenePart, run_program};
-use crate::spray::{ConeQuadrature, Deposition, PaintSurface, SprayGun, SpraySample, deposit};
+use crate::spray::{ConeQuadrature, Deposition, PaintSurface, SprayGun, SpraySample, SweepOptions, deposit};
 use crate::trajectory::Trajectory;
 
 /// A path run through the whole harness.
@@ -133,12 +133,17 @@ pub fn evaluate_path(
     let executed = executed_path(scene, path, &run);
     timings.samples_s = clock.elapsed().as_secs_f64();
     let clock = Instant::now();
+    let sweep = SweepOptions {
+        max_samples: scene.film.sweep_samples,
+        ..Default::default()
+    };
     let deposition = deposit(
         &surface,
         &gun,
         &samples,
         scene.film.snapshots,
         &ConeQuadrature::new(&gun, 16, 32),
+        &sweep,
     );
     // The paint of the steps in collision, deposited on its own (few samples, when any).
     let colliding: Vec<SpraySample> = samples
@@ -155,6 +160,7 @@ pub fn evaluate_path(
             &colliding,
             1,
             &ConeQuadrature::new(&gun, 16, 32),
+            &sweep,
         )
         .landed_m3
     };

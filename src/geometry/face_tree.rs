@@ -44,6 +44,10 @@ pub struct RangeCone {
     pub range_m: f64,
     /// Balls this much outside the cone or beyond its range still count as touching it, m.
     pub slack_m: f64,
+    /// The apex may lie anywhere within this distance of `apex` (a union of cones, one per
+    /// nozzle position of a sweep), m: a leaf is skipped as turned away only if it turns its
+    /// back to every such apex.
+    pub apex_radius_m: f64,
 }
 
 impl RangeCone {
@@ -56,14 +60,26 @@ impl RangeCone {
             sin_half: half_angle_rad.sin(),
             range_m,
             slack_m: SLACK_M,
+            apex_radius_m: 0.0,
+        }
+    }
+
+    /// The union of this cone's copies whose apexes lie within `radius_m` of its apex: the
+    /// cone dilated by that much (a point of a copy is within `radius_m` of the cone itself),
+    /// on top of the slack.
+    pub fn with_apex_radius(self, radius_m: f64) -> Self {
+        Self {
+            slack_m: self.slack_m + radius_m,
+            apex_radius_m: radius_m,
+            ..self
         }
     }
 
     /// The same cone, counting balls within `slack_m` of it as touching (at least the
-    /// rounding slack).
+    /// rounding slack), on top of any apex radius.
     pub fn with_slack(self, slack_m: f64) -> Self {
         Self {
-            slack_m: slack_m.max(SLACK_M),
+            slack_m: slack_m.max(SLACK_M) + self.apex_radius_m,
             ..self
         }
     }
@@ -172,7 +188,7 @@ impl FaceTree {
             if !cone.may_touch_ball(&node.centre, node.radius) {
                 continue;
             }
-            if front_only && turns_its_back(node, &cone.apex) {
+            if front_only && turns_its_back(node, &cone.apex, cone.apex_radius_m) {
                 continue;
             }
             if node.count == 0 {
@@ -187,14 +203,16 @@ impl FaceTree {
     }
 }
 
-/// Whether every face of `node` turns its back to `apex` for every point of the node's ball.
-fn turns_its_back(node: &Node, apex: &Point3<f64>) -> bool {
+/// Whether every face of `node` turns its back, over the whole node's ball, to every point
+/// within `apex_radius` of `apex`.
+fn turns_its_back(node: &Node, apex: &Point3<f64>, apex_radius: f64) -> bool {
     if node.normal_cos <= 0.0 {
         return false;
     }
     let w = apex - node.centre;
     let dist = w.norm();
-    let radius = node.radius + SLACK_M;
+    // Directions from the node's ball to the apex's ball lie within β of w, sin β = (r + ρ) / d.
+    let radius = node.radius + apex_radius + SLACK_M;
     if dist <= radius {
         return false;
     }

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::dataset::Category;
 use crate::metrics::execution::FilmSpec;
-use crate::spray::{FluxProfile, SprayGun};
+use crate::spray::{FluxProfile, SprayGun, SweepOptions};
 use crate::units::LengthUnit;
 
 mod error;
@@ -234,6 +234,9 @@ pub struct FilmConfig {
     pub max_edge_mm: f64,
     /// Paint is deposited from the executed nozzle pose once per this interval, s.
     pub deposition_interval_s: f64,
+    /// Consecutive deposition samples whose occlusion is decided at the ends of their sweep
+    /// ([`crate::spray::SweepOptions`]); 1: every sample on its own.
+    pub sweep_samples: usize,
     /// Film snapshots kept for the log.
     pub snapshots: usize,
     /// The verdict of `covsim eval` fails below this thickness-based coverage (share of the
@@ -254,6 +257,7 @@ impl Default for FilmConfig {
             relative_threshold: spec.relative_threshold,
             max_edge_mm: 15.0,
             deposition_interval_s: 0.01,
+            sweep_samples: SweepOptions::default().max_samples,
             snapshots: 60,
             min_coverage: None,
             min_in_spec: None,

@@ -13,7 +13,7 @@
 
 use nalgebra::{Matrix3, Point3, Unit, UnitQuaternion, Vector3};
 
-use super::deposition::{ConeQuadrature, PaintSurface, RAY_OFFSET_M, quadrature_rotation};
+use super::deposition::{ConeQuadrature, FaceRecord, PaintSurface, RAY_OFFSET_M, quadrature_rotation};
 use super::{ConeFlux, SprayGun};
 use crate::geometry::face_tree::RangeCone;
 
@@ -166,6 +166,29 @@ impl ConeView {
         }
     }
 
+    /// The cone of the spray from `nozzle` along `axis`, and whether faces turned away from the
+    /// nozzle may be culled (a closed, outward mesh with the nozzle outside it).
+    pub(super) fn spray_cone(surface: &PaintSurface, gun: &SprayGun, nozzle: &Point3<f64>, axis: &Unit<Vector3<f64>>) -> (RangeCone, bool) {
+        // A receiver's sight line starts off its face by the ray offset, so it may leave the cone
+        // (or the range) by that much: occluders that near the cone are gathered too.
+        let cone = RangeCone::new(*nozzle, *axis, gun.cone_half_angle_deg.to_radians(), gun.max_range_m)
+            .with_slack(2.0 * RAY_OFFSET_M);
+        (cone, surface.closed_outward() && !surface.encloses_nozzle(nozzle, axis))
+    }
+
+    /// The faces (slots in the tree's order) that may reach into `cone`, into `self.faces`;
+    /// with `front_only`, leaves turned away from every apex of the cone are skipped.
+    pub(super) fn query(&mut self, surface: &PaintSurface, cone: &RangeCone, front_only: bool) {
+        self.faces.clear();
+        let faces = &mut self.faces;
+        surface.face_tree().for_each_face_in_cone(cone, front_only, &mut self.stack, |f| faces.push(f));
+    }
+
+    /// The faces of the last [`Self::query`].
+    pub(super) fn queried(&self) -> &[usize] {
+        &self.faces
+    }
+
     /// Collects the faces in the cone from `nozzle` along `axis`, the receivers among them and
     /// the ray targets binned on the image plane of `to_gun` (part frame to gun frame).
     fn gather(
@@ -176,21 +199,39 @@ impl ConeView {
         axis: &Unit<Vector3<f64>>,
         to_gun: &Matrix3<f64>,
     ) {
-        // A receiver's sight line starts off its face by the ray offset, so it may leave the cone
-        // (or the range) by that much: occluders that near the cone are gathered too.
-        let cone = RangeCone::new(*nozzle, *axis, gun.cone_half_angle_deg.to_radians(), gun.max_range_m)
-            .with_slack(2.0 * RAY_OFFSET_M);
-        let front_only = surface.closed_outward() && !surface.encloses_nozzle(nozzle, axis);
-        self.faces.clear();
-        let faces = &mut self.faces;
-        surface.face_tree().for_each_face_in_cone(&cone, front_only, &mut self.stack, |f| faces.push(f));
+        let (cone, front_only) = Self::spray_cone(surface, gun, nozzle, axis);
+        self.query(surface, &cone, front_only);
+        let mut receivers = std::mem::take(&mut self.receivers);
+        receivers.clear();
+        let flux = self.flux;
+        self.bin_targets(surface, &cone, front_only, nozzle, to_gun, |record| {
+            if let Some(rate) = PaintSurface::unshadowed_growth(&flux, nozzle, axis, &record.centroid, &record.normal) {
+                let origin = record.centroid + record.normal * RAY_OFFSET_M;
+                receivers.push(Receiver { face: record.face, rate, origin });
+            }
+        });
+        self.receivers = receivers;
+    }
+
+    /// Makes ray targets of the queried faces that may block a sight line to `nozzle` (those
+    /// within `cone`'s reach, and with `front_only` those turned towards the nozzle) and bins
+    /// them on the image plane of `to_gun` (part frame to gun frame), nearest first; calls
+    /// `on_face` with each.
+    pub(super) fn bin_targets(
+        &mut self,
+        surface: &PaintSurface,
+        cone: &RangeCone,
+        front_only: bool,
+        nozzle: &Point3<f64>,
+        to_gun: &Matrix3<f64>,
+        mut on_face: impl FnMut(&FaceRecord),
+    ) {
         self.targets.clear();
         self.rects.clear();
         self.near.clear();
-        self.receivers.clear();
         for &slot in &self.faces {
             let record = surface.record(slot);
-            let (face, normal, plane_offset) = (record.face, record.normal, record.plane_offset);
+            let (normal, plane_offset) = (record.normal, record.plane_offset);
             let [a, b, c] = record.corners;
             let nozzle_side = normal.dot(&nozzle.coords) - plane_offset;
             if front_only && nozzle_side <= 0.0 {
@@ -199,10 +240,7 @@ impl ConeView {
             if !cone.may_touch_ball(&record.centroid, record.radius) {
                 continue;
             }
-            if let Some(rate) = PaintSurface::unshadowed_growth(&self.flux, nozzle, axis, &record.centroid, &normal) {
-                let origin = record.centroid + normal * RAY_OFFSET_M;
-                self.receivers.push(Receiver { face, rate, origin });
-            }
+            on_face(record);
             let local = [a, b, c].map(|v| to_gun * (v - nozzle));
             let (mut lo, mut hi) = ([f64::NEG_INFINITY; 2], [f64::INFINITY; 2]);
             let rect = if local.iter().all(|q| q.z > MIN_DEPTH_M) {
@@ -317,26 +355,36 @@ impl ConeView {
         self.gather(surface, gun, nozzle, axis, &to_gun);
         let mut landed = 0.0;
         for r in &self.receivers {
-            let origin = r.origin;
-            let to_nozzle = nozzle - origin;
-            let length = to_nozzle.norm();
-            let dir = to_nozzle / length;
-            let t_max = length - RAY_OFFSET_M;
-            let sight = |t: &Target| !one_side(t.side(&origin), t.nozzle_side) && t.crossed_by(&origin, &dir, t_max);
-            let q = to_gun * (origin - nozzle);
-            let blocked = if q.z > MIN_DEPTH_M {
-                self.any_candidate(q.x / q.z, q.y / q.z, q.z, sight)
-            } else {
-                self.targets.iter().any(sight)
-            };
-            if !blocked {
+            if !self.blocked(&r.origin, nozzle, &to_gun) {
                 landed += r.rate * surface.areas()[r.face];
                 f(r.face, r.rate);
             }
         }
+        (landed, self.missed_share(gun, nozzle, &rotation))
+    }
+
+    /// Whether the binned targets block the sight line from `origin` (a receiver's, off its face
+    /// by the ray offset) to `nozzle`, the targets' nozzle.
+    pub(super) fn blocked(&self, origin: &Point3<f64>, nozzle: &Point3<f64>, to_gun: &Matrix3<f64>) -> bool {
+        let to_nozzle = nozzle - origin;
+        let length = to_nozzle.norm();
+        let dir = to_nozzle / length;
+        let t_max = length - RAY_OFFSET_M;
+        let sight = |t: &Target| !one_side(t.side(origin), t.nozzle_side) && t.crossed_by(origin, &dir, t_max);
+        let q = to_gun * (origin - nozzle);
+        if q.z > MIN_DEPTH_M {
+            self.any_candidate(q.x / q.z, q.y / q.z, q.z, sight)
+        } else {
+            self.targets.iter().any(sight)
+        }
+    }
+
+    /// The share of the cone's paint from `nozzle` (spray axis `rotation · z`, the binned
+    /// targets' nozzle and image plane) that hits no target within the gun's range, by the
+    /// quadrature.
+    pub(super) fn missed_share(&self, gun: &SprayGun, nozzle: &Point3<f64>, rotation: &UnitQuaternion<f64>) -> f64 {
         let range = gun.max_range_m;
-        let missed = self
-            .rays
+        self.rays
             .iter()
             .filter(|(local, _, u, v)| {
                 let dir = rotation * local;
@@ -346,7 +394,6 @@ impl ConeView {
                 })
             })
             .map(|(_, w, _, _)| w)
-            .sum();
-        (landed, missed)
+            .sum()
     }
 }

@@ -4,16 +4,17 @@
 //! segment from the centroid to the nozzle is blocked by the part (self-occlusion: inside shelves
 //! and containers a wall shadows the faces behind it). Independently, a quadrature of rays over
 //! the cone measures the paint that hits nothing within range (overspray); the two together
-//! account for the paint sprayed, which a test checks. [`ConeView`] answers both for one spray
-//! sample from the faces in the cone; [`PaintSurface::face_growth`] and
-//! [`PaintSurface::missed_share`] are the same definitions on the whole mesh's hierarchy, the
-//! reference the tests and `covsim bench eval` hold it to.
+//! account for the paint sprayed, which a test checks. [`super::ConeView`] answers both for one
+//! spray sample from the faces in the cone, and the sweeps of [`SweepOptions`] for runs of
+//! consecutive samples; [`PaintSurface::face_growth`] and [`PaintSurface::missed_share`] are the
+//! same definitions on the whole mesh's hierarchy, the reference the tests and
+//! `covsim bench eval` hold them to.
 
 use nalgebra::{Point3, Unit, UnitQuaternion, Vector3};
 use rayon::prelude::*;
 
 use super::{ConeFlux, SprayGun};
-use super::cone_view::ConeView;
+use super::sweep::{SweepOptions, Sweeper};
 use crate::geometry::face_tree::FaceTree;
 use crate::geometry::{MeshBvh, TriMesh};
 
@@ -163,7 +164,7 @@ impl PaintSurface {
 
     /// The film growth rate of `face` (m/s) sprayed from `nozzle` along `axis`: `None` outside
     /// the cone or range, facing away, or shadowed by the part (an occlusion ray on the whole
-    /// mesh's hierarchy: the reference for [`ConeView`]).
+    /// mesh's hierarchy: the reference for [`super::ConeView`]).
     pub fn face_growth(
         &self,
         flux: &ConeFlux,
@@ -172,18 +173,18 @@ impl PaintSurface {
         face: usize,
     ) -> Option<f64> {
         let rate = Self::unshadowed_growth(flux, nozzle, axis, &self.centroids[face], &self.normals[face])?;
+        (!self.shadowed(face, nozzle)).then_some(rate)
+    }
+
+    /// Whether the part blocks the sight line from `face` (its centroid, off the face by the
+    /// ray offset) to `nozzle`, by a ray on the whole mesh's hierarchy.
+    pub(super) fn shadowed(&self, face: usize, nozzle: &Point3<f64>) -> bool {
         let origin = self.centroids[face] + self.normals[face].into_inner() * RAY_OFFSET_M;
         let to_nozzle = nozzle - origin;
         let length = to_nozzle.norm();
-        let blocked = self
-            .bvh
-            .cast_ray(
-                &origin,
-                &Unit::new_unchecked(to_nozzle / length),
-                length - RAY_OFFSET_M,
-            )
-            .is_some();
-        (!blocked).then_some(rate)
+        self.bvh
+            .cast_ray(&origin, &Unit::new_unchecked(to_nozzle / length), length - RAY_OFFSET_M)
+            .is_some()
     }
 
     /// Share of the cone's paint that hits nothing within the gun's range, by `quadrature`.
@@ -295,13 +296,15 @@ impl Deposition {
 }
 
 /// Deposits the paint of `samples` (in time order) on `surface`, keeping `snapshots` intermediate
-/// films (at least one, the final film). Runs in parallel over time.
+/// films (at least one, the final film), consecutive samples grouped into sweeps by `sweep`
+/// ([`SweepOptions::per_sample`]: each on its own). Runs in parallel over time.
 pub fn deposit(
     surface: &PaintSurface,
     gun: &SprayGun,
     samples: &[SpraySample],
     snapshots: usize,
     quadrature: &ConeQuadrature,
+    sweep: &SweepOptions,
 ) -> Deposition {
     let faces = surface.areas.len();
     let chunks = snapshots.max(1).min(samples.len().max(1));
@@ -311,15 +314,8 @@ pub fn deposit(
         .par_chunks(per_chunk)
         .map(|chunk| {
             let mut film = vec![0.0; faces];
-            let mut view = ConeView::new(surface, gun, quadrature);
-            let (mut landed, mut missed) = (0.0, 0.0);
-            for s in chunk {
-                let (landed_rate, missed_share) = view.spray(surface, gun, &s.nozzle, &s.axis, |f, rate| {
-                    film[f] += rate * s.duration_s;
-                });
-                landed += s.duration_s * landed_rate;
-                missed += s.duration_s * gun.solids_rate_m3_s() * missed_share;
-            }
+            let mut sweeper = Sweeper::new(surface, gun, quadrature);
+            let (landed, missed) = sweeper.paint(surface, gun, chunk, sweep, |f, thickness_m| film[f] += thickness_m);
             let end = chunk.last().map_or(0.0, |s| s.time_s + s.duration_s);
             (end, film, landed, missed)
         })

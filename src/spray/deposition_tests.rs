@@ -4,7 +4,7 @@ use nalgebra::{Point3, Unit, Vector3};
 
 use super::*;
 use crate::geometry::primitives::grid_plane;
-use crate::spray::FluxProfile;
+use crate::spray::{ConeView, FluxProfile};
 
 /// A β = 2 gun (the profile with a closed-form pass integral).
 fn gun() -> SprayGun {
@@ -52,7 +52,7 @@ fn one_pass_over_a_plane_gives_the_analytic_cross_profile() {
     let gun = gun();
     let surface = plate();
     let samples = pass(&gun, 0.5, 0.4, 0.001);
-    let film = deposit(&surface, &gun, &samples, 4, &ConeQuadrature::new(&gun, 16, 32));
+    let film = deposit(&surface, &gun, &samples, 4, &ConeQuadrature::new(&gun, 16, 32), &SweepOptions::per_sample());
     let big_r = gun.footprint_radius_m();
     let centroids = surface.mesh().face_centroids();
     let mut checked = 0;
@@ -75,7 +75,7 @@ fn one_pass_over_a_plane_gives_the_analytic_cross_profile() {
 /// Thickness of the faces near the middle of the pass, along its centre line.
 fn centre_thickness(gun: &SprayGun, speed_m_s: f64, step_m: f64) -> f64 {
     let surface = plate();
-    let film = deposit(&surface, gun, &pass(gun, 0.5, speed_m_s, step_m), 1, &ConeQuadrature::new(gun, 8, 16));
+    let film = deposit(&surface, gun, &pass(gun, 0.5, speed_m_s, step_m), 1, &ConeQuadrature::new(gun, 8, 16), &SweepOptions::per_sample());
     let centroids = surface.mesh().face_centroids();
     let (sum, n) = centroids
         .iter()
@@ -118,7 +118,7 @@ fn an_occluded_face_gets_nothing() {
         axis: Unit::new_normalize(Vector3::new(0.0, 0.0, -1.0)),
         duration_s: 1.0,
     };
-    let film = deposit(&surface, &gun, &[sample], 1, &ConeQuadrature::new(&gun, 8, 16));
+    let film = deposit(&surface, &gun, &[sample], 1, &ConeQuadrature::new(&gun, 8, 16), &SweepOptions::per_sample());
     let centroids = surface.mesh().face_centroids();
     let target_faces = target.num_faces();
     let (mut shadowed, mut lit) = (0, 0);
@@ -153,7 +153,7 @@ fn paint_on_the_part_plus_paint_that_missed_is_paint_sprayed() {
             axis: Unit::new_normalize(Vector3::new(0.0, 0.0, -1.0)),
             duration_s: 2.0,
         };
-        let film = deposit(&surface, &gun, &[sample], 1, &quadrature);
+        let film = deposit(&surface, &gun, &[sample], 1, &quadrature, &SweepOptions::per_sample());
         let in_cone = film.sprayed_m3 * gun.transfer_efficiency;
         assert!(
             (film.missed_m3 / in_cone - missed_share).abs() < 0.01,

@@ -5,6 +5,7 @@ mod cone_view;
 mod deposition;
 mod gun;
 mod gun_body;
+mod sweep;
 
 pub use deposition::{
     ConeQuadrature, Deposition, PaintSurface, SpraySample, deposit, face_to_vertex,
@@ -12,3 +13,4 @@ pub use deposition::{
 pub use cone_view::ConeView;
 pub use gun::{ConeFlux, FluxProfile, SprayGun};
 pub use gun_body::GunBody;
+pub use sweep::SweepOptions;

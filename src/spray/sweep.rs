@@ -1,0 +1,233 @@
+//! Consecutive spray samples of a stroke painted as one sweep. What the nozzle sees changes
+//! little over a few centimetres of travel, so each face's occlusion is decided exactly at the
+//! sweep's two ends only (a [`ConeView`] of the faces within reach of the whole sweep) and
+//! carried to the samples between wherever the two ends agree; a face seen from one end and
+//! shadowed from the other is tested at every sample between (a ray on the whole mesh). Each
+//! sample's growth rate (cone, range, distance, angle) is its own and exact, and the ends are
+//! painted exactly as on their own. What can differ from painting every sample on its own: a
+//! face seen from both ends but shadowed between (or the reverse), which needs an edge of the
+//! part to pass across its sight line and back within the sweep; and the missed paint, which is
+//! interpolated linearly between the ends. `covsim bench eval` measures both against the
+//! samples painted one by one.
+
+use nalgebra::{Point3, Unit, Vector3};
+
+use super::cone_view::ConeView;
+use super::deposition::{ConeQuadrature, PaintSurface, RAY_OFFSET_M, SpraySample, quadrature_rotation};
+use super::{ConeFlux, SprayGun};
+use crate::geometry::face_tree::RangeCone;
+
+/// How consecutive spray samples are grouped into sweeps ([`super::deposit`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SweepOptions {
+    /// Most samples per sweep; 2 or fewer paints every sample on its own (the reference).
+    pub max_samples: usize,
+    /// Largest nozzle travel from a sweep's first sample, m: the faces within reach of the whole
+    /// sweep grow with it.
+    pub max_travel_m: f64,
+    /// Largest change of the spray axis from a sweep's first sample, degrees.
+    pub max_axis_change_deg: f64,
+}
+
+impl Default for SweepOptions {
+    /// 16 samples (64 mm at 400 mm/s and 10 ms per sample), 80 mm, 3°: measured by
+    /// `covsim bench eval` (docs/ARCHITECTURE.md).
+    fn default() -> Self {
+        Self {
+            max_samples: 16,
+            max_travel_m: 0.08,
+            max_axis_change_deg: 3.0,
+        }
+    }
+}
+
+impl SweepOptions {
+    /// Every sample painted on its own: the reference the sweeps are measured against.
+    pub fn per_sample() -> Self {
+        Self {
+            max_samples: 1,
+            ..Self::default()
+        }
+    }
+}
+
+/// Samples `start..=end` of `samples` form a sweep: contiguous in time, and within the travel and
+/// axis change of `options` from the first.
+fn sweep_end(samples: &[SpraySample], start: usize, options: &SweepOptions, cos_axis: f64) -> usize {
+    let first = &samples[start];
+    let mut end = start;
+    while end + 1 < samples.len() && end + 1 - start < options.max_samples {
+        let (previous, next) = (&samples[end], &samples[end + 1]);
+        // Samples are one per deposition interval while a stroke is painted: a longer gap is
+        // a transition between strokes.
+        let contiguous = next.time_s - previous.time_s <= 1.5 * previous.duration_s;
+        if !contiguous
+            || (next.nozzle - first.nozzle).norm() > options.max_travel_m
+            || next.axis.dot(&first.axis) < cos_axis
+        {
+            break;
+        }
+        end += 1;
+    }
+    end
+}
+
+/// The mean spray axis of a sweep's ends and the largest angle of any sample's axis from it.
+fn axis_spread(sweep: &[SpraySample]) -> (Unit<Vector3<f64>>, f64) {
+    let (first, last) = (&sweep[0], &sweep[sweep.len() - 1]);
+    let axis = Unit::new_normalize(first.axis.into_inner() + last.axis.into_inner());
+    let cos_spread = sweep.iter().map(|s| s.axis.dot(&axis)).fold(1.0f64, f64::min);
+    (axis, cos_spread.clamp(-1.0, 1.0).acos())
+}
+
+/// Paints runs of samples, sweep by sweep, reusing its scratch space.
+pub(super) struct Sweeper {
+    view: ConeView,
+    flux: ConeFlux,
+    /// The sweep's receivers: face and the origin of its sight line.
+    receivers: Vec<(usize, Point3<f64>)>,
+    /// Growth rate of receiver `r` at sample `j` of the sweep: `rates[r * samples + j]` (0: none).
+    rates: Vec<f64>,
+    /// Whether each receiver is seen from the sweep's first and last nozzle.
+    seen: [Vec<bool>; 2],
+}
+
+impl Sweeper {
+    /// Scratch space for `surface` and `gun`, with `quadrature`'s rays for the missed paint.
+    pub(super) fn new(surface: &PaintSurface, gun: &SprayGun, quadrature: &ConeQuadrature) -> Self {
+        Self {
+            view: ConeView::new(surface, gun, quadrature),
+            flux: gun.flux(),
+            receivers: Vec::new(),
+            rates: Vec::new(),
+            seen: [Vec::new(), Vec::new()],
+        }
+    }
+
+    /// Paints `samples` (in time order): calls `film(face, thickness_m)` for every face a sample
+    /// reaches, and returns the dry-film volume landed and missed, m³.
+    pub(super) fn paint(
+        &mut self,
+        surface: &PaintSurface,
+        gun: &SprayGun,
+        samples: &[SpraySample],
+        options: &SweepOptions,
+        mut film: impl FnMut(usize, f64),
+    ) -> (f64, f64) {
+        let cos_axis = options.max_axis_change_deg.to_radians().cos();
+        let (mut landed, mut missed) = (0.0, 0.0);
+        let mut start = 0;
+        while start < samples.len() {
+            let end = sweep_end(samples, start, options, cos_axis);
+            let sweep = &samples[start..=end];
+            let widened = gun.cone_half_angle_deg.to_radians() + axis_spread(sweep).1;
+            if sweep.len() > 2 && widened < 80f64.to_radians() {
+                let (l, m) = self.paint_sweep(surface, gun, sweep, &mut film);
+                landed += l;
+                missed += m;
+            } else {
+                for s in sweep {
+                    let (rate, share) = self.view.spray(surface, gun, &s.nozzle, &s.axis, |f, rate| {
+                        film(f, rate * s.duration_s);
+                    });
+                    landed += s.duration_s * rate;
+                    missed += s.duration_s * gun.solids_rate_m3_s() * share;
+                }
+            }
+            start = end + 1;
+        }
+        (landed, missed)
+    }
+
+    /// Paints one sweep of three or more samples.
+    fn paint_sweep(
+        &mut self,
+        surface: &PaintSurface,
+        gun: &SprayGun,
+        sweep: &[SpraySample],
+        film: &mut impl FnMut(usize, f64),
+    ) -> (f64, f64) {
+        let n = sweep.len();
+        let (first, last) = (&sweep[0], &sweep[n - 1]);
+        let centre = Point3::from((first.nozzle.coords + last.nozzle.coords) * 0.5);
+        let apex_radius = sweep.iter().map(|s| (s.nozzle - centre).norm()).fold(0.0, f64::max);
+        let (axis, spread) = axis_spread(sweep);
+        // Every sample's cone (with the sight lines' slack) lies within the cone from the centre,
+        // widened by the axes' spread and dilated by the apexes' distance from it.
+        let cone = RangeCone::new(centre, axis, gun.cone_half_angle_deg.to_radians() + spread, gun.max_range_m)
+            .with_slack(2.0 * RAY_OFFSET_M)
+            .with_apex_radius(apex_radius);
+        let front_only = surface.closed_outward() && sweep.iter().all(|s| !surface.encloses_nozzle(&s.nozzle, &s.axis));
+        self.view.query(surface, &cone, front_only);
+        self.receivers.clear();
+        self.rates.clear();
+        // Most faces of the sweep's reach are outside a given sample's cone: they are turned
+        // down on the squared cosine, without the root and the division of the growth rate (the
+        // bound is loosened by 1e-12 so that rounding never turns down a face the rate takes).
+        let cos2 = self.flux.cos_half_angle().powi(2) * (1.0 - 1e-12);
+        for &slot in self.view.queried() {
+            let record = surface.record(slot);
+            let start = self.rates.len();
+            let mut reached = false;
+            for s in sweep {
+                let w = record.centroid - s.nozzle;
+                let along = w.dot(&s.axis);
+                let in_cone = along > 0.0 && along * along >= cos2 * w.norm_squared();
+                let facing = !front_only || record.normal.dot(&s.nozzle.coords) - record.plane_offset > 0.0;
+                let rate = if in_cone && facing {
+                    PaintSurface::unshadowed_growth(&self.flux, &s.nozzle, &s.axis, &record.centroid, &record.normal)
+                } else {
+                    None
+                };
+                reached |= rate.is_some();
+                self.rates.push(rate.unwrap_or(0.0));
+            }
+            if reached {
+                self.receivers.push((record.face, record.centroid + record.normal * RAY_OFFSET_M));
+            } else {
+                self.rates.truncate(start);
+            }
+        }
+        let mut missed_share = [0.0; 2];
+        for (end, s) in [first, last].into_iter().enumerate() {
+            let rotation = quadrature_rotation(&s.axis);
+            let to_gun = rotation.inverse().to_rotation_matrix().into_inner();
+            self.view.bin_targets(surface, &cone, front_only, &s.nozzle, &to_gun, |_| {});
+            let view = &self.view;
+            self.seen[end].clear();
+            self.seen[end].extend(self.receivers.iter().map(|(_, origin)| !view.blocked(origin, &s.nozzle, &to_gun)));
+            missed_share[end] = view.missed_share(gun, &s.nozzle, &rotation);
+        }
+        let areas = surface.areas();
+        let (mut landed, mut missed) = (0.0, 0.0);
+        for (j, s) in sweep.iter().enumerate() {
+            let mut landed_rate = 0.0;
+            for (r, &(face, _)) in self.receivers.iter().enumerate() {
+                let rate = self.rates[r * n + j];
+                if rate == 0.0 {
+                    continue;
+                }
+                let seen = if j == 0 {
+                    self.seen[0][r]
+                } else if j == n - 1 || self.seen[0][r] == self.seen[1][r] {
+                    self.seen[1][r]
+                } else {
+                    !surface.shadowed(face, &s.nozzle)
+                };
+                if seen {
+                    landed_rate += rate * areas[face];
+                    film(face, rate * s.duration_s);
+                }
+            }
+            landed += s.duration_s * landed_rate;
+            let t = j as f64 / (n - 1) as f64;
+            let share = missed_share[0] + (missed_share[1] - missed_share[0]) * t;
+            missed += s.duration_s * gun.solids_rate_m3_s() * share;
+        }
+        (landed, missed)
+    }
+}
+
+#[cfg(test)]
+#[path = "sweep_tests.rs"]
+mod tests;
