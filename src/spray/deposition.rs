@@ -147,19 +147,22 @@ impl PaintSurface {
         normal: &Vector3<f64>,
     ) -> Option<f64> {
         let w = centroid - nozzle;
-        let d = w.norm();
-        if d > flux.max_range_m() || d <= 0.0 {
+        let dist2 = w.norm_squared();
+        let range = flux.max_range_m();
+        if dist2 > range * range || dist2 <= 0.0 {
             return None;
         }
-        let cos_theta = w.dot(axis) / d;
-        if cos_theta < flux.cos_half_angle() {
+        // In the cone: cos θ = along / d ≥ cos α, squared.
+        let along = w.dot(axis);
+        let cos_half = flux.cos_half_angle();
+        if along <= 0.0 || along * along < cos_half * cos_half * dist2 {
             return None;
         }
-        let cos_psi = -normal.dot(&w) / d;
-        if cos_psi <= 0.0 {
+        let facing = -normal.dot(&w);
+        if facing <= 0.0 {
             return None;
         }
-        Some(flux.growth_rate(cos_theta, cos_psi, d))
+        Some(flux.growth_rate_at(along, dist2, facing))
     }
 
     /// The film growth rate of `face` (m/s) sprayed from `nozzle` along `axis`: `None` outside

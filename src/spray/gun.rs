@@ -174,24 +174,30 @@ impl ConeFlux {
 
     /// See [`SprayGun::footprint_density`].
     pub fn footprint_density(&self, r_m: f64) -> f64 {
+        self.footprint_density_at_square(r_m * r_m)
+    }
+
+    /// [`Self::footprint_density`] at the radius whose square is `r2_m2`: the profiles need only
+    /// the square, so the growth rate needs no root.
+    fn footprint_density_at_square(&self, r2_m2: f64) -> f64 {
         let big_r = self.footprint_radius_m;
-        if r_m > big_r {
+        let big_r2 = big_r * big_r;
+        if r2_m2 > big_r2 {
             return 0.0;
         }
-        let s = r_m * r_m / (big_r * big_r);
+        let s = r2_m2 / big_r2;
         match self.profile {
             FluxProfile::Beta { beta } => {
                 let base = (1.0 - s).max(0.0);
                 // x¹ is x exactly; the common β = 2 skips the libm call.
                 let shape = if beta == 2.0 { base } else { base.powf(beta - 1.0) };
-                beta / (std::f64::consts::PI * big_r * big_r) * shape
+                beta / (std::f64::consts::PI * big_r2) * shape
             }
             FluxProfile::Gaussian { sigma_share } => {
                 let sigma = sigma_share * big_r;
                 let two_var = 2.0 * sigma * sigma;
-                let norm =
-                    std::f64::consts::PI * two_var * (1.0 - (-(big_r * big_r) / two_var).exp());
-                (-(r_m * r_m) / two_var).exp() / norm
+                let norm = std::f64::consts::PI * two_var * (1.0 - (-big_r2 / two_var).exp());
+                (-r2_m2 / two_var).exp() / norm
             }
         }
     }
@@ -210,6 +216,19 @@ impl ConeFlux {
     /// from the axis, its normal at ψ to the incoming spray: `F(θ)·cos ψ / d²`.
     pub fn growth_rate(&self, cos_theta: f64, cos_psi: f64, d_m: f64) -> f64 {
         self.solids_rate_m3_s * self.angular_density(cos_theta) * cos_psi / (d_m * d_m)
+    }
+
+    /// [`Self::growth_rate`] of a surface element at `w` from the nozzle, given
+    /// `along_m` = w·axis (> 0), `dist2_m2` = |w|² and `facing_m` = −n·w: with cos θ = along/d
+    /// and cos ψ = facing/d it is `Q·h²·f(r)·facing / along³`, r² = h²·(d² − along²)/along²
+    /// (the footprint radius at the standoff h on the ray's line). One division, no root: this
+    /// is what the deposition evaluates for every face at every spray sample.
+    pub fn growth_rate_at(&self, along_m: f64, dist2_m2: f64, facing_m: f64) -> f64 {
+        let inv = 1.0 / along_m;
+        let inv2 = inv * inv;
+        let h2 = self.standoff_m * self.standoff_m;
+        let r2 = h2 * (dist2_m2 - along_m * along_m).max(0.0) * inv2;
+        self.solids_rate_m3_s * h2 * self.footprint_density_at_square(r2) * facing_m * inv2 * inv
     }
 }
 
@@ -257,6 +276,33 @@ mod tests {
             let cone = cone_integral(&gun, 20_000);
             assert!((disc - 1.0).abs() < 1e-6, "{profile:?}: disc {disc}");
             assert!((cone - 1.0).abs() < 1e-6, "{profile:?}: cone {cone}");
+        }
+    }
+
+    /// The one-division form the deposition evaluates is `F(θ)·cos ψ / d²`, for every profile,
+    /// over angles across the cone and distances and tilts.
+    #[test]
+    fn the_growth_rate_from_the_offset_is_the_closed_form() {
+        for profile in [
+            FluxProfile::Beta { beta: 2.0 },
+            FluxProfile::Beta { beta: 3.5 },
+            FluxProfile::Gaussian { sigma_share: 0.4 },
+        ] {
+            let flux = SprayGun {
+                profile,
+                ..Default::default()
+            }
+            .flux();
+            let alpha = flux.cos_half_angle().acos();
+            for i in 0..50 {
+                let theta = alpha * i as f64 / 50.0;
+                for (d, cos_psi) in [(0.1, 1.0), (0.25, 0.7), (0.4, 0.05)] {
+                    let (along, dist2, facing) = (d * theta.cos(), d * d, d * cos_psi);
+                    let want = flux.growth_rate(theta.cos(), cos_psi, d);
+                    let got = flux.growth_rate_at(along, dist2, facing);
+                    assert!((got - want).abs() <= 1e-12 * want, "{profile:?} θ {theta} d {d}: {got} against {want}");
+                }
+            }
         }
     }
 

@@ -90,6 +90,8 @@ pub(super) struct Sweeper {
     rates: Vec<f64>,
     /// Whether each receiver is seen from the sweep's first and last nozzle.
     seen: [Vec<bool>; 2],
+    /// Each sample's growth rate integrated over the faces it paints, m³/s.
+    landed_rates: Vec<f64>,
 }
 
 impl Sweeper {
@@ -101,6 +103,7 @@ impl Sweeper {
             receivers: Vec::new(),
             rates: Vec::new(),
             seen: [Vec::new(), Vec::new()],
+            landed_rates: Vec::new(),
         }
     }
 
@@ -161,20 +164,15 @@ impl Sweeper {
         self.view.query(surface, &cone, front_only);
         self.receivers.clear();
         self.rates.clear();
-        // Most faces of the sweep's reach are outside a given sample's cone: they are turned
-        // down on the squared cosine, without the root and the division of the growth rate (the
-        // bound is loosened by 1e-12 so that rounding never turns down a face the rate takes).
-        let cos2 = self.flux.cos_half_angle().powi(2) * (1.0 - 1e-12);
         for &slot in self.view.queried() {
             let record = surface.record(slot);
             let start = self.rates.len();
             let mut reached = false;
             for s in sweep {
-                let w = record.centroid - s.nozzle;
-                let along = w.dot(&s.axis);
-                let in_cone = along > 0.0 && along * along >= cos2 * w.norm_squared();
+                // The cone view's own cull of the faces turned away (its query's plane test), so
+                // that the ends are painted exactly as on their own.
                 let facing = !front_only || record.normal.dot(&s.nozzle.coords) - record.plane_offset > 0.0;
-                let rate = if in_cone && facing {
+                let rate = if facing {
                     PaintSurface::unshadowed_growth(&self.flux, &s.nozzle, &s.axis, &record.centroid, &record.normal)
                 } else {
                     None
@@ -198,27 +196,32 @@ impl Sweeper {
             self.seen[end].extend(self.receivers.iter().map(|(_, origin)| !view.blocked(origin, &s.nozzle, &to_gun)));
             missed_share[end] = view.missed_share(gun, &s.nozzle, &rotation);
         }
+        // Receiver by receiver, each one's rates in a row; every sample's landed rate still sums
+        // its receivers in order, so the film and the landed paint are those of the sample loop.
         let areas = surface.areas();
-        let (mut landed, mut missed) = (0.0, 0.0);
-        for (j, s) in sweep.iter().enumerate() {
-            let mut landed_rate = 0.0;
-            for (r, &(face, _)) in self.receivers.iter().enumerate() {
-                let rate = self.rates[r * n + j];
+        self.landed_rates.clear();
+        self.landed_rates.resize(n, 0.0);
+        for (r, &(face, _)) in self.receivers.iter().enumerate() {
+            let (seen_first, seen_last) = (self.seen[0][r], self.seen[1][r]);
+            for (j, (&rate, s)) in self.rates[r * n..(r + 1) * n].iter().zip(sweep).enumerate() {
                 if rate == 0.0 {
                     continue;
                 }
                 let seen = if j == 0 {
-                    self.seen[0][r]
-                } else if j == n - 1 || self.seen[0][r] == self.seen[1][r] {
-                    self.seen[1][r]
+                    seen_first
+                } else if j == n - 1 || seen_first == seen_last {
+                    seen_last
                 } else {
                     !surface.shadowed(face, &s.nozzle)
                 };
                 if seen {
-                    landed_rate += rate * areas[face];
+                    self.landed_rates[j] += rate * areas[face];
                     film(face, rate * s.duration_s);
                 }
             }
+        }
+        let (mut landed, mut missed) = (0.0, 0.0);
+        for (j, (s, landed_rate)) in sweep.iter().zip(&self.landed_rates).enumerate() {
             landed += s.duration_s * landed_rate;
             let t = j as f64 / (n - 1) as f64;
             let share = missed_share[0] + (missed_share[1] - missed_share[0]) * t;
