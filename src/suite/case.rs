@@ -82,7 +82,7 @@ enum Planner {
     Expert,
     Policy { policy: Box<Policy>, ddim_steps: usize, history: HistoryMode },
     Multipath { policy: Box<Policy>, ddim_steps: usize, candidates: usize },
-    Guided { policy: Box<Policy>, ddim_steps: usize, candidates: usize },
+    Guided { policy: Box<Policy>, ddim_steps: usize, candidates: usize, max_repair_m: f64 },
     Regressor(Box<Regressor>, Option<bool>),
     Files { dir: PathBuf, ext: String },
 }
@@ -135,10 +135,11 @@ impl SuiteContext {
                         ddim_steps: *ddim_steps,
                         candidates: *candidates,
                     },
-                    SourceKind::Guided { model, ddim_steps, candidates } => Planner::Guided {
+                    SourceKind::Guided { model, ddim_steps, candidates, max_repair_mm } => Planner::Guided {
                         policy: load_policy(base, model)?,
                         ddim_steps: *ddim_steps,
                         candidates: *candidates,
+                        max_repair_m: max_repair_mm.map_or(GuidedOptions::default().max_repair_m, |mm| mm * 1e-3),
                     },
                     SourceKind::Regressor { model, order } => {
                         let dir = base.join(model);
@@ -181,7 +182,7 @@ impl SuiteContext {
     /// The case's path, with the guided planner's repair report.
     fn plan(&self, case: &Case, part: &ScenePart, expert: Option<&Trajectory>) -> Result<(Trajectory, Option<RepairReport>), String> {
         match &self.planners[case.source] {
-            Planner::Guided { policy, ddim_steps, candidates } => {
+            Planner::Guided { policy, ddim_steps, candidates, max_repair_m } => {
                 let options = PlanOptions {
                     ddim_steps: *ddim_steps,
                     seed: case.seed,
@@ -190,6 +191,7 @@ impl SuiteContext {
                 let scene = self.scene_of(&case.part);
                 let guided = GuidedOptions {
                     candidates: *candidates,
+                    max_repair_m: *max_repair_m,
                     standoff_m: scene.gun.standoff_m,
                     cone_half_angle_deg: scene.gun.cone_half_angle_deg,
                     ..Default::default()

@@ -199,6 +199,10 @@ pub enum SourceKind {
         /// Candidates per chunk.
         #[serde(default = "candidates_default")]
         candidates: usize,
+        /// Largest move of a planned pose onto the surface in the repair, mm [default: the
+        /// guided planner's, as `covsim eval --max-repair-mm`].
+        #[serde(default)]
+        max_repair_mm: Option<f64>,
     },
     /// A trained pose or segment regressor (Point-Wise, PaintNet-style).
     Regressor {
@@ -381,6 +385,11 @@ impl SuiteConfig {
         for s in &self.sources {
             if let SourceKind::Multipath { candidates: 0, .. } | SourceKind::Guided { candidates: 0, .. } = s.kind {
                 return Err(format!("source '{}': candidates must be ≥ 1", s.name));
+            }
+            if let SourceKind::Guided { max_repair_mm: Some(mm), .. } = s.kind
+                && !(mm.is_finite() && mm >= 0.0)
+            {
+                return Err(format!("source '{}': max_repair_mm must be a distance ≥ 0, got {mm}", s.name));
             }
             if let SourceKind::Policy { ddim_steps: 0, .. }
             | SourceKind::Multipath { ddim_steps: 0, .. }
@@ -575,6 +584,10 @@ mod tests {
         let none = SUITE.replace("procedural = [{ category = \"cuboids\", index = 3 }, { category = \"windows\", index = 5, domain = \"shifted\" }]", "");
         let config: SuiteConfig = toml::from_str(&none).unwrap();
         assert!(config.validate().unwrap_err().contains("selects nothing"));
+        let guided = SUITE.replace("kind = \"policy\"", "kind = \"guided\"\nmax_repair_mm = -5.0");
+        let config: SuiteConfig = toml::from_str(&guided).unwrap();
+        let e = config.validate().unwrap_err();
+        assert!(e.contains("'policy'") && e.contains("max_repair_mm") && e.contains("-5"), "{e}");
         assert!("3/3".parse::<Shard>().is_err());
         assert!("x".parse::<Shard>().is_err());
         assert_eq!("1/4".parse::<Shard>().unwrap(), Shard { index: 1, count: 4 });
