@@ -55,21 +55,74 @@ pub fn to_parry_pose(iso: &nalgebra::Isometry3<f64>) -> parry3d::math::Pose {
     )
 }
 
+/// A shape's own bounding box placed in the mesh frame: its centre, its three axes and its
+/// half-extents along them.
+struct PlacedBox {
+    centre: PVector,
+    axes: [PVector; 3],
+    half: PVector,
+}
+
+impl PlacedBox {
+    fn new(local: &parry3d::bounding_volume::Aabb, pose: &parry3d::math::Pose) -> Self {
+        Self {
+            centre: *pose * local.center(),
+            axes: [PVector::X, PVector::Y, PVector::Z].map(|a| pose.rotation * a),
+            half: local.half_extents(),
+        }
+    }
+
+    /// Whether the axis-aligned `aabb` may touch the box: it is not apart from it along any of
+    /// the box's axes. Conservative by a few of `f32`'s rounding steps at the parts' scale.
+    fn may_touch(&self, aabb: &parry3d::bounding_volume::Aabb) -> bool {
+        const SLACK_M: f32 = 1e-5;
+        let (centre, half) = (aabb.center(), aabb.half_extents());
+        let offset = centre - self.centre;
+        self.axes.iter().enumerate().all(|(i, axis)| {
+            offset.dot(*axis).abs() <= half.dot(axis.abs()) + self.half[i] + SLACK_M
+        })
+    }
+}
+
 impl MeshBvh {
     /// Whether `shape` at `pose` (mesh frame) touches the surface.
+    ///
+    /// parry's own test visits every triangle whose box meets the shape's box in the mesh frame,
+    /// which for a long link turned off the axes is far larger than the link. Here the hierarchy's
+    /// nodes must also meet the shape's own box, placed at `pose` (a separating-axis test on that
+    /// box's three axes); a node turned down lies apart from the shape. Every touch parry finds is
+    /// found, and parry's false touches on such nodes are not: its GJK test answers touch for a
+    /// cylinder whose cap lies a few mm from a triangle (2.7 mm, checked in `f64`, on the CI
+    /// suite's plain-policy shelf case).
     pub fn intersects(
         &self,
         shape: &dyn parry3d::shape::Shape,
         pose: &nalgebra::Isometry3<f64>,
     ) -> bool {
-        parry3d::query::intersection_test(
-            &parry3d::math::Pose::IDENTITY,
-            &self.shape,
-            &to_parry_pose(pose),
-            shape,
-        )
-        .map(|i| i.intersecting)
-        .unwrap_or(false)
+        use parry3d::bounding_volume::BoundingVolume;
+        use parry3d::query::QueryDispatcher;
+        let pose = to_parry_pose(pose);
+        if shape.as_ball().is_some() {
+            // parry answers a ball with a point query on the whole mesh, not triangle by triangle.
+            return parry3d::query::intersection_test(&parry3d::math::Pose::IDENTITY, &self.shape, &pose, shape)
+                .is_ok_and(|i| i.intersecting);
+        }
+        let local = shape.compute_local_aabb();
+        let placed = PlacedBox::new(&local, &pose);
+        let mesh_frame_box = shape.compute_aabb(&pose);
+        let dispatcher = parry3d::query::DefaultQueryDispatcher;
+        self.shape
+            .bvh()
+            .leaves(|node| {
+                let aabb = node.aabb();
+                aabb.intersects(&mesh_frame_box) && placed.may_touch(&aabb)
+            })
+            .any(|face| {
+                let triangle = self.shape.triangle(face);
+                dispatcher
+                    .intersection_test(&pose, &triangle, shape)
+                    .is_ok_and(|result| result.intersecting)
+            })
     }
 
     /// The distance from `shape` at `pose` (mesh frame) to the surface; 0 where they touch.
@@ -246,5 +299,61 @@ mod tests {
         assert!(!bvh.contains(&Point3::new(0.5, 0.25, 0.1)));
         assert!(!bvh.contains(&Point3::new(0.2, 0.25, 0.1)));
         assert!((bvh.winding_number(&Point3::new(0.5, 0.25, 0.1)) - 0.5).abs() < 1e-4);
+    }
+
+    /// The placed-box cull changes no answer: over random poses of long, thin and rounded shapes
+    /// around a part with a cavity (touching it, inside its wall and clear of it), the test gives
+    /// parry's own `intersection_test`, and both answers occur.
+    #[test]
+    fn intersects_agrees_with_parrys_own_test() {
+        use parry3d::shape::{Capsule, Cuboid, RoundShape, Shape};
+        use rand::{Rng, SeedableRng};
+        let solid = crate::dataset::CellGrid::from_boxes(
+            &[(Point3::new(0.0, 0.0, 0.0), Point3::new(1.0, 0.6, 0.4))],
+            &[(Point3::new(0.2, 0.1, 0.1), Point3::new(0.8, 0.5, 0.5))],
+        );
+        let bvh = MeshBvh::new(&solid.to_mesh(0.04));
+        let shapes: Vec<Box<dyn Shape>> = vec![
+            Box::new(Cuboid::new(PVector::new(0.6, 0.03, 0.05))),
+            Box::new(Capsule::new_y(0.4, 0.04)),
+            Box::new(RoundShape { inner_shape: Cuboid::new(PVector::new(0.3, 0.02, 0.02)), border_radius: 0.01 }),
+            Box::new(parry3d::shape::Ball::new(0.08)),
+            Box::new(parry3d::shape::Cylinder::new(0.15, 0.05)),
+        ];
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let mut answers = [0usize; 2];
+        for _ in 0..3000 {
+            let t = Vector3::new(rng.random_range(-0.4..1.4), rng.random_range(-0.4..1.0), rng.random_range(-0.4..0.8));
+            let r = Vector3::new(rng.random_range(-3.2..3.2), rng.random_range(-3.2..3.2), rng.random_range(-3.2..3.2));
+            let pose = nalgebra::Isometry3::new(t, r);
+            for shape in &shapes {
+                let parry = parry3d::query::intersection_test(&parry3d::math::Pose::IDENTITY, &bvh.shape, &to_parry_pose(&pose), shape.as_ref())
+                    .unwrap()
+                    .intersecting;
+                assert_eq!(bvh.intersects(shape.as_ref(), &pose), parry, "pose {pose}");
+                answers[usize::from(parry)] += 1;
+            }
+        }
+        assert!(answers.iter().all(|&n| n > 500), "both answers: {answers:?}");
+    }
+
+    /// parry's GJK answers touch for this cylinder (radius 80 mm, 360 mm long) and triangle, both
+    /// taken from a robot check of the CI suite; every corner of the triangle lies past the
+    /// cylinder's cap, 2.7 mm from it at the nearest (sampled in `f64`), and the box cull says so.
+    #[test]
+    fn a_cylinder_clear_of_a_triangle_by_its_cap_does_not_touch_it() {
+        let corners = [[0.1665, 0.007, 0.16804762], [0.1665, 0.007, 0.185], [0.1665, 0.023770833, 0.185]];
+        let mesh = TriMesh::new(corners.map(Point3::from).to_vec(), vec![[0, 1, 2]]).unwrap();
+        let bvh = MeshBvh::new(&mesh);
+        let cylinder = parry3d::shape::Cylinder::new(0.18, 0.08);
+        let rotation = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(0.19125526, -0.09721501, 0.71139216, -0.6692472));
+        let pose = nalgebra::Isometry3::from_parts(Vector3::new(0.11264642, 0.08068696, 0.36824247).into(), rotation);
+        let into_cylinder = pose.inverse();
+        for c in &corners {
+            assert!((into_cylinder * Point3::from(*c)).y > 0.18, "past the cap");
+        }
+        let parry = parry3d::query::intersection_test(&parry3d::math::Pose::IDENTITY, &bvh.shape, &to_parry_pose(&pose), &cylinder).unwrap();
+        assert!(parry.intersecting, "parry's false touch (if parry fixes it, this case no longer shows the cull's gain)");
+        assert!(!bvh.intersects(&cylinder, &pose));
     }
 }
