@@ -44,7 +44,8 @@ pub struct PathEvaluation {
 pub struct EvalTimings {
     /// The program: IK, motion planning, stepping, collision checks.
     pub program: ProgramTimings,
-    /// Refining the part's mesh and indexing it for deposition.
+    /// Refining the part's mesh and indexing it for deposition (beside the program, on another
+    /// thread: not part of the eval's wall time unless the program is shorter).
     pub surface_s: f64,
     /// Spray samples from the executed steps, and the executed path.
     pub samples_s: f64,
@@ -119,14 +120,22 @@ pub fn evaluate_path(
         MAX_FILM_FACES,
         "the part refined to that edge length for the film",
     )?;
-    let run = run_program(scene, part, path)?;
+    // The film's surface does not depend on the run: it is built beside the program's mostly
+    // serial stepping, on the other core.
+    let (run, (surface, surface_s)) = rayon::join(
+        || run_program(scene, part, path),
+        || {
+            let clock = Instant::now();
+            let surface = PaintSurface::new(refine_to_max_edge(&part.mesh, max_edge_m));
+            (surface, clock.elapsed().as_secs_f64())
+        },
+    );
+    let run = run?;
     let mut timings = EvalTimings {
         program: run.timings,
+        surface_s,
         ..Default::default()
     };
-    let clock = Instant::now();
-    let surface = PaintSurface::new(refine_to_max_edge(&part.mesh, max_edge_m));
-    timings.surface_s = clock.elapsed().as_secs_f64();
     let clock = Instant::now();
     let gun = scene.gun.spray_gun();
     let samples = spray_samples(scene, path, &run);
