@@ -14,6 +14,7 @@ use covsim::report::thickness_png::film_caption;
 use covsim::report::{comparison_rows, markdown_table, write_rrd, write_thickness_png};
 use covsim::scene::Scene;
 use covsim::sim::program::{ScenePart, load_part};
+use covsim::sim::robot_check::UnreachablePoses;
 use covsim::spray::face_to_vertex;
 use covsim::trajectory::{PathFormat, Trajectory, read_path};
 
@@ -136,9 +137,9 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
             let (mut path, repair) =
                 super::plan::plan_one(&policy, &part.mesh, part.category, &options, guided.as_ref())?;
             if guided.is_some() {
-                // The guided planner sees the robot as the expert does: poses where the arm
-                // would come within 10 mm of the part are left out (never moved).
-                let (kept, check) = covsim::sim::robot_check::check_path_on_robot(&scene, &part, &path)
+                // The guided planner sees the robot: poses where the arm would come within 10 mm
+                // of the part, or that it cannot reach, are left out (never moved).
+                let (kept, check) = covsim::sim::robot_check::check_path_on_robot(&scene, &part, &path, UnreachablePoses::LeaveOut)
                     .with_context(|| a.scene.display().to_string())?;
                 eprintln!("{}", check.summary("guided"));
                 path = kept;

@@ -23,8 +23,13 @@ const MARGIN_M: f64 = 0.01;
 impl RobotCheck {
     /// One line for the terminal about the path of `what` ("expert", "guided").
     pub fn summary(&self, what: &str) -> String {
+        let unreachable = if self.unreachable_left_out > 0 {
+            format!(" or out of its reach ({} of them)", self.unreachable_left_out)
+        } else {
+            String::new()
+        };
         format!(
-            "{what}: {} poses left out where the arm would come within {:.0} mm of the part or the turntable ({:.2} m of strokes), {} kept",
+            "{what}: {} poses left out where the arm would come within {:.0} mm of the part or the turntable{unreachable} ({:.2} m of strokes), {} kept",
             self.poses_left_out,
             MARGIN_M * 1e3,
             self.stroke_length_left_out_m,
@@ -33,12 +38,22 @@ impl RobotCheck {
     }
 }
 
+/// What the robot check does with a pose for which IK finds no solution.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum UnreachablePoses {
+    /// Keep it, for the execution to report: a demonstration is checked, not replanned.
+    Keep,
+    /// Leave it out, as a pose that brings the arm into the part is: a planner that sees the
+    /// robot does not plan where the arm cannot go. The check counts them.
+    LeaveOut,
+}
+
 /// Loads the scene's part; its expert path is checked on the scene's robot
-/// ([`check_path_on_robot`]).
+/// ([`check_path_on_robot`], unreachable poses kept).
 pub fn load_part(scene: &Scene) -> Result<ScenePart, SimError> {
     let mut part = read_part(scene)?;
     if let Some(expert) = part.expert.take() {
-        let (kept, check) = check_path_on_robot(scene, &part, &expert)?;
+        let (kept, check) = check_path_on_robot(scene, &part, &expert, UnreachablePoses::Keep)?;
         part.expert = Some(kept);
         part.expert_robot_check = Some(check);
     }
@@ -49,15 +64,18 @@ pub fn load_part(scene: &Scene) -> Result<ScenePart, SimError> {
 /// check runs again on what is kept until nothing more is left out.
 const ROUNDS: usize = 3;
 
-/// `path` without the poses whose IK solution in `scene` puts any robot shape in the part.
+/// `path` without the poses whose IK solution in `scene` puts any robot shape in the part, and
+/// with [`UnreachablePoses::LeaveOut`] without those IK finds no solution for.
 pub fn check_path_on_robot(
     scene: &Scene,
     part: &ScenePart,
     path: &Trajectory,
+    unreachable: UnreachablePoses,
 ) -> Result<(Trajectory, RobotCheck), SimError> {
     let robot = scene.robot.load_model()?;
     let home = home_configuration(scene, &robot)?;
     let mut kept = path.clone();
+    let mut unreachable_left_out = 0;
     for _ in 0..ROUNDS {
         let nozzle = NozzleTargets::new(scene, part, &kept)?;
         let checker = CollisionChecker::new(&robot, &nozzle, &part.mesh, MARGIN_M);
@@ -71,27 +89,62 @@ pub fn check_path_on_robot(
         );
         let unsolved: Vec<usize> = joints.failures.iter().map(|(i, _)| *i).collect();
         let mut blocked = vec![false; kept.len()];
+        let mut unreachable_now = 0;
         for (range, &angle) in strokes.iter().zip(&nozzle.angles) {
             for i in range.clone() {
-                // An unreachable pose is the execution's to report, not the expert's to hide.
-                blocked[i] =
-                    !unsolved.contains(&i) && checker.within_margin(&joints.positions[i], angle);
+                blocked[i] = if unsolved.contains(&i) {
+                    unreachable_now += 1;
+                    unreachable == UnreachablePoses::LeaveOut
+                } else {
+                    checker.within_margin(&joints.positions[i], angle)
+                };
             }
         }
         if !blocked.contains(&true) {
             break;
         }
         match kept.keeping(|i| !blocked[i]) {
-            Some(next) => kept = next,
+            Some(next) => {
+                kept = next;
+                if unreachable == UnreachablePoses::LeaveOut {
+                    unreachable_left_out += unreachable_now;
+                }
+            }
             None => break,
         }
     }
     let check = RobotCheck {
         poses_left_out: path.len() - kept.len(),
+        unreachable_left_out,
         poses_kept: kept.len(),
         stroke_length_left_out_m: (path.length(StrokeJoin::WithinStrokes)
             - kept.length(StrokeJoin::WithinStrokes))
         .max(0.0),
     };
     Ok((kept, check))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Point3, Vector3};
+
+    /// A stroke over the shipped cuboid scene's part with one pose 8 m above it: kept (for the
+    /// execution to report) with `Keep`, left out and counted with `LeaveOut`, the stroke's other
+    /// poses kept either way.
+    #[test]
+    fn an_unreachable_pose_is_left_out_only_when_asked() {
+        let scene = Scene::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cuboids.toml")).unwrap();
+        let part = read_part(&scene).unwrap();
+        let mut points: Vec<Point3<f64>> = (0..=40).map(|i| Point3::new(-0.4 + 0.02 * f64::from(i), 0.0, 0.30)).collect();
+        points.push(Point3::new(0.0, 0.0, 8.0));
+        let n = points.len();
+        let path = Trajectory::new(points, Some(vec![-Vector3::z(); n]), vec![0; n]).unwrap();
+        let (kept, check) = check_path_on_robot(&scene, &part, &path, UnreachablePoses::Keep).unwrap();
+        assert_eq!((kept.len(), check.poses_left_out, check.unreachable_left_out), (n, 0, 0));
+        let (kept, check) = check_path_on_robot(&scene, &part, &path, UnreachablePoses::LeaveOut).unwrap();
+        assert_eq!((kept.len(), check.poses_left_out, check.unreachable_left_out, check.poses_kept), (n - 1, 1, 1, n - 1));
+        assert!(kept.points().iter().all(|p| p.z < 1.0));
+        assert!(check.summary("guided").contains("out of its reach (1 of them)"), "{}", check.summary("guided"));
+    }
 }

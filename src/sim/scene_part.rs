@@ -14,8 +14,13 @@ use crate::trajectory::Trajectory;
 /// What the robot check left out of a path.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct RobotCheck {
-    /// Poses left out because the arm in their IK solution comes within the margin of the part.
+    /// Poses left out: the arm in their IK solution comes within the margin of the part, or
+    /// (with [`UnreachablePoses::LeaveOut`](super::robot_check::UnreachablePoses)) IK finds no
+    /// solution for them.
     pub poses_left_out: usize,
+    /// Of those, the poses left out because IK found no solution (0 with
+    /// `UnreachablePoses::Keep`).
+    pub unreachable_left_out: usize,
     /// Poses kept.
     pub poses_kept: usize,
     /// Stroke length those poses spanned (to their neighbours within a stroke), m: times the

@@ -19,7 +19,7 @@ use crate::policy::{GuidedOptions, PlanOptions, Policy, RepairReport, plan_meshe
 use crate::spray::GunBody;
 use crate::scene::{PartSource, Scene};
 use crate::sim::program::{ScenePart, load_part};
-use crate::sim::robot_check::check_path_on_robot;
+use crate::sim::robot_check::{UnreachablePoses, check_path_on_robot};
 use crate::trajectory::{PathWriteOptions, Trajectory, read_path, write_path};
 
 /// Which way a metric gets better.
@@ -300,9 +300,11 @@ impl SuiteContext {
         let (mut path, repair) = self.plan(case, &part, expert.as_ref())?;
         m.insert("plan_s".into(), started.elapsed().as_secs_f64());
         if repair.is_some() && self.config.execution {
-            // The guided planner sees the robot as the expert does (`covsim eval --planner guided`).
-            let (kept, check) = check_path_on_robot(&scene, &part, &path).map_err(|e| e.to_string())?;
-            m.insert("robot_check_left_out_share".into(), check.poses_left_out as f64 / (check.poses_left_out + check.poses_kept).max(1) as f64);
+            // The guided planner sees the robot (`covsim eval --planner guided`).
+            let (kept, check) = check_path_on_robot(&scene, &part, &path, UnreachablePoses::LeaveOut).map_err(|e| e.to_string())?;
+            let planned = (check.poses_left_out + check.poses_kept).max(1) as f64;
+            m.insert("robot_check_left_out_share".into(), check.poses_left_out as f64 / planned);
+            m.insert("robot_check_unreachable_share".into(), check.unreachable_left_out as f64 / planned);
             path = kept;
         }
         if let Some(s) = spray_pose_metrics(&part.mesh, &path, scene.gun.standoff_m, &GunBody::default()) {

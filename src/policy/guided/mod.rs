@@ -145,7 +145,7 @@ impl Default for GuidedOptions {
             min_gain: 1e-3,
             surface_guidance: true,
             guidance_reach: 0.1,
-            max_repair_m: 0.010,
+            max_repair_m: 0.015,
             standoff_m: 0.25,
             gun_body: Some(GunBody::default()),
             gun_margin_m: 0.010,
