@@ -302,8 +302,8 @@ mod tests {
     }
 
     /// The placed-box cull changes no answer: over random poses of long, thin and rounded shapes
-    /// around a part with a cavity (touching it, inside its wall and clear of it), the test gives
-    /// parry's own `intersection_test`, and both answers occur.
+    /// (a rounded hull among them) around a part with a cavity (touching it, inside its wall and
+    /// clear of it), the test gives parry's own `intersection_test`, and both answers occur.
     #[test]
     fn intersects_agrees_with_parrys_own_test() {
         use parry3d::shape::{Capsule, Cuboid, RoundShape, Shape};
@@ -319,6 +319,18 @@ mod tests {
             Box::new(RoundShape { inner_shape: Cuboid::new(PVector::new(0.3, 0.02, 0.02)), border_radius: 0.01 }),
             Box::new(parry3d::shape::Ball::new(0.08)),
             Box::new(parry3d::shape::Cylinder::new(0.15, 0.05)),
+            // What the robot's mesh links become (`robot::collision`'s hull shapes).
+            Box::new(RoundShape {
+                inner_shape: parry3d::shape::ConvexPolyhedron::from_convex_hull(&[
+                    PVector::new(-0.2, -0.05, -0.03),
+                    PVector::new(0.25, -0.04, -0.02),
+                    PVector::new(0.2, 0.06, -0.03),
+                    PVector::new(-0.15, 0.05, 0.04),
+                    PVector::new(0.0, 0.0, 0.08),
+                ])
+                .unwrap(),
+                border_radius: 0.01,
+            }),
         ];
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
         let mut answers = [0usize; 2];

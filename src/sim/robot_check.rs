@@ -87,12 +87,15 @@ pub fn check_path_on_robot(
             &home,
             &IkOptions::default(),
         );
-        let unsolved: Vec<usize> = joints.failures.iter().map(|(i, _)| *i).collect();
+        let mut unsolved = vec![false; kept.len()];
+        for (i, _) in &joints.failures {
+            unsolved[*i] = true;
+        }
         let mut blocked = vec![false; kept.len()];
         let mut unreachable_now = 0;
         for (range, &angle) in strokes.iter().zip(&nozzle.angles) {
             for i in range.clone() {
-                blocked[i] = if unsolved.contains(&i) {
+                blocked[i] = if unsolved[i] {
                     unreachable_now += 1;
                     unreachable == UnreachablePoses::LeaveOut
                 } else {
