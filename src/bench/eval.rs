@@ -16,14 +16,14 @@ use std::time::Instant;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::eval::{EvalTimings, eval_metrics, evaluate_path};
+use crate::eval::{EvalTimings, eval_metrics, eval_quadrature, evaluate_path};
 use crate::report::thickness_png::film_caption;
 use crate::report::program_csv::write_program_csv;
 use crate::report::{write_rrd, write_thickness_png};
 use crate::scene::Scene;
 use crate::sim::program::load_part;
 use crate::metrics::execution::thickness_coverage;
-use crate::spray::{ConeQuadrature, ConeView, PaintSurface, SprayGun, SpraySample, SweepOptions, deposit, face_to_vertex};
+use crate::spray::{ConeView, PaintSurface, SprayGun, SpraySample, SweepOptions, deposit, face_to_vertex};
 
 /// One scene's numbers.
 #[derive(Debug, Clone, Serialize)]
@@ -145,13 +145,14 @@ pub fn run_scene(
 
     let gun = scene.gun.spray_gun();
     let surface = &eval.surface;
+    let quadrature = eval_quadrature(&gun);
     let clock = Instant::now();
     let baseline = deposit(
         surface,
         &gun,
         &eval.samples,
         scene.film.snapshots,
-        &ConeQuadrature::new(&gun, 16, 32),
+        &quadrature,
         &SweepOptions::per_sample(),
     );
     let baseline_deposition_s = seconds_since(clock);
@@ -174,7 +175,7 @@ pub fn run_scene(
         .copied()
         .collect();
     let mut cone_film = vec![0.0; film.len()];
-    let mut view = ConeView::new(surface, &gun, &ConeQuadrature::new(&gun, 16, 32));
+    let mut view = ConeView::new(surface, &gun, &quadrature);
     for s in &sampled {
         view.spray(surface, &gun, &s.nozzle, &s.axis, |f, rate| {
             cone_film[f] += rate * s.duration_s;

@@ -106,6 +106,12 @@ fn executed_path(scene: &Scene, path: &Trajectory, run: &ProgramRun) -> Trajecto
         .expect("executed poses are finite and match the planned strokes")
 }
 
+/// The quadrature of the spray cone that the eval measures missed paint with (16 rings × 32
+/// sectors); `covsim bench eval` paints its references with the same.
+pub fn eval_quadrature(gun: &SprayGun) -> ConeQuadrature {
+    ConeQuadrature::new(gun, 16, 32)
+}
+
 /// Executes `path` on `part` in `scene` and deposits its paint.
 pub fn evaluate_path(
     scene: &Scene,
@@ -146,12 +152,13 @@ pub fn evaluate_path(
         max_samples: scene.film.sweep_samples,
         ..Default::default()
     };
+    let quadrature = eval_quadrature(&gun);
     let deposition = deposit(
         &surface,
         &gun,
         &samples,
         scene.film.snapshots,
-        &ConeQuadrature::new(&gun, 16, 32),
+        &quadrature,
         &sweep,
     );
     // The paint of the steps in collision, deposited on its own (few samples, when any).
@@ -168,7 +175,7 @@ pub fn evaluate_path(
             &gun,
             &colliding,
             1,
-            &ConeQuadrature::new(&gun, 16, 32),
+            &quadrature,
             &sweep,
         )
         .landed_m3

@@ -91,13 +91,14 @@ pub fn check_path_on_robot(
         for (i, _) in &joints.failures {
             unsolved[*i] = true;
         }
+        let leave_out_unsolved = unreachable == UnreachablePoses::LeaveOut;
         let mut blocked = vec![false; kept.len()];
         let mut unreachable_now = 0;
         for (range, &angle) in strokes.iter().zip(&nozzle.angles) {
             for i in range.clone() {
                 blocked[i] = if unsolved[i] {
-                    unreachable_now += 1;
-                    unreachable == UnreachablePoses::LeaveOut
+                    unreachable_now += usize::from(leave_out_unsolved);
+                    leave_out_unsolved
                 } else {
                     checker.within_margin(&joints.positions[i], angle)
                 };
@@ -109,9 +110,7 @@ pub fn check_path_on_robot(
         match kept.keeping(|i| !blocked[i]) {
             Some(next) => {
                 kept = next;
-                if unreachable == UnreachablePoses::LeaveOut {
-                    unreachable_left_out += unreachable_now;
-                }
+                unreachable_left_out += unreachable_now;
             }
             None => break,
         }

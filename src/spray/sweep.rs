@@ -123,9 +123,9 @@ impl Sweeper {
         while start < samples.len() {
             let end = sweep_end(samples, start, options, cos_axis);
             let sweep = &samples[start..=end];
-            let widened = gun.cone_half_angle_deg.to_radians() + axis_spread(sweep).1;
-            if sweep.len() > 2 && widened < 80f64.to_radians() {
-                let (l, m) = self.paint_sweep(surface, gun, sweep, &mut film);
+            let (axis, spread) = axis_spread(sweep);
+            if sweep.len() > 2 && gun.cone_half_angle_deg.to_radians() + spread < 80f64.to_radians() {
+                let (l, m) = self.paint_sweep(surface, gun, sweep, (axis, spread), &mut film);
                 landed += l;
                 missed += m;
             } else {
@@ -142,19 +142,20 @@ impl Sweeper {
         (landed, missed)
     }
 
-    /// Paints one sweep of three or more samples.
+    /// Paints one sweep of three or more samples, whose mean axis and spread are
+    /// `(axis, spread)` ([`axis_spread`]).
     fn paint_sweep(
         &mut self,
         surface: &PaintSurface,
         gun: &SprayGun,
         sweep: &[SpraySample],
+        (axis, spread): (Unit<Vector3<f64>>, f64),
         film: &mut impl FnMut(usize, f64),
     ) -> (f64, f64) {
         let n = sweep.len();
         let (first, last) = (&sweep[0], &sweep[n - 1]);
         let centre = Point3::from((first.nozzle.coords + last.nozzle.coords) * 0.5);
         let apex_radius = sweep.iter().map(|s| (s.nozzle - centre).norm()).fold(0.0, f64::max);
-        let (axis, spread) = axis_spread(sweep);
         // Every sample's cone (with the sight lines' slack) lies within the cone from the centre,
         // widened by the axes' spread and dilated by the apexes' distance from it.
         let cone = RangeCone::new(centre, axis, gun.cone_half_angle_deg.to_radians() + spread, gun.max_range_m)
