@@ -199,9 +199,10 @@ impl MeshBvh {
     /// Whether `p` is strictly inside the closed surface (a point on the surface is not).
     ///
     /// Three skewed rays count their crossings: all even is a quick "outside". Otherwise a point
-    /// within 10 µm of the surface is on it, and beyond that the generalised winding number
-    /// decides (1 inside, 0 outside), where ray parity is unreliable because a ray grazed an edge.
-    /// Meaningful for watertight meshes.
+    /// within 10 µm of the surface is on it; beyond that, all three odd is "inside" (a wrong
+    /// parity needs a ray to graze an edge, and all three grazing at once does not happen in
+    /// practice), and where the rays disagree the generalised winding number decides (1 inside,
+    /// 0 outside), linear in the faces. Meaningful for watertight meshes.
     pub fn contains(&self, p: &Point3<f64>) -> bool {
         // Skewed directions (normalised below), unlikely to graze the axis-aligned edges of parts.
         const DIRECTIONS: [[f64; 3]; 3] = [
@@ -224,7 +225,7 @@ impl MeshBvh {
         });
         odd.iter().any(|&o| o)
             && self.closest_point(p).distance > ON_SURFACE_M
-            && self.winding_number(p) > STRICTLY_INSIDE_WINDING
+            && (odd.iter().all(|&o| o) || self.winding_number(p) > STRICTLY_INSIDE_WINDING)
     }
 
     /// The generalised winding number of the surface around `p`: the solid angle it subtends

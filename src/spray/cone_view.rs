@@ -97,11 +97,23 @@ struct Receiver {
 struct ImageBins {
     per_side: usize,
     half: f64,
+    /// Bins per unit of the image plane.
+    per_unit: f64,
 }
 
 impl ImageBins {
+    fn new(per_side: usize, half: f64) -> Self {
+        Self {
+            per_side,
+            half,
+            per_unit: per_side as f64 / (2.0 * half),
+        }
+    }
+
+    /// The bin column (or row) of image coordinate `u`: monotonic in `u`, which is all the
+    /// targets' bin rectangles and the rays' bins need to agree.
     fn index(&self, u: f64) -> usize {
-        let k = (u + self.half) / (2.0 * self.half) * self.per_side as f64;
+        let k = (u + self.half) * self.per_unit;
         // Truncation is the floor here (k > 0), without the libm call that `floor` is on the
         // x86-64 baseline.
         if k > 0.0 { (k as usize).min(self.per_side - 1) } else { 0 }
@@ -143,7 +155,7 @@ impl ConeView {
         // Bins about as wide as a face seen from the standoff, so a face covers a few.
         let face_width = surface.mean_edge_m() / gun.standoff_m / 2.0;
         let per_side = ((2.0 * half / face_width.max(1e-9)).ceil() as usize).clamp(4, 128);
-        let bins = ImageBins { per_side, half };
+        let bins = ImageBins::new(per_side, half);
         let rays = quadrature
             .rays()
             .iter()
@@ -176,12 +188,18 @@ impl ConeView {
         (cone, surface.closed_outward() && !surface.encloses_nozzle(nozzle, axis))
     }
 
-    /// The faces (slots in the tree's order) that may reach into `cone`, into `self.faces`;
-    /// with `front_only`, leaves turned away from every apex of the cone are skipped.
+    /// The faces (slots in the tree's order) that may reach into `cone` (their bounding balls
+    /// touch it), into `self.faces`; with `front_only`, leaves turned away from every apex of the
+    /// cone are skipped.
     pub(super) fn query(&mut self, surface: &PaintSurface, cone: &RangeCone, front_only: bool) {
         self.faces.clear();
         let faces = &mut self.faces;
-        surface.face_tree().for_each_face_in_cone(cone, front_only, &mut self.stack, |f| faces.push(f));
+        surface.face_tree().for_each_face_in_cone(cone, front_only, &mut self.stack, |f| {
+            let record = surface.record(f);
+            if cone.may_touch_ball(&record.centroid, record.radius) {
+                faces.push(f);
+            }
+        });
     }
 
     /// The faces of the last [`Self::query`].
@@ -204,7 +222,7 @@ impl ConeView {
         let mut receivers = std::mem::take(&mut self.receivers);
         receivers.clear();
         let flux = self.flux;
-        self.bin_targets(surface, &cone, front_only, nozzle, to_gun, |record| {
+        self.bin_targets(surface, front_only, nozzle, to_gun, |record| {
             if let Some(rate) = PaintSurface::unshadowed_growth(&flux, nozzle, axis, &record.centroid, &record.normal) {
                 let origin = record.centroid + record.normal * RAY_OFFSET_M;
                 receivers.push(Receiver { face: record.face, rate, origin });
@@ -213,14 +231,12 @@ impl ConeView {
         self.receivers = receivers;
     }
 
-    /// Makes ray targets of the queried faces that may block a sight line to `nozzle` (those
-    /// within `cone`'s reach, and with `front_only` those turned towards the nozzle) and bins
-    /// them on the image plane of `to_gun` (part frame to gun frame), nearest first; calls
-    /// `on_face` with each.
+    /// Makes ray targets of the queried faces that may block a sight line to `nozzle` (with
+    /// `front_only` those turned towards the nozzle) and bins them on the image plane of
+    /// `to_gun` (part frame to gun frame), nearest first; calls `on_face` with each.
     pub(super) fn bin_targets(
         &mut self,
         surface: &PaintSurface,
-        cone: &RangeCone,
         front_only: bool,
         nozzle: &Point3<f64>,
         to_gun: &Matrix3<f64>,
@@ -235,9 +251,6 @@ impl ConeView {
             let [a, b, c] = record.corners;
             let nozzle_side = normal.dot(&nozzle.coords) - plane_offset;
             if front_only && nozzle_side <= 0.0 {
-                continue;
-            }
-            if !cone.may_touch_ball(&record.centroid, record.radius) {
                 continue;
             }
             on_face(record);

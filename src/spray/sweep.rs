@@ -191,7 +191,7 @@ impl Sweeper {
         for (end, s) in [first, last].into_iter().enumerate() {
             let rotation = quadrature_rotation(&s.axis);
             let to_gun = rotation.inverse().to_rotation_matrix().into_inner();
-            self.view.bin_targets(surface, &cone, front_only, &s.nozzle, &to_gun, |_| {});
+            self.view.bin_targets(surface, front_only, &s.nozzle, &to_gun, |_| {});
             let view = &self.view;
             self.seen[end].clear();
             self.seen[end].extend(self.receivers.iter().map(|(_, origin)| !view.blocked(origin, &s.nozzle, &to_gun)));
