@@ -9,11 +9,10 @@ use crate::metrics::execution::{
     FilmSpec, ThicknessCoverage, ThicknessStats, thickness_coverage, thickness_stats,
 };
 use crate::metrics::geometric::{GeometricMetrics, GeometricOptions, geometric_metrics};
-use crate::metrics::spray_pose::{SprayPoseMetrics, spray_pose_metrics};
+use crate::metrics::spray_pose::SprayPoseMetrics;
 use crate::policy::RepairReport;
 use crate::scene::Scene;
 use crate::sim::robot_check::RobotCheck;
-use crate::spray::GunBody;
 use crate::sim::program::{ExecutionReport, ScenePart};
 use crate::trajectory::{Trajectory, TrajectoryError};
 
@@ -129,15 +128,10 @@ pub fn eval_metrics(
     let normalization = Normalization::of_mesh(&part.mesh, ScaleSource::Category(part.category));
     let options = GeometricOptions::default();
     let ref_path = reference.map(|(p, _)| p);
-    // Three independent passes, run side by side (each one's numbers do not depend on it).
-    let ((planned, executed), planned_spray_poses) = rayon::join(
-        || {
-            rayon::join(
-                || geometric_metrics(&part.mesh, path, ref_path, &normalization, &options),
-                || geometric_metrics(&part.mesh, &eval.executed, ref_path, &normalization, &options),
-            )
-        },
-        || spray_pose_metrics(&part.mesh, path, scene.gun.standoff_m, &GunBody::default()),
+    // Two independent passes, run side by side (each one's numbers do not depend on it).
+    let (planned, executed) = rayon::join(
+        || geometric_metrics(&part.mesh, path, ref_path, &normalization, &options),
+        || geometric_metrics(&part.mesh, &eval.executed, ref_path, &normalization, &options),
     );
     let (planned, executed) = (planned?, executed?);
     let reference_um: Option<Vec<f64>> =
@@ -160,7 +154,7 @@ pub fn eval_metrics(
         execution: ExecutionMetrics { report },
         reference_paint: reference.map(|(_, r)| paint_metrics(r, &spec, max_edge_mm, None)),
         expert_robot_check: part.expert_robot_check,
-        planned_spray_poses,
+        planned_spray_poses: eval.planned_spray_poses,
         repair: None,
         planned_robot_check: None,
     })

@@ -11,10 +11,11 @@ pub use metrics::{EvalMetrics, ExecutionMetrics, PaintMetrics, eval_metrics};
 
 use crate::geometry::{refine_to_max_edge, refined_faces_bound};
 use crate::limits::{MAX_FILM_FACES, ResourceLimit};
+use crate::metrics::spray_pose::{SprayPoseMetrics, spray_pose_metrics};
 use crate::scene::Scene;
 use crate::sim::SimError;
 use crate::sim::program::{ProgramRun, ProgramTimings, ScenePart, run_program};
-use crate::spray::{ConeQuadrature, Deposition, PaintSurface, SprayGun, SpraySample, SweepOptions, deposit};
+use crate::spray::{ConeQuadrature, Deposition, GunBody, PaintSurface, SprayGun, SpraySample, SweepOptions, deposit};
 use crate::trajectory::Trajectory;
 
 /// A path run through the whole harness.
@@ -35,6 +36,9 @@ pub struct PathEvaluation {
     /// The executed path: the executed deposit point and spray axis at each pose's planned time
     /// (part frame), with the planned strokes.
     pub executed: Trajectory,
+    /// The planned poses as the gun meets them (none for a path without directions): they do
+    /// not depend on the run, so they are measured beside it.
+    pub planned_spray_poses: Option<SprayPoseMetrics>,
     /// Wall time of each phase.
     pub timings: EvalTimings,
 }
@@ -44,8 +48,9 @@ pub struct PathEvaluation {
 pub struct EvalTimings {
     /// The program: IK, motion planning, stepping, collision checks.
     pub program: ProgramTimings,
-    /// Refining the part's mesh and indexing it for deposition (beside the program, on another
-    /// thread: not part of the eval's wall time unless the program is shorter).
+    /// Refining the part's mesh and indexing it for deposition, then the planned poses'
+    /// spray-pose metrics (beside the program, on another thread: not part of the eval's wall
+    /// time unless the program is shorter).
     pub surface_s: f64,
     /// Spray samples from the executed steps, and the executed path.
     pub samples_s: f64,
@@ -126,14 +131,15 @@ pub fn evaluate_path(
         MAX_FILM_FACES,
         "the part refined to that edge length for the film",
     )?;
-    // The film's surface does not depend on the run: it is built beside the program's mostly
-    // serial stepping, on the other core.
-    let (run, (surface, surface_s)) = rayon::join(
+    // The film's surface and the planned poses' metrics do not depend on the run: they are
+    // computed beside the program's mostly serial stepping, on the other core.
+    let (run, (surface, planned_spray_poses, surface_s)) = rayon::join(
         || run_program(scene, part, path),
         || {
             let clock = Instant::now();
             let surface = PaintSurface::new(refine_to_max_edge(&part.mesh, max_edge_m));
-            (surface, clock.elapsed().as_secs_f64())
+            let poses = spray_pose_metrics(&part.mesh, path, scene.gun.standoff_m, &GunBody::default());
+            (surface, poses, clock.elapsed().as_secs_f64())
         },
     );
     let run = run?;
@@ -189,6 +195,7 @@ pub fn evaluate_path(
         landed_in_collision_m3,
         samples,
         executed,
+        planned_spray_poses,
         timings,
     })
 }
