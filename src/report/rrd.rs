@@ -21,6 +21,7 @@
 use std::path::Path;
 
 use nalgebra::{Isometry3, Point3, Vector3};
+use re_sdk::log::TimeColumn;
 use re_sdk::{RecordingStream, RecordingStreamBuilder, RecordingStreamError};
 use re_sdk_types::archetypes::{
     Boxes3D, Cylinders3D, Ellipsoids3D, LineStrips3D, Mesh3D, Points3D, Scalars, TextLog, Transform3D, ViewCoordinates,
@@ -336,48 +337,75 @@ fn log_all(
     let gun = &eval.run.nozzle;
     let cone_length = 1.2 * eval.gun.standoff_m;
     let cone_radius = cone_length * eval.gun.cone_half_angle_deg.to_radians().tan();
+    // The moving things are sent a column per entity (one call for the whole run, not one per
+    // entity and step: rerun's per-call cost was most of the log's time), the part's frame as
+    // rows where it turns.
+    let robot_entities: Vec<(String, Option<usize>, Isometry3<f64>)> = drawn_shapes
+        .iter()
+        .map(|&(n, shape)| (format!("world/robot/{n}_{}", shape.link), shape.joint, shape.offset))
+        .chain(visuals.meshes.iter().enumerate().map(|(n, v)| (format!("world/robot/visual/{n}_{}", v.link), v.joint, v.offset)))
+        .collect();
+    let mut poses: Vec<Vec<Isometry3<f64>>> = vec![Vec::new(); robot_entities.len()];
+    let (mut step_indices, mut times_s) = (Vec::new(), Vec::new());
+    let (mut cone_strips, mut cone_lengths, mut tracking_mm) = (Vec::new(), Vec::new(), Vec::new());
     let mut last_stroke = usize::MAX;
     for (i, step) in steps.iter().enumerate().step_by(stride) {
-        rec.set_time_sequence("step", i as i64);
-        rec.set_duration_secs("sim_time", step.time_s);
+        step_indices.push(i as i64);
+        times_s.push(step.time_s);
         let k = stroke_at(step.time_s);
         if k != last_stroke {
+            rec.set_time_sequence("step", i as i64);
+            rec.set_duration_secs("sim_time", step.time_s);
             rec.log("world/part", &transform(&(run.base * gun.part_in_root_at(gun.angles[k]))))?;
             last_stroke = k;
         }
         let frames = run.robot.joint_frames(&step.joints);
-        for &(n, shape) in &drawn_shapes {
-            let pose = RobotModel::riding_pose(&frames, shape.joint, &shape.offset);
-            rec.log(format!("world/robot/{n}_{}", shape.link), &transform(&(run.base * pose)))?;
-        }
-        for (n, v) in visuals.meshes.iter().enumerate() {
-            let pose = RobotModel::riding_pose(&frames, v.joint, &v.offset);
-            rec.log(format!("world/robot/visual/{n}_{}", v.link), &transform(&(run.base * pose)))?;
+        for (entity, &(_, joint, offset)) in poses.iter_mut().zip(&robot_entities) {
+            entity.push(run.base * RobotModel::riding_pose(&frames, joint, &offset));
         }
         // The cone: rays from the nozzle to a circle 1.2 standoffs out, drawn only while painting.
         let nozzle = run.base * step.nozzle;
         let painting = run.painting_stroke(&strokes, step.time_s).is_some();
         let origin = Point3::from(nozzle.translation.vector);
-        let cone: Vec<Vec<[f32; 3]>> = if painting {
-            (0..12)
-                .map(|j| {
-                    let phi = std::f64::consts::TAU * j as f64 / 12.0;
-                    let local = Vector3::new(cone_length, cone_radius * phi.cos(), cone_radius * phi.sin());
-                    vec![f32x3(&origin), f32x3(&(nozzle * Point3::from(local)))]
-                })
-                .collect()
-        } else {
-            Vec::new()
-        };
-        rec.log(
-            "world/gun/cone",
-            &LineStrips3D::new(cone).with_colors([Color::from_rgb(30, 120, 255)]),
-        )?;
-        rec.log(
-            "series/tracking_error_mm",
-            &Scalars::new([step.tracking_error_m * 1e3]),
-        )?;
+        let rays = if painting { 12 } else { 0 };
+        cone_strips.extend((0..rays).map(|j| {
+            let phi = std::f64::consts::TAU * j as f64 / 12.0;
+            let local = Vector3::new(cone_length, cone_radius * phi.cos(), cone_radius * phi.sin());
+            vec![f32x3(&origin), f32x3(&(nozzle * Point3::from(local)))]
+        }));
+        cone_lengths.push(rays);
+        tracking_mm.push(step.tracking_error_m * 1e3);
     }
+    let timelines = || {
+        [
+            TimeColumn::new_sequence("step", step_indices.iter().copied()),
+            TimeColumn::new_duration_secs("sim_time", times_s.iter().copied()),
+        ]
+    };
+    for ((entity, _, _), poses) in robot_entities.iter().zip(&poses) {
+        let translations = poses.iter().map(|p| f32x3(&Point3::from(p.translation.vector)));
+        let rotations = poses.iter().map(|p| {
+            let q = p.rotation.coords;
+            Quaternion::from_xyzw([q.x as f32, q.y as f32, q.z as f32, q.w as f32])
+        });
+        let columns = Transform3D::update_fields()
+            .with_many_translation(translations)
+            .with_many_quaternion(rotations)
+            .columns_of_unit_batches()?;
+        rec.send_columns(entity.as_str(), timelines(), columns)?;
+    }
+    // A row per step with its strips (12 while painting, none else) and one colour, as a log
+    // call of the whole cone would write.
+    let strips = LineStrips3D::update_fields().with_strips(cone_strips).columns(cone_lengths)?;
+    let colours = LineStrips3D::update_fields()
+        .with_colors(vec![Color::from_rgb(30, 120, 255); step_indices.len()])
+        .columns_of_unit_batches()?;
+    rec.send_columns("world/gun/cone", timelines(), strips.chain(colours))?;
+    rec.send_columns(
+        "series/tracking_error_mm",
+        timelines(),
+        Scalars::new(tracking_mm).columns_of_unit_batches()?,
+    )?;
     // The film as it builds up.
     let areas = eval.surface.areas();
     let total_area: f64 = areas.iter().sum();
