@@ -263,7 +263,7 @@ pub fn markdown(results: &[SceneEvalBench]) -> String {
             r.real_time_factor,
         );
     }
-    s += "\nPhases in wall seconds; the surface is built beside the program (IK to report), so it adds to the eval only where it takes longer. Deposition in sweeps against every sample painted on its own, in the same run (same samples, same threads):\n\n\
+    s += "\nPhases in wall seconds; the surface (the film's mesh, then the planned poses' spray-pose metrics) is computed beside the program (IK to report), so it adds to the eval only where it takes longer. Deposition in sweeps against every sample painted on its own, in the same run (same samples, same threads):\n\n\
           | scene | deposition, s | each sample on its own, s | speed-up | largest face difference (share of the thickest) | film ≥ threshold, sweeps / each | in spec, sweeps / each | missed paint, relative difference | against every face: samples, largest difference |\n\
           |---|---|---|---|---|---|---|---|---|\n";
     for r in results {
