@@ -302,6 +302,35 @@ mod tests {
         assert!((bvh.winding_number(&Point3::new(0.5, 0.25, 0.1)) - 0.5).abs() < 1e-4);
     }
 
+    /// Trusting three agreeing odd parities gives the winding number's answer: over random
+    /// points in and around a part with a cavity (a third of them 10 mm off the planes of its
+    /// faces), `contains` is the winding number's inside test wherever the point is off the
+    /// surface, and both answers occur.
+    #[test]
+    fn contains_agrees_with_the_winding_number() {
+        use rand::{Rng, SeedableRng};
+        let solid = crate::dataset::CellGrid::from_boxes(
+            &[(Point3::new(0.0, 0.0, 0.0), Point3::new(1.0, 0.5, 0.3))],
+            &[(Point3::new(0.2, 0.1, 0.1), Point3::new(0.8, 0.4, 0.5))],
+        );
+        let bvh = MeshBvh::new(&solid.to_mesh(0.1));
+        let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+        let mut inside = 0;
+        for i in 0..600 {
+            let mut p = Point3::new(rng.random_range(-0.1..1.1), rng.random_range(-0.1..0.6), rng.random_range(-0.1..0.4));
+            if i % 3 == 0 {
+                p = p.map(|v: f64| (v * 20.0).round() / 20.0 + 0.01);
+            }
+            if bvh.closest_point(&p).distance <= ON_SURFACE_M {
+                continue;
+            }
+            let by_winding = bvh.winding_number(&p) > STRICTLY_INSIDE_WINDING;
+            assert_eq!(bvh.contains(&p), by_winding, "{p:?}");
+            inside += usize::from(by_winding);
+        }
+        assert!(inside > 50 && inside < 500, "{inside} of 600 inside");
+    }
+
     /// The placed-box cull changes no answer: over random poses of long, thin and rounded shapes
     /// (a rounded hull among them) around a part with a cavity (touching it, inside its wall and
     /// clear of it), the test gives parry's own `intersection_test`, and both answers occur.
