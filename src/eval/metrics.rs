@@ -115,7 +115,8 @@ pub fn paint_metrics(
 }
 
 /// All metrics of `eval` on `scene` (and of the reference path's evaluation, when given); the
-/// execution's verdict with the scene's film requirements added.
+/// execution's verdict with the scene's film requirements added. `path` is the path `eval`
+/// evaluated (its spray-pose metrics were measured with it).
 pub fn eval_metrics(
     part: &ScenePart,
     path_source: &str,
@@ -124,6 +125,7 @@ pub fn eval_metrics(
     reference: Option<(&Trajectory, &PathEvaluation)>,
     scene: &Scene,
 ) -> Result<EvalMetrics, TrajectoryError> {
+    debug_assert_eq!(path.len(), eval.executed.len(), "eval_metrics: `path` is not the evaluated path");
     let (spec, max_edge_mm) = (scene.film.spec(), scene.film.max_edge_mm);
     let normalization = Normalization::of_mesh(&part.mesh, ScaleSource::Category(part.category));
     let options = GeometricOptions::default();

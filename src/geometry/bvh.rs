@@ -3,6 +3,8 @@
 //! parry3d works in `f32` (glam); queries convert at this boundary, which is precise to about
 //! 1e-7 of the part's size.
 
+use std::sync::OnceLock;
+
 use nalgebra::{Point3, Unit, Vector3};
 use parry3d::math::Vector as PVector;
 use parry3d::query::{PointQuery, Ray, RayCast};
@@ -15,6 +17,9 @@ pub struct MeshBvh {
     shape: ParryTriMesh,
     mesh: TriMesh,
     bounds: (Point3<f64>, Point3<f64>),
+    /// Whether the mesh is closed with its normals outwards, found on the first
+    /// [`Self::contains`] that needs it.
+    closed_outward: OnceLock<bool>,
 }
 
 /// The closest surface point to a query point.
@@ -141,6 +146,7 @@ impl MeshBvh {
             shape,
             bounds: mesh.bounds(),
             mesh: mesh.clone(),
+            closed_outward: OnceLock::new(),
         }
     }
 
@@ -199,10 +205,12 @@ impl MeshBvh {
     /// Whether `p` is strictly inside the closed surface (a point on the surface is not).
     ///
     /// Three skewed rays count their crossings: all even is a quick "outside". Otherwise a point
-    /// within 10 µm of the surface is on it; beyond that, all three odd is "inside" (a wrong
-    /// parity needs a ray to graze an edge, and all three grazing at once does not happen in
-    /// practice), and where the rays disagree the generalised winding number decides (1 inside,
-    /// 0 outside), linear in the faces. Meaningful for watertight meshes.
+    /// within 10 µm of the surface is on it; beyond that, on a closed outward-oriented mesh all
+    /// three odd is "inside" (a wrong parity needs a ray to graze an edge, and all three grazing
+    /// at once does not happen in practice), and elsewhere the generalised winding number
+    /// decides (1 inside, 0 outside), linear in the faces: where the rays disagree, and on an
+    /// open or inward mesh, where parity says nothing (under an open sheet every ray crosses it
+    /// once; the winding number is ½ there, so the point is not inside).
     pub fn contains(&self, p: &Point3<f64>) -> bool {
         // Skewed directions (normalised below), unlikely to graze the axis-aligned edges of parts.
         const DIRECTIONS: [[f64; 3]; 3] = [
@@ -225,7 +233,8 @@ impl MeshBvh {
         });
         odd.iter().any(|&o| o)
             && self.closest_point(p).distance > ON_SURFACE_M
-            && (odd.iter().all(|&o| o) || self.winding_number(p) > STRICTLY_INSIDE_WINDING)
+            && ((odd.iter().all(|&o| o) && *self.closed_outward.get_or_init(|| self.mesh.is_closed_outward()))
+                || self.winding_number(p) > STRICTLY_INSIDE_WINDING)
     }
 
     /// The generalised winding number of the surface around `p`: the solid angle it subtends
@@ -300,6 +309,17 @@ mod tests {
         assert!(!bvh.contains(&Point3::new(0.5, 0.25, 0.1)));
         assert!(!bvh.contains(&Point3::new(0.2, 0.25, 0.1)));
         assert!((bvh.winding_number(&Point3::new(0.5, 0.25, 0.1)) - 0.5).abs() < 1e-4);
+    }
+
+    /// Under an open sheet every ray crosses it once, so parity alone would say "inside": the
+    /// winding number (½ there) says not.
+    #[test]
+    fn nothing_is_inside_an_open_sheet() {
+        let bvh = MeshBvh::new(&grid_plane(2.0, 2.0, 10, 10));
+        for p in [[0.1, 0.2, -0.3], [-0.5, 0.3, -0.05], [0.3, -0.2, 0.4]] {
+            assert!(!bvh.contains(&Point3::from(p)), "{p:?}");
+        }
+        assert!((bvh.winding_number(&Point3::new(0.1, 0.2, -0.3)).abs() - 0.5).abs() < 0.2);
     }
 
     /// Trusting three agreeing odd parities gives the winding number's answer: over random

@@ -170,7 +170,7 @@ impl Sweeper {
             let start = self.rates.len();
             let mut reached = false;
             for s in sweep {
-                // The cone view's own cull of the faces turned away (its query's plane test), so
+                // The cone view's own cull of the faces turned away (`bin_targets`' plane test), so
                 // that the ends are painted exactly as on their own.
                 let facing = !front_only || record.normal.dot(&s.nozzle.coords) - record.plane_offset > 0.0;
                 let rate = if facing {

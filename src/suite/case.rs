@@ -14,7 +14,7 @@ use crate::eval::{eval_metrics, evaluate_path};
 use crate::report::write_rrd;
 use crate::geometry::{Normalization, ScaleSource};
 use crate::metrics::geometric::{GeometricMetrics, GeometricOptions, geometric_metrics};
-use crate::metrics::spray_pose::spray_pose_metrics;
+use crate::metrics::spray_pose::{SprayPoseMetrics, spray_pose_metrics};
 use crate::policy::{GuidedOptions, PlanOptions, Policy, RepairReport, plan_meshes, plan_meshes_guided};
 use crate::spray::GunBody;
 use crate::scene::{PartSource, Scene};
@@ -307,12 +307,6 @@ impl SuiteContext {
             m.insert("robot_check_unreachable_share".into(), check.unreachable_left_out as f64 / planned);
             path = kept;
         }
-        if let Some(s) = spray_pose_metrics(&part.mesh, &path, scene.gun.standoff_m, &GunBody::default()) {
-            m.insert("spray_angle_median_deg".into(), s.spray_angle_median_deg);
-            m.insert("spray_angle_p95_deg".into(), s.spray_angle_p95_deg);
-            m.insert("gun_clearance_min_mm".into(), s.gun_clearance_min_mm);
-            m.insert("gun_within_10mm_share".into(), s.gun_within_10mm_share);
-        }
         if let Some(dir) = &self.paths_dir {
             self.write_case_file(case, dir, &path_file_name(&case.key(&self.config)), "path file", |file| {
                 write_path(&path, file, &PathWriteOptions::default()).map_err(|e| e.to_string())
@@ -331,10 +325,13 @@ impl SuiteContext {
             m.insert("repair_moved_max_mm".into(), r.moved_max_mm);
         }
         if !self.config.execution {
+            insert_spray_poses(m, spray_pose_metrics(&part.mesh, &path, scene.gun.standoff_m, &GunBody::default()));
             return Ok(());
         }
         let started = Instant::now();
         let eval = evaluate_path(&scene, &part, &path).map_err(|e| e.to_string())?;
+        // The evaluation measured the planned poses beside the program.
+        insert_spray_poses(m, eval.planned_spray_poses);
         let spec = scene.film.spec();
         let e = eval_metrics(&part, "", &path, &eval, None, &scene).map_err(|e| e.to_string())?;
         let eval_s = started.elapsed().as_secs_f64();
@@ -388,6 +385,16 @@ pub const PATHS_DIR: &str = "paths";
 /// The path file of the case `key` in [`PATHS_DIR`].
 pub fn path_file_name(key: &str) -> String {
     format!("{}.csv", case_file_stem(key))
+}
+
+/// The planned poses' spray angle and gun clearance, where the path has directions.
+fn insert_spray_poses(m: &mut BTreeMap<String, f64>, poses: Option<SprayPoseMetrics>) {
+    if let Some(s) = poses {
+        m.insert("spray_angle_median_deg".into(), s.spray_angle_median_deg);
+        m.insert("spray_angle_p95_deg".into(), s.spray_angle_p95_deg);
+        m.insert("gun_clearance_min_mm".into(), s.gun_clearance_min_mm);
+        m.insert("gun_within_10mm_share".into(), s.gun_within_10mm_share);
+    }
 }
 
 fn insert_geometric(m: &mut BTreeMap<String, f64>, g: &GeometricMetrics) {
