@@ -290,13 +290,19 @@ mod tests {
         );
     }
 
-    #[test]
-    fn contains_on_a_closed_box() {
-        let solid = crate::dataset::CellGrid::from_boxes(
+    /// A 1 × 0.5 × 0.3 m box open at the top over a cavity 0.2 m deep, walls 0.1–0.2 m thick
+    /// (the part of the `contains` tests).
+    fn box_with_cavity() -> TriMesh {
+        crate::dataset::CellGrid::from_boxes(
             &[(Point3::new(0.0, 0.0, 0.0), Point3::new(1.0, 0.5, 0.3))],
             &[(Point3::new(0.2, 0.1, 0.1), Point3::new(0.8, 0.4, 0.5))],
-        );
-        let bvh = MeshBvh::new(&solid.to_mesh(0.1));
+        )
+        .to_mesh(0.1)
+    }
+
+    #[test]
+    fn contains_on_a_closed_box() {
+        let bvh = MeshBvh::new(&box_with_cavity());
         for p in [[0.1, 0.25, 0.15], [0.5, 0.25, 0.05], [0.9, 0.45, 0.25]] {
             assert!(bvh.contains(&Point3::from(p)), "{p:?} is in the wall");
         }
@@ -329,11 +335,7 @@ mod tests {
     #[test]
     fn contains_agrees_with_the_winding_number() {
         use rand::{Rng, SeedableRng};
-        let solid = crate::dataset::CellGrid::from_boxes(
-            &[(Point3::new(0.0, 0.0, 0.0), Point3::new(1.0, 0.5, 0.3))],
-            &[(Point3::new(0.2, 0.1, 0.1), Point3::new(0.8, 0.4, 0.5))],
-        );
-        let bvh = MeshBvh::new(&solid.to_mesh(0.1));
+        let bvh = MeshBvh::new(&box_with_cavity());
         let mut rng = rand::rngs::StdRng::seed_from_u64(7);
         let mut inside = 0;
         for i in 0..600 {
