@@ -54,12 +54,18 @@ fn f32x3(p: &Point3<f64>) -> [f32; 3] {
     [p.x as f32, p.y as f32, p.z as f32]
 }
 
-fn transform(pose: &Isometry3<f64>) -> Transform3D {
+/// A pose's translation and rotation as rerun takes them.
+fn translation_rotation(pose: &Isometry3<f64>) -> ([f32; 3], Quaternion) {
     let q = pose.rotation.coords;
-    Transform3D::from_translation_rotation(
+    (
         f32x3(&Point3::from(pose.translation.vector)),
         Quaternion::from_xyzw([q.x as f32, q.y as f32, q.z as f32, q.w as f32]),
     )
+}
+
+fn transform(pose: &Isometry3<f64>) -> Transform3D {
+    let (translation, rotation) = translation_rotation(pose);
+    Transform3D::from_translation_rotation(translation, rotation)
 }
 
 /// Viridis-like colour of `share` in [0, 1] (the PNG's scale); grey for nothing.
@@ -383,11 +389,7 @@ fn log_all(
         ]
     };
     for ((entity, _, _), poses) in robot_entities.iter().zip(&poses) {
-        let translations = poses.iter().map(|p| f32x3(&Point3::from(p.translation.vector)));
-        let rotations = poses.iter().map(|p| {
-            let q = p.rotation.coords;
-            Quaternion::from_xyzw([q.x as f32, q.y as f32, q.z as f32, q.w as f32])
-        });
+        let (translations, rotations): (Vec<_>, Vec<_>) = poses.iter().map(translation_rotation).unzip();
         let columns = Transform3D::update_fields()
             .with_many_translation(translations)
             .with_many_quaternion(rotations)
