@@ -29,11 +29,15 @@ struct Node {
 }
 
 /// A cone from `apex` along `axis` with half-angle `half_angle_rad`, cut at `range_m` from the
-/// apex.
+/// apex; or the union of such cones whose apexes lie on a segment across the axis (a sweep's
+/// nozzle travel, [`Self::with_apex_segment`]).
 #[derive(Debug, Clone, Copy)]
 pub struct RangeCone {
-    /// The apex.
+    /// The apex (the segment's start).
     pub apex: Point3<f64>,
+    /// The apexes run from `apex` to `apex + apex_span`, perpendicular to the axis (zero: one
+    /// apex), m.
+    pub apex_span: Vector3<f64>,
     /// The axis.
     pub axis: Unit<Vector3<f64>>,
     /// Cosine of the half-angle.
@@ -44,9 +48,9 @@ pub struct RangeCone {
     pub range_m: f64,
     /// Balls this much outside the cone or beyond its range still count as touching it, m.
     pub slack_m: f64,
-    /// The apex may lie anywhere within this distance of `apex` (a union of cones, one per
-    /// nozzle position of a sweep), m: a leaf is skipped as turned away only if it turns its
-    /// back to every such apex.
+    /// The apex may lie anywhere within this distance of `apex` (or of the apex segment): a
+    /// union of cones, one per nozzle position of a sweep, m. A leaf is skipped as turned away
+    /// only if it turns its back to every such apex.
     pub apex_radius_m: f64,
 }
 
@@ -55,6 +59,7 @@ impl RangeCone {
     pub fn new(apex: Point3<f64>, axis: Unit<Vector3<f64>>, half_angle_rad: f64, range_m: f64) -> Self {
         Self {
             apex,
+            apex_span: Vector3::zeros(),
             axis,
             cos_half: half_angle_rad.cos(),
             sin_half: half_angle_rad.sin(),
@@ -75,6 +80,37 @@ impl RangeCone {
         }
     }
 
+    /// The union of this cone's copies whose apexes lie on the segment from its apex to `end`,
+    /// whose part along the axis is dropped (fold it into [`Self::with_apex_radius`]). A
+    /// sweep's cones along a straight travel fill this much less than one cone dilated by half
+    /// the travel, and the union stays convex (a segment plus a convex cone), so sight lines
+    /// between its points stay in it.
+    pub fn with_apex_segment(self, end: Point3<f64>) -> Self {
+        let span = end - self.apex;
+        Self {
+            apex_span: span - self.axis.into_inner() * span.dot(&self.axis),
+            ..self
+        }
+    }
+
+    /// The apex nearest to `point`: the nearest point of the apex segment, which, the segment
+    /// being across the axis, is also the nearest sideways; the union's cone nearest to a ball
+    /// (at any depth) is that apex's.
+    pub fn nearest_apex(&self, point: &Point3<f64>) -> Point3<f64> {
+        let len2 = self.apex_span.norm_squared();
+        if len2 == 0.0 {
+            return self.apex;
+        }
+        let t = ((point - self.apex).dot(&self.apex_span) / len2).clamp(0.0, 1.0);
+        self.apex + self.apex_span * t
+    }
+
+    /// A ball holding every apex: the segment's midpoint and its half-length plus the apex
+    /// radius, m.
+    pub fn apex_ball(&self) -> (Point3<f64>, f64) {
+        (self.apex + self.apex_span * 0.5, 0.5 * self.apex_span.norm() + self.apex_radius_m)
+    }
+
     /// The same cone, counting balls within `slack_m` of it as touching (at least the
     /// rounding slack), on top of any apex radius.
     pub fn with_slack(self, slack_m: f64) -> Self {
@@ -88,7 +124,9 @@ impl RangeCone {
     /// may say yes for a ball just outside).
     pub fn may_touch_ball(&self, centre: &Point3<f64>, radius: f64) -> bool {
         let radius = radius + self.slack_m;
-        let v = centre - self.apex;
+        // The distance to a cone grows with the distance sideways from its apex at a given
+        // depth, so the union's nearest cone is the nearest apex's.
+        let v = centre - self.nearest_apex(centre);
         let dist = v.norm();
         if dist <= radius {
             return true;
@@ -179,6 +217,7 @@ impl FaceTree {
         stack: &mut Vec<u32>,
         mut f: impl FnMut(usize),
     ) {
+        let (apex_centre, apex_radius) = cone.apex_ball();
         stack.clear();
         if !self.nodes.is_empty() {
             stack.push(0);
@@ -188,7 +227,7 @@ impl FaceTree {
             if !cone.may_touch_ball(&node.centre, node.radius) {
                 continue;
             }
-            if front_only && turns_its_back(node, &cone.apex, cone.apex_radius_m) {
+            if front_only && turns_its_back(node, &apex_centre, apex_radius) {
                 continue;
             }
             if node.count == 0 {
@@ -304,6 +343,54 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn a_segment_of_apexes_finds_every_face_of_each_cone_and_fewer_than_one_dilated_cone() {
+        let mesh = closed_box(0.05);
+        let normals = mesh.face_normals();
+        let centroids = mesh.face_centroids();
+        let tree = FaceTree::new(&mesh, &normals);
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let mut stack = Vec::new();
+        let (mut segment_total, mut dilated_total) = (0, 0);
+        for _ in 0..100 {
+            let start = Point3::new(rng.random_range(-1.5..1.5), rng.random_range(-1.5..1.5), rng.random_range(0.8..1.5));
+            let axis = Unit::new_normalize(Point3::origin() - start + Vector3::new(rng.random_range(-0.3..0.3), 0.1, 0.0));
+            // A travel across the axis, with a part along it that the segment drops.
+            let across = axis.cross(&Vector3::new(rng.random_range(-1.0..1.0), 1.0, 0.3)).normalize() * rng.random_range(0.05..0.5);
+            let end = start + across + axis.into_inner() * 0.02;
+            let (half_angle, range) = (rng.random_range(0.1..0.5), rng.random_range(1.0..3.0));
+            let cone = RangeCone::new(start, axis, half_angle, range)
+                .with_apex_segment(end)
+                .with_apex_radius(0.02);
+            assert!(cone.apex_span.dot(&axis).abs() < 1e-12, "the span is across the axis");
+            let dilated = RangeCone::new(start + across * 0.5, axis, half_angle, range).with_apex_radius(0.5 * across.norm() + 0.02);
+            for front_only in [false, true] {
+                let mut found = vec![false; mesh.num_faces()];
+                tree.for_each_face_in_cone(&cone, front_only, &mut stack, |slot| found[tree.order()[slot] as usize] = true);
+                // Every face whose centroid is in the cone of an apex along the travel (the
+                // axial part included) is found.
+                for k in 0..=8 {
+                    let apex = start + (end - start) * (k as f64 / 8.0);
+                    for (f, c) in centroids.iter().enumerate() {
+                        let w = c - apex;
+                        let d = w.norm();
+                        let inside = d <= range && w.dot(&axis) >= half_angle.cos() * d;
+                        let front = normals[f].dot(&(apex - c)) > 0.0;
+                        if inside && (front || !front_only) {
+                            assert!(found[f], "face {f} in the cone from apex {k} was not reported");
+                        }
+                    }
+                }
+                segment_total += found.iter().filter(|&&x| x).count();
+                tree.for_each_face_in_cone(&dilated, front_only, &mut stack, |_| dilated_total += 1);
+            }
+        }
+        assert!(
+            segment_total < dilated_total,
+            "the segment's union ({segment_total} faces) is tighter than the dilated cone ({dilated_total})"
+        );
     }
 
     #[test]

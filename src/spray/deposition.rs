@@ -312,23 +312,36 @@ pub fn deposit(
     let faces = surface.areas.len();
     let chunks = snapshots.max(1).min(samples.len().max(1));
     let per_chunk = samples.len().div_ceil(chunks).max(1);
-    // Each chunk of samples deposits into its own film; snapshots are their running sums.
-    let partial: Vec<(f64, Vec<f64>, f64, f64)> = samples
+    // Each chunk of samples deposits into its own film; snapshots are their running sums. A
+    // chunk paints a small part of the mesh, so it keeps only the faces it painted: the dense
+    // film (and the sweeper's scratch) is one per thread, cleared where it was written, which
+    // spares a fresh zeroed film of every face per chunk.
+    let partial: Vec<(f64, Vec<(u32, f64)>, f64, f64)> = samples
         .par_chunks(per_chunk)
-        .map(|chunk| {
-            let mut film = vec![0.0; faces];
-            let mut sweeper = Sweeper::new(surface, gun, quadrature);
-            let (landed, missed) = sweeper.paint(surface, gun, chunk, sweep, |f, thickness_m| film[f] += thickness_m);
-            let end = chunk.last().map_or(0.0, |s| s.time_s + s.duration_s);
-            (end, film, landed, missed)
-        })
+        .map_init(
+            || (vec![0.0; faces], Vec::new(), Sweeper::new(surface, gun, quadrature)),
+            |(film, painted, sweeper), chunk| {
+                let (landed, missed) = sweeper.paint(surface, gun, chunk, sweep, |f, thickness_m| {
+                    if film[f] == 0.0 {
+                        painted.push(f as u32);
+                    }
+                    film[f] += thickness_m;
+                });
+                // A face listed twice (a zero thickness added first) gives 0 the second time.
+                let delta = painted.drain(..).map(|f| (f, std::mem::take(&mut film[f as usize]))).collect();
+                let end = chunk.last().map_or(0.0, |s| s.time_s + s.duration_s);
+                (end, delta, landed, missed)
+            },
+        )
         .collect();
     let mut thickness_m = vec![0.0; faces];
     let mut out_snapshots = Vec::with_capacity(partial.len());
     let (mut landed_sum, mut missed_m3) = (0.0, 0.0);
-    for (end, film, landed, missed) in partial {
-        for (t, d) in thickness_m.iter_mut().zip(&film) {
-            *t += d;
+    for (end, delta, landed, missed) in partial {
+        // Adding only the painted faces' films sums the same numbers in the same order as
+        // adding every face's (the others add 0).
+        for (f, d) in delta {
+            thickness_m[f as usize] += d;
         }
         landed_sum += landed;
         missed_m3 += missed;

@@ -92,6 +92,8 @@ pub(super) struct Sweeper {
     seen: [Vec<bool>; 2],
     /// Each sample's growth rate integrated over the faces it paints, m³/s.
     landed_rates: Vec<f64>,
+    /// Each sample's nozzle along the sweep's travel (across the mean axis) from its start, m.
+    travel_m: Vec<f64>,
 }
 
 impl Sweeper {
@@ -104,6 +106,7 @@ impl Sweeper {
             rates: Vec::new(),
             seen: [Vec::new(), Vec::new()],
             landed_rates: Vec::new(),
+            travel_m: Vec::new(),
         }
     }
 
@@ -154,26 +157,45 @@ impl Sweeper {
     ) -> (f64, f64) {
         let n = sweep.len();
         let (first, last) = (&sweep[0], &sweep[n - 1]);
+        // Every sample's cone (with the sight lines' slack) lies within the union of the cones
+        // from the segment between the ends (across the axis, at their mean depth), widened by
+        // the axes' spread and dilated by the farthest apex's distance from the segment.
         let centre = Point3::from((first.nozzle.coords + last.nozzle.coords) * 0.5);
-        let apex_radius = sweep.iter().map(|s| (s.nozzle - centre).norm()).fold(0.0, f64::max);
-        // Every sample's cone (with the sight lines' slack) lies within the cone from the centre,
-        // widened by the axes' spread and dilated by the apexes' distance from it.
-        let cone = RangeCone::new(centre, axis, gun.cone_half_angle_deg.to_radians() + spread, gun.max_range_m)
-            .with_slack(2.0 * RAY_OFFSET_M)
-            .with_apex_radius(apex_radius);
+        let start = first.nozzle - axis.into_inner() * (first.nozzle - centre).dot(&axis);
+        let segment = RangeCone::new(start, axis, gun.cone_half_angle_deg.to_radians() + spread, gun.max_range_m)
+            .with_apex_segment(last.nozzle);
+        let apex_radius = sweep
+            .iter()
+            .map(|s| (s.nozzle - segment.nearest_apex(&s.nozzle)).norm())
+            .fold(0.0, f64::max);
+        let cone = segment.with_slack(2.0 * RAY_OFFSET_M).with_apex_radius(apex_radius);
         let front_only = surface.closed_outward() && sweep.iter().all(|s| !surface.encloses_nozzle(&s.nozzle, &s.axis));
         self.view.query(surface, &cone, front_only);
+        // A face in a sample's cone lies within α + spread of the mean axis from its nozzle, so
+        // its offset along the travel from that nozzle is at most tan(α + spread) times its
+        // depth: samples farther along the travel are skipped without the cone test.
+        let travel = Unit::try_new(segment.apex_span, 1e-12);
+        let depth_slack = sweep.iter().map(|s| (s.nozzle - start).dot(&axis).abs()).fold(0.0, f64::max);
+        let tan_cone = (gun.cone_half_angle_deg.to_radians() + spread).tan();
+        self.travel_m.clear();
+        self.travel_m
+            .extend(sweep.iter().map(|s| travel.map_or(0.0, |u| (s.nozzle - start).dot(&u))));
         self.receivers.clear();
         self.rates.clear();
         for &slot in self.view.queried() {
             let record = surface.record(slot);
-            let start = self.rates.len();
+            let start_rates = self.rates.len();
+            let from_start = record.centroid - start;
+            let along_travel = travel.map_or(0.0, |u| from_start.dot(&u));
+            // With a margin for rounding: the cone test decides near the edge.
+            let window = tan_cone * (from_start.dot(&axis) + depth_slack) * (1.0 + 1e-9) + 1e-9;
             let mut reached = false;
-            for s in sweep {
-                // The cone view's own cull of the faces turned away (`bin_targets`' plane test), so
-                // that the ends are painted exactly as on their own.
-                let facing = !front_only || record.normal.dot(&s.nozzle.coords) - record.plane_offset > 0.0;
-                let rate = if facing {
+            for (s, &t) in sweep.iter().zip(&self.travel_m) {
+                // Then the cone view's own cull of the faces turned away (`bin_targets`' plane
+                // test), so that the ends are painted exactly as on their own.
+                let rate = if (along_travel - t).abs() <= window
+                    && (!front_only || record.normal.dot(&s.nozzle.coords) - record.plane_offset > 0.0)
+                {
                     PaintSurface::unshadowed_growth(&self.flux, &s.nozzle, &s.axis, &record.centroid, &record.normal)
                 } else {
                     None
@@ -184,7 +206,7 @@ impl Sweeper {
             if reached {
                 self.receivers.push((record.face, record.centroid + record.normal * RAY_OFFSET_M));
             } else {
-                self.rates.truncate(start);
+                self.rates.truncate(start_rates);
             }
         }
         let mut missed_share = [0.0; 2];
