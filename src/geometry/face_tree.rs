@@ -105,6 +105,26 @@ impl RangeCone {
         self.apex + self.apex_span * t
     }
 
+    /// Whether the ball of `centre` and `radius` lies wholly inside the cone of the nearest
+    /// apex, slack aside, and so inside the union (conservative: it may say no for a ball just
+    /// inside).
+    pub fn holds_ball(&self, centre: &Point3<f64>, radius: f64) -> bool {
+        let v = centre - self.nearest_apex(centre);
+        let dist = v.norm();
+        if dist <= radius || dist + radius > self.range_m {
+            return false;
+        }
+        // The ball subtends β around v; it is inside when the angle between v and the axis is
+        // at most α − β.
+        let sin_beta = radius / dist;
+        let cos_beta = (1.0 - sin_beta * sin_beta).sqrt();
+        if sin_beta >= self.sin_half {
+            return false;
+        }
+        let cos_limit = self.cos_half * cos_beta + self.sin_half * sin_beta;
+        v.dot(&self.axis) >= cos_limit * dist * (1.0 + 1e-12)
+    }
+
     /// A ball holding every apex: the segment's midpoint and its half-length plus the apex
     /// radius, m.
     pub fn apex_ball(&self) -> (Point3<f64>, f64) {
@@ -143,7 +163,7 @@ impl RangeCone {
     }
 }
 
-/// The hierarchy.
+/// The hierarchy (fewer than 2³¹ nodes).
 pub struct FaceTree {
     nodes: Vec<Node>,
     order: Vec<u32>,
@@ -163,6 +183,8 @@ impl FaceTree {
             tree.split(0, mesh, normals, &centroids, &mut order, 0);
         }
         tree.order = order;
+        // The cone query marks nodes with the top bit of their index.
+        assert!(tree.nodes.len() < 1 << 31, "a face tree of {} nodes", tree.nodes.len());
         tree
     }
 
@@ -206,36 +228,45 @@ impl FaceTree {
         &self.order
     }
 
-    /// Calls `f(slot)` once for every face of every leaf that may reach into `cone`, `slot`
-    /// being the face's position in [`Self::order`] (faces of a leaf are neighbours there); with
-    /// `front_only`, leaves whose faces all turn their back to the apex (normal · (apex − x) ≤ 0
-    /// over the whole leaf) are skipped too. `stack` is scratch space.
+    /// Calls `f(slot, inside)` once for every face of every leaf that may reach into `cone`,
+    /// `slot` being the face's position in [`Self::order`] (faces of a leaf are neighbours
+    /// there) and `inside` whether the whole leaf lies in the cone (then so does the face);
+    /// with `front_only`, leaves whose faces all turn their back to the apex (normal · (apex −
+    /// x) ≤ 0 over the whole leaf) are skipped too. `stack` is scratch space.
     pub fn for_each_face_in_cone(
         &self,
         cone: &RangeCone,
         front_only: bool,
         stack: &mut Vec<u32>,
-        mut f: impl FnMut(usize),
+        mut f: impl FnMut(usize, bool),
     ) {
+        // A node inside the cone is marked on the stack, so that its subtree is not tested
+        // against the cone again.
+        const INSIDE: u32 = 1 << 31;
         let (apex_centre, apex_radius) = cone.apex_ball();
         stack.clear();
         if !self.nodes.is_empty() {
             stack.push(0);
         }
-        while let Some(i) = stack.pop() {
-            let node = &self.nodes[i as usize];
-            if !cone.may_touch_ball(&node.centre, node.radius) {
-                continue;
+        while let Some(entry) = stack.pop() {
+            let node = &self.nodes[(entry & !INSIDE) as usize];
+            let mut inside = entry & INSIDE != 0;
+            if !inside {
+                if !cone.may_touch_ball(&node.centre, node.radius) {
+                    continue;
+                }
+                inside = cone.holds_ball(&node.centre, node.radius);
             }
             if front_only && turns_its_back(node, &apex_centre, apex_radius) {
                 continue;
             }
             if node.count == 0 {
-                stack.push(node.start);
-                stack.push(node.start + 1);
+                let mark = if inside { INSIDE } else { 0 };
+                stack.push(node.start | mark);
+                stack.push((node.start + 1) | mark);
             } else {
                 for slot in node.start as usize..(node.start + node.count) as usize {
-                    f(slot);
+                    f(slot, inside);
                 }
             }
         }
@@ -324,25 +355,42 @@ mod tests {
         let tree = FaceTree::new(&mesh, &normals);
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         let mut stack = Vec::new();
+        let mut inside_total = 0;
         for _ in 0..200 {
             let apex = Point3::new(rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0));
             let axis = Unit::new_normalize(Point3::origin() - apex + Vector3::new(rng.random_range(-0.5..0.5), 0.2, -0.1));
             let cone = RangeCone::new(apex, axis, rng.random_range(0.05..0.6), rng.random_range(0.5..3.0));
             for front_only in [false, true] {
                 let mut found = vec![0u32; mesh.num_faces()];
-                tree.for_each_face_in_cone(&cone, front_only, &mut stack, |slot| found[tree.order()[slot] as usize] += 1);
+                let mut inside = vec![false; mesh.num_faces()];
+                tree.for_each_face_in_cone(&cone, front_only, &mut stack, |slot, whole_leaf_inside| {
+                    let f = tree.order()[slot] as usize;
+                    found[f] += 1;
+                    inside[f] = whole_leaf_inside;
+                });
+                let in_cone = |x: &Point3<f64>| {
+                    let w = x - apex;
+                    w.norm() <= cone.range_m && w.dot(&axis) >= cone.cos_half * w.norm()
+                };
+                inside_total += inside.iter().filter(|&&x| x).count();
+                for (f, corners) in (0..mesh.num_faces()).map(|f| (f, mesh.triangle(f))) {
+                    if inside[f] {
+                        assert!(corners.iter().all(in_cone), "face {f} reported inside is not");
+                    }
+                }
                 for (f, c) in centroids.iter().enumerate() {
                     assert!(found[f] <= 1, "face {f} reported twice");
                     let w = c - apex;
                     let d = w.norm();
-                    let inside = d <= cone.range_m && w.dot(&axis) >= cone.cos_half * d;
+                    let centroid_inside = d <= cone.range_m && w.dot(&axis) >= cone.cos_half * d;
                     let front = normals[f].dot(&(apex - c)) > 0.0;
-                    if inside && (front || !front_only) {
+                    if centroid_inside && (front || !front_only) {
                         assert_eq!(found[f], 1, "face {f} in the cone was not reported");
                     }
                 }
             }
         }
+        assert!(inside_total > 0, "some leaves lie wholly inside the cones");
     }
 
     #[test]
@@ -368,7 +416,7 @@ mod tests {
             let dilated = RangeCone::new(start + across * 0.5, axis, half_angle, range).with_apex_radius(0.5 * across.norm() + 0.02);
             for front_only in [false, true] {
                 let mut found = vec![false; mesh.num_faces()];
-                tree.for_each_face_in_cone(&cone, front_only, &mut stack, |slot| found[tree.order()[slot] as usize] = true);
+                tree.for_each_face_in_cone(&cone, front_only, &mut stack, |slot, _| found[tree.order()[slot] as usize] = true);
                 // Every face whose centroid is in the cone of an apex along the travel (the
                 // axial part included) is found.
                 for k in 0..=8 {
@@ -384,7 +432,7 @@ mod tests {
                     }
                 }
                 segment_total += found.iter().filter(|&&x| x).count();
-                tree.for_each_face_in_cone(&dilated, front_only, &mut stack, |_| dilated_total += 1);
+                tree.for_each_face_in_cone(&dilated, front_only, &mut stack, |_, _| dilated_total += 1);
             }
         }
         assert!(
@@ -402,7 +450,7 @@ mod tests {
         let above = RangeCone::new(Point3::new(0.0, 0.0, 0.5), Unit::new_normalize(-Vector3::z()), 0.4, 2.0);
         let count = |cone: &RangeCone, front_only| {
             let mut n = 0;
-            tree.for_each_face_in_cone(cone, front_only, &mut Vec::new(), |_| n += 1);
+            tree.for_each_face_in_cone(cone, front_only, &mut Vec::new(), |_, _| n += 1);
             n
         };
         assert!(normals[0].z > 0.0, "the plane faces +z");

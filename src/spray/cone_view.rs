@@ -194,9 +194,9 @@ impl ConeView {
     pub(super) fn query(&mut self, surface: &PaintSurface, cone: &RangeCone, front_only: bool) {
         self.faces.clear();
         let faces = &mut self.faces;
-        surface.face_tree().for_each_face_in_cone(cone, front_only, &mut self.stack, |f| {
+        surface.face_tree().for_each_face_in_cone(cone, front_only, &mut self.stack, |f, inside| {
             let record = surface.record(f);
-            if cone.may_touch_ball(&record.centroid, record.radius) {
+            if inside || cone.may_touch_ball(&record.centroid, record.radius) {
                 faces.push(f);
             }
         });

@@ -298,6 +298,40 @@ impl Deposition {
     }
 }
 
+/// The film one chunk of samples lays: a film of every face, reused from chunk to chunk, and
+/// the faces it painted, so that a chunk costs what it paints rather than the whole mesh.
+pub(super) struct ChunkFilm {
+    thickness_m: Vec<f64>,
+    /// Faces whose film was 0 when painted (a face may be listed twice if 0 was added).
+    painted: Vec<u32>,
+}
+
+impl ChunkFilm {
+    fn new(faces: usize) -> Self {
+        Self {
+            thickness_m: vec![0.0; faces],
+            painted: Vec::new(),
+        }
+    }
+
+    /// The film of `face`, m, to add to; the face is listed as painted.
+    #[inline(always)]
+    pub(super) fn face_mut(&mut self, face: usize) -> &mut f64 {
+        let thickness = &mut self.thickness_m[face];
+        if *thickness == 0.0 {
+            self.painted.push(face as u32);
+        }
+        thickness
+    }
+
+    /// The painted faces' films, each face's once (a second listing gives 0), leaving every film
+    /// at 0 for the next chunk.
+    fn take(&mut self) -> Vec<(u32, f64)> {
+        let thickness = &mut self.thickness_m;
+        self.painted.drain(..).map(|f| (f, std::mem::take(&mut thickness[f as usize]))).collect()
+    }
+}
+
 /// Deposits the paint of `samples` (in time order) on `surface`, keeping `snapshots` intermediate
 /// films (at least one, the final film), consecutive samples grouped into sweeps by `sweep`
 /// ([`SweepOptions::per_sample`]: each on its own). Runs in parallel over time.
@@ -312,25 +346,17 @@ pub fn deposit(
     let faces = surface.areas.len();
     let chunks = snapshots.max(1).min(samples.len().max(1));
     let per_chunk = samples.len().div_ceil(chunks).max(1);
-    // Each chunk of samples deposits into its own film; snapshots are their running sums. A
-    // chunk paints a small part of the mesh, so it keeps only the faces it painted: the dense
-    // film (and the sweeper's scratch) is one per thread, cleared where it was written, which
-    // spares a fresh zeroed film of every face per chunk.
+    // Each chunk of samples deposits into its own film; snapshots are their running sums. The
+    // chunk films (and the sweepers' scratch) are one per thread, not a fresh zeroed film of
+    // every face per chunk.
     let partial: Vec<(f64, Vec<(u32, f64)>, f64, f64)> = samples
         .par_chunks(per_chunk)
         .map_init(
-            || (vec![0.0; faces], Vec::new(), Sweeper::new(surface, gun, quadrature)),
-            |(film, painted, sweeper), chunk| {
-                let (landed, missed) = sweeper.paint(surface, gun, chunk, sweep, |f, thickness_m| {
-                    if film[f] == 0.0 {
-                        painted.push(f as u32);
-                    }
-                    film[f] += thickness_m;
-                });
-                // A face listed twice (a zero thickness added first) gives 0 the second time.
-                let delta = painted.drain(..).map(|f| (f, std::mem::take(&mut film[f as usize]))).collect();
+            || (ChunkFilm::new(faces), Sweeper::new(surface, gun, quadrature)),
+            |(film, sweeper), chunk| {
+                let (landed, missed) = sweeper.paint(surface, gun, chunk, sweep, film);
                 let end = chunk.last().map_or(0.0, |s| s.time_s + s.duration_s);
-                (end, delta, landed, missed)
+                (end, film.take(), landed, missed)
             },
         )
         .collect();

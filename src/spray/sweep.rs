@@ -13,7 +13,7 @@
 use nalgebra::{Point3, Unit, Vector3};
 
 use super::cone_view::ConeView;
-use super::deposition::{ConeQuadrature, PaintSurface, RAY_OFFSET_M, SpraySample, quadrature_rotation};
+use super::deposition::{ChunkFilm, ConeQuadrature, PaintSurface, RAY_OFFSET_M, SpraySample, quadrature_rotation};
 use super::{ConeFlux, SprayGun};
 use crate::geometry::face_tree::RangeCone;
 
@@ -110,15 +110,15 @@ impl Sweeper {
         }
     }
 
-    /// Paints `samples` (in time order): calls `film(face, thickness_m)` for every face a sample
-    /// reaches, and returns the dry-film volume landed and missed, m³.
+    /// Paints `samples` (in time order) onto `film`, every face a sample reaches, and returns
+    /// the dry-film volume landed and missed, m³.
     pub(super) fn paint(
         &mut self,
         surface: &PaintSurface,
         gun: &SprayGun,
         samples: &[SpraySample],
         options: &SweepOptions,
-        mut film: impl FnMut(usize, f64),
+        film: &mut ChunkFilm,
     ) -> (f64, f64) {
         let cos_axis = options.max_axis_change_deg.to_radians().cos();
         let (mut landed, mut missed) = (0.0, 0.0);
@@ -128,13 +128,13 @@ impl Sweeper {
             let sweep = &samples[start..=end];
             let (axis, spread) = axis_spread(sweep);
             if sweep.len() > 2 && gun.cone_half_angle_deg.to_radians() + spread < 80f64.to_radians() {
-                let (l, m) = self.paint_sweep(surface, gun, sweep, (axis, spread), &mut film);
+                let (l, m) = self.paint_sweep(surface, gun, sweep, (axis, spread), film);
                 landed += l;
                 missed += m;
             } else {
                 for s in sweep {
                     let (rate, share) = self.view.spray(surface, gun, &s.nozzle, &s.axis, |f, rate| {
-                        film(f, rate * s.duration_s);
+                        *film.face_mut(f) += rate * s.duration_s;
                     });
                     landed += s.duration_s * rate;
                     missed += s.duration_s * gun.solids_rate_m3_s() * share;
@@ -153,7 +153,7 @@ impl Sweeper {
         gun: &SprayGun,
         sweep: &[SpraySample],
         (axis, spread): (Unit<Vector3<f64>>, f64),
-        film: &mut impl FnMut(usize, f64),
+        film: &mut ChunkFilm,
     ) -> (f64, f64) {
         let n = sweep.len();
         let (first, last) = (&sweep[0], &sweep[n - 1]);
@@ -226,6 +226,8 @@ impl Sweeper {
         self.landed_rates.resize(n, 0.0);
         for (r, &(face, _)) in self.receivers.iter().enumerate() {
             let (seen_first, seen_last) = (self.seen[0][r], self.seen[1][r]);
+            // Added to sample by sample, as the samples painted one by one would add to it.
+            let thickness = film.face_mut(face);
             for (j, (&rate, s)) in self.rates[r * n..(r + 1) * n].iter().zip(sweep).enumerate() {
                 if rate == 0.0 {
                     continue;
@@ -239,7 +241,7 @@ impl Sweeper {
                 };
                 if seen {
                     self.landed_rates[j] += rate * areas[face];
-                    film(face, rate * s.duration_s);
+                    *thickness += rate * s.duration_s;
                 }
             }
         }
