@@ -1,7 +1,8 @@
 //! A bounding-volume hierarchy over a mesh's faces in `f64`, each node with a bounding sphere
-//! and a cone bounding its faces' normals: the faces a cone from a point can reach, with whole
-//! clusters skipped when they lie outside the cone or beyond its range, or, on request, when
-//! every face in them turns its back to the apex.
+//! and a cone bounding its faces' normals: the faces a cone from a point (or the union of cones
+//! from a segment of apexes) can reach, with whole clusters skipped when they lie outside the
+//! cone or beyond its range, or, on request, when every face in them turns its back to every
+//! apex.
 
 use nalgebra::{Point3, Unit, Vector3};
 
@@ -69,9 +70,9 @@ impl RangeCone {
         }
     }
 
-    /// The union of this cone's copies whose apexes lie within `radius_m` of its apex: the
-    /// cone dilated by that much (a point of a copy is within `radius_m` of the cone itself),
-    /// on top of the slack.
+    /// The union of this cone's copies whose apexes lie within `radius_m` of its apex (or apex
+    /// segment): the cone dilated by that much (a point of a copy is within `radius_m` of the
+    /// cone itself), on top of the slack.
     pub fn with_apex_radius(self, radius_m: f64) -> Self {
         Self {
             slack_m: self.slack_m + radius_m,
@@ -231,8 +232,9 @@ impl FaceTree {
     /// Calls `f(slot, inside)` once for every face of every leaf that may reach into `cone`,
     /// `slot` being the face's position in [`Self::order`] (faces of a leaf are neighbours
     /// there) and `inside` whether the whole leaf lies in the cone (then so does the face);
-    /// with `front_only`, leaves whose faces all turn their back to the apex (normal · (apex −
-    /// x) ≤ 0 over the whole leaf) are skipped too. `stack` is scratch space.
+    /// with `front_only`, leaves whose faces all turn their back to every apex (normal · (apex
+    /// − x) ≤ 0 over the whole leaf, for every apex in [`RangeCone::apex_ball`]) are skipped too.
+    /// `stack` is scratch space.
     pub fn for_each_face_in_cone(
         &self,
         cone: &RangeCone,

@@ -302,7 +302,7 @@ impl Deposition {
 /// the faces it painted, so that a chunk costs what it paints rather than the whole mesh.
 pub(super) struct ChunkFilm {
     thickness_m: Vec<f64>,
-    /// Faces whose film was 0 when painted (a face may be listed twice if 0 was added).
+    /// The faces whose film became non-zero, each once (paint only adds).
     painted: Vec<u32>,
 }
 
@@ -314,18 +314,24 @@ impl ChunkFilm {
         }
     }
 
-    /// The film of `face`, m, to add to; the face is listed as painted.
+    /// Adds `thickness_m` to the film of `face`.
     #[inline(always)]
-    pub(super) fn face_mut(&mut self, face: usize) -> &mut f64 {
-        let thickness = &mut self.thickness_m[face];
-        if *thickness == 0.0 {
-            self.painted.push(face as u32);
-        }
-        thickness
+    pub(super) fn add(&mut self, face: usize, thickness_m: f64) {
+        self.add_with(face, |t| *t += thickness_m);
     }
 
-    /// The painted faces' films, each face's once (a second listing gives 0), leaving every film
-    /// at 0 for the next chunk.
+    /// Lets `add` add to the film of `face`, m (one reference for many additions).
+    #[inline(always)]
+    pub(super) fn add_with(&mut self, face: usize, add: impl FnOnce(&mut f64)) {
+        let thickness = &mut self.thickness_m[face];
+        let was_bare = *thickness == 0.0;
+        add(thickness);
+        if was_bare && *thickness != 0.0 {
+            self.painted.push(face as u32);
+        }
+    }
+
+    /// The painted faces' films, leaving every film at 0 for the next chunk.
     fn take(&mut self) -> Vec<(u32, f64)> {
         let thickness = &mut self.thickness_m;
         self.painted.drain(..).map(|f| (f, std::mem::take(&mut thickness[f as usize]))).collect()

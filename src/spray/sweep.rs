@@ -134,7 +134,7 @@ impl Sweeper {
             } else {
                 for s in sweep {
                     let (rate, share) = self.view.spray(surface, gun, &s.nozzle, &s.axis, |f, rate| {
-                        *film.face_mut(f) += rate * s.duration_s;
+                        film.add(f, rate * s.duration_s);
                     });
                     landed += s.duration_s * rate;
                     missed += s.duration_s * gun.solids_rate_m3_s() * share;
@@ -173,10 +173,13 @@ impl Sweeper {
         self.view.query(surface, &cone, front_only);
         // A face in a sample's cone lies within α + spread of the mean axis from its nozzle, so
         // its offset along the travel from that nozzle is at most tan(α + spread) times its
-        // depth: samples farther along the travel are skipped without the cone test.
-        let travel = Unit::try_new(segment.apex_span, 1e-12);
+        // depth below the nozzle, which is at most its depth below `start` plus the nozzles'
+        // spread in depth: samples farther along the travel are skipped without the cone test.
+        // Margins: 1 µrad on the angle (`axis_spread`'s acos near 1), 1 µm on the offset, and
+        // no travel direction under 1 µm of travel (its rounding along the axis).
+        let travel = Unit::try_new(segment.apex_span, 1e-6);
         let depth_slack = sweep.iter().map(|s| (s.nozzle - start).dot(&axis).abs()).fold(0.0, f64::max);
-        let tan_cone = (gun.cone_half_angle_deg.to_radians() + spread).tan();
+        let tan_cone = (gun.cone_half_angle_deg.to_radians() + spread + 1e-6).tan();
         self.travel_m.clear();
         self.travel_m
             .extend(sweep.iter().map(|s| travel.map_or(0.0, |u| (s.nozzle - start).dot(&u))));
@@ -187,8 +190,7 @@ impl Sweeper {
             let start_rates = self.rates.len();
             let from_start = record.centroid - start;
             let along_travel = travel.map_or(0.0, |u| from_start.dot(&u));
-            // With a margin for rounding: the cone test decides near the edge.
-            let window = tan_cone * (from_start.dot(&axis) + depth_slack) * (1.0 + 1e-9) + 1e-9;
+            let window = tan_cone * (from_start.dot(&axis) + depth_slack) + 1e-6;
             let mut reached = false;
             for (s, &t) in sweep.iter().zip(&self.travel_m) {
                 // Then the cone view's own cull of the faces turned away (`bin_targets`' plane
@@ -226,24 +228,27 @@ impl Sweeper {
         self.landed_rates.resize(n, 0.0);
         for (r, &(face, _)) in self.receivers.iter().enumerate() {
             let (seen_first, seen_last) = (self.seen[0][r], self.seen[1][r]);
+            let rates = &self.rates[r * n..(r + 1) * n];
+            let landed_rates = &mut self.landed_rates;
             // Added to sample by sample, as the samples painted one by one would add to it.
-            let thickness = film.face_mut(face);
-            for (j, (&rate, s)) in self.rates[r * n..(r + 1) * n].iter().zip(sweep).enumerate() {
-                if rate == 0.0 {
-                    continue;
+            film.add_with(face, |thickness| {
+                for (j, (&rate, s)) in rates.iter().zip(sweep).enumerate() {
+                    if rate == 0.0 {
+                        continue;
+                    }
+                    let seen = if j == 0 {
+                        seen_first
+                    } else if j == n - 1 || seen_first == seen_last {
+                        seen_last
+                    } else {
+                        !surface.shadowed(face, &s.nozzle)
+                    };
+                    if seen {
+                        landed_rates[j] += rate * areas[face];
+                        *thickness += rate * s.duration_s;
+                    }
                 }
-                let seen = if j == 0 {
-                    seen_first
-                } else if j == n - 1 || seen_first == seen_last {
-                    seen_last
-                } else {
-                    !surface.shadowed(face, &s.nozzle)
-                };
-                if seen {
-                    self.landed_rates[j] += rate * areas[face];
-                    *thickness += rate * s.duration_s;
-                }
-            }
+            });
         }
         let (mut landed, mut missed) = (0.0, 0.0);
         for (j, (s, landed_rate)) in sweep.iter().zip(&self.landed_rates).enumerate() {
