@@ -106,26 +106,6 @@ impl RangeCone {
         self.apex + self.apex_span * t
     }
 
-    /// Whether the ball of `centre` and `radius` lies wholly inside the cone of the nearest
-    /// apex, slack aside, and so inside the union (conservative: it may say no for a ball just
-    /// inside).
-    pub fn holds_ball(&self, centre: &Point3<f64>, radius: f64) -> bool {
-        let v = centre - self.nearest_apex(centre);
-        let dist = v.norm();
-        if dist <= radius || dist + radius > self.range_m {
-            return false;
-        }
-        // The ball subtends β around v; it is inside when the angle between v and the axis is
-        // at most α − β.
-        let sin_beta = radius / dist;
-        let cos_beta = (1.0 - sin_beta * sin_beta).sqrt();
-        if sin_beta >= self.sin_half {
-            return false;
-        }
-        let cos_limit = self.cos_half * cos_beta + self.sin_half * sin_beta;
-        v.dot(&self.axis) >= cos_limit * dist * (1.0 + 1e-12)
-    }
-
     /// A ball holding every apex: the segment's midpoint and its half-length plus the apex
     /// radius, m.
     pub fn apex_ball(&self) -> (Point3<f64>, f64) {
@@ -144,11 +124,31 @@ impl RangeCone {
     /// Whether the ball of `centre` and `radius` may reach into the cone (conservative: it
     /// may say yes for a ball just outside).
     pub fn may_touch_ball(&self, centre: &Point3<f64>, radius: f64) -> bool {
-        let radius = radius + self.slack_m;
-        // The distance to a cone grows with the distance sideways from its apex at a given
-        // depth, so the union's nearest cone is the nearest apex's.
+        let (v, dist) = self.from_nearest_apex(centre);
+        self.may_touch(&v, dist, radius)
+    }
+
+    /// `None` when the ball of `centre` and `radius` cannot reach into the cone
+    /// ([`Self::may_touch_ball`]); otherwise whether it lies wholly inside the cone of the
+    /// nearest apex, slack aside, and so inside the union (conservative: it may say no for a
+    /// ball just inside).
+    pub fn touches_or_holds_ball(&self, centre: &Point3<f64>, radius: f64) -> Option<bool> {
+        let (v, dist) = self.from_nearest_apex(centre);
+        self.may_touch(&v, dist, radius).then(|| self.holds(&v, dist, radius))
+    }
+
+    /// The offset of `centre` from the nearest apex, and its length: the distance to a cone
+    /// grows with the distance sideways from its apex at a given depth, so the union's nearest
+    /// cone to a ball is the nearest apex's.
+    fn from_nearest_apex(&self, centre: &Point3<f64>) -> (Vector3<f64>, f64) {
         let v = centre - self.nearest_apex(centre);
         let dist = v.norm();
+        (v, dist)
+    }
+
+    /// [`Self::may_touch_ball`] for a ball at `v` (length `dist`) from the nearest apex.
+    fn may_touch(&self, v: &Vector3<f64>, dist: f64, radius: f64) -> bool {
+        let radius = radius + self.slack_m;
         if dist <= radius {
             return true;
         }
@@ -161,6 +161,23 @@ impl RangeCone {
         let cos_beta = (1.0 - sin_beta * sin_beta).sqrt();
         let cos_limit = self.cos_half * cos_beta - self.sin_half * sin_beta;
         v.dot(&self.axis) >= cos_limit * dist
+    }
+
+    /// Whether a ball at `v` (length `dist`) from the nearest apex lies wholly inside that
+    /// apex's cone, slack aside.
+    fn holds(&self, v: &Vector3<f64>, dist: f64, radius: f64) -> bool {
+        if dist <= radius || dist + radius > self.range_m {
+            return false;
+        }
+        // The ball subtends β around v; it is inside when the angle between v and the axis is
+        // at most α − β.
+        let sin_beta = radius / dist;
+        if sin_beta >= self.sin_half {
+            return false;
+        }
+        let cos_beta = (1.0 - sin_beta * sin_beta).sqrt();
+        let cos_limit = self.cos_half * cos_beta + self.sin_half * sin_beta;
+        v.dot(&self.axis) >= cos_limit * dist * (1.0 + 1e-12)
     }
 }
 
@@ -254,10 +271,10 @@ impl FaceTree {
             let node = &self.nodes[(entry & !INSIDE) as usize];
             let mut inside = entry & INSIDE != 0;
             if !inside {
-                if !cone.may_touch_ball(&node.centre, node.radius) {
-                    continue;
+                match cone.touches_or_holds_ball(&node.centre, node.radius) {
+                    None => continue,
+                    Some(holds) => inside = holds,
                 }
-                inside = cone.holds_ball(&node.centre, node.radius);
             }
             if front_only && turns_its_back(node, &apex_centre, apex_radius) {
                 continue;
@@ -349,6 +366,14 @@ mod tests {
         crate::dataset::cell_grid::CellGrid::from_boxes(&[(lo, hi)], &[]).to_mesh(edge_m)
     }
 
+    /// Whether `x` lies in the cone from `apex` along `axis` with half-angle cosine `cos_half`,
+    /// within `range` of the apex.
+    fn in_cone(x: &Point3<f64>, apex: &Point3<f64>, axis: &Unit<Vector3<f64>>, cos_half: f64, range: f64) -> bool {
+        let w = x - apex;
+        let d = w.norm();
+        d <= range && w.dot(axis) >= cos_half * d
+    }
+
     #[test]
     fn the_cone_query_finds_every_face_whose_centroid_is_in_the_cone() {
         let mesh = closed_box(0.09);
@@ -370,21 +395,16 @@ mod tests {
                     found[f] += 1;
                     inside[f] = whole_leaf_inside;
                 });
-                let in_cone = |x: &Point3<f64>| {
-                    let w = x - apex;
-                    w.norm() <= cone.range_m && w.dot(&axis) >= cone.cos_half * w.norm()
-                };
+                let in_this_cone = |x: &Point3<f64>| in_cone(x, &apex, &axis, cone.cos_half, cone.range_m);
                 inside_total += inside.iter().filter(|&&x| x).count();
                 for (f, corners) in (0..mesh.num_faces()).map(|f| (f, mesh.triangle(f))) {
                     if inside[f] {
-                        assert!(corners.iter().all(in_cone), "face {f} reported inside is not");
+                        assert!(corners.iter().all(in_this_cone), "face {f} reported inside is not");
                     }
                 }
                 for (f, c) in centroids.iter().enumerate() {
                     assert!(found[f] <= 1, "face {f} reported twice");
-                    let w = c - apex;
-                    let d = w.norm();
-                    let centroid_inside = d <= cone.range_m && w.dot(&axis) >= cone.cos_half * d;
+                    let centroid_inside = in_this_cone(c);
                     let front = normals[f].dot(&(apex - c)) > 0.0;
                     if centroid_inside && (front || !front_only) {
                         assert_eq!(found[f], 1, "face {f} in the cone was not reported");
@@ -424,9 +444,7 @@ mod tests {
                 for k in 0..=8 {
                     let apex = start + (end - start) * (k as f64 / 8.0);
                     for (f, c) in centroids.iter().enumerate() {
-                        let w = c - apex;
-                        let d = w.norm();
-                        let inside = d <= range && w.dot(&axis) >= half_angle.cos() * d;
+                        let inside = in_cone(c, &apex, &axis, half_angle.cos(), range);
                         let front = normals[f].dot(&(apex - c)) > 0.0;
                         if inside && (front || !front_only) {
                             assert!(found[f], "face {f} in the cone from apex {k} was not reported");
