@@ -9,11 +9,15 @@
 //! part to pass across its sight line and back within the sweep; and the missed paint, which is
 //! interpolated linearly between the ends. `covsim bench eval` measures both against the
 //! samples painted one by one.
+//!
+//! A face's rates are computed only as far as needed: up to the first sample that reaches it
+//! (to know it is a receiver), and the rest only where an end sees it (a face shadowed from
+//! both ends is shadowed from every sample between, so it gets no paint).
 
 use nalgebra::{Point3, Unit, Vector3};
 
 use super::cone_view::ConeView;
-use super::deposition::{ChunkFilm, ConeQuadrature, PaintSurface, RAY_OFFSET_M, SpraySample, quadrature_rotation};
+use super::deposition::{ChunkFilm, ConeQuadrature, FaceRecord, PaintSurface, RAY_OFFSET_M, SpraySample, quadrature_rotation};
 use super::{ConeFlux, SprayGun};
 use crate::geometry::face_tree::RangeCone;
 
@@ -80,14 +84,63 @@ fn axis_spread(sweep: &[SpraySample]) -> (Unit<Vector3<f64>>, f64) {
     (axis, cos_spread.clamp(-1.0, 1.0).acos())
 }
 
+/// Where a sweep's faces are tested against its samples: the tests that skip a sample without
+/// the cone test, and the cone view's cull of faces turned away.
+struct SweepFrame {
+    /// The segment of apexes' start (across the mean axis, at the ends' mean depth).
+    start: Point3<f64>,
+    axis: Unit<Vector3<f64>>,
+    /// The direction of the nozzles' travel (none under 1 µm of travel).
+    travel: Option<Unit<Vector3<f64>>>,
+    /// The nozzles' largest distance from `start` along the axis, m.
+    depth_slack_m: f64,
+    /// tan(α + spread), with 1 µrad of margin.
+    tan_cone: f64,
+    /// Whether faces turned away from a nozzle are culled (the cone view's `front_only`).
+    front_only: bool,
+    /// A sphere around every nozzle of the sweep: centre and radius, m.
+    nozzle_ball: (Point3<f64>, f64),
+}
+
+impl SweepFrame {
+    /// The face's offset along the travel from `start` and the window around it that holds
+    /// every nozzle whose cone may reach it, m.
+    fn travel_window(&self, record: &FaceRecord) -> (f64, f64) {
+        // A face in a sample's cone lies within α + spread of the mean axis from its nozzle, so
+        // its offset along the travel from that nozzle is at most tan(α + spread) times its
+        // depth below the nozzle, which is at most its depth below `start` plus the nozzles'
+        // spread in depth. Margin: 1 µm on the offset.
+        let from_start = record.centroid - self.start;
+        let along_travel = self.travel.map_or(0.0, |u| from_start.dot(&u));
+        (along_travel, self.tan_cone * (from_start.dot(&self.axis) + self.depth_slack_m) + 1e-6)
+    }
+
+    /// Whether the cone view's cull turns the face away from every nozzle of the sweep: its
+    /// plane's side of the nozzles' ball, with 1 nm for the rounding of the sides.
+    fn turned_away_from_all(&self, record: &FaceRecord) -> bool {
+        let (centre, radius) = &self.nozzle_ball;
+        self.front_only && record.normal.dot(&centre.coords) - record.plane_offset + radius + 1e-9 <= 0.0
+    }
+}
+
+/// A face that some sample of the sweep reaches.
+#[derive(Debug, Clone, Copy)]
+struct SweepReceiver {
+    /// Its slot in the surface's tree order.
+    slot: usize,
+    /// The first sample that reaches it.
+    first_sample: usize,
+    /// [`SweepFrame::travel_window`] of it.
+    window: (f64, f64),
+    /// The origin of its sight line (off the centroid along the normal by the ray offset).
+    origin: Point3<f64>,
+}
+
 /// Paints runs of samples, sweep by sweep, reusing its scratch space.
 pub(super) struct Sweeper {
     view: ConeView,
     flux: ConeFlux,
-    /// The sweep's receivers: face and the origin of its sight line.
-    receivers: Vec<(usize, Point3<f64>)>,
-    /// Growth rate of receiver `r` at sample `j` of the sweep: `rates[r * samples + j]` (0: none).
-    rates: Vec<f64>,
+    receivers: Vec<SweepReceiver>,
     /// Whether each receiver is seen from the sweep's first and last nozzle.
     seen: [Vec<bool>; 2],
     /// Each sample's growth rate integrated over the faces it paints, m³/s.
@@ -103,7 +156,6 @@ impl Sweeper {
             view: ConeView::new(surface, gun, quadrature),
             flux: gun.flux(),
             receivers: Vec::new(),
-            rates: Vec::new(),
             seen: [Vec::new(), Vec::new()],
             landed_rates: Vec::new(),
             travel_m: Vec::new(),
@@ -155,8 +207,40 @@ impl Sweeper {
         (axis, spread): (Unit<Vector3<f64>>, f64),
         film: &mut ChunkFilm,
     ) -> (f64, f64) {
+        let frame = self.gather_receivers(surface, gun, sweep, (axis, spread));
+        let (first, last) = (&sweep[0], &sweep[sweep.len() - 1]);
+        let mut missed_share = [0.0; 2];
+        for (end, s) in [first, last].into_iter().enumerate() {
+            let rotation = quadrature_rotation(&s.axis);
+            let to_gun = rotation.inverse().to_rotation_matrix().into_inner();
+            self.view.bin_targets(surface, frame.front_only, &s.nozzle, &to_gun, |_| {});
+            let view = &self.view;
+            self.seen[end].clear();
+            self.seen[end].extend(self.receivers.iter().map(|r| !view.blocked(&r.origin, &s.nozzle, &to_gun)));
+            missed_share[end] = view.missed_share(gun, &s.nozzle, &rotation);
+        }
+        self.paint_receivers(surface, sweep, &frame, film);
+        let (mut landed, mut missed) = (0.0, 0.0);
         let n = sweep.len();
-        let (first, last) = (&sweep[0], &sweep[n - 1]);
+        for (j, (s, landed_rate)) in sweep.iter().zip(&self.landed_rates).enumerate() {
+            landed += s.duration_s * landed_rate;
+            let t = j as f64 / (n - 1) as f64;
+            let share = missed_share[0] + (missed_share[1] - missed_share[0]) * t;
+            missed += s.duration_s * gun.solids_rate_m3_s() * share;
+        }
+        (landed, missed)
+    }
+
+    /// Queries the faces within reach of the whole sweep and keeps as receivers those that some
+    /// sample reaches ([`Self::sample_rate`]), with the first sample that does.
+    fn gather_receivers(
+        &mut self,
+        surface: &PaintSurface,
+        gun: &SprayGun,
+        sweep: &[SpraySample],
+        (axis, spread): (Unit<Vector3<f64>>, f64),
+    ) -> SweepFrame {
+        let (first, last) = (&sweep[0], &sweep[sweep.len() - 1]);
         // Every sample's cone (with the sight lines' slack) lies within the union of the cones
         // from the segment between the ends (across the axis, at their mean depth), widened by
         // the axes' spread and dilated by the farthest apex's distance from the segment.
@@ -171,68 +255,83 @@ impl Sweeper {
         let cone = segment.with_slack(2.0 * RAY_OFFSET_M).with_apex_radius(apex_radius);
         let front_only = surface.closed_outward() && sweep.iter().all(|s| !surface.encloses_nozzle(&s.nozzle, &s.axis));
         self.view.query(surface, &cone, front_only);
-        // A face in a sample's cone lies within α + spread of the mean axis from its nozzle, so
-        // its offset along the travel from that nozzle is at most tan(α + spread) times its
-        // depth below the nozzle, which is at most its depth below `start` plus the nozzles'
-        // spread in depth: samples farther along the travel are skipped without the cone test.
-        // Margins: 1 µrad on the angle (`axis_spread`'s acos near 1), 1 µm on the offset, and
-        // no travel direction under 1 µm of travel (its rounding along the axis).
+        // Margins: 1 µrad on the angle (`axis_spread`'s acos near 1), and no travel direction
+        // under 1 µm of travel (its rounding along the axis).
         let travel = Unit::try_new(segment.apex_span, 1e-6);
-        let depth_slack = sweep.iter().map(|s| (s.nozzle - start).dot(&axis).abs()).fold(0.0, f64::max);
-        let tan_cone = (gun.cone_half_angle_deg.to_radians() + spread + 1e-6).tan();
+        let frame = SweepFrame {
+            start,
+            axis,
+            travel,
+            depth_slack_m: sweep.iter().map(|s| (s.nozzle - start).dot(&axis).abs()).fold(0.0, f64::max),
+            tan_cone: (gun.cone_half_angle_deg.to_radians() + spread + 1e-6).tan(),
+            front_only,
+            nozzle_ball: (centre, sweep.iter().map(|s| (s.nozzle - centre).norm()).fold(0.0, f64::max)),
+        };
         self.travel_m.clear();
         self.travel_m
             .extend(sweep.iter().map(|s| travel.map_or(0.0, |u| (s.nozzle - start).dot(&u))));
         self.receivers.clear();
-        self.rates.clear();
         for &slot in self.view.queried() {
             let record = surface.record(slot);
-            let start_rates = self.rates.len();
-            let from_start = record.centroid - start;
-            let along_travel = travel.map_or(0.0, |u| from_start.dot(&u));
-            let window = tan_cone * (from_start.dot(&axis) + depth_slack) + 1e-6;
-            let mut reached = false;
-            for (s, &t) in sweep.iter().zip(&self.travel_m) {
-                // Then the cone view's own cull of the faces turned away (`bin_targets`' plane
-                // test), so that the ends are painted exactly as on their own.
-                let rate = if (along_travel - t).abs() <= window
-                    && (!front_only || record.normal.dot(&s.nozzle.coords) - record.plane_offset > 0.0)
-                {
-                    PaintSurface::unshadowed_growth(&self.flux, &s.nozzle, &s.axis, &record.centroid, &record.normal)
-                } else {
-                    None
-                };
-                reached |= rate.is_some();
-                self.rates.push(rate.unwrap_or(0.0));
+            if frame.turned_away_from_all(record) {
+                continue;
             }
-            if reached {
-                self.receivers.push((record.face, record.centroid + record.normal * RAY_OFFSET_M));
-            } else {
-                self.rates.truncate(start_rates);
+            let window = frame.travel_window(record);
+            let reaching =
+                (0..sweep.len()).find(|&j| self.sample_rate(record, &sweep[j], j, window, front_only).is_some());
+            if let Some(first_sample) = reaching {
+                let origin = record.centroid + record.normal * RAY_OFFSET_M;
+                self.receivers.push(SweepReceiver { slot, first_sample, window, origin });
             }
         }
-        let mut missed_share = [0.0; 2];
-        for (end, s) in [first, last].into_iter().enumerate() {
-            let rotation = quadrature_rotation(&s.axis);
-            let to_gun = rotation.inverse().to_rotation_matrix().into_inner();
-            self.view.bin_targets(surface, front_only, &s.nozzle, &to_gun, |_| {});
-            let view = &self.view;
-            self.seen[end].clear();
-            self.seen[end].extend(self.receivers.iter().map(|(_, origin)| !view.blocked(origin, &s.nozzle, &to_gun)));
-            missed_share[end] = view.missed_share(gun, &s.nozzle, &rotation);
+        frame
+    }
+
+    /// The film growth rate of `record`'s face from sample `j` (`s`), m/s, or `None` where it
+    /// gets none: sample `j`'s nozzle is outside the face's travel window, or (with
+    /// `front_only`) on the face's back (the cone view's own cull, `bin_targets`' plane test,
+    /// so that the ends are painted exactly as on their own), or
+    /// [`PaintSurface::unshadowed_growth`] gives none.
+    #[inline(always)]
+    fn sample_rate(
+        &self,
+        record: &FaceRecord,
+        s: &SpraySample,
+        j: usize,
+        (along_travel, window): (f64, f64),
+        front_only: bool,
+    ) -> Option<f64> {
+        if (along_travel - self.travel_m[j]).abs() <= window
+            && (!front_only || record.normal.dot(&s.nozzle.coords) - record.plane_offset > 0.0)
+        {
+            PaintSurface::unshadowed_growth(&self.flux, &s.nozzle, &s.axis, &record.centroid, &record.normal)
+        } else {
+            None
         }
-        // Receiver by receiver, each one's rates in a row; every sample's landed rate still sums
-        // its receivers in order, so the film and the landed paint are those of the sample loop.
+    }
+
+    /// Paints the receivers, each at every sample that reaches it and sees it: the ends' own
+    /// sight, or between them the ends' where they agree and a ray on the whole mesh where they
+    /// do not. Every sample's landed rate still sums its receivers in order, so the film and
+    /// the landed paint are those of the sample loop.
+    fn paint_receivers(&mut self, surface: &PaintSurface, sweep: &[SpraySample], frame: &SweepFrame, film: &mut ChunkFilm) {
+        let n = sweep.len();
         let areas = surface.areas();
-        self.landed_rates.clear();
-        self.landed_rates.resize(n, 0.0);
-        for (r, &(face, _)) in self.receivers.iter().enumerate() {
+        let mut landed_rates = std::mem::take(&mut self.landed_rates);
+        landed_rates.clear();
+        landed_rates.resize(n, 0.0);
+        for (r, receiver) in self.receivers.iter().enumerate() {
             let (seen_first, seen_last) = (self.seen[0][r], self.seen[1][r]);
-            let rates = &self.rates[r * n..(r + 1) * n];
-            let landed_rates = &mut self.landed_rates;
+            if !seen_first && !seen_last {
+                // Shadowed from both ends, so from every sample between: no rate is needed.
+                continue;
+            }
+            let record = surface.record(receiver.slot);
+            let face = record.face;
             // Added to sample by sample, as the samples painted one by one would add to it.
             film.add_with(face, |thickness| {
-                for (j, (&rate, s)) in rates.iter().zip(sweep).enumerate() {
+                for (j, s) in sweep.iter().enumerate().skip(receiver.first_sample) {
+                    let Some(rate) = self.sample_rate(record, s, j, receiver.window, frame.front_only) else { continue };
                     if rate == 0.0 {
                         continue;
                     }
@@ -250,14 +349,7 @@ impl Sweeper {
                 }
             });
         }
-        let (mut landed, mut missed) = (0.0, 0.0);
-        for (j, (s, landed_rate)) in sweep.iter().zip(&self.landed_rates).enumerate() {
-            landed += s.duration_s * landed_rate;
-            let t = j as f64 / (n - 1) as f64;
-            let share = missed_share[0] + (missed_share[1] - missed_share[0]) * t;
-            missed += s.duration_s * gun.solids_rate_m3_s() * share;
-        }
-        (landed, missed)
+        self.landed_rates = landed_rates;
     }
 }
 
