@@ -11,8 +11,10 @@
 //! samples painted one by one.
 //!
 //! A face's rates are computed only as far as needed: up to the first sample that reaches it
-//! (to know it is a receiver), and the rest only where an end sees it (a face shadowed from
-//! both ends is shadowed from every sample between, so it gets no paint).
+//! (to know it is a receiver), and the rest only where an end sees it. A face shadowed from
+//! both ends is taken as shadowed from every sample between, since the ends agree, so it gets
+//! no paint and needs no further rates; a face whose plane has every nozzle of the sweep behind
+//! it is not tested sample by sample at all.
 
 use nalgebra::{Point3, Unit, Vector3};
 
@@ -84,11 +86,12 @@ fn axis_spread(sweep: &[SpraySample]) -> (Unit<Vector3<f64>>, f64) {
     (axis, cos_spread.clamp(-1.0, 1.0).acos())
 }
 
-/// Where a sweep's faces are tested against its samples: the tests that skip a sample without
-/// the cone test, and the cone view's cull of faces turned away.
+/// What a sweep's faces are tested against beside its samples: the tests that skip a sample
+/// without the cone test, and the cone view's cull of faces turned away.
 struct SweepFrame {
-    /// The segment of apexes' start (across the mean axis, at the ends' mean depth).
+    /// The start of the apex segment (across the mean axis, at the ends' mean depth).
     start: Point3<f64>,
+    /// The sweep's mean spray axis.
     axis: Unit<Vector3<f64>>,
     /// The direction of the nozzles' travel (none under 1 µm of travel).
     travel: Option<Unit<Vector3<f64>>>,
@@ -102,21 +105,32 @@ struct SweepFrame {
     nozzle_ball: (Point3<f64>, f64),
 }
 
+/// A face's offset along a sweep's travel from the sweep's start, and the half-width of the
+/// window around it that holds every nozzle whose cone may reach the face, m.
+#[derive(Debug, Clone, Copy)]
+struct TravelWindow {
+    along_travel_m: f64,
+    half_width_m: f64,
+}
+
 impl SweepFrame {
-    /// The face's offset along the travel from `start` and the window around it that holds
-    /// every nozzle whose cone may reach it, m.
-    fn travel_window(&self, record: &FaceRecord) -> (f64, f64) {
+    /// The [`TravelWindow`] of the face of `record`.
+    fn travel_window(&self, record: &FaceRecord) -> TravelWindow {
         // A face in a sample's cone lies within α + spread of the mean axis from its nozzle, so
         // its offset along the travel from that nozzle is at most tan(α + spread) times its
         // depth below the nozzle, which is at most its depth below `start` plus the nozzles'
         // spread in depth. Margin: 1 µm on the offset.
         let from_start = record.centroid - self.start;
         let along_travel = self.travel.map_or(0.0, |u| from_start.dot(&u));
-        (along_travel, self.tan_cone * (from_start.dot(&self.axis) + self.depth_slack_m) + 1e-6)
+        TravelWindow {
+            along_travel_m: along_travel,
+            half_width_m: self.tan_cone * (from_start.dot(&self.axis) + self.depth_slack_m) + 1e-6,
+        }
     }
 
-    /// Whether the cone view's cull turns the face away from every nozzle of the sweep: its
-    /// plane's side of the nozzles' ball, with 1 nm for the rounding of the sides.
+    /// Whether the face's plane has the ball around every nozzle of the sweep on its back, so
+    /// that the cone view's cull ([`Sweeper::sample_rate`]'s plane test) turns it away at every
+    /// sample: a conservative pre-test, with 1 nm for the rounding of both tests.
     fn turned_away_from_all(&self, record: &FaceRecord) -> bool {
         let (centre, radius) = &self.nozzle_ball;
         self.front_only && record.normal.dot(&centre.coords) - record.plane_offset + radius + 1e-9 <= 0.0
@@ -130,8 +144,8 @@ struct SweepReceiver {
     slot: usize,
     /// The first sample that reaches it.
     first_sample: usize,
-    /// [`SweepFrame::travel_window`] of it.
-    window: (f64, f64),
+    /// Its travel window.
+    window: TravelWindow,
     /// The origin of its sight line (off the centroid along the normal by the ray offset).
     origin: Point3<f64>,
 }
@@ -140,6 +154,7 @@ struct SweepReceiver {
 pub(super) struct Sweeper {
     view: ConeView,
     flux: ConeFlux,
+    /// The sweep's receivers, in the query's order.
     receivers: Vec<SweepReceiver>,
     /// Whether each receiver is seen from the sweep's first and last nozzle.
     seen: [Vec<bool>; 2],
@@ -232,7 +247,8 @@ impl Sweeper {
     }
 
     /// Queries the faces within reach of the whole sweep and keeps as receivers those that some
-    /// sample reaches ([`Self::sample_rate`]), with the first sample that does.
+    /// sample reaches ([`Self::sample_rate`]), with the first sample that does; faces that
+    /// [`SweepFrame::turned_away_from_all`] rules out are not tested sample by sample.
     fn gather_receivers(
         &mut self,
         surface: &PaintSurface,
@@ -255,8 +271,8 @@ impl Sweeper {
         let cone = segment.with_slack(2.0 * RAY_OFFSET_M).with_apex_radius(apex_radius);
         let front_only = surface.closed_outward() && sweep.iter().all(|s| !surface.encloses_nozzle(&s.nozzle, &s.axis));
         self.view.query(surface, &cone, front_only);
-        // Margins: 1 µrad on the angle (`axis_spread`'s acos near 1), and no travel direction
-        // under 1 µm of travel (its rounding along the axis).
+        // No travel direction under 1 µm of travel (its rounding along the axis); the other
+        // margins are in the fields' docs.
         let travel = Unit::try_new(segment.apex_span, 1e-6);
         let frame = SweepFrame {
             start,
@@ -277,8 +293,7 @@ impl Sweeper {
                 continue;
             }
             let window = frame.travel_window(record);
-            let reaching =
-                (0..sweep.len()).find(|&j| self.sample_rate(record, &sweep[j], j, window, front_only).is_some());
+            let reaching = (0..sweep.len()).find(|&j| self.sample_rate(&frame, record, sweep, j, window).is_some());
             if let Some(first_sample) = reaching {
                 let origin = record.centroid + record.normal * RAY_OFFSET_M;
                 self.receivers.push(SweepReceiver { slot, first_sample, window, origin });
@@ -287,22 +302,23 @@ impl Sweeper {
         frame
     }
 
-    /// The film growth rate of `record`'s face from sample `j` (`s`), m/s, or `None` where it
-    /// gets none: sample `j`'s nozzle is outside the face's travel window, or (with
-    /// `front_only`) on the face's back (the cone view's own cull, `bin_targets`' plane test,
-    /// so that the ends are painted exactly as on their own), or
+    /// The film growth rate of `record`'s face from sample `j` of `sweep`, m/s, or `None`
+    /// where it gets none: the sample's nozzle is outside the face's travel `window`, or (with
+    /// the frame's `front_only`) on the face's back (the cone view's own cull, `bin_targets`'
+    /// plane test, so that the ends are painted exactly as on their own), or
     /// [`PaintSurface::unshadowed_growth`] gives none.
     #[inline(always)]
     fn sample_rate(
         &self,
+        frame: &SweepFrame,
         record: &FaceRecord,
-        s: &SpraySample,
+        sweep: &[SpraySample],
         j: usize,
-        (along_travel, window): (f64, f64),
-        front_only: bool,
+        window: TravelWindow,
     ) -> Option<f64> {
-        if (along_travel - self.travel_m[j]).abs() <= window
-            && (!front_only || record.normal.dot(&s.nozzle.coords) - record.plane_offset > 0.0)
+        let s = &sweep[j];
+        if (window.along_travel_m - self.travel_m[j]).abs() <= window.half_width_m
+            && (!frame.front_only || record.normal.dot(&s.nozzle.coords) - record.plane_offset > 0.0)
         {
             PaintSurface::unshadowed_growth(&self.flux, &s.nozzle, &s.axis, &record.centroid, &record.normal)
         } else {
@@ -323,7 +339,8 @@ impl Sweeper {
         for (r, receiver) in self.receivers.iter().enumerate() {
             let (seen_first, seen_last) = (self.seen[0][r], self.seen[1][r]);
             if !seen_first && !seen_last {
-                // Shadowed from both ends, so from every sample between: no rate is needed.
+                // Shadowed from both ends: the samples between take the ends' sight, so none
+                // paints it and no rate is needed.
                 continue;
             }
             let record = surface.record(receiver.slot);
@@ -331,7 +348,7 @@ impl Sweeper {
             // Added to sample by sample, as the samples painted one by one would add to it.
             film.add_with(face, |thickness| {
                 for (j, s) in sweep.iter().enumerate().skip(receiver.first_sample) {
-                    let Some(rate) = self.sample_rate(record, s, j, receiver.window, frame.front_only) else { continue };
+                    let Some(rate) = self.sample_rate(frame, record, sweep, j, receiver.window) else { continue };
                     if rate == 0.0 {
                         continue;
                     }
