@@ -66,6 +66,11 @@ pub struct EvalArgs {
     /// Passes of --planner guided's stroke smoothing after planning (0: none).
     #[arg(long, default_value_t = covsim::policy::GuidedOptions::default().smooth_passes)]
     smooth_passes: usize,
+    /// --planner guided's smoothing leaves the spacing between neighbouring passes as the
+    /// network planned it (by default it moves a pass across towards the raster's spacing,
+    /// within --max-repair-mm).
+    #[arg(long)]
+    no_stroke_spacing: bool,
     /// Output folder (created): metrics.json, report.md, eval.rrd, thickness.png, program.csv.
     #[arg(long)]
     out: PathBuf,
@@ -123,11 +128,12 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
             let policy = covsim::policy::Policy::load(&a.model).with_context(|| format!("--model {}", a.model.display()))?;
             // The scene's gun: its standoff and cone set the guided planner's nozzle.
             let guided = (planner == Planner::Guided)
-                .then(|| super::plan::guided_options(a.candidates, a.max_repair_mm, a.fill_restarts, a.smooth_passes))
+                .then(|| super::plan::guided_options(a.candidates, a.max_repair_mm, a.fill_restarts, a.smooth_passes, !a.no_stroke_spacing))
                 .transpose()?
                 .map(|g| covsim::policy::GuidedOptions {
                     standoff_m: scene.gun.standoff_m,
                     cone_half_angle_deg: scene.gun.cone_half_angle_deg,
+                    profile: scene.gun.profile,
                     ..g
                 });
             let options = covsim::policy::PlanOptions {

@@ -73,14 +73,19 @@ pub struct PlanArgs {
     /// at most --max-repair-mm, docs/guided.md).
     #[arg(long, default_value_t = GuidedOptions::default().smooth_passes, requires = "guided")]
     smooth_passes: usize,
+    /// With --guided: the smoothing leaves the spacing between neighbouring passes as the
+    /// network planned it (by default it moves a pass across towards the raster's spacing,
+    /// within --max-repair-mm; docs/guided.md).
+    #[arg(long, requires = "guided")]
+    no_stroke_spacing: bool,
     /// Output: a path file (--mesh, --scene; format from the extension) or a folder (--data).
     #[arg(long)]
     out: PathBuf,
 }
 
-/// The guided planner's options for `candidates`, a repair bound in mm and `fill_restarts`
-/// restarts on thin film, checked.
-pub fn guided_options(candidates: usize, max_repair_mm: f64, fill_restarts: usize, smooth_passes: usize) -> anyhow::Result<GuidedOptions> {
+/// The guided planner's options for `candidates`, a repair bound in mm, `fill_restarts`
+/// restarts on thin film, `smooth_passes` and whether the smoothing spaces the passes, checked.
+pub fn guided_options(candidates: usize, max_repair_mm: f64, fill_restarts: usize, smooth_passes: usize, stroke_spacing: bool) -> anyhow::Result<GuidedOptions> {
     if candidates == 0 {
         bail!("--guided 0: the guided planner needs at least one candidate per chunk");
     }
@@ -92,6 +97,7 @@ pub fn guided_options(candidates: usize, max_repair_mm: f64, fill_restarts: usiz
         max_repair_m: max_repair_mm * 1e-3,
         fill_restarts,
         smooth_passes,
+        stroke_spacing,
         ..Default::default()
     })
 }
@@ -181,7 +187,7 @@ pub fn run(a: &PlanArgs) -> anyhow::Result<()> {
         }
         (None, None) => bail!("give --mesh, --scene or --data"),
     };
-    let guided = a.guided.map(|n| guided_options(n, a.max_repair_mm, a.fill_restarts, a.smooth_passes)).transpose()?;
+    let guided = a.guided.map(|n| guided_options(n, a.max_repair_mm, a.fill_restarts, a.smooth_passes, !a.no_stroke_spacing)).transpose()?;
     let started = Instant::now();
     let (path, _) = plan_one(&policy, &mesh, category, &options, guided.as_ref())?;
     write_path(&path, &a.out, &PathWriteOptions::default())?;

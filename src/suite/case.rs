@@ -194,6 +194,7 @@ impl SuiteContext {
                     max_repair_m: *max_repair_m,
                     standoff_m: scene.gun.standoff_m,
                     cone_half_angle_deg: scene.gun.cone_half_angle_deg,
+                    profile: scene.gun.profile,
                     ..Default::default()
                 };
                 let planned = plan_meshes_guided(policy, &[(&part.mesh, part.category)], &options, &guided)

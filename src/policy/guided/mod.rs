@@ -15,9 +15,10 @@
 //!   scored on what execution will meet: the area newly within the spray radius of the kept
 //!   poses, less their mean distance off the surface before repair, the share rejected and the
 //!   spray angle to the surface normal, plus an approximate film score (poses dosing the
-//!   faces in their footprint: area brought towards the dose of the expert's raster, less area
-//!   dosed past 1.5 × that). The best continues; the path ends by the model's own rule or when
-//!   neither coverage nor the film score has grown for a few chunks.
+//!   faces in their footprint by the gun's profile and the incidence: area brought towards the
+//!   least dose of the expert's raster, less area dosed past 1.5 × that). The best continues;
+//!   the path ends by the model's own rule or when neither coverage nor the film score has
+//!   grown for a few chunks.
 //! - **Filling thin film.** Where the path has left the approximate film thin, the policy is
 //!   restarted there: a new history on the thinnest area (as if the path had just come along
 //!   that face), one or two chunks denoised, guided, repaired and scored as above, kept only if
@@ -26,15 +27,19 @@
 //!
 //! - **Smoothing the strokes.** The repair keeps the network's scatter along the surface, at
 //!   whose kinks the robot slows and the film thickens: each stroke's kept poses are moved a few
-//!   passes towards their neighbours' mean, back onto the surface, by at most the repair's bound.
+//!   passes towards their neighbours' mean, and across the stroke towards the raster's pass
+//!   spacing from the passes painted before, back onto the surface, by at most the repair's
+//!   bound.
 //!
 //! Files: [`repair`] (the bounded repair and its report), [`score`] (guidance, the approximate
-//! film, the candidates' score and where the film is thin), [`smooth`] (the stroke smoothing).
+//! film, the candidates' score and where the film is thin), [`smooth`] (the stroke smoothing),
+//! [`spacing`] (the passes beside a stroke and how far across it moves towards the spacing).
 //! The plain policy ([`super::plan_tokens`]) stays the paper's method.
 
 mod repair;
 mod score;
 mod smooth;
+mod spacing;
 #[cfg(test)]
 mod tests;
 
@@ -52,7 +57,7 @@ use super::tokens::{END_PROGRESS, POSE_DIM, POSES_PER_TOKEN, PoseFate, STROKE_BR
 use super::{PlanOptions, Policy, PolicyError};
 use crate::geometry::{PointGrid, TriMesh};
 use crate::metrics::geometric::coverage_grid;
-use crate::spray::GunBody;
+use crate::spray::{FluxProfile, GunBody, SprayGun};
 
 /// Settings of the guided planner.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -77,6 +82,9 @@ pub struct GuidedOptions {
     /// Half-angle of the spray cone, degrees (the expert's): with the standoff it sets the
     /// footprint of the film score.
     pub cone_half_angle_deg: f64,
+    /// The gun's footprint profile, which weighs the film score's doses across the footprint
+    /// (planners with a scene set the scene's gun profile).
+    pub profile: FluxProfile,
     /// The path ends after this many chunks in a row that cover less than `min_gain` more and
     /// bring less than `min_gain` of the area's film towards the target.
     pub stall_chunks: usize,
@@ -117,6 +125,9 @@ pub struct GuidedOptions {
     /// Passes of the stroke smoothing after planning (0: none; [`smooth`]): the repair leaves
     /// the network's scatter along the surface, and the robot slows at every kink of it.
     pub smooth_passes: usize,
+    /// The smoothing also moves each stroke's poses across it towards the raster's pass spacing
+    /// from the strokes before ([`spacing`]), within the same bound.
+    pub stroke_spacing: bool,
 }
 
 impl Default for GuidedOptions {
@@ -141,6 +152,7 @@ impl Default for GuidedOptions {
             angle_weight: 0.1,
             film_weight: 1.0,
             cone_half_angle_deg: 15.0,
+            profile: SprayGun::default().profile,
             stall_chunks: 3,
             min_gain: 1e-3,
             surface_guidance: true,
@@ -155,6 +167,7 @@ impl Default for GuidedOptions {
             fill_min_gain: 2e-3,
             fill_max_rejected: 0.5,
             smooth_passes: 4,
+            stroke_spacing: true,
         }
     }
 }
@@ -285,7 +298,7 @@ impl ChunkPlanner<'_> {
                             }
                         }
                     }
-                    let (score, new_faces, gain, added) = score_candidate(&poses, surface, &part.covered, &part.dose, self.film[i], part.last_point, self.step_break, guided);
+                    let (score, new_faces, gain, added) = score_candidate(&poses, surface, &part.covered, &part.dose, &self.film[i], part.last_point, self.step_break, guided);
                     if best.as_ref().is_none_or(|(s, _)| score > *s) {
                         best = Some((score, ChunkChoice { tokens, poses, new_faces, gain, added }));
                     }
@@ -353,7 +366,7 @@ impl ChunkPlanner<'_> {
             return None;
         }
         let standoff = guided.standoff_m / surface.scale_m;
-        let (point, normal) = thin_film_seed(surface, &part.dose, self.film[i], guided.fill_below, guided.fill_min_gain, &part.tried, guided.spray_radius, standoff, self.bodies[i].as_ref())?;
+        let (point, normal) = thin_film_seed(surface, &part.dose, &self.film[i], guided.fill_below, guided.fill_min_gain, &part.tried, guided.spray_radius, standoff, self.bodies[i].as_ref())?;
         part.tried.push(point);
         part.history = self.policy.normalizer.normalize(&restart_history(&point, &normal, self.policy.config.spacing));
         part.last_point = None;
@@ -389,11 +402,13 @@ pub fn plan_tokens_guided(
         film: surfaces
             .iter()
             .map(|s| {
-                let footprint = guided.standoff_m * guided.cone_half_angle_deg.to_radians().tan() / s.scale_m;
-                FilmTarget {
-                    footprint,
-                    dose: std::f64::consts::PI * footprint / config.spacing,
-                }
+                let gun = SprayGun {
+                    standoff_m: guided.standoff_m,
+                    cone_half_angle_deg: guided.cone_half_angle_deg,
+                    profile: guided.profile,
+                    ..Default::default()
+                };
+                FilmTarget::new(gun, s.scale_m, config.spacing)
             })
             .collect(),
         step_break: STROKE_BREAK * config.spacing,
@@ -427,7 +442,8 @@ pub fn plan_tokens_guided(
     }
     fill_thin_film(&planner, &mut parts, chunk);
     for (i, part) in parts.iter_mut().enumerate() {
-        part.plan.smoothed = smooth_strokes(&mut part.plan, &surfaces[i], guided, planner.bodies[i].as_ref(), planner.step_break, guided.smooth_passes);
+        let spacing = guided.stroke_spacing.then_some(planner.film[i].footprint);
+        part.plan.smoothed = smooth_strokes(&mut part.plan, &surfaces[i], guided, planner.bodies[i].as_ref(), planner.step_break, guided.smooth_passes, spacing);
     }
     Ok(parts.into_iter().map(|p| p.plan).collect())
 }

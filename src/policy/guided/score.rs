@@ -6,7 +6,7 @@ use nalgebra::{Point3, Unit, Vector3};
 use super::repair::{PoseVerdict, RepairedPose};
 use super::{GuideSurface, GuidedOptions};
 use crate::policy::tokens::{POSE_DIM, POSES_PER_TOKEN, TOKEN_DIM, TokenNormalizer};
-use crate::spray::GunBody;
+use crate::spray::{GunBody, SprayGun};
 
 /// Pulls the positions of a clean estimate ([b, 28, H], min-max space) within `reach` of the
 /// surface of each row onto it.
@@ -29,19 +29,30 @@ pub(super) fn pull_onto_surfaces(x0: &mut [f32], h: usize, normalizer: &TokenNor
     }
 }
 
-/// The film a chunk would add, approximately: every kept pose doses the faces within the spray
-/// footprint's radius r (`film.footprint`) that face it by one; a flat raster at 50 % overlap
-/// (the expert's) gives every face π·r / spacing doses, the target (`film.dose`). Returns the faces' dose
-/// increments and the change of two area shares against `dose` so far: the area brought
+/// The film a chunk would add, approximately: every kept pose doses each face within the spray
+/// footprint's radius R (`film.footprint`) that faces it by the gun's footprint profile at the
+/// face's distance from the spray axis (1 on the axis, 0 at R) times the cosine of incidence.
+/// A flat disc would dose a face at 0.9 R as fully as one on the axis, so strokes too far
+/// apart would score as a full film over the thin band between them. The target
+/// (`film.dose`) is the least dose of the expert's flat raster at 50 % overlap. Returns the faces'
+/// dose increments and the change of two area shares against `dose` so far: the area brought
 /// towards the target (each face up to it) and the area pushed past 1.5 × the target, both in
 /// target-doses per the part's area.
-pub(super) fn film_dose_change(poses: &[RepairedPose], surface: &GuideSurface, dose: &[f64], film: FilmTarget) -> (Vec<(usize, f64)>, f64, f64) {
+pub(super) fn film_dose_change(poses: &[RepairedPose], surface: &GuideSurface, dose: &[f64], film: &FilmTarget) -> (Vec<(usize, f64)>, f64, f64) {
     let (footprint, target) = (film.footprint, film.dose);
+    let centroids = surface.grid.points();
     let mut added: Vec<(usize, f64)> = Vec::new();
     for pose in poses.iter().filter(|p| p.verdict == PoseVerdict::Kept) {
         surface.grid.for_each_near_segment(&pose.point, &pose.point, footprint, |f| {
-            if -pose.direction.dot(&surface.part.normals[f]) > 0.2 {
-                added.push((f, 1.0));
+            let facing = -pose.direction.dot(&surface.part.normals[f]);
+            if facing > 0.0 {
+                let v = centroids[f] - pose.point;
+                let along = v.dot(&pose.direction);
+                let axis_distance = (v.norm_squared() - along * along).max(0.0).sqrt();
+                let weight = film.shape(axis_distance) * facing;
+                if weight > 0.0 {
+                    added.push((f, weight));
+                }
             }
         });
     }
@@ -67,7 +78,7 @@ pub(super) fn film_dose_change(poses: &[RepairedPose], surface: &GuideSurface, d
 /// The score of a candidate's repaired poses: new area within the radius of its kept
 /// segments (joined to the path's last kept point), less the penalties; and the faces it adds.
 #[allow(clippy::too_many_arguments)]
-pub(super) fn score_candidate(poses: &[RepairedPose], surface: &GuideSurface, covered: &[bool], dose: &[f64], film: FilmTarget, last_point: Option<Point3<f64>>, step_break: f64, guided: &GuidedOptions) -> (f64, Vec<usize>, f64, Vec<(usize, f64)>) {
+pub(super) fn score_candidate(poses: &[RepairedPose], surface: &GuideSurface, covered: &[bool], dose: &[f64], film: &FilmTarget, last_point: Option<Point3<f64>>, step_break: f64, guided: &GuidedOptions) -> (f64, Vec<usize>, f64, Vec<(usize, f64)>) {
     let mut new_faces = Vec::new();
     let mut previous = last_point;
     let kept: Vec<&RepairedPose> = poses.iter().filter(|p| p.verdict == PoseVerdict::Kept).collect();
@@ -106,10 +117,48 @@ pub(super) fn score_candidate(poses: &[RepairedPose], surface: &GuideSurface, co
 /// measure against.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct FilmTarget {
-    /// Radius of a pose's spray footprint, normalised.
+    /// Radius R of a pose's spray footprint, normalised.
     pub(super) footprint: f64,
-    /// Doses a face of the expert's raster gets.
+    /// Doses of the least-dosed face of the expert's raster (a pose's dose is 1 on its axis).
     pub(super) dose: f64,
+    /// The gun whose footprint profile weighs the doses.
+    gun: SprayGun,
+    /// Metres per normalised unit.
+    scale_m: f64,
+}
+
+impl FilmTarget {
+    /// The target of `gun` on a part of `scale_m` metres per normalised unit, with poses
+    /// `pose_spacing` apart (normalised) along strokes `footprint` apart (50 % overlap, the
+    /// expert's raster). The raster's least dose is found numerically, for any profile: the dose
+    /// across one stroke is the profile summed over the poses passing, and a face between
+    /// strokes gets that of each stroke within R.
+    pub(super) fn new(gun: SprayGun, scale_m: f64, pose_spacing: f64) -> Self {
+        let footprint = gun.footprint_radius_m() / scale_m;
+        let mut target = Self { footprint, dose: 0.0, gun, scale_m };
+        const STEPS: usize = 400;
+        let dx = 2.0 * footprint / STEPS as f64;
+        // Dose across one stroke at a lateral offset y: Σ over poses ≈ ∫ shape dx / spacing.
+        let across = |y: f64| -> f64 {
+            (0..STEPS).map(|i| {
+                let x = -footprint + (i as f64 + 0.5) * dx;
+                target.shape((x * x + y * y).sqrt())
+            }).sum::<f64>() * dx / pose_spacing
+        };
+        target.dose = (0..=STEPS / 4)
+            .map(|i| {
+                let y = footprint * i as f64 / (STEPS / 4) as f64;
+                across(y) + across(footprint - y)
+            })
+            .fold(f64::INFINITY, f64::min);
+        target
+    }
+
+    /// The footprint profile at `axis_distance` (normalised) from the spray axis, relative to
+    /// the axis: 1 there, 0 at and past R.
+    pub(super) fn shape(&self, axis_distance: f64) -> f64 {
+        self.gun.footprint_density(axis_distance * self.scale_m) / self.gun.footprint_density(0.0)
+    }
 }
 
 /// Where to restart the policy to fill the film: the thin face (dose below `below` × the target)
@@ -118,7 +167,7 @@ pub(super) struct FilmTarget {
 /// before. Its point and outward normal; none when the thin area near the best seed is under
 /// `min_area` of the part's.
 #[allow(clippy::too_many_arguments)]
-pub(super) fn thin_film_seed(surface: &GuideSurface, dose: &[f64], target: FilmTarget, below: f64, min_area: f64, tried: &[Point3<f64>], radius: f64, standoff: f64, body: Option<&GunBody>) -> Option<(Point3<f64>, Unit<Vector3<f64>>)> {
+pub(super) fn thin_film_seed(surface: &GuideSurface, dose: &[f64], target: &FilmTarget, below: f64, min_area: f64, tried: &[Point3<f64>], radius: f64, standoff: f64, body: Option<&GunBody>) -> Option<(Point3<f64>, Unit<Vector3<f64>>)> {
     let centroids = surface.grid.points();
     let thin: Vec<usize> = (0..dose.len())
         .filter(|&f| dose[f] < below * target.dose && tried.iter().all(|t| (centroids[f] - t).norm() > radius))

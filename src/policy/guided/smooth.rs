@@ -19,6 +19,7 @@
 
 use nalgebra::{Point3, Unit, Vector3};
 
+use super::spacing::{PaintedPasses, spacing_shifts};
 use super::repair::{GuidedTokens, gun_keeps_margin, pose_point_and_axis, sprays_past_the_part};
 use super::{GuideSurface, GuidedOptions};
 use crate::policy::tokens::{END_PROGRESS, POSE_DIM, POSES_PER_TOKEN, PoseFate};
@@ -79,8 +80,11 @@ fn strokes(plan: &GuidedTokens, surface: &GuideSurface, step_break: f64) -> Vec<
 }
 
 /// Smooths the strokes of `plan` in place (module docs) with `passes` passes on `surface`, the
-/// gun `body` checked at every moved pose; the moves of the poses that moved (normalised).
-pub(super) fn smooth_strokes(plan: &mut GuidedTokens, surface: &GuideSurface, guided: &GuidedOptions, body: Option<&GunBody>, step_break: f64, passes: usize) -> Vec<f64> {
+/// gun `body` checked at every moved pose; with a pass `spacing` (normalised), a pose's smoothed
+/// place is also moved across its stroke towards that spacing from the passes before it
+/// ([`super::spacing`]). The moves of the poses that moved (normalised).
+#[allow(clippy::too_many_arguments)]
+pub(super) fn smooth_strokes(plan: &mut GuidedTokens, surface: &GuideSurface, guided: &GuidedOptions, body: Option<&GunBody>, step_break: f64, passes: usize, spacing: Option<f64>) -> Vec<f64> {
     let standoff = guided.standoff_m / surface.scale_m;
     let max_move = guided.max_repair_m / surface.scale_m;
     let mut moves = Vec::new();
@@ -88,8 +92,10 @@ pub(super) fn smooth_strokes(plan: &mut GuidedTokens, surface: &GuideSurface, gu
     if passes == 0 || max_move <= 0.0 {
         return moves;
     }
+    let mut painted = PaintedPasses::new(spacing.unwrap_or(1.0));
     for stroke in strokes(plan, surface, step_break) {
         if stroke.len() < 3 {
+            painted.push_stroke(&stroke.iter().map(|p| (p.point, p.direction)).collect::<Vec<_>>());
             continue;
         }
         let mut points: Vec<Point3<f64>> = stroke.iter().map(|p| p.point).collect();
@@ -101,6 +107,12 @@ pub(super) fn smooth_strokes(plan: &mut GuidedTokens, surface: &GuideSurface, gu
                 points[j] = p0[j] + (mean - p0[j]) * PASS_WEIGHT;
                 let axis = d0[j] + ((d0[j - 1] + d0[j + 1]) * 0.5 - d0[j]) * PASS_WEIGHT;
                 directions[j] = if axis.norm() > 1e-9 { axis.normalize() } else { d0[j] };
+            }
+        }
+        if let Some(spacing) = spacing {
+            let shifts = spacing_shifts(&points, &directions, &painted, spacing);
+            for j in 1..stroke.len() - 1 {
+                points[j] += shifts[j];
             }
         }
         // Each pose's place, or none where it keeps its repaired one.
@@ -122,6 +134,7 @@ pub(super) fn smooth_strokes(plan: &mut GuidedTokens, surface: &GuideSurface, gu
                 }
             }
         }
+        painted.push_stroke(&(0..stroke.len()).map(|j| (at(&placed, j), placed[j].map_or(stroke[j].direction, |(_, d)| d.into_inner()))).collect::<Vec<_>>());
         for (original, place) in stroke.iter().zip(&placed) {
             let Some((point, direction)) = place else { continue };
             let token = &mut plan.tokens[original.token];
@@ -196,7 +209,7 @@ mod tests {
             points.windows(3).map(|w| (w[1] - w[0]).angle(&(w[2] - w[1])).to_degrees()).sum::<f64>() / (points.len() - 2) as f64
         };
         let guided = GuidedOptions::default();
-        let moves = smooth_strokes(&mut plan, &surface, &guided, None, 0.1, 4);
+        let moves = smooth_strokes(&mut plan, &surface, &guided, None, 0.1, 4, None);
         assert_eq!(moves.len(), 22, "every pose but the stroke's ends moves");
         assert!(moves.iter().all(|&m| m <= guided.max_repair_m / surface.scale_m), "{moves:?}");
         let (was, is) = (turn(&before), turn(&plan));
@@ -241,7 +254,7 @@ mod tests {
         let surface = GuideSurface::new(&plane, 1.0, 0.1);
         let mut plan = plan_of(&zigzag(8, |i| if i == 3 { 0.995 } else { 0.5 }), vec![[PoseFate::Kept; POSES_PER_TOKEN]; 2]);
         let after_end = plan.tokens[1];
-        let moves = smooth_strokes(&mut plan, &surface, &GuidedOptions::default(), None, 0.1, 4);
+        let moves = smooth_strokes(&mut plan, &surface, &GuidedOptions::default(), None, 0.1, 4, None);
         assert_eq!(moves.len(), 2, "the interior of the 4 poses up to the end");
         assert_eq!(plan.tokens[1], after_end);
     }
@@ -258,7 +271,7 @@ mod tests {
         let mut plan = plan_of(&tilted, vec![[PoseFate::Kept; POSES_PER_TOKEN]]);
         let token = plan.tokens[0];
         let guided = GuidedOptions { max_repair_m: 0.0, ..Default::default() };
-        assert!(smooth_strokes(&mut plan, &surface, &guided, None, 0.1, 4).is_empty());
+        assert!(smooth_strokes(&mut plan, &surface, &guided, None, 0.1, 4, None).is_empty());
         assert_eq!(plan.tokens[0], token);
     }
 
@@ -269,8 +282,32 @@ mod tests {
         let surface = GuideSurface::new(&plane, 1.0, 0.1);
         let fates = vec![[PoseFate::Kept; POSES_PER_TOKEN], [PoseFate::Cut, PoseFate::Kept, PoseFate::Kept, PoseFate::Kept]];
         let mut plan = plan_of(&zigzag(8, |_| 0.5), fates);
-        let moves = smooth_strokes(&mut plan, &surface, &GuidedOptions::default(), None, 0.1, 4);
+        let moves = smooth_strokes(&mut plan, &surface, &GuidedOptions::default(), None, 0.1, 4, None);
         // Strokes of 4 and 3 poses: 2 + 1 interior poses.
         assert_eq!(moves.len(), 3);
+    }
+
+    /// A raster of two passes 90 mm apart (a turnaround between) over a plane, the footprint
+    /// radius 67 mm: with the stroke spacing the return pass moves across towards 67 mm by the
+    /// bound (15 mm, to 75 mm) and stays on the plane; without it, it stays 90 mm off.
+    #[test]
+    fn the_stroke_spacing_moves_a_pass_towards_the_spacing_within_the_bound() {
+        let plane = grid_plane(4.0, 4.0, 32, 32);
+        let surface = GuideSurface::new(&plane, 1.0, 0.1);
+        let (gap, spacing) = (0.09f32, 0.067);
+        let mut poses: Vec<[f32; POSE_DIM]> = (0..20).map(|i| [-0.5 + 0.04 * i as f32, 0.0, 0.0, 0.0, 0.0, -1.0, 0.5]).collect();
+        poses.extend((0..20).rev().map(|i| [-0.5 + 0.04 * i as f32, gap, 0.0, 0.0, 0.0, -1.0, 0.5]));
+        let fates = vec![[PoseFate::Kept; POSES_PER_TOKEN]; poses.len() / POSES_PER_TOKEN];
+        let guided = GuidedOptions::default();
+        let mean_y_of_return = |spacing: Option<f64>| {
+            let mut plan = plan_of(&poses, fates.clone());
+            smooth_strokes(&mut plan, &surface, &guided, None, 0.1, 4, spacing);
+            let ys: Vec<f64> = plan.tokens.iter().flat_map(|t| t.chunks(POSE_DIM).map(|p| f64::from(p[1]))).collect();
+            ys[25..35].iter().sum::<f64>() / 10.0
+        };
+        let without = mean_y_of_return(None);
+        let with = mean_y_of_return(Some(spacing));
+        assert!((without - f64::from(gap)).abs() < 1e-3, "{without}");
+        assert!((with - (f64::from(gap) - guided.max_repair_m)).abs() < 2e-3, "{with}");
     }
 }

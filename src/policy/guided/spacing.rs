@@ -1,0 +1,193 @@
+//! Stroke spacing: the smoothing moves a stroke's poses across it towards the raster's pass
+//! spacing from the strokes painted before, within the repair's bound.
+//!
+//! The network learns from the expert's rasters, passes a footprint radius R apart (50 %
+//! overlap), but its strokes wander: on the shipped container scene the lateral distance to the
+//! neighbouring pass was 55 mm at the first quartile and 87 mm at the third (the expert's 64 and
+//! 66 mm). With the gun's β = 2 profile the film between two passes d apart is
+//! 2·(1 − (d/2R)²)^1.5 of a pass's peak: 0.25 at 116 mm, 0.57 at 101 mm, so a band that a
+//! stroke 15 mm too far leaves under 25 µm is back over it. A candidate's score cannot choose
+//! what every candidate gets wrong alike, and nudging the network's estimate in the DDIM steps
+//! (tried, see docs/guided.md) is undone by its last step. So each pose that runs beside an
+//! earlier pass (parallel to it, on the same face, 0.3–1.8 spacings off) is given a smoothed
+//! place that far across from it, and the smoothing moves it there by at most the bound, with
+//! its checks.
+
+use std::collections::HashMap;
+
+use nalgebra::{Point3, Vector3};
+
+
+/// Passes nearer than this share of the spacing are taken as painting over, not beside.
+const NEAREST_SHARE: f64 = 0.3;
+/// Passes farther than this share of the spacing are not neighbours: the point starts a new area.
+const REACH_SHARE: f64 = 1.8;
+/// Two points are on the same face when their spray axes' cosine is above this.
+const SAME_FACE_COS: f64 = 0.9;
+/// Two points run side by side when their tangents' |cosine| is above this.
+const PARALLEL_COS: f64 = 0.7;
+/// Poses of the chunk itself at least this many apart along the chunk may be neighbouring passes
+/// (a turnaround brings the path back beside itself within a chunk).
+const OWN_PASS_GAP: usize = 8;
+/// Passes of the [1, 2, 1] / 4 average over a stroke's shifts.
+const SHIFT_SMOOTHING_PASSES: usize = 2;
+
+/// A deposit point with its spray axis and its stroke's tangent (unit vectors).
+#[derive(Debug, Clone, Copy)]
+struct PassPoint {
+    point: Point3<f64>,
+    direction: Vector3<f64>,
+    tangent: Vector3<f64>,
+}
+
+/// The kept deposit points of a path so far, bucketed for neighbour queries.
+#[derive(Debug)]
+pub(super) struct PaintedPasses {
+    cell: f64,
+    cells: HashMap<[i64; 3], Vec<PassPoint>>,
+}
+
+impl PaintedPasses {
+    /// An empty set for passes `spacing` apart (normalised units).
+    pub(super) fn new(spacing: f64) -> Self {
+        Self { cell: REACH_SHARE * spacing, cells: HashMap::new() }
+    }
+
+    fn key(&self, p: &Point3<f64>) -> [i64; 3] {
+        [0, 1, 2].map(|k| (p[k] / self.cell).floor() as i64)
+    }
+
+    /// Adds a stroke's consecutive kept points with their spray axes; their tangents are
+    /// taken from their neighbours. A single point has no tangent and is not added.
+    pub(super) fn push_stroke(&mut self, stroke: &[(Point3<f64>, Vector3<f64>)]) {
+        for (j, (point, direction)) in stroke.iter().enumerate() {
+            let (a, b) = (stroke[j.saturating_sub(1)].0, stroke[(j + 1).min(stroke.len() - 1)].0);
+            let Some(tangent) = (b - a).try_normalize(1e-12) else { continue };
+            let key = self.key(point);
+            self.cells.entry(key).or_default().push(PassPoint { point: *point, direction: *direction, tangent });
+        }
+    }
+
+    /// Every painted point within one cell of `p`'s.
+    fn for_each_near(&self, p: &Point3<f64>, mut f: impl FnMut(&PassPoint)) {
+        let [x, y, z] = self.key(p);
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                for dz in -1..=1 {
+                    if let Some(points) = self.cells.get(&[x + dx, y + dy, z + dz]) {
+                        points.iter().for_each(&mut f);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The offset from `other` to `p` within the surface's tangent plane, across `p`'s stroke,
+/// when `other` is a pass beside it.
+fn lateral_offset(p: &PassPoint, other: &PassPoint, spacing: f64) -> Option<Vector3<f64>> {
+    if p.direction.dot(&other.direction) < SAME_FACE_COS || p.tangent.dot(&other.tangent).abs() < PARALLEL_COS {
+        return None;
+    }
+    let v = p.point - other.point;
+    let across = v - p.tangent * v.dot(&p.tangent) - p.direction * v.dot(&p.direction);
+    let d = across.norm();
+    // Mostly across the stroke, not ahead of or behind the point along it.
+    (d >= NEAREST_SHARE * spacing && d <= REACH_SHARE * spacing && d >= 0.5 * v.norm()).then_some(across)
+}
+
+/// How far each pose of a stroke (`points`, spray axes `directions`) would move across it to lie
+/// `spacing` (normalised) from the nearest pass beside it: of `painted`, or of the stroke itself
+/// at least [`OWN_PASS_GAP`] poses back. Zero where no pass is beside it. The shifts are
+/// averaged with their neighbours' so that the stroke stays smooth where its neighbour changes.
+pub(super) fn spacing_shifts(points: &[Point3<f64>], directions: &[Vector3<f64>], painted: &PaintedPasses, spacing: f64) -> Vec<Vector3<f64>> {
+    let n = points.len();
+    let passes: Vec<Option<PassPoint>> = (0..n)
+        .map(|j| {
+            let tangent = (points[(j + 1).min(n - 1)] - points[j.saturating_sub(1)]).try_normalize(1e-12)?;
+            let direction = directions[j].try_normalize(1e-12)?;
+            Some(PassPoint { point: points[j], direction, tangent })
+        })
+        .collect();
+    let mut shifts: Vec<Vector3<f64>> = (0..n)
+        .map(|j| {
+            let Some(p) = passes[j] else { return Vector3::zeros() };
+            let mut nearest: Option<Vector3<f64>> = None;
+            let mut consider = |other: &PassPoint| {
+                if let Some(across) = lateral_offset(&p, other, spacing)
+                    && nearest.is_none_or(|b| across.norm() < b.norm())
+                {
+                    nearest = Some(across);
+                }
+            };
+            painted.for_each_near(&p.point, &mut consider);
+            passes[..j.saturating_sub(OWN_PASS_GAP - 1)].iter().flatten().for_each(&mut consider);
+            nearest.map_or(Vector3::zeros(), |across| across * ((spacing - across.norm()) / across.norm()))
+        })
+        .collect();
+    for _ in 0..SHIFT_SMOOTHING_PASSES {
+        let s0 = shifts.clone();
+        for j in 1..n.saturating_sub(1) {
+            shifts[j] = (s0[j - 1] + s0[j] * 2.0 + s0[j + 1]) * 0.25;
+        }
+    }
+    shifts
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pass(y: f64, x0: f64, n: usize) -> Vec<(Point3<f64>, Vector3<f64>)> {
+        (0..n).map(|i| (Point3::new(x0 + 0.05 * i as f64, y, 0.0), -Vector3::z())).collect()
+    }
+
+    /// A point beside a parallel pass on the same face is measured across the stroke only; one
+    /// ahead of it along the stroke, on another face, or on a crossing pass is not a neighbour.
+    #[test]
+    fn lateral_offset_is_across_parallel_passes_of_the_same_face() {
+        let spacing = 0.1;
+        let mut painted = PaintedPasses::new(spacing);
+        painted.push_stroke(&pass(0.0, 0.0, 20));
+        let p = PassPoint { point: Point3::new(0.52, 0.15, 0.003), direction: -Vector3::z(), tangent: -Vector3::x() };
+        let mut offsets = Vec::new();
+        painted.for_each_near(&p.point, |o| offsets.extend(lateral_offset(&p, o, spacing)));
+        assert!(!offsets.is_empty());
+        for o in &offsets {
+            assert!((o - Vector3::new(0.0, 0.15, 0.0)).norm() < 1e-12, "{o:?}");
+        }
+        let other_face = PassPoint { direction: Vector3::x(), ..p };
+        let crossing = PassPoint { tangent: Vector3::y(), ..p };
+        let ahead = PassPoint { point: Point3::new(1.2, 0.05, 0.0), tangent: Vector3::x(), ..p };
+        for q in [other_face, crossing, ahead] {
+            let mut any = false;
+            painted.for_each_near(&q.point, |o| any |= lateral_offset(&q, o, spacing).is_some());
+            assert!(!any, "{q:?}");
+        }
+    }
+
+    /// A pass 0.13 beside a painted one moves 0.03 towards it for a spacing of 0.1, one 0.07
+    /// beside moves 0.03 away; a pass with nothing beside it, or the first poses of a stroke
+    /// coming back beside itself within fewer than 8 poses, does not move.
+    #[test]
+    fn shifts_bring_a_pass_to_the_spacing_from_the_one_beside_it() {
+        let spacing = 0.1;
+        let mut painted = PaintedPasses::new(spacing);
+        painted.push_stroke(&pass(0.0, 0.0, 30));
+        for (y, expected) in [(0.13, -0.03), (0.07, 0.03), (0.5, 0.0)] {
+            let stroke = pass(y, 0.3, 12);
+            let (points, directions): (Vec<_>, Vec<_>) = stroke.into_iter().unzip();
+            for shift in spacing_shifts(&points, &directions, &painted, spacing) {
+                assert!((shift - Vector3::new(0.0, expected, 0.0)).norm() < 1e-9, "{y}: {shift:?}");
+            }
+        }
+        // Out 4 poses and back 0.13 beside: the return's poses are within 8 of their outward
+        // twins only near the turn.
+        let mut points: Vec<Point3<f64>> = (0..10).map(|i| Point3::new(0.05 * i as f64, 2.0, 0.0)).collect();
+        points.extend((0..10).rev().map(|i| Point3::new(0.05 * i as f64, 2.13, 0.0)));
+        let directions = vec![-Vector3::z(); points.len()];
+        let shifts = spacing_shifts(&points, &directions, &PaintedPasses::new(spacing), spacing);
+        assert!(shifts[..10].iter().all(|s| s.norm() < 1e-12), "the outward pass has nothing before it");
+        assert!(shifts[16..19].iter().all(|s| (s.y + 0.03).abs() < 1e-9), "{:?}", &shifts[16..19]);
+    }
+}
