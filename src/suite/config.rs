@@ -224,6 +224,17 @@ pub enum SourceKind {
     },
 }
 
+impl SourceKind {
+    /// The model folder of a source that plans with a trained model (relative to the suite
+    /// file); none for the expert and path files.
+    pub fn model_folder(&self) -> Option<&str> {
+        match self {
+            Self::Policy { model, .. } | Self::Multipath { model, .. } | Self::Guided { model, .. } | Self::Regressor { model, .. } => Some(model),
+            Self::Expert {} | Self::Files { .. } => None,
+        }
+    }
+}
+
 fn k_default() -> usize {
     100
 }

@@ -7,6 +7,7 @@ pub mod baseline;
 pub mod case;
 pub mod config;
 pub mod record;
+mod stamp;
 pub mod summary;
 
 use std::collections::BTreeSet;
@@ -14,13 +15,14 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
 use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
 
 pub use aggregate::{AggregateRow, MeanStd, aggregate};
 pub use baseline::{Comparison, compare};
 pub use case::{Better, LOGS_DIR, METRICS, SuiteContext, log_file_name, metric_direction};
 pub use config::{Case, Shard, SuiteConfig, shard_cases};
 pub use record::{CaseRecord, RecordLog};
+pub use stamp::SuiteStamp;
+use stamp::{check_stamp, stamp_folder, write_stamp};
 pub use summary::summary_markdown;
 
 use crate::atomic_write::write_json_atomically;
@@ -92,16 +94,6 @@ pub enum SuiteError {
     },
 }
 
-/// What a suite output folder was made by (`suite.json`): resuming with another suite or shard
-/// is refused, so rows from different settings never mix.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct SuiteStamp {
-    /// The suite.
-    pub config: SuiteConfig,
-    /// The shard, `i/n`, if any.
-    pub shard: Option<String>,
-}
-
 /// The outcome of [`run_suite`].
 #[derive(Debug, Clone)]
 pub struct SuiteOutcome {
@@ -116,53 +108,11 @@ pub struct SuiteOutcome {
 }
 
 /// The error of an I/O failure on `path` (for `map_err`).
-fn io(path: &Path) -> impl Fn(std::io::Error) -> SuiteError + '_ {
+pub(crate) fn io(path: &Path) -> impl Fn(std::io::Error) -> SuiteError + '_ {
     move |source| SuiteError::Io {
         path: path.into(),
         source,
     }
-}
-
-/// Checks or writes the folder's stamp.
-fn stamp_folder(out: &Path, stamp: &SuiteStamp) -> Result<(), SuiteError> {
-    if check_stamp(out, stamp)? {
-        return Ok(());
-    }
-    write_stamp(out, stamp)
-}
-
-/// Creates `out` and stamps it with `stamp`.
-fn write_stamp(out: &Path, stamp: &SuiteStamp) -> Result<(), SuiteError> {
-    std::fs::create_dir_all(out).map_err(io(out))?;
-    let file = out.join("suite.json");
-    write_json_atomically(&file, stamp).map_err(io(&file))
-}
-
-/// Whether `out` is stamped with `stamp` (false: not stamped yet); an error if it holds another
-/// suite or shard. Writes nothing.
-fn check_stamp(out: &Path, stamp: &SuiteStamp) -> Result<bool, SuiteError> {
-    let file = out.join("suite.json");
-    if file.is_file() {
-        let text = std::fs::read_to_string(&file).map_err(io(&file))?;
-        let old: SuiteStamp = serde_json::from_str(&text).map_err(|e| SuiteError::OtherSuite {
-            dir: out.into(),
-            what: format!("suite.json unreadable: {e}"),
-        })?;
-        if old.config != stamp.config {
-            return Err(SuiteError::OtherSuite {
-                dir: out.into(),
-                what: "the suite file changed".into(),
-            });
-        }
-        if old.shard != stamp.shard {
-            return Err(SuiteError::OtherSuite {
-                dir: out.into(),
-                what: format!("shard {:?} there, {:?} now", old.shard, stamp.shard),
-            });
-        }
-        return Ok(true);
-    }
-    Ok(false)
 }
 
 /// Runs the cases of `config` (of `shard`) not yet finished in `out`, `threads` cases at a time,
@@ -176,10 +126,7 @@ pub fn run_suite(
     progress: impl Fn(usize, usize, &CaseRecord) + Sync,
 ) -> Result<SuiteOutcome, SuiteError> {
     let cases = shard_cases(config.cases(base)?, shard);
-    let stamp = SuiteStamp {
-        config: config.clone(),
-        shard: shard.map(|s| format!("{}/{}", s.index, s.count)),
-    };
+    let stamp = SuiteStamp::new(config, base, shard.map(|s| format!("{}/{}", s.index, s.count)))?;
     // The folder is stamped only once the suite can start (its models load): a suite that
     // fails before its first case leaves `out` as it was.
     let stamped = check_stamp(out, &stamp)?;
@@ -275,6 +222,7 @@ pub fn read_aggregates(path: &Path) -> Result<Vec<AggregateRow>, SuiteError> {
 pub fn merge_shards(config: &SuiteConfig, base: &Path, shards: &[PathBuf], out: &Path) -> Result<SuiteOutcome, SuiteError> {
     let cases = config.cases(base)?;
     let order: Vec<String> = cases.iter().map(|c| c.key(config)).collect();
+    let merged = SuiteStamp::new(config, base, None)?;
     let mut rows: Vec<CaseRecord> = Vec::new();
     for dir in shards {
         let file = dir.join("suite.json");
@@ -289,6 +237,7 @@ pub fn merge_shards(config: &SuiteConfig, base: &Path, shards: &[PathBuf], out: 
                 what: "made by a different suite file".into(),
             });
         }
+        stamp.check_models(&merged, dir)?;
         let (_, shard_rows) = RecordLog::open(dir)?;
         for r in shard_rows {
             if !rows.iter().any(|x| x.key == r.key) {
@@ -297,13 +246,7 @@ pub fn merge_shards(config: &SuiteConfig, base: &Path, shards: &[PathBuf], out: 
         }
     }
     rows.sort_by_key(|r| order.iter().position(|k| *k == r.key).unwrap_or(usize::MAX));
-    stamp_folder(
-        out,
-        &SuiteStamp {
-            config: config.clone(),
-            shard: None,
-        },
-    )?;
+    stamp_folder(out, &merged)?;
     let file = RecordLog::path_in(out);
     record::write_rows(&file, &rows).map_err(io(&file))?;
     let aggregates = write_outputs(config, out, &rows)?;

@@ -83,7 +83,7 @@ pub struct GuidedOptions {
     /// footprint of the film score.
     pub cone_half_angle_deg: f64,
     /// The gun's footprint profile, which weighs the film score's doses across the footprint
-    /// (planners with a scene set the scene's gun profile).
+    /// (`eval --planner guided` and suites set the scene's gun profile).
     pub profile: FluxProfile,
     /// The path ends after this many chunks in a row that cover less than `min_gain` more and
     /// bring less than `min_gain` of the area's film towards the target.
@@ -126,7 +126,9 @@ pub struct GuidedOptions {
     /// the network's scatter along the surface, and the robot slows at every kink of it.
     pub smooth_passes: usize,
     /// The smoothing also moves each stroke's poses across it towards the raster's pass spacing
-    /// from the strokes before ([`spacing`]), within the same bound.
+    /// (the footprint radius: the expert's 50 % overlap, `ExpertOptions::pass_spacing_m`) from
+    /// the passes placed before, its own after a turnaround included ([`spacing`]), within the
+    /// same bound.
     pub stroke_spacing: bool,
 }
 

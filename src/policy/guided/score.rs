@@ -6,7 +6,7 @@ use nalgebra::{Point3, Unit, Vector3};
 use super::repair::{PoseVerdict, RepairedPose};
 use super::{GuideSurface, GuidedOptions};
 use crate::policy::tokens::{POSE_DIM, POSES_PER_TOKEN, TOKEN_DIM, TokenNormalizer};
-use crate::spray::{GunBody, SprayGun};
+use crate::spray::{ConeFlux, GunBody, SprayGun};
 
 /// Pulls the positions of a clean estimate ([b, 28, H], min-max space) within `reach` of the
 /// surface of each row onto it.
@@ -31,7 +31,7 @@ pub(super) fn pull_onto_surfaces(x0: &mut [f32], h: usize, normalizer: &TokenNor
 
 /// The film a chunk would add, approximately: every kept pose doses each face within the spray
 /// footprint's radius R (`film.footprint`) that faces it by the gun's footprint profile at the
-/// face's distance from the spray axis (1 on the axis, 0 at R) times the cosine of incidence.
+/// face's distance from the spray axis ([`FilmTarget::shape`]) times the cosine of incidence.
 /// A flat disc would dose a face at 0.9 R as fully as one on the axis, so strokes too far
 /// apart would score as a full film over the thin band between them. The target
 /// (`film.dose`) is the least dose of the expert's flat raster at 50 % overlap. Returns the faces'
@@ -112,7 +112,6 @@ pub(super) fn score_candidate(poses: &[RepairedPose], surface: &GuideSurface, co
     (if score.is_nan() { f64::NEG_INFINITY } else { score }, new_faces, gain.max(fill), added)
 }
 
-
 /// The film's dose target and footprint of a part: what [`film_dose_change`] and [`thin_film_seed`]
 /// measure against.
 #[derive(Debug, Clone, Copy)]
@@ -121,8 +120,10 @@ pub(super) struct FilmTarget {
     pub(super) footprint: f64,
     /// Doses of the least-dosed face of the expert's raster (a pose's dose is 1 on its axis).
     pub(super) dose: f64,
-    /// The gun whose footprint profile weighs the doses.
-    gun: SprayGun,
+    /// The gun's flux, whose footprint profile weighs the doses.
+    flux: ConeFlux,
+    /// The profile on the spray axis, per m².
+    axis_density: f64,
     /// Metres per normalised unit.
     scale_m: f64,
 }
@@ -135,7 +136,8 @@ impl FilmTarget {
     /// strokes gets that of each stroke within R.
     pub(super) fn new(gun: SprayGun, scale_m: f64, pose_spacing: f64) -> Self {
         let footprint = gun.footprint_radius_m() / scale_m;
-        let mut target = Self { footprint, dose: 0.0, gun, scale_m };
+        let flux = gun.flux();
+        let mut target = Self { footprint, dose: 0.0, flux, axis_density: flux.footprint_density(0.0), scale_m };
         const STEPS: usize = 400;
         let dx = 2.0 * footprint / STEPS as f64;
         // Dose across one stroke at a lateral offset y: Σ over poses ≈ ∫ shape dx / spacing.
@@ -155,9 +157,9 @@ impl FilmTarget {
     }
 
     /// The footprint profile at `axis_distance` (normalised) from the spray axis, relative to
-    /// the axis: 1 there, 0 at and past R.
+    /// its value on the axis (1 there; 0 past R, and at R for β > 1).
     pub(super) fn shape(&self, axis_distance: f64) -> f64 {
-        self.gun.footprint_density(axis_distance * self.scale_m) / self.gun.footprint_density(0.0)
+        self.flux.footprint_density(axis_distance * self.scale_m) / self.axis_density
     }
 }
 
@@ -215,4 +217,31 @@ pub(super) fn restart_history(point: &Point3<f64>, normal: &Unit<Vector3<f64>>, 
         pose[6] = 0.5;
     }
     token
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::spray::FluxProfile;
+
+    /// The least dose of the expert's raster at 50 % overlap, per pose spacing δ along the
+    /// strokes: a β = 2 pass doses (4R / 3δ)·(1 − y²/R²)^1.5 at y across, least on a pass (4R / 3δ);
+    /// a flat (β = 1) pass 2√(R² − y²)/δ, least on a pass too (2R / δ). The profile weight falls
+    /// from 1 on the axis.
+    #[test]
+    fn the_target_is_the_least_dose_of_the_raster() {
+        let (scale_m, spacing) = (0.5, 0.05);
+        for (beta, per_r) in [(2.0, 4.0 / 3.0), (1.0, 2.0)] {
+            let gun = SprayGun { profile: FluxProfile::Beta { beta }, ..Default::default() };
+            let target = FilmTarget::new(gun, scale_m, spacing);
+            assert!((target.footprint - gun.footprint_radius_m() / scale_m).abs() < 1e-12);
+            let expected = per_r * target.footprint / spacing;
+            assert!((target.dose / expected - 1.0).abs() < 1e-3, "β = {beta}: {} against {expected}", target.dose);
+        }
+        let target = FilmTarget::new(SprayGun::default(), scale_m, spacing);
+        let r = target.footprint;
+        assert!((target.shape(0.0) - 1.0).abs() < 1e-12);
+        assert!((target.shape(0.5 * r) - 0.75).abs() < 1e-9, "β = 2: 1 − y²/R²");
+        assert_eq!(target.shape(1.1 * r), 0.0);
+    }
 }

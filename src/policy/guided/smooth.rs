@@ -15,12 +15,14 @@
 //! leave the air for a surface it did not spray, where its gun would come within the margin of
 //! the part, or where a step to its neighbour would grow past the stroke break (the path would
 //! split there). The spray axes are smoothed likewise, unbounded: their scatter is a fraction of
-//! a degree. How far poses moved is reported.
+//! a degree. With the stroke spacing ([`super::spacing`]) a pose's smoothed place is also moved
+//! across its stroke towards the raster's pass spacing from the pass beside it, placed before,
+//! under the same bound and checks. How far poses moved is reported.
 
 use nalgebra::{Point3, Unit, Vector3};
 
-use super::spacing::{PaintedPasses, spacing_shifts};
 use super::repair::{GuidedTokens, gun_keeps_margin, pose_point_and_axis, sprays_past_the_part};
+use super::spacing::{PaintedPasses, spacing_shifts};
 use super::{GuideSurface, GuidedOptions};
 use crate::policy::tokens::{END_PROGRESS, POSE_DIM, POSES_PER_TOKEN, PoseFate};
 use crate::spray::GunBody;
@@ -92,10 +94,13 @@ pub(super) fn smooth_strokes(plan: &mut GuidedTokens, surface: &GuideSurface, gu
     if passes == 0 || max_move <= 0.0 {
         return moves;
     }
-    let mut painted = PaintedPasses::new(spacing.unwrap_or(1.0));
+    // The passes placed so far, which the stroke spacing measures against.
+    let mut painted = spacing.map(PaintedPasses::new);
     for stroke in strokes(plan, surface, step_break) {
         if stroke.len() < 3 {
-            painted.push_stroke(&stroke.iter().map(|p| (p.point, p.direction)).collect::<Vec<_>>());
+            if let Some(painted) = &mut painted {
+                painted.push_stroke(&stroke.iter().map(|p| (p.point, p.direction)).collect::<Vec<_>>());
+            }
             continue;
         }
         let mut points: Vec<Point3<f64>> = stroke.iter().map(|p| p.point).collect();
@@ -109,8 +114,8 @@ pub(super) fn smooth_strokes(plan: &mut GuidedTokens, surface: &GuideSurface, gu
                 directions[j] = if axis.norm() > 1e-9 { axis.normalize() } else { d0[j] };
             }
         }
-        if let Some(spacing) = spacing {
-            let shifts = spacing_shifts(&points, &directions, &painted, spacing);
+        if let (Some(spacing), Some(painted)) = (spacing, &painted) {
+            let shifts = spacing_shifts(&points, &directions, painted, spacing, max_move);
             for j in 1..stroke.len() - 1 {
                 points[j] += shifts[j];
             }
@@ -134,7 +139,9 @@ pub(super) fn smooth_strokes(plan: &mut GuidedTokens, surface: &GuideSurface, gu
                 }
             }
         }
-        painted.push_stroke(&(0..stroke.len()).map(|j| (at(&placed, j), placed[j].map_or(stroke[j].direction, |(_, d)| d.into_inner()))).collect::<Vec<_>>());
+        if let Some(painted) = &mut painted {
+            painted.push_stroke(&(0..stroke.len()).map(|j| (at(&placed, j), placed[j].map_or(stroke[j].direction, |(_, d)| d.into_inner()))).collect::<Vec<_>>());
+        }
         for (original, place) in stroke.iter().zip(&placed) {
             let Some((point, direction)) = place else { continue };
             let token = &mut plan.tokens[original.token];
@@ -299,15 +306,22 @@ mod tests {
         poses.extend((0..20).rev().map(|i| [-0.5 + 0.04 * i as f32, gap, 0.0, 0.0, 0.0, -1.0, 0.5]));
         let fates = vec![[PoseFate::Kept; POSES_PER_TOKEN]; poses.len() / POSES_PER_TOKEN];
         let guided = GuidedOptions::default();
-        let mean_y_of_return = |spacing: Option<f64>| {
-            let mut plan = plan_of(&poses, fates.clone());
-            smooth_strokes(&mut plan, &surface, &guided, None, 0.1, 4, spacing);
-            let ys: Vec<f64> = plan.tokens.iter().flat_map(|t| t.chunks(POSE_DIM).map(|p| f64::from(p[1]))).collect();
-            ys[25..35].iter().sum::<f64>() / 10.0
-        };
-        let without = mean_y_of_return(None);
-        let with = mean_y_of_return(Some(spacing));
-        assert!((without - f64::from(gap)).abs() < 1e-3, "{without}");
-        assert!((with - (f64::from(gap) - guided.max_repair_m)).abs() < 2e-3, "{with}");
+        // One stroke with a turnaround (spaced against itself), or two strokes split by a cut
+        // pose at the turn (the second spaced against the first as placed).
+        let mut cut = fates.clone();
+        cut[5][0] = PoseFate::Cut;
+        for fates in [fates, cut] {
+            let mean_y_of_return = |spacing: Option<f64>| {
+                let mut plan = plan_of(&poses, fates.clone());
+                smooth_strokes(&mut plan, &surface, &guided, None, 0.1, 4, spacing);
+                let all: Vec<&[f32]> = plan.tokens.iter().flat_map(|t| t.chunks(POSE_DIM)).collect();
+                assert!(all.iter().all(|p| p[2].abs() < 1e-6), "on the plane");
+                all[25..35].iter().map(|p| f64::from(p[1])).sum::<f64>() / 10.0
+            };
+            let without = mean_y_of_return(None);
+            let with = mean_y_of_return(Some(spacing));
+            assert!((without - f64::from(gap)).abs() < 1e-3, "{without}");
+            assert!((with - (f64::from(gap) - guided.max_repair_m)).abs() < 2e-3, "{with}");
+        }
     }
 }

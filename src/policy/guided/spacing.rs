@@ -2,11 +2,11 @@
 //! spacing from the strokes painted before, within the repair's bound.
 //!
 //! The network learns from the expert's rasters, passes a footprint radius R apart (50 %
-//! overlap), but its strokes wander: on the shipped container scene the lateral distance to the
-//! neighbouring pass was 55 mm at the first quartile and 87 mm at the third (the expert's 64 and
-//! 66 mm). With the gun's β = 2 profile the film between two passes d apart is
-//! 2·(1 − (d/2R)²)^1.5 of a pass's peak: 0.25 at 116 mm, 0.57 at 101 mm, so a band that a
-//! stroke 15 mm too far leaves under 25 µm is back over it. A candidate's score cannot choose
+//! overlap), but its strokes wander: on the shipped container scene the distance across to the
+//! pass beside a pose was 47–73 mm between the quartiles (the expert's 63–66 mm). With the gun's
+//! β = 2 profile the film midway between two passes d apart is 2·(1 − (d/2R)²)^1.5 of a pass's
+//! peak: 0.25 at 116 mm, 0.57 at 101 mm, so a band that a stroke 15 mm too far leaves under
+//! 25 µm is back over it. A candidate's score cannot choose
 //! what every candidate gets wrong alike, and nudging the network's estimate in the DDIM steps
 //! (tried, see docs/guided.md) is undone by its last step. So each pose that runs beside an
 //! earlier pass (parallel to it, on the same face, 0.3–1.8 spacings off) is given a smoothed
@@ -60,9 +60,9 @@ impl PaintedPasses {
     /// Adds a stroke's consecutive kept points with their spray axes; their tangents are
     /// taken from their neighbours. A single point has no tangent and is not added.
     pub(super) fn push_stroke(&mut self, stroke: &[(Point3<f64>, Vector3<f64>)]) {
+        let points: Vec<Point3<f64>> = stroke.iter().map(|p| p.0).collect();
         for (j, (point, direction)) in stroke.iter().enumerate() {
-            let (a, b) = (stroke[j.saturating_sub(1)].0, stroke[(j + 1).min(stroke.len() - 1)].0);
-            let Some(tangent) = (b - a).try_normalize(1e-12) else { continue };
+            let Some(tangent) = tangent_at(&points, j) else { continue };
             let key = self.key(point);
             self.cells.entry(key).or_default().push(PassPoint { point: *point, direction: *direction, tangent });
         }
@@ -83,7 +83,8 @@ impl PaintedPasses {
     }
 }
 
-/// The offset from `other` to `p` within the surface's tangent plane, across `p`'s stroke,
+/// The offset from `other` to `p` across `p`'s stroke, within the plane across the spray axis
+/// (the surface's tangent plane where the gun sprays straight at it; `p.tangent` lies in it),
 /// when `other` is a pass beside it.
 fn lateral_offset(p: &PassPoint, other: &PassPoint, spacing: f64) -> Option<Vector3<f64>> {
     if p.direction.dot(&other.direction) < SAME_FACE_COS || p.tangent.dot(&other.tangent).abs() < PARALLEL_COS {
@@ -96,35 +97,51 @@ fn lateral_offset(p: &PassPoint, other: &PassPoint, spacing: f64) -> Option<Vect
     (d >= NEAREST_SHARE * spacing && d <= REACH_SHARE * spacing && d >= 0.5 * v.norm()).then_some(across)
 }
 
+/// The unit tangent at pose `j` of consecutive `points` (central difference; one-sided at the
+/// ends); none where the neighbours coincide.
+fn tangent_at(points: &[Point3<f64>], j: usize) -> Option<Vector3<f64>> {
+    (points[(j + 1).min(points.len() - 1)] - points[j.saturating_sub(1)]).try_normalize(1e-12)
+}
+
 /// How far each pose of a stroke (`points`, spray axes `directions`) would move across it to lie
-/// `spacing` (normalised) from the nearest pass beside it: of `painted`, or of the stroke itself
-/// at least [`OWN_PASS_GAP`] poses back. Zero where no pass is beside it. The shifts are
-/// averaged with their neighbours' so that the stroke stays smooth where its neighbour changes.
-pub(super) fn spacing_shifts(points: &[Point3<f64>], directions: &[Vector3<f64>], painted: &PaintedPasses, spacing: f64) -> Vec<Vector3<f64>> {
+/// `spacing` (normalised) from the nearest pass beside it, at most `max_shift`: of `painted`, or
+/// of the stroke itself at least [`OWN_PASS_GAP`] poses back, where those poses would be after
+/// their own shifts (a stroke with several turnarounds spaces each pass from the one before as
+/// it will be). Zero where no pass is beside it. The shifts are then averaged with their
+/// neighbours' so that the stroke stays smooth where its neighbour changes.
+pub(super) fn spacing_shifts(points: &[Point3<f64>], directions: &[Vector3<f64>], painted: &PaintedPasses, spacing: f64, max_shift: f64) -> Vec<Vector3<f64>> {
     let n = points.len();
     let passes: Vec<Option<PassPoint>> = (0..n)
         .map(|j| {
-            let tangent = (points[(j + 1).min(n - 1)] - points[j.saturating_sub(1)]).try_normalize(1e-12)?;
             let direction = directions[j].try_normalize(1e-12)?;
+            // The tangent within the plane across the spray axis, where the offsets are measured.
+            let along = tangent_at(points, j)?;
+            let tangent = (along - direction * along.dot(&direction)).try_normalize(1e-9)?;
             Some(PassPoint { point: points[j], direction, tangent })
         })
         .collect();
-    let mut shifts: Vec<Vector3<f64>> = (0..n)
-        .map(|j| {
-            let Some(p) = passes[j] else { return Vector3::zeros() };
-            let mut nearest: Option<Vector3<f64>> = None;
-            let mut consider = |other: &PassPoint| {
-                if let Some(across) = lateral_offset(&p, other, spacing)
-                    && nearest.is_none_or(|b| across.norm() < b.norm())
-                {
-                    nearest = Some(across);
-                }
-            };
-            painted.for_each_near(&p.point, &mut consider);
-            passes[..j.saturating_sub(OWN_PASS_GAP - 1)].iter().flatten().for_each(&mut consider);
-            nearest.map_or(Vector3::zeros(), |across| across * ((spacing - across.norm()) / across.norm()))
-        })
-        .collect();
+    let mut shifts: Vec<Vector3<f64>> = vec![Vector3::zeros(); n];
+    for j in 0..n {
+        let Some(p) = passes[j] else { continue };
+        let mut nearest: Option<Vector3<f64>> = None;
+        let mut consider = |other: &PassPoint| {
+            if let Some(across) = lateral_offset(&p, other, spacing)
+                && nearest.is_none_or(|b| across.norm() < b.norm())
+            {
+                nearest = Some(across);
+            }
+        };
+        painted.for_each_near(&p.point, &mut consider);
+        for (i, own) in passes.iter().enumerate().take(j.saturating_sub(OWN_PASS_GAP - 1)) {
+            if let Some(own) = own {
+                consider(&PassPoint { point: own.point + shifts[i], ..*own });
+            }
+        }
+        if let Some(across) = nearest {
+            let shift = across * ((spacing - across.norm()) / across.norm());
+            shifts[j] = if shift.norm() > max_shift { shift * (max_shift / shift.norm()) } else { shift };
+        }
+    }
     for _ in 0..SHIFT_SMOOTHING_PASSES {
         let s0 = shifts.clone();
         for j in 1..n.saturating_sub(1) {
@@ -177,7 +194,7 @@ mod tests {
         for (y, expected) in [(0.13, -0.03), (0.07, 0.03), (0.5, 0.0)] {
             let stroke = pass(y, 0.3, 12);
             let (points, directions): (Vec<_>, Vec<_>) = stroke.into_iter().unzip();
-            for shift in spacing_shifts(&points, &directions, &painted, spacing) {
+            for shift in spacing_shifts(&points, &directions, &painted, spacing, 1.0) {
                 assert!((shift - Vector3::new(0.0, expected, 0.0)).norm() < 1e-9, "{y}: {shift:?}");
             }
         }
@@ -186,7 +203,7 @@ mod tests {
         let mut points: Vec<Point3<f64>> = (0..10).map(|i| Point3::new(0.05 * i as f64, 2.0, 0.0)).collect();
         points.extend((0..10).rev().map(|i| Point3::new(0.05 * i as f64, 2.13, 0.0)));
         let directions = vec![-Vector3::z(); points.len()];
-        let shifts = spacing_shifts(&points, &directions, &PaintedPasses::new(spacing), spacing);
+        let shifts = spacing_shifts(&points, &directions, &PaintedPasses::new(spacing), spacing, 1.0);
         assert!(shifts[..10].iter().all(|s| s.norm() < 1e-12), "the outward pass has nothing before it");
         assert!(shifts[16..19].iter().all(|s| (s.y + 0.03).abs() < 1e-9), "{:?}", &shifts[16..19]);
     }
