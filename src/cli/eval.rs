@@ -126,16 +126,11 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
         (None, Planner::Expert) => (super::execute::scene_expert(&part, &a.scene, EXPERT_HINT)?, "expert".to_string()),
         (None, planner @ (Planner::Policy | Planner::Guided)) => {
             let policy = covsim::policy::Policy::load(&a.model).with_context(|| format!("--model {}", a.model.display()))?;
-            // The scene's gun: its standoff and cone set the guided planner's nozzle.
+            // The scene's gun sets the guided planner's nozzle, footprint and film weights.
             let guided = (planner == Planner::Guided)
                 .then(|| super::plan::guided_options(a.candidates, a.max_repair_mm, a.fill_restarts, a.smooth_passes, !a.no_stroke_spacing))
                 .transpose()?
-                .map(|g| covsim::policy::GuidedOptions {
-                    standoff_m: scene.gun.standoff_m,
-                    cone_half_angle_deg: scene.gun.cone_half_angle_deg,
-                    profile: scene.gun.profile,
-                    ..g
-                });
+                .map(|g| g.with_gun(&scene.gun.spray_gun()));
             let options = covsim::policy::PlanOptions {
                 ddim_steps: a.ddim_steps,
                 ..Default::default()

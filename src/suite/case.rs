@@ -192,11 +192,9 @@ impl SuiteContext {
                 let guided = GuidedOptions {
                     candidates: *candidates,
                     max_repair_m: *max_repair_m,
-                    standoff_m: scene.gun.standoff_m,
-                    cone_half_angle_deg: scene.gun.cone_half_angle_deg,
-                    profile: scene.gun.profile,
                     ..Default::default()
-                };
+                }
+                .with_gun(&scene.gun.spray_gun());
                 let planned = plan_meshes_guided(policy, &[(&part.mesh, part.category)], &options, &guided)
                     .map_err(|e| e.to_string())?
                     .pop()

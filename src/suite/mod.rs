@@ -108,7 +108,7 @@ pub struct SuiteOutcome {
 }
 
 /// The error of an I/O failure on `path` (for `map_err`).
-pub(crate) fn io(path: &Path) -> impl Fn(std::io::Error) -> SuiteError + '_ {
+fn io(path: &Path) -> impl Fn(std::io::Error) -> SuiteError + '_ {
     move |source| SuiteError::Io {
         path: path.into(),
         source,

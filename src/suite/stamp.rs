@@ -33,11 +33,17 @@ impl SuiteStamp {
     /// naming the file when a model's weights cannot be read.
     pub fn new(config: &SuiteConfig, base: &Path, shard: Option<String>) -> Result<Self, SuiteError> {
         let mut model_sha256 = BTreeMap::new();
+        // Sources often share a model folder (the paper suites plan with models/covdiff three
+        // ways): each weights file is read and hashed once.
+        let mut by_folder: BTreeMap<&str, String> = BTreeMap::new();
         for source in &config.sources {
             if let Some(model) = source.kind.model_folder() {
-                let file = base.join(model).join(WEIGHTS_FILE);
-                let bytes = std::fs::read(&file).map_err(io(&file))?;
-                model_sha256.insert(source.name.clone(), format!("{:x}", Sha256::digest(&bytes)));
+                if !by_folder.contains_key(model) {
+                    let file = base.join(model).join(WEIGHTS_FILE);
+                    let bytes = std::fs::read(&file).map_err(io(&file))?;
+                    by_folder.insert(model, format!("{:x}", Sha256::digest(&bytes)));
+                }
+                model_sha256.insert(source.name.clone(), by_folder[model].clone());
             }
         }
         Ok(Self { config: config.clone(), shard, model_sha256 })

@@ -132,6 +132,19 @@ pub struct GuidedOptions {
     pub stroke_spacing: bool,
 }
 
+impl GuidedOptions {
+    /// These options for a scene's `gun`: its standoff, cone and footprint profile set the
+    /// nozzle, the footprint and the film score's weights.
+    pub fn with_gun(self, gun: &SprayGun) -> Self {
+        Self {
+            standoff_m: gun.standoff_m,
+            cone_half_angle_deg: gun.cone_half_angle_deg,
+            profile: gun.profile,
+            ..self
+        }
+    }
+}
+
 impl Default for GuidedOptions {
     /// 8 candidates; a chunk's 64 poses newly cover up to ~5–10 % of a part, and 10 mm off the
     /// surface (0.01 normalised) costs as much as 2 % of new area, every rejected pose 0.1 % per

@@ -6,17 +6,15 @@
 //! pass beside a pose was 47–73 mm between the quartiles (the expert's 63–66 mm). With the gun's
 //! β = 2 profile the film midway between two passes d apart is 2·(1 − (d/2R)²)^1.5 of a pass's
 //! peak: 0.25 at 116 mm, 0.57 at 101 mm, so a band that a stroke 15 mm too far leaves under
-//! 25 µm is back over it. A candidate's score cannot choose
-//! what every candidate gets wrong alike, and nudging the network's estimate in the DDIM steps
-//! (tried, see docs/guided.md) is undone by its last step. So each pose that runs beside an
-//! earlier pass (parallel to it, on the same face, 0.3–1.8 spacings off) is given a smoothed
-//! place that far across from it, and the smoothing moves it there by at most the bound, with
-//! its checks.
+//! 25 µm is back over it. A candidate's score cannot choose what every candidate gets wrong
+//! alike, and nudging the network's estimate in the DDIM steps (tried, see docs/guided.md) is
+//! undone by its last step. So each pose that runs beside an earlier pass (parallel to it, on
+//! the same face, 0.3–1.8 spacings off) is given a smoothed place a spacing across from it, and
+//! the smoothing moves it there by at most the bound, with its checks.
 
 use std::collections::HashMap;
 
 use nalgebra::{Point3, Vector3};
-
 
 /// Passes nearer than this share of the spacing are taken as painting over, not beside.
 const NEAREST_SHARE: f64 = 0.3;
@@ -26,8 +24,8 @@ const REACH_SHARE: f64 = 1.8;
 const SAME_FACE_COS: f64 = 0.9;
 /// Two points run side by side when their tangents' |cosine| is above this.
 const PARALLEL_COS: f64 = 0.7;
-/// Poses of the chunk itself at least this many apart along the chunk may be neighbouring passes
-/// (a turnaround brings the path back beside itself within a chunk).
+/// Poses of the stroke itself at least this many apart along it may be neighbouring passes (a
+/// turnaround brings the stroke back beside itself).
 const OWN_PASS_GAP: usize = 8;
 /// Passes of the [1, 2, 1] / 4 average over a stroke's shifts.
 const SHIFT_SMOOTHING_PASSES: usize = 2;
