@@ -116,7 +116,7 @@ pub fn plan_one(policy: &Policy, mesh: &TriMesh, category: Category, options: &P
         .context("the guided planner kept no path (every pose rejected)")?;
     let r = &planned.repair;
     eprintln!(
-        "guided, {} candidates: the network's points {:.1} mm off the surface at the median ({:.1} % inside) before repair; {} of {} poses rejected ({} off the surface by more than {:.0} mm, {} with the gun touching the part); kept poses moved {:.1} mm at the median, {:.1} mm at most; {} restarts on thin film ({} of the poses); strokes smoothed: {} poses moved {:.1} mm at the median, {:.1} mm at most",
+        "guided, {} candidates: the network's points {:.1} mm off the surface at the median ({:.1} % inside) before repair; {} of {} poses rejected ({} off the surface by more than {:.0} mm, {} with the gun touching the part); kept poses moved {:.1} mm at the median, {:.1} mm at most; {} restarts on thin film ({} of the poses, {} more left out past the thin film); strokes smoothed: {} poses moved {:.1} mm at the median, {:.1} mm at most",
         g.candidates,
         r.raw_surface_median_mm,
         100.0 * r.raw_inside_share,
@@ -129,6 +129,7 @@ pub fn plan_one(policy: &Policy, mesh: &TriMesh, category: Category, options: &P
         r.moved_max_mm,
         r.fill_restarts,
         r.fill_planned_poses,
+        r.fill_trimmed_poses,
         r.smoothed_poses,
         r.smooth_moved_median_mm,
         r.smooth_moved_max_mm

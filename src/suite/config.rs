@@ -203,6 +203,10 @@ pub enum SourceKind {
         /// guided planner's, as `covsim eval --max-repair-mm`].
         #[serde(default)]
         max_repair_mm: Option<f64>,
+        /// Restarts of the policy where the path has left the film thin (0, the default: none;
+        /// as `covsim eval --fill-restarts`).
+        #[serde(default)]
+        fill_restarts: usize,
     },
     /// A trained pose or segment regressor (Point-Wise, PaintNet-style).
     Regressor {

@@ -47,7 +47,7 @@ use nalgebra::Point3;
 
 pub use repair::{GuidedTokens, RepairReport};
 use repair::{PoseVerdict, RepairedPose, repair_pose};
-use score::{FilmTarget, pull_onto_surfaces, restart_history, score_candidate, thin_film_seed};
+use score::{FilmTarget, pull_onto_surfaces, restart_history, score_candidate, thin_film_reach, thin_film_seed};
 use smooth::smooth_strokes;
 
 use super::local_geometry::local_patches;
@@ -122,6 +122,10 @@ pub struct GuidedOptions {
     /// rejections split its strokes, and every stroke that starts or ends on the part leaves a
     /// thick spot where the gun slows down.
     pub fill_max_rejected: f64,
+    /// A restart ends at the last pose that lays at least this share of its dose on thin film
+    /// (brought towards the target); the network's poses after it are left out (0: only poses
+    /// that lay no paint): past its thin patch a restart repaints the film laid.
+    pub fill_min_useful: f64,
     /// Passes of the stroke smoothing after planning (0: none; [`smooth`]): the repair leaves
     /// the network's scatter along the surface, and the robot slows at every kink of it.
     pub smooth_passes: usize,
@@ -150,8 +154,8 @@ impl Default for GuidedOptions {
     /// surface (0.01 normalised) costs as much as 2 % of new area, every rejected pose 0.1 % per
     /// share point, 20° off the normal (1 − cos = 0.06) 0.6 %; stop after 3 chunks adding under
     /// 0.1 %; the film score as much as the new area; guidance within 0.1 normalised (the spray
-/// radius); repair up to 10 mm (4 % of the standoff: the film changes by about 8 %, within a
-/// ±30 % spec; at 5 mm the shipped model's paths lose half their poses, docs/guided.md); the gun
+    /// radius); repair up to 15 mm (6 % of the standoff: the film changes by about 12 %, within a
+    /// ±30 % spec; on 20 test parts it paints more than 10 mm, docs/guided.md "Why 15 mm"); the gun
     /// body of the shipped robots at the expert's 0.25 m standoff; no restarts on thin film (they
     /// trade film uniformity and cycle time for coverage, docs/guided.md), and when asked for,
     /// up to 2 chunks each on film under half the target dose where the thin area is ≥ 0.2 %
@@ -181,6 +185,7 @@ impl Default for GuidedOptions {
             fill_below: 0.5,
             fill_min_gain: 2e-3,
             fill_max_rejected: 0.5,
+            fill_min_useful: 0.3,
             smooth_passes: 4,
             stroke_spacing: true,
         }
@@ -372,6 +377,20 @@ impl ChunkPlanner<'_> {
         false
     }
 
+    /// `choice`, a restart's chunk for part `i`, up to its last pose that still lays its paint
+    /// mostly on thin film ([`thin_film_reach`]), rescored.
+    fn trim_to_thin_film(&self, mut choice: ChunkChoice, part: &PartPlan, i: usize) -> ChunkChoice {
+        let (surface, film) = (&self.surfaces[i], &self.film[i]);
+        let reach = thin_film_reach(&choice.poses, surface, &part.dose, film, self.guided.fill_min_useful);
+        if reach == choice.poses.len() {
+            return choice;
+        }
+        choice.poses.truncate(reach);
+        choice.tokens.truncate(reach.div_ceil(POSES_PER_TOKEN));
+        let (_, new_faces, gain, added) = score_candidate(&choice.poses, surface, &part.covered, &part.dose, film, part.last_point, self.step_break, self.guided);
+        ChunkChoice { new_faces, gain, added, ..choice }
+    }
+
     /// Restarts the policy where part `i`'s film is thin: a new history there, or none when no
     /// thin area is left worth a restart.
     fn restart(&self, part: &mut PartPlan, i: usize) -> Option<()> {
@@ -492,12 +511,16 @@ fn fill_thin_film(planner: &ChunkPlanner, parts: &mut [PartPlan], mut chunk: usi
         }
         let choices = planner.choose(parts, &active, chunk);
         for (choice, &i) in choices.into_iter().zip(&active) {
+            let planned = choice.poses.len();
+            let choice = planner.trim_to_thin_film(choice, &parts[i], i);
+            let trimmed = planned - choice.poses.len();
             let rejected = choice.poses.iter().filter(|p| p.verdict != PoseVerdict::Kept).count();
             if choice.gain < guided.fill_min_gain || rejected as f64 > guided.fill_max_rejected * choice.poses.len() as f64 {
                 in_restart[i] = 0;
                 continue;
             }
             let part = &mut parts[i];
+            part.plan.fill_trimmed_poses += trimmed;
             if in_restart[i] == 0 {
                 for token in &mut part.plan.tokens {
                     for k in 0..POSES_PER_TOKEN {
@@ -510,7 +533,7 @@ fn fill_thin_film(planner: &ChunkPlanner, parts: &mut [PartPlan], mut chunk: usi
                 part.plan.fill_restarts += 1;
             }
             part.plan.fill_planned_poses += choice.poses.len();
-            let ended = planner.commit(part, i, choice);
+            let ended = planner.commit(part, i, choice) || trimmed > 0;
             in_restart[i] = if ended || in_restart[i] + 1 >= guided.fill_chunks { 0 } else { in_restart[i] + 1 };
         }
         chunk += 1;

@@ -38,6 +38,9 @@ pub struct RepairReport {
     pub fill_restarts: usize,
     /// Poses the network planned in those restarts.
     pub fill_planned_poses: usize,
+    /// Poses the network planned at the end of a restart's chunk, past the last that laid its
+    /// paint mostly on thin film, and left out (not counted in `planned_poses`).
+    pub fill_trimmed_poses: usize,
     /// Kept poses moved by the stroke smoothing (after the repair).
     pub smoothed_poses: usize,
     /// Median move of those poses, mm.
@@ -73,6 +76,7 @@ pub struct GuidedTokens {
     pub(super) rejected_gun: usize,
     pub(super) fill_restarts: usize,
     pub(super) fill_planned_poses: usize,
+    pub(super) fill_trimmed_poses: usize,
     /// Per pose moved by the stroke smoothing: how far (normalised).
     pub(super) smoothed: Vec<f64>,
 }
@@ -101,6 +105,7 @@ impl GuidedTokens {
             moved_max_mm: moved.last().map_or(0.0, |m| m * scale_m * 1e3),
             fill_restarts: self.fill_restarts,
             fill_planned_poses: self.fill_planned_poses,
+            fill_trimmed_poses: self.fill_trimmed_poses,
             smoothed_poses: smoothed.len(),
             smooth_moved_median_mm: q(&smoothed, 0.5),
             smooth_moved_max_mm: smoothed.last().map_or(0.0, |m| m * scale_m * 1e3),

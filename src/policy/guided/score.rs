@@ -75,6 +75,26 @@ pub(super) fn film_dose_change(poses: &[RepairedPose], surface: &GuideSurface, d
     (merged, fill / norm, over / norm)
 }
 
+/// How many of a restart chunk's poses to keep: up to the last kept pose that still lays at
+/// least `min_useful` of its dose on thin film (brought towards the target, against `dose` and
+/// the poses before it). A restart runs from a thin patch a footprint or two across for up to
+/// two chunks (128 poses); past its patch it repaints film already laid, the area over spec.
+pub(super) fn thin_film_reach(poses: &[RepairedPose], surface: &GuideSurface, dose: &[f64], film: &FilmTarget, min_useful: f64) -> usize {
+    let mut dose = dose.to_vec();
+    let mut reach = 0;
+    for (i, pose) in poses.iter().enumerate().filter(|(_, p)| p.verdict == PoseVerdict::Kept) {
+        let (added, fill, _) = film_dose_change(std::slice::from_ref(pose), surface, &dose, film);
+        let laid = added.iter().map(|&(f, d)| surface.areas[f] * d).sum::<f64>() / (film.dose * surface.total_area);
+        if laid > 0.0 && fill >= min_useful * laid {
+            reach = i + 1;
+        }
+        for (f, d) in added {
+            dose[f] += d;
+        }
+    }
+    reach
+}
+
 /// The score of a candidate's repaired poses: new area within the radius of its kept
 /// segments (joined to the path's last kept point), less the penalties; and the faces it adds.
 #[allow(clippy::too_many_arguments)]
@@ -243,5 +263,37 @@ mod tests {
         assert!((target.shape(0.0) - 1.0).abs() < 1e-12);
         assert!((target.shape(0.5 * r) - 0.75).abs() < 1e-9, "β = 2: 1 − y²/R²");
         assert_eq!(target.shape(1.1 * r), 0.0);
+    }
+
+    /// A restart's stroke runs along x over a plane, from thin film (x > 0, no paint) into film
+    /// at the target (x < 0): it is kept over the thin half and ends within a footprint radius
+    /// into the painted one, where its dose stops landing on thin film. Without the threshold
+    /// every pose that lays paint is kept, and a rejected pose at the end is never kept.
+    #[test]
+    fn a_restart_ends_where_its_paint_leaves_the_thin_film() {
+        use crate::geometry::primitives::grid_plane;
+        let plane = grid_plane(1.0, 1.0, 64, 64);
+        let surface = GuideSurface::new(&plane, 1.0, 0.1);
+        let spacing = 0.025;
+        let film = FilmTarget::new(SprayGun::default(), 1.0, spacing);
+        let dose: Vec<f64> = surface.grid.points().iter().map(|c| if c.x < 0.0 { film.dose } else { 0.0 }).collect();
+        let pose = |x: f64, verdict| RepairedPose {
+            point: Point3::new(x, 0.0, 0.0),
+            direction: -Vector3::z_axis(),
+            raw_distance: 0.0,
+            raw_inside: false,
+            moved: 0.0,
+            verdict,
+            angle_cost: 0.0,
+            ends_path: false,
+        };
+        let mut poses: Vec<RepairedPose> = (0..25).map(|i| pose(0.3 - spacing * i as f64, PoseVerdict::Kept)).collect();
+        let reach = thin_film_reach(&poses, &surface, &dose, &film, 0.3);
+        let last_x = poses[reach - 1].point.x;
+        assert!(reach >= 13, "every pose over the thin half is kept: {reach}");
+        assert!(reach < poses.len() && last_x >= -film.footprint, "ends {last_x} into the painted half (R = {})", film.footprint);
+        assert_eq!(thin_film_reach(&poses, &surface, &dose, &film, 0.0), poses.len());
+        poses.push(pose(-0.3 - spacing, PoseVerdict::OffSurface));
+        assert_eq!(thin_film_reach(&poses, &surface, &dose, &film, 0.0), poses.len() - 1);
     }
 }
