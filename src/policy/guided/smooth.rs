@@ -115,7 +115,7 @@ pub(super) fn smooth_strokes(plan: &mut GuidedTokens, surface: &GuideSurface, gu
             }
         }
         if let (Some(spacing), Some(painted)) = (spacing, &painted) {
-            let shifts = spacing_shifts(&points, &directions, painted, spacing, max_move);
+            let shifts = spacing_shifts(&points, &directions, painted, &surface.part, spacing, max_move);
             for j in 1..stroke.len() - 1 {
                 points[j] += shifts[j];
             }

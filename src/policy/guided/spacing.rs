@@ -16,6 +16,8 @@ use std::collections::HashMap;
 
 use nalgebra::{Point3, Vector3};
 
+use crate::policy::surface_features::PartSurface;
+
 /// Passes nearer than this share of the spacing are taken as painting over, not beside.
 const NEAREST_SHARE: f64 = 0.3;
 /// Passes farther than this share of the spacing are not neighbours: the point starts a new area.
@@ -29,6 +31,8 @@ const PARALLEL_COS: f64 = 0.7;
 const OWN_PASS_GAP: usize = 8;
 /// Passes of the [1, 2, 1] / 4 average over a stroke's shifts.
 const SHIFT_SMOOTHING_PASSES: usize = 2;
+/// Probes across a stroke per spacing, looking for its face's edge.
+const EDGE_PROBES_PER_SPACING: usize = 8;
 
 /// A deposit point with its spray axis and its stroke's tangent (unit vectors).
 #[derive(Debug, Clone, Copy)]
@@ -101,13 +105,53 @@ fn tangent_at(points: &[Point3<f64>], j: usize) -> Option<Vector3<f64>> {
     (points[(j + 1).min(points.len() - 1)] - points[j.saturating_sub(1)]).try_normalize(1e-12)
 }
 
+/// How far the face under `p` reaches from it towards `side` (unit, across the stroke in the
+/// plane across the spray axis; taken into the face's plane, as a tilted gun's is not), when
+/// its edge is within `limit`, with the direction along the face it was measured in: probes
+/// every `spacing` / [`EDGE_PROBES_PER_SPACING`] for the first point whose nearest surface
+/// point is off the face (farther than half a probe step, or on a face turned away). None where
+/// `p` is not on the surface or the face reaches past `limit`.
+fn face_reach(surface: &PartSurface, p: &PassPoint, side: &Vector3<f64>, spacing: f64, limit: f64) -> Option<(f64, Vector3<f64>)> {
+    let step = spacing / EDGE_PROBES_PER_SPACING as f64;
+    let under = surface.bvh.closest_point(&p.point);
+    if under.distance > 0.5 * step {
+        return None;
+    }
+    let normal = surface.normals[under.face];
+    let along = (side - normal.into_inner() * normal.dot(side)).try_normalize(1e-6)?;
+    let on_face = |s: f64| {
+        let near = surface.bvh.closest_point(&(p.point + along * s));
+        near.distance <= 0.5 * step && surface.normals[near.face].dot(&normal) >= SAME_FACE_COS
+    };
+    let probes = (limit / step).ceil() as usize + 1;
+    for k in 1..=probes {
+        let s = k as f64 * step;
+        if !on_face(s) {
+            // The edge lies within the last step: bisected to a sixteenth of it. A probe is off
+            // the face once it is half a step past the edge, hence the half step back.
+            let (mut inside, mut outside) = (s - step, s);
+            for _ in 0..4 {
+                let mid = 0.5 * (inside + outside);
+                if on_face(mid) { inside = mid } else { outside = mid }
+            }
+            let edge = 0.5 * (inside + outside) - 0.5 * step;
+            return (edge <= limit).then_some((edge, along));
+        }
+    }
+    None
+}
+
 /// How far each pose of a stroke (`points`, spray axes `directions`) would move across it to lie
 /// `spacing` (normalised) from the nearest pass beside it, at most `max_shift`: of `painted`, or
 /// of the stroke itself at least [`OWN_PASS_GAP`] poses back, where those poses would be after
 /// their own shifts (a stroke with several turnarounds spaces each pass from the one before as
-/// it will be). Zero where no pass is beside it. The shifts are then averaged with their
-/// neighbours' so that the stroke stays smooth where its neighbour changes.
-pub(super) fn spacing_shifts(points: &[Point3<f64>], directions: &[Vector3<f64>], painted: &PaintedPasses, spacing: f64, max_shift: f64) -> Vec<Vector3<f64>> {
+/// it will be). A side of the stroke with no pass beside it and the edge of its face on
+/// `surface` between half a spacing and a spacing away draws it to half a spacing from the
+/// edge, where the expert's raster puts its outermost pass (a face narrower than that on both
+/// sides: to its middle); else the band along the edge is left with the thin flank of one pass.
+/// Zero where neither applies. The shifts are then averaged with their neighbours' so that the
+/// stroke stays smooth where its neighbour changes.
+pub(super) fn spacing_shifts(points: &[Point3<f64>], directions: &[Vector3<f64>], painted: &PaintedPasses, surface: &PartSurface, spacing: f64, max_shift: f64) -> Vec<Vector3<f64>> {
     let n = points.len();
     let passes: Vec<Option<PassPoint>> = (0..n)
         .map(|j| {
@@ -121,12 +165,17 @@ pub(super) fn spacing_shifts(points: &[Point3<f64>], directions: &[Vector3<f64>]
     let mut shifts: Vec<Vector3<f64>> = vec![Vector3::zeros(); n];
     for j in 0..n {
         let Some(p) = passes[j] else { continue };
+        // Across the stroke, in the plane across the spray axis.
+        let Some(side) = p.direction.cross(&p.tangent).try_normalize(1e-9) else { continue };
         let mut nearest: Option<Vector3<f64>> = None;
+        // Whether a pass lies beside it on the side `side` points to, and on the other.
+        let mut beside = [false; 2];
         let mut consider = |other: &PassPoint| {
-            if let Some(across) = lateral_offset(&p, other, spacing)
-                && nearest.is_none_or(|b| across.norm() < b.norm())
-            {
-                nearest = Some(across);
+            if let Some(across) = lateral_offset(&p, other, spacing) {
+                beside[usize::from(across.dot(&side) > 0.0)] = true;
+                if nearest.is_none_or(|b| across.norm() < b.norm()) {
+                    nearest = Some(across);
+                }
             }
         };
         painted.for_each_near(&p.point, &mut consider);
@@ -135,10 +184,15 @@ pub(super) fn spacing_shifts(points: &[Point3<f64>], directions: &[Vector3<f64>]
                 consider(&PassPoint { point: own.point + shifts[i], ..*own });
             }
         }
-        if let Some(across) = nearest {
-            let shift = across * ((spacing - across.norm()) / across.norm());
-            shifts[j] = if shift.norm() > max_shift { shift * (max_shift / shift.norm()) } else { shift };
+        let mut shift = nearest.map_or(Vector3::zeros(), |across| across * ((spacing - across.norm()) / across.norm()));
+        // The face's edge on each side with no pass beside it, within a spacing.
+        let reach = |sign: f64, free: bool| if free { face_reach(surface, &p, &(side * sign), spacing, spacing) } else { None };
+        match (reach(1.0, !beside[0]), reach(-1.0, !beside[1])) {
+            (Some((a, toward)), Some((b, _))) => shift += toward * (0.5 * (a - b)),
+            (Some((a, toward)), None) | (None, Some((a, toward))) if a > 0.5 * spacing => shift += toward * (a - 0.5 * spacing),
+            _ => {}
         }
+        shifts[j] = if shift.norm() > max_shift { shift * (max_shift / shift.norm()) } else { shift };
     }
     for _ in 0..SHIFT_SMOOTHING_PASSES {
         let s0 = shifts.clone();
@@ -152,6 +206,12 @@ pub(super) fn spacing_shifts(points: &[Point3<f64>], directions: &[Vector3<f64>]
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geometry::primitives::grid_plane;
+
+    /// A plane wider than every test's passes: no edge within reach.
+    fn open_plane() -> PartSurface {
+        PartSurface::new(&grid_plane(10.0, 10.0, 4, 4))
+    }
 
     fn pass(y: f64, x0: f64, n: usize) -> Vec<(Point3<f64>, Vector3<f64>)> {
         (0..n).map(|i| (Point3::new(x0 + 0.05 * i as f64, y, 0.0), -Vector3::z())).collect()
@@ -186,13 +246,13 @@ mod tests {
     /// coming back beside itself within fewer than 8 poses, does not move.
     #[test]
     fn shifts_bring_a_pass_to_the_spacing_from_the_one_beside_it() {
-        let spacing = 0.1;
+        let (spacing, plane) = (0.1, open_plane());
         let mut painted = PaintedPasses::new(spacing);
         painted.push_stroke(&pass(0.0, 0.0, 30));
         for (y, expected) in [(0.13, -0.03), (0.07, 0.03), (0.5, 0.0)] {
             let stroke = pass(y, 0.3, 12);
             let (points, directions): (Vec<_>, Vec<_>) = stroke.into_iter().unzip();
-            for shift in spacing_shifts(&points, &directions, &painted, spacing, 1.0) {
+            for shift in spacing_shifts(&points, &directions, &painted, &plane, spacing, 1.0) {
                 assert!((shift - Vector3::new(0.0, expected, 0.0)).norm() < 1e-9, "{y}: {shift:?}");
             }
         }
@@ -201,8 +261,45 @@ mod tests {
         let mut points: Vec<Point3<f64>> = (0..10).map(|i| Point3::new(0.05 * i as f64, 2.0, 0.0)).collect();
         points.extend((0..10).rev().map(|i| Point3::new(0.05 * i as f64, 2.13, 0.0)));
         let directions = vec![-Vector3::z(); points.len()];
-        let shifts = spacing_shifts(&points, &directions, &PaintedPasses::new(spacing), spacing, 1.0);
+        let shifts = spacing_shifts(&points, &directions, &PaintedPasses::new(spacing), &plane, spacing, 1.0);
         assert!(shifts[..10].iter().all(|s| s.norm() < 1e-12), "the outward pass has nothing before it");
         assert!(shifts[16..19].iter().all(|s| (s.y + 0.03).abs() < 1e-9), "{:?}", &shifts[16..19]);
+    }
+
+    /// A stroke along x on a strip 1 wide in y (edges at y = ±0.5), spacing 0.1: 0.1 from an
+    /// edge with nothing between, it moves to 0.05 from it; 0.08 from it with a pass 0.1 to its
+    /// other side, it moves the 0.03 to 0.05 from it too; on a strip 0.08 wide it moves to the
+    /// middle; in the open, or with passes beside it on both sides, the edge does not move it;
+    /// a gun tilted across the stroke is moved along the face.
+    #[test]
+    fn a_pass_near_an_edge_moves_to_half_a_spacing_from_it() {
+        let spacing = 0.1;
+        let strip = PartSurface::new(&grid_plane(4.0, 1.0, 40, 40));
+        let shift_of = |surface: &PartSurface, y: f64, painted: &PaintedPasses| {
+            let (points, directions): (Vec<_>, Vec<_>) = pass(y, -0.3, 12).into_iter().unzip();
+            spacing_shifts(&points, &directions, painted, surface, spacing, 1.0)
+        };
+        let expect = |shifts: Vec<Vector3<f64>>, dy: f64, what: &str| {
+            for s in shifts {
+                assert!((s - Vector3::new(0.0, dy, 0.0)).norm() < 2e-3, "{what}: {s:?} against {dy}");
+            }
+        };
+        let none = PaintedPasses::new(spacing);
+        expect(shift_of(&strip, 0.4, &none), 0.05, "0.1 from the edge");
+        // A gun tilted 45° across the stroke: measured and moved along the face.
+        let (points, _): (Vec<_>, Vec<_>) = pass(0.4, -0.3, 12).into_iter().unzip();
+        let tilted = vec![Vector3::new(0.0, 1.0, -1.0).normalize(); points.len()];
+        expect(spacing_shifts(&points, &tilted, &none, &strip, spacing, 1.0), 0.05, "a tilted gun 0.1 from the edge");
+        expect(shift_of(&strip, -0.4, &none), -0.05, "0.1 from the other edge");
+        expect(shift_of(&strip, 0.0, &none), 0.0, "in the middle of the strip");
+        let mut inner = PaintedPasses::new(spacing);
+        inner.push_stroke(&pass(0.32, -0.5, 30));
+        expect(shift_of(&strip, 0.42, &inner), 0.03, "a pass 0.1 inside, the edge 0.08 outside");
+        let narrow = PartSurface::new(&grid_plane(4.0, 0.08, 40, 8));
+        expect(shift_of(&narrow, 0.02, &none), -0.02, "a strip 0.08 wide");
+        let mut both = PaintedPasses::new(spacing);
+        both.push_stroke(&pass(0.5, -0.5, 30));
+        both.push_stroke(&pass(0.3, -0.5, 30));
+        expect(shift_of(&open_plane(), 0.4, &both), 0.0, "passes on both sides, 0.1 off each");
     }
 }
