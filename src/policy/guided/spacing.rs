@@ -10,7 +10,9 @@
 //! alike, and nudging the network's estimate in the DDIM steps (tried, see docs/guided.md) is
 //! undone by its last step. So each pose that runs beside an earlier pass (parallel to it, on
 //! the same face, 0.3–1.8 spacings off) is given a smoothed place a spacing across from it, and
-//! the smoothing moves it there by at most the bound, with its checks.
+//! the smoothing moves it there by at most the bound, with its checks. A side with no pass
+//! beside it and its face's edge within a spacing draws the pass to half a spacing from the
+//! edge, where the expert's raster puts its outermost pass.
 
 use std::collections::HashMap;
 
