@@ -122,17 +122,18 @@ pub struct GuidedOptions {
     /// rejections split its strokes, and every stroke that starts or ends on the part leaves a
     /// thick spot where the gun slows down.
     pub fill_max_rejected: f64,
-    /// A restart ends at the last pose that lays at least this share of its dose on thin film
-    /// (brought towards the target); the network's poses after it are left out (0: only poses
-    /// that lay no paint): past its thin patch a restart repaints the film laid.
+    /// A restart ends at its last pose that lays at least this share of its dose on thin film
+    /// (brought towards the target), where a pose after it lays paint and does not; the
+    /// network's poses after it are left out (0: none): past its thin patch a restart repaints
+    /// the film laid.
     pub fill_min_useful: f64,
     /// Passes of the stroke smoothing after planning (0: none; [`smooth`]): the repair leaves
     /// the network's scatter along the surface, and the robot slows at every kink of it.
     pub smooth_passes: usize,
     /// The smoothing also moves each stroke's poses across it towards the raster's pass spacing
     /// (the footprint radius: the expert's 50 % overlap, `ExpertOptions::pass_spacing_m`) from
-    /// the passes placed before, its own after a turnaround included ([`spacing`]), within the
-    /// same bound.
+    /// the passes placed before, its own after a turnaround included, and a face's outermost
+    /// pass towards half of it from the face's edge ([`spacing`]), within the same bound.
     pub stroke_spacing: bool,
 }
 
@@ -161,7 +162,8 @@ impl Default for GuidedOptions {
     /// trade film uniformity and cycle time for coverage, docs/guided.md), and when asked for,
     /// up to 2 chunks each on film under half the target dose where the thin area is ≥ 0.2 %
     /// of the part's (about a third of a footprint on a shipped part), kept if at most half of
-    /// a chunk's poses are rejected.
+    /// a chunk's poses are rejected, each ending where its poses lay under 30 % of their dose on
+    /// thin film.
     fn default() -> Self {
         Self {
             candidates: 8,
@@ -378,14 +380,14 @@ impl ChunkPlanner<'_> {
         false
     }
 
-    /// `choice`, a restart's chunk for part `i`, up to its last pose that still lays its paint
-    /// mostly on thin film ([`thin_film_reach`]), rescored.
+    /// `choice`, a restart's chunk for part `i`, up to its last pose that lays at least
+    /// `fill_min_useful` of its dose on thin film, where a painting pose after it does not
+    /// ([`thin_film_reach`]), rescored; as it was where none leaves the thin film.
     fn trim_to_thin_film(&self, mut choice: ChunkChoice, part: &PartPlan, i: usize) -> ChunkChoice {
         let (surface, film) = (&self.surfaces[i], &self.film[i]);
-        let reach = thin_film_reach(&choice.poses, surface, &part.dose, film, self.guided.fill_min_useful);
-        if reach == choice.poses.len() {
+        let Some(reach) = thin_film_reach(&choice.poses, surface, &part.dose, film, self.guided.fill_min_useful) else {
             return choice;
-        }
+        };
         choice.poses.truncate(reach);
         choice.tokens.truncate(reach.div_ceil(POSES_PER_TOKEN));
         let (_, new_faces, gain, added) = score_candidate(&choice.poses, surface, &part.covered, &part.dose, film, part.last_point, self.step_break, self.guided);
@@ -516,7 +518,7 @@ fn fill_thin_film(planner: &ChunkPlanner, parts: &mut [PartPlan], mut chunk: usi
             let choice = planner.trim_to_thin_film(choice, &parts[i], i);
             let trimmed = planned - choice.poses.len();
             let rejected = choice.poses.iter().filter(|p| p.verdict != PoseVerdict::Kept).count();
-            if choice.gain < guided.fill_min_gain || rejected as f64 > guided.fill_max_rejected * choice.poses.len() as f64 {
+            if choice.poses.is_empty() || choice.gain < guided.fill_min_gain || rejected as f64 > guided.fill_max_rejected * choice.poses.len() as f64 {
                 in_restart[i] = 0;
                 continue;
             }

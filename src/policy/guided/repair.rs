@@ -38,8 +38,9 @@ pub struct RepairReport {
     pub fill_restarts: usize,
     /// Poses the network planned in those restarts.
     pub fill_planned_poses: usize,
-    /// Poses the network planned at the end of a restart's chunk, past the last that laid its
-    /// paint mostly on thin film, and left out (not counted in `planned_poses`).
+    /// Poses the network planned at the end of a restart's kept chunk, past the last that laid
+    /// at least `fill_min_useful` of its dose on thin film, and left out (not counted in
+    /// `planned_poses`).
     pub fill_trimmed_poses: usize,
     /// Kept poses moved by the stroke smoothing (after the repair).
     pub smoothed_poses: usize,

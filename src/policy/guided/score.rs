@@ -75,24 +75,31 @@ pub(super) fn film_dose_change(poses: &[RepairedPose], surface: &GuideSurface, d
     (merged, fill / norm, over / norm)
 }
 
-/// How many of a restart chunk's poses to keep: up to the last kept pose that still lays at
-/// least `min_useful` of its dose on thin film (brought towards the target, against `dose` and
-/// the poses before it). A restart runs from a thin patch a footprint or two across for up to
-/// two chunks (128 poses); past its patch it repaints film already laid, the area over spec.
-pub(super) fn thin_film_reach(poses: &[RepairedPose], surface: &GuideSurface, dose: &[f64], film: &FilmTarget, min_useful: f64) -> usize {
+/// Where a restart chunk's paint leaves the thin film: the number of its poses up to the last
+/// kept pose that lays at least `min_useful` of its dose on thin film (brought towards the
+/// target, against `dose` and the poses before it), when a kept pose after that one lays paint
+/// and fails the test; none where no painting pose fails it after the last that passes (the
+/// chunk is kept whole, its rejected or in-air poses at the end as they are). A restart runs
+/// from a thin patch a footprint or two across for up to two chunks (128 poses); past its patch
+/// it repaints film already laid, the area over spec.
+pub(super) fn thin_film_reach(poses: &[RepairedPose], surface: &GuideSurface, dose: &[f64], film: &FilmTarget, min_useful: f64) -> Option<usize> {
     let mut dose = dose.to_vec();
-    let mut reach = 0;
+    let (mut reach, mut left) = (0, false);
     for (i, pose) in poses.iter().enumerate().filter(|(_, p)| p.verdict == PoseVerdict::Kept) {
         let (added, fill, _) = film_dose_change(std::slice::from_ref(pose), surface, &dose, film);
         let laid = added.iter().map(|&(f, d)| surface.areas[f] * d).sum::<f64>() / (film.dose * surface.total_area);
-        if laid > 0.0 && fill >= min_useful * laid {
-            reach = i + 1;
+        if laid > 0.0 {
+            if fill >= min_useful * laid {
+                (reach, left) = (i + 1, false);
+            } else {
+                left = true;
+            }
         }
         for (f, d) in added {
             dose[f] += d;
         }
     }
-    reach
+    left.then_some(reach)
 }
 
 /// The score of a candidate's repaired poses: new area within the radius of its kept
@@ -268,7 +275,7 @@ mod tests {
     /// A restart's stroke runs along x over a plane, from thin film (x > 0, no paint) into film
     /// at the target (x < 0): it is kept over the thin half and ends within a footprint radius
     /// into the painted one, where its dose stops landing on thin film. Without the threshold
-    /// every pose that lays paint is kept, and a rejected pose at the end is never kept.
+    /// it is kept whole, and so is one over the thin half whose last pose is rejected.
     #[test]
     fn a_restart_ends_where_its_paint_leaves_the_thin_film() {
         use crate::geometry::primitives::grid_plane;
@@ -288,12 +295,14 @@ mod tests {
             ends_path: false,
         };
         let mut poses: Vec<RepairedPose> = (0..25).map(|i| pose(0.3 - spacing * i as f64, PoseVerdict::Kept)).collect();
-        let reach = thin_film_reach(&poses, &surface, &dose, &film, 0.3);
+        let reach = thin_film_reach(&poses, &surface, &dose, &film, 0.3).expect("it runs into the painted half");
         let last_x = poses[reach - 1].point.x;
         assert!(reach >= 13, "every pose over the thin half is kept: {reach}");
         assert!(reach < poses.len() && last_x >= -film.footprint, "ends {last_x} into the painted half (R = {})", film.footprint);
-        assert_eq!(thin_film_reach(&poses, &surface, &dose, &film, 0.0), poses.len());
-        poses.push(pose(-0.3 - spacing, PoseVerdict::OffSurface));
-        assert_eq!(thin_film_reach(&poses, &surface, &dose, &film, 0.0), poses.len() - 1);
+        assert_eq!(thin_film_reach(&poses, &surface, &dose, &film, 0.0), None, "every pose lays paint");
+        // Over the thin half only, then rejected: kept whole.
+        poses.truncate(12);
+        poses.push(pose(-0.3, PoseVerdict::OffSurface));
+        assert_eq!(thin_film_reach(&poses, &surface, &dose, &film, 0.3), None);
     }
 }

@@ -17,7 +17,8 @@
 //! split there). The spray axes are smoothed likewise, unbounded: their scatter is a fraction of
 //! a degree. With the stroke spacing ([`super::spacing`]) a pose's smoothed place is also moved
 //! across its stroke towards the raster's pass spacing from the pass beside it, placed before,
-//! under the same bound and checks. How far poses moved is reported.
+//! and a face's outermost pass towards half a spacing from its edge, under the same bound and
+//! checks. How far poses moved is reported.
 
 use nalgebra::{Point3, Unit, Vector3};
 
@@ -83,8 +84,9 @@ fn strokes(plan: &GuidedTokens, surface: &GuideSurface, step_break: f64) -> Vec<
 
 /// Smooths the strokes of `plan` in place (module docs) with `passes` passes on `surface`, the
 /// gun `body` checked at every moved pose; with a pass `spacing` (normalised), a pose's smoothed
-/// place is also moved across its stroke towards that spacing from the passes before it
-/// ([`super::spacing`]). The moves of the poses that moved (normalised).
+/// place is also moved across its stroke towards that spacing from the passes before it, or
+/// half of it from its face's edge ([`super::spacing`]). The moves of the poses that moved
+/// (normalised).
 #[allow(clippy::too_many_arguments)]
 pub(super) fn smooth_strokes(plan: &mut GuidedTokens, surface: &GuideSurface, guided: &GuidedOptions, body: Option<&GunBody>, step_break: f64, passes: usize, spacing: Option<f64>) -> Vec<f64> {
     let standoff = guided.standoff_m / surface.scale_m;

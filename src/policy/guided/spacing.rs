@@ -12,7 +12,8 @@
 //! the same face, 0.3–1.8 spacings off) is given a smoothed place a spacing across from it, and
 //! the smoothing moves it there by at most the bound, with its checks. A side with no pass
 //! beside it and its face's edge within a spacing draws the pass to half a spacing from the
-//! edge, where the expert's raster puts its outermost pass.
+//! edge, where the expert's raster puts its outermost pass (halfway there where a pass beside
+//! it on the other side asks for another place).
 
 use std::collections::HashMap;
 
@@ -108,37 +109,41 @@ fn tangent_at(points: &[Point3<f64>], j: usize) -> Option<Vector3<f64>> {
 }
 
 /// How far the face under `p` reaches from it towards `side` (unit, across the stroke in the
-/// plane across the spray axis; taken into the face's plane, as a tilted gun's is not), when
-/// its edge is within `limit`, with the direction along the face it was measured in: probes
-/// every `spacing` / [`EDGE_PROBES_PER_SPACING`] for the first point whose nearest surface
-/// point is off the face (farther than half a probe step, or on a face turned away). None where
-/// `p` is not on the surface or the face reaches past `limit`.
+/// plane across the spray axis), when its edge is within `limit`, with the direction along the
+/// face it set out in. It walks the surface from `p`'s nearest point in steps of `spacing` /
+/// [`EDGE_PROBES_PER_SPACING`], `side` taken into the plane of the face under each step (a
+/// tilted gun's is not in it, and a curved face turns): the edge is where a step's nearest
+/// surface point is farther than half a step (past a rim) or on a face turned by more than
+/// the same-face angle from the last (a crease, convex or concave). The nearest point of that
+/// step is on the edge, which gives its place. None where `p` is not on the surface or the
+/// face reaches past `limit`.
 fn face_reach(surface: &PartSurface, p: &PassPoint, side: &Vector3<f64>, spacing: f64, limit: f64) -> Option<(f64, Vector3<f64>)> {
     let step = spacing / EDGE_PROBES_PER_SPACING as f64;
     let under = surface.bvh.closest_point(&p.point);
     if under.distance > 0.5 * step {
         return None;
     }
-    let normal = surface.normals[under.face];
-    let along = (side - normal.into_inner() * normal.dot(side)).try_normalize(1e-6)?;
-    let on_face = |s: f64| {
-        let near = surface.bvh.closest_point(&(p.point + along * s));
-        near.distance <= 0.5 * step && surface.normals[near.face].dot(&normal) >= SAME_FACE_COS
-    };
-    let probes = (limit / step).ceil() as usize + 1;
-    for k in 1..=probes {
-        let s = k as f64 * step;
-        if !on_face(s) {
-            // The edge lies within the last step: bisected to a sixteenth of it. A probe is off
-            // the face once it is half a step past the edge, hence the half step back.
-            let (mut inside, mut outside) = (s - step, s);
-            for _ in 0..4 {
-                let mid = 0.5 * (inside + outside);
-                if on_face(mid) { inside = mid } else { outside = mid }
-            }
-            let edge = 0.5 * (inside + outside) - 0.5 * step;
-            return (edge <= limit).then_some((edge, along));
+    let in_plane = |normal: &Vector3<f64>| (side - normal * normal.dot(side)).try_normalize(1e-6);
+    let (mut at, mut normal) = (under.point, surface.normals[under.face].into_inner());
+    let first = in_plane(&normal)?;
+    // An edge at the limit counts: parry's f32 projections round the steps' sum either way.
+    let limit = limit + 1e-3 * step;
+    let mut walked = 0.0;
+    while walked <= limit {
+        let along = in_plane(&normal)?;
+        let near = surface.bvh.closest_point(&(at + along * step));
+        let next_normal = surface.normals[near.face].into_inner();
+        let advance = (near.point - at).dot(&along).clamp(0.0, step);
+        if near.distance > 0.5 * step || next_normal.dot(&normal) < SAME_FACE_COS {
+            let edge = walked + advance;
+            return (edge <= limit).then_some((edge, first));
         }
+        // A step that makes no headway is at a rim whose nearest point stays put.
+        if advance <= 1e-3 * step {
+            return (walked <= limit).then_some((walked, first));
+        }
+        walked += advance;
+        (at, normal) = (near.point, next_normal);
     }
     None
 }
@@ -151,7 +156,9 @@ fn face_reach(surface: &PartSurface, p: &PassPoint, side: &Vector3<f64>, spacing
 /// `surface` between half a spacing and a spacing away draws it to half a spacing from the
 /// edge, where the expert's raster puts its outermost pass (a face narrower than that on both
 /// sides: to its middle); else the band along the edge is left with the thin flank of one pass.
-/// Zero where neither applies. The shifts are then averaged with their neighbours' so that the
+/// Where a pass beside it on the other side asks for another place, it goes halfway between
+/// the two. At a turnaround the stroke's own legs are not beside it (not parallel), so its apex
+/// is drawn towards the face's edge ahead in the same way. Zero where neither applies. The shifts are then averaged with their neighbours' so that the
 /// stroke stays smooth where its neighbour changes.
 pub(super) fn spacing_shifts(points: &[Point3<f64>], directions: &[Vector3<f64>], painted: &PaintedPasses, surface: &PartSurface, spacing: f64, max_shift: f64) -> Vec<Vector3<f64>> {
     let n = points.len();
@@ -186,14 +193,19 @@ pub(super) fn spacing_shifts(points: &[Point3<f64>], directions: &[Vector3<f64>]
                 consider(&PassPoint { point: own.point + shifts[i], ..*own });
             }
         }
-        let mut shift = nearest.map_or(Vector3::zeros(), |across| across * ((spacing - across.norm()) / across.norm()));
+        let to_pass = nearest.map(|across| across * ((spacing - across.norm()) / across.norm()));
         // The face's edge on each side with no pass beside it, within a spacing.
         let reach = |sign: f64, free: bool| if free { face_reach(surface, &p, &(side * sign), spacing, spacing) } else { None };
-        match (reach(1.0, !beside[0]), reach(-1.0, !beside[1])) {
-            (Some((a, toward)), Some((b, _))) => shift += toward * (0.5 * (a - b)),
-            (Some((a, toward)), None) | (None, Some((a, toward))) if a > 0.5 * spacing => shift += toward * (a - 0.5 * spacing),
-            _ => {}
-        }
+        let to_edge = match (reach(1.0, !beside[0]), reach(-1.0, !beside[1])) {
+            (Some((a, toward)), Some((b, _))) => Some(toward * (0.5 * (a - b))),
+            (Some((a, toward)), None) | (None, Some((a, toward))) if a > 0.5 * spacing => Some(toward * (a - 0.5 * spacing)),
+            _ => None,
+        };
+        // Two places asked for (the pass on one side, the edge on the other): halfway between.
+        let shift = match (to_pass, to_edge) {
+            (Some(a), Some(b)) => (a + b) * 0.5,
+            (a, b) => a.or(b).unwrap_or_else(Vector3::zeros),
+        };
         shifts[j] = if shift.norm() > max_shift { shift * (max_shift / shift.norm()) } else { shift };
     }
     for _ in 0..SHIFT_SMOOTHING_PASSES {
@@ -296,12 +308,37 @@ mod tests {
         expect(shift_of(&strip, 0.0, &none), 0.0, "in the middle of the strip");
         let mut inner = PaintedPasses::new(spacing);
         inner.push_stroke(&pass(0.32, -0.5, 30));
-        expect(shift_of(&strip, 0.42, &inner), 0.03, "a pass 0.1 inside, the edge 0.08 outside");
+        expect(shift_of(&strip, 0.42, &inner), 0.015, "a pass 0.1 inside (no move), the edge 0.08 outside (0.03)");
+        let mut near = PaintedPasses::new(spacing);
+        near.push_stroke(&pass(0.34, -0.5, 30));
+        expect(shift_of(&strip, 0.42, &near), 0.025, "a pass 0.08 inside (0.02 out), the edge 0.08 outside (0.03)");
         let narrow = PartSurface::new(&grid_plane(4.0, 0.08, 40, 8));
         expect(shift_of(&narrow, 0.02, &none), -0.02, "a strip 0.08 wide");
         let mut both = PaintedPasses::new(spacing);
-        both.push_stroke(&pass(0.5, -0.5, 30));
-        both.push_stroke(&pass(0.3, -0.5, 30));
-        expect(shift_of(&open_plane(), 0.4, &both), 0.0, "passes on both sides, 0.1 off each");
+        both.push_stroke(&pass(0.48, -0.5, 30));
+        both.push_stroke(&pass(0.28, -0.5, 30));
+        expect(shift_of(&strip, 0.38, &both), 0.0, "passes on both sides, 0.1 off each, the edge 0.12 off");
+        let mut edge_side = PaintedPasses::new(spacing);
+        edge_side.push_stroke(&pass(0.5, -0.5, 30));
+        edge_side.push_stroke(&pass(0.3, -0.5, 30));
+        expect(shift_of(&strip, 0.4, &edge_side), 0.0, "a pass on the edge's side: the edge does not count");
+    }
+
+    /// On a solid box's top face (edges at y = 0 and 1, the side faces meeting it at a right
+    /// angle), a pass 0.1 from the edge moves to 0.05 from it: the edge is measured along the
+    /// face to where the side turns away, whichever face the nearest point past it is on.
+    #[test]
+    fn the_edge_of_a_solid_face_is_found_where_the_side_turns_away() {
+        use crate::dataset::CellGrid;
+        let spacing = 0.1;
+        let block = PartSurface::new(&CellGrid::from_boxes(&[(Point3::new(-2.0, 0.0, 0.0), Point3::new(2.0, 1.0, 0.2))], &[]).to_mesh(0.05));
+        let (points, directions): (Vec<_>, Vec<_>) = (0..12).map(|i| (Point3::new(-0.3 + 0.05 * i as f64, 0.9, 0.2), -Vector3::z())).unzip();
+        for s in spacing_shifts(&points, &directions, &PaintedPasses::new(spacing), &block, spacing, 1.0) {
+            assert!((s - Vector3::new(0.0, 0.05, 0.0)).norm() < 2e-3, "{s:?}");
+        }
+        let p = PassPoint { point: points[5], direction: -Vector3::z(), tangent: Vector3::x() };
+        let (edge, toward) = face_reach(&block, &p, &Vector3::y(), spacing, spacing).expect("the edge 0.1 off");
+        assert!((edge - 0.1).abs() < 1e-5 && (toward - Vector3::y()).norm() < 1e-9, "{edge} {toward:?}");
+        assert!(face_reach(&block, &p, &-Vector3::y(), spacing, spacing).is_none(), "the far edge is 0.9 off");
     }
 }
