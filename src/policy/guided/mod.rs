@@ -154,8 +154,8 @@ impl Default for GuidedOptions {
     /// 8 candidates; a chunk's 64 poses newly cover up to ~5–10 % of a part, and 10 mm off the
     /// surface (0.01 normalised) costs as much as 2 % of new area, every rejected pose 1 % per
     /// share point (a rejected pose leaves a gap that no later chunk is drawn to; 0.1 % until
-    /// 2026-12-24, docs/guided.md), 20° off the normal (1 − cos = 0.06) 0.6 %; stop after 3 chunks adding under
-    /// 0.1 %; the film score as much as the new area; guidance within 0.1 normalised (the spray
+    /// 2026-12-24, docs/guided.md), 20° off the normal (1 − cos = 0.06) 0.6 %; stop after 3
+    /// chunks adding under 0.1 %; the film score as much as the new area; guidance within 0.1 normalised (the spray
     /// radius); repair up to 15 mm (6 % of the standoff: the film changes by about 12 %, within a
     /// ±30 % spec; on 20 test parts it paints more than 10 mm, docs/guided.md "Why 15 mm"); the gun
     /// body of the shipped robots at the expert's 0.25 m standoff; no restarts on thin film (they

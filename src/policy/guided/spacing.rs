@@ -140,7 +140,7 @@ fn face_reach(surface: &PartSurface, p: &PassPoint, side: &Vector3<f64>, spacing
         }
         // A step that makes no headway is at a rim whose nearest point stays put.
         if advance <= 1e-3 * step {
-            return (walked <= limit).then_some((walked, first));
+            return Some((walked, first));
         }
         walked += advance;
         (at, normal) = (near.point, next_normal);
@@ -158,8 +158,9 @@ fn face_reach(surface: &PartSurface, p: &PassPoint, side: &Vector3<f64>, spacing
 /// sides: to its middle); else the band along the edge is left with the thin flank of one pass.
 /// Where a pass beside it on the other side asks for another place, it goes halfway between
 /// the two. At a turnaround the stroke's own legs are not beside it (not parallel), so its apex
-/// is drawn towards the face's edge ahead in the same way. Zero where neither applies. The shifts are then averaged with their neighbours' so that the
-/// stroke stays smooth where its neighbour changes.
+/// is drawn towards the face's edge ahead in the same way. Zero where neither applies. The
+/// shifts are then averaged with their neighbours' so that the stroke stays smooth where its
+/// neighbour changes.
 pub(super) fn spacing_shifts(points: &[Point3<f64>], directions: &[Vector3<f64>], painted: &PaintedPasses, surface: &PartSurface, spacing: f64, max_shift: f64) -> Vec<Vector3<f64>> {
     let n = points.len();
     let passes: Vec<Option<PassPoint>> = (0..n)
