@@ -149,6 +149,8 @@ fn the_guided_planner_plans_a_mesh_part_and_reports_its_repair() {
         "2",
         "--max-repair-mm",
         "8",
+        "--max-reaim-deg",
+        "10",
         "--fill-restarts",
         "2",
         "--smooth-passes",
@@ -167,6 +169,9 @@ fn the_guided_planner_plans_a_mesh_part_and_reports_its_repair() {
     // The smoothing moves a pose by at most the same bound from its repaired place.
     assert!(repair["smooth_moved_max_mm"].as_f64().unwrap() <= 8.0 + 1e-6, "{repair}");
     assert!(repair["smoothed_poses"].as_u64().is_some(), "{repair}");
+    // A re-aimed pose is turned by at most the bound.
+    assert_eq!(repair["max_reaim_deg"].as_f64(), Some(10.0), "{repair}");
+    assert!(repair["reaim_max_deg"].as_f64().unwrap() <= 10.0 + 1e-9, "{repair}");
     let planned = repair["planned_poses"].as_u64().unwrap();
     let rejected = repair["rejected_off_surface"].as_u64().unwrap() + repair["rejected_gun"].as_u64().unwrap();
     assert!(planned > rejected, "{repair}");

@@ -60,6 +60,10 @@ pub struct EvalArgs {
     /// Largest move of a planned pose onto the surface in --planner guided's repair, mm.
     #[arg(long, default_value_t = covsim::policy::GuidedOptions::default().max_repair_m * 1e3)]
     max_repair_mm: f64,
+    /// Largest turn of a planned pose's spray axis about its deposit point in --planner
+    /// guided's repair, to clear the gun body, degrees (0: none).
+    #[arg(long, default_value_t = covsim::policy::GuidedOptions::default().max_reaim_deg)]
+    max_reaim_deg: f64,
     /// Restarts of --planner guided's policy where the path has left the film thin (0: none).
     #[arg(long, default_value_t = covsim::policy::GuidedOptions::default().fill_restarts)]
     fill_restarts: usize,
@@ -128,7 +132,17 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
             let policy = covsim::policy::Policy::load(&a.model).with_context(|| format!("--model {}", a.model.display()))?;
             // The scene's gun sets the guided planner's nozzle, footprint and film weights.
             let guided = (planner == Planner::Guided)
-                .then(|| super::plan::guided_options(a.candidates, a.max_repair_mm, a.fill_restarts, a.smooth_passes, !a.no_stroke_spacing))
+                .then(|| {
+                    super::plan::GuidedFlags {
+                        candidates: a.candidates,
+                        max_repair_mm: a.max_repair_mm,
+                        max_reaim_deg: a.max_reaim_deg,
+                        fill_restarts: a.fill_restarts,
+                        smooth_passes: a.smooth_passes,
+                        stroke_spacing: !a.no_stroke_spacing,
+                    }
+                    .options()
+                })
                 .transpose()?
                 .map(|g| g.with_gun(&scene.gun.spray_gun()));
             let options = covsim::policy::PlanOptions {

@@ -65,6 +65,10 @@ pub struct PlanArgs {
     /// off are rejected.
     #[arg(long, default_value_t = GuidedOptions::default().max_repair_m * 1e3, requires = "guided")]
     max_repair_mm: f64,
+    /// With --guided: the largest turn of a pose's spray axis about its deposit point to clear
+    /// the gun body, degrees (0: none); poses it does not clear are rejected.
+    #[arg(long, default_value_t = GuidedOptions::default().max_reaim_deg, requires = "guided")]
+    max_reaim_deg: f64,
     /// With --guided: restarts of the policy where the path has left the film thin (0: the
     /// path as the policy ends it).
     #[arg(long, default_value_t = GuidedOptions::default().fill_restarts, requires = "guided")]
@@ -83,23 +87,44 @@ pub struct PlanArgs {
     out: PathBuf,
 }
 
-/// The guided planner's options for `candidates`, a repair bound in mm, `fill_restarts`
-/// restarts on thin film, `smooth_passes` and whether the smoothing spaces the passes, checked.
-pub fn guided_options(candidates: usize, max_repair_mm: f64, fill_restarts: usize, smooth_passes: usize, stroke_spacing: bool) -> anyhow::Result<GuidedOptions> {
-    if candidates == 0 {
-        bail!("--guided 0: the guided planner needs at least one candidate per chunk");
+/// The guided planner's flags as `plan` and `eval` take them.
+pub struct GuidedFlags {
+    /// Candidates per chunk.
+    pub candidates: usize,
+    /// The repair's bound, mm.
+    pub max_repair_mm: f64,
+    /// The re-aim's bound, degrees.
+    pub max_reaim_deg: f64,
+    /// Restarts on thin film.
+    pub fill_restarts: usize,
+    /// Passes of the stroke smoothing.
+    pub smooth_passes: usize,
+    /// Whether the smoothing spaces the passes.
+    pub stroke_spacing: bool,
+}
+
+impl GuidedFlags {
+    /// The guided planner's options for these flags, checked.
+    pub fn options(&self) -> anyhow::Result<GuidedOptions> {
+        if self.candidates == 0 {
+            bail!("--guided 0: the guided planner needs at least one candidate per chunk");
+        }
+        if !(self.max_repair_mm.is_finite() && self.max_repair_mm >= 0.0) {
+            bail!("--max-repair-mm {}: must be a distance ≥ 0", self.max_repair_mm);
+        }
+        if !(self.max_reaim_deg.is_finite() && (0.0..=90.0).contains(&self.max_reaim_deg)) {
+            bail!("--max-reaim-deg {}: must be an angle from 0 to 90", self.max_reaim_deg);
+        }
+        Ok(GuidedOptions {
+            candidates: self.candidates,
+            max_repair_m: self.max_repair_mm * 1e-3,
+            max_reaim_deg: self.max_reaim_deg,
+            fill_restarts: self.fill_restarts,
+            smooth_passes: self.smooth_passes,
+            stroke_spacing: self.stroke_spacing,
+            ..Default::default()
+        })
     }
-    if !(max_repair_mm.is_finite() && max_repair_mm >= 0.0) {
-        bail!("--max-repair-mm {max_repair_mm}: must be a distance ≥ 0");
-    }
-    Ok(GuidedOptions {
-        candidates,
-        max_repair_m: max_repair_mm * 1e-3,
-        fill_restarts,
-        smooth_passes,
-        stroke_spacing,
-        ..Default::default()
-    })
 }
 
 /// Plans `mesh` with the plain policy, or the guided planner when `guided` is given; prints
@@ -116,7 +141,7 @@ pub fn plan_one(policy: &Policy, mesh: &TriMesh, category: Category, options: &P
         .context("the guided planner kept no path (every pose rejected)")?;
     let r = &planned.repair;
     eprintln!(
-        "guided, {} candidates: the network's points {:.1} mm off the surface at the median ({:.1} % inside) before repair; {} of {} poses rejected ({} off the surface by more than {:.0} mm, {} with the gun touching the part); kept poses moved {:.1} mm at the median, {:.1} mm at most; {} restarts on thin film ({} of the poses, {} more left out past the thin film); strokes smoothed: {} poses moved {:.1} mm at the median, {:.1} mm at most",
+        "guided, {} candidates: the network's points {:.1} mm off the surface at the median ({:.1} % inside) before repair; {} of {} poses rejected ({} off the surface by more than {:.0} mm, {} with the gun touching the part), {} more turned up to {:.0}° to clear the gun ({:.0}° at most); kept poses moved {:.1} mm at the median, {:.1} mm at most; {} restarts on thin film ({} of the poses, {} more left out past the thin film); strokes smoothed: {} poses moved {:.1} mm at the median, {:.1} mm at most",
         g.candidates,
         r.raw_surface_median_mm,
         100.0 * r.raw_inside_share,
@@ -125,6 +150,9 @@ pub fn plan_one(policy: &Policy, mesh: &TriMesh, category: Category, options: &P
         r.rejected_off_surface,
         r.max_repair_mm,
         r.rejected_gun,
+        r.reaimed_poses,
+        r.max_reaim_deg,
+        r.reaim_max_deg,
         r.moved_median_mm,
         r.moved_max_mm,
         r.fill_restarts,
@@ -188,7 +216,20 @@ pub fn run(a: &PlanArgs) -> anyhow::Result<()> {
         }
         (None, None) => bail!("give --mesh, --scene or --data"),
     };
-    let guided = a.guided.map(|n| guided_options(n, a.max_repair_mm, a.fill_restarts, a.smooth_passes, !a.no_stroke_spacing)).transpose()?;
+    let guided = a
+        .guided
+        .map(|candidates| {
+            GuidedFlags {
+                candidates,
+                max_repair_mm: a.max_repair_mm,
+                max_reaim_deg: a.max_reaim_deg,
+                fill_restarts: a.fill_restarts,
+                smooth_passes: a.smooth_passes,
+                stroke_spacing: !a.no_stroke_spacing,
+            }
+            .options()
+        })
+        .transpose()?;
     let started = Instant::now();
     let (path, _) = plan_one(&policy, &mesh, category, &options, guided.as_ref())?;
     write_path(&path, &a.out, &PathWriteOptions::default())?;

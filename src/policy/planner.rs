@@ -102,7 +102,7 @@ pub fn plan_meshes_guided(
         .map(|(plan, n)| {
             Some(GuidedPath {
                 path: tokens_to_path_kept(&plan.tokens, Some(&plan.fates), n, policy.config.spacing, true)?,
-                repair: plan.report(n.scale_m, guided.max_repair_m),
+                repair: plan.report(n.scale_m, guided),
             })
         })
         .collect())

@@ -60,12 +60,30 @@ pub fn load_part(scene: &Scene) -> Result<ScenePart, SimError> {
     Ok(part)
 }
 
+/// Configurations tested between two consecutive poses of a stroke, evenly spaced in joint
+/// space: the servo follows the straight joint-space line between the solved poses, and where
+/// the spray axis turns fast the gun sweeps past the part between two poses that are clear.
+const BETWEEN_POSES: usize = 3;
+
+/// Whether the joint-space line from `a` to `b` (its ends excluded) brings a robot shape within
+/// the checker's margin of the part.
+fn blocked_between(checker: &CollisionChecker, a: &[f64], b: &[f64], angle: f64) -> bool {
+    (1..=BETWEEN_POSES).any(|k| {
+        let t = k as f64 / (BETWEEN_POSES + 1) as f64;
+        let q: Vec<f64> = a.iter().zip(b).map(|(x, y)| x + (y - x) * t).collect();
+        checker.within_margin(&q, angle)
+    })
+}
+
 /// Checks rounds: leaving poses out splits strokes, which restarts their IK elsewhere, so the
 /// check runs again on what is kept until nothing more is left out.
 const ROUNDS: usize = 3;
 
-/// `path` without the poses whose IK solution in `scene` puts any robot shape in the part, and
-/// with [`UnreachablePoses::LeaveOut`] without those IK finds no solution for.
+/// `path` without the poses whose IK solution in `scene` brings any robot shape within the
+/// margin of the part, or whose joint-space move from the pose before in its stroke does
+/// ([`BETWEEN_POSES`] configurations on the way; the later pose is left out, which splits the
+/// stroke there), and with [`UnreachablePoses::LeaveOut`] without those IK finds no solution
+/// for.
 pub fn check_path_on_robot(
     scene: &Scene,
     part: &ScenePart,
@@ -101,6 +119,7 @@ pub fn check_path_on_robot(
                     leave_out_unsolved
                 } else {
                     checker.within_margin(&joints.positions[i], angle)
+                        || (i > range.start && !unsolved[i - 1] && blocked_between(&checker, &joints.positions[i - 1], &joints.positions[i], angle))
                 };
             }
         }
@@ -130,6 +149,47 @@ pub fn check_path_on_robot(
 mod tests {
     use super::*;
     use nalgebra::{Point3, Vector3};
+
+    /// The shipped cuboid scene's arm with its nozzle 5 cm inside the part, and swung to either
+    /// side of that by its base until clear: the move between the two clear configurations is
+    /// blocked, and a short move near the expert's first pose is not.
+    #[test]
+    fn a_move_that_sweeps_through_the_part_is_blocked_between_clear_poses() {
+        let scene = Scene::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cuboids.toml")).unwrap();
+        let part = read_part(&scene).unwrap();
+        let expert = part.expert.clone().unwrap();
+        let robot = scene.robot.load_model().unwrap();
+        let home = home_configuration(&scene, &robot).unwrap();
+        let solve = |path: &Trajectory| {
+            let nozzle = NozzleTargets::new(&scene, &part, path).unwrap();
+            let joints = solve_path(&robot, &nozzle.targets, &path.strokes(), &home, &IkOptions::default());
+            assert!(joints.failures.is_empty(), "reachable");
+            (joints.positions[0].clone(), nozzle.angles[0])
+        };
+        // The expert's first pose, and its deposit point pushed along the spray axis until the
+        // nozzle (the standoff behind it) is 5 cm past the surface.
+        let (point, axis) = (expert.points()[0], expert.directions().unwrap()[0]);
+        let deep = Trajectory::new(vec![point + axis.into_inner() * (scene.gun.standoff_m + 0.05)], Some(vec![axis.into_inner()]), vec![0]).unwrap();
+        let first = Trajectory::new(vec![point], Some(vec![axis.into_inner()]), vec![0]).unwrap();
+        let ((q0, angle), (inside, _)) = (solve(&first), solve(&deep));
+        let nozzle = NozzleTargets::new(&scene, &part, &first).unwrap();
+        let checker = CollisionChecker::new(&robot, &nozzle, &part.mesh, MARGIN_M);
+        assert!(!checker.within_margin(&q0, angle), "the expert's first pose is clear");
+        assert!(checker.collides(&inside, angle, false), "the nozzle is in the part");
+        let swung = |by: f64| {
+            let mut q = inside.clone();
+            q[1] += by;
+            q
+        };
+        let swing = (1..=30)
+            .map(|k| 0.05 * f64::from(k))
+            .find(|&by| !checker.within_margin(&swung(by), angle) && !checker.within_margin(&swung(-by), angle))
+            .expect("the base swings the arm clear to either side");
+        assert!(blocked_between(&checker, &swung(-swing), &swung(swing), angle));
+        let mut near = q0.clone();
+        near[6] += 0.01;
+        assert!(!blocked_between(&checker, &q0, &near, angle));
+    }
 
     /// A stroke over the shipped cuboid scene's part with one pose 8 m above it: kept (for the
     /// execution to report) with `Keep`, left out and counted with `LeaveOut`, the stroke's other

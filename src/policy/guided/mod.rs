@@ -108,6 +108,10 @@ pub struct GuidedOptions {
     /// grazed the part for 8 checked steps while painting without it; 10 mm, as the robot check
     /// of expert paths keeps).
     pub gun_margin_m: f64,
+    /// Largest turn of a pose's spray axis about its deposit point that the repair may make to
+    /// clear the gun body, degrees (0: none; a pose it does not clear is rejected). The nozzle
+    /// moves by the standoff × the turn: 22 mm per 5° at 0.25 m.
+    pub max_reaim_deg: f64,
     /// Restarts of the policy on thin film after the path ends (0, the default: none, the path
     /// as the policy ends it; docs/guided.md gives what restarts gain and cost).
     pub fill_restarts: usize,
@@ -183,6 +187,7 @@ impl Default for GuidedOptions {
             standoff_m: 0.25,
             gun_body: Some(GunBody::default()),
             gun_margin_m: 0.010,
+            max_reaim_deg: 5.0,
             fill_restarts: 0,
             fill_chunks: 2,
             fill_below: 0.5,
@@ -357,6 +362,12 @@ impl ChunkPlanner<'_> {
                         }
                         for ax in 0..3 {
                             token[j * POSE_DIM + ax] = pose.point[ax] as f32;
+                        }
+                        if pose.reaimed > 0.0 {
+                            plan.reaimed.push(pose.reaimed);
+                            for ax in 0..3 {
+                                token[j * POSE_DIM + 3 + ax] = pose.direction[ax] as f32;
+                            }
                         }
                         part.last_point = Some(pose.point);
                     }

@@ -19,8 +19,18 @@ pub struct RepairReport {
     /// Poses kept where the network put them: in free space, the spray axis missing the part
     /// within the standoff (turnarounds beyond an edge).
     pub kept_in_air: usize,
-    /// Poses rejected because the gun body would touch the part there.
+    /// Poses rejected because the gun body would touch the part there (no re-aim within the
+    /// bound clears it).
     pub rejected_gun: usize,
+    /// Poses kept by re-aiming: the gun body touched the part or came within the margin, and
+    /// the spray axis turned about the deposit point by at most `max_reaim_deg` clears it.
+    pub reaimed_poses: usize,
+    /// The re-aim's bound, degrees (0: no re-aim).
+    pub max_reaim_deg: f64,
+    /// Median turn of the re-aimed poses' spray axis, degrees.
+    pub reaim_median_deg: f64,
+    /// Largest turn, degrees (never more than the bound).
+    pub reaim_max_deg: f64,
     /// The bound, mm.
     pub max_repair_mm: f64,
     /// Median distance of the network's planned points from the surface, before repair, mm.
@@ -75,6 +85,8 @@ pub struct GuidedTokens {
     pub(super) kept_in_air: usize,
     pub(super) rejected_off_surface: usize,
     pub(super) rejected_gun: usize,
+    /// Per re-aimed pose: the turn of its spray axis (radians).
+    pub(super) reaimed: Vec<f64>,
     pub(super) fill_restarts: usize,
     pub(super) fill_planned_poses: usize,
     pub(super) fill_trimmed_poses: usize,
@@ -83,8 +95,9 @@ pub struct GuidedTokens {
 }
 
 impl GuidedTokens {
-    /// The repair's report, lengths in mm (`scale_m` metres per normalised unit).
-    pub fn report(&self, scale_m: f64, max_repair_m: f64) -> RepairReport {
+    /// The repair's report for a plan made with `guided`, lengths in mm (`scale_m` metres per
+    /// normalised unit).
+    pub fn report(&self, scale_m: f64, guided: &GuidedOptions) -> RepairReport {
         let sorted = |mut v: Vec<f64>| {
             v.sort_by(f64::total_cmp);
             v
@@ -93,12 +106,18 @@ impl GuidedTokens {
         let raw = sorted(self.raw.iter().map(|r| r.0).collect());
         let moved = sorted(self.moved.clone());
         let smoothed = sorted(self.smoothed.clone());
+        let reaimed_deg = sorted(self.reaimed.iter().map(|a| a.to_degrees()).collect());
+        let q_deg = |q: f64| if reaimed_deg.is_empty() { 0.0 } else { reaimed_deg[((reaimed_deg.len() - 1) as f64 * q).round() as usize] };
         RepairReport {
             planned_poses: self.raw.len(),
             rejected_off_surface: self.rejected_off_surface,
             kept_in_air: self.kept_in_air,
             rejected_gun: self.rejected_gun,
-            max_repair_mm: max_repair_m * 1e3,
+            reaimed_poses: self.reaimed.len(),
+            max_reaim_deg: guided.max_reaim_deg,
+            reaim_median_deg: q_deg(0.5),
+            reaim_max_deg: reaimed_deg.last().copied().unwrap_or(0.0),
+            max_repair_mm: guided.max_repair_m * 1e3,
             raw_surface_median_mm: q(&raw, 0.5),
             raw_surface_p95_mm: q(&raw, 0.95),
             raw_inside_share: self.raw.iter().filter(|r| r.1).count() as f64 / self.raw.len().max(1) as f64,
@@ -123,6 +142,8 @@ pub(super) struct RepairedPose {
     pub(super) raw_distance: f64,
     pub(super) raw_inside: bool,
     pub(super) moved: f64,
+    /// How far the spray axis was turned to clear the gun body (radians; 0: as planned).
+    pub(super) reaimed: f64,
     pub(super) verdict: PoseVerdict,
     /// 1 − cos of the angle between the spray and the inward normal.
     pub(super) angle_cost: f64,
@@ -158,6 +179,49 @@ pub(super) fn gun_keeps_margin(surface: &GuideSurface, guided: &GuidedOptions, b
     body.is_none_or(|b| b.is_free(&surface.part.bvh, nozzle, direction) && b.clearance(&surface.part.bvh, nozzle, direction) * surface.scale_m >= guided.gun_margin_m)
 }
 
+/// Turns of the spray axis tried by the re-aim, in steps of this many degrees up to the bound.
+const REAIM_STEP_DEG: f64 = 5.0;
+/// Directions around the axis in which each turn is tried.
+const REAIM_AZIMUTHS: usize = 8;
+
+/// The least turn of the spray axis `direction` about the deposit point `point`, within
+/// `guided.max_reaim_deg`, at which the gun body keeps its margin, the axis still meets the part
+/// at the point (nothing of the part in front of it; `in_air`: still spraying past the part),
+/// from its front; of the clear axes at the least turn, the one nearest the face's normal. None
+/// where no turn within the bound clears the gun.
+fn reaim(surface: &GuideSurface, guided: &GuidedOptions, body: Option<&GunBody>, point: &Point3<f64>, direction: &Unit<Vector3<f64>>, in_air: bool) -> Option<(Unit<Vector3<f64>>, f64)> {
+    let standoff = guided.standoff_m / surface.scale_m;
+    let steps = (guided.max_reaim_deg / REAIM_STEP_DEG).floor() as usize;
+    // Two unit vectors across the axis.
+    let helper = if direction.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+    let u = direction.cross(&helper).normalize();
+    let v = direction.cross(&u);
+    // Where the axis may meet the part: at the point, within the repair's bound.
+    let tolerance = guided.max_repair_m / surface.scale_m;
+    for step in 1..=steps {
+        let turn = (step as f64 * REAIM_STEP_DEG).to_radians();
+        let best = (0..REAIM_AZIMUTHS)
+            .filter_map(|k| {
+                let phi = std::f64::consts::TAU * k as f64 / REAIM_AZIMUTHS as f64;
+                let d = Unit::new_normalize(direction.into_inner() * turn.cos() + (u * phi.cos() + v * phi.sin()) * turn.sin());
+                let nozzle = point - d.into_inner() * standoff;
+                let facing = if in_air {
+                    sprays_past_the_part(surface, point, &d, standoff).then_some(0.0)?
+                } else {
+                    let hit = surface.part.bvh.cast_ray(&nozzle, &d, 2.0 * standoff)?;
+                    let facing = -d.dot(&surface.part.normals[hit.face]);
+                    (hit.distance >= standoff - tolerance && facing > 0.0).then_some(facing)?
+                };
+                gun_keeps_margin(surface, guided, body, &nozzle, &d).then_some((d, facing))
+            })
+            .max_by(|a, b| a.1.total_cmp(&b.1));
+        if let Some((d, _)) = best {
+            return Some((d, turn));
+        }
+    }
+    None
+}
+
 /// The repair of pose `pose` (7 numbers, normalised space) on `surface`:
 /// - within the bound of the surface: moved onto it;
 /// - farther off, in free space, with the spray axis from the nozzle missing the part: kept
@@ -165,25 +229,30 @@ pub(super) fn gun_keeps_margin(surface: &GuideSurface, guided: &GuidedOptions, b
 ///   part's edge; its paint is measured like any other);
 /// - otherwise (inside the part, or in front of a face at the wrong standoff): rejected;
 ///
-/// and, kept, rejected as well where the gun body would touch the part, or come within
-/// `guided.gun_margin_m` of it while spraying.
+/// and, kept, where the gun body would touch the part or come within `guided.gun_margin_m` of
+/// it while spraying, re-aimed about its deposit point within `guided.max_reaim_deg`
+/// ([`reaim`]), or rejected where no such turn clears it.
 pub(super) fn repair_pose(pose: &[f32], surface: &GuideSurface, guided: &GuidedOptions, body: Option<&GunBody>) -> RepairedPose {
-    let (p, direction) = pose_point_and_axis(pose);
+    let (p, planned_direction) = pose_point_and_axis(pose);
     let near = surface.part.bvh.closest_point(&p);
     let raw_inside = surface.part.bvh.contains(&p);
     let standoff = guided.standoff_m / surface.scale_m;
     let ends_path = f64::from(pose[6]) >= END_PROGRESS;
     let on_surface = near.distance * surface.scale_m <= guided.max_repair_m;
     let point = if on_surface { near.point } else { p };
-    let nozzle = point - direction.into_inner() * standoff;
-    let in_air = !on_surface && !raw_inside && sprays_past_the_part(surface, &p, &direction, standoff);
+    let in_air = !on_surface && !raw_inside && sprays_past_the_part(surface, &p, &planned_direction, standoff);
+    let (mut direction, mut reaimed) = (planned_direction, 0.0);
     let verdict = if !on_surface && !in_air {
         PoseVerdict::OffSurface
-    } else if !gun_keeps_margin(surface, guided, body, &nozzle, &direction) {
-        PoseVerdict::GunTouches
-    } else {
+    } else if gun_keeps_margin(surface, guided, body, &(point - planned_direction.into_inner() * standoff), &planned_direction) {
         PoseVerdict::Kept
+    } else if let Some((d, turn)) = reaim(surface, guided, body, &point, &planned_direction, in_air) {
+        (direction, reaimed) = (d, turn);
+        PoseVerdict::Kept
+    } else {
+        PoseVerdict::GunTouches
     };
+    let nozzle = point - direction.into_inner() * standoff;
     // The angle of incidence where the spray axis meets the part (none: it passes by).
     let angle_cost = surface
         .part
@@ -196,6 +265,7 @@ pub(super) fn repair_pose(pose: &[f32], surface: &GuideSurface, guided: &GuidedO
         raw_distance: near.distance,
         raw_inside,
         moved: if on_surface { near.distance } else { 0.0 },
+        reaimed,
         verdict,
         angle_cost,
         ends_path,
@@ -211,7 +281,8 @@ mod tests {
     /// A pose on the plane z = 0 sprayed at a grazing angle, so that the gun's nozzle end passes
     /// 5 mm over the plane (nozzle 0.25 m back along the axis at height 0.055 m, gun radius
     /// 0.05 m): the gun does not touch the part, so it is kept without a margin, and rejected with
-    /// the default 10 mm one. Sprayed straight down (200 mm clear) it is kept either way.
+    /// the default 10 mm one and no re-aim. Sprayed straight down (200 mm clear) it is kept either
+    /// way.
     #[test]
     fn a_gun_passing_within_the_margin_is_rejected() {
         let plane = grid_plane(4.0, 4.0, 8, 8);
@@ -220,9 +291,37 @@ mod tests {
         let sin = 0.055 / 0.25;
         let grazing = [0.5f32, 0.0, 0.0, (1.0f64 - sin * sin).sqrt() as f32, 0.0, -sin as f32, 0.5];
         let down = [0.5f32, 0.0, 0.0, 0.0, 0.0, -1.0, 0.5];
-        let (with, without) = (GuidedOptions::default(), GuidedOptions { gun_margin_m: 0.0, ..Default::default() });
+        let with = GuidedOptions { max_reaim_deg: 0.0, ..Default::default() };
+        let without = GuidedOptions { gun_margin_m: 0.0, ..with };
         assert_eq!(repair_pose(&grazing, &surface, &without, Some(&body)).verdict, PoseVerdict::Kept);
         assert_eq!(repair_pose(&grazing, &surface, &with, Some(&body)).verdict, PoseVerdict::GunTouches);
         assert_eq!(repair_pose(&down, &surface, &with, Some(&body)).verdict, PoseVerdict::Kept);
+    }
+
+    /// The grazing pose above, 5 mm short of the margin: one 5° step steeper lifts the nozzle by
+    /// 0.25 m × (sin 17.7° − sin 12.7°) = 21 mm, so it is kept, turned by 5° about its deposit
+    /// point, which stays, straight down the plane's normal side (the steepest of the turns);
+    /// 2 mm over the plane (gun 48 mm into it), two steps lift it 44 mm, short of the 58 mm it
+    /// needs, so within 10° it is rejected, and within 20° kept at a turn of 15° or 20°.
+    #[test]
+    fn a_gun_within_the_margin_is_turned_clear_within_the_bound() {
+        let plane = grid_plane(4.0, 4.0, 8, 8);
+        let surface = GuideSurface::new(&plane, 1.0, 0.1);
+        let body = GunBody::default();
+        let pose = |height: f64| {
+            let sin = height / 0.25;
+            [0.5f32, 0.0, 0.0, (1.0f64 - sin * sin).sqrt() as f32, 0.0, -sin as f32, 0.5]
+        };
+        let turned = repair_pose(&pose(0.055), &surface, &GuidedOptions::default(), Some(&body));
+        assert_eq!(turned.verdict, PoseVerdict::Kept);
+        assert!((turned.reaimed - 5f64.to_radians()).abs() < 1e-9, "{}", turned.reaimed.to_degrees());
+        assert!((turned.point - Point3::new(0.5, 0.0, 0.0)).norm() < 1e-9);
+        let (planned, now) = ((0.055f64 / 0.25).asin(), (-turned.direction.z).asin());
+        assert!((now - planned - 5f64.to_radians()).abs() < 1e-6, "{} → {}", planned.to_degrees(), now.to_degrees());
+        let within = |deg: f64| repair_pose(&pose(0.002), &surface, &GuidedOptions { max_reaim_deg: deg, ..Default::default() }, Some(&body));
+        assert_eq!(within(10.0).verdict, PoseVerdict::GunTouches);
+        let far = within(20.0);
+        assert_eq!(far.verdict, PoseVerdict::Kept);
+        assert!(far.reaimed >= 15f64.to_radians() - 1e-9 && far.reaimed <= 20f64.to_radians() + 1e-9, "{}", far.reaimed.to_degrees());
     }
 }

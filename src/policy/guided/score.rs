@@ -290,6 +290,7 @@ mod tests {
             raw_distance: 0.0,
             raw_inside: false,
             moved: 0.0,
+            reaimed: 0.0,
             verdict,
             angle_cost: 0.0,
             ends_path: false,

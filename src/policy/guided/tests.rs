@@ -129,7 +129,7 @@ fn guidance_brings_the_networks_points_nearer_the_surface() {
             .iter()
             .map(|(norm, cloud, mesh)| {
                 let plan = plan_tokens_guided(&policy, &[cloud.clone()], &[GuideSurface::new(mesh, norm.scale_m, 0.1)], &options, &guided).unwrap().pop().unwrap();
-                plan.report(norm.scale_m, guided.max_repair_m).raw_surface_median_mm
+                plan.report(norm.scale_m, &guided).raw_surface_median_mm
             })
             .collect();
         medians.iter().sum::<f64>() / medians.len() as f64
@@ -167,7 +167,7 @@ fn restarts_on_thin_film_paint_what_a_short_path_left_thin() {
     let (short, filled) = (plan(0), plan(3));
     assert_eq!(short.tokens.len(), h, "the main path stalls after its first chunk");
     assert_eq!(short.tokens[..], filled.tokens[..h], "the path before the restarts is the same");
-    let report = filled.report(norm.scale_m, guided(3).max_repair_m);
+    let report = filled.report(norm.scale_m, &guided(3));
     eprintln!("{} restarts, {} poses planned in them; {report:?}", report.fill_restarts, report.fill_planned_poses);
     assert!((1..=3).contains(&report.fill_restarts), "a one-chunk path leaves thin film worth a restart");
     assert_eq!(filled.fates[h], [PoseFate::Cut; POSES_PER_TOKEN], "a restart begins with a separator");
