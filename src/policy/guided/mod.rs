@@ -9,7 +9,9 @@
 //!   surface is moved onto it; one farther off (unless in free space past an edge, as the
 //!   expert's turnarounds are) is rejected: left out of the path, which goes on from the pose
 //!   before to the pose after, or splits where the gap is long. A pose whose gun body (nozzle
-//!   at the standoff behind it) would touch the part is rejected and the stroke split there.
+//!   at the standoff behind it) would touch the part is rejected and the stroke split there
+//!   (or, with `max_reaim_deg` set, turned about its deposit point within that bound where a
+//!   turn clears it).
 //!   How far poses were moved and how many were rejected is reported ([`RepairReport`]).
 //! - **Choice among candidates.** Several candidates per chunk are denoised in one batch and
 //!   scored on what execution will meet: the area newly within the spray radius of the kept
@@ -109,8 +111,10 @@ pub struct GuidedOptions {
     /// of expert paths keeps).
     pub gun_margin_m: f64,
     /// Largest turn of a pose's spray axis about its deposit point that the repair may make to
-    /// clear the gun body, degrees (0: none; a pose it does not clear is rejected). The nozzle
-    /// moves by the standoff × the turn: 22 mm per 5° at 0.25 m.
+    /// clear the gun body, degrees (0, the default: none; a pose it does not clear is
+    /// rejected). The nozzle moves by the standoff × the turn: 22 mm per 5° at 0.25 m. At 5° it
+    /// keeps a tenth of the gun's rejections and moves the film by no more than the parts'
+    /// spread (docs/guided.md, "Re-aiming").
     pub max_reaim_deg: f64,
     /// Restarts of the policy on thin film after the path ends (0, the default: none, the path
     /// as the policy ends it; docs/guided.md gives what restarts gain and cost).
@@ -159,14 +163,15 @@ impl Default for GuidedOptions {
     /// surface (0.01 normalised) costs as much as 2 % of new area, every rejected pose 1 % per
     /// share point (a rejected pose leaves a gap that no later chunk is drawn to; 0.1 % until
     /// 2026-12-24, docs/guided.md), 20° off the normal (1 − cos = 0.06) 0.6 %; stop after 3
-    /// chunks adding under 0.1 %; the film score as much as the new area; guidance within 0.1 normalised (the spray
-    /// radius); repair up to 15 mm (6 % of the standoff: the film changes by about 12 %, within a
-    /// ±30 % spec; on 20 test parts it paints more than 10 mm, docs/guided.md "Why 15 mm"); the gun
-    /// body of the shipped robots at the expert's 0.25 m standoff; no restarts on thin film (they
-    /// trade film uniformity and cycle time for coverage, docs/guided.md), and when asked for,
-    /// up to 2 chunks each on film under half the target dose where the thin area is ≥ 0.2 %
-    /// of the part's (about a third of a footprint on a shipped part), kept if at most half of
-    /// a chunk's poses are rejected, each ending where its poses lay under 30 % of their dose on
+    /// chunks adding under 0.1 %; the film score as much as the new area; guidance within 0.1
+    /// normalised (the spray radius); repair up to 15 mm (6 % of the standoff: the film changes
+    /// by about 12 %, within a ±30 % spec; on 20 test parts it paints more than 10 mm,
+    /// docs/guided.md "Why 15 mm"); the gun body of the shipped robots at the expert's 0.25 m
+    /// standoff, a pose it touches rejected, not re-aimed; no restarts on thin film (they trade
+    /// film uniformity and cycle time for coverage, docs/guided.md), and when asked for, up to
+    /// 2 chunks each on film under half the target dose where the thin area is ≥ 0.2 % of the
+    /// part's (about a third of a footprint on a shipped part), kept if at most half of a
+    /// chunk's poses are rejected, each ending where its poses lay under 30 % of their dose on
     /// thin film.
     fn default() -> Self {
         Self {
@@ -187,7 +192,7 @@ impl Default for GuidedOptions {
             standoff_m: 0.25,
             gun_body: Some(GunBody::default()),
             gun_margin_m: 0.010,
-            max_reaim_deg: 5.0,
+            max_reaim_deg: 0.0,
             fill_restarts: 0,
             fill_chunks: 2,
             fill_below: 0.5,

@@ -298,9 +298,10 @@ mod tests {
         assert_eq!(repair_pose(&down, &surface, &with, Some(&body)).verdict, PoseVerdict::Kept);
     }
 
-    /// The grazing pose above, 5 mm short of the margin: one 5° step steeper lifts the nozzle by
-    /// 0.25 m × (sin 17.7° − sin 12.7°) = 21 mm, so it is kept, turned by 5° about its deposit
-    /// point, which stays, straight down the plane's normal side (the steepest of the turns);
+    /// The grazing pose above, 5 mm short of the margin, re-aimed within 5°: one 5° step
+    /// steeper lifts the nozzle by 0.25 m × (sin 17.7° − sin 12.7°) = 21 mm, so it is kept,
+    /// turned by 5° about its deposit point, which stays, straight towards the plane's normal
+    /// (the steepest of the turns);
     /// 2 mm over the plane (gun 48 mm into it), two steps lift it 44 mm, short of the 58 mm it
     /// needs, so within 10° it is rejected, and within 20° kept at a turn of 15° or 20°.
     #[test]
@@ -312,15 +313,15 @@ mod tests {
             let sin = height / 0.25;
             [0.5f32, 0.0, 0.0, (1.0f64 - sin * sin).sqrt() as f32, 0.0, -sin as f32, 0.5]
         };
-        let turned = repair_pose(&pose(0.055), &surface, &GuidedOptions::default(), Some(&body));
+        let within = |deg: f64, height: f64| repair_pose(&pose(height), &surface, &GuidedOptions { max_reaim_deg: deg, ..Default::default() }, Some(&body));
+        let turned = within(5.0, 0.055);
         assert_eq!(turned.verdict, PoseVerdict::Kept);
         assert!((turned.reaimed - 5f64.to_radians()).abs() < 1e-9, "{}", turned.reaimed.to_degrees());
         assert!((turned.point - Point3::new(0.5, 0.0, 0.0)).norm() < 1e-9);
         let (planned, now) = ((0.055f64 / 0.25).asin(), (-turned.direction.z).asin());
         assert!((now - planned - 5f64.to_radians()).abs() < 1e-6, "{} → {}", planned.to_degrees(), now.to_degrees());
-        let within = |deg: f64| repair_pose(&pose(0.002), &surface, &GuidedOptions { max_reaim_deg: deg, ..Default::default() }, Some(&body));
-        assert_eq!(within(10.0).verdict, PoseVerdict::GunTouches);
-        let far = within(20.0);
+        assert_eq!(within(10.0, 0.002).verdict, PoseVerdict::GunTouches);
+        let far = within(20.0, 0.002);
         assert_eq!(far.verdict, PoseVerdict::Kept);
         assert!(far.reaimed >= 15f64.to_radians() - 1e-9 && far.reaimed <= 20f64.to_radians() + 1e-9, "{}", far.reaimed.to_degrees());
     }
