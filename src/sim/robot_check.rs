@@ -76,13 +76,14 @@ fn blocked_between(checker: &CollisionChecker, a: &[f64], b: &[f64], angle: f64)
 }
 
 /// Checks rounds: leaving poses out splits strokes, which restarts their IK elsewhere, so the
-/// check runs again on what is kept until nothing more is left out.
+/// check runs again on what is kept, until nothing more is left out or for this many rounds
+/// (what the last round's splits change is left for the execution to report).
 const ROUNDS: usize = 3;
 
 /// `path` without the poses whose IK solution in `scene` brings any robot shape within the
 /// margin of the part, or whose joint-space move from the pose before in its stroke does
-/// ([`BETWEEN_POSES`] configurations on the way; the later pose is left out, which splits the
-/// stroke there), and with [`UnreachablePoses::LeaveOut`] without those IK finds no solution
+/// ([`BETWEEN_POSES`] configurations on the way, the pose before being kept; the later pose is
+/// left out, which splits the stroke there), over up to [`ROUNDS`] rounds, and with [`UnreachablePoses::LeaveOut`] without those IK finds no solution
 /// for.
 pub fn check_path_on_robot(
     scene: &Scene,
@@ -119,7 +120,10 @@ pub fn check_path_on_robot(
                     leave_out_unsolved
                 } else {
                     checker.within_margin(&joints.positions[i], angle)
-                        || (i > range.start && !unsolved[i - 1] && blocked_between(&checker, &joints.positions[i - 1], &joints.positions[i], angle))
+                        || (i > range.start
+                            && !unsolved[i - 1]
+                            && !blocked[i - 1]
+                            && blocked_between(&checker, &joints.positions[i - 1], &joints.positions[i], angle))
                 };
             }
         }

@@ -179,19 +179,21 @@ pub(super) fn gun_keeps_margin(surface: &GuideSurface, guided: &GuidedOptions, b
     body.is_none_or(|b| b.is_free(&surface.part.bvh, nozzle, direction) && b.clearance(&surface.part.bvh, nozzle, direction) * surface.scale_m >= guided.gun_margin_m)
 }
 
-/// Turns of the spray axis tried by the re-aim, in steps of this many degrees up to the bound.
+/// Turns of the spray axis tried by the re-aim, in steps of this many degrees, the last one the
+/// bound.
 const REAIM_STEP_DEG: f64 = 5.0;
 /// Directions around the axis in which each turn is tried.
 const REAIM_AZIMUTHS: usize = 8;
 
 /// The least turn of the spray axis `direction` about the deposit point `point`, within
-/// `guided.max_reaim_deg`, at which the gun body keeps its margin, the axis still meets the part
-/// at the point (nothing of the part in front of it; `in_air`: still spraying past the part),
-/// from its front; of the clear axes at the least turn, the one nearest the face's normal. None
-/// where no turn within the bound clears the gun.
+/// `guided.max_reaim_deg`, at which the gun body keeps its margin and the axis still meets the
+/// part at the point from its front (within the repair's bound of the standoff from the nozzle:
+/// nothing of the part in front of it, and not past an edge onto a face beyond; `in_air`: still
+/// spraying past the part); of the clear axes at the least turn, the one nearest the face's
+/// normal. None where no turn within the bound clears the gun.
 fn reaim(surface: &GuideSurface, guided: &GuidedOptions, body: Option<&GunBody>, point: &Point3<f64>, direction: &Unit<Vector3<f64>>, in_air: bool) -> Option<(Unit<Vector3<f64>>, f64)> {
     let standoff = guided.standoff_m / surface.scale_m;
-    let steps = (guided.max_reaim_deg / REAIM_STEP_DEG).floor() as usize;
+    let steps = (guided.max_reaim_deg / REAIM_STEP_DEG).ceil() as usize;
     // Two unit vectors across the axis.
     let helper = if direction.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
     let u = direction.cross(&helper).normalize();
@@ -199,7 +201,7 @@ fn reaim(surface: &GuideSurface, guided: &GuidedOptions, body: Option<&GunBody>,
     // Where the axis may meet the part: at the point, within the repair's bound.
     let tolerance = guided.max_repair_m / surface.scale_m;
     for step in 1..=steps {
-        let turn = (step as f64 * REAIM_STEP_DEG).to_radians();
+        let turn = (step as f64 * REAIM_STEP_DEG).min(guided.max_reaim_deg).to_radians();
         let best = (0..REAIM_AZIMUTHS)
             .filter_map(|k| {
                 let phi = std::f64::consts::TAU * k as f64 / REAIM_AZIMUTHS as f64;
@@ -210,7 +212,7 @@ fn reaim(surface: &GuideSurface, guided: &GuidedOptions, body: Option<&GunBody>,
                 } else {
                     let hit = surface.part.bvh.cast_ray(&nozzle, &d, 2.0 * standoff)?;
                     let facing = -d.dot(&surface.part.normals[hit.face]);
-                    (hit.distance >= standoff - tolerance && facing > 0.0).then_some(facing)?
+                    ((hit.distance - standoff).abs() <= tolerance && facing > 0.0).then_some(facing)?
                 };
                 gun_keeps_margin(surface, guided, body, &nozzle, &d).then_some((d, facing))
             })
@@ -302,7 +304,7 @@ mod tests {
     /// steeper lifts the nozzle by 0.25 m × (sin 17.7° − sin 12.7°) = 21 mm, so it is kept,
     /// turned by 5° about its deposit point, which stays, straight towards the plane's normal
     /// (the steepest of the turns);
-    /// 2 mm over the plane (gun 48 mm into it), two steps lift it 44 mm, short of the 58 mm it
+    /// 2 mm over the plane (gun 48 mm into it), two steps lift it 43 mm, short of the 58 mm it
     /// needs, so within 10° it is rejected, and within 20° kept at a turn of 15° or 20°.
     #[test]
     fn a_gun_within_the_margin_is_turned_clear_within_the_bound() {
