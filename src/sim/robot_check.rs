@@ -77,8 +77,10 @@ fn blocked_between(checker: &CollisionChecker, a: &[f64], b: &[f64], angle: f64)
 
 /// Checks rounds: leaving poses out splits strokes, which restarts their IK elsewhere, so the
 /// check runs again on what is kept, until nothing more is left out or for this many rounds
-/// (what the last round's splits change is left for the execution to report).
-const ROUNDS: usize = 3;
+/// (what the last round's splits change is left for the execution to report). Three rounds
+/// left a validation cuboid's guided path with the forearm in the part on a new stroke's
+/// approach (docs/guided.md); eight check it out.
+const ROUNDS: usize = 8;
 
 /// `path` without the poses whose IK solution in `scene` brings any robot shape within the
 /// margin of the part, or whose joint-space move from the pose before in its stroke does
