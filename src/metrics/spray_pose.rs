@@ -5,6 +5,7 @@
 use rayon::prelude::*;
 use serde::Serialize;
 
+use super::quantile;
 use crate::geometry::{MeshBvh, TriMesh};
 use crate::spray::GunBody;
 use crate::trajectory::Trajectory;
@@ -27,11 +28,6 @@ pub struct SprayPoseMetrics {
     /// Share of poses whose gun body is within [`NEAR_CLEARANCE_M`] of the part (touching
     /// included).
     pub gun_within_10mm_share: f64,
-}
-
-/// The `q`-quantile of sorted `values`.
-fn quantile(values: &[f64], q: f64) -> f64 {
-    values[((values.len() - 1) as f64 * q).round() as usize]
 }
 
 /// The spray-pose metrics of `path` (part frame, metres, with directions) on `mesh`, the nozzle

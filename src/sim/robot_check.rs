@@ -85,8 +85,8 @@ const ROUNDS: usize = 8;
 /// `path` without the poses whose IK solution in `scene` brings any robot shape within the
 /// margin of the part, or whose joint-space move from the pose before in its stroke does
 /// ([`BETWEEN_POSES`] configurations on the way, the pose before being kept; the later pose is
-/// left out, which splits the stroke there), over up to [`ROUNDS`] rounds, and with [`UnreachablePoses::LeaveOut`] without those IK finds no solution
-/// for.
+/// left out, which splits the stroke there), over up to [`ROUNDS`] rounds, and with
+/// [`UnreachablePoses::LeaveOut`] without those IK finds no solution for.
 pub fn check_path_on_robot(
     scene: &Scene,
     part: &ScenePart,

@@ -5,6 +5,7 @@ use serde::Serialize;
 
 use crate::policy::tokens::{END_PROGRESS, POSES_PER_TOKEN, PoseFate, Token};
 use super::{GuideSurface, GuidedOptions};
+use crate::metrics::quantile;
 use crate::spray::GunBody;
 
 /// What the bounded repair did to a planned path: how far the network's poses were moved onto
@@ -102,12 +103,12 @@ impl GuidedTokens {
             v.sort_by(f64::total_cmp);
             v
         };
-        let q = |v: &[f64], q: f64| if v.is_empty() { 0.0 } else { v[((v.len() - 1) as f64 * q).round() as usize] * scale_m * 1e3 };
+        let at = |v: &[f64], q: f64| if v.is_empty() { 0.0 } else { quantile(v, q) };
+        let q = |v: &[f64], q: f64| at(v, q) * scale_m * 1e3;
         let raw = sorted(self.raw.iter().map(|r| r.0).collect());
         let moved = sorted(self.moved.clone());
         let smoothed = sorted(self.smoothed.clone());
         let reaimed_deg = sorted(self.reaimed.iter().map(|a| a.to_degrees()).collect());
-        let q_deg = |q: f64| if reaimed_deg.is_empty() { 0.0 } else { reaimed_deg[((reaimed_deg.len() - 1) as f64 * q).round() as usize] };
         RepairReport {
             planned_poses: self.raw.len(),
             rejected_off_surface: self.rejected_off_surface,
@@ -115,7 +116,7 @@ impl GuidedTokens {
             rejected_gun: self.rejected_gun,
             reaimed_poses: self.reaimed.len(),
             max_reaim_deg: guided.max_reaim_deg,
-            reaim_median_deg: q_deg(0.5),
+            reaim_median_deg: at(&reaimed_deg, 0.5),
             reaim_max_deg: reaimed_deg.last().copied().unwrap_or(0.0),
             max_repair_mm: guided.max_repair_m * 1e3,
             raw_surface_median_mm: q(&raw, 0.5),
@@ -303,9 +304,9 @@ mod tests {
     /// The grazing pose above, 5 mm short of the margin, re-aimed within 5°: one 5° step
     /// steeper lifts the nozzle by 0.25 m × (sin 17.7° − sin 12.7°) = 21 mm, so it is kept,
     /// turned by 5° about its deposit point, which stays, straight towards the plane's normal
-    /// (the steepest of the turns);
-    /// 2 mm over the plane (gun 48 mm into it), two steps lift it 43 mm, short of the 58 mm it
-    /// needs, so within 10° it is rejected, and within 20° kept at a turn of 15° or 20°.
+    /// (the steepest of the turns). 2 mm over the plane (gun 48 mm into it), two steps lift it
+    /// 43 mm, short of the 58 mm it needs, so within 10° it is rejected, and within 20° kept at
+    /// a turn of 15° or 20°.
     #[test]
     fn a_gun_within_the_margin_is_turned_clear_within_the_bound() {
         let plane = grid_plane(4.0, 4.0, 8, 8);
