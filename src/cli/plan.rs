@@ -34,7 +34,8 @@ pub struct PlanArgs {
     /// Category of --mesh (sets the normalisation scale).
     #[arg(long, value_enum)]
     category: Option<Category>,
-    /// A scene whose part to plan for.
+    /// A scene whose part to plan for (with --guided its gun sets the standoff, footprint and
+    /// film profile).
     #[arg(long, conflicts_with = "data")]
     scene: Option<PathBuf>,
     /// A dataset: plan every part of its test split.
@@ -194,7 +195,8 @@ pub fn run(a: &PlanArgs) -> anyhow::Result<()> {
         bail!("--oracle needs --data: the oracle takes the ground truth's first token and length");
     }
     let policy = load_policy(&a.model)?;
-    let (mesh, category) = match (&a.mesh, &a.scene) {
+    // A scene's gun sets the guided planner's standoff, footprint and film profile, as in eval.
+    let (mesh, category, gun) = match (&a.mesh, &a.scene) {
         (Some(m), _) => {
             let category = a.category.context("--mesh needs --category (its normalisation scale)")?;
             let mesh = read_mesh(
@@ -207,12 +209,12 @@ pub fn run(a: &PlanArgs) -> anyhow::Result<()> {
             if let Some(w) = Normalization::scale_warning(&mesh, category) {
                 eprintln!("warning: {}: {w} (read with --unit {})", m.display(), a.unit.symbol());
             }
-            (mesh, category)
+            (mesh, category, None)
         }
         (None, Some(s)) => {
             let scene = Scene::load(s)?;
             let part = load_part(&scene)?;
-            (part.mesh, part.category)
+            (part.mesh, part.category, Some(scene.gun.spray_gun()))
         }
         (None, None) => bail!("give --mesh, --scene or --data"),
     };
@@ -229,7 +231,11 @@ pub fn run(a: &PlanArgs) -> anyhow::Result<()> {
             }
             .options()
         })
-        .transpose()?;
+        .transpose()?
+        .map(|g| match &gun {
+            Some(gun) => g.with_gun(gun),
+            None => g,
+        });
     let started = Instant::now();
     let (path, _) = plan_one(&policy, &mesh, category, &options, guided.as_ref())?;
     write_path(&path, &a.out, &PathWriteOptions::default())?;

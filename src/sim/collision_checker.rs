@@ -14,8 +14,9 @@ use crate::robot::{RobotCollider, RobotModel};
 pub struct CollisionChecker<'a> {
     robot: &'a RobotModel,
     collider: RobotCollider,
-    /// The shapes grown by the planning margin.
-    inflated: RobotCollider,
+    /// The shapes grown by the planning margin, then by a third of it (m each): a move one of
+    /// whose ends lies within the full margin is routed with the smaller one where it can.
+    inflated: Vec<(f64, RobotCollider)>,
     /// The part, in its own frame.
     part: MeshBvh,
     /// The turntable's plate, in the robot's root frame (it turns about its own axis).
@@ -30,7 +31,11 @@ impl<'a> CollisionChecker<'a> {
         Self {
             robot,
             collider: RobotCollider::new(robot),
-            inflated: RobotCollider::inflated(robot, margin_m),
+            inflated: [margin_m, margin_m / 3.0]
+                .into_iter()
+                .filter(|&m| m > 0.0)
+                .map(|m| (m, RobotCollider::inflated(robot, m)))
+                .collect(),
             part: MeshBvh::new(part_mesh),
             table: placement.table().map(MeshBvh::new),
             placement,
@@ -53,13 +58,22 @@ impl<'a> CollisionChecker<'a> {
 
     /// Whether `q` comes within the margin of the part at `angle`.
     pub fn within_margin(&self, q: &[f64], angle: f64) -> bool {
-        !self.shapes_touching(&self.inflated, q, angle).is_empty()
+        self.collides(q, angle, Some(0))
     }
 
-    /// Whether `q` touches the part at `angle`, with the shapes grown by the margin when
-    /// `margin` is set. Shared across threads: the program's routes are searched in parallel.
-    pub(super) fn collides(&self, q: &[f64], angle: f64, margin: bool) -> bool {
-        let collider = if margin { &self.inflated } else { &self.collider };
+    /// The margins the shapes can be grown by, m, largest first (none for a zero margin).
+    pub(super) fn margins_m(&self) -> Vec<f64> {
+        self.inflated.iter().map(|(m, _)| *m).collect()
+    }
+
+    /// Whether `q` touches the part at `angle`, with the shapes grown by margin number `margin`
+    /// of [`Self::margins_m`] (none: the exact shapes). Shared across threads: the program's
+    /// routes are searched in parallel.
+    pub(super) fn collides(&self, q: &[f64], angle: f64, margin: Option<usize>) -> bool {
+        let collider = match margin.and_then(|i| self.inflated.get(i)) {
+            Some((_, inflated)) => inflated,
+            None => &self.collider,
+        };
         !self.shapes_touching(collider, q, angle).is_empty()
     }
 }

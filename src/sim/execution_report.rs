@@ -6,6 +6,19 @@ use super::EngineKind;
 use super::motion::{Route, ShortClearance, TransitionReport};
 use super::verdict::{TRANSITION_SPEED_MARGIN, Verdict};
 
+/// A checked simulation step in collision.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CollisionStep {
+    /// Program time, s.
+    pub time_s: f64,
+    /// The kind of segment running ([`super::motion::SegmentKind::name`]).
+    pub segment: String,
+    /// The stroke its segment belongs to or leads to.
+    pub stroke: usize,
+    /// The robot links that touch the part.
+    pub links: Vec<String>,
+}
+
 /// What `covsim execute` reports.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ExecutionReport {
@@ -46,6 +59,9 @@ pub struct ExecutionReport {
     /// Of those, the steps of the moves the program inserted (home, approaches, retreats,
     /// turntable waits, transitions).
     pub collision_steps_program: usize,
+    /// The first checked steps in collision, at most 20: when, in which segment, and which
+    /// links.
+    pub first_collisions: Vec<CollisionStep>,
     /// Collision steps by the kind of segment running then.
     pub collision_steps_by_segment: std::collections::BTreeMap<String, usize>,
     /// Simulation steps (every step, not every checked one) where the engine's own collision

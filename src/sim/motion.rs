@@ -132,6 +132,11 @@ pub struct TransitionReport {
     /// Whether one of its ends (a stroke's clearance point, or home) touches the part itself, so
     /// that no route can be free: the path, not the move, is at fault.
     pub end_in_collision: bool,
+    /// The margin the route keeps from the part, mm: the scene's `motion.planning_margin_mm`,
+    /// or a third of it where an end of the move lies within that (or no route keeps it), or
+    /// 0 where the route is only free of contact (the servo's tracking error can then carry
+    /// the arm in) or none was found.
+    pub margin_mm: f64,
     /// Planning time, s.
     pub planning_s: f64,
 }
@@ -192,7 +197,7 @@ fn turning_angles(from: f64, to: f64, options: &MotionOptions) -> Vec<f64> {
 /// The nozzle poses behind `target` along its spray axis, every `step` up to the clearance,
 /// solved by IK outward from `q` (each seeded by the previous). Stops where IK fails; returns
 /// the solved points nearest first and the clearance reached.
-fn clearance_line(
+pub(super) fn clearance_line(
     robot: &RobotModel,
     target: &NozzlePose,
     q: &[f64],
@@ -291,7 +296,7 @@ pub fn build_program(
             search_move(robot, checker, &ends, options)
         })
         .collect();
-    let exact = Checks { checker, margin: false };
+    let exact = Checks { checker, margin: None };
     let mut points = vec![home_point];
     let mut transitions = Vec::new();
     let mut short_clearances = Vec::new();
@@ -356,17 +361,21 @@ pub fn build_program(
 }
 
 /// The route search of one move: with room for the servo's tracking error first (the executed
-/// motion cuts the planned corners), exactly where no route leaves that room; and its wall
-/// time, s.
+/// motion cuts the planned corners), then with a third of that room where an end lies within
+/// it or no route leaves it (a validation shelf's move from a clearance point within the
+/// planning margin, routed exactly, grazed the part with the gun), exactly where no route
+/// leaves even that; and its wall time, s.
 fn search_move(robot: &RobotModel, checker: &CollisionChecker, ends: &RouteEnds, options: &MotionOptions) -> (RouteSearch, f64) {
     let started = Instant::now();
     let mut search = RouteSearch::default();
-    for margin in [true, false] {
+    let margins = checker.margins_m();
+    for margin in (0..margins.len()).map(Some).chain([None]) {
         let checks = Checks { checker, margin };
-        if margin && (checks.collides(&ends.from.joints, ends.from.turntable_rad) || checks.collides(ends.entry, ends.angle)) {
+        if margin.is_some() && (checks.collides(&ends.from.joints, ends.from.turntable_rad) || checks.collides(ends.entry, ends.angle)) {
             continue;
         }
         search = search_routes(robot, &checks, ends, options);
+        search.margin_m = margin.map_or(0.0, |i| margins[i]);
         if search.chosen.is_some() || search.sampled.is_some() {
             break;
         }
@@ -395,6 +404,7 @@ fn push_move(
         chosen,
         sampled,
         direct_collisions,
+        margin_m,
     } = search;
     let route = match &chosen {
         None if sampled.is_some() => Route::Sampled,
@@ -440,6 +450,7 @@ fn push_move(
         route,
         colliding_samples: if route == Route::Failed { direct_collisions } else { 0 },
         end_in_collision: route == Route::Failed && (exact.collides(&from.joints, from_angle) || exact.collides(entry, angle)),
+        margin_mm: if route == Route::Failed { 0.0 } else { margin_m * 1e3 },
         planning_s: 0.0,
     }
 }
@@ -455,10 +466,11 @@ struct StrokeLines {
     entry_pose: NozzlePose,
 }
 
-/// The collision checks of one route search: with the planning margin or without.
+/// The collision checks of one route search: with one of the checker's margins
+/// ([`CollisionChecker::margins_m`], by number) or without.
 struct Checks<'c, 'a> {
     checker: &'c CollisionChecker<'a>,
-    margin: bool,
+    margin: Option<usize>,
 }
 
 impl Checks<'_, '_> {
@@ -494,6 +506,8 @@ struct RouteSearch {
     sampled: Option<(Vec<Vec<f64>>, Vec<Vec<f64>>)>,
     /// Colliding samples of the straight move.
     direct_collisions: usize,
+    /// The margin it was searched with, m.
+    margin_m: f64,
 }
 
 /// Candidate routes, cheapest first: straight; by way of home; backing further out along the
@@ -685,5 +699,40 @@ mod tests {
             previous = q.clone();
         }
         assert_eq!(turning_angles(0.0, std::f64::consts::FRAC_PI_2, &options).len(), 10);
+    }
+
+    /// On the shipped cuboid scene, a move from the expert's first pose to home keeps the whole
+    /// planning margin (30 mm), and one from that pose pushed along its spray axis until the
+    /// arm is within the margin of the part, but not within a third of it, keeps a third.
+    #[test]
+    fn a_move_from_within_the_planning_margin_keeps_a_third_of_it() {
+        let scene = crate::scene::Scene::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cuboids.toml")).unwrap();
+        let part = crate::sim::program::load_part(&scene).unwrap();
+        let expert = part.expert.clone().unwrap();
+        let robot = scene.robot.load_model().unwrap();
+        let home = crate::sim::program::home_configuration(&scene, &robot).unwrap();
+        let nozzle = crate::sim::program::NozzleTargets::new(&scene, &part, &expert).unwrap();
+        let joints = crate::robot::solve_path(&robot, &nozzle.targets, &expert.strokes(), &home, &IkOptions::default());
+        let checker = CollisionChecker::new(&robot, &nozzle, &part.mesh, 0.03);
+        assert_eq!(checker.margins_m(), vec![0.03, 0.01]);
+        let (target, angle, q0) = (nozzle.targets[0], nozzle.angles[0], joints.positions[0].clone());
+        let options = MotionOptions::default();
+        let margin_of_move_from = |q: &[f64]| {
+            let from = point(q, SegmentKind::Stroke, 0, Some(0), fk_nozzle(&robot, q), angle);
+            let ends = RouteEnds { from: &from, entry: &home, entry_pose: fk_nozzle(&robot, &home), angle, home: &home, from_stroke: true };
+            let (search, _) = search_move(&robot, &checker, &ends, &options);
+            assert!(search.chosen.is_some() || search.sampled.is_some(), "a route is found");
+            search.margin_m
+        };
+        assert!(!checker.within_margin(&q0, angle));
+        assert_eq!(margin_of_move_from(&q0), 0.03);
+        let near = (0..60)
+            .filter_map(|k| {
+                let pushed = (target.0 + target.1.into_inner() * (0.005 * f64::from(k)), target.1);
+                solve_pose(&robot, &pushed.0, &pushed.1, &q0, &IkOptions::default()).ok()
+            })
+            .find(|q| checker.collides(q, angle, Some(0)) && !checker.collides(q, angle, Some(1)))
+            .expect("pushed towards the part, the arm comes within 30 mm of it before 10 mm");
+        assert_eq!(margin_of_move_from(&near), 0.01);
     }
 }

@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use nalgebra::{Isometry3, Point3};
 
-pub use super::execution_report::{CycleTime, ExecutionReport};
+pub use super::execution_report::{CollisionStep, CycleTime, ExecutionReport};
 pub use super::home::home_configuration;
 pub use super::robot_check::load_part;
 pub use super::scene_part::ScenePart;
@@ -123,12 +123,17 @@ const JOINT_MOVE_SPEED_SHARE: f64 = 0.95;
 /// Collision checks run on every this many simulation steps.
 const COLLISION_STRIDE: usize = 10;
 
+/// The index of the commanded point that ends the segment running at time `t_s`.
+fn segment_end_at(program: &RobotProgram, times_s: &[f64], t_s: f64) -> usize {
+    times_s
+        .partition_point(|&t| t <= t_s)
+        .clamp(1, program.points.len() - 1)
+}
+
 /// The angle of the part at time `t_s` of the program, and the kind of segment running then.
 fn segment_at(program: &RobotProgram, times_s: &[f64], t_s: f64) -> (SegmentKind, f64) {
     let points = &program.points;
-    let j = times_s
-        .partition_point(|&t| t <= t_s)
-        .clamp(1, points.len() - 1);
+    let j = segment_end_at(program, times_s, t_s);
     let (a, b) = (&points[j - 1], &points[j]);
     if b.kind == SegmentKind::TurntableWait {
         let span = (times_s[j] - times_s[j - 1]).max(1e-12);
@@ -275,10 +280,19 @@ pub fn run_program(
         (0, 0, 0);
     let mut collision_steps_by_segment = std::collections::BTreeMap::new();
     let mut collision_times_s = Vec::new();
+    let mut first_collisions = Vec::new();
     for step in execution.steps.iter().step_by(COLLISION_STRIDE) {
         let (kind, angle) = segment_at(&program, times, step.time_s);
         let hits = checker.colliding_shapes(&step.joints, angle);
         if !hits.is_empty() {
+            if first_collisions.len() < 20 {
+                first_collisions.push(CollisionStep {
+                    time_s: step.time_s,
+                    segment: kind.name().to_string(),
+                    stroke: program.points[segment_end_at(&program, times, step.time_s)].stroke,
+                    links: hits.iter().map(|&i| robot.shapes[i].link.clone()).collect::<std::collections::BTreeSet<_>>().into_iter().collect(),
+                });
+            }
             collision_times_s.push(step.time_s);
             collision_steps += 1;
             *collision_steps_by_segment
@@ -344,6 +358,7 @@ pub fn run_program(
         collision_steps,
         collision_steps_painting,
         collision_steps_program,
+        first_collisions,
         collision_steps_by_segment,
         engine_contact_steps: execution.engine_contact_times_s.as_ref().map(Vec::len),
         transition_planning_s: program.transitions.iter().map(|t| t.planning_s).sum(),

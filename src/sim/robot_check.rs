@@ -8,6 +8,7 @@
 use super::SimError;
 use super::collision_checker::CollisionChecker;
 use super::home::home_configuration;
+use super::motion::{MotionOptions, clearance_line};
 use super::nozzle_targets::NozzleTargets;
 pub use super::scene_part::RobotCheck;
 use super::scene_part::{ScenePart, read_part};
@@ -86,7 +87,9 @@ const ROUNDS: usize = 8;
 /// margin of the part, or whose joint-space move from the pose before in its stroke does
 /// ([`BETWEEN_POSES`] configurations on the way, the pose before being kept; the later pose is
 /// left out, which splits the stroke there), over up to [`ROUNDS`] rounds, and with
-/// [`UnreachablePoses::LeaveOut`] without those IK finds no solution for.
+/// [`UnreachablePoses::LeaveOut`] without those IK finds no solution for, nor the first or
+/// last pose of a stroke whose approach or retreat along the spray axis IK cannot solve out to
+/// the scene's clearance.
 pub fn check_path_on_robot(
     scene: &Scene,
     part: &ScenePart,
@@ -95,6 +98,10 @@ pub fn check_path_on_robot(
 ) -> Result<(Trajectory, RobotCheck), SimError> {
     let robot = scene.robot.load_model()?;
     let home = home_configuration(scene, &robot)?;
+    let motion = MotionOptions {
+        clearance_m: scene.motion.clearance_mm * 1e-3,
+        ..Default::default()
+    };
     let mut kept = path.clone();
     let mut unreachable_left_out = 0;
     for _ in 0..ROUNDS {
@@ -127,6 +134,20 @@ pub fn check_path_on_robot(
                             && !blocked[i - 1]
                             && blocked_between(&checker, &joints.positions[i - 1], &joints.positions[i], angle))
                 };
+            }
+        }
+        // A stroke end that the arm cannot back away from along the spray axis to the
+        // program's clearance leaves its approach or retreat short, and the move to or from the
+        // next stroke then starts at the painting pose, within the margin: on a validation
+        // shelf such a move grazed the part with the gun (docs/guided.md).
+        if leave_out_unsolved {
+            for range in &strokes {
+                for i in [range.start, range.end - 1] {
+                    if !blocked[i] && clearance_line(&robot, &nozzle.targets[i], &joints.positions[i], &motion).1 + 1e-9 < motion.clearance_m {
+                        blocked[i] = true;
+                        unreachable_now += 1;
+                    }
+                }
             }
         }
         if !blocked.contains(&true) {
@@ -181,7 +202,7 @@ mod tests {
         let nozzle = NozzleTargets::new(&scene, &part, &first).unwrap();
         let checker = CollisionChecker::new(&robot, &nozzle, &part.mesh, MARGIN_M);
         assert!(!checker.within_margin(&q0, angle), "the expert's first pose is clear");
-        assert!(checker.collides(&inside, angle, false), "the nozzle is in the part");
+        assert!(checker.collides(&inside, angle, None), "the nozzle is in the part");
         let swung = |by: f64| {
             let mut q = inside.clone();
             q[1] += by;
