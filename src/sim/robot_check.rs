@@ -236,4 +236,41 @@ mod tests {
         assert!(kept.points().iter().all(|p| p.z < 1.0));
         assert!(check.summary("guided").contains("out of its reach (1 of them)"), "{}", check.summary("guided"));
     }
+
+    /// A one-pose stroke spraying straight down at the highest point above the shipped cuboid
+    /// scene's part that the arm reaches (found by bisection, to 2 mm): the pose is reachable,
+    /// but the retreat up its spray axis is not, so `LeaveOut` leaves it out and counts it, and
+    /// `Keep` keeps it; the stroke below it keeps every pose either way.
+    #[test]
+    fn a_stroke_end_the_arm_cannot_retreat_from_is_left_out() {
+        let scene = Scene::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cuboids.toml")).unwrap();
+        let part = read_part(&scene).unwrap();
+        let robot = scene.robot.load_model().unwrap();
+        let home = home_configuration(&scene, &robot).unwrap();
+        let points: Vec<Point3<f64>> = (0..=40).map(|i| Point3::new(-0.4 + 0.02 * f64::from(i), 0.0, 0.30)).collect();
+        let below = points.len();
+        let path_with = |z: f64| {
+            let mut p = points.clone();
+            p.push(Point3::new(0.0, 0.0, z));
+            let mut strokes = vec![0; below];
+            strokes.push(1);
+            Trajectory::new(p, Some(vec![-Vector3::z(); below + 1]), strokes).unwrap()
+        };
+        let reaches = |z: f64| {
+            let path = path_with(z);
+            let nozzle = NozzleTargets::new(&scene, &part, &path).unwrap();
+            solve_path(&robot, &nozzle.targets, &path.strokes(), &home, &IkOptions::default()).failures.is_empty()
+        };
+        let (mut low, mut high) = (0.3, 8.0);
+        assert!(reaches(low) && !reaches(high));
+        while high - low > 0.002 {
+            let mid = 0.5 * (low + high);
+            if reaches(mid) { low = mid } else { high = mid }
+        }
+        let path = path_with(low);
+        let (kept, check) = check_path_on_robot(&scene, &part, &path, UnreachablePoses::LeaveOut).unwrap();
+        assert_eq!((kept.len(), check.unreachable_left_out), (below, 1), "the top pose at z = {low:.3} m is left out");
+        let (kept, check) = check_path_on_robot(&scene, &part, &path, UnreachablePoses::Keep).unwrap();
+        assert_eq!((kept.len(), check.poses_left_out), (below + 1, 0));
+    }
 }
