@@ -16,6 +16,7 @@ pub mod placement;
 pub mod program;
 pub mod rapier_cell;
 pub mod rrt;
+mod route;
 mod scene_part;
 pub mod turntable;
 mod verdict;
