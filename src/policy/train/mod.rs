@@ -8,23 +8,26 @@
 use std::path::Path;
 use std::time::Instant;
 
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::config::PolicyConfig;
-use super::data::{BatchShape, PolicyPart, draw_batch};
+use super::data::PolicyPart;
 use super::model::{PolicyError, PolicyMeta, read_json, write_json};
-use super::denoiser::{Gradients, Network, OutputPenalty, PhaseTimes, TrainingBatch};
+use super::denoiser::{Gradients, Network, OutputPenalty, PhaseTimes};
 use super::optim::{AdamW, ema_update};
-use super::schedule::{NoiseSchedule, Prediction, normal};
-use super::surface_features::{PartSurface, chunk_features};
-use super::tokens::{TOKEN_DIM, TokenNormalizer};
+use super::schedule::{NoiseSchedule, Prediction};
+use super::surface_features::PartSurface;
+use super::tokens::TokenNormalizer;
 use super::weights_file::{read_weights, write_weights};
 use surface_loss::SurfacePenalty;
 
+mod noised_batch;
 pub mod surface_loss;
+
+pub use noised_batch::NoisedBatch;
 
 /// Optimisation settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -139,118 +142,6 @@ pub struct TrainReport {
     pub wall_s: f64,
     /// Steps per second in this call.
     pub steps_per_s: f64,
-}
-
-/// One drawn batch with its diffusion steps and noise, in the denoiser's shapes.
-#[derive(Debug, Clone, PartialEq)]
-pub struct NoisedBatch {
-    /// Point clouds (parts, points, 3).
-    pub points: Vec<f32>,
-    /// Number of parts.
-    pub parts: usize,
-    /// The part of each chunk.
-    pub part_of_chunk: Vec<u32>,
-    /// History tokens (chunks, 28).
-    pub history: Vec<f32>,
-    /// Local patches (chunks, local points, 3); empty without local geometry.
-    pub local: Vec<f32>,
-    /// Surface features of the noisy chunks (chunks, 28, H); empty without them.
-    pub surface: Vec<f32>,
-    /// Clean chunks x₀ (chunks, 28, H).
-    pub clean: Vec<f32>,
-    /// The noise ε, same shape.
-    pub noise: Vec<f32>,
-    /// The diffusion step of each chunk.
-    pub steps: Vec<f32>,
-    /// √ᾱ·x₀ + √(1 − ᾱ)·ε, same shape.
-    pub noisy: Vec<f32>,
-    /// The index in the training parts of each chunk's part.
-    pub part_index: Vec<usize>,
-}
-
-impl NoisedBatch {
-    /// Draws a batch of `parts` and its noise from `rng`; with the parts' `surfaces` (one per
-    /// part, or none without surface features), the features of the noisy chunks.
-    #[allow(clippy::too_many_arguments)]
-    fn draw(
-        parts: &[PolicyPart],
-        surfaces: &[PartSurface],
-        normalizer: &TokenNormalizer,
-        config: &PolicyConfig,
-        options: &TrainOptions,
-        schedule: &NoiseSchedule,
-        rng: &mut impl Rng,
-    ) -> Self {
-        let h = config.chunk_tokens;
-        let shape = BatchShape {
-            parts_per_batch: options.parts_per_batch,
-            chunks_per_part: options.chunks_per_part,
-            chunk_tokens: h,
-            history_noise: options.history_noise,
-            local_points: config.local_points,
-            relative_tokens: config.relative_tokens,
-        };
-        let batch = draw_batch(parts, normalizer, &shape, rng);
-        let chunks = batch.part_of_chunk.len();
-        let low = options.low_steps.clamp(1, schedule.steps());
-        let steps: Vec<usize> = (0..chunks)
-            .map(|_| {
-                // No extra random number without the option: a uniform run draws what it drew.
-                if options.low_step_share > 0.0 && rng.random_bool(options.low_step_share.min(1.0)) {
-                    rng.random_range(0..low)
-                } else {
-                    rng.random_range(0..schedule.steps())
-                }
-            })
-            .collect();
-        let noise: Vec<f32> = (0..chunks * TOKEN_DIM * h).map(|_| normal(rng)).collect();
-        let per_chunk = TOKEN_DIM * h;
-        let noisy: Vec<f32> = (0..chunks * per_chunk)
-            .map(|i| {
-                let ab = schedule.alphas_cumprod[steps[i / per_chunk]];
-                batch.target[i] * ab.sqrt() as f32 + noise[i] * (1.0 - ab).sqrt() as f32
-            })
-            .collect();
-        let part_index: Vec<usize> = batch.part_of_chunk.iter().map(|&p| batch.drawn[p as usize]).collect();
-        let surface = if config.surface_features {
-            let rows: Vec<&PartSurface> = part_index.iter().map(|&i| &surfaces[i]).collect();
-            chunk_features(&noisy, h, normalizer, &rows)
-        } else {
-            Vec::new()
-        };
-        Self {
-            surface,
-            points: batch.points,
-            parts: batch.parts,
-            part_of_chunk: batch.part_of_chunk,
-            history: batch.history,
-            local: batch.local,
-            clean: batch.target,
-            noise,
-            steps: steps.iter().map(|&s| s as f32).collect(),
-            noisy,
-            part_index,
-        }
-    }
-
-    /// The network's inputs and the target of `prediction`.
-    pub fn as_training(&self, prediction: Prediction) -> TrainingBatch<'_> {
-        TrainingBatch {
-            points: &self.points,
-            parts: self.parts,
-            part_of_chunk: &self.part_of_chunk,
-            history: &self.history,
-            local: &self.local,
-            surface: &self.surface,
-            noisy: &self.noisy,
-            steps: &self.steps,
-            target: match prediction {
-                Prediction::Epsilon => &self.noise,
-                Prediction::Sample => &self.clean,
-            },
-            penalty: None,
-        }
-    }
 }
 
 /// The optimisation state of a run: weights, AdamW, EMA, and the data it draws from.

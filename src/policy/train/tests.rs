@@ -3,7 +3,7 @@
 use super::*;
 use crate::dataset::Category;
 use crate::geometry::Normalization;
-use crate::policy::tokens::{POSES_PER_TOKEN, POSE_DIM, Token, TokenNormalizer};
+use crate::policy::tokens::{POSES_PER_TOKEN, POSE_DIM, TOKEN_DIM, Token, TokenNormalizer};
 
 /// A small config that trains in seconds.
 pub(crate) fn tiny_config() -> PolicyConfig {
