@@ -7,6 +7,7 @@ pub mod baseline;
 pub mod case;
 pub mod config;
 pub mod record;
+pub mod source;
 mod stamp;
 pub mod summary;
 

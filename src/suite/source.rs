@@ -1,0 +1,131 @@
+//! A suite's path sources (`[[sources]]`): the expert, the policy and its variants, trained
+//! regressors, and path files of another planner.
+
+use serde::{Deserialize, Serialize};
+
+use crate::dataset::Category;
+
+/// Where a source's paths come from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
+pub enum SourceKind {
+    /// The expert raster planner (the part's demonstration). A struct variant, though it has no
+    /// keys: serde ignores unknown keys after a unit variant of a flattened tagged enum.
+    Expert {},
+    /// The diffusion policy.
+    Policy {
+        /// Model folder, relative to the suite file.
+        model: String,
+        /// DDIM steps K.
+        #[serde(default = "k_default")]
+        ddim_steps: usize,
+        /// History given to the network: the previous token (the paper) or zeros (ablation).
+        #[serde(default)]
+        history: HistoryMode,
+    },
+    /// The Multi-Path variant: several policy samples, the one with the best geometric
+    /// coverage kept (no ground truth involved).
+    Multipath {
+        /// Model folder, relative to the suite file.
+        model: String,
+        /// DDIM steps K.
+        #[serde(default = "k_default")]
+        ddim_steps: usize,
+        /// Candidates per part.
+        #[serde(default = "candidates_default")]
+        candidates: usize,
+    },
+    /// Coverage-aware planning (`covdiff-guided`): candidates at every chunk scored on the
+    /// part's mesh, the best continued, points projected onto the surface (`policy::guided`).
+    Guided {
+        /// Model folder, relative to the suite file.
+        model: String,
+        /// DDIM steps K.
+        #[serde(default = "k_default")]
+        ddim_steps: usize,
+        /// Candidates per chunk.
+        #[serde(default = "candidates_default")]
+        candidates: usize,
+        /// Largest move of a planned pose onto the surface in the repair, mm [default: the
+        /// guided planner's, as `covsim eval --max-repair-mm`].
+        #[serde(default)]
+        max_repair_mm: Option<f64>,
+        /// Restarts of the policy where the path has left the film thin (0, the default: none;
+        /// as `covsim eval --fill-restarts`).
+        #[serde(default)]
+        fill_restarts: usize,
+    },
+    /// A trained pose or segment regressor (Point-Wise, PaintNet-style).
+    Regressor {
+        /// Model folder, relative to the suite file.
+        model: String,
+        /// Order the predicted segments (PaintNet's stitching) or keep the output order
+        /// [default: the model's setting: Point-Wise unordered, PaintNet ordered].
+        #[serde(default)]
+        order: Option<bool>,
+    },
+    /// Path files of another planner: `{dir}/{category}/{id}.{ext}` (`id` as in the dataset,
+    /// five digits for procedural parts), part frame.
+    Files {
+        /// Folder, relative to the suite file.
+        dir: String,
+        /// Extension (format).
+        #[serde(default = "txt")]
+        ext: String,
+    },
+}
+
+impl SourceKind {
+    /// The model folder of a source that plans with a trained model (relative to the suite
+    /// file); none for the expert and path files.
+    pub fn model_folder(&self) -> Option<&str> {
+        match self {
+            Self::Policy { model, .. } | Self::Multipath { model, .. } | Self::Guided { model, .. } | Self::Regressor { model, .. } => Some(model),
+            Self::Expert {} | Self::Files { .. } => None,
+        }
+    }
+}
+
+fn k_default() -> usize {
+    100
+}
+
+fn candidates_default() -> usize {
+    4
+}
+
+fn txt() -> String {
+    "txt".into()
+}
+
+/// The history condition at planning time.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum HistoryMode {
+    /// The last token generated (the paper).
+    #[default]
+    Previous,
+    /// Zeros in place of every history (Table IV's ablation).
+    Zeros,
+}
+
+/// A path source of a suite. (Unknown keys are refused by [`SourceKind`]; serde's flatten
+/// cannot also deny them here.)
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SourceConfig {
+    /// Its name in rows and tables.
+    pub name: String,
+    /// Only parts of these categories [default: every part] (a model trained on one category).
+    #[serde(default)]
+    pub categories: Vec<Category>,
+    /// Where its paths come from.
+    #[serde(flatten)]
+    pub kind: SourceKind,
+}
+
+impl SourceConfig {
+    /// Whether every seed gives the same path (only the first seed is run).
+    pub fn deterministic(&self) -> bool {
+        matches!(self.kind, SourceKind::Expert {} | SourceKind::Files { .. })
+    }
+}
