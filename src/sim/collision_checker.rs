@@ -58,7 +58,8 @@ impl<'a> CollisionChecker<'a> {
 
     /// Whether `q` comes within the margin of the part at `angle`.
     pub fn within_margin(&self, q: &[f64], angle: f64) -> bool {
-        self.collides(q, angle, Some(0))
+        // Without a margin there are no inflated shapes: the exact ones.
+        self.collides(q, angle, (!self.inflated.is_empty()).then_some(0))
     }
 
     /// The margins the shapes can be grown by, m, largest first (none for a zero margin).
@@ -70,8 +71,8 @@ impl<'a> CollisionChecker<'a> {
     /// of [`Self::margins_m`] (none: the exact shapes). Shared across threads: the program's
     /// routes are searched in parallel.
     pub(super) fn collides(&self, q: &[f64], angle: f64, margin: Option<usize>) -> bool {
-        let collider = match margin.and_then(|i| self.inflated.get(i)) {
-            Some((_, inflated)) => inflated,
+        let collider = match margin {
+            Some(i) => &self.inflated[i].1,
             None => &self.collider,
         };
         !self.shapes_touching(collider, q, angle).is_empty()

@@ -101,6 +101,16 @@ impl Default for MotionOptions {
     }
 }
 
+impl MotionOptions {
+    /// The defaults with a scene's clearance (`[motion] clearance_mm`).
+    pub fn for_scene(motion: &crate::scene::MotionConfig) -> Self {
+        Self {
+            clearance_m: motion.clearance_mm * 1e-3,
+            ..Default::default()
+        }
+    }
+}
+
 /// The whole program.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RobotProgram {

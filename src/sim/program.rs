@@ -123,6 +123,9 @@ const JOINT_MOVE_SPEED_SHARE: f64 = 0.95;
 /// Collision checks run on every this many simulation steps.
 const COLLISION_STRIDE: usize = 10;
 
+/// The unreachable poses and collision steps the report lists by name (the first of each).
+const FIRST_LISTED: usize = 20;
+
 /// The index of the commanded point that ends the segment running at time `t_s`.
 fn segment_end_at(program: &RobotProgram, times_s: &[f64], t_s: f64) -> usize {
     times_s
@@ -167,10 +170,7 @@ pub fn run_program(
     let clock = Instant::now();
     let m = &scene.motion;
     let checker = CollisionChecker::new(&robot, &nozzle, &part.mesh, m.planning_margin_mm * 1e-3);
-    let motion = MotionOptions {
-        clearance_m: m.clearance_mm * 1e-3,
-        ..Default::default()
-    };
+    let motion = MotionOptions::for_scene(m);
     let program = build_program(
         &robot,
         &checker,
@@ -285,7 +285,7 @@ pub fn run_program(
         let (kind, angle) = segment_at(&program, times, step.time_s);
         let hits = checker.colliding_shapes(&step.joints, angle);
         if !hits.is_empty() {
-            if first_collisions.len() < 20 {
+            if first_collisions.len() < FIRST_LISTED {
                 first_collisions.push(CollisionStep {
                     time_s: step.time_s,
                     segment: kind.name().to_string(),
@@ -335,7 +335,7 @@ pub fn run_program(
         poses: path.len(),
         ik_success_rate: joints.success_rate(),
         unreachable_poses: joints.failures.len(),
-        first_unreachable: joints.failures.iter().take(20).map(|(i, _)| *i).collect(),
+        first_unreachable: joints.failures.iter().take(FIRST_LISTED).map(|(i, _)| *i).collect(),
         unreachable_per_stroke: strokes
             .iter()
             .map(|r| {

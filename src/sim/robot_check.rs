@@ -98,10 +98,7 @@ pub fn check_path_on_robot(
 ) -> Result<(Trajectory, RobotCheck), SimError> {
     let robot = scene.robot.load_model()?;
     let home = home_configuration(scene, &robot)?;
-    let motion = MotionOptions {
-        clearance_m: scene.motion.clearance_mm * 1e-3,
-        ..Default::default()
-    };
+    let motion = MotionOptions::for_scene(&scene.motion);
     let mut kept = path.clone();
     let mut unreachable_left_out = 0;
     for _ in 0..ROUNDS {
@@ -140,13 +137,32 @@ pub fn check_path_on_robot(
         // program's clearance leaves its approach or retreat short, and the move to or from the
         // next stroke then starts at the painting pose, within the margin: on a validation
         // shelf such a move grazed the part with the gun (docs/guided.md).
+        // Each end walks inwards past the poses left out until one can back away.
         if leave_out_unsolved {
+            let backs_away = |i: usize| clearance_line(&robot, &nozzle.targets[i], &joints.positions[i], &motion).1 + 1e-9 >= motion.clearance_m;
             for range in &strokes {
-                for i in [range.start, range.end - 1] {
-                    if !blocked[i] && clearance_line(&robot, &nozzle.targets[i], &joints.positions[i], &motion).1 + 1e-9 < motion.clearance_m {
-                        blocked[i] = true;
-                        unreachable_now += 1;
+                let mut first_kept = None;
+                for i in range.clone() {
+                    if blocked[i] {
+                        continue;
                     }
+                    if backs_away(i) {
+                        first_kept = Some(i);
+                        break;
+                    }
+                    blocked[i] = true;
+                    unreachable_now += 1;
+                }
+                let Some(first_kept) = first_kept else { continue };
+                for i in (first_kept + 1..range.end).rev() {
+                    if blocked[i] {
+                        continue;
+                    }
+                    if backs_away(i) {
+                        break;
+                    }
+                    blocked[i] = true;
+                    unreachable_now += 1;
                 }
             }
         }
@@ -240,7 +256,9 @@ mod tests {
     /// A one-pose stroke spraying straight down at the highest point above the shipped cuboid
     /// scene's part that the arm reaches (found by bisection, to 2 mm): the pose is reachable,
     /// but the retreat up its spray axis is not, so `LeaveOut` leaves it out and counts it, and
-    /// `Keep` keeps it; the stroke below it keeps every pose either way.
+    /// `Keep` keeps it; the stroke below it keeps every pose either way. The same pose as the
+    /// last of a stroke whose other poses lie below, and as the first of another, is left out
+    /// of each, and only it.
     #[test]
     fn a_stroke_end_the_arm_cannot_retreat_from_is_left_out() {
         let scene = Scene::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cuboids.toml")).unwrap();
@@ -272,5 +290,21 @@ mod tests {
         assert_eq!((kept.len(), check.unreachable_left_out), (below, 1), "the top pose at z = {low:.3} m is left out");
         let (kept, check) = check_path_on_robot(&scene, &part, &path, UnreachablePoses::Keep).unwrap();
         assert_eq!((kept.len(), check.poses_left_out), (below + 1, 0));
+
+        // Strokes 1 and 2: five poses on the line below, and the top pose after them (stroke 1)
+        // or before them (stroke 2).
+        let top = Point3::new(0.0, 0.0, low);
+        let line: Vec<Point3<f64>> = (0..5).map(|i| Point3::new(-0.1 + 0.02 * f64::from(i), 0.0, 0.30)).collect();
+        let mut p = points.clone();
+        let mut strokes = vec![0; below];
+        p.extend(line.iter().copied().chain([top]));
+        strokes.extend([1; 6]);
+        p.extend([top].into_iter().chain(line.iter().copied()));
+        strokes.extend([2; 6]);
+        let n = p.len();
+        let path = Trajectory::new(p, Some(vec![-Vector3::z(); n]), strokes).unwrap();
+        let (kept, check) = check_path_on_robot(&scene, &part, &path, UnreachablePoses::LeaveOut).unwrap();
+        assert_eq!((kept.len(), check.unreachable_left_out), (n - 2, 2), "the top pose is left out of both strokes");
+        assert!(kept.points().iter().all(|q| q.z < 0.31), "only the top pose");
     }
 }

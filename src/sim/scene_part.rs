@@ -14,12 +14,14 @@ use crate::trajectory::Trajectory;
 /// What the robot check left out of a path.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct RobotCheck {
-    /// Poses left out: the arm in their IK solution comes within the margin of the part, or
-    /// (with [`UnreachablePoses::LeaveOut`](super::robot_check::UnreachablePoses)) IK finds no
-    /// solution for them.
+    /// Poses left out: the arm in their IK solution, or on the move from the pose before, comes
+    /// within the margin of the part, or (with
+    /// [`UnreachablePoses::LeaveOut`](super::robot_check::UnreachablePoses)) IK finds no solution
+    /// for them, or they end a stroke whose approach or retreat IK cannot solve out to the
+    /// clearance.
     pub poses_left_out: usize,
-    /// Of those, the poses left out because IK found no solution (0 with
-    /// `UnreachablePoses::Keep`).
+    /// Of those, the poses left out because IK found no solution for them or for their approach
+    /// or retreat (0 with `UnreachablePoses::Keep`).
     pub unreachable_left_out: usize,
     /// Poses kept.
     pub poses_kept: usize,
