@@ -87,9 +87,9 @@ const ROUNDS: usize = 8;
 /// margin of the part, or whose joint-space move from the pose before in its stroke does
 /// ([`BETWEEN_POSES`] configurations on the way, the pose before being kept; the later pose is
 /// left out, which splits the stroke there), over up to [`ROUNDS`] rounds, and with
-/// [`UnreachablePoses::LeaveOut`] without those IK finds no solution for, nor the first or
-/// last pose of a stroke whose approach or retreat along the spray axis IK cannot solve out to
-/// the scene's clearance.
+/// [`UnreachablePoses::LeaveOut`] without those IK finds no solution for, nor the poses at
+/// either end of a stroke whose approach or retreat along the spray axis IK cannot solve out to
+/// the scene's clearance (up to the first from that end that can).
 pub fn check_path_on_robot(
     scene: &Scene,
     part: &ScenePart,
@@ -136,8 +136,8 @@ pub fn check_path_on_robot(
         // A stroke end that the arm cannot back away from along the spray axis to the
         // program's clearance leaves its approach or retreat short, and the move to or from the
         // next stroke then starts at the painting pose, within the margin: on a validation
-        // shelf such a move grazed the part with the gun (docs/guided.md).
-        // Each end walks inwards past the poses left out until one can back away.
+        // shelf such a move grazed the part with the gun (docs/guided.md). Each end walks
+        // inwards, past the poses left out, to the first pose that can back away.
         if leave_out_unsolved {
             let backs_away = |i: usize| clearance_line(&robot, &nozzle.targets[i], &joints.positions[i], &motion).1 + 1e-9 >= motion.clearance_m;
             for range in &strokes {
