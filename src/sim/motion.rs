@@ -471,5 +471,4 @@ mod tests {
         }
         assert_eq!(turning_angles(0.0, std::f64::consts::FRAC_PI_2, &options).len(), 10);
     }
-
 }

@@ -140,29 +140,23 @@ pub fn check_path_on_robot(
         // inwards, past the poses left out, to the first pose that can back away.
         if leave_out_unsolved {
             let backs_away = |i: usize| clearance_line(&robot, &nozzle.targets[i], &joints.positions[i], &motion).1 + 1e-9 >= motion.clearance_m;
-            for range in &strokes {
-                let mut first_kept = None;
-                for i in range.clone() {
+            // Leaves out the poses in `order` up to the first kept one that can back away.
+            let mut walk_in = |order: &mut dyn Iterator<Item = usize>| {
+                for i in order {
                     if blocked[i] {
                         continue;
                     }
                     if backs_away(i) {
-                        first_kept = Some(i);
-                        break;
+                        return Some(i);
                     }
                     blocked[i] = true;
                     unreachable_now += 1;
                 }
-                let Some(first_kept) = first_kept else { continue };
-                for i in (first_kept + 1..range.end).rev() {
-                    if blocked[i] {
-                        continue;
-                    }
-                    if backs_away(i) {
-                        break;
-                    }
-                    blocked[i] = true;
-                    unreachable_now += 1;
+                None
+            };
+            for range in &strokes {
+                if let Some(first_kept) = walk_in(&mut range.clone()) {
+                    walk_in(&mut (first_kept + 1..range.end).rev());
                 }
             }
         }

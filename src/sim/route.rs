@@ -51,7 +51,6 @@ pub struct TransitionReport {
     pub planning_s: f64,
 }
 
-
 /// The route search of one move: with room for the servo's tracking error first (the executed
 /// motion cuts the planned corners), then with a third of that room where an end lies within
 /// it or no route leaves it (a validation shelf's move from a clearance point within the
@@ -74,7 +73,6 @@ pub(super) fn search_move(robot: &RobotModel, checker: &CollisionChecker, ends: 
     }
     (search, started.elapsed().as_secs_f64())
 }
-
 
 /// The collision checks of one route search: with one of the checker's margins
 /// ([`CollisionChecker::margins_m`], by number) or without.
@@ -202,7 +200,6 @@ fn search_routes(
     }
     search
 }
-
 
 /// A sampled route densified to the joint step and its corners rounded: passes of
 /// q ← (q₋ + 2q + q₊)/4 over the inner samples, each kept only while every sample stays free. The
