@@ -16,7 +16,8 @@ pub struct TrainArgs {
     data: PathBuf,
     /// Output folder: config.json, normalizer.json, meta.json, model.safetensors (EMA),
     /// checkpoint.safetensors, train_state.json, loss.csv, loss.rrd (with the validation curve),
-    /// validation.csv/.jsonl/.png and best/ (with --validate). A run there is resumed.
+    /// validation.csv/.jsonl/.png and best/ (with --validate), steps/ (with --keep-checkpoints).
+    /// A run there is resumed.
     #[arg(long)]
     out: PathBuf,
     /// Categories to train on [default: all, one joint model].
@@ -92,6 +93,10 @@ pub struct TrainArgs {
     /// --prediction sample and the parts' meshes.
     #[arg(long, default_value_t = 0.0)]
     surface_loss: f64,
+    /// How often a category's parts are drawn into batches relative to the others, as
+    /// CATEGORY=WEIGHT, comma-separated (e.g. `windows=2`; a category not named keeps 1).
+    #[arg(long, value_delimiter = ',', value_parser = parse_category_weight)]
+    category_weight: Vec<(Category, f64)>,
     /// At most this many training parts per category.
     #[arg(long)]
     limit_per_category: Option<usize>,
@@ -103,6 +108,11 @@ pub struct TrainArgs {
     /// DDIM steps of the validation plans.
     #[arg(long, default_value_t = 10)]
     validate_ddim_steps: usize,
+    /// Also keep every checkpoint's EMA model in --out/steps/NNNNNN/ (a model folder each, about
+    /// 6 MB), to judge checkpoints afterwards on what the validation curve does not measure,
+    /// e.g. a suite that executes each one's paths.
+    #[arg(long)]
+    keep_checkpoints: bool,
     /// Warm start from a model folder (e.g. `models/covdiff`): its EMA weights and token
     /// normaliser instead of seeded initial weights. Its network config must match the run's,
     /// but for --surface-features, which may be added.
@@ -150,6 +160,7 @@ pub fn run(a: &TrainArgs) -> anyhow::Result<()> {
         low_steps: a.low_steps,
         direct_lr_scale: a.direct_lr_scale,
         surface_loss: a.surface_loss,
+        category_weights: a.category_weight.clone(),
         ..Default::default()
     };
     let parts = load_parts(
@@ -160,6 +171,9 @@ pub fn run(a: &TrainArgs) -> anyhow::Result<()> {
         config.spacing,
         a.limit_per_category,
     )?;
+    if !a.category_weight.is_empty() && !parts.iter().any(|p| a.category_weight.iter().find(|(c, _)| *c == p.category).is_none_or(|&(_, w)| w > 0.0)) {
+        anyhow::bail!("covsim train: --category-weight leaves no part of {} with a weight above 0", a.data.display());
+    }
     eprintln!(
         "training on {} parts, batch {} × {} chunks of {} tokens, {} steps",
         parts.len(),
@@ -191,6 +205,9 @@ pub fn run(a: &TrainArgs) -> anyhow::Result<()> {
     let (cpu_at_start, wall_at_start) = (process_cpu_s().unwrap_or(0.0), std::time::Instant::now());
     let mut validation_cpu_s = 0.0;
     let on_checkpoint = |step: usize, wall_s: f64| -> Result<(), covsim::policy::PolicyError> {
+        if a.keep_checkpoints {
+            copy_model_files(&a.out, &a.out.join("steps").join(format!("{step:06}")))?;
+        }
         let Some(set) = &validation else { return Ok(()) };
         let before = process_cpu_s().unwrap_or(0.0);
         let train_cpu = before - cpu_at_start - validation_cpu_s;
@@ -256,6 +273,21 @@ pub fn run(a: &TrainArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// One `--category-weight` item: CATEGORY=WEIGHT, a finite weight ≥ 0.
+fn parse_category_weight(item: &str) -> Result<(Category, f64), String> {
+    use clap::ValueEnum;
+    let (name, weight) = item.split_once('=').ok_or_else(|| format!("'{item}' is not CATEGORY=WEIGHT (e.g. windows=2)"))?;
+    let category = Category::from_str(name.trim(), true).map_err(|_| {
+        let names: Vec<String> = Category::value_variants().iter().map(|c| c.name().to_string()).collect();
+        format!("'{name}' is not a category ({})", names.join(", "))
+    })?;
+    let weight: f64 = weight.trim().parse().map_err(|_| format!("'{weight}' is not a number"))?;
+    if !(weight.is_finite() && weight >= 0.0) {
+        return Err(format!("the weight {weight} of {name} must be finite and ≥ 0"));
+    }
+    Ok((category, weight))
+}
+
 /// The curve's score of a checkpoint: its overlap coverage, the mean of the categories.
 fn score(point: &CurvePoint) -> f64 {
     point.categories.iter().map(|c| c.overlap_coverage).sum::<f64>() / point.categories.len().max(1) as f64
@@ -283,22 +315,32 @@ fn keep_if_best(out: &std::path::Path, point: &CurvePoint) -> Result<(), covsim:
     if kept.is_some_and(|k| k.step < point.step && score(point) < score(&k)) {
         return Ok(());
     }
-    let io = |path: &std::path::Path, e: std::io::Error| covsim::policy::PolicyError::File {
-        path: path.into(),
-        message: e.to_string(),
-    };
-    std::fs::create_dir_all(&best).map_err(|e| io(&best, e))?;
     // The label first: a run killed while copying leaves files without a score, replaced by
     // the next checkpoint, never files under an older checkpoint's score.
     let label = best.join("validation.json");
     if label.exists() {
-        std::fs::remove_file(&label).map_err(|e| io(&label, e))?;
+        std::fs::remove_file(&label).map_err(|e| io_error(&label, e))?;
     }
+    copy_model_files(out, &best)?;
+    covsim::atomic_write::write_json_atomically(&label, point).map_err(|e| io_error(&best, e))
+}
+
+/// Copies the model files of the run folder `out` (its last checkpoint's EMA model) into `to`,
+/// each file through a temporary name.
+fn copy_model_files(out: &std::path::Path, to: &std::path::Path) -> Result<(), covsim::policy::PolicyError> {
+    std::fs::create_dir_all(to).map_err(|e| io_error(to, e))?;
     for f in ["config.json", "normalizer.json", "meta.json", "model.safetensors", "loss.csv"] {
-        let (from, to) = (out.join(f), best.join(f));
-        let tmp = best.join(format!(".{f}.tmp"));
-        std::fs::copy(&from, &tmp).and_then(|_| std::fs::rename(&tmp, &to)).map_err(|e| io(&to, e))?;
+        let (from, dest) = (out.join(f), to.join(f));
+        let tmp = to.join(format!(".{f}.tmp"));
+        std::fs::copy(&from, &tmp).and_then(|_| std::fs::rename(&tmp, &dest)).map_err(|e| io_error(&dest, e))?;
     }
-    covsim::atomic_write::write_json_atomically(&best.join("validation.json"), point).map_err(|e| io(&best, e))
+    Ok(())
+}
+
+fn io_error(path: &std::path::Path, e: std::io::Error) -> covsim::policy::PolicyError {
+    covsim::policy::PolicyError::File {
+        path: path.into(),
+        message: e.to_string(),
+    }
 }
 

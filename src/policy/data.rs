@@ -200,9 +200,53 @@ pub struct BatchShape {
     pub relative_tokens: bool,
 }
 
-/// Draws `shape.parts_per_batch` parts and `shape.chunks_per_part` chunks of
+/// How often each training part is drawn into a batch, relative to the others: a weight per
+/// category (1 for a category not named). Every part alike draws as a uniform draw does, with
+/// the same random numbers.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PartWeights {
+    /// The running sum of the parts' weights; empty when every weight is 1.
+    cumulative: Vec<f64>,
+}
+
+impl PartWeights {
+    /// The weights of `parts` from `category_weights` (category, weight ≥ 0; at least one part
+    /// must keep a positive weight, which `covsim train` checks).
+    pub fn of_categories(parts: &[PolicyPart], category_weights: &[(Category, f64)]) -> Self {
+        let weight = |p: &PolicyPart| category_weights.iter().find(|(c, _)| *c == p.category).map_or(1.0, |&(_, w)| w);
+        if parts.iter().all(|p| weight(p) == 1.0) {
+            return Self { cumulative: Vec::new() };
+        }
+        let cumulative = parts
+            .iter()
+            .scan(0.0, |sum, p| {
+                *sum += weight(p);
+                Some(*sum)
+            })
+            .collect();
+        Self { cumulative }
+    }
+
+    /// Every part drawn alike.
+    pub fn uniform() -> Self {
+        Self { cumulative: Vec::new() }
+    }
+
+    /// The index of a part drawn from `rng`, among `n` parts.
+    fn draw(&self, n: usize, rng: &mut impl Rng) -> usize {
+        match self.cumulative.last() {
+            None => rng.random_range(0..n),
+            Some(&total) => {
+                let u = rng.random::<f64>() * total;
+                self.cumulative.partition_point(|&c| c <= u).min(n - 1)
+            }
+        }
+    }
+}
+
+/// Draws `shape.parts_per_batch` parts (by `weights`) and `shape.chunks_per_part` chunks of
 /// `shape.chunk_tokens` tokens from each.
-pub fn draw_batch(parts: &[PolicyPart], normalizer: &TokenNormalizer, shape: &BatchShape, rng: &mut impl Rng) -> Batch {
+pub fn draw_batch(parts: &[PolicyPart], weights: &PartWeights, normalizer: &TokenNormalizer, shape: &BatchShape, rng: &mut impl Rng) -> Batch {
     let n_points = parts[0].points.len();
     let chunk_tokens = shape.chunk_tokens;
     let mut batch = Batch {
@@ -215,7 +259,7 @@ pub fn draw_batch(parts: &[PolicyPart], normalizer: &TokenNormalizer, shape: &Ba
         target: Vec::new(),
     };
     for p in 0..shape.parts_per_batch {
-        let drawn = rng.random_range(0..parts.len());
+        let drawn = weights.draw(parts.len(), rng);
         batch.drawn.push(drawn);
         let part = &parts[drawn];
         batch.points.extend(part.points.iter().flatten());
@@ -280,7 +324,7 @@ mod tests {
     fn relative_targets_local_patches_and_history_noise_are_what_planning_undoes() {
         let parts = vec![zigzag_part(12)];
         let normalizer = TokenNormalizer::fit(parts.iter().flat_map(|p| &p.tokens));
-        let draw = |s: &BatchShape| draw_batch(&parts, &normalizer, s, &mut ChaCha8Rng::seed_from_u64(7));
+        let draw = |s: &BatchShape| draw_batch(&parts, &PartWeights::uniform(), &normalizer, s, &mut ChaCha8Rng::seed_from_u64(7));
         let (absolute, relative) = (draw(&shape(false, 0, 0.0)), draw(&shape(true, 6, 0.0)));
         assert_eq!(absolute.history, relative.history);
         assert!(absolute.local.is_empty());
@@ -309,5 +353,31 @@ mod tests {
         assert!(on_path(&absolute).iter().all(|&x| x));
         let noisy = on_path(&draw(&shape(false, 0, 0.1)));
         assert!(!noisy.is_empty() && noisy.iter().all(|&x| !x), "{noisy:?}");
+    }
+
+    /// A category at weight 3 beside one at 1 fills 3/4 of the draws (binomial, 4000 draws:
+    /// σ ≈ 0.007, the tolerance 5σ); weight 0 draws none of it; weights all 1 draw the very
+    /// parts a uniform draw does, so a run without weights repeats what it drew before.
+    #[test]
+    fn category_weights_set_how_often_parts_are_drawn() {
+        let mut parts: Vec<PolicyPart> = (0..4).map(|_| zigzag_part(6)).collect();
+        for (i, p) in parts.iter_mut().enumerate() {
+            p.category = if i < 2 { Category::Windows } else { Category::Cuboids };
+        }
+        let draws = |weights: &PartWeights| -> Vec<usize> {
+            let mut rng = ChaCha8Rng::seed_from_u64(3);
+            (0..4000).map(|_| weights.draw(parts.len(), &mut rng)).collect()
+        };
+        let windows_share = |d: &[usize]| d.iter().filter(|&&i| i < 2).count() as f64 / d.len() as f64;
+        let tripled = draws(&PartWeights::of_categories(&parts, &[(Category::Windows, 3.0)]));
+        assert!((windows_share(&tripled) - 0.75).abs() < 0.035, "{}", windows_share(&tripled));
+        assert!((0..4).all(|i| tripled.contains(&i)), "every part is drawn");
+        let none = draws(&PartWeights::of_categories(&parts, &[(Category::Windows, 0.0)]));
+        assert_eq!(windows_share(&none), 0.0);
+        let ones = PartWeights::of_categories(&parts, &[(Category::Windows, 1.0)]);
+        assert_eq!(ones, PartWeights::uniform());
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let uniform: Vec<usize> = (0..4000).map(|_| rng.random_range(0..parts.len())).collect();
+        assert_eq!(draws(&ones), uniform);
     }
 }

@@ -14,7 +14,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::config::PolicyConfig;
-use super::data::PolicyPart;
+use super::data::{PartWeights, PolicyPart};
 use super::model::{PolicyError, PolicyMeta, read_json, write_json};
 use super::denoiser::{Gradients, Network, OutputPenalty, PhaseTimes};
 use super::optim::{AdamW, ema_update};
@@ -75,6 +75,10 @@ pub struct TrainOptions {
     /// sample prediction and every part's mesh.
     #[serde(default)]
     pub surface_loss: f64,
+    /// How often a category's parts are drawn into batches relative to the others (1 for a
+    /// category not named; none: every part alike, the paper).
+    #[serde(default)]
+    pub category_weights: Vec<(crate::dataset::Category, f64)>,
 }
 
 fn default_direct_lr_scale() -> f64 {
@@ -103,6 +107,7 @@ impl Default for TrainOptions {
             low_steps: default_low_steps(),
             direct_lr_scale: default_direct_lr_scale(),
             surface_loss: 0.0,
+            category_weights: Vec::new(),
         }
     }
 }
@@ -147,6 +152,8 @@ pub struct TrainReport {
 /// The optimisation state of a run: weights, AdamW, EMA, and the data it draws from.
 pub struct Trainer<'a> {
     parts: &'a [PolicyPart],
+    /// How often each part is drawn.
+    weights: PartWeights,
     /// The parts' surfaces, with surface features or the surface term (else empty).
     surfaces: Vec<PartSurface>,
     config: PolicyConfig,
@@ -178,6 +185,7 @@ impl<'a> Trainer<'a> {
         };
         Self {
             parts,
+            weights: PartWeights::of_categories(parts, &options.category_weights),
             surfaces,
             normalizer: TokenNormalizer::fit(parts.iter().flat_map(|p| &p.tokens)),
             schedule: NoiseSchedule::cosine(config.diffusion_steps),
@@ -216,7 +224,7 @@ impl<'a> Trainer<'a> {
     /// resumed run draws what an uninterrupted one would.
     pub fn batch(&self, step: usize) -> NoisedBatch {
         let mut rng = ChaCha8Rng::seed_from_u64(self.options.seed.wrapping_mul(0x9E37_79B9).wrapping_add(step as u64 + 1));
-        NoisedBatch::draw(self.parts, &self.surfaces, &self.normalizer, &self.config, &self.options, &self.schedule, &mut rng)
+        NoisedBatch::draw(self.parts, &self.weights, &self.surfaces, &self.normalizer, &self.config, &self.options, &self.schedule, &mut rng)
     }
 
     /// Takes step `step`: loss, gradient, AdamW, EMA; returns the loss.
@@ -504,6 +512,10 @@ fn settings_changed(state: &TrainState, config: &PolicyConfig, options: &TrainOp
     }
     if state.options.surface_loss != options.surface_loss {
         changed.push(format!("surface_loss: {} → {}", state.options.surface_loss, options.surface_loss));
+    }
+    if state.options.category_weights != options.category_weights {
+        let show = |w: &[(crate::dataset::Category, f64)]| if w.is_empty() { "none".to_string() } else { w.iter().map(|(c, x)| format!("{}={x}", c.name())).collect::<Vec<_>>().join(",") };
+        changed.push(format!("category_weights: {} → {}", show(&state.options.category_weights), show(&options.category_weights)));
     }
     if (state.options.low_step_share, state.options.low_steps) != (options.low_step_share, options.low_steps) {
         changed.push(format!(

@@ -5,7 +5,7 @@ use rand::Rng;
 
 use super::TrainOptions;
 use crate::policy::config::PolicyConfig;
-use crate::policy::data::{BatchShape, PolicyPart, draw_batch};
+use crate::policy::data::{BatchShape, PartWeights, PolicyPart, draw_batch};
 use crate::policy::denoiser::TrainingBatch;
 use crate::policy::schedule::{NoiseSchedule, Prediction, normal};
 use crate::policy::surface_features::{PartSurface, chunk_features};
@@ -39,11 +39,12 @@ pub struct NoisedBatch {
 }
 
 impl NoisedBatch {
-    /// Draws a batch of `parts` and its noise from `rng`; with the parts' `surfaces` (one per
+    /// Draws a batch of `parts` (by `weights`) and its noise from `rng`; with the parts' `surfaces` (one per
     /// part, or none without surface features), the features of the noisy chunks.
     #[allow(clippy::too_many_arguments)]
     pub(super) fn draw(
         parts: &[PolicyPart],
+        weights: &PartWeights,
         surfaces: &[PartSurface],
         normalizer: &TokenNormalizer,
         config: &PolicyConfig,
@@ -60,7 +61,7 @@ impl NoisedBatch {
             local_points: config.local_points,
             relative_tokens: config.relative_tokens,
         };
-        let batch = draw_batch(parts, normalizer, &shape, rng);
+        let batch = draw_batch(parts, weights, normalizer, &shape, rng);
         let chunks = batch.part_of_chunk.len();
         let low = options.low_steps.clamp(1, schedule.steps());
         let steps: Vec<usize> = (0..chunks)
