@@ -14,8 +14,7 @@ use crate::robot::{RobotCollider, RobotModel};
 pub struct CollisionChecker<'a> {
     robot: &'a RobotModel,
     collider: RobotCollider,
-    /// The shapes grown by the planning margin, then by a third of it (m each): a move one of
-    /// whose ends lies within the full margin is routed with the smaller one where it can.
+    /// The shapes grown by each margin asked for, largest first (m each).
     inflated: Vec<(f64, RobotCollider)>,
     /// The part, in its own frame.
     part: MeshBvh,
@@ -26,13 +25,15 @@ pub struct CollisionChecker<'a> {
 
 impl<'a> CollisionChecker<'a> {
     /// A checker of `robot` against `part_mesh` (part frame) placed as `placement` places it,
-    /// with the scene's turntable plate; the planner keeps `margin_m` from the part where it can.
-    pub fn new(robot: &'a RobotModel, placement: &'a NozzleTargets, part_mesh: &TriMesh, margin_m: f64) -> Self {
+    /// with the scene's turntable plate, and the robot's shapes grown by each of `margins_m`
+    /// (m, largest first; those ≤ 0 are left out) for [`Self::within_margin`] and the routes.
+    pub fn new(robot: &'a RobotModel, placement: &'a NozzleTargets, part_mesh: &TriMesh, margins_m: &[f64]) -> Self {
         Self {
             robot,
             collider: RobotCollider::new(robot),
-            inflated: [margin_m, margin_m / 3.0]
-                .into_iter()
+            inflated: margins_m
+                .iter()
+                .copied()
                 .filter(|&m| m > 0.0)
                 .map(|m| (m, RobotCollider::inflated(robot, m)))
                 .collect(),
@@ -56,7 +57,7 @@ impl<'a> CollisionChecker<'a> {
         self.shapes_touching(&self.collider, q, angle)
     }
 
-    /// Whether `q` comes within the margin of the part at `angle`.
+    /// Whether `q` comes within the largest margin of the part at `angle`.
     pub fn within_margin(&self, q: &[f64], angle: f64) -> bool {
         // Without a margin there are no inflated shapes: the exact ones.
         self.collides(q, angle, (!self.inflated.is_empty()).then_some(0))
@@ -100,7 +101,7 @@ mod tests {
         let nozzle = NozzleTargets::new(&scene, &part, &path).unwrap();
         let home = crate::sim::program::home_configuration(&scene, &robot).unwrap();
         let joints = solve_path(&robot, &nozzle.targets, &path.strokes(), &home, &Default::default());
-        let checker = CollisionChecker::new(&robot, &nozzle, &part.mesh, 0.0);
+        let checker = CollisionChecker::new(&robot, &nozzle, &part.mesh, &[]);
         let collider = RobotCollider::new(&robot);
         let mut rng = ChaCha8Rng::seed_from_u64(5);
         let (mut compared, mut colliding) = (0, 0);

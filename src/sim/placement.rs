@@ -95,7 +95,7 @@ fn judge(scene: &Scene, part: &ScenePart, path: &Trajectory, pose: PoseConfig, r
     let nozzle = NozzleTargets::new(&placed, part, path)?;
     let joints = solve_path(robot, &nozzle.targets, &path.strokes(), home, &IkOptions::default());
     let failed: std::collections::HashSet<usize> = joints.failures.iter().map(|(i, _)| *i).collect();
-    let checker = CollisionChecker::new(robot, &nozzle, &part.mesh, 0.0);
+    let checker = CollisionChecker::new(robot, &nozzle, &part.mesh, &[]);
     let mut colliding_poses = 0;
     for (s, stroke) in path.strokes().iter().enumerate() {
         let angle = nozzle.angles[s];

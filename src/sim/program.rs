@@ -133,21 +133,30 @@ fn segment_end_at(program: &RobotProgram, times_s: &[f64], t_s: f64) -> usize {
         .clamp(1, program.points.len() - 1)
 }
 
-/// The angle of the part at time `t_s` of the program, and the kind of segment running then.
-fn segment_at(program: &RobotProgram, times_s: &[f64], t_s: f64) -> (SegmentKind, f64) {
+/// The segment of the program running at some time.
+#[derive(Debug, Clone, Copy)]
+struct SegmentAt {
+    /// The index of the commanded point that ends it.
+    end: usize,
+    /// Its kind.
+    kind: SegmentKind,
+    /// The part's turntable angle then, rad.
+    turntable_rad: f64,
+}
+
+/// The segment running at time `t_s` of the program, and the part's angle then.
+fn segment_at(program: &RobotProgram, times_s: &[f64], t_s: f64) -> SegmentAt {
     let points = &program.points;
     let j = segment_end_at(program, times_s, t_s);
     let (a, b) = (&points[j - 1], &points[j]);
-    if b.kind == SegmentKind::TurntableWait {
+    let turntable_rad = if b.kind == SegmentKind::TurntableWait {
         let span = (times_s[j] - times_s[j - 1]).max(1e-12);
         let s = ((t_s - times_s[j - 1]) / span).clamp(0.0, 1.0);
-        (
-            b.kind,
-            a.turntable_rad + (b.turntable_rad - a.turntable_rad) * s,
-        )
+        a.turntable_rad + (b.turntable_rad - a.turntable_rad) * s
     } else {
-        (b.kind, b.turntable_rad)
-    }
+        b.turntable_rad
+    };
+    SegmentAt { end: j, kind: b.kind, turntable_rad }
 }
 
 /// Executes `path` (part frame, metres, with spray directions) on `part` in `scene`: the whole
@@ -169,7 +178,7 @@ pub fn run_program(
     timings.ik_s = clock.elapsed().as_secs_f64();
     let clock = Instant::now();
     let m = &scene.motion;
-    let checker = CollisionChecker::new(&robot, &nozzle, &part.mesh, m.planning_margin_mm * 1e-3);
+    let checker = CollisionChecker::new(&robot, &nozzle, &part.mesh, &super::route::route_margins_m(m.planning_margin_mm * 1e-3));
     let motion = MotionOptions::for_scene(m);
     let program = build_program(
         &robot,
@@ -265,7 +274,7 @@ pub fn run_program(
             let (schedule, schedule_times, placement) = (program.clone(), times.to_vec(), nozzle.clone());
             let obstacles = RapierObstacles {
                 part: part.mesh.clone(),
-                part_pose_at: Box::new(move |t| placement.part_in_root_at(segment_at(&schedule, &schedule_times, t).1)),
+                part_pose_at: Box::new(move |t| placement.part_in_root_at(segment_at(&schedule, &schedule_times, t).turntable_rad)),
                 table: nozzle.table().cloned(),
             };
             let mut cell = RapierCell::new(&robot, &positions[0], servo.timestep_s, Some(obstacles));
@@ -282,14 +291,15 @@ pub fn run_program(
     let mut collision_times_s = Vec::new();
     let mut first_collisions = Vec::new();
     for step in execution.steps.iter().step_by(COLLISION_STRIDE) {
-        let (kind, angle) = segment_at(&program, times, step.time_s);
-        let hits = checker.colliding_shapes(&step.joints, angle);
+        let at = segment_at(&program, times, step.time_s);
+        let kind = at.kind;
+        let hits = checker.colliding_shapes(&step.joints, at.turntable_rad);
         if !hits.is_empty() {
             if first_collisions.len() < FIRST_LISTED {
                 first_collisions.push(CollisionStep {
                     time_s: step.time_s,
                     segment: kind.name().to_string(),
-                    stroke: program.points[segment_end_at(&program, times, step.time_s)].stroke,
+                    stroke: program.points[at.end].stroke,
                     links: hits.iter().map(|&i| robot.shapes[i].link.clone()).collect::<std::collections::BTreeSet<_>>().into_iter().collect(),
                 });
             }
@@ -311,7 +321,7 @@ pub fn run_program(
     // The executed nozzle speed in the moves between strokes.
     let mut max_transition_speed = 0.0f64;
     for w in execution.steps.windows(2) {
-        let (kind, _) = segment_at(&program, times, w[1].time_s);
+        let kind = segment_at(&program, times, w[1].time_s).kind;
         if matches!(kind, SegmentKind::Transition | SegmentKind::Home) {
             let d = (w[1].nozzle.translation.vector - w[0].nozzle.translation.vector).norm();
             max_transition_speed =

@@ -103,7 +103,7 @@ pub fn check_path_on_robot(
     let mut unreachable_left_out = 0;
     for _ in 0..ROUNDS {
         let nozzle = NozzleTargets::new(scene, part, &kept)?;
-        let checker = CollisionChecker::new(&robot, &nozzle, &part.mesh, MARGIN_M);
+        let checker = CollisionChecker::new(&robot, &nozzle, &part.mesh, &[MARGIN_M]);
         let strokes = kept.strokes();
         let joints = solve_path(
             &robot,
@@ -210,7 +210,7 @@ mod tests {
         let first = Trajectory::new(vec![point], Some(vec![axis.into_inner()]), vec![0]).unwrap();
         let ((q0, angle), (inside, _)) = (solve(&first), solve(&deep));
         let nozzle = NozzleTargets::new(&scene, &part, &first).unwrap();
-        let checker = CollisionChecker::new(&robot, &nozzle, &part.mesh, MARGIN_M);
+        let checker = CollisionChecker::new(&robot, &nozzle, &part.mesh, &[MARGIN_M]);
         assert!(!checker.within_margin(&q0, angle), "the expert's first pose is clear");
         assert!(checker.collides(&inside, angle, None), "the nozzle is in the part");
         let swung = |by: f64| {

@@ -51,6 +51,12 @@ pub struct TransitionReport {
     pub planning_s: f64,
 }
 
+/// The margins a route search tries, m, largest first: the scene's planning margin, then a
+/// third of it for a move one of whose ends lies within the full margin.
+pub(super) fn route_margins_m(planning_margin_m: f64) -> [f64; 2] {
+    [planning_margin_m, planning_margin_m / 3.0]
+}
+
 /// The route search of one move: with room for the servo's tracking error first (the executed
 /// motion cuts the planned corners), then with a third of that room where an end lies within
 /// it or no route leaves it (a validation shelf's move from a clearance point within the
@@ -268,7 +274,7 @@ mod tests {
         let home = crate::sim::program::home_configuration(&scene, &robot).unwrap();
         let nozzle = crate::sim::program::NozzleTargets::new(&scene, &part, &expert).unwrap();
         let joints = crate::robot::solve_path(&robot, &nozzle.targets, &expert.strokes(), &home, &IkOptions::default());
-        let checker = CollisionChecker::new(&robot, &nozzle, &part.mesh, 0.03);
+        let checker = CollisionChecker::new(&robot, &nozzle, &part.mesh, &route_margins_m(0.03));
         assert_eq!(checker.margins_m(), vec![0.03, 0.01]);
         let (target, angle, q0) = (nozzle.targets[0], nozzle.angles[0], joints.positions[0].clone());
         let options = MotionOptions::default();
