@@ -67,6 +67,10 @@ pub struct EvalArgs {
     /// Restarts of --planner guided's policy where the path has left the film thin (0: none).
     #[arg(long, default_value_t = covsim::policy::GuidedOptions::default().fill_restarts)]
     fill_restarts: usize,
+    /// --planner guided leaves out a pose that would lay less than this share of its paint on
+    /// film under the target, the gun off there (0: none; docs/guided.md).
+    #[arg(long, default_value_t = covsim::policy::GuidedOptions::default().repaint_min_useful)]
+    repaint_min_useful: f64,
     /// Passes of --planner guided's stroke smoothing after planning (0: none).
     #[arg(long, default_value_t = covsim::policy::GuidedOptions::default().smooth_passes)]
     smooth_passes: usize,
@@ -138,6 +142,7 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
                         max_repair_mm: a.max_repair_mm,
                         max_reaim_deg: a.max_reaim_deg,
                         fill_restarts: a.fill_restarts,
+                        repaint_min_useful: a.repaint_min_useful,
                         smooth_passes: a.smooth_passes,
                         stroke_spacing: !a.no_stroke_spacing,
                     }

@@ -74,6 +74,10 @@ pub struct PlanArgs {
     /// path as the policy ends it).
     #[arg(long, default_value_t = GuidedOptions::default().fill_restarts, requires = "guided")]
     fill_restarts: usize,
+    /// With --guided: leave out a pose that would lay less than this share of its paint on film
+    /// under the target, the gun off there (0: none; docs/guided.md).
+    #[arg(long, default_value_t = GuidedOptions::default().repaint_min_useful, requires = "guided")]
+    repaint_min_useful: f64,
     /// With --guided: passes of the stroke smoothing after planning (0: none; each pose moves
     /// at most --max-repair-mm, docs/guided.md).
     #[arg(long, default_value_t = GuidedOptions::default().smooth_passes, requires = "guided")]
@@ -98,6 +102,8 @@ pub struct GuidedFlags {
     pub max_reaim_deg: f64,
     /// Restarts on thin film.
     pub fill_restarts: usize,
+    /// The least useful share of a pose's paint (0: no pose left out as a repaint).
+    pub repaint_min_useful: f64,
     /// Passes of the stroke smoothing.
     pub smooth_passes: usize,
     /// Whether the smoothing spaces the passes.
@@ -116,11 +122,15 @@ impl GuidedFlags {
         if !(self.max_reaim_deg.is_finite() && (0.0..=90.0).contains(&self.max_reaim_deg)) {
             bail!("--max-reaim-deg {}: must be an angle from 0 to 90", self.max_reaim_deg);
         }
+        if !(self.repaint_min_useful.is_finite() && (0.0..=1.0).contains(&self.repaint_min_useful)) {
+            bail!("--repaint-min-useful {}: must be a share from 0 to 1", self.repaint_min_useful);
+        }
         Ok(GuidedOptions {
             candidates: self.candidates,
             max_repair_m: self.max_repair_mm * 1e-3,
             max_reaim_deg: self.max_reaim_deg,
             fill_restarts: self.fill_restarts,
+            repaint_min_useful: self.repaint_min_useful,
             smooth_passes: self.smooth_passes,
             stroke_spacing: self.stroke_spacing,
             ..Default::default()
@@ -142,7 +152,7 @@ pub fn plan_one(policy: &Policy, mesh: &TriMesh, category: Category, options: &P
         .context("the guided planner kept no path (every pose rejected)")?;
     let r = &planned.repair;
     eprintln!(
-        "guided, {} candidates: the network's points {:.1} mm off the surface at the median ({:.1} % inside) before repair; {} of {} poses rejected ({} off the surface by more than {:.0} mm, {} with the gun touching the part), {} more turned up to {:.0}° to clear the gun ({:.0}° at most); kept poses moved {:.1} mm at the median, {:.1} mm at most; {} restarts on thin film ({} of the poses, {} more left out past the thin film); strokes smoothed: {} poses moved {:.1} mm at the median, {:.1} mm at most",
+        "guided, {} candidates: the network's points {:.1} mm off the surface at the median ({:.1} % inside) before repair; {} of {} poses rejected ({} off the surface by more than {:.0} mm, {} with the gun touching the part), {} more turned up to {:.0}° to clear the gun ({:.0}° at most); kept poses moved {:.1} mm at the median, {:.1} mm at most; {} restarts on thin film ({} of the poses, {} more left out past the thin film); {} left out as repaints of film at the target; strokes smoothed: {} poses moved {:.1} mm at the median, {:.1} mm at most",
         g.candidates,
         r.raw_surface_median_mm,
         100.0 * r.raw_inside_share,
@@ -159,6 +169,7 @@ pub fn plan_one(policy: &Policy, mesh: &TriMesh, category: Category, options: &P
         r.fill_restarts,
         r.fill_planned_poses,
         r.fill_trimmed_poses,
+        r.repaint_left_out,
         r.smoothed_poses,
         r.smooth_moved_median_mm,
         r.smooth_moved_max_mm
@@ -226,6 +237,7 @@ pub fn run(a: &PlanArgs) -> anyhow::Result<()> {
                 max_repair_mm: a.max_repair_mm,
                 max_reaim_deg: a.max_reaim_deg,
                 fill_restarts: a.fill_restarts,
+                repaint_min_useful: a.repaint_min_useful,
                 smooth_passes: a.smooth_passes,
                 stroke_spacing: !a.no_stroke_spacing,
             }

@@ -282,6 +282,11 @@ impl SuiteConfig {
             {
                 return Err(format!("source '{}': max_repair_mm must be a distance ≥ 0, got {mm}", s.name));
             }
+            if let SourceKind::Guided { repaint_min_useful: share, .. } = s.kind
+                && !(0.0..=1.0).contains(&share)
+            {
+                return Err(format!("source '{}': repaint_min_useful must be a share from 0 to 1, got {share}", s.name));
+            }
             if let SourceKind::Policy { ddim_steps: 0, .. }
             | SourceKind::Multipath { ddim_steps: 0, .. }
             | SourceKind::Guided { ddim_steps: 0, .. } = s.kind

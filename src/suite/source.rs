@@ -54,6 +54,10 @@ pub enum SourceKind {
         /// as `covsim eval --fill-restarts`).
         #[serde(default)]
         fill_restarts: usize,
+        /// Leave out a kept pose that would lay less than this share of its paint on film under
+        /// the target (0, the default: none; as `covsim eval --repaint-min-useful`).
+        #[serde(default)]
+        repaint_min_useful: f64,
     },
     /// A trained pose or segment regressor (Point-Wise, PaintNet-style).
     Regressor {

@@ -49,7 +49,7 @@ use nalgebra::Point3;
 
 pub use repair::{GuidedTokens, RepairReport};
 use repair::{PoseVerdict, RepairedPose, repair_pose};
-use score::{FilmTarget, pull_onto_surfaces, restart_history, score_candidate, thin_film_reach, thin_film_seed};
+use score::{FilmTarget, leave_out_repaints, pull_onto_surfaces, restart_history, score_candidate, thin_film_reach, thin_film_seed};
 use smooth::smooth_strokes;
 
 use super::local_geometry::local_patches;
@@ -135,6 +135,11 @@ pub struct GuidedOptions {
     /// network's poses after it are left out (0: none): past its thin patch a restart repaints
     /// the film laid.
     pub fill_min_useful: f64,
+    /// A kept pose that would lay less than this share of its paint on film under the target
+    /// (brought towards it, against the path so far and the chunk's poses before it) is left
+    /// out, the gun off there (0, the default: none). The network paints some faces twice
+    /// over (a window's front, docs/guided.md), which puts the film there past the spec.
+    pub repaint_min_useful: f64,
     /// Passes of the stroke smoothing after planning (0: none; [`smooth`]): the repair leaves
     /// the network's scatter along the surface, and the robot slows at every kink of it.
     pub smooth_passes: usize,
@@ -199,6 +204,7 @@ impl Default for GuidedOptions {
             fill_min_gain: 2e-3,
             fill_max_rejected: 0.5,
             fill_min_useful: 0.3,
+            repaint_min_useful: 0.0,
             smooth_passes: 4,
             stroke_spacing: true,
         }
@@ -331,6 +337,9 @@ impl ChunkPlanner<'_> {
                             }
                         }
                     }
+                    if guided.repaint_min_useful > 0.0 {
+                        leave_out_repaints(&mut poses, surface, &part.dose, &self.film[i], guided.repaint_min_useful);
+                    }
                     let (score, new_faces, gain, added) = score_candidate(&poses, surface, &part.covered, &part.dose, &self.film[i], part.last_point, self.step_break, guided);
                     if best.as_ref().is_none_or(|(s, _)| score > *s) {
                         best = Some((score, ChunkChoice { tokens, poses, new_faces, gain, added }));
@@ -377,6 +386,7 @@ impl ChunkPlanner<'_> {
                         part.last_point = Some(pose.point);
                     }
                     PoseVerdict::OffSurface => plan.rejected_off_surface += 1,
+                    PoseVerdict::Repaint => plan.repaint_left_out += 1,
                     PoseVerdict::GunTouches => {
                         fates[j] = PoseFate::Cut;
                         plan.rejected_gun += 1;
@@ -533,7 +543,7 @@ fn fill_thin_film(planner: &ChunkPlanner, parts: &mut [PartPlan], mut chunk: usi
             let planned = choice.poses.len();
             let choice = planner.trim_to_thin_film(choice, &parts[i], i);
             let trimmed = planned - choice.poses.len();
-            let rejected = choice.poses.iter().filter(|p| p.verdict != PoseVerdict::Kept).count();
+            let rejected = choice.poses.iter().filter(|p| p.verdict.rejected()).count();
             if choice.poses.is_empty() || choice.gain < guided.fill_min_gain || rejected as f64 > guided.fill_max_rejected * choice.poses.len() as f64 {
                 in_restart[i] = 0;
                 continue;

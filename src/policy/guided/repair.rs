@@ -53,6 +53,9 @@ pub struct RepairReport {
     /// at least `fill_min_useful` of its dose on thin film, and left out (not counted in
     /// `planned_poses`).
     pub fill_trimmed_poses: usize,
+    /// Poses the repair kept but left out because they would lay less than
+    /// `repaint_min_useful` of their dose on film under the target (not counted as rejected).
+    pub repaint_left_out: usize,
     /// Kept poses moved by the stroke smoothing (after the repair).
     pub smoothed_poses: usize,
     /// Median move of those poses, mm.
@@ -74,8 +77,8 @@ impl RepairReport {
 pub struct GuidedTokens {
     /// The tokens, kept poses moved onto the surface, rejected ones as the network placed them.
     pub tokens: Vec<Token>,
-    /// Per token, what becomes of each of its poses: kept, left out (off the surface: the stroke
-    /// goes on over the short gap) or cut (the stroke is split: the gun would touch the part, or
+    /// Per token, what becomes of each of its poses: kept, left out (off the surface, or a
+    /// repaint: the stroke goes on over a short gap, splits at a long one) or cut (the stroke is split: the gun would touch the part, or
     /// a restart on thin film begins; a restart's separator token has only cut poses).
     pub fates: Vec<[PoseFate; POSES_PER_TOKEN]>,
     /// Per pose up to the end rule: the network's distance off the surface (normalised), and
@@ -91,6 +94,7 @@ pub struct GuidedTokens {
     pub(super) fill_restarts: usize,
     pub(super) fill_planned_poses: usize,
     pub(super) fill_trimmed_poses: usize,
+    pub(super) repaint_left_out: usize,
     /// Per pose moved by the stroke smoothing: how far (normalised).
     pub(super) smoothed: Vec<f64>,
 }
@@ -127,6 +131,7 @@ impl GuidedTokens {
             fill_restarts: self.fill_restarts,
             fill_planned_poses: self.fill_planned_poses,
             fill_trimmed_poses: self.fill_trimmed_poses,
+            repaint_left_out: self.repaint_left_out,
             smoothed_poses: smoothed.len(),
             smooth_moved_median_mm: q(&smoothed, 0.5),
             smooth_moved_max_mm: smoothed.last().map_or(0.0, |m| m * scale_m * 1e3),
@@ -156,6 +161,17 @@ pub(super) enum PoseVerdict {
     Kept,
     OffSurface,
     GunTouches,
+    /// Kept by the repair, but its paint would land on film already at the target
+    /// (`GuidedOptions::repaint_min_useful`): left out, the gun off there.
+    Repaint,
+}
+
+impl PoseVerdict {
+    /// Whether the repair rejected the pose (off the surface, or the gun touching); a pose
+    /// left out as a repaint is not rejected: nothing is missing where it would have painted.
+    pub(super) fn rejected(self) -> bool {
+        matches!(self, Self::OffSurface | Self::GunTouches)
+    }
 }
 
 /// Whether a pose at `point` (outside the part) spraying along `direction` from the nozzle

@@ -75,6 +75,23 @@ pub(super) fn film_dose_change(poses: &[RepairedPose], surface: &GuideSurface, d
     (merged, fill / norm, over / norm)
 }
 
+/// The kept poses of `poses` in order, each with the paint it lays (`laid`) and the part of it
+/// brought towards the target (`fill`), in target-doses per the part's area, against `dose` and
+/// the poses before it that `lays` let paint: `lays(index, laid, fill)` says whether the pose's
+/// dose counts for the poses after it.
+fn useful_paint(poses: &[RepairedPose], surface: &GuideSurface, dose: &[f64], film: &FilmTarget, mut lays: impl FnMut(usize, f64, f64) -> bool) {
+    let mut dose = dose.to_vec();
+    for (i, pose) in poses.iter().enumerate().filter(|(_, p)| p.verdict == PoseVerdict::Kept) {
+        let (added, fill, _) = film_dose_change(std::slice::from_ref(pose), surface, &dose, film);
+        let laid = added.iter().map(|&(f, d)| surface.areas[f] * d).sum::<f64>() / (film.dose * surface.total_area);
+        if lays(i, laid, fill) {
+            for (f, d) in added {
+                dose[f] += d;
+            }
+        }
+    }
+}
+
 /// Where a restart chunk's paint leaves the thin film: the number of its poses up to the last
 /// kept pose that lays at least `min_useful` of its dose on thin film (brought towards the
 /// target, against `dose` and the poses before it), when a kept pose after that one lays paint
@@ -83,11 +100,8 @@ pub(super) fn film_dose_change(poses: &[RepairedPose], surface: &GuideSurface, d
 /// from a thin patch a footprint or two across for up to two chunks (128 poses); past its patch
 /// it repaints film already laid, the area over spec.
 pub(super) fn thin_film_reach(poses: &[RepairedPose], surface: &GuideSurface, dose: &[f64], film: &FilmTarget, min_useful: f64) -> Option<usize> {
-    let mut dose = dose.to_vec();
     let (mut reach, mut left) = (0, false);
-    for (i, pose) in poses.iter().enumerate().filter(|(_, p)| p.verdict == PoseVerdict::Kept) {
-        let (added, fill, _) = film_dose_change(std::slice::from_ref(pose), surface, &dose, film);
-        let laid = added.iter().map(|&(f, d)| surface.areas[f] * d).sum::<f64>() / (film.dose * surface.total_area);
+    useful_paint(poses, surface, dose, film, |i, laid, fill| {
         if laid > 0.0 {
             if fill >= min_useful * laid {
                 (reach, left) = (i + 1, false);
@@ -95,11 +109,27 @@ pub(super) fn thin_film_reach(poses: &[RepairedPose], surface: &GuideSurface, do
                 left = true;
             }
         }
-        for (f, d) in added {
-            dose[f] += d;
-        }
-    }
+        true
+    });
     left.then_some(reach)
+}
+
+/// Leaves out the kept poses of `poses` that would lay paint but less than `min_useful` of it
+/// on film under the target (against `dose` and the poses before them that paint), as
+/// [`PoseVerdict::Repaint`]: the network's second coat over film already laid, which puts
+/// the film past the spec. Poses that lay no paint (in the air past an edge) stay.
+pub(super) fn leave_out_repaints(poses: &mut [RepairedPose], surface: &GuideSurface, dose: &[f64], film: &FilmTarget, min_useful: f64) {
+    let mut repaints = Vec::new();
+    useful_paint(poses, surface, dose, film, |i, laid, fill| {
+        let repaint = laid > 0.0 && fill < min_useful * laid;
+        if repaint {
+            repaints.push(i);
+        }
+        !repaint
+    });
+    for i in repaints {
+        poses[i].verdict = PoseVerdict::Repaint;
+    }
 }
 
 /// The score of a candidate's repaired poses: new area within the radius of its kept
@@ -129,7 +159,7 @@ pub(super) fn score_candidate(poses: &[RepairedPose], surface: &GuideSurface, co
     let gain: f64 = new_faces.iter().map(|&f| surface.areas[f]).sum::<f64>() / surface.total_area;
     let off = poses.iter().map(|p| p.raw_distance).sum::<f64>() / n;
     let inside = poses.iter().filter(|p| p.raw_inside).count() as f64 / n;
-    let rejected = (poses.len() - kept.len()) as f64 / n;
+    let rejected = poses.iter().filter(|p| p.verdict.rejected()).count() as f64 / n;
     let angle = kept.iter().map(|p| p.angle_cost).sum::<f64>() / kept.len().max(1) as f64;
     let (added, fill, over) = film_dose_change(poses, surface, dose, film);
     let score = gain - guided.surface_weight * off - guided.inside_weight * inside - guided.reject_weight * rejected - guided.angle_weight * angle + guided.film_weight * (fill - over);
@@ -305,5 +335,49 @@ mod tests {
         poses.truncate(12);
         poses.push(pose(-0.3, PoseVerdict::OffSurface));
         assert_eq!(thin_film_reach(&poses, &surface, &dose, &film, 0.3), None);
+    }
+
+    /// A stroke along x over a plane whose half x < 0 holds film past the target: the poses
+    /// whose footprint lies on that film are left out as repaints, those over the bare half
+    /// and those whose footprint reaches half a radius into it are kept, and so is a pose
+    /// laying no paint (in the air, its axis away from the plane). A share of 0 leaves none
+    /// out.
+    #[test]
+    fn poses_over_film_at_the_target_are_left_out_as_repaints() {
+        use crate::geometry::primitives::grid_plane;
+        let plane = grid_plane(1.0, 1.0, 64, 64);
+        let surface = GuideSurface::new(&plane, 1.0, 0.1);
+        let spacing = 0.025;
+        let film = FilmTarget::new(SprayGun::default(), 1.0, spacing);
+        let r = film.footprint;
+        let dose: Vec<f64> = surface.grid.points().iter().map(|c| if c.x < 0.0 { 1.5 * film.dose } else { 0.0 }).collect();
+        let pose = |x: f64, down: bool| RepairedPose {
+            point: Point3::new(x, 0.0, 0.0),
+            direction: if down { -Vector3::z_axis() } else { Vector3::z_axis() },
+            raw_distance: 0.0,
+            raw_inside: false,
+            moved: 0.0,
+            reaimed: 0.0,
+            verdict: PoseVerdict::Kept,
+            angle_cost: 0.0,
+            ends_path: false,
+        };
+        let xs: Vec<f64> = (0..25).map(|i| -0.3 + spacing * i as f64).collect();
+        let stroke: Vec<RepairedPose> = xs.iter().map(|&x| pose(x, true)).chain([pose(0.0, false)]).collect();
+        let mut poses = stroke.clone();
+        leave_out_repaints(&mut poses, &surface, &dose, &film, 0.1);
+        for (p, &x) in poses.iter().zip(&xs) {
+            if x < -r {
+                assert_eq!(p.verdict, PoseVerdict::Repaint, "x = {x:.3} (R = {r:.3})");
+            } else if x >= -0.5 * r {
+                assert_eq!(p.verdict, PoseVerdict::Kept, "x = {x:.3} (R = {r:.3})");
+            }
+        }
+        assert!(poses.iter().any(|p| p.verdict == PoseVerdict::Repaint));
+        assert_eq!(poses.last().unwrap().verdict, PoseVerdict::Kept, "a pose laying no paint stays");
+        assert!(!PoseVerdict::Repaint.rejected() && PoseVerdict::OffSurface.rejected() && PoseVerdict::GunTouches.rejected());
+        let mut all = stroke;
+        leave_out_repaints(&mut all, &surface, &dose, &film, 0.0);
+        assert!(all.iter().all(|p| p.verdict == PoseVerdict::Kept));
     }
 }
