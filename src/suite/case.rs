@@ -45,6 +45,7 @@ pub const METRICS: &[(&str, Option<Better>, &str)] = &[
     ("planned_surface_median_mm", Some(Better::Lower), "median distance of the planner's own points from the surface, before any repair, mm"),
     ("planned_inside_share", Some(Better::Lower), "share of the planner's own points inside the part, before any repair"),
     ("repair_rejected_share", Some(Better::Lower), "share of the planned poses the bounded repair rejected (guided)"),
+    ("repair_repaint_share", None, "share of the planned poses left out as repaints of film at the target (guided, repaint_min_useful)"),
     ("repair_moved_max_mm", None, "largest move of a kept pose onto the surface (guided), mm"),
     ("robot_check_left_out_share", Some(Better::Lower), "share of the guided path's poses the check on the scene's robot left out (arm within 10 mm of the part)"),
     ("spray_angle_median_deg", None, "median angle of the spray axis to the inward surface normal, degrees"),
@@ -325,6 +326,7 @@ impl SuiteContext {
         m.insert("planned_inside_share".into(), raw_inside);
         if let Some(r) = &repair {
             m.insert("repair_rejected_share".into(), r.rejected_share());
+            m.insert("repair_repaint_share".into(), r.repaint_left_out as f64 / r.planned_poses.max(1) as f64);
             m.insert("repair_moved_max_mm".into(), r.moved_max_mm);
         }
         if !self.config.execution {
