@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 use covsim::dataset::Category;
-use covsim::policy::data::{Split, load_parts};
+use covsim::policy::data::{PartWeights, Split, load_parts};
 use covsim::policy::validation::{CurvePoint, ValidationSet, append_curve, process_cpu_s, read_curve, validate};
 use covsim::policy::{PolicyConfig, Prediction, TrainOptions, train_with_checkpoints};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -160,7 +160,7 @@ pub fn run(a: &TrainArgs) -> anyhow::Result<()> {
         low_steps: a.low_steps,
         direct_lr_scale: a.direct_lr_scale,
         surface_loss: a.surface_loss,
-        category_weights: a.category_weight.clone(),
+        category_weights: category_weights(&a.category_weight)?,
         ..Default::default()
     };
     let parts = load_parts(
@@ -171,7 +171,7 @@ pub fn run(a: &TrainArgs) -> anyhow::Result<()> {
         config.spacing,
         a.limit_per_category,
     )?;
-    if !a.category_weight.is_empty() && !parts.iter().any(|p| a.category_weight.iter().find(|(c, _)| *c == p.category).is_none_or(|&(_, w)| w > 0.0)) {
+    if !parts.iter().any(|p| PartWeights::weight_of(p.category, &options.category_weights) > 0.0) {
         anyhow::bail!("covsim train: --category-weight leaves no part of {} with a weight above 0", a.data.display());
     }
     eprintln!(
@@ -275,10 +275,9 @@ pub fn run(a: &TrainArgs) -> anyhow::Result<()> {
 
 /// One `--category-weight` item: CATEGORY=WEIGHT, a finite weight ≥ 0.
 fn parse_category_weight(item: &str) -> Result<(Category, f64), String> {
-    use clap::ValueEnum;
     let (name, weight) = item.split_once('=').ok_or_else(|| format!("'{item}' is not CATEGORY=WEIGHT (e.g. windows=2)"))?;
-    let category = Category::from_str(name.trim(), true).map_err(|_| {
-        let names: Vec<String> = Category::value_variants().iter().map(|c| c.name().to_string()).collect();
+    let category = Category::from_name(&name.trim().to_lowercase()).ok_or_else(|| {
+        let names: Vec<&str> = Category::ALL.iter().map(|c| c.name()).collect();
         format!("'{name}' is not a category ({})", names.join(", "))
     })?;
     let weight: f64 = weight.trim().parse().map_err(|_| format!("'{weight}' is not a number"))?;
@@ -286,6 +285,19 @@ fn parse_category_weight(item: &str) -> Result<(Category, f64), String> {
         return Err(format!("the weight {weight} of {name} must be finite and ≥ 0"));
     }
     Ok((category, weight))
+}
+
+/// The `--category-weight` items in one form whatever their order: by category, weights of 1
+/// (the default) dropped, so that a run resumes with the same items given otherwise; a category
+/// named twice is an error.
+fn category_weights(items: &[(Category, f64)]) -> anyhow::Result<Vec<(Category, f64)>> {
+    let mut weights = items.to_vec();
+    weights.sort_by_key(|&(c, _)| c);
+    if let Some(w) = weights.windows(2).find(|w| w[0].0 == w[1].0) {
+        anyhow::bail!("covsim train: --category-weight names {} twice", w[0].0.name());
+    }
+    weights.retain(|&(_, w)| w != 1.0);
+    Ok(weights)
 }
 
 /// The curve's score of a checkpoint: its overlap coverage, the mean of the categories.

@@ -201,8 +201,8 @@ pub struct BatchShape {
 }
 
 /// How often each training part is drawn into a batch, relative to the others: a weight per
-/// category (1 for a category not named). Every part alike draws as a uniform draw does, with
-/// the same random numbers.
+/// category (1 for a category not named). Weights all 1 draw as a uniform draw does, with the
+/// same random numbers.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PartWeights {
     /// The running sum of the parts' weights; empty when every weight is 1.
@@ -213,7 +213,7 @@ impl PartWeights {
     /// The weights of `parts` from `category_weights` (category, weight ≥ 0; at least one part
     /// must keep a positive weight, which `covsim train` checks).
     pub fn of_categories(parts: &[PolicyPart], category_weights: &[(Category, f64)]) -> Self {
-        let weight = |p: &PolicyPart| category_weights.iter().find(|(c, _)| *c == p.category).map_or(1.0, |&(_, w)| w);
+        let weight = |p: &PolicyPart| Self::weight_of(p.category, category_weights);
         if parts.iter().all(|p| weight(p) == 1.0) {
             return Self { cumulative: Vec::new() };
         }
@@ -225,6 +225,11 @@ impl PartWeights {
             })
             .collect();
         Self { cumulative }
+    }
+
+    /// The weight of `category` in `category_weights` (1 where it is not named).
+    pub fn weight_of(category: Category, category_weights: &[(Category, f64)]) -> f64 {
+        category_weights.iter().find(|(c, _)| *c == category).map_or(1.0, |&(_, w)| w)
     }
 
     /// Every part drawn alike.

@@ -326,7 +326,7 @@ impl SuiteContext {
         m.insert("planned_inside_share".into(), raw_inside);
         if let Some(r) = &repair {
             m.insert("repair_rejected_share".into(), r.rejected_share());
-            m.insert("repair_repaint_share".into(), r.repaint_left_out as f64 / r.planned_poses.max(1) as f64);
+            m.insert("repair_repaint_share".into(), r.repaint_share());
             m.insert("repair_moved_max_mm".into(), r.moved_max_mm);
         }
         if !self.config.execution {

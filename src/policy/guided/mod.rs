@@ -137,7 +137,8 @@ pub struct GuidedOptions {
     pub fill_min_useful: f64,
     /// A kept pose that would lay less than this share of its paint on film under the target
     /// (brought towards it, against the path so far and the chunk's poses before it) is left
-    /// out, the gun off there (0, the default: none). The network paints some faces twice
+    /// out and its stroke cut there, the gun off, where 3 or more such poses run in a row (a
+    /// shorter run would be bridged by its stroke) (0, the default: none). The network paints some faces twice
     /// over (a window's front, docs/guided.md), which puts the film there past the spec.
     pub repaint_min_useful: f64,
     /// Passes of the stroke smoothing after planning (0: none; [`smooth`]): the repair leaves
@@ -338,7 +339,7 @@ impl ChunkPlanner<'_> {
                         }
                     }
                     if guided.repaint_min_useful > 0.0 {
-                        leave_out_repaints(&mut poses, surface, &part.dose, &self.film[i], guided.repaint_min_useful);
+                        leave_out_repaints(&mut poses, surface, &part.dose, &self.film[i], guided.repaint_min_useful, STROKE_BREAK as usize);
                     }
                     let (score, new_faces, gain, added) = score_candidate(&poses, surface, &part.covered, &part.dose, &self.film[i], part.last_point, self.step_break, guided);
                     if best.as_ref().is_none_or(|(s, _)| score > *s) {
@@ -386,7 +387,15 @@ impl ChunkPlanner<'_> {
                         part.last_point = Some(pose.point);
                     }
                     PoseVerdict::OffSurface => plan.rejected_off_surface += 1,
-                    PoseVerdict::Repaint => plan.repaint_left_out += 1,
+                    PoseVerdict::Repaint => {
+                        // The gun is off over film at the target; the network goes on from
+                        // where the pose lies on the surface, as from a painted one.
+                        fates[j] = PoseFate::Cut;
+                        plan.repaint_left_out += 1;
+                        for ax in 0..3 {
+                            token[j * POSE_DIM + ax] = pose.point[ax] as f32;
+                        }
+                    }
                     PoseVerdict::GunTouches => {
                         fates[j] = PoseFate::Cut;
                         plan.rejected_gun += 1;

@@ -69,17 +69,23 @@ impl RepairReport {
     pub fn rejected_share(&self) -> f64 {
         (self.rejected_off_surface + self.rejected_gun) as f64 / self.planned_poses.max(1) as f64
     }
+
+    /// Share of the planned poses left out as repaints.
+    pub fn repaint_share(&self) -> f64 {
+        self.repaint_left_out as f64 / self.planned_poses.max(1) as f64
+    }
 }
 
 /// A guided path as tokens (normalised space), each pose kept or rejected, with the repair's
 /// measurements per pose.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct GuidedTokens {
-    /// The tokens, kept poses moved onto the surface, rejected ones as the network placed them.
+    /// The tokens, kept poses (and those left out as repaints) moved onto the surface, rejected
+    /// ones as the network placed them.
     pub tokens: Vec<Token>,
-    /// Per token, what becomes of each of its poses: kept, left out (off the surface, or a
-    /// repaint: the stroke goes on over a short gap, splits at a long one) or cut (the stroke is split: the gun would touch the part, or
-    /// a restart on thin film begins; a restart's separator token has only cut poses).
+    /// Per token, what becomes of each of its poses: kept, left out (off the surface: the stroke
+    /// goes on over a short gap) or cut (the stroke is split: the gun would touch the part, a
+    /// repaint's run, or a restart on thin film begins; a restart's separator token has only cut poses).
     pub fates: Vec<[PoseFate; POSES_PER_TOKEN]>,
     /// Per pose up to the end rule: the network's distance off the surface (normalised), and
     /// whether it was inside.
@@ -162,7 +168,7 @@ pub(super) enum PoseVerdict {
     OffSurface,
     GunTouches,
     /// Kept by the repair, but its paint would land on film already at the target
-    /// (`GuidedOptions::repaint_min_useful`): left out, the gun off there.
+    /// (`GuidedOptions::repaint_min_useful`): left out and the stroke cut, the gun off there.
     Repaint,
 }
 

@@ -111,24 +111,34 @@ pub(super) fn thin_film_reach(poses: &[RepairedPose], surface: &GuideSurface, do
         }
         true
     });
+    // A pose left out as a repaint lays paint that is of no use: one after the last useful
+    // pose fails the test as well.
+    left |= poses[reach..].iter().any(|p| p.verdict == PoseVerdict::Repaint);
     left.then_some(reach)
 }
 
 /// Leaves out the kept poses of `poses` that would lay paint but less than `min_useful` of it
 /// on film under the target (against `dose` and the poses before them that paint), as
 /// [`PoseVerdict::Repaint`]: the network's second coat over film already laid, which puts
-/// the film past the spec. Poses that lay no paint (in the air past an edge) stay.
-pub(super) fn leave_out_repaints(poses: &mut [RepairedPose], surface: &GuideSurface, dose: &[f64], film: &FilmTarget, min_useful: f64) {
-    let mut repaints = Vec::new();
+/// the film past the spec. The stroke is cut there, so the gun is off. A run of fewer than
+/// `min_run` such poses stays kept: cutting it would leave strokes of a pose or two, and
+/// bridging it would spray its chord anyway. Poses that lay no paint (in the air past an
+/// edge) stay.
+pub(super) fn leave_out_repaints(poses: &mut [RepairedPose], surface: &GuideSurface, dose: &[f64], film: &FilmTarget, min_useful: f64, min_run: usize) {
+    let mut repaint = vec![false; poses.len()];
     useful_paint(poses, surface, dose, film, |i, laid, fill| {
-        let repaint = laid > 0.0 && fill < min_useful * laid;
-        if repaint {
-            repaints.push(i);
-        }
-        !repaint
+        repaint[i] = laid > 0.0 && fill < min_useful * laid;
+        !repaint[i]
     });
-    for i in repaints {
-        poses[i].verdict = PoseVerdict::Repaint;
+    let mut start = 0;
+    while start < poses.len() {
+        let end = (start..poses.len()).find(|&j| !repaint[j]).unwrap_or(poses.len());
+        if end - start >= min_run.max(1) {
+            for pose in &mut poses[start..end] {
+                pose.verdict = PoseVerdict::Repaint;
+            }
+        }
+        start = end + 1;
     }
 }
 
@@ -340,8 +350,10 @@ mod tests {
     /// A stroke along x over a plane whose half x < 0 holds film past the target: the poses
     /// whose footprint lies on that film are left out as repaints, those over the bare half
     /// and those whose footprint reaches half a radius into it are kept, and so is a pose
-    /// laying no paint (in the air, its axis away from the plane). A share of 0 leaves none
-    /// out.
+    /// laying no paint (in the air, its axis away from the plane). Over the bare half, three
+    /// passes along one line: the first is kept whole (all its paint is useful), the third's
+    /// middle poses repaint the film the first two laid (a pass's axis gets a full dose), and a
+    /// run shorter than the least stays kept. A share of 0 leaves none out.
     #[test]
     fn poses_over_film_at_the_target_are_left_out_as_repaints() {
         use crate::geometry::primitives::grid_plane;
@@ -351,8 +363,8 @@ mod tests {
         let film = FilmTarget::new(SprayGun::default(), 1.0, spacing);
         let r = film.footprint;
         let dose: Vec<f64> = surface.grid.points().iter().map(|c| if c.x < 0.0 { 1.5 * film.dose } else { 0.0 }).collect();
-        let pose = |x: f64, down: bool| RepairedPose {
-            point: Point3::new(x, 0.0, 0.0),
+        let pose = |x: f64, y: f64, down: bool| RepairedPose {
+            point: Point3::new(x, y, 0.0),
             direction: if down { -Vector3::z_axis() } else { Vector3::z_axis() },
             raw_distance: 0.0,
             raw_inside: false,
@@ -363,9 +375,9 @@ mod tests {
             ends_path: false,
         };
         let xs: Vec<f64> = (0..25).map(|i| -0.3 + spacing * i as f64).collect();
-        let stroke: Vec<RepairedPose> = xs.iter().map(|&x| pose(x, true)).chain([pose(0.0, false)]).collect();
+        let stroke: Vec<RepairedPose> = xs.iter().map(|&x| pose(x, 0.0, true)).chain([pose(0.0, 0.0, false)]).collect();
         let mut poses = stroke.clone();
-        leave_out_repaints(&mut poses, &surface, &dose, &film, 0.1);
+        leave_out_repaints(&mut poses, &surface, &dose, &film, 0.1, 3);
         for (p, &x) in poses.iter().zip(&xs) {
             if x < -r {
                 assert_eq!(p.verdict, PoseVerdict::Repaint, "x = {x:.3} (R = {r:.3})");
@@ -376,8 +388,49 @@ mod tests {
         assert!(poses.iter().any(|p| p.verdict == PoseVerdict::Repaint));
         assert_eq!(poses.last().unwrap().verdict, PoseVerdict::Kept, "a pose laying no paint stays");
         assert!(!PoseVerdict::Repaint.rejected() && PoseVerdict::OffSurface.rejected() && PoseVerdict::GunTouches.rejected());
+        // Three passes along y = 0.2 over the bare half.
+        let line: Vec<f64> = (0..12).map(|i| 0.1 + spacing * i as f64).collect();
+        let passes: Vec<RepairedPose> = (0..3).flat_map(|_| line.iter().map(|&x| pose(x, 0.2, true))).collect();
+        let mut three = passes.clone();
+        leave_out_repaints(&mut three, &surface, &dose, &film, 0.3, 3);
+        let verdicts: Vec<PoseVerdict> = three.iter().map(|p| p.verdict).collect();
+        assert!(verdicts[..12].iter().all(|&v| v == PoseVerdict::Kept), "{verdicts:?}");
+        assert!(verdicts[24 + 4..24 + 8].iter().all(|&v| v == PoseVerdict::Repaint), "{verdicts:?}");
+        // Leaving out only runs of 13 or more keeps every pose here: no run is that long.
+        let mut long_only = passes.clone();
+        leave_out_repaints(&mut long_only, &surface, &dose, &film, 0.3, 13);
+        assert!(long_only.iter().all(|p| p.verdict == PoseVerdict::Kept));
         let mut all = stroke;
-        leave_out_repaints(&mut all, &surface, &dose, &film, 0.0);
-        assert!(all.iter().all(|p| p.verdict == PoseVerdict::Kept));
+        leave_out_repaints(&mut all, &surface, &dose, &film, 0.0, 3);
+        assert!(all.iter().all(|p| p.verdict == PoseVerdict::Kept), "a share of 0 leaves none out");
+    }
+
+    /// A restart's chunk whose last poses were left out as repaints ends at its last useful
+    /// pose, as it would if they were kept and failed the test.
+    #[test]
+    fn a_repaint_after_the_last_useful_pose_ends_a_restart() {
+        use crate::geometry::primitives::grid_plane;
+        let plane = grid_plane(1.0, 1.0, 64, 64);
+        let surface = GuideSurface::new(&plane, 1.0, 0.1);
+        let spacing = 0.025;
+        let film = FilmTarget::new(SprayGun::default(), 1.0, spacing);
+        let dose: Vec<f64> = surface.grid.points().iter().map(|c| if c.x < 0.0 { film.dose } else { 0.0 }).collect();
+        let mut poses: Vec<RepairedPose> = (0..25)
+            .map(|i| RepairedPose {
+                point: Point3::new(0.3 - spacing * i as f64, 0.0, 0.0),
+                direction: -Vector3::z_axis(),
+                raw_distance: 0.0,
+                raw_inside: false,
+                moved: 0.0,
+                reaimed: 0.0,
+                verdict: PoseVerdict::Kept,
+                angle_cost: 0.0,
+                ends_path: false,
+            })
+            .collect();
+        let kept = thin_film_reach(&poses, &surface, &dose, &film, 0.3).expect("it runs into the painted half");
+        leave_out_repaints(&mut poses, &surface, &dose, &film, 0.3, 3);
+        assert!(poses[kept..].iter().any(|p| p.verdict == PoseVerdict::Repaint));
+        assert_eq!(thin_film_reach(&poses, &surface, &dose, &film, 0.3), Some(kept));
     }
 }
