@@ -291,6 +291,29 @@ mod tests {
     use super::*;
     use crate::spray::FluxProfile;
 
+    /// A 1 m plane of 64 × 64 cells at z = 0 (normalised at 1 m per unit), the default gun's
+    /// film target with poses 0.025 apart, and that spacing.
+    fn unit_plane() -> (GuideSurface, FilmTarget, f64) {
+        let plane = crate::geometry::primitives::grid_plane(1.0, 1.0, 64, 64);
+        let spacing = 0.025;
+        (GuideSurface::new(&plane, 1.0, 0.1), FilmTarget::new(SprayGun::default(), 1.0, spacing), spacing)
+    }
+
+    /// A pose kept by the repair at `point`, spraying along `direction`, as planned.
+    fn kept_pose(point: Point3<f64>, direction: Unit<Vector3<f64>>) -> RepairedPose {
+        RepairedPose {
+            point,
+            direction,
+            raw_distance: 0.0,
+            raw_inside: false,
+            moved: 0.0,
+            reaimed: 0.0,
+            verdict: PoseVerdict::Kept,
+            angle_cost: 0.0,
+            ends_path: false,
+        }
+    }
+
     /// The least dose of the expert's raster at 50 % overlap, per pose spacing δ along the
     /// strokes: a β = 2 pass doses (4R / 3δ)·(1 − y²/R²)^1.5 at y across, least on a pass (4R / 3δ);
     /// a flat (β = 1) pass 2√(R² − y²)/δ, least on a pass too (2R / δ). The profile weight falls
@@ -318,23 +341,9 @@ mod tests {
     /// it is kept whole, and so is one over the thin half whose last pose is rejected.
     #[test]
     fn a_restart_ends_where_its_paint_leaves_the_thin_film() {
-        use crate::geometry::primitives::grid_plane;
-        let plane = grid_plane(1.0, 1.0, 64, 64);
-        let surface = GuideSurface::new(&plane, 1.0, 0.1);
-        let spacing = 0.025;
-        let film = FilmTarget::new(SprayGun::default(), 1.0, spacing);
+        let (surface, film, spacing) = unit_plane();
         let dose: Vec<f64> = surface.grid.points().iter().map(|c| if c.x < 0.0 { film.dose } else { 0.0 }).collect();
-        let pose = |x: f64, verdict| RepairedPose {
-            point: Point3::new(x, 0.0, 0.0),
-            direction: -Vector3::z_axis(),
-            raw_distance: 0.0,
-            raw_inside: false,
-            moved: 0.0,
-            reaimed: 0.0,
-            verdict,
-            angle_cost: 0.0,
-            ends_path: false,
-        };
+        let pose = |x: f64, verdict| RepairedPose { verdict, ..kept_pose(Point3::new(x, 0.0, 0.0), -Vector3::z_axis()) };
         let mut poses: Vec<RepairedPose> = (0..25).map(|i| pose(0.3 - spacing * i as f64, PoseVerdict::Kept)).collect();
         let reach = thin_film_reach(&poses, &surface, &dose, &film, 0.3).expect("it runs into the painted half");
         let last_x = poses[reach - 1].point.x;
@@ -356,24 +365,10 @@ mod tests {
     /// run shorter than the least stays kept. A share of 0 leaves none out.
     #[test]
     fn poses_over_film_at_the_target_are_left_out_as_repaints() {
-        use crate::geometry::primitives::grid_plane;
-        let plane = grid_plane(1.0, 1.0, 64, 64);
-        let surface = GuideSurface::new(&plane, 1.0, 0.1);
-        let spacing = 0.025;
-        let film = FilmTarget::new(SprayGun::default(), 1.0, spacing);
+        let (surface, film, spacing) = unit_plane();
         let r = film.footprint;
         let dose: Vec<f64> = surface.grid.points().iter().map(|c| if c.x < 0.0 { 1.5 * film.dose } else { 0.0 }).collect();
-        let pose = |x: f64, y: f64, down: bool| RepairedPose {
-            point: Point3::new(x, y, 0.0),
-            direction: if down { -Vector3::z_axis() } else { Vector3::z_axis() },
-            raw_distance: 0.0,
-            raw_inside: false,
-            moved: 0.0,
-            reaimed: 0.0,
-            verdict: PoseVerdict::Kept,
-            angle_cost: 0.0,
-            ends_path: false,
-        };
+        let pose = |x: f64, y: f64, down: bool| kept_pose(Point3::new(x, y, 0.0), if down { -Vector3::z_axis() } else { Vector3::z_axis() });
         let xs: Vec<f64> = (0..25).map(|i| -0.3 + spacing * i as f64).collect();
         let stroke: Vec<RepairedPose> = xs.iter().map(|&x| pose(x, 0.0, true)).chain([pose(0.0, 0.0, false)]).collect();
         let mut poses = stroke.clone();
@@ -409,25 +404,9 @@ mod tests {
     /// pose, as it would if they were kept and failed the test.
     #[test]
     fn a_repaint_after_the_last_useful_pose_ends_a_restart() {
-        use crate::geometry::primitives::grid_plane;
-        let plane = grid_plane(1.0, 1.0, 64, 64);
-        let surface = GuideSurface::new(&plane, 1.0, 0.1);
-        let spacing = 0.025;
-        let film = FilmTarget::new(SprayGun::default(), 1.0, spacing);
+        let (surface, film, spacing) = unit_plane();
         let dose: Vec<f64> = surface.grid.points().iter().map(|c| if c.x < 0.0 { film.dose } else { 0.0 }).collect();
-        let mut poses: Vec<RepairedPose> = (0..25)
-            .map(|i| RepairedPose {
-                point: Point3::new(0.3 - spacing * i as f64, 0.0, 0.0),
-                direction: -Vector3::z_axis(),
-                raw_distance: 0.0,
-                raw_inside: false,
-                moved: 0.0,
-                reaimed: 0.0,
-                verdict: PoseVerdict::Kept,
-                angle_cost: 0.0,
-                ends_path: false,
-            })
-            .collect();
+        let mut poses: Vec<RepairedPose> = (0..25).map(|i| kept_pose(Point3::new(0.3 - spacing * i as f64, 0.0, 0.0), -Vector3::z_axis())).collect();
         let kept = thin_film_reach(&poses, &surface, &dose, &film, 0.3).expect("it runs into the painted half");
         leave_out_repaints(&mut poses, &surface, &dose, &film, 0.3, 3);
         assert!(poses[kept..].iter().any(|p| p.verdict == PoseVerdict::Repaint));
