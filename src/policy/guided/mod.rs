@@ -138,8 +138,9 @@ pub struct GuidedOptions {
     /// A kept pose that would lay less than this share of its paint on film under the target
     /// (brought towards it, against the path so far and the chunk's poses before it) is left
     /// out and its stroke cut there, the gun off, where 3 or more such poses run in a row (a
-    /// shorter run would be bridged by its stroke) (0, the default: none). The network paints some faces twice
-    /// over (a window's front, docs/guided.md), which puts the film there past the spec.
+    /// shorter run would be bridged by its stroke; 0, the default: none). The network paints
+    /// some faces twice over (a window's front, docs/guided.md), which puts the film there past
+    /// the spec.
     pub repaint_min_useful: f64,
     /// Passes of the stroke smoothing after planning (0: none; [`smooth`]): the repair leaves
     /// the network's scatter along the surface, and the robot slows at every kink of it.
@@ -367,6 +368,13 @@ impl ChunkPlanner<'_> {
             let mut fates = [PoseFate::LeftOut; POSES_PER_TOKEN];
             for (j, pose) in poses.iter().enumerate() {
                 plan.raw.push((pose.raw_distance, pose.raw_inside));
+                // A repaint too: the network goes on from where the pose lies on the surface,
+                // as from a painted one, though the gun is off there.
+                if matches!(pose.verdict, PoseVerdict::Kept | PoseVerdict::Repaint) {
+                    for ax in 0..3 {
+                        token[j * POSE_DIM + ax] = pose.point[ax] as f32;
+                    }
+                }
                 match pose.verdict {
                     PoseVerdict::Kept => {
                         fates[j] = PoseFate::Kept;
@@ -374,9 +382,6 @@ impl ChunkPlanner<'_> {
                             plan.moved.push(pose.moved);
                         } else {
                             plan.kept_in_air += 1;
-                        }
-                        for ax in 0..3 {
-                            token[j * POSE_DIM + ax] = pose.point[ax] as f32;
                         }
                         if pose.reaimed > 0.0 {
                             plan.reaimed.push(pose.reaimed);
@@ -388,13 +393,8 @@ impl ChunkPlanner<'_> {
                     }
                     PoseVerdict::OffSurface => plan.rejected_off_surface += 1,
                     PoseVerdict::Repaint => {
-                        // The gun is off over film at the target; the network goes on from
-                        // where the pose lies on the surface, as from a painted one.
                         fates[j] = PoseFate::Cut;
                         plan.repaint_left_out += 1;
-                        for ax in 0..3 {
-                            token[j * POSE_DIM + ax] = pose.point[ax] as f32;
-                        }
                     }
                     PoseVerdict::GunTouches => {
                         fates[j] = PoseFate::Cut;

@@ -131,14 +131,13 @@ pub(super) fn leave_out_repaints(poses: &mut [RepairedPose], surface: &GuideSurf
         !repaint[i]
     });
     let mut start = 0;
-    while start < poses.len() {
-        let end = (start..poses.len()).find(|&j| !repaint[j]).unwrap_or(poses.len());
-        if end - start >= min_run.max(1) {
-            for pose in &mut poses[start..end] {
+    for run in repaint.chunk_by(|a, b| a == b) {
+        if run[0] && run.len() >= min_run.max(1) {
+            for pose in &mut poses[start..start + run.len()] {
                 pose.verdict = PoseVerdict::Repaint;
             }
         }
-        start = end + 1;
+        start += run.len();
     }
 }
 
