@@ -79,6 +79,10 @@ pub struct EvalArgs {
     /// within --max-repair-mm).
     #[arg(long)]
     no_stroke_spacing: bool,
+    /// --planner guided paints the strokes in the order planned (by default they are reordered to shorten
+    /// the moves between them: restarts on thin film beside the strokes they lie near).
+    #[arg(long)]
+    keep_stroke_order: bool,
     /// Output folder (created): metrics.json, report.md, eval.rrd, thickness.png, program.csv.
     #[arg(long)]
     out: PathBuf,
@@ -145,6 +149,7 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
                         repaint_min_useful: a.repaint_min_useful,
                         smooth_passes: a.smooth_passes,
                         stroke_spacing: !a.no_stroke_spacing,
+                        sequence_strokes: !a.keep_stroke_order,
                     }
                     .options()
                 })

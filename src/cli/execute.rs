@@ -184,13 +184,14 @@ fn print_report(r: &ExecutionReport) {
     row(
         "cycle time",
         format!(
-            "{:.1} s: home {:.1}, approach {:.1}, strokes {:.1}, retreat {:.1}, transitions {:.1}, turntable {:.1}",
+            "{:.1} s: home {:.1}, approach {:.1}, strokes {:.1}, retreat {:.1}, transitions {:.1}, hops {:.1}, turntable {:.1}",
             r.cycle_time_s,
             c.home_s,
             c.approach_s,
             c.stroke_s,
             c.retreat_s,
             c.transition_s,
+            c.hop_s,
             c.turntable_wait_s
         ),
     );

@@ -87,6 +87,10 @@ pub struct PlanArgs {
     /// within --max-repair-mm; docs/guided.md).
     #[arg(long, requires = "guided")]
     no_stroke_spacing: bool,
+    /// With --guided: paints the strokes in the order planned (by default they are reordered to shorten
+    /// the moves between them: restarts on thin film beside the strokes they lie near).
+    #[arg(long, requires = "guided")]
+    keep_stroke_order: bool,
     /// Output: a path file (--mesh, --scene; format from the extension) or a folder (--data).
     #[arg(long)]
     out: PathBuf,
@@ -108,6 +112,8 @@ pub struct GuidedFlags {
     pub smooth_passes: usize,
     /// Whether the smoothing spaces the passes.
     pub stroke_spacing: bool,
+    /// Whether the strokes are reordered to shorten the moves between them.
+    pub sequence_strokes: bool,
 }
 
 impl GuidedFlags {
@@ -133,6 +139,7 @@ impl GuidedFlags {
             repaint_min_useful: self.repaint_min_useful,
             smooth_passes: self.smooth_passes,
             stroke_spacing: self.stroke_spacing,
+            sequence_strokes: self.sequence_strokes,
             ..Default::default()
         })
     }
@@ -240,6 +247,7 @@ pub fn run(a: &PlanArgs) -> anyhow::Result<()> {
                 repaint_min_useful: a.repaint_min_useful,
                 smooth_passes: a.smooth_passes,
                 stroke_spacing: !a.no_stroke_spacing,
+                sequence_strokes: !a.keep_stroke_order,
             }
             .options()
         })

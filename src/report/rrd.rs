@@ -179,6 +179,7 @@ fn segment_colour(kind: SegmentKind) -> Color {
         SegmentKind::Retreat => (240, 150, 20),
         SegmentKind::TurntableWait => (0, 0, 0),
         SegmentKind::Transition => (170, 60, 190),
+        SegmentKind::Hop => (230, 60, 120),
     };
     Color::from_rgb(r, g, b)
 }

@@ -304,6 +304,11 @@ pub struct MotionConfig {
     /// plans against the exact shapes.
     #[serde(default = "default_planning_margin")]
     pub planning_margin_mm: f64,
+    /// Two strokes at one turntable angle whose ends lie within this of each other are joined
+    /// by a gun-off hop, the straight joint-space move kept a third of the planning margin from
+    /// the part, instead of a retreat, a transition and an approach, mm; 0: never.
+    #[serde(default = "default_max_hop")]
+    pub max_hop_mm: f64,
 }
 
 fn default_prismatic_acceleration() -> f64 {
@@ -320,6 +325,10 @@ fn default_approach_speed() -> f64 {
 
 fn default_planning_margin() -> f64 {
     30.0
+}
+
+fn default_max_hop() -> f64 {
+    100.0
 }
 
 /// Simulation settings.
@@ -406,6 +415,7 @@ impl Default for Scene {
                 clearance_mm: default_clearance(),
                 approach_speed_mm_s: default_approach_speed(),
                 planning_margin_mm: default_planning_margin(),
+                max_hop_mm: default_max_hop(),
             },
             sim: SimConfig {
                 timestep_s: 0.002,
@@ -514,6 +524,10 @@ impl Scene {
         let margin = self.motion.planning_margin_mm;
         if !(margin.is_finite() && (0.0..=1000.0).contains(&margin)) {
             return invalid("motion.planning_margin_mm", format!("must be in [0, 1000], got {margin}"));
+        }
+        let hop = self.motion.max_hop_mm;
+        if !(hop.is_finite() && (0.0..=1000.0).contains(&hop)) {
+            return invalid("motion.max_hop_mm", format!("must be in [0, 1000], got {hop}"));
         }
         for (key, share) in [("film.min_coverage", self.film.min_coverage), ("film.min_in_spec", self.film.min_in_spec)] {
             if let Some(v) = share

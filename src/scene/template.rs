@@ -68,6 +68,7 @@ prismatic_acceleration_mm_s2 = {lin_acc:?}  # acceleration limit of prismatic jo
 clearance_mm = {clear:?}            # approach and retreat over this distance along the spray axis
 approach_speed_mm_s = {appr:?}      # nozzle speed of approaches and retreats
 planning_margin_mm = {margin:?}       # transitions keep this far from the part where they can (0: exact shapes)
+max_hop_mm = {hop:?}              # strokes whose ends lie this close are joined by a gun-off hop, not retreat + transition + approach (0: never)
 
 [sim]
 timestep_s = {dt:?}             # simulation timestep (either engine)
@@ -111,6 +112,7 @@ engine = "mujoco"             # physics engine: "mujoco" or "rapier" (`covsim ex
         clear = s.motion.clearance_mm,
         appr = s.motion.approach_speed_mm_s,
         margin = s.motion.planning_margin_mm,
+        hop = s.motion.max_hop_mm,
         dt = s.sim.timestep_s,
         bw = s.sim.servo_bandwidth_hz,
         zeta = s.sim.servo_damping_ratio,

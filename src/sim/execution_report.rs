@@ -120,6 +120,8 @@ pub struct CycleTime {
     pub retreat_s: f64,
     /// Transitions between strokes.
     pub transition_s: f64,
+    /// Hops between strokes (gun off, no retreat or approach).
+    pub hop_s: f64,
     /// Waiting while the turntable turns.
     pub turntable_wait_s: f64,
 }

@@ -9,6 +9,12 @@
 //! waits there), or, failing those, follows a path RRT-Connect found in joint space. A
 //! transition with no collision-free route is kept as the straight move and reported (the search
 //! is `route.rs`).
+//!
+//! Two strokes at the same turntable angle whose ends lie close together (a stroke cut where
+//! the path leaves a few poses out) are joined by a hop instead: the gun off, the straight
+//! joint-space move from the one's last pose to the other's first, checked against the part
+//! with the smallest planning margin at every sampled configuration. It saves the retreat,
+//! transition and approach (about 5 s on a guided window path's cut).
 
 use nalgebra::{Point3, Unit, Vector3};
 use rayon::prelude::*;
@@ -38,6 +44,9 @@ pub enum SegmentKind {
     TurntableWait,
     /// A joint-space move between two strokes' clearance points.
     Transition,
+    /// The gun-off move from a stroke's last pose straight to the next stroke's first (see
+    /// [`MotionOptions::max_hop_m`]).
+    Hop,
 }
 
 impl SegmentKind {
@@ -50,6 +59,7 @@ impl SegmentKind {
             Self::Retreat => "retreat",
             Self::TurntableWait => "turntable_wait",
             Self::Transition => "transition",
+            Self::Hop => "hop",
         }
     }
 }
@@ -85,11 +95,15 @@ pub struct MotionOptions {
     pub prismatic_step_m: f64,
     /// Turntable angle between the part placements checked while it turns, rad.
     pub turntable_step_rad: f64,
+    /// Largest distance between a stroke's last nozzle pose and the next stroke's first for the
+    /// two to be joined by a hop (when it is free of the part) instead of a retreat, transition
+    /// and approach, m; 0: never.
+    pub max_hop_m: f64,
 }
 
 impl Default for MotionOptions {
     /// 150 mm clearance, approach and retreat points every 20 mm, joint moves sampled every
-    /// 1° (10 mm on a rail), the turning part checked every 10°.
+    /// 1° (10 mm on a rail), the turning part checked every 10°, hops up to 100 mm.
     fn default() -> Self {
         Self {
             clearance_m: 0.15,
@@ -97,15 +111,18 @@ impl Default for MotionOptions {
             joint_step_rad: 1f64.to_radians(),
             prismatic_step_m: 0.01,
             turntable_step_rad: 10f64.to_radians(),
+            max_hop_m: 0.1,
         }
     }
 }
 
 impl MotionOptions {
-    /// The defaults with a scene's clearance (`[motion] clearance_mm`).
+    /// The defaults with a scene's clearance and hop length (`[motion] clearance_mm`,
+    /// `max_hop_mm`).
     pub fn for_scene(motion: &crate::scene::MotionConfig) -> Self {
         Self {
             clearance_m: motion.clearance_mm * 1e-3,
+            max_hop_m: motion.max_hop_mm * 1e-3,
             ..Default::default()
         }
     }
@@ -222,12 +239,24 @@ pub fn build_program(
 ) -> RobotProgram {
     let start_angle = angles.first().copied().unwrap_or(0.0);
     let home_point = point(home, SegmentKind::Home, 0, None, fk_nozzle(robot, home), start_angle);
+    let hops: Vec<Option<(Vec<Vec<f64>>, f64)>> = (0..strokes.len())
+        .into_par_iter()
+        .map(|k| {
+            let started = std::time::Instant::now();
+            let j = k.checked_sub(1)?;
+            let line = hop(robot, checker, targets, joints, strokes[j].end - 1, strokes[k].start, (angles[j], angles[k]), options)?;
+            Some((line, started.elapsed().as_secs_f64()))
+        })
+        .collect();
+    let hopped_from = |j: usize| hops.get(j + 1).is_some_and(Option::is_some);
     let lines: Vec<StrokeLines> = strokes
         .par_iter()
-        .map(|range| {
+        .enumerate()
+        .map(|(k, range)| {
             let (first, last) = (range.start, range.end - 1);
-            let (approach, reach_in) = clearance_line(robot, &targets[first], &joints[first], options);
-            let (retreat, reach_out) = clearance_line(robot, &targets[last], &joints[last], options);
+            let none = (Vec::new(), options.clearance_m);
+            let (approach, reach_in) = if hops[k].is_some() { none.clone() } else { clearance_line(robot, &targets[first], &joints[first], options) };
+            let (retreat, reach_out) = if hopped_from(k) { none } else { clearance_line(robot, &targets[last], &joints[last], options) };
             StrokeLines {
                 entry: approach.last().map_or(joints[first].clone(), |(q, _)| q.clone()),
                 entry_pose: approach.last().map_or(targets[first], |(_, p)| *p),
@@ -251,9 +280,12 @@ pub fn build_program(
             }
         })
         .collect();
-    let searches: Vec<(RouteSearch, f64)> = (0..strokes.len())
+    let searches: Vec<Option<(RouteSearch, f64)>> = (0..strokes.len())
         .into_par_iter()
         .map(|k| {
+            if hops[k].is_some() {
+                return None;
+            }
             let line = &lines[k];
             let ends = RouteEnds {
                 from: &starts[k],
@@ -263,14 +295,14 @@ pub fn build_program(
                 home,
                 from_stroke: k > 0,
             };
-            search_move(robot, checker, &ends, options)
+            Some(search_move(robot, checker, &ends, options))
         })
         .collect();
     let exact = Checks { checker, margin: None };
     let mut points = vec![home_point];
     let mut transitions = Vec::new();
     let mut short_clearances = Vec::new();
-    for (k, ((range, line), (search, planning_s))) in strokes.iter().zip(&lines).zip(searches).enumerate() {
+    for (k, ((range, line), search)) in strokes.iter().zip(&lines).zip(searches).enumerate() {
         let angle = angles[k];
         let first = range.start;
         for (reached_m, approach) in [(line.reach_in, true), (line.reach_out, false)] {
@@ -283,12 +315,32 @@ pub fn build_program(
             }
         }
         debug_assert_eq!(points.last().map(|p| &p.joints), Some(&starts[k].joints), "stroke {k}'s move starts where it was searched from");
-        let kind = if k == 0 { SegmentKind::Home } else { SegmentKind::Transition };
-        let report = push_move(robot, &exact, &mut points, search, &line.entry, angle, home, kind, k, options);
+        let report = match (search, &hops[k]) {
+            (Some((search, planning_s)), _) => {
+                let kind = if k == 0 { SegmentKind::Home } else { SegmentKind::Transition };
+                let report = push_move(robot, &exact, &mut points, search, &line.entry, angle, home, kind, k, options);
+                TransitionReport { planning_s, ..report }
+            }
+            (None, Some((hop_line, planning_s))) => {
+                // The line ends on the stroke's first pose, which the stroke pushes.
+                for q in &hop_line[..hop_line.len() - 1] {
+                    points.push(point(q, SegmentKind::Hop, k, None, fk_nozzle(robot, q), angle));
+                }
+                TransitionReport {
+                    from_stroke: None,
+                    to_stroke: None,
+                    route: Route::Hop,
+                    colliding_samples: 0,
+                    end_in_collision: false,
+                    margin_mm: hop_margin(checker).map_or(0.0, |i| checker.margins_m()[i] * 1e3),
+                    planning_s: *planning_s,
+                }
+            }
+            (None, None) => unreachable!("a stroke without a hop has its move searched"),
+        };
         transitions.push(TransitionReport {
             from_stroke: k.checked_sub(1),
             to_stroke: Some(k),
-            planning_s,
             ..report
         });
         // Approach (farthest first), the stroke, the retreat.
@@ -296,7 +348,11 @@ pub fn build_program(
             points.push(point(q, SegmentKind::Approach, k, None, *pose, angle));
         }
         for i in range.clone() {
-            let kind = if i == first { SegmentKind::Approach } else { SegmentKind::Stroke };
+            let kind = match i == first {
+                true if hops[k].is_some() => SegmentKind::Hop,
+                true => SegmentKind::Approach,
+                false => SegmentKind::Stroke,
+            };
             points.push(point(&joints[i], kind, k, Some(i), targets[i], angle));
         }
         for (q, pose) in &line.retreat {
@@ -402,6 +458,36 @@ fn push_move(
     }
 }
 
+/// The margin a hop keeps from the part: the smallest of the checker's (none: exact).
+fn hop_margin(checker: &CollisionChecker) -> Option<usize> {
+    checker.margins_m().len().checked_sub(1)
+}
+
+/// The hop from pose `from` (a stroke's last) to pose `to` (the next stroke's first), when the
+/// two stand at the same turntable angle (`angles`), lie within [`MotionOptions::max_hop_m`]
+/// of each other, and every configuration of the straight joint-space move between their IK
+/// solutions keeps the smallest planning margin from the part: that move (the start excluded,
+/// `to`'s solution last).
+#[allow(clippy::too_many_arguments)]
+fn hop(
+    robot: &RobotModel,
+    checker: &CollisionChecker,
+    targets: &[NozzlePose],
+    joints: &[Vec<f64>],
+    from: usize,
+    to: usize,
+    angles: (f64, f64),
+    options: &MotionOptions,
+) -> Option<Vec<Vec<f64>>> {
+    let near = options.max_hop_m > 0.0 && (targets[from].0 - targets[to].0).norm() <= options.max_hop_m;
+    if !near || (angles.0 - angles.1).abs() > 1e-12 {
+        return None;
+    }
+    let margin = hop_margin(checker);
+    let line = joint_line(robot, &joints[from], &joints[to], options);
+    line.iter().all(|q| !checker.collides(q, angles.1, margin)).then_some(line)
+}
+
 /// A stroke's clearance lines (nearest point first) and the clearance each reached.
 struct StrokeLines {
     approach: Vec<(Vec<f64>, NozzlePose)>,
@@ -470,5 +556,56 @@ mod tests {
             previous = q.clone();
         }
         assert_eq!(turning_angles(0.0, std::f64::consts::FRAC_PI_2, &options).len(), 10);
+    }
+
+    /// The shipped cuboid scene's expert path with its first stroke cut in two after its middle
+    /// pose: the two pieces, one pose spacing apart, are joined by a hop (no retreat or
+    /// approach between them, every configuration of the move clear of the part by the
+    /// smallest planning margin); with hops off they get a retreat, a transition and an
+    /// approach. No hop joins poses farther apart than the bound.
+    #[test]
+    fn a_stroke_cut_in_two_is_joined_by_a_hop_unless_hops_are_off() {
+        let scene = crate::scene::Scene::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cuboids.toml")).unwrap();
+        let part = crate::sim::program::load_part(&scene).unwrap();
+        let expert = part.expert.clone().unwrap();
+        let robot = scene.robot.load_model().unwrap();
+        let home = crate::sim::program::home_configuration(&scene, &robot).unwrap();
+        let nozzle = crate::sim::program::NozzleTargets::new(&scene, &part, &expert).unwrap();
+        let mut strokes = expert.strokes();
+        let whole = strokes[0].clone();
+        let cut = whole.start + whole.len() / 2;
+        strokes.splice(0..1, [whole.start..cut, cut..whole.end]);
+        let joints = crate::robot::solve_path(&robot, &nozzle.targets, &strokes, &home, &IkOptions::default());
+        let checker = CollisionChecker::new(&robot, &nozzle, &part.mesh, &super::super::route::route_margins_m(0.03));
+        // The turntable angle of every stroke: the cut stroke's for both pieces.
+        let mut angles = nozzle.angles.clone();
+        angles.insert(0, angles[0]);
+        let build = |options: &MotionOptions| build_program(&robot, &checker, &home, &nozzle.targets, &joints.positions, &strokes, &angles, options);
+        let kinds_between = |program: &RobotProgram| -> Vec<SegmentKind> {
+            let (last, first) = (cut - 1, cut);
+            let from = program.points.iter().position(|p| p.pose == Some(last)).unwrap();
+            let to = program.points.iter().position(|p| p.pose == Some(first)).unwrap();
+            program.points[from + 1..=to].iter().map(|p| p.kind).collect()
+        };
+        let options = MotionOptions::default();
+        let hopped = build(&options);
+        assert_eq!(hopped.transitions[1].route, Route::Hop);
+        assert_eq!((hopped.transitions[1].from_stroke, hopped.transitions[1].to_stroke), (Some(0), Some(1)));
+        let between = kinds_between(&hopped);
+        assert!(between.iter().all(|&k| k == SegmentKind::Hop), "{between:?}");
+        for p in hopped.points.iter().filter(|p| p.kind == SegmentKind::Hop) {
+            assert!(!checker.collides(&p.joints, p.turntable_rad, Some(1)));
+        }
+        for (k, t) in hopped.transitions.iter().enumerate().filter(|(_, t)| t.route == Route::Hop) {
+            let (a, b) = (strokes[k - 1].end - 1, strokes[k].start);
+            assert!((nozzle.targets[a].0 - nozzle.targets[b].0).norm() <= options.max_hop_m, "{t:?}");
+        }
+        let off = build(&MotionOptions { max_hop_m: 0.0, ..options });
+        assert!(off.transitions.iter().all(|t| t.route != Route::Hop));
+        let between = kinds_between(&off);
+        for kind in [SegmentKind::Retreat, SegmentKind::Transition, SegmentKind::Approach] {
+            assert!(between.contains(&kind), "{kind:?} in {between:?}");
+        }
+        assert!(hopped.points.len() < off.points.len());
     }
 }

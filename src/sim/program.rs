@@ -204,7 +204,8 @@ pub fn run_program(
         .iter()
         .map(|p| match p.kind {
             SegmentKind::Stroke => timing.tcp_speed_m_s,
-            SegmentKind::Approach | SegmentKind::Retreat => m.approach_speed_mm_s * 1e-3,
+            // A hop moves near the part, as an approach does.
+            SegmentKind::Approach | SegmentKind::Retreat | SegmentKind::Hop => m.approach_speed_mm_s * 1e-3,
             SegmentKind::Home | SegmentKind::Transition | SegmentKind::TurntableWait => {
                 timing.transition_speed_m_s * JOINT_MOVE_SPEED_SHARE
             }
@@ -241,6 +242,7 @@ pub fn run_program(
             SegmentKind::Stroke => cycle.stroke_s += d,
             SegmentKind::Retreat => cycle.retreat_s += d,
             SegmentKind::Transition => cycle.transition_s += d,
+            SegmentKind::Hop => cycle.hop_s += d,
             SegmentKind::TurntableWait => cycle.turntable_wait_s += d,
         }
     }

@@ -26,6 +26,9 @@ pub enum Route {
     Sampled,
     /// No collision-free route was found; the straight move is kept.
     Failed,
+    /// A hop: the straight joint-space move from the previous stroke's last pose to this
+    /// stroke's first, with the gun off and no retreat or approach.
+    Hop,
 }
 
 /// One planned move between strokes (or from and to home).

@@ -150,6 +150,10 @@ pub struct GuidedOptions {
     /// the passes placed before, its own after a turnaround included, and a face's outermost
     /// pass towards half of it from the face's edge ([`spacing`]), within the same bound.
     pub stroke_spacing: bool,
+    /// The path's strokes are reordered to shorten the nozzle's travel between them
+    /// ([`crate::trajectory::sequence_strokes`]): the restarts on thin film, planned after
+    /// the path, are painted beside the strokes they lie near, not at the end.
+    pub sequence_strokes: bool,
 }
 
 impl GuidedOptions {
@@ -179,7 +183,7 @@ impl Default for GuidedOptions {
     /// 2 chunks each on film under half the target dose where the thin area is ≥ 0.2 % of the
     /// part's (about a third of a footprint on a shipped part), kept if at most half of a
     /// chunk's poses are rejected, each ending where its poses lay under 30 % of their dose on
-    /// thin film.
+    /// thin film; the strokes reordered to shorten the moves between them.
     fn default() -> Self {
         Self {
             candidates: 8,
@@ -209,6 +213,7 @@ impl Default for GuidedOptions {
             repaint_min_useful: 0.0,
             smooth_passes: 4,
             stroke_spacing: true,
+            sequence_strokes: true,
         }
     }
 }
