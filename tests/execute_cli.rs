@@ -74,7 +74,7 @@ fn a_front_stroke_executes_cleanly() {
     assert!((2.0..4.0).contains(&t), "stroke time {t}");
     // The cycle is home → approach → stroke → retreat → home, every part in the total.
     let c = &r["cycle"];
-    let parts: f64 = ["home_s", "approach_s", "stroke_s", "retreat_s", "transition_s", "turntable_wait_s"]
+    let parts: f64 = ["home_s", "approach_s", "stroke_s", "retreat_s", "transition_s", "hop_s", "turntable_wait_s"]
         .iter()
         .map(|k| c[k].as_f64().unwrap())
         .sum();
@@ -82,6 +82,26 @@ fn a_front_stroke_executes_cleanly() {
     // 150 mm at 200 mm/s each way, at least.
     assert!(c["home_s"].as_f64().unwrap() > 0.0 && c["approach_s"].as_f64().unwrap() > 0.75, "{r}");
     assert_eq!(r["verdict"]["pass"], true, "{r}");
+}
+
+/// The front stroke cut in two at x = 0 (0.04 m between the pieces, within the scene's default
+/// `motion.max_hop_mm` of 100) is painted as two strokes joined by a hop, the gun off, with no
+/// retreat or approach between them; the verdict passes.
+#[test]
+fn two_pieces_of_a_stroke_are_joined_by_a_hop() {
+    let mut csv = String::from("x,y,z,dx,dy,dz,stroke\n");
+    for i in (0..=40).filter(|&i| i != 20) {
+        csv += &format!("{},0.0,0.30,0,0,-1,{}\n", -0.4 + 0.02 * i as f64, u8::from(i > 20));
+    }
+    let (code, r, program) = execute_with(&csv, &["--strict"]);
+    assert_eq!(code, 0, "{r}");
+    let routes: Vec<&str> = r["transitions"].as_array().unwrap().iter().map(|t| t["route"].as_str().unwrap()).collect();
+    assert_eq!(routes[1], "hop", "{routes:?}");
+    let mut order: Vec<&str> = program.lines().skip(1).map(|l| l.split(',').nth(1).unwrap()).collect();
+    order.dedup();
+    assert_eq!(order, ["home", "approach", "stroke", "hop", "stroke", "retreat", "home"], "{order:?}");
+    // 40 mm at the approach speed (200 mm/s), at least.
+    assert!(r["cycle"]["hop_s"].as_f64().unwrap() >= 0.2, "{r}");
 }
 
 #[test]

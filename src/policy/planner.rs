@@ -9,7 +9,7 @@ use super::surface_features::PartSurface;
 use super::tokens::{tokens_to_path, tokens_to_path_kept};
 use crate::dataset::Category;
 use crate::geometry::{Normalization, PointCloudOptions, ScaleSource, TriMesh, sample_point_cloud};
-use crate::trajectory::{Trajectory, sequence_strokes};
+use crate::trajectory::{TURN_M_PER_RAD, Trajectory, sequence_strokes};
 
 /// The input cloud of a learned planner: `points` farthest points of the mesh (part frame) in
 /// its normalised space, seeded.
@@ -102,7 +102,7 @@ pub fn plan_meshes_guided(
         .map(|(plan, n)| {
             let path = tokens_to_path_kept(&plan.tokens, Some(&plan.fates), n, policy.config.spacing, true)?;
             Some(GuidedPath {
-                path: if guided.sequence_strokes { sequence_strokes(&path, guided.standoff_m) } else { path },
+                path: if guided.sequence_strokes { sequence_strokes(&path, guided.standoff_m, TURN_M_PER_RAD) } else { path },
                 repair: plan.report(n.scale_m, guided),
             })
         })

@@ -1,31 +1,53 @@
 //! The order in which a path's strokes are painted: the film does not depend on it, the cycle
 //! time does (each move between strokes is a retreat, a transition and an approach, or a hop).
 
-use nalgebra::Point3;
+use nalgebra::{Point3, Unit, Vector3};
 
 use super::Trajectory;
 
-/// The nozzle's travel between strokes: from each stroke's last nozzle position to the next
-/// stroke's first, summed, in the path's unit.
-pub fn travel_between_strokes(path: &Trajectory, standoff: f64) -> f64 {
-    let strokes = path.strokes();
-    let ends = nozzle_ends(path, standoff, &strokes);
-    (1..strokes.len()).map(|k| (ends[k].0 - ends[k - 1].1).norm()).sum()
+/// What a turn of the spray axis between strokes costs against the nozzle's travel, m per
+/// radian. A move that turns the axis swings the wrist, and the move takes far longer than its
+/// nozzle distance says: on a guided window path (the shipped scene, 24 restarts), moves of
+/// 0.10–0.20 m took 2.2–3.6 s with the axis turned under 10°, 8–18 s turned near 90°. Ordered
+/// by distance alone (0 per radian), that path's cycle time rose from 945 to 1001 s; at 1 m per
+/// radian it fell to 642 s (3 m: 715 s), and a cuboid path's from 415 to 327 s (378 s at 0).
+pub const TURN_M_PER_RAD: f64 = 1.0;
+
+/// A stroke end for the order: nozzle position and spray axis.
+type NozzleEnd = (Point3<f64>, Option<Unit<Vector3<f64>>>);
+
+/// The cost of the move between strokes from `a` to `b`: the nozzle's distance, plus
+/// `turn_m_per_rad` times the angle the spray axis turns.
+fn move_cost(a: &NozzleEnd, b: &NozzleEnd, turn_m_per_rad: f64) -> f64 {
+    let turn = match (a.1, b.1) {
+        (Some(x), Some(y)) => x.dot(&y).clamp(-1.0, 1.0).acos(),
+        _ => 0.0,
+    };
+    (b.0 - a.0).norm() + turn_m_per_rad * turn
 }
 
-/// The path with its strokes reordered by cheapest insertion on the nozzle's travel between
-/// them (nozzle = deposit point − `standoff` · spray direction, in the path's unit; the deposit
-/// points alone would put the two faces of a thin part next to each other): the first stroke
-/// stays first, each later one is placed, in path order, where it adds the least travel. Each
-/// stroke keeps its poses and direction; strokes are renumbered from 0. The path is returned as
-/// it is unless the new order travels less ([`travel_between_strokes`]).
-pub fn sequence_strokes(path: &Trajectory, standoff: f64) -> Trajectory {
+/// The cost of the moves between strokes in path order ([`sequence_strokes`]'s measure), summed.
+pub fn travel_between_strokes(path: &Trajectory, standoff: f64, turn_m_per_rad: f64) -> f64 {
+    let strokes = path.strokes();
+    let ends = nozzle_ends(path, standoff, &strokes);
+    (1..strokes.len()).map(|k| move_cost(&ends[k - 1].1, &ends[k].0, turn_m_per_rad)).sum()
+}
+
+/// The path with its strokes reordered by cheapest insertion on the moves between them: the
+/// cost of a move is the nozzle's distance (nozzle = deposit point − `standoff` · spray
+/// direction, in the path's unit; the deposit points alone would put the two faces of a thin
+/// part next to each other) plus `turn_m_per_rad` ([`TURN_M_PER_RAD`]) times the angle the
+/// spray axis turns. The first stroke stays first, each later one is placed, in path order,
+/// where it adds the least cost. Each stroke keeps its poses and direction; strokes are
+/// renumbered from 0. The path is returned as it is unless the new order costs less
+/// ([`travel_between_strokes`]).
+pub fn sequence_strokes(path: &Trajectory, standoff: f64, turn_m_per_rad: f64) -> Trajectory {
     let strokes = path.strokes();
     if strokes.len() < 3 {
         return path.clone();
     }
     let ends = nozzle_ends(path, standoff, &strokes);
-    let travel = |a: usize, b: usize| (ends[b].0 - ends[a].1).norm();
+    let travel = |a: usize, b: usize| move_cost(&ends[a].1, &ends[b].0, turn_m_per_rad);
     let mut order = vec![0];
     for s in 1..strokes.len() {
         let added = |at: usize| {
@@ -58,11 +80,11 @@ pub fn sequence_strokes(path: &Trajectory, standoff: f64) -> Trajectory {
     Trajectory::new(points, directions, ids).expect("the same poses, reordered")
 }
 
-/// Each stroke's first and last nozzle positions.
-fn nozzle_ends(path: &Trajectory, standoff: f64, strokes: &[std::ops::Range<usize>]) -> Vec<(Point3<f64>, Point3<f64>)> {
+/// Each stroke's first and last nozzle positions and spray axes.
+fn nozzle_ends(path: &Trajectory, standoff: f64, strokes: &[std::ops::Range<usize>]) -> Vec<(NozzleEnd, NozzleEnd)> {
     let nozzle = |i: usize| match path.directions() {
-        Some(d) => path.points()[i] - d[i].into_inner() * standoff,
-        None => path.points()[i],
+        Some(d) => (path.points()[i] - d[i].into_inner() * standoff, Some(d[i])),
+        None => (path.points()[i], None),
     };
     strokes.iter().map(|r| (nozzle(r.start), nozzle(r.end - 1))).collect()
 }
@@ -83,12 +105,12 @@ mod tests {
     #[test]
     fn strokes_painted_out_of_order_are_put_back_in_order_along_the_line() {
         let path = strokes_at(&[0.0, 3.0, 1.0, 2.0]);
-        let sequenced = sequence_strokes(&path, 0.2);
+        let sequenced = sequence_strokes(&path, 0.2, 0.0);
         let xs: Vec<f64> = sequenced.strokes().iter().map(|r| sequenced.points()[r.start].x).collect();
         assert_eq!(xs, vec![0.0, 1.0, 2.0, 3.0]);
         // 0.5 between each stroke's end and the next's start, three times; before, 2.5 + 2.5 + 0.5.
-        assert!((travel_between_strokes(&sequenced, 0.2) - 1.5).abs() < 1e-12);
-        assert!((travel_between_strokes(&path, 0.2) - 5.5).abs() < 1e-12);
+        assert!((travel_between_strokes(&sequenced, 0.2, 0.0) - 1.5).abs() < 1e-12);
+        assert!((travel_between_strokes(&path, 0.2, 0.0) - 5.5).abs() < 1e-12);
         assert_eq!(sequenced.len(), path.len());
         assert_eq!(sequenced.stroke_ids(), &[0, 0, 1, 1, 2, 2, 3, 3]);
     }
@@ -96,7 +118,7 @@ mod tests {
     #[test]
     fn a_path_in_its_shortest_order_is_returned_unchanged() {
         let path = strokes_at(&[0.0, 1.0, 2.0, 3.0]);
-        assert_eq!(sequence_strokes(&path, 0.2), path);
+        assert_eq!(sequence_strokes(&path, 0.2, 0.0), path);
     }
 
     /// The two faces of a thin plate (0.02 thick), painted from either side at a standoff of 1:
@@ -110,9 +132,27 @@ mod tests {
         let points = vec![point(0.0, 0.01), point(0.5, 0.01), point(1.0, 0.01), point(1.5, 0.01), point(0.5, -0.01), point(0.0, -0.01)];
         let dirs = vec![-Vector3::z(), -Vector3::z(), -Vector3::z(), -Vector3::z(), Vector3::z(), Vector3::z()];
         let path = Trajectory::new(points, Some(dirs), vec![0, 0, 1, 1, 2, 2]).unwrap();
-        assert_eq!(sequence_strokes(&path, 1.0), path);
-        let by_deposit = sequence_strokes(&path, 0.0);
+        assert_eq!(sequence_strokes(&path, 1.0, 0.0), path);
+        let by_deposit = sequence_strokes(&path, 0.0, 0.0);
         let faces: Vec<f64> = by_deposit.strokes().iter().map(|r| by_deposit.points()[r.start].z).collect();
         assert_eq!(faces, vec![0.01, -0.01, 0.01]);
+    }
+
+    /// Three strokes along x sprayed down, the middle one sprayed sideways: by distance the
+    /// sideways one stays between the others; with its turn of 90° costing as much as 1 m of
+    /// travel per radian, it goes last.
+    #[test]
+    fn a_turn_of_the_spray_axis_counts_as_travel() {
+        let down = -Vector3::z();
+        let side = Vector3::x();
+        let points = vec![Point3::new(0.0, 0.0, 0.0), Point3::new(0.5, 0.0, 0.0), Point3::new(0.6, 0.0, 0.0), Point3::new(0.7, 0.0, 0.0), Point3::new(0.8, 0.0, 0.0), Point3::new(1.3, 0.0, 0.0)];
+        let dirs = vec![down, down, side, side, down, down];
+        let path = Trajectory::new(points, Some(dirs), vec![0, 0, 1, 1, 2, 2]).unwrap();
+        assert_eq!(sequence_strokes(&path, 0.0, 0.0), path);
+        let turned = sequence_strokes(&path, 0.0, 1.0);
+        let axes: Vec<f64> = turned.strokes().iter().map(|r| turned.directions().unwrap()[r.start].x).collect();
+        assert_eq!(axes, vec![0.0, 0.0, 1.0]);
+        let half_pi = std::f64::consts::FRAC_PI_2;
+        assert!((travel_between_strokes(&path, 0.0, 1.0) - (0.2 + 2.0 * half_pi)).abs() < 1e-12);
     }
 }
