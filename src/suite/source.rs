@@ -50,13 +50,14 @@ pub enum SourceKind {
         /// guided planner's, as `covsim eval --max-repair-mm`].
         #[serde(default)]
         max_repair_mm: Option<f64>,
-        /// Restarts of the policy where the path has left the film thin (0, the default: none;
-        /// as `covsim eval --fill-restarts`).
-        #[serde(default)]
+        /// Restarts of the policy where the path has left the film thin [default: the guided
+        /// planner's, 24; 0: none; as `covsim eval --fill-restarts`].
+        #[serde(default = "fill_restarts_default")]
         fill_restarts: usize,
         /// Leave out a kept pose that would lay less than this share of its paint on film under
-        /// the target (0, the default: none; as `covsim eval --repaint-min-useful`).
-        #[serde(default)]
+        /// the target [default: the guided planner's, 0.3; 0: none; as `covsim eval
+        /// --repaint-min-useful`].
+        #[serde(default = "repaint_min_useful_default")]
         repaint_min_useful: f64,
     },
     /// A trained pose or segment regressor (Point-Wise, PaintNet-style).
@@ -96,6 +97,14 @@ fn k_default() -> usize {
 
 fn candidates_default() -> usize {
     4
+}
+
+fn fill_restarts_default() -> usize {
+    crate::policy::GuidedOptions::default().fill_restarts
+}
+
+fn repaint_min_useful_default() -> f64 {
+    crate::policy::GuidedOptions::default().repaint_min_useful
 }
 
 fn txt() -> String {

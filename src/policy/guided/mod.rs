@@ -116,8 +116,8 @@ pub struct GuidedOptions {
     /// keeps a tenth of the gun's rejections and moves the film by no more than the parts'
     /// spread (docs/guided.md, "Re-aiming").
     pub max_reaim_deg: f64,
-    /// Restarts of the policy on thin film after the path ends (0, the default: none, the path
-    /// as the policy ends it; docs/guided.md gives what restarts gain and cost).
+    /// Restarts of the policy on thin film after the path ends (24 by default; 0: none, the
+    /// path as the policy ends it; docs/guided.md gives what restarts gain and cost).
     pub fill_restarts: usize,
     /// Chunks a restart may run.
     pub fill_chunks: usize,
@@ -138,7 +138,7 @@ pub struct GuidedOptions {
     /// A kept pose that would lay less than this share of its paint on film under the target
     /// (brought towards it, against the path so far and the chunk's poses before it) is left
     /// out and its stroke cut there, the gun off, where 3 or more such poses run in a row (a
-    /// shorter run would be bridged by its stroke; 0, the default: none). The network paints
+    /// shorter run would be bridged by its stroke; 0.3 by default; 0: none). The network paints
     /// some faces twice over (a window's front, docs/guided.md), which puts the film there past
     /// the spec.
     pub repaint_min_useful: f64,
@@ -178,12 +178,14 @@ impl Default for GuidedOptions {
     /// normalised (the spray radius); repair up to 15 mm (6 % of the standoff: the film changes
     /// by about 12 %, within a ±30 % spec; on 20 test parts it paints more than 10 mm,
     /// docs/guided.md "Why 15 mm"); the gun body of the shipped robots at the expert's 0.25 m
-    /// standoff, a pose it touches rejected, not re-aimed; no restarts on thin film (they trade
-    /// film uniformity and cycle time for coverage, docs/guided.md), and when asked for, up to
-    /// 2 chunks each on film under half the target dose where the thin area is ≥ 0.2 % of the
-    /// part's (about a third of a footprint on a shipped part), kept if at most half of a
+    /// standoff, a pose it touches rejected, not re-aimed; up to 24 restarts on thin film of up
+    /// to 2 chunks each, on film under half the target dose where the thin area is ≥ 0.2 % of
+    /// the part's (about a third of a footprint on a shipped part), kept if at most half of a
     /// chunk's poses are rejected, each ending where its poses lay under 30 % of their dose on
-    /// thin film; the strokes reordered to shorten the moves between them.
+    /// thin film; runs of 3 or more poses laying under 30 % of their paint on film below the
+    /// target left out (with the restarts: 4 points more film on the validation parts at the
+    /// same in spec, for 30 % more cycle time, docs/guided.md "The order of the strokes"); the
+    /// strokes reordered to shorten the moves between them.
     fn default() -> Self {
         Self {
             candidates: 8,
@@ -204,13 +206,13 @@ impl Default for GuidedOptions {
             gun_body: Some(GunBody::default()),
             gun_margin_m: 0.010,
             max_reaim_deg: 0.0,
-            fill_restarts: 0,
+            fill_restarts: 24,
             fill_chunks: 2,
             fill_below: 0.5,
             fill_min_gain: 2e-3,
             fill_max_rejected: 0.5,
             fill_min_useful: 0.3,
-            repaint_min_useful: 0.0,
+            repaint_min_useful: 0.3,
             smooth_passes: 4,
             stroke_spacing: true,
             sequence_strokes: true,

@@ -47,8 +47,11 @@ fn one_unguided_candidate_repairs_the_plain_policys_first_chunk_within_the_bound
         candidates: 1,
         stall_chunks: usize::MAX,
         surface_guidance: false,
-        // The repair alone (the smoothing moves kept poses on by up to the bound again).
+        // The repair alone (the smoothing moves kept poses on by up to the bound again; the
+        // restarts and the repaints' cuts change the path after and within it).
         smooth_passes: 0,
+        fill_restarts: 0,
+        repaint_min_useful: 0.0,
         ..Default::default()
     };
     let ours = plan_tokens_guided(&policy, &[cloud], &[GuideSurface::new(&mesh, norm.scale_m, 0.1)], &options, &guided).unwrap().pop().unwrap();
@@ -94,6 +97,9 @@ fn the_first_chunk_is_at_least_as_close_to_the_surface_as_the_plain_one() {
         surface_weight: 1e6,
         surface_guidance: false,
         stall_chunks: usize::MAX,
+        // The main path alone.
+        fill_restarts: 0,
+        repaint_min_useful: 0.0,
         ..Default::default()
     };
     let ours = plan_tokens_guided(&policy, &[cloud], &[GuideSurface::new(&mesh, norm.scale_m, 0.1)], &options, &guided).unwrap().pop().unwrap();
@@ -123,6 +129,9 @@ fn guidance_brings_the_networks_points_nearer_the_surface() {
             candidates: 1,
             surface_guidance,
             stall_chunks: usize::MAX,
+            // The main path alone.
+            fill_restarts: 0,
+            repaint_min_useful: 0.0,
             ..Default::default()
         };
         let medians: Vec<f64> = parts
