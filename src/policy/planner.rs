@@ -75,14 +75,16 @@ fn part_surfaces(policy: &Policy, surfaces: impl Iterator<Item = Option<PartSurf
 /// A path of the guided planner with what its bounded repair did.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GuidedPath {
-    /// The path (part frame), rejected poses left out.
+    /// The path (part frame), rejected poses left out, its strokes in the order painted
+    /// ([`GuidedOptions::sequence_strokes`]).
     pub path: Trajectory,
     /// How far the network's poses were moved, and how many were rejected.
     pub repair: RepairReport,
 }
 
 /// [`plan_meshes`] with surface guidance, the bounded repair and the execution-aware choice
-/// among candidates at every chunk ([`super::guided`]).
+/// among candidates at every chunk ([`super::guided`]), the strokes then reordered to shorten
+/// the moves between them unless `guided.sequence_strokes` is off.
 pub fn plan_meshes_guided(
     policy: &Policy,
     meshes: &[(&TriMesh, Category)],

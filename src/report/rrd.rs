@@ -5,7 +5,7 @@
 //! Entities (world frame, z up): `world/part` (turns with the turntable) holding `mesh` (the
 //! film as it builds up), `final_film` (the finished film, static, so it is there at every
 //! time), `planned`, `executed`, `reference`; `world/program/<segment>` the robot program's
-//! nozzle path coloured by what each part does (approach, stroke, retreat, transition, home);
+//! nozzle path coloured by what each part does (approach, stroke, retreat, transition, hop, home);
 //! `world/robot/visual/<n>_<link>` one per visual mesh of a link (`robot::visual`), and
 //! `world/robot/<n>_<link>` one per collision shape of the links drawn without one (a collision
 //! mesh as the hull the check uses), and `world/robot/not_drawn/<n>_<link>` a warning for each

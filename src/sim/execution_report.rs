@@ -57,7 +57,7 @@ pub struct ExecutionReport {
     /// Of those, the steps while a stroke was painted.
     pub collision_steps_painting: usize,
     /// Of those, the steps of the moves the program inserted (home, approaches, retreats,
-    /// turntable waits, transitions).
+    /// turntable waits, transitions, hops).
     pub collision_steps_program: usize,
     /// The first checked steps in collision, at most 20: when, in which segment, and which
     /// links.
@@ -142,7 +142,7 @@ impl Verdict {
         }
         if r.collision_steps_program > 0 {
             v.fail(format!(
-                "{} checked steps in collision in the inserted moves (approach, retreat, transitions, home)",
+                "{} checked steps in collision in the inserted moves (approach, retreat, transitions, hops, home)",
                 r.collision_steps_program
             ));
         }

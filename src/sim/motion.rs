@@ -14,14 +14,14 @@
 //! the path leaves a few poses out) are joined by a hop instead: the gun off, the straight
 //! joint-space move from the one's last pose to the other's first, checked against the part
 //! with the smallest planning margin at every sampled configuration. It saves the retreat,
-//! transition and approach (about 5 s on a guided window path's cut).
+//! transition and approach (2–3 s on a guided window path's short gaps).
 
 use nalgebra::{Point3, Unit, Vector3};
 use rayon::prelude::*;
 use serde::Serialize;
 
 pub use super::collision_checker::CollisionChecker;
-use super::route::{Checks, RouteEnds, RouteSearch, search_move};
+use super::route::{Checks, RouteEnds, RouteSearch, hop_margin_index, hop_move, search_move};
 pub use super::route::{Route, TransitionReport};
 use crate::robot::{IkOptions, JointKind, RobotModel, solve_pose};
 
@@ -239,15 +239,15 @@ pub fn build_program(
 ) -> RobotProgram {
     let start_angle = angles.first().copied().unwrap_or(0.0);
     let home_point = point(home, SegmentKind::Home, 0, None, fk_nozzle(robot, home), start_angle);
-    let hops: Vec<Option<(Vec<Vec<f64>>, f64)>> = (0..strokes.len())
+    // The hop into each stroke from the one before, where there is one, and the time its test took.
+    let (hops, hop_tests_s): (Vec<Option<Vec<Vec<f64>>>>, Vec<f64>) = (0..strokes.len())
         .into_par_iter()
         .map(|k| {
             let started = std::time::Instant::now();
-            let j = k.checked_sub(1)?;
-            let line = hop(robot, checker, targets, joints, strokes[j].end - 1, strokes[k].start, (angles[j], angles[k]), options)?;
-            Some((line, started.elapsed().as_secs_f64()))
+            let line = k.checked_sub(1).and_then(|j| hop_move(robot, checker, (&joints[strokes[j].end - 1], &joints[strokes[k].start]), (angles[j], angles[k]), options));
+            (line, started.elapsed().as_secs_f64())
         })
-        .collect();
+        .unzip();
     let hopped_from = |j: usize| hops.get(j + 1).is_some_and(Option::is_some);
     let lines: Vec<StrokeLines> = strokes
         .par_iter()
@@ -319,9 +319,9 @@ pub fn build_program(
             (Some((search, planning_s)), _) => {
                 let kind = if k == 0 { SegmentKind::Home } else { SegmentKind::Transition };
                 let report = push_move(robot, &exact, &mut points, search, &line.entry, angle, home, kind, k, options);
-                TransitionReport { planning_s, ..report }
+                TransitionReport { planning_s: planning_s + hop_tests_s[k], ..report }
             }
-            (None, Some((hop_line, planning_s))) => {
+            (None, Some(hop_line)) => {
                 // The line ends on the stroke's first pose, which the stroke pushes.
                 for q in &hop_line[..hop_line.len() - 1] {
                     points.push(point(q, SegmentKind::Hop, k, None, fk_nozzle(robot, q), angle));
@@ -332,8 +332,8 @@ pub fn build_program(
                     route: Route::Hop,
                     colliding_samples: 0,
                     end_in_collision: false,
-                    margin_mm: hop_margin(checker).map_or(0.0, |i| checker.margins_m()[i] * 1e3),
-                    planning_s: *planning_s,
+                    margin_mm: hop_margin_index(checker).map_or(0.0, |i| checker.margins_m()[i] * 1e3),
+                    planning_s: hop_tests_s[k],
                 }
             }
             (None, None) => unreachable!("a stroke without a hop has its move searched"),
@@ -458,36 +458,6 @@ fn push_move(
     }
 }
 
-/// The margin a hop keeps from the part: the smallest of the checker's (none: exact).
-fn hop_margin(checker: &CollisionChecker) -> Option<usize> {
-    checker.margins_m().len().checked_sub(1)
-}
-
-/// The hop from pose `from` (a stroke's last) to pose `to` (the next stroke's first), when the
-/// two stand at the same turntable angle (`angles`), lie within [`MotionOptions::max_hop_m`]
-/// of each other, and every configuration of the straight joint-space move between their IK
-/// solutions keeps the smallest planning margin from the part: that move (the start excluded,
-/// `to`'s solution last).
-#[allow(clippy::too_many_arguments)]
-fn hop(
-    robot: &RobotModel,
-    checker: &CollisionChecker,
-    targets: &[NozzlePose],
-    joints: &[Vec<f64>],
-    from: usize,
-    to: usize,
-    angles: (f64, f64),
-    options: &MotionOptions,
-) -> Option<Vec<Vec<f64>>> {
-    let near = options.max_hop_m > 0.0 && (targets[from].0 - targets[to].0).norm() <= options.max_hop_m;
-    if !near || (angles.0 - angles.1).abs() > 1e-12 {
-        return None;
-    }
-    let margin = hop_margin(checker);
-    let line = joint_line(robot, &joints[from], &joints[to], options);
-    line.iter().all(|q| !checker.collides(q, angles.1, margin)).then_some(line)
-}
-
 /// A stroke's clearance lines (nearest point first) and the clearance each reached.
 struct StrokeLines {
     approach: Vec<(Vec<f64>, NozzlePose)>,
@@ -562,9 +532,10 @@ mod tests {
     /// pose: the two pieces, one pose spacing apart, are joined by a hop (no retreat or
     /// approach between them, every configuration of the move clear of the part by the
     /// smallest planning margin); with hops off they get a retreat, a transition and an
-    /// approach. No hop joins poses farther apart than the bound.
+    /// approach, and so they do where the part turns between them. No hop joins poses farther
+    /// apart than the bound.
     #[test]
-    fn a_stroke_cut_in_two_is_joined_by_a_hop_unless_hops_are_off() {
+    fn a_stroke_cut_in_two_is_joined_by_a_hop_unless_hops_are_off_or_the_part_turns() {
         let scene = crate::scene::Scene::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cuboids.toml")).unwrap();
         let part = crate::sim::program::load_part(&scene).unwrap();
         let expert = part.expert.clone().unwrap();
@@ -594,12 +565,18 @@ mod tests {
         let between = kinds_between(&hopped);
         assert!(between.iter().all(|&k| k == SegmentKind::Hop), "{between:?}");
         for p in hopped.points.iter().filter(|p| p.kind == SegmentKind::Hop) {
-            assert!(!checker.collides(&p.joints, p.turntable_rad, Some(1)));
+            assert!(!checker.collides(&p.joints, p.turntable_rad, hop_margin_index(&checker)));
         }
         for (k, t) in hopped.transitions.iter().enumerate().filter(|(_, t)| t.route == Route::Hop) {
             let (a, b) = (strokes[k - 1].end - 1, strokes[k].start);
-            assert!((nozzle.targets[a].0 - nozzle.targets[b].0).norm() <= options.max_hop_m, "{t:?}");
+            let nozzle_at = |i: usize| fk_nozzle(&robot, &joints.positions[i]).0;
+            assert!((nozzle_at(a) - nozzle_at(b)).norm() <= options.max_hop_m, "{t:?}");
         }
+        // The part turned between the two pieces: no hop.
+        let mut turned = angles.clone();
+        turned[1] += 0.5;
+        let turned = build_program(&robot, &checker, &home, &nozzle.targets, &joints.positions, &strokes, &turned, &options);
+        assert_ne!(turned.transitions[1].route, Route::Hop);
         let off = build(&MotionOptions { max_hop_m: 0.0, ..options });
         assert!(off.transitions.iter().all(|t| t.route != Route::Hop));
         let between = kinds_between(&off);

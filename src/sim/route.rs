@@ -1,15 +1,16 @@
 //! Routing one move of the robot program (a transition between strokes, or a move from or to
 //! home): candidate routes cheapest first (straight, backed out along the spray axis, by way of
 //! home, then RRT-Connect), each searched with the planning margin, then a third of it, then
-//! exactly (`search_move`).
+//! exactly (`search_move`); and the hop that joins two strokes close together instead
+//! (`hop_move`).
 
 use std::time::Instant;
 
 use serde::Serialize;
 
-use super::motion::{CollisionChecker, CommandedPoint, MotionOptions, NozzlePose, clearance_line, joint_line, turning_angles};
+use super::motion::{CollisionChecker, CommandedPoint, MotionOptions, NozzlePose, clearance_line, fk_nozzle, joint_line, turning_angles};
 use super::rrt::{RrtOptions, rrt_connect};
-use crate::robot::{Joint, RobotModel};
+use crate::robot::{Joint, JointKind, RobotModel};
 
 /// How a transition (or a move from or to home) was routed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -52,6 +53,39 @@ pub struct TransitionReport {
     pub margin_mm: f64,
     /// Planning time, s.
     pub planning_s: f64,
+}
+
+/// The largest change of a revolute joint on a hop, rad: where the two strokes' IK solutions
+/// lie further apart, the arm changes its configuration between them (a wrist flip) and sweeps
+/// the gun round, which is not a hop. Moves of 0.10–0.20 m on a guided window path whose spray
+/// axis turned under 10° changed no joint by more than 18°.
+const MAX_HOP_JOINT_RAD: f64 = std::f64::consts::PI / 6.0;
+
+/// The margin a hop keeps from the part, by number among the checker's margins
+/// ([`CollisionChecker::margins_m`]): the smallest (none: the exact shapes).
+pub(super) fn hop_margin_index(checker: &CollisionChecker) -> Option<usize> {
+    checker.margins_m().len().checked_sub(1)
+}
+
+/// The hop between two strokes: the straight joint-space move from `ends.0` (the one's last
+/// pose's IK solution) to `ends.1` (the next one's first), when the two stand at the same
+/// turntable angle (`angles`), their nozzles (by forward kinematics, so a pose IK did not reach
+/// is measured where the arm is) lie within [`MotionOptions::max_hop_m`] of each other, no
+/// revolute joint changes by more than 30°, and every sampled configuration keeps the smallest
+/// planning margin from the part ([`hop_margin_index`]); that move, the start excluded, `ends.1`
+/// last.
+pub(super) fn hop_move(robot: &RobotModel, checker: &CollisionChecker, ends: (&[f64], &[f64]), angles: (f64, f64), options: &MotionOptions) -> Option<Vec<Vec<f64>>> {
+    let (a, b) = ends;
+    let near = || (fk_nozzle(robot, a).0 - fk_nozzle(robot, b).0).norm() <= options.max_hop_m;
+    let small_turns = || {
+        robot.joints.iter().zip(a.iter().zip(b)).all(|(j, (x, y))| j.kind != JointKind::Revolute || (y - x).abs() <= MAX_HOP_JOINT_RAD)
+    };
+    if options.max_hop_m <= 0.0 || (angles.0 - angles.1).abs() > 1e-12 || !near() || !small_turns() {
+        return None;
+    }
+    let margin = hop_margin_index(checker);
+    let line = joint_line(robot, a, b, options);
+    line.iter().all(|q| !checker.collides(q, angles.1, margin)).then_some(line)
 }
 
 /// The margins a route search tries, m, largest first: the scene's planning margin, then a

@@ -12,4 +12,4 @@ pub use formats::{
 };
 pub use path::{Pose, StrokeJoin, Trajectory, TrajectoryError};
 pub use resample::{resample_equal_arc_length, resampled_poses, try_resample_equal_arc_length};
-pub use sequence::{TURN_M_PER_RAD, sequence_strokes, travel_between_strokes};
+pub use sequence::{TURN_M_PER_RAD, sequence_strokes, move_cost_between_strokes};

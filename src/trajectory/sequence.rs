@@ -16,37 +16,38 @@ pub const TURN_M_PER_RAD: f64 = 1.0;
 /// A stroke end for the order: nozzle position and spray axis.
 type NozzleEnd = (Point3<f64>, Option<Unit<Vector3<f64>>>);
 
-/// The cost of the move between strokes from `a` to `b`: the nozzle's distance, plus
+/// The cost of the move between strokes from `a` to `b`, m: the nozzle's distance, plus
 /// `turn_m_per_rad` times the angle the spray axis turns.
 fn move_cost(a: &NozzleEnd, b: &NozzleEnd, turn_m_per_rad: f64) -> f64 {
     let turn = match (a.1, b.1) {
-        (Some(x), Some(y)) => x.dot(&y).clamp(-1.0, 1.0).acos(),
+        (Some(x), Some(y)) => x.angle(&y),
         _ => 0.0,
     };
     (b.0 - a.0).norm() + turn_m_per_rad * turn
 }
 
-/// The cost of the moves between strokes in path order ([`sequence_strokes`]'s measure), summed.
-pub fn travel_between_strokes(path: &Trajectory, standoff: f64, turn_m_per_rad: f64) -> f64 {
+/// The cost of the moves between strokes in path order ([`sequence_strokes`]'s measure), summed, m.
+pub fn move_cost_between_strokes(path: &Trajectory, standoff_m: f64, turn_m_per_rad: f64) -> f64 {
     let strokes = path.strokes();
-    let ends = nozzle_ends(path, standoff, &strokes);
+    let ends = nozzle_ends(path, standoff_m, &strokes);
     (1..strokes.len()).map(|k| move_cost(&ends[k - 1].1, &ends[k].0, turn_m_per_rad)).sum()
 }
 
-/// The path with its strokes reordered by cheapest insertion on the moves between them: the
-/// cost of a move is the nozzle's distance (nozzle = deposit point − `standoff` · spray
-/// direction, in the path's unit; the deposit points alone would put the two faces of a thin
+/// The path (part frame, metres) with its strokes reordered by cheapest insertion on the moves
+/// between them: the cost of a move is the nozzle's distance (nozzle = deposit point −
+/// `standoff_m` · spray direction; the deposit points alone would put the two faces of a thin
 /// part next to each other) plus `turn_m_per_rad` ([`TURN_M_PER_RAD`]) times the angle the
-/// spray axis turns. The first stroke stays first, each later one is placed, in path order,
+/// spray axis turns. The turntable is not modelled: strokes on faces the part turns between lie
+/// apart in the part frame, or turned from each other, and the cost keeps them apart. The first stroke stays first, each later one is placed, in path order,
 /// where it adds the least cost. Each stroke keeps its poses and direction; strokes are
 /// renumbered from 0. The path is returned as it is unless the new order costs less
-/// ([`travel_between_strokes`]).
-pub fn sequence_strokes(path: &Trajectory, standoff: f64, turn_m_per_rad: f64) -> Trajectory {
+/// ([`move_cost_between_strokes`]).
+pub fn sequence_strokes(path: &Trajectory, standoff_m: f64, turn_m_per_rad: f64) -> Trajectory {
     let strokes = path.strokes();
     if strokes.len() < 3 {
         return path.clone();
     }
-    let ends = nozzle_ends(path, standoff, &strokes);
+    let ends = nozzle_ends(path, standoff_m, &strokes);
     let travel = |a: usize, b: usize| move_cost(&ends[a].1, &ends[b].0, turn_m_per_rad);
     let mut order = vec![0];
     for s in 1..strokes.len() {
@@ -81,9 +82,9 @@ pub fn sequence_strokes(path: &Trajectory, standoff: f64, turn_m_per_rad: f64) -
 }
 
 /// Each stroke's first and last nozzle positions and spray axes.
-fn nozzle_ends(path: &Trajectory, standoff: f64, strokes: &[std::ops::Range<usize>]) -> Vec<(NozzleEnd, NozzleEnd)> {
+fn nozzle_ends(path: &Trajectory, standoff_m: f64, strokes: &[std::ops::Range<usize>]) -> Vec<(NozzleEnd, NozzleEnd)> {
     let nozzle = |i: usize| match path.directions() {
-        Some(d) => (path.points()[i] - d[i].into_inner() * standoff, Some(d[i])),
+        Some(d) => (path.points()[i] - d[i].into_inner() * standoff_m, Some(d[i])),
         None => (path.points()[i], None),
     };
     strokes.iter().map(|r| (nozzle(r.start), nozzle(r.end - 1))).collect()
@@ -109,8 +110,8 @@ mod tests {
         let xs: Vec<f64> = sequenced.strokes().iter().map(|r| sequenced.points()[r.start].x).collect();
         assert_eq!(xs, vec![0.0, 1.0, 2.0, 3.0]);
         // 0.5 between each stroke's end and the next's start, three times; before, 2.5 + 2.5 + 0.5.
-        assert!((travel_between_strokes(&sequenced, 0.2, 0.0) - 1.5).abs() < 1e-12);
-        assert!((travel_between_strokes(&path, 0.2, 0.0) - 5.5).abs() < 1e-12);
+        assert!((move_cost_between_strokes(&sequenced, 0.2, 0.0) - 1.5).abs() < 1e-12);
+        assert!((move_cost_between_strokes(&path, 0.2, 0.0) - 5.5).abs() < 1e-12);
         assert_eq!(sequenced.len(), path.len());
         assert_eq!(sequenced.stroke_ids(), &[0, 0, 1, 1, 2, 2, 3, 3]);
     }
@@ -153,6 +154,6 @@ mod tests {
         let axes: Vec<f64> = turned.strokes().iter().map(|r| turned.directions().unwrap()[r.start].x).collect();
         assert_eq!(axes, vec![0.0, 0.0, 1.0]);
         let half_pi = std::f64::consts::FRAC_PI_2;
-        assert!((travel_between_strokes(&path, 0.0, 1.0) - (0.2 + 2.0 * half_pi)).abs() < 1e-12);
+        assert!((move_cost_between_strokes(&path, 0.0, 1.0) - (0.2 + 2.0 * half_pi)).abs() < 1e-12);
     }
 }

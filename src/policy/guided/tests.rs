@@ -170,6 +170,8 @@ fn restarts_on_thin_film_paint_what_a_short_path_left_thin() {
         fill_chunks: 1,
         // The mechanics, whatever the repair rejects of a 4-step chunk.
         fill_max_rejected: 1.0,
+        // The restarts alone.
+        repaint_min_useful: 0.0,
         ..Default::default()
     };
     let plan = |fill_restarts: usize| plan_tokens_guided(&policy, &[cloud.clone()], std::slice::from_ref(&surface), &options, &guided(fill_restarts)).unwrap().pop().unwrap();
