@@ -196,10 +196,11 @@ fn print_report(r: &ExecutionReport) {
         ),
     );
     let failed = r.failed_transitions;
+    let hops = r.transitions.iter().filter(|t| t.route == covsim::sim::motion::Route::Hop).count();
     row(
         "transitions",
         format!(
-            "{} planned in {:.2} s, {failed} without a collision-free route; max executed speed {:.0} mm/s (programmed {:.0})",
+            "{} planned in {:.2} s ({hops} hops), {failed} without a collision-free route; max executed speed {:.0} mm/s (programmed {:.0})",
             r.transitions.len(),
             r.transition_planning_s,
             r.max_transition_speed_mm_s,
