@@ -501,6 +501,30 @@ fn push_wait(points: &mut Vec<CommandedPoint>, stroke: usize, angle: f64) {
     }
 }
 
+/// The shipped cuboid scene's part with its expert path, the robot, its home configuration and
+/// the expert's nozzle targets: the fixture of the program's and the routes' tests.
+#[cfg(test)]
+pub(super) struct CuboidExpert {
+    pub(super) part: super::scene_part::ScenePart,
+    pub(super) expert: crate::trajectory::Trajectory,
+    pub(super) robot: RobotModel,
+    pub(super) home: Vec<f64>,
+    pub(super) nozzle: super::nozzle_targets::NozzleTargets,
+}
+
+#[cfg(test)]
+impl CuboidExpert {
+    pub(super) fn load() -> Self {
+        let scene = crate::scene::Scene::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cuboids.toml")).unwrap();
+        let part = crate::sim::program::load_part(&scene).unwrap();
+        let expert = part.expert.clone().unwrap();
+        let robot = scene.robot.load_model().unwrap();
+        let home = crate::sim::program::home_configuration(&scene, &robot).unwrap();
+        let nozzle = crate::sim::program::NozzleTargets::new(&scene, &part, &expert).unwrap();
+        Self { part, expert, robot, home, nozzle }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -536,12 +560,7 @@ mod tests {
     /// apart than the bound.
     #[test]
     fn a_stroke_cut_in_two_is_joined_by_a_hop_unless_hops_are_off_or_the_part_turns() {
-        let scene = crate::scene::Scene::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cuboids.toml")).unwrap();
-        let part = crate::sim::program::load_part(&scene).unwrap();
-        let expert = part.expert.clone().unwrap();
-        let robot = scene.robot.load_model().unwrap();
-        let home = crate::sim::program::home_configuration(&scene, &robot).unwrap();
-        let nozzle = crate::sim::program::NozzleTargets::new(&scene, &part, &expert).unwrap();
+        let CuboidExpert { part, expert, robot, home, nozzle } = CuboidExpert::load();
         let mut strokes = expert.strokes();
         let whole = strokes[0].clone();
         let cut = whole.start + whole.len() / 2;

@@ -297,19 +297,14 @@ fn route_collisions(
 mod tests {
     use super::*;
     use crate::robot::{IkOptions, solve_pose};
-    use crate::sim::motion::{SegmentKind, fk_nozzle, point};
+    use crate::sim::motion::{CuboidExpert, SegmentKind, fk_nozzle, point};
 
     /// On the shipped cuboid scene, a move from the expert's first pose to home keeps the whole
     /// planning margin (30 mm), and one from that pose pushed along its spray axis until the
     /// arm is within the margin of the part, but not within a third of it, keeps a third.
     #[test]
     fn a_move_from_within_the_planning_margin_keeps_a_third_of_it() {
-        let scene = crate::scene::Scene::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cuboids.toml")).unwrap();
-        let part = crate::sim::program::load_part(&scene).unwrap();
-        let expert = part.expert.clone().unwrap();
-        let robot = scene.robot.load_model().unwrap();
-        let home = crate::sim::program::home_configuration(&scene, &robot).unwrap();
-        let nozzle = crate::sim::program::NozzleTargets::new(&scene, &part, &expert).unwrap();
+        let CuboidExpert { part, expert, robot, home, nozzle } = CuboidExpert::load();
         let joints = crate::robot::solve_path(&robot, &nozzle.targets, &expert.strokes(), &home, &IkOptions::default());
         let checker = CollisionChecker::new(&robot, &nozzle, &part.mesh, &route_margins_m(0.03));
         assert_eq!(checker.margins_m(), vec![0.03, 0.01]);
