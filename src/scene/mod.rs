@@ -521,13 +521,10 @@ impl Scene {
                 format!("must be in (0, 1], got {}", self.motion.joint_speed_share),
             );
         }
-        let margin = self.motion.planning_margin_mm;
-        if !(margin.is_finite() && (0.0..=1000.0).contains(&margin)) {
-            return invalid("motion.planning_margin_mm", format!("must be in [0, 1000], got {margin}"));
-        }
-        let hop = self.motion.max_hop_mm;
-        if !(hop.is_finite() && (0.0..=1000.0).contains(&hop)) {
-            return invalid("motion.max_hop_mm", format!("must be in [0, 1000], got {hop}"));
+        for (key, mm) in [("motion.planning_margin_mm", self.motion.planning_margin_mm), ("motion.max_hop_mm", self.motion.max_hop_mm)] {
+            if !(mm.is_finite() && (0.0..=1000.0).contains(&mm)) {
+                return invalid(key, format!("must be in [0, 1000], got {mm}"));
+            }
         }
         for (key, share) in [("film.min_coverage", self.film.min_coverage), ("film.min_in_spec", self.film.min_in_spec)] {
             if let Some(v) = share
