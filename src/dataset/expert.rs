@@ -75,7 +75,16 @@ impl ExpertOptions {
 /// The side the gun comes from: +z in the part frame.
 const GUN_SIDE: Vector3<f64> = Vector3::new(0.0, 0.0, 1.0);
 /// Tilts (from the surface normal towards the gun side) tried when the nozzle is blocked, degrees.
-const TILTS_DEG: [f64; 4] = [0.0, 45.0, 60.0, 75.0];
+pub(crate) const TILTS_DEG: [f64; 4] = [0.0, 45.0, 60.0, 75.0];
+
+/// The direction from a surface point of outward normal `n` (unit) towards the nozzle, tilted
+/// from the normal towards the gun side by `tilt_deg`, as a painter reaches into a recess from
+/// where the gun comes; the normal itself where it is the gun side.
+pub(crate) fn towards_gun_side(n: &Vector3<f64>, tilt_deg: f64) -> Vector3<f64> {
+    let t = tilt_deg.to_radians();
+    let towards_nozzle = n * t.cos() + GUN_SIDE * t.sin();
+    if towards_nozzle.norm() < 1e-9 { *n } else { towards_nozzle.normalize() }
+}
 /// Offset off the surface for free-space tests, m.
 const CLEARANCE_EPS_M: f64 = 1e-4;
 
@@ -174,15 +183,7 @@ fn region_stroke(
         .chain([at(0.5 * (u0 + u1), 0.5 * (v0 + v1))])
         .map(|p| p + lift)
         .collect();
-    let spray_from = |tilt_deg: f64| {
-        let t = tilt_deg.to_radians();
-        let towards_nozzle = n * t.cos() + GUN_SIDE * t.sin();
-        if towards_nozzle.norm() < 1e-9 {
-            n
-        } else {
-            towards_nozzle.normalize()
-        }
-    };
+    let spray_from = |tilt_deg: f64| towards_gun_side(&n, tilt_deg);
     let tilt_possible = n.dot(&GUN_SIDE).abs() < 1.0 - 1e-9;
     let least_tilt = if region.axis == 1 {
         options.horizontal_tilt_deg

@@ -445,9 +445,9 @@ impl ChunkPlanner<'_> {
             return None;
         }
         let standoff = guided.standoff_m / surface.scale_m;
-        let (point, normal) = thin_film_seed(surface, &part.dose, &self.film[i], guided.fill_below, guided.fill_min_gain, &part.tried, guided.spray_radius, standoff, self.bodies[i].as_ref())?;
+        let (point, normal, spray) = thin_film_seed(surface, &part.dose, &self.film[i], guided.fill_below, guided.fill_min_gain, &part.tried, guided.spray_radius, standoff, self.bodies[i].as_ref())?;
         part.tried.push(point);
-        part.history = self.policy.normalizer.normalize(&restart_history(&point, &normal, self.policy.config.spacing));
+        part.history = self.policy.normalizer.normalize(&restart_history(&point, &normal, &spray, self.policy.config.spacing));
         part.last_point = None;
         Some(())
     }

@@ -6,6 +6,7 @@ use nalgebra::{Point3, Unit, Vector3};
 use super::repair::{PoseVerdict, RepairedPose};
 use super::{GuideSurface, GuidedOptions};
 use crate::policy::tokens::{POSE_DIM, POSES_PER_TOKEN, TOKEN_DIM, TokenNormalizer};
+use crate::dataset::expert::{TILTS_DEG, towards_gun_side};
 use crate::spray::{ConeFlux, GunBody, SprayGun};
 
 /// Pulls the positions of a clean estimate ([b, 28, H], min-max space) within `reach` of the
@@ -230,19 +231,22 @@ impl FilmTarget {
 }
 
 /// Where to restart the policy to fill the film: the thin face (dose below `below` × the target)
-/// with the most thin area within the spray radius around it, among faces where a pose spraying
-/// straight at it leaves the gun free and that are not within the radius of a seed `tried`
-/// before. Its point and outward normal; none when the thin area near the best seed is under
-/// `min_area` of the part's.
+/// with the most thin area within the spray radius around it, among faces that a pose can spray
+/// at with the gun free and the spray line clear of the part, and that are not within the radius
+/// of a seed `tried` before. A pose sprays straight at the face, or, where that is blocked,
+/// tilted towards the gun side as the expert's raster is (45–75°: a window's reveals and a
+/// container's walls, where a gun on the normal would stand in the part). Its point, outward
+/// normal and spray direction; none when the thin area near the best seed is under `min_area`
+/// of the part's.
 #[allow(clippy::too_many_arguments)]
-pub(super) fn thin_film_seed(surface: &GuideSurface, dose: &[f64], target: &FilmTarget, below: f64, min_area: f64, tried: &[Point3<f64>], radius: f64, standoff: f64, body: Option<&GunBody>) -> Option<(Point3<f64>, Unit<Vector3<f64>>)> {
+pub(super) fn thin_film_seed(surface: &GuideSurface, dose: &[f64], target: &FilmTarget, below: f64, min_area: f64, tried: &[Point3<f64>], radius: f64, standoff: f64, body: Option<&GunBody>) -> Option<(Point3<f64>, Unit<Vector3<f64>>, Unit<Vector3<f64>>)> {
     let centroids = surface.grid.points();
     let thin: Vec<usize> = (0..dose.len())
         .filter(|&f| dose[f] < below * target.dose && tried.iter().all(|t| (centroids[f] - t).norm() > radius))
         .collect();
     // A bounded number of seeds is weighed (a part has up to ~10⁵ faces): every k-th thin face.
     let stride = thin.len().div_ceil(400).max(1);
-    let mut best: Option<(f64, usize)> = None;
+    let mut best: Option<(f64, usize, Unit<Vector3<f64>>)> = None;
     for &f in thin.iter().step_by(stride) {
         let mut area = 0.0;
         surface.grid.for_each_near_segment(&centroids[f], &centroids[f], radius, |g| {
@@ -250,25 +254,33 @@ pub(super) fn thin_film_seed(surface: &GuideSurface, dose: &[f64], target: &Film
                 area += surface.areas[g];
             }
         });
-        if best.is_some_and(|(a, _)| area <= a) {
+        if best.is_some_and(|(a, _, _)| area <= a) {
             continue;
         }
-        let normal = surface.part.normals[f];
-        let nozzle = centroids[f] + normal.into_inner() * standoff;
-        if body.is_some_and(|b| !b.is_free(&surface.part.bvh, &nozzle, &-normal)) {
+        let n = surface.part.normals[f].into_inner();
+        let free = |w: &Vector3<f64>| {
+            let clear_line = surface.part.bvh.cast_ray(&(centroids[f] + n * SEED_LIFT), &Unit::new_unchecked(*w), standoff).is_none();
+            clear_line && body.is_none_or(|b| b.is_free(&surface.part.bvh, &(centroids[f] + w * standoff), &-w))
+        };
+        let Some(towards_nozzle) = TILTS_DEG.iter().map(|&t| towards_gun_side(&n, t)).find(|w| w.dot(&n) > 0.0 && free(w)) else {
             continue;
-        }
-        best = Some((area, f));
+        };
+        best = Some((area, f, Unit::new_normalize(-towards_nozzle)));
     }
-    let (area, f) = best?;
-    (area / surface.total_area >= min_area).then(|| (centroids[f], surface.part.normals[f]))
+    let (area, f, spray) = best?;
+    (area / surface.total_area >= min_area).then(|| (centroids[f], surface.part.normals[f], spray))
 }
+
+/// How far off its face a restart seed's spray line is tested for the part (normalised): past
+/// the face itself in f32.
+const SEED_LIFT: f64 = 1e-4;
 
 /// A history token for a restart at `point` on a face of outward `normal`: four poses a spacing
 /// apart ending at the point, along the face's most vertical tangent (the x axis on a
-/// horizontal face), spraying straight at it, at mid-path progress (so the network paints on
-/// rather than ends). Part-frame normalised values, not yet min-max mapped.
-pub(super) fn restart_history(point: &Point3<f64>, normal: &Unit<Vector3<f64>>, spacing: f64) -> [f32; TOKEN_DIM] {
+/// horizontal face), spraying along `spray` (the seed's, [`thin_film_seed`]), at mid-path
+/// progress (so the network paints on rather than ends). Part-frame normalised values, not yet
+/// min-max mapped.
+pub(super) fn restart_history(point: &Point3<f64>, normal: &Unit<Vector3<f64>>, spray: &Unit<Vector3<f64>>, spacing: f64) -> [f32; TOKEN_DIM] {
     let n = normal.into_inner();
     let up = Vector3::z() - n * n.z;
     let along = if up.norm() > 0.2 { up.normalize() } else { (Vector3::x() - n * n.x).normalize() };
@@ -278,7 +290,7 @@ pub(super) fn restart_history(point: &Point3<f64>, normal: &Unit<Vector3<f64>>, 
         let pose = &mut token[k * POSE_DIM..(k + 1) * POSE_DIM];
         for c in 0..3 {
             pose[c] = p[c] as f32;
-            pose[3 + c] = -n[c] as f32;
+            pose[3 + c] = spray[c] as f32;
         }
         pose[6] = 0.5;
     }
@@ -410,5 +422,35 @@ mod tests {
         leave_out_repaints(&mut poses, &surface, &dose, &film, 0.3, 3);
         assert!(poses[kept..].iter().any(|p| p.verdict == PoseVerdict::Repaint));
         assert_eq!(thin_film_reach(&poses, &surface, &dose, &film, 0.3), Some(kept));
+    }
+
+    /// A thin patch on a wall facing +x (1 m, normalised at 1 m per unit), with a plate 0.15 in
+    /// front of it up to just above the patch: a pose spraying straight at the patch would
+    /// spray the plate, so the seed tilts towards the gun side (+z), at the first of the
+    /// expert's tilts whose spray line clears the plate (45°: the line passes the plate's top
+    /// edge at 0.15 up). Without the plate it sprays straight at the wall.
+    #[test]
+    fn a_blocked_restart_seed_sprays_tilted_towards_the_gun_side() {
+        use crate::geometry::primitives::grid_plane;
+        let facing_x = |p: &Point3<f64>| Point3::new(p.z, p.y, -p.x);
+        let wall = grid_plane(1.0, 1.0, 32, 32).map_vertices(facing_x);
+        let plate = grid_plane(0.4, 1.0, 4, 8).map_vertices(|p| facing_x(p) + Vector3::new(0.15, 0.0, -0.15));
+        let target = FilmTarget::new(SprayGun::default(), 1.0, 0.025);
+        let seed = |mesh: &crate::geometry::TriMesh| {
+            let surface = GuideSurface::new(mesh, 1.0, 0.1);
+            let centroids = surface.grid.points();
+            // Thin only on the wall, within 0.05 of its centre.
+            let dose: Vec<f64> = (0..centroids.len())
+                .map(|f| if centroids[f].x.abs() < 1e-9 && (centroids[f] - Point3::origin()).norm() < 0.05 { 0.0 } else { 10.0 * target.dose })
+                .collect();
+            thin_film_seed(&surface, &dose, &target, 0.5, 1e-4, &[], 0.1, 0.25, None).expect("a thin patch worth a restart")
+        };
+        let (point, normal, spray) = seed(&wall);
+        assert!(point.x.abs() < 1e-9 && (normal.into_inner() - Vector3::x()).norm() < 1e-9);
+        assert!((spray.into_inner() + Vector3::x()).norm() < 1e-9, "straight at the open wall: {spray:?}");
+        let (point, _, spray) = seed(&wall.merged(&plate));
+        assert!(point.x.abs() < 1e-9, "the seed is on the wall: {point:?}");
+        let tilted = -Vector3::new(1.0, 0.0, 1.0).normalize();
+        assert!((spray.into_inner() - tilted).norm() < 1e-9, "45° towards +z past the plate: {spray:?}");
     }
 }
