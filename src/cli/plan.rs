@@ -119,19 +119,7 @@ pub struct GuidedFlags {
 impl GuidedFlags {
     /// The guided planner's options for these flags, checked.
     pub fn options(&self) -> anyhow::Result<GuidedOptions> {
-        if self.candidates == 0 {
-            bail!("--guided 0: the guided planner needs at least one candidate per chunk");
-        }
-        if !(self.max_repair_mm.is_finite() && self.max_repair_mm >= 0.0) {
-            bail!("--max-repair-mm {}: must be a distance ≥ 0", self.max_repair_mm);
-        }
-        if !(self.max_reaim_deg.is_finite() && (0.0..=90.0).contains(&self.max_reaim_deg)) {
-            bail!("--max-reaim-deg {}: must be an angle from 0 to 90", self.max_reaim_deg);
-        }
-        if !(self.repaint_min_useful.is_finite() && (0.0..=1.0).contains(&self.repaint_min_useful)) {
-            bail!("--repaint-min-useful {}: must be a share from 0 to 1", self.repaint_min_useful);
-        }
-        Ok(GuidedOptions {
+        let options = GuidedOptions {
             candidates: self.candidates,
             max_repair_m: self.max_repair_mm * 1e-3,
             max_reaim_deg: self.max_reaim_deg,
@@ -141,7 +129,13 @@ impl GuidedFlags {
             stroke_spacing: self.stroke_spacing,
             sequence_strokes: self.sequence_strokes,
             ..Default::default()
-        })
+        };
+        options.check().map_err(|e| match e.key {
+            // `plan` takes the candidates as `--guided N`, `eval` as `--candidates N`.
+            "candidates" => anyhow::anyhow!("the guided planner needs at least one candidate per chunk (--guided / --candidates), got 0"),
+            key => anyhow::anyhow!("--{}: {e}", key.replace('_', "-")),
+        })?;
+        Ok(options)
     }
 }
 

@@ -24,7 +24,7 @@ pub mod weights_file;
 
 pub use config::PolicyConfig;
 pub use model::{Policy, PolicyError, PolicyMeta};
-pub use guided::{GuidedOptions, RepairReport};
+pub use guided::{GuidedOptions, InvalidGuidedOption, RepairReport};
 pub use planner::{GuidedPath, normalised_cloud, plan_meshes, plan_meshes_guided, plan_parts};
 pub use sample::{Oracle, PlanOptions, plan_tokens};
 pub use schedule::{NoiseSchedule, Prediction};

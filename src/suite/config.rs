@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 use super::SuiteError;
 use crate::dataset::Category;
 use crate::dataset::layout::open_dataset;
+use crate::policy::GuidedOptions;
 use crate::scene::PartSource;
 pub use super::source::{HistoryMode, SourceConfig, SourceKind};
 
@@ -274,18 +275,15 @@ impl SuiteConfig {
             }
         }
         for s in &self.sources {
-            if let SourceKind::Multipath { candidates: 0, .. } | SourceKind::Guided { candidates: 0, .. } = s.kind {
+            if let SourceKind::Multipath { candidates: 0, .. } = s.kind {
                 return Err(format!("source '{}': candidates must be ≥ 1", s.name));
             }
-            if let SourceKind::Guided { max_repair_mm: Some(mm), .. } = s.kind
-                && !(mm.is_finite() && mm >= 0.0)
-            {
-                return Err(format!("source '{}': max_repair_mm must be a distance ≥ 0, got {mm}", s.name));
-            }
-            if let SourceKind::Guided { repaint_min_useful: share, .. } = s.kind
-                && !(0.0..=1.0).contains(&share)
-            {
-                return Err(format!("source '{}': repaint_min_useful must be a share from 0 to 1, got {share}", s.name));
+            if let SourceKind::Guided { candidates, max_repair_mm, repaint_min_useful, .. } = s.kind {
+                let defaults = GuidedOptions::default();
+                let max_repair_m = max_repair_mm.map_or(defaults.max_repair_m, |mm| mm * 1e-3);
+                GuidedOptions { candidates, max_repair_m, repaint_min_useful, ..defaults }
+                    .check()
+                    .map_err(|e| format!("source '{}': {e}", s.name))?;
             }
             if let SourceKind::Policy { ddim_steps: 0, .. }
             | SourceKind::Multipath { ddim_steps: 0, .. }
