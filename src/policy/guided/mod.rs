@@ -33,7 +33,7 @@
 //!   spacing from the passes painted before, back onto the surface, by at most the repair's
 //!   bound.
 //!
-//! Files: [`repair`] (the bounded repair and its report), [`score`] (guidance, the approximate
+//! Files: [`options`] (the settings and their ranges), [`repair`] (the bounded repair and its report), [`score`] (guidance, the approximate
 //! film, the candidates' score and where the film is thin), [`smooth`] (the stroke smoothing),
 //! [`spacing`] (the passes beside a stroke and how far across it moves towards the spacing).
 //! The plain policy ([`super::plan_tokens`]) stays the paper's method.
