@@ -6,7 +6,7 @@ use nalgebra::{Point3, Unit, Vector3};
 use super::repair::{PoseVerdict, RepairedPose};
 use super::{GuideSurface, GuidedOptions};
 use crate::policy::tokens::{POSE_DIM, POSES_PER_TOKEN, TOKEN_DIM, TokenNormalizer};
-use crate::dataset::expert::{TILTS_DEG, towards_gun_side};
+use crate::dataset::expert::{ExpertOptions, TILTS_DEG, towards_gun_side};
 use crate::spray::{ConeFlux, GunBody, SprayGun};
 
 /// Pulls the positions of a clean estimate ([b, 28, H], min-max space) within `reach` of the
@@ -235,8 +235,9 @@ impl FilmTarget {
 /// at with the gun free and the spray line clear of the part, and that are not within the radius
 /// of a seed `tried` before. A pose sprays straight at the face, or, where that is blocked,
 /// tilted towards the gun side as the expert's raster is (45–75°: a window's reveals and a
-/// container's walls, where a gun on the normal would stand in the part). Its point, outward
-/// normal and spray direction; none when the thin area near the best seed is under `min_area`
+/// container's walls, where a gun on the normal would stand in the part); a top or a bottom
+/// at least by the expert's horizontal tilt (45°), as the demonstrations spray it. Its point,
+/// outward normal and spray direction; none when the thin area near the best seed is under `min_area`
 /// of the part's.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn thin_film_seed(surface: &GuideSurface, dose: &[f64], target: &FilmTarget, below: f64, min_area: f64, tried: &[Point3<f64>], radius: f64, standoff: f64, body: Option<&GunBody>) -> Option<(Point3<f64>, Unit<Vector3<f64>>, Unit<Vector3<f64>>)> {
@@ -262,7 +263,10 @@ pub(super) fn thin_film_seed(surface: &GuideSurface, dose: &[f64], target: &Film
             let clear_line = surface.part.bvh.cast_ray(&(centroids[f] + n * SEED_LIFT), &Unit::new_unchecked(*w), standoff).is_none();
             clear_line && body.is_none_or(|b| b.is_free(&surface.part.bvh, &(centroids[f] + w * standoff), &-w))
         };
-        let Some(towards_nozzle) = TILTS_DEG.iter().map(|&t| towards_gun_side(&n, t)).find(|w| w.dot(&n) > 0.0 && free(w)) else {
+        // The demonstrations spray a top or a bottom (normal ±y) tilted by at least the
+        // expert's horizontal tilt: a seed straight down would be a history the network never saw.
+        let least_tilt = if n.iamax() == 1 { ExpertOptions::default().horizontal_tilt_deg } else { 0.0 };
+        let Some(towards_nozzle) = TILTS_DEG.iter().map(|&t| towards_gun_side(&n, t.max(least_tilt))).find(|w| w.dot(&n) > 0.0 && free(w)) else {
             continue;
         };
         best = Some((area, f, Unit::new_normalize(-towards_nozzle)));
@@ -430,7 +434,7 @@ mod tests {
     /// expert's tilts whose spray line clears the plate (45°: the line passes the plate's top
     /// edge at 0.15 up). Without the plate it sprays straight at the wall.
     #[test]
-    fn a_blocked_restart_seed_sprays_tilted_towards_the_gun_side() {
+    fn a_blocked_restart_seed_sprays_tilted_towards_the_gun_side_and_a_top_at_the_least_tilt() {
         use crate::geometry::primitives::grid_plane;
         let facing_x = |p: &Point3<f64>| Point3::new(p.z, p.y, -p.x);
         let wall = grid_plane(1.0, 1.0, 32, 32).map_vertices(facing_x);
@@ -441,7 +445,7 @@ mod tests {
             let centroids = surface.grid.points();
             // Thin only on the wall, within 0.05 of its centre.
             let dose: Vec<f64> = (0..centroids.len())
-                .map(|f| if centroids[f].x.abs() < 1e-9 && (centroids[f] - Point3::origin()).norm() < 0.05 { 0.0 } else { 10.0 * target.dose })
+                .map(|f| if (centroids[f] - Point3::origin()).norm() < 0.05 { 0.0 } else { 10.0 * target.dose })
                 .collect();
             thin_film_seed(&surface, &dose, &target, 0.5, 1e-4, &[], 0.1, 0.25, None).expect("a thin patch worth a restart")
         };
@@ -452,5 +456,12 @@ mod tests {
         assert!(point.x.abs() < 1e-9, "the seed is on the wall: {point:?}");
         let tilted = -Vector3::new(1.0, 0.0, 1.0).normalize();
         assert!((spray.into_inner() - tilted).norm() < 1e-9, "45° towards +z past the plate: {spray:?}");
+        // An open top (normal +y) is sprayed at the demonstrations' least tilt, 45°, not
+        // straight down.
+        let top = grid_plane(1.0, 1.0, 32, 32).map_vertices(|p| Point3::new(p.x, p.z, -p.y));
+        let (_, normal, spray) = seed(&top);
+        assert!((normal.into_inner() - Vector3::y()).norm() < 1e-9);
+        let tilted = -Vector3::new(0.0, 1.0, 1.0).normalize();
+        assert!((spray.into_inner() - tilted).norm() < 1e-9, "a top at 45° towards +z: {spray:?}");
     }
 }
