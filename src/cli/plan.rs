@@ -130,10 +130,17 @@ impl GuidedFlags {
             sequence_strokes: self.sequence_strokes,
             ..Default::default()
         };
-        options.check().map_err(|e| match e.key {
-            // `plan` takes the candidates as `--guided N`, `eval` as `--candidates N`.
-            "candidates" => anyhow::anyhow!("the guided planner needs at least one candidate per chunk (--guided / --candidates), got 0"),
-            key => anyhow::anyhow!("--{}: {e}", key.replace('_', "-")),
+        options.check().map_err(|e| {
+            // The value as given (the repair's bound is checked in metres).
+            let given = match e.key {
+                "max_repair_mm" => self.max_repair_mm,
+                _ => e.value,
+            };
+            match e.key {
+                // `plan` takes the candidates as `--guided N`, `eval` as `--candidates N`.
+                "candidates" => anyhow::anyhow!("the guided planner needs at least one candidate per chunk (--guided / --candidates), got 0"),
+                key => anyhow::anyhow!("--{} {given}: must be {}", key.replace('_', "-"), e.range),
+            }
         })?;
         Ok(options)
     }

@@ -281,9 +281,11 @@ impl SuiteConfig {
             if let SourceKind::Guided { candidates, max_repair_mm, repaint_min_useful, .. } = s.kind {
                 let defaults = GuidedOptions::default();
                 let max_repair_m = max_repair_mm.map_or(defaults.max_repair_m, |mm| mm * 1e-3);
-                GuidedOptions { candidates, max_repair_m, repaint_min_useful, ..defaults }
-                    .check()
-                    .map_err(|e| format!("source '{}': {e}", s.name))?;
+                GuidedOptions { candidates, max_repair_m, repaint_min_useful, ..defaults }.check().map_err(|e| {
+                    // The value as given (the repair's bound is checked in metres).
+                    let given = if e.key == "max_repair_mm" { max_repair_mm.unwrap_or(e.value) } else { e.value };
+                    format!("source '{}': {} must be {}, got {given}", s.name, e.key, e.range)
+                })?;
             }
             if let SourceKind::Policy { ddim_steps: 0, .. }
             | SourceKind::Multipath { ddim_steps: 0, .. }

@@ -23,8 +23,9 @@
 //!   grown for a few chunks.
 //! - **Filling thin film.** Where the path has left the approximate film thin, the policy is
 //!   restarted there: a new history on the thinnest area (as if the path had just come along
-//!   that face), one or two chunks denoised, guided, repaired and scored as above, kept only if
-//!   they bring film. Each restart is a new stroke. The network plans every pose; the planner
+//!   that face, spraying straight at it or, where that is blocked, tilted towards the gun side
+//!   as the expert does), one or two chunks denoised, guided, repaired and scored as above, kept
+//!   only if they bring film. Each restart is a new stroke. The network plans every pose; the planner
 //!   only chooses where it starts again.
 //!
 //! - **Smoothing the strokes.** The repair keeps the network's scatter along the surface, at
@@ -33,9 +34,10 @@
 //!   spacing from the passes painted before, back onto the surface, by at most the repair's
 //!   bound.
 //!
-//! Files: [`options`] (the settings and their ranges), [`repair`] (the bounded repair and its report), [`score`] (guidance, the approximate
-//! film, the candidates' score and where the film is thin), [`smooth`] (the stroke smoothing),
-//! [`spacing`] (the passes beside a stroke and how far across it moves towards the spacing).
+//! Files: [`options`] (the settings and their ranges), [`repair`] (the bounded repair and its
+//! report), [`score`] (guidance, the approximate film, the candidates' score and where the film
+//! is thin), [`smooth`] (the stroke smoothing), [`spacing`] (the passes beside a stroke and how
+//! far across it moves towards the spacing).
 //! The plain policy ([`super::plan_tokens`]) stays the paper's method.
 
 mod options;

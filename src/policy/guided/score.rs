@@ -5,8 +5,8 @@ use nalgebra::{Point3, Unit, Vector3};
 
 use super::repair::{PoseVerdict, RepairedPose};
 use super::{GuideSurface, GuidedOptions};
-use crate::policy::tokens::{POSE_DIM, POSES_PER_TOKEN, TOKEN_DIM, TokenNormalizer};
 use crate::dataset::expert::{ExpertOptions, TILTS_DEG, towards_gun_side};
+use crate::policy::tokens::{POSE_DIM, POSES_PER_TOKEN, TOKEN_DIM, TokenNormalizer};
 use crate::spray::{ConeFlux, GunBody, SprayGun};
 
 /// Pulls the positions of a clean estimate ([b, 28, H], min-max space) within `reach` of the
@@ -234,11 +234,12 @@ impl FilmTarget {
 /// with the most thin area within the spray radius around it, among faces that a pose can spray
 /// at with the gun free and the spray line clear of the part, and that are not within the radius
 /// of a seed `tried` before. A pose sprays straight at the face, or, where that is blocked,
-/// tilted towards the gun side as the expert's raster is (45–75°: a window's reveals and a
-/// container's walls, where a gun on the normal would stand in the part); a top or a bottom
-/// at least by the expert's horizontal tilt (45°), as the demonstrations spray it. Its point,
-/// outward normal and spray direction; none when the thin area near the best seed is under `min_area`
-/// of the part's.
+/// tilted towards the gun side as the expert's raster is (45–75° on a face upright to z: a
+/// window's reveals and a container's walls, where a gun on the normal would stand in the
+/// part; never steeper than 75° to the face's normal); a top or a bottom at least by the
+/// expert's horizontal tilt (45°), as the demonstrations spray it. Its point, outward normal
+/// and spray direction; none when the thin area near the best seed is under `min_area` of the
+/// part's.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn thin_film_seed(surface: &GuideSurface, dose: &[f64], target: &FilmTarget, below: f64, min_area: f64, tried: &[Point3<f64>], radius: f64, standoff: f64, body: Option<&GunBody>) -> Option<(Point3<f64>, Unit<Vector3<f64>>, Unit<Vector3<f64>>)> {
     let centroids = surface.grid.points();
@@ -247,6 +248,7 @@ pub(super) fn thin_film_seed(surface: &GuideSurface, dose: &[f64], target: &Film
         .collect();
     // A bounded number of seeds is weighed (a part has up to ~10⁵ faces): every k-th thin face.
     let stride = thin.len().div_ceil(400).max(1);
+    let horizontal_tilt_deg = ExpertOptions::default().horizontal_tilt_deg;
     let mut best: Option<(f64, usize, Unit<Vector3<f64>>)> = None;
     for &f in thin.iter().step_by(stride) {
         let mut area = 0.0;
@@ -265,8 +267,16 @@ pub(super) fn thin_film_seed(surface: &GuideSurface, dose: &[f64], target: &Film
         };
         // The demonstrations spray a top or a bottom (normal ±y) tilted by at least the
         // expert's horizontal tilt: a seed straight down would be a history the network never saw.
-        let least_tilt = if n.iamax() == 1 { ExpertOptions::default().horizontal_tilt_deg } else { 0.0 };
-        let Some(towards_nozzle) = TILTS_DEG.iter().map(|&t| towards_gun_side(&n, t.max(least_tilt))).find(|w| w.dot(&n) > 0.0 && free(w)) else {
+        let least_tilt = if n.iamax() == 1 { horizontal_tilt_deg } else { 0.0 };
+        // A face along ±z has no tilt towards the gun side (the expert tries only its normal).
+        let tilts = if n.z.abs() < 1.0 - 1e-9 { TILTS_DEG.len() } else { 1 };
+        // The tilt blends the normal with +z, a true tilt only on a face upright to z: on one
+        // turned away from the gun it can graze the face, which the demonstrations never do.
+        let Some(towards_nozzle) = TILTS_DEG[..tilts]
+            .iter()
+            .map(|&t| towards_gun_side(&n, t.max(least_tilt)))
+            .find(|w| w.dot(&n) >= MIN_SEED_INCIDENCE_COS && free(w))
+        else {
             continue;
         };
         best = Some((area, f, Unit::new_normalize(-towards_nozzle)));
@@ -279,9 +289,13 @@ pub(super) fn thin_film_seed(surface: &GuideSurface, dose: &[f64], target: &Film
 /// the face itself in f32.
 const SEED_LIFT: f64 = 1e-4;
 
+/// The least cosine of a restart seed's spray to its face's normal: just under cos 75°, the
+/// expert's steepest tilt.
+const MIN_SEED_INCIDENCE_COS: f64 = 0.25;
+
 /// A history token for a restart at `point` on a face of outward `normal`: four poses a spacing
-/// apart ending at the point, along the face's most vertical tangent (the x axis on a
-/// horizontal face), spraying along `spray` (the seed's, [`thin_film_seed`]), at mid-path
+/// apart ending at the point, along the face's tangent nearest the gun side (+z; the x axis on
+/// a face along ±z), spraying along `spray` (the seed's, [`thin_film_seed`]), at mid-path
 /// progress (so the network paints on rather than ends). Part-frame normalised values, not yet
 /// min-max mapped.
 pub(super) fn restart_history(point: &Point3<f64>, normal: &Unit<Vector3<f64>>, spray: &Unit<Vector3<f64>>, spacing: f64) -> [f32; TOKEN_DIM] {
@@ -429,10 +443,11 @@ mod tests {
     }
 
     /// A thin patch on a wall facing +x (1 m, normalised at 1 m per unit), with a plate 0.15 in
-    /// front of it up to just above the patch: a pose spraying straight at the patch would
-    /// spray the plate, so the seed tilts towards the gun side (+z), at the first of the
-    /// expert's tilts whose spray line clears the plate (45°: the line passes the plate's top
-    /// edge at 0.15 up). Without the plate it sprays straight at the wall.
+    /// front of it up to just above the patch (z = 0.05): a pose spraying straight at the patch
+    /// would spray the plate, so the seed tilts towards the gun side (+z), at the first of the
+    /// expert's tilts whose spray line clears the plate (45°: the line passes the plate's plane
+    /// at z = 0.15, above its top). Without the plate it sprays straight at the wall. An open
+    /// top is sprayed at the expert's least tilt of a horizontal face, not straight down.
     #[test]
     fn a_blocked_restart_seed_sprays_tilted_towards_the_gun_side_and_a_top_at_the_least_tilt() {
         use crate::geometry::primitives::grid_plane;
