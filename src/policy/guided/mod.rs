@@ -290,9 +290,9 @@ impl ChunkPlanner<'_> {
             return None;
         }
         let standoff = guided.standoff_m / surface.scale_m;
-        let (point, normal, spray) = thin_film_seed(surface, &part.dose, &self.film[i], guided.fill_below, guided.fill_min_gain, &part.tried, guided.spray_radius, standoff, self.bodies[i].as_ref())?;
-        part.tried.push(point);
-        part.history = self.policy.normalizer.normalize(&restart_history(&point, &normal, &spray, self.policy.config.spacing));
+        let seed = thin_film_seed(surface, &part.dose, &self.film[i], guided.fill_below, guided.fill_min_gain, &part.tried, guided.spray_radius, standoff, self.bodies[i].as_ref())?;
+        part.tried.push(seed.point);
+        part.history = self.policy.normalizer.normalize(&restart_history(&seed, self.policy.config.spacing));
         part.last_point = None;
         Some(())
     }

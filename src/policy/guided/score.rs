@@ -241,7 +241,7 @@ impl FilmTarget {
 /// and spray direction; none when the thin area near the best seed is under `min_area` of the
 /// part's.
 #[allow(clippy::too_many_arguments)]
-pub(super) fn thin_film_seed(surface: &GuideSurface, dose: &[f64], target: &FilmTarget, below: f64, min_area: f64, tried: &[Point3<f64>], radius: f64, standoff: f64, body: Option<&GunBody>) -> Option<(Point3<f64>, Unit<Vector3<f64>>, Unit<Vector3<f64>>)> {
+pub(super) fn thin_film_seed(surface: &GuideSurface, dose: &[f64], target: &FilmTarget, below: f64, min_area: f64, tried: &[Point3<f64>], radius: f64, standoff: f64, body: Option<&GunBody>) -> Option<RestartSeed> {
     let centroids = surface.grid.points();
     let thin: Vec<usize> = (0..dose.len())
         .filter(|&f| dose[f] < below * target.dose && tried.iter().all(|t| (centroids[f] - t).norm() > radius))
@@ -282,7 +282,18 @@ pub(super) fn thin_film_seed(surface: &GuideSurface, dose: &[f64], target: &Film
         best = Some((area, f, Unit::new_normalize(-towards_nozzle)));
     }
     let (area, f, spray) = best?;
-    (area / surface.total_area >= min_area).then(|| (centroids[f], surface.part.normals[f], spray))
+    (area / surface.total_area >= min_area).then(|| RestartSeed { point: centroids[f], normal: surface.part.normals[f], spray })
+}
+
+/// Where and how a restart on thin film begins ([`thin_film_seed`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct RestartSeed {
+    /// The thin face's centroid (normalised part frame).
+    pub point: Point3<f64>,
+    /// The face's outward normal.
+    pub normal: Unit<Vector3<f64>>,
+    /// The spray direction of the restart's history (into the face).
+    pub spray: Unit<Vector3<f64>>,
 }
 
 /// How far off its face a restart seed's spray line is tested for the part (normalised): past
@@ -293,13 +304,14 @@ const SEED_LIFT: f64 = 1e-4;
 /// expert's steepest tilt.
 const MIN_SEED_INCIDENCE_COS: f64 = 0.25;
 
-/// A history token for a restart at `point` on a face of outward `normal`: four poses a spacing
-/// apart ending at the point, along the face's tangent nearest the gun side (+z; the x axis on
-/// a face along ±z), spraying along `spray` (the seed's, [`thin_film_seed`]), at mid-path
+/// A history token for a restart at `seed`: four poses a spacing apart ending at its point,
+/// along its face's tangent nearest the gun side (+z; the x axis on a face along ±z), spraying
+/// along its spray direction, at mid-path
 /// progress (so the network paints on rather than ends). Part-frame normalised values, not yet
 /// min-max mapped.
-pub(super) fn restart_history(point: &Point3<f64>, normal: &Unit<Vector3<f64>>, spray: &Unit<Vector3<f64>>, spacing: f64) -> [f32; TOKEN_DIM] {
-    let n = normal.into_inner();
+pub(super) fn restart_history(seed: &RestartSeed, spacing: f64) -> [f32; TOKEN_DIM] {
+    let (point, spray) = (&seed.point, &seed.spray);
+    let n = seed.normal.into_inner();
     let up = Vector3::z() - n * n.z;
     let along = if up.norm() > 0.2 { up.normalize() } else { (Vector3::x() - n * n.x).normalize() };
     let mut token = [0.0f32; TOKEN_DIM];
@@ -464,17 +476,17 @@ mod tests {
                 .collect();
             thin_film_seed(&surface, &dose, &target, 0.5, 1e-4, &[], 0.1, 0.25, None).expect("a thin patch worth a restart")
         };
-        let (point, normal, spray) = seed(&wall);
+        let RestartSeed { point, normal, spray } = seed(&wall);
         assert!(point.x.abs() < 1e-9 && (normal.into_inner() - Vector3::x()).norm() < 1e-9);
         assert!((spray.into_inner() + Vector3::x()).norm() < 1e-9, "straight at the open wall: {spray:?}");
-        let (point, _, spray) = seed(&wall.merged(&plate));
+        let RestartSeed { point, spray, .. } = seed(&wall.merged(&plate));
         assert!(point.x.abs() < 1e-9, "the seed is on the wall: {point:?}");
         let tilted = -Vector3::new(1.0, 0.0, 1.0).normalize();
         assert!((spray.into_inner() - tilted).norm() < 1e-9, "45° towards +z past the plate: {spray:?}");
         // An open top (normal +y) is sprayed at the demonstrations' least tilt, 45°, not
         // straight down.
         let top = grid_plane(1.0, 1.0, 32, 32).map_vertices(|p| Point3::new(p.x, p.z, -p.y));
-        let (_, normal, spray) = seed(&top);
+        let RestartSeed { normal, spray, .. } = seed(&top);
         assert!((normal.into_inner() - Vector3::y()).norm() < 1e-9);
         let tilted = -Vector3::new(0.0, 1.0, 1.0).normalize();
         assert!((spray.into_inner() - tilted).norm() < 1e-9, "a top at 45° towards +z: {spray:?}");
