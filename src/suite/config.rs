@@ -260,8 +260,8 @@ impl SuiteConfig {
         if let Some(s) = self.sources.iter().find(|s| s.name.is_empty() || s.name.contains(['/', ','])) {
             return Err(format!("source name '{}' must be non-empty, without '/' or ','", s.name));
         }
-        if self.parts.data.is_none() && self.parts.procedural.is_empty() {
-            return Err("[parts] selects nothing: give data = \"…\" or procedural = [ … ]".into());
+        if self.parts.data.is_none() && self.parts.procedural.is_empty() && self.parts.meshes.is_none() {
+            return Err("[parts] selects nothing: give data = \"…\", procedural = [ … ] or meshes = \"…\"".into());
         }
         if self.logs && !self.execution {
             return Err("logs = true needs execution = true (a log shows the executed run)".into());
@@ -449,6 +449,8 @@ mod tests {
             "scene = \"s.toml\"\n[parts]\nmeshes = \"meshes\"\n[[sources]]\nname = \"expert\"\nkind = \"expert\"\n[[sources]]\nname = \"p\"\nkind = \"policy\"\nmodel = \"m\"\n",
         )
         .unwrap();
+        // A folder of meshes alone is a selection (the suite command validates before it runs).
+        config.validate().unwrap();
         let keys: Vec<String> = config.cases(dir.path()).unwrap().iter().map(|c| c.key(&config)).collect();
         assert_eq!(keys, ["cuboids/a/p/0", "cuboids/b/p/0"]);
         std::fs::create_dir_all(dir.path().join("meshes/boats")).unwrap();
