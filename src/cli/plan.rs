@@ -91,6 +91,10 @@ pub struct PlanArgs {
     /// the moves between them: restarts on thin film beside the strokes they lie near).
     #[arg(long, requires = "guided")]
     keep_stroke_order: bool,
+    /// With --guided: leaves strokes' ends and turns back at the part's edges as planned (by
+    /// default they are carried past the edge, the turns cut with the gun off; docs/guided.md).
+    #[arg(long, requires = "guided")]
+    no_edge_leads: bool,
     /// Output: a path file (--mesh, --scene; format from the extension) or a folder (--data).
     #[arg(long)]
     out: PathBuf,
@@ -114,6 +118,8 @@ pub struct GuidedFlags {
     pub stroke_spacing: bool,
     /// Whether the strokes are reordered to shorten the moves between them.
     pub sequence_strokes: bool,
+    /// Whether strokes' ends and turns at the part's edges are carried past them.
+    pub edge_leads: bool,
 }
 
 impl GuidedFlags {
@@ -128,6 +134,7 @@ impl GuidedFlags {
             smooth_passes: self.smooth_passes,
             stroke_spacing: self.stroke_spacing,
             sequence_strokes: self.sequence_strokes,
+            edge_leads: self.edge_leads,
             ..Default::default()
         };
         options.check().map_err(|e| {
@@ -160,7 +167,7 @@ pub fn plan_one(policy: &Policy, mesh: &TriMesh, category: Category, options: &P
         .context("the guided planner kept no path (every pose rejected)")?;
     let r = &planned.repair;
     eprintln!(
-        "guided, {} candidates: the network's points {:.1} mm off the surface at the median ({:.1} % inside) before repair; {} of {} poses rejected ({} off the surface by more than {:.0} mm, {} with the gun touching the part), {} more turned up to {:.0}° to clear the gun ({:.0}° at most); kept poses moved {:.1} mm at the median, {:.1} mm at most; {} restarts on thin film ({} of the poses, {} more left out past the thin film); {} left out as repaints of film at the target; strokes smoothed: {} poses moved {:.1} mm at the median, {:.1} mm at most",
+        "guided, {} candidates: the network's points {:.1} mm off the surface at the median ({:.1} % inside) before repair; {} of {} poses rejected ({} off the surface by more than {:.0} mm, {} with the gun touching the part), {} more turned up to {:.0}° to clear the gun ({:.0}° at most); kept poses moved {:.1} mm at the median, {:.1} mm at most; {} restarts on thin film ({} of the poses, {} more left out past the thin film); {} left out as repaints of film at the target; strokes smoothed: {} poses moved {:.1} mm at the median, {:.1} mm at most; {} poses added to carry strokes past the part's edges, {} turns back at an edge cut ({} poses)",
         g.candidates,
         r.raw_surface_median_mm,
         100.0 * r.raw_inside_share,
@@ -180,7 +187,10 @@ pub fn plan_one(policy: &Policy, mesh: &TriMesh, category: Category, options: &P
         r.repaint_left_out,
         r.smoothed_poses,
         r.smooth_moved_median_mm,
-        r.smooth_moved_max_mm
+        r.smooth_moved_max_mm,
+        r.edge_leads.edge_lead_poses,
+        r.edge_leads.turns_cut,
+        r.edge_leads.turn_poses_cut
     );
     Ok((planned.path, Some(planned.repair)))
 }
@@ -249,6 +259,7 @@ pub fn run(a: &PlanArgs) -> anyhow::Result<()> {
                 smooth_passes: a.smooth_passes,
                 stroke_spacing: !a.no_stroke_spacing,
                 sequence_strokes: !a.keep_stroke_order,
+                edge_leads: !a.no_edge_leads,
             }
             .options()
         })

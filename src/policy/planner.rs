@@ -1,14 +1,14 @@
 //! Whole paths from meshes or dataset parts: point clouds, batched rollouts, tokens back to
 //! part-frame trajectories.
 
-use super::guided::{GuideSurface, GuidedOptions, RepairReport, plan_tokens_guided};
+use super::guided::{GuideSurface, GuidedOptions, RepairReport, lead_past_edges, plan_tokens_guided};
 use super::data::PolicyPart;
 use super::model::{Policy, PolicyError};
 use super::sample::{Oracle, PlanOptions, plan_tokens};
 use super::surface_features::PartSurface;
 use super::tokens::{tokens_to_path, tokens_to_path_kept};
 use crate::dataset::Category;
-use crate::geometry::{Normalization, PointCloudOptions, ScaleSource, TriMesh, sample_point_cloud};
+use crate::geometry::{MeshBvh, Normalization, PointCloudOptions, ScaleSource, TriMesh, sample_point_cloud};
 use crate::trajectory::{TURN_M_PER_RAD, Trajectory, sequence_strokes};
 
 /// The input cloud of a learned planner: `points` farthest points of the mesh (part frame) in
@@ -101,11 +101,20 @@ pub fn plan_meshes_guided(
     Ok(plans
         .iter()
         .zip(&normalizations)
-        .map(|(plan, n)| {
+        .zip(meshes)
+        .map(|((plan, n), (mesh, _))| {
             let path = tokens_to_path_kept(&plan.tokens, Some(&plan.fates), n, policy.config.spacing, true)?;
+            let mut repair = plan.report(n.scale_m, guided);
+            let path = if guided.edge_leads {
+                let (led, report) = lead_past_edges(&path, &MeshBvh::new(mesh), guided);
+                repair.edge_leads = report;
+                led
+            } else {
+                path
+            };
             Some(GuidedPath {
                 path: if guided.sequence_strokes { sequence_strokes(&path, guided.standoff_m, TURN_M_PER_RAD) } else { path },
-                repair: plan.report(n.scale_m, guided),
+                repair,
             })
         })
         .collect())

@@ -83,7 +83,7 @@ enum Planner {
     Expert,
     Policy { policy: Box<Policy>, ddim_steps: usize, history: HistoryMode },
     Multipath { policy: Box<Policy>, ddim_steps: usize, candidates: usize },
-    Guided { policy: Box<Policy>, ddim_steps: usize, candidates: usize, max_repair_m: f64, fill_restarts: usize, repaint_min_useful: f64 },
+    Guided { policy: Box<Policy>, ddim_steps: usize, candidates: usize, max_repair_m: f64, fill_restarts: usize, repaint_min_useful: f64, edge_leads: bool },
     Regressor(Box<Regressor>, Option<bool>),
     Files { dir: PathBuf, ext: String },
 }
@@ -136,13 +136,14 @@ impl SuiteContext {
                         ddim_steps: *ddim_steps,
                         candidates: *candidates,
                     },
-                    SourceKind::Guided { model, ddim_steps, candidates, max_repair_mm, fill_restarts, repaint_min_useful } => Planner::Guided {
+                    SourceKind::Guided { model, ddim_steps, candidates, max_repair_mm, fill_restarts, repaint_min_useful, edge_leads } => Planner::Guided {
                         policy: load_policy(base, model)?,
                         ddim_steps: *ddim_steps,
                         candidates: *candidates,
                         max_repair_m: max_repair_mm.map_or(GuidedOptions::default().max_repair_m, |mm| mm * 1e-3),
                         fill_restarts: *fill_restarts,
                         repaint_min_useful: *repaint_min_useful,
+                        edge_leads: *edge_leads,
                     },
                     SourceKind::Regressor { model, order } => {
                         let dir = base.join(model);
@@ -185,7 +186,7 @@ impl SuiteContext {
     /// The case's path, with the guided planner's repair report.
     fn plan(&self, case: &Case, part: &ScenePart, expert: Option<&Trajectory>) -> Result<(Trajectory, Option<RepairReport>), String> {
         match &self.planners[case.source] {
-            Planner::Guided { policy, ddim_steps, candidates, max_repair_m, fill_restarts, repaint_min_useful } => {
+            Planner::Guided { policy, ddim_steps, candidates, max_repair_m, fill_restarts, repaint_min_useful, edge_leads } => {
                 let options = PlanOptions {
                     ddim_steps: *ddim_steps,
                     seed: case.seed,
@@ -197,6 +198,7 @@ impl SuiteContext {
                     max_repair_m: *max_repair_m,
                     fill_restarts: *fill_restarts,
                     repaint_min_useful: *repaint_min_useful,
+                    edge_leads: *edge_leads,
                     ..Default::default()
                 }
                 .with_gun(&scene.gun.spray_gun());

@@ -59,6 +59,10 @@ pub enum SourceKind {
         /// --repaint-min-useful`].
         #[serde(default = "repaint_min_useful_default")]
         repaint_min_useful: f64,
+        /// Carry strokes' ends and turns back at the part's edges past them [default: the
+        /// guided planner's, true; as `covsim eval --no-edge-leads` when false].
+        #[serde(default = "edge_leads_default")]
+        edge_leads: bool,
     },
     /// A trained pose or segment regressor (Point-Wise, PaintNet-style).
     Regressor {
@@ -97,6 +101,10 @@ fn k_default() -> usize {
 
 fn candidates_default() -> usize {
     4
+}
+
+fn edge_leads_default() -> bool {
+    crate::policy::GuidedOptions::default().edge_leads
 }
 
 fn fill_restarts_default() -> usize {

@@ -40,6 +40,7 @@
 //! far across it moves towards the spacing).
 //! The plain policy ([`super::plan_tokens`]) stays the paper's method.
 
+mod edges;
 mod options;
 mod repair;
 mod score;
@@ -50,6 +51,7 @@ mod tests;
 
 use nalgebra::Point3;
 
+pub use edges::{EdgeLeadReport, lead_past_edges};
 pub use options::{GuidedOptions, InvalidGuidedOption};
 pub use repair::{GuidedTokens, RepairReport};
 use repair::{PoseVerdict, RepairedPose, repair_pose};

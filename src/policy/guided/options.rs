@@ -96,6 +96,10 @@ pub struct GuidedOptions {
     /// ([`crate::trajectory::sequence_strokes`]): the restarts on thin film, planned after
     /// the path, are painted beside the strokes they lie near, not at the end.
     pub sequence_strokes: bool,
+    /// Strokes whose ends, or turns back, lie on the part at an edge are carried past it, as
+    /// the expert's turnarounds are, the turns cut with the gun off ([`super::edges`]): the
+    /// robot slows there, and the paint it lays then passes the part.
+    pub edge_leads: bool,
 }
 
 impl GuidedOptions {
@@ -158,6 +162,7 @@ impl Default for GuidedOptions {
             smooth_passes: 4,
             stroke_spacing: true,
             sequence_strokes: true,
+            edge_leads: true,
         }
     }
 }

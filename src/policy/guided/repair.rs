@@ -4,6 +4,7 @@ use nalgebra::{Point3, Unit, Vector3};
 use serde::Serialize;
 
 use crate::policy::tokens::{END_PROGRESS, POSES_PER_TOKEN, PoseFate, Token};
+use super::edges::EdgeLeadReport;
 use super::{GuideSurface, GuidedOptions};
 use crate::metrics::quantile;
 use crate::spray::GunBody;
@@ -62,6 +63,9 @@ pub struct RepairReport {
     pub smooth_moved_median_mm: f64,
     /// Largest move of a pose by the smoothing, mm (never more than the repair's bound).
     pub smooth_moved_max_mm: f64,
+    /// Strokes' ends carried past the part's edges and turns cut there, after the smoothing
+    /// ([`super::edges`]; all 0 with `edge_leads` off).
+    pub edge_leads: EdgeLeadReport,
 }
 
 impl RepairReport {
@@ -141,6 +145,7 @@ impl GuidedTokens {
             smoothed_poses: smoothed.len(),
             smooth_moved_median_mm: q(&smoothed, 0.5),
             smooth_moved_max_mm: smoothed.last().map_or(0.0, |m| m * scale_m * 1e3),
+            edge_leads: EdgeLeadReport::default(),
         }
     }
 }
