@@ -169,6 +169,8 @@ fn the_guided_planner_plans_a_mesh_part_and_reports_its_repair() {
     // The smoothing moves a pose by at most the same bound from its repaired place.
     assert!(repair["smooth_moved_max_mm"].as_f64().unwrap() <= 8.0 + 1e-6, "{repair}");
     assert!(repair["smoothed_poses"].as_u64().is_some(), "{repair}");
+    // The poses added past the part's edges are reported apart from the network's.
+    assert!(repair["edge_leads"]["edge_lead_poses"].as_u64().is_some(), "{repair}");
     // A re-aimed pose is turned by at most the bound.
     assert_eq!(repair["max_reaim_deg"].as_f64(), Some(10.0), "{repair}");
     assert!(repair["reaim_max_deg"].as_f64().unwrap() <= 10.0 + 1e-9, "{repair}");
