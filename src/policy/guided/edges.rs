@@ -9,13 +9,15 @@
 //!
 //! After the smoothing, per stroke (part frame, metres):
 //! - **Ends.** Where a stroke's first or last pose lies within the spray footprint's radius of
-//!   an edge that its direction of travel runs into, the stroke is carried on, a pose a spacing
-//!   apart, over the face to the edge and past it by the expert's overshoot, the spray axis as
+//!   an edge that its direction of travel runs into (to within a spacing), the stroke is carried
+//!   on, a pose a spacing apart, over the face to the edge and past it by at least the expert's
+//!   overshoot (by less than a spacing more), the spray axis as
 //!   at the end. Every added pose on the face must meet it at the standoff (within the repair's
 //!   bound), every one past the edge must spray past the part, and the gun must keep its margin
 //!   at each; otherwise the end stays as it was.
 //! - **Turns.** Where a stroke turns back by more than [`MIN_TURN_DEG`] over
-//!   [`TURN_WINDOW_POSES`] poses either side, and both passes could be carried past the edge so,
+//!   [`TURN_WINDOW_POSES`] poses either side, and both passes end past an edge already or could
+//!   be carried past it so,
 //!   the turn's poses are left out and the stroke split there: the two passes end past the edge,
 //!   and the robot program joins them with the gun off (a hop, or a transition).
 //!
@@ -45,7 +47,7 @@ const MIN_SPACING_M: f64 = 0.005;
 pub struct EdgeLeadReport {
     /// Poses added to carry strokes' ends past the part's edges.
     pub edge_lead_poses: usize,
-    /// Turns back on the part left out, each splitting its stroke in two.
+    /// Turns back at or past an edge left out, each splitting its stroke in two.
     pub turns_cut: usize,
     /// Poses of those turns left out.
     pub turn_poses_cut: usize,
@@ -94,8 +96,11 @@ impl EdgeTest<'_> {
         // Along the face: the travel without its part along the spray axis.
         let along = travel - axis.into_inner() * travel.dot(axis);
         let along = along.try_normalize(1e-9)?;
-        let spacing = spacing.max(MIN_SPACING_M);
-        let to_edge = (self.footprint_m / spacing).ceil() as usize + 1;
+        // At most half the footprint apart, so that a step cannot jump a gap in the part.
+        let spacing = spacing.clamp(MIN_SPACING_M, 0.5 * self.footprint_m);
+        // The first pose past the edge lies within a spacing of it, so an edge within the
+        // footprint is met by the `to_edge`-th pose at the latest.
+        let to_edge = (self.footprint_m / spacing).ceil() as usize;
         let past = (self.overshoot_m / spacing).ceil() as usize;
         let mut poses = Vec::new();
         let mut edge = None;
@@ -113,7 +118,9 @@ impl EdgeTest<'_> {
                 return None;
             }
             poses.push(point);
-            if edge.is_some_and(|e| j + 1 >= e + past) {
+            // The edge lies within a spacing before the first pose past it: `past` more put
+            // the last at least the overshoot beyond it.
+            if edge.is_some_and(|e| j >= e + past) {
                 return Some(poses);
             }
         }
@@ -169,7 +176,9 @@ pub fn lead_past_edges(path: &Trajectory, part: &MeshBvh, guided: &GuidedOptions
         overshoot_m: ExpertOptions::default().overshoot_m,
     };
     let mut report = EdgeLeadReport::default();
-    let mut strokes: Vec<Stroke> = Vec::new();
+    // The strokes after the cuts, each with the spacing of the stroke it was cut from (the
+    // one its leads were tested with).
+    let mut strokes: Vec<(Stroke, f64)> = Vec::new();
     for range in path.strokes() {
         let stroke: Stroke = range.map(|i| (path.points()[i], directions[i])).collect();
         let spacing = median_step(&stroke);
@@ -186,19 +195,19 @@ pub fn lead_past_edges(path: &Trajectory, part: &MeshBvh, guided: &GuidedOptions
             if test.lead(&end, &axis, &travel_at_end(before), spacing).is_some()
                 && test.lead(&first, &first_axis, &travel_at_end(&reversed), spacing).is_some()
             {
-                strokes.push(before.to_vec());
+                strokes.push((before.to_vec(), spacing));
                 report.turns_cut += 1;
                 report.turn_poses_cut += run.len();
                 start = run.end;
             }
         }
-        strokes.push(stroke[start..].to_vec());
+        strokes.push((stroke[start..].to_vec(), spacing));
     }
     let mut points = Vec::with_capacity(path.len());
     let mut axes = Vec::with_capacity(path.len());
     let mut ids = Vec::with_capacity(path.len());
-    for (k, stroke) in strokes.iter().enumerate() {
-        let spacing = median_step(stroke);
+    for (k, (stroke, spacing)) in strokes.iter().enumerate() {
+        let spacing = *spacing;
         let mut poses = stroke.clone();
         if stroke.len() >= 2 {
             let reversed: Stroke = stroke.iter().rev().copied().collect();
@@ -239,9 +248,10 @@ mod tests {
     }
 
     /// A pass along x ending 30 mm short of the plane's edge (x = 0.5), 20 mm apart: carried on
-    /// to the edge and past it by the expert's 50 mm (poses at 0.49, on the plane, then 0.51,
-    /// 0.53 and 0.55 past it); its start, 0.27 m inside the plane, farther than the footprint's
-    /// 67 mm from any edge, stays.
+    /// to the edge and past it by at least the expert's 50 mm (poses at 0.49, on the plane, then
+    /// 0.51 to 0.57 past it: 0.51 is the first past the edge, 3 more spacings reach beyond the
+    /// overshoot from anywhere between 0.49 and 0.51); its start, 0.23 m from the nearest edge,
+    /// farther than the footprint's 67 mm, stays.
     #[test]
     fn an_end_near_an_edge_is_carried_past_it_and_one_inside_the_face_is_not() {
         let path = stroke(&(0..=10).map(|i| [0.27 + 0.02 * i as f64, 0.0]).collect::<Vec<_>>());
@@ -250,8 +260,8 @@ mod tests {
         assert_eq!(report.turns_cut, 0);
         assert_eq!(led.points()[0], path.points()[0]);
         let last = led.points()[led.len() - 1];
-        assert!((last.x - (0.5 + ExpertOptions::default().overshoot_m)).abs() < 1e-9, "{last}");
-        assert_eq!((report.edge_lead_poses, led.len()), (4, path.len() + 4));
+        assert!((last.x - 0.57).abs() < 1e-9 && last.x >= 0.5 + ExpertOptions::default().overshoot_m, "{last}");
+        assert_eq!((report.edge_lead_poses, led.len()), (5, path.len() + 5));
         assert!(led.points()[path.len()..].iter().all(|p| p.y == 0.0 && p.z == 0.0));
     }
 
