@@ -83,10 +83,10 @@ pub struct EvalArgs {
     /// the moves between them: restarts on thin film beside the strokes they lie near).
     #[arg(long)]
     keep_stroke_order: bool,
-    /// --planner guided leaves strokes' ends and turns back at the part's edges as planned (by
-    /// default they are carried past the edge, the turns cut with the gun off).
+    /// --planner guided carries strokes' ends near the part's edges past them and cuts turns
+    /// back there, the gun off (by default they stay as planned).
     #[arg(long)]
-    no_edge_leads: bool,
+    edge_leads: bool,
     /// Output folder (created): metrics.json, report.md, eval.rrd, thickness.png, program.csv.
     #[arg(long)]
     out: PathBuf,
@@ -154,7 +154,7 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
                         smooth_passes: a.smooth_passes,
                         stroke_spacing: !a.no_stroke_spacing,
                         sequence_strokes: !a.keep_stroke_order,
-                        edge_leads: !a.no_edge_leads,
+                        edge_leads: a.edge_leads,
                     }
                     .options()
                 })

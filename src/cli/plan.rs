@@ -91,10 +91,10 @@ pub struct PlanArgs {
     /// the moves between them: restarts on thin film beside the strokes they lie near).
     #[arg(long, requires = "guided")]
     keep_stroke_order: bool,
-    /// With --guided: leaves strokes' ends and turns back at the part's edges as planned (by
-    /// default they are carried past the edge, the turns cut with the gun off; docs/guided.md).
+    /// With --guided: carries strokes' ends near the part's edges past them and cuts turns back
+    /// there, the gun off (by default they stay as planned; docs/guided.md).
     #[arg(long, requires = "guided")]
-    no_edge_leads: bool,
+    edge_leads: bool,
     /// Output: a path file (--mesh, --scene; format from the extension) or a folder (--data).
     #[arg(long)]
     out: PathBuf,
@@ -259,7 +259,7 @@ pub fn run(a: &PlanArgs) -> anyhow::Result<()> {
                 smooth_passes: a.smooth_passes,
                 stroke_spacing: !a.no_stroke_spacing,
                 sequence_strokes: !a.keep_stroke_order,
-                edge_leads: !a.no_edge_leads,
+                edge_leads: a.edge_leads,
             }
             .options()
         })

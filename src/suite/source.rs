@@ -60,7 +60,7 @@ pub enum SourceKind {
         #[serde(default = "repaint_min_useful_default")]
         repaint_min_useful: f64,
         /// Carry strokes' ends and turns back at the part's edges past them [default: the
-        /// guided planner's, true; as `covsim eval --no-edge-leads` when false].
+        /// guided planner's, false; as `covsim eval --edge-leads` when true].
         #[serde(default = "edge_leads_default")]
         edge_leads: bool,
     },

@@ -98,7 +98,9 @@ pub struct GuidedOptions {
     pub sequence_strokes: bool,
     /// Strokes whose ends, or turns back, lie on the part at an edge are carried past it, as
     /// the expert's turnarounds are, the turns cut with the gun off ([`super::edges`]): the
-    /// robot slows there, and the paint it lays then passes the part.
+    /// robot slows there, and the paint it lays then passes the part. Off by default: on the
+    /// validation parts it gains half a point of film for 6 % more cycle time, and none on the
+    /// test parts (docs/guided.md, "Stroke ends past the edges").
     pub edge_leads: bool,
 }
 
@@ -162,7 +164,7 @@ impl Default for GuidedOptions {
             smooth_passes: 4,
             stroke_spacing: true,
             sequence_strokes: true,
-            edge_leads: true,
+            edge_leads: false,
         }
     }
 }

@@ -64,7 +64,7 @@ pub struct RepairReport {
     /// Largest move of a pose by the smoothing, mm (never more than the repair's bound).
     pub smooth_moved_max_mm: f64,
     /// Strokes' ends carried past the part's edges and turns cut there, after the smoothing
-    /// ([`super::edges`]; all 0 with `edge_leads` off).
+    /// ([`super::edges`]; all 0 with `edge_leads` off, the default).
     pub edge_leads: EdgeLeadReport,
 }
 
