@@ -155,6 +155,7 @@ fn the_guided_planner_plans_a_mesh_part_and_reports_its_repair() {
         "2",
         "--smooth-passes",
         "3",
+        "--edge-leads",
         "--out",
         out.to_str().unwrap(),
     ]);
@@ -169,8 +170,11 @@ fn the_guided_planner_plans_a_mesh_part_and_reports_its_repair() {
     // The smoothing moves a pose by at most the same bound from its repaired place.
     assert!(repair["smooth_moved_max_mm"].as_f64().unwrap() <= 8.0 + 1e-6, "{repair}");
     assert!(repair["smoothed_poses"].as_u64().is_some(), "{repair}");
-    // The poses added past the part's edges are reported apart from the network's.
-    assert!(repair["edge_leads"]["edge_lead_poses"].as_u64().is_some(), "{repair}");
+    // With --edge-leads the poses added past the part's edges and the turns cut there are
+    // reported apart from the network's.
+    for key in ["edge_lead_poses", "turns_cut", "turn_poses_cut"] {
+        assert!(repair["edge_leads"][key].as_u64().is_some(), "{key}: {repair}");
+    }
     // A re-aimed pose is turned by at most the bound.
     assert_eq!(repair["max_reaim_deg"].as_f64(), Some(10.0), "{repair}");
     assert!(repair["reaim_max_deg"].as_f64().unwrap() <= 10.0 + 1e-9, "{repair}");
