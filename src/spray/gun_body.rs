@@ -56,6 +56,13 @@ impl GunBody {
         })
     }
 
+    /// Whether the body ([`Self::is_free`]) stays out of the part and, while it sprays, at
+    /// least `margin_m` clear of it ([`Self::clearance`]), the part's coordinates being
+    /// `scale_m` metres per unit (1 for a part in metres).
+    pub fn keeps_margin(&self, part: &MeshBvh, nozzle: &Point3<f64>, spray: &Vector3<f64>, scale_m: f64, margin_m: f64) -> bool {
+        self.is_free(part, nozzle, spray) && self.clearance(part, nozzle, spray) * scale_m >= margin_m
+    }
+
     /// The gun body's distance from the part while it sprays (the sections, without the
     /// approach), in the part's units; 0 where a section touches the surface or lies inside.
     pub fn clearance(&self, part: &MeshBvh, nozzle: &Point3<f64>, spray: &Vector3<f64>) -> f64 {

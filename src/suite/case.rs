@@ -83,7 +83,7 @@ enum Planner {
     Expert,
     Policy { policy: Box<Policy>, ddim_steps: usize, history: HistoryMode },
     Multipath { policy: Box<Policy>, ddim_steps: usize, candidates: usize },
-    Guided { policy: Box<Policy>, ddim_steps: usize, candidates: usize, max_repair_m: f64, fill_restarts: usize, repaint_min_useful: f64, edge_leads: bool },
+    Guided { policy: Box<Policy>, ddim_steps: usize, guided: GuidedOptions },
     Regressor(Box<Regressor>, Option<bool>),
     Files { dir: PathBuf, ext: String },
 }
@@ -136,14 +136,10 @@ impl SuiteContext {
                         ddim_steps: *ddim_steps,
                         candidates: *candidates,
                     },
-                    SourceKind::Guided { model, ddim_steps, candidates, max_repair_mm, fill_restarts, repaint_min_useful, edge_leads } => Planner::Guided {
+                    SourceKind::Guided { model, ddim_steps, .. } => Planner::Guided {
                         policy: load_policy(base, model)?,
                         ddim_steps: *ddim_steps,
-                        candidates: *candidates,
-                        max_repair_m: max_repair_mm.map_or(GuidedOptions::default().max_repair_m, |mm| mm * 1e-3),
-                        fill_restarts: *fill_restarts,
-                        repaint_min_useful: *repaint_min_useful,
-                        edge_leads: *edge_leads,
+                        guided: s.kind.guided_options().expect("a guided source has guided options"),
                     },
                     SourceKind::Regressor { model, order } => {
                         let dir = base.join(model);
@@ -186,22 +182,14 @@ impl SuiteContext {
     /// The case's path, with the guided planner's repair report.
     fn plan(&self, case: &Case, part: &ScenePart, expert: Option<&Trajectory>) -> Result<(Trajectory, Option<RepairReport>), String> {
         match &self.planners[case.source] {
-            Planner::Guided { policy, ddim_steps, candidates, max_repair_m, fill_restarts, repaint_min_useful, edge_leads } => {
+            Planner::Guided { policy, ddim_steps, guided } => {
                 let options = PlanOptions {
                     ddim_steps: *ddim_steps,
                     seed: case.seed,
                     ..Default::default()
                 };
                 let scene = self.scene_of(&case.part);
-                let guided = GuidedOptions {
-                    candidates: *candidates,
-                    max_repair_m: *max_repair_m,
-                    fill_restarts: *fill_restarts,
-                    repaint_min_useful: *repaint_min_useful,
-                    edge_leads: *edge_leads,
-                    ..Default::default()
-                }
-                .with_gun(&scene.gun.spray_gun());
+                let guided = guided.with_gun(&scene.gun.spray_gun());
                 let planned = plan_meshes_guided(policy, &[(&part.mesh, part.category)], &options, &guided)
                     .map_err(|e| e.to_string())?
                     .pop()

@@ -9,7 +9,6 @@ use serde::{Deserialize, Serialize};
 use super::SuiteError;
 use crate::dataset::Category;
 use crate::dataset::layout::open_dataset;
-use crate::policy::GuidedOptions;
 use crate::scene::PartSource;
 pub use super::source::{HistoryMode, SourceConfig, SourceKind};
 
@@ -278,10 +277,8 @@ impl SuiteConfig {
             if let SourceKind::Multipath { candidates: 0, .. } = s.kind {
                 return Err(format!("source '{}': candidates must be ≥ 1", s.name));
             }
-            if let SourceKind::Guided { candidates, max_repair_mm, repaint_min_useful, .. } = s.kind {
-                let defaults = GuidedOptions::default();
-                let max_repair_m = max_repair_mm.map_or(defaults.max_repair_m, |mm| mm * 1e-3);
-                GuidedOptions { candidates, max_repair_m, repaint_min_useful, ..defaults }.check().map_err(|e| {
+            if let (Some(guided), SourceKind::Guided { max_repair_mm, .. }) = (s.kind.guided_options(), &s.kind) {
+                guided.check().map_err(|e| {
                     // The value as given (the repair's bound is checked in metres).
                     let given = if e.key == "max_repair_mm" { max_repair_mm.unwrap_or(e.value) } else { e.value };
                     format!("source '{}': {} must be {}, got {given}", s.name, e.key, e.range)

@@ -4,6 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::dataset::Category;
+use crate::policy::GuidedOptions;
 
 /// Where a source's paths come from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -93,6 +94,23 @@ impl SourceKind {
             Self::Expert {} | Self::Files { .. } => None,
         }
     }
+
+    /// The guided planner's settings of a `kind = "guided"` source, its keys over the
+    /// planner's defaults (the gun is the scene's, set per case); none for other kinds.
+    pub fn guided_options(&self) -> Option<GuidedOptions> {
+        let Self::Guided { candidates, max_repair_mm, fill_restarts, repaint_min_useful, edge_leads, .. } = *self else {
+            return None;
+        };
+        let defaults = GuidedOptions::default();
+        Some(GuidedOptions {
+            candidates,
+            max_repair_m: max_repair_mm.map_or(defaults.max_repair_m, |mm| mm * 1e-3),
+            fill_restarts,
+            repaint_min_useful,
+            edge_leads,
+            ..defaults
+        })
+    }
 }
 
 fn k_default() -> usize {
@@ -104,7 +122,7 @@ fn candidates_default() -> usize {
 }
 
 fn edge_leads_default() -> bool {
-    crate::policy::GuidedOptions::default().edge_leads
+    GuidedOptions::default().edge_leads
 }
 
 fn fill_restarts_default() -> usize {

@@ -77,9 +77,7 @@ impl EdgeTest<'_> {
             Some(hit) if (hit.distance - standoff).abs() <= self.guided.max_repair_m => true,
             Some(_) => return None,
         };
-        let gun_clear = self.guided.gun_body.is_none_or(|b| {
-            b.is_free(self.part, &nozzle, axis) && b.clearance(self.part, &nozzle, axis) >= self.guided.gun_margin_m
-        });
+        let gun_clear = self.guided.gun_body.is_none_or(|b| b.keeps_margin(self.part, &nozzle, axis, 1.0, self.guided.gun_margin_m));
         (gun_clear && !self.part.contains(point)).then_some(on_face)
     }
 
@@ -144,6 +142,12 @@ fn travel_at_end(stroke: &[(Point3<f64>, Unit<Vector3<f64>>)]) -> Vector3<f64> {
     stroke[n - 1].0 - stroke[n.saturating_sub(3)].0
 }
 
+/// The direction of travel backwards out of the start of `stroke` (over its first few poses),
+/// the way a lead before its first pose runs.
+fn travel_at_start(stroke: &[(Point3<f64>, Unit<Vector3<f64>>)]) -> Vector3<f64> {
+    stroke[0].0 - stroke[2.min(stroke.len() - 1)].0
+}
+
 /// The poses of `stroke` where it turns back (module docs), as runs of consecutive indices.
 fn turns(stroke: &[(Point3<f64>, Unit<Vector3<f64>>)]) -> Vec<std::ops::Range<usize>> {
     let n = stroke.len();
@@ -189,11 +193,10 @@ pub fn lead_past_edges(path: &Trajectory, part: &MeshBvh, guided: &GuidedOptions
             if before.len() < 2 || after.len() < 2 {
                 continue;
             }
-            let reversed: Stroke = after.iter().rev().copied().collect();
             let (end, axis) = before[before.len() - 1];
             let (first, first_axis) = after[0];
             if test.lead(&end, &axis, &travel_at_end(before), spacing).is_some()
-                && test.lead(&first, &first_axis, &travel_at_end(&reversed), spacing).is_some()
+                && test.lead(&first, &first_axis, &travel_at_start(after), spacing).is_some()
             {
                 strokes.push((before.to_vec(), spacing));
                 report.turns_cut += 1;
@@ -210,8 +213,7 @@ pub fn lead_past_edges(path: &Trajectory, part: &MeshBvh, guided: &GuidedOptions
         let spacing = *spacing;
         let mut poses = stroke.clone();
         if stroke.len() >= 2 {
-            let reversed: Stroke = stroke.iter().rev().copied().collect();
-            if let Some(lead) = test.lead(&stroke[0].0, &stroke[0].1, &travel_at_end(&reversed), spacing) {
+            if let Some(lead) = test.lead(&stroke[0].0, &stroke[0].1, &travel_at_start(stroke), spacing) {
                 report.edge_lead_poses += lead.len();
                 poses.splice(0..0, lead.into_iter().rev().map(|p| (p, stroke[0].1)));
             }

@@ -204,7 +204,7 @@ pub(super) fn pose_point_and_axis(pose: &[f32]) -> (Point3<f64>, Unit<Vector3<f6
 /// Whether the gun `body` (none: not checked) with its nozzle at `nozzle` spraying along
 /// `direction` stays free of the part and `guided.gun_margin_m` clear of it.
 pub(super) fn gun_keeps_margin(surface: &GuideSurface, guided: &GuidedOptions, body: Option<&GunBody>, nozzle: &Point3<f64>, direction: &Unit<Vector3<f64>>) -> bool {
-    body.is_none_or(|b| b.is_free(&surface.part.bvh, nozzle, direction) && b.clearance(&surface.part.bvh, nozzle, direction) * surface.scale_m >= guided.gun_margin_m)
+    body.is_none_or(|b| b.keeps_margin(&surface.part.bvh, nozzle, direction, surface.scale_m, guided.gun_margin_m))
 }
 
 /// Turns of the spray axis tried by the re-aim, in steps of this many degrees, the last one the
