@@ -84,6 +84,12 @@ pub struct TrainArgs {
     /// at full resolution). May be added to an --init model that lacks it.
     #[arg(long)]
     direct_path: bool,
+    /// The network corrects each pose's anchor on the surface (its noisy pose moved onto the
+    /// nearest surface point, weighted by a noise-dependent skip) instead of predicting the
+    /// clean pose outright. Needs --surface-features and --prediction sample; a model is trained
+    /// with it from the start (an --init model without it cannot take it on).
+    #[arg(long)]
+    surface_anchor: bool,
     /// Learning-rate multiplier of the direct path, so that one added to an --init model at zero
     /// weight catches up with the trained network.
     #[arg(long, default_value_t = 1.0)]
@@ -132,6 +138,7 @@ pub fn run(a: &TrainArgs) -> anyhow::Result<()> {
         relative_tokens: a.relative_tokens,
         surface_features: a.surface_features,
         direct_path: a.direct_path,
+        surface_anchor: a.surface_anchor,
         ..Default::default()
     };
     config.validate().map_err(|e| anyhow::anyhow!("covsim train: {e}"))?;

@@ -61,6 +61,12 @@ pub struct PolicyConfig {
     /// skip is not used, as in Diffusion Policy).
     #[serde(default)]
     pub direct_path: bool,
+    /// The network's output is a correction to each pose's surface anchor, not the clean pose
+    /// itself (`policy::anchor`): the clean estimate is a noise-dependent share of the noisy
+    /// pose moved onto its nearest surface point, plus the network's output. Needs the surface
+    /// features and sample prediction.
+    #[serde(default)]
+    pub surface_anchor: bool,
 }
 
 fn default_local_widths() -> Vec<usize> {
@@ -113,6 +119,9 @@ impl PolicyConfig {
         }
         if self.surface_features && self.relative_tokens {
             return Err("surface_features needs absolute positions: it cannot be combined with relative_tokens".into());
+        }
+        if self.surface_anchor && !(self.surface_features && self.prediction == Prediction::Sample) {
+            return Err("surface_anchor needs surface_features and sample prediction: the anchor is the clean pose's estimate".into());
         }
         if self.local_points > 0 {
             if self.local_points > self.points {
@@ -197,6 +206,7 @@ impl Default for PolicyConfig {
             relative_tokens: false,
             surface_features: false,
             direct_path: false,
+            surface_anchor: false,
         }
     }
 }
@@ -208,7 +218,7 @@ mod tests {
     #[test]
     fn the_default_is_valid_and_each_bad_setting_is_named() {
         assert_eq!(PolicyConfig::default().validate(), Ok(()));
-        let bad: [(&str, fn(&mut PolicyConfig)); 13] = [
+        let bad: [(&str, fn(&mut PolicyConfig)); 14] = [
             ("pointnet_widths", |c| c.pointnet_widths = vec![64, 1 << 40]),
             ("unet_widths", |c| c.unet_widths.clear()),
             ("divisible by groups", |c| c.unet_widths = vec![30, 64]),
@@ -231,6 +241,10 @@ mod tests {
                 c.surface_features = true;
                 c.relative_tokens = true
             }),
+            ("surface_anchor needs surface_features", |c| {
+                c.surface_anchor = true;
+                c.prediction = Prediction::Sample
+            }),
         ];
         for (key, spoil) in bad {
             let mut c = PolicyConfig::default();
@@ -244,7 +258,7 @@ mod tests {
     #[test]
     fn an_older_config_has_no_local_geometry() {
         let mut json = serde_json::to_value(PolicyConfig::default()).unwrap();
-        for key in ["local_points", "local_widths", "local_dim", "relative_tokens", "surface_features", "direct_path"] {
+        for key in ["local_points", "local_widths", "local_dim", "relative_tokens", "surface_features", "direct_path", "surface_anchor"] {
             json.as_object_mut().unwrap().remove(key);
         }
         let config: PolicyConfig = serde_json::from_value(json).unwrap();

@@ -3,6 +3,7 @@
 //! reference it is tested against, built for tests and with the `candle-reference` feature),
 //! DDPM training with EMA, and chunked DDIM planning.
 
+pub mod anchor;
 pub mod config;
 pub mod data;
 pub mod denoiser;

@@ -9,7 +9,7 @@ use rand_chacha::ChaCha8Rng;
 use super::local_geometry::local_patches;
 use super::model::{Policy, PolicyError};
 use super::schedule::ddim_update_guided;
-use super::surface_features::{PartSurface, chunk_features};
+use super::surface_features::{ChunkSurface, PartSurface, chunk_surface};
 use super::tokens::{TOKEN_DIM, Token, absolute_from_history, reaches_end};
 
 /// Options of [`plan_tokens`].
@@ -83,8 +83,15 @@ pub(crate) fn denoise_chunk_guided(
     let timesteps = policy.schedule.ddim_timesteps(ddim_steps);
     for (k, &t) in timesteps.iter().enumerate() {
         let steps = vec![t as f32; b];
-        let surface = if config.surface_features { chunk_features(&x, h, &policy.normalizer, surfaces) } else { Vec::new() };
-        let output = policy.denoiser.forward(&x, &steps, geometry, hist, local, &surface);
+        let alpha_bars = vec![policy.schedule.alpha_bar(t as isize); b];
+        let anchor = config.surface_anchor.then_some(&alpha_bars[..]);
+        let surface = if config.surface_features {
+            chunk_surface(&x, h, &policy.normalizer, surfaces, anchor)
+        } else {
+            ChunkSurface { features: Vec::new(), skip: Vec::new() }
+        };
+        let mut output = policy.denoiser.forward(&x, &steps, geometry, hist, local, &surface.features);
+        output.iter_mut().zip(&surface.skip).for_each(|(o, s)| *o += s);
         let next = timesteps.get(k + 1);
         let prev = next.map_or(-1, |&p| p as isize);
         ddim_update_guided(
@@ -221,7 +228,7 @@ mod tests {
             for (i, &t) in timesteps.iter().enumerate() {
                 let mut xt = Tensor::from_slice(&x, (1, TOKEN_DIM, h), &dev).unwrap();
                 if policy.config.surface_features {
-                    let f = chunk_features(&x, h, &policy.normalizer, &[surface]);
+                    let f = chunk_surface(&x, h, &policy.normalizer, &[surface], None).features;
                     let f = Tensor::from_slice(&f, (1, f.len() / h, h), &dev).unwrap();
                     xt = Tensor::cat(&[&xt, &f], 1).unwrap();
                 }

@@ -17,6 +17,7 @@
 use nalgebra::{Point3, Unit, Vector3};
 use rayon::prelude::*;
 
+use super::anchor;
 use super::tokens::{POSE_DIM, POSES_PER_TOKEN, TOKEN_DIM, TokenNormalizer};
 use crate::geometry::{MeshBvh, TriMesh};
 
@@ -46,41 +47,87 @@ impl PartSurface {
 
     /// The features of a pose at `p` (normalised space).
     pub fn pose_features(&self, p: &Point3<f64>) -> [f32; CHANNELS_PER_POSE] {
+        self.features_and_anchor(p).0
+    }
+
+    /// The features of a pose at `p` and its surface anchor (`policy::anchor`): `p` moved
+    /// towards its nearest surface point q by [`OFFSET_SCALE`] · tanh((p − q) / [`OFFSET_SCALE`])
+    /// per axis.
+    pub fn features_and_anchor(&self, p: &Point3<f64>) -> ([f32; CHANNELS_PER_POSE], SurfaceAnchor) {
         let near = self.bvh.closest_point(p);
         let d = p - near.point;
         let n = self.normals[near.face].into_inner();
-        let squash = |v: f64| libm::tanh(v / OFFSET_SCALE) as f32;
-        [squash(d.x), squash(d.y), squash(d.z), n.x as f32, n.y as f32, n.z as f32, squash(d.dot(&n))]
+        let squash = |v: f64| libm::tanh(v / OFFSET_SCALE);
+        let s = d.map(squash);
+        let features = [s.x as f32, s.y as f32, s.z as f32, n.x as f32, n.y as f32, n.z as f32, squash(d.dot(&n)) as f32];
+        (features, SurfaceAnchor { point: p - s * OFFSET_SCALE, axis_weights: n.component_mul(&n) })
     }
 }
 
-/// The features (B, [`SURFACE_DIM`], H), channels first, of chunks `x` (B, 28, H) in the
-/// network's min-max mapped space, row b against `surfaces[b]`. Rows in parallel; every row's
-/// numbers are computed alone, so the result does not depend on the thread count.
-pub fn chunk_features(x: &[f32], h: usize, normalizer: &TokenNormalizer, surfaces: &[&PartSurface]) -> Vec<f32> {
+/// A pose's surface anchor (`policy::anchor`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SurfaceAnchor {
+    /// The pose moved towards its nearest surface point q by [`OFFSET_SCALE`] ·
+    /// tanh((p − q) / [`OFFSET_SCALE`]) per axis.
+    pub point: Point3<f64>,
+    /// How much of each axis is anchored: the squared components of q's normal (they sum to 1),
+    /// so that the axis across the surface is anchored and the axes along it are not.
+    pub axis_weights: Vector3<f64>,
+}
+
+/// The surface's inputs for a batch of chunks.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ChunkSurface {
+    /// The features (B, [`SURFACE_DIM`], H), channels first.
+    pub features: Vec<f32>,
+    /// With the surface anchor, the skip term c_skip · a(x̂) (B, 28, H) that the clean estimate
+    /// adds to the network's output (`policy::anchor`); empty without it.
+    pub skip: Vec<f32>,
+}
+
+/// The surface inputs of chunks `x` (B, 28, H) in the network's min-max mapped space, row b
+/// against `surfaces[b]`. Without an anchor (`anchor_alpha_bars` None) the poses are read as
+/// they are; with one, each row's poses are read at x̂ = x / √ᾱ (its step's ᾱ) and the skip term
+/// is computed too. Rows in parallel; every row's numbers are computed alone, so the result
+/// does not depend on the thread count.
+pub fn chunk_surface(x: &[f32], h: usize, normalizer: &TokenNormalizer, surfaces: &[&PartSurface], anchor_alpha_bars: Option<&[f64]>) -> ChunkSurface {
     let per_row = TOKEN_DIM * h;
     assert_eq!(x.len(), surfaces.len() * per_row, "one surface per row");
-    let value = |v: f32, c: usize| normalizer.channel_value(v, c);
-    let mut out = vec![0.0f32; surfaces.len() * SURFACE_DIM * h];
-    out.par_chunks_mut(SURFACE_DIM * h)
+    if let Some(alpha_bars) = anchor_alpha_bars {
+        assert_eq!(alpha_bars.len(), surfaces.len(), "one ᾱ per row");
+    }
+    let value = |v: f64, c: usize| normalizer.channel_value(v as f32, c);
+    let mut features = vec![0.0f32; surfaces.len() * SURFACE_DIM * h];
+    let mut skip = vec![0.0f32; if anchor_alpha_bars.is_some() { x.len() } else { 0 }];
+    let skip_rows: Vec<&mut [f32]> = if skip.is_empty() { (0..surfaces.len()).map(|_| &mut [][..]).collect() } else { skip.chunks_mut(per_row).collect() };
+    features
+        .par_chunks_mut(SURFACE_DIM * h)
+        .zip(skip_rows)
         .zip(x.par_chunks(per_row))
         .zip(surfaces.par_iter())
-        .for_each(|((row_out, row_x), surface)| {
+        .enumerate()
+        .for_each(|(row, (((row_out, row_skip), row_x), surface))| {
+            let (unscale, c_skip) = anchor_alpha_bars.map_or((1.0, 0.0), |ab| (anchor::unscale(ab[row]), anchor::skip_weight(ab[row])));
             for t in 0..h {
                 for k in 0..POSES_PER_TOKEN {
                     let at = |c: usize| (k * POSE_DIM + c) * h + t;
-                    let p = Point3::new(
-                        value(row_x[at(0)], k * POSE_DIM),
-                        value(row_x[at(1)], k * POSE_DIM + 1),
-                        value(row_x[at(2)], k * POSE_DIM + 2),
-                    );
-                    for (c, f) in surface.pose_features(&p).into_iter().enumerate() {
+                    let read = |c: usize| f64::from(row_x[at(c)]) * unscale;
+                    let p = Point3::new(value(read(0), k * POSE_DIM), value(read(1), k * POSE_DIM + 1), value(read(2), k * POSE_DIM + 2));
+                    let (f, anchor) = surface.features_and_anchor(&p);
+                    for (c, f) in f.into_iter().enumerate() {
                         row_out[(k * CHANNELS_PER_POSE + c) * h + t] = f;
+                    }
+                    if !row_skip.is_empty() {
+                        for c in 0..3 {
+                            let mapped = normalizer.channel_mapped(anchor.point[c], k * POSE_DIM + c);
+                            // The clean tokens lie in [−1, 1], and so does the estimate after DDIM's clamp.
+                            row_skip[at(c)] = (c_skip * anchor.axis_weights[c] * mapped.clamp(-1.0, 1.0)) as f32;
+                        }
                     }
                 }
             }
         });
-    out
+    ChunkSurface { features, skip }
 }
 
 #[cfg(test)]
@@ -111,11 +158,54 @@ mod tests {
         for k in 0..POSES_PER_TOKEN {
             x[k * POSE_DIM + 2] = 0.01 * k as f32;
         }
-        let features = chunk_features(&x, h, &normalizer, &[&surface]);
+        let ChunkSurface { features, skip } = chunk_surface(&x, h, &normalizer, &[&surface], None);
         assert_eq!(features.len(), SURFACE_DIM);
+        assert!(skip.is_empty());
         for k in 0..POSES_PER_TOKEN {
             let want = libm::tanh(0.01 * k as f64 / OFFSET_SCALE) as f32;
             assert!((features[k * CHANNELS_PER_POSE + 2] - want).abs() < 1e-5, "pose {k}");
+        }
+    }
+
+    /// The anchor over the plane z = 0 (normal +z, mapped = value): at ᾱ = 1 the skip term of a
+    /// pose's height is the height moved down by OFFSET_SCALE · tanh(z / OFFSET_SCALE), onto the
+    /// plane within a micrometre-scale remainder when it is near, by a bounded step when it is
+    /// far; the axes along the plane, the direction and the progress have none. At ᾱ = ¼ the pose
+    /// is read at twice its value and weighted by c_skip(¼). The features are those of the pose
+    /// read.
+    #[test]
+    fn the_anchor_moves_a_pose_onto_the_plane_by_a_bounded_step() {
+        let plane = grid_plane(2.0, 2.0, 4, 4);
+        let surface = PartSurface::new(&plane);
+        let normalizer = TokenNormalizer { min: vec![-1.0; TOKEN_DIM], max: vec![1.0; TOKEN_DIM] };
+        let heights = [0.002f32, -0.001, 0.3, 0.0];
+        let mut x = vec![0.0f32; TOKEN_DIM];
+        for (k, z) in heights.iter().enumerate() {
+            x[k * POSE_DIM] = 0.1 * k as f32;
+            x[k * POSE_DIM + 2] = *z;
+            x[k * POSE_DIM + 5] = -1.0;
+            x[k * POSE_DIM + 6] = 0.25 * k as f32;
+        }
+        let close = |a: &[f32], b: &[f32]| a.iter().zip(b).all(|(a, b)| (a - b).abs() < 1e-5);
+        let clean = chunk_surface(&x, 1, &normalizer, &[&surface], Some(&[1.0]));
+        for (k, &z) in heights.iter().enumerate() {
+            let pose = &clean.skip[k * POSE_DIM..(k + 1) * POSE_DIM];
+            let want_z = f64::from(z) - OFFSET_SCALE * libm::tanh(f64::from(z) / OFFSET_SCALE);
+            assert!((f64::from(pose[2]) - want_z).abs() < 1e-6, "pose {k}: {pose:?}");
+            assert!(pose[0] == 0.0 && pose[1] == 0.0 && pose[3..].iter().all(|&v| v == 0.0), "pose {k}: {pose:?}");
+            let features = surface.pose_features(&Point3::new(f64::from(x[k * POSE_DIM]), 0.0, f64::from(z)));
+            assert!(close(&clean.features[k * CHANNELS_PER_POSE..(k + 1) * CHANNELS_PER_POSE], &features));
+        }
+        assert!(clean.skip[2].abs() < 1e-5, "2 mm-scale heights land on the plane");
+        assert!(clean.skip[2 * POSE_DIM + 2] > 0.25, "a far pose moves at most OFFSET_SCALE");
+        let noisy = chunk_surface(&x, 1, &normalizer, &[&surface], Some(&[0.25]));
+        let c_skip = anchor::skip_weight(0.25) as f32;
+        for k in 0..POSES_PER_TOKEN {
+            let doubled = Point3::new(2.0 * f64::from(x[k * POSE_DIM]), 0.0, 2.0 * f64::from(heights[k]));
+            let (features, at) = surface.features_and_anchor(&doubled);
+            assert!((at.axis_weights - Vector3::z()).norm() < 1e-12);
+            assert!((noisy.skip[k * POSE_DIM + 2] - c_skip * at.point.z as f32).abs() < 1e-6);
+            assert!(close(&noisy.features[k * CHANNELS_PER_POSE..(k + 1) * CHANNELS_PER_POSE], &features));
         }
     }
 }

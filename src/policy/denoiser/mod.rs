@@ -75,6 +75,10 @@ pub struct TrainingBatch<'a> {
     pub surface: &'a [f32],
     /// Noised chunks (chunks, 28, H).
     pub noisy: &'a [f32],
+    /// Added to the network's output before the loss (chunks, 28, H): the surface anchor's skip
+    /// term (`policy::anchor`), so that the loss and the penalty see the clean estimate; empty
+    /// for none. The gradient with respect to the output is the estimate's.
+    pub skip: &'a [f32],
     /// The diffusion step of each chunk.
     pub steps: &'a [f32],
     /// What the network should output (chunks, 28, H).
@@ -258,6 +262,7 @@ impl Network {
         assert_eq!(batch.local.len(), chunks * per_local, "one local patch per chunk");
         let per_surface = self.surface_dim * time;
         assert_eq!(batch.surface.len(), chunks * per_surface, "surface features for every chunk, or none without them");
+        assert!(batch.skip.is_empty() || batch.skip.len() == batch.noisy.len(), "a skip term for every chunk, or none");
         let per_part = batch.points.len() / batch.parts.max(1);
         let part_shards = parallel::ranges(batch.parts, parallel::TRAINING_SHARDS);
         let encoded = parallel::map_ranges(&part_shards, |r| {
@@ -289,6 +294,12 @@ impl Network {
                     },
                 );
                 let target = transpose_last(&batch.target[r.start * per_x..r.end * per_x], TOKEN_DIM, time);
+                let y = if batch.skip.is_empty() {
+                    y
+                } else {
+                    let skip = transpose_last(&batch.skip[r.start * per_x..r.end * per_x], TOKEN_DIM, time);
+                    y.iter().zip(&skip).map(|(o, s)| o + s).collect()
+                };
                 let mut loss = 0.0f64;
                 let mut d_y: Vec<f32> = y
                     .iter()

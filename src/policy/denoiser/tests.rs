@@ -70,6 +70,7 @@ fn check_against_candle(config: &PolicyConfig, parts: usize, points: usize, chun
         local: &local,
         surface: &surface,
         noisy: &noisy,
+        skip: &[],
         steps: &steps,
         target: &target,
         penalty: None,
@@ -223,3 +224,46 @@ fn tensors_round_trip_through_names() {
     assert!(matches!(net.layout().from_tensors(&missing, "model."), Err(ParamError::Missing { .. })));
 }
 
+
+/// A skip term s added to the output is the same objective as the target moved by −s:
+/// ((y + s) − t)² = (y − (t − s))², so loss and gradient agree to rounding.
+#[test]
+fn a_skip_term_is_the_target_moved_by_it() {
+    let config = tiny_config(true);
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let net = Network::new(&config);
+    let params = random_params(net.layout(), &mut rng);
+    let (h, parts, chunks) = (config.chunk_tokens, 2, 4);
+    let cloud = random(parts * config.points * 3, &mut rng);
+    let part_of_chunk: Vec<u32> = (0..chunks).map(|c| (c / 2) as u32).collect();
+    let history = random(chunks * TOKEN_DIM, &mut rng);
+    let noisy = random(chunks * TOKEN_DIM * h, &mut rng);
+    let target = random(chunks * TOKEN_DIM * h, &mut rng);
+    let skip = random(chunks * TOKEN_DIM * h, &mut rng);
+    let moved: Vec<f32> = target.iter().zip(&skip).map(|(t, s)| t - s).collect();
+    let steps: Vec<f32> = (0..chunks).map(|_| rng.random_range(0..100) as f32).collect();
+    let run = |skip: &[f32], target: &[f32]| {
+        let training = TrainingBatch {
+            points: &cloud,
+            parts,
+            part_of_chunk: &part_of_chunk,
+            history: &history,
+            local: &[],
+            surface: &[],
+            noisy: &noisy,
+            skip,
+            steps: &steps,
+            target,
+            penalty: None,
+        };
+        let mut grads = Gradients::new(&net);
+        let loss = net.loss_and_gradient(&params, &training, &mut grads);
+        (loss, grads.sum().to_vec())
+    };
+    let (with_skip, grad_skip) = run(&skip, &target);
+    let (moved_loss, grad_moved) = run(&[], &moved);
+    assert!((with_skip - moved_loss).abs() <= 1e-5 * moved_loss.abs(), "{with_skip} vs {moved_loss}");
+    let worst = grad_skip.iter().zip(&grad_moved).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+    assert!(worst <= 1e-4 * max_abs(&grad_moved), "gradients differ by {worst}");
+    assert!(max_abs(&grad_moved) > 0.0);
+}

@@ -8,7 +8,7 @@ use crate::policy::config::PolicyConfig;
 use crate::policy::data::{BatchShape, PartWeights, PolicyPart, draw_batch};
 use crate::policy::denoiser::TrainingBatch;
 use crate::policy::schedule::{NoiseSchedule, Prediction, normal};
-use crate::policy::surface_features::{PartSurface, chunk_features};
+use crate::policy::surface_features::{ChunkSurface, PartSurface, chunk_surface};
 use crate::policy::tokens::{TOKEN_DIM, TokenNormalizer};
 
 /// One drawn batch with its diffusion steps and noise, in the denoiser's shapes.
@@ -26,6 +26,9 @@ pub struct NoisedBatch {
     pub local: Vec<f32>,
     /// Surface features of the noisy chunks (chunks, 28, H); empty without them.
     pub surface: Vec<f32>,
+    /// With the surface anchor, the skip term added to the network's output (chunks, 28, H;
+    /// `policy::anchor`); empty without it.
+    pub skip: Vec<f32>,
     /// Clean chunks x₀ (chunks, 28, H).
     pub clean: Vec<f32>,
     /// The noise ε, same shape.
@@ -85,12 +88,14 @@ impl NoisedBatch {
         let part_index: Vec<usize> = batch.part_of_chunk.iter().map(|&p| batch.drawn[p as usize]).collect();
         let surface = if config.surface_features {
             let rows: Vec<&PartSurface> = part_index.iter().map(|&i| &surfaces[i]).collect();
-            chunk_features(&noisy, h, normalizer, &rows)
+            let alpha_bars: Vec<f64> = steps.iter().map(|&t| schedule.alphas_cumprod[t]).collect();
+            chunk_surface(&noisy, h, normalizer, &rows, config.surface_anchor.then_some(&alpha_bars[..]))
         } else {
-            Vec::new()
+            ChunkSurface { features: Vec::new(), skip: Vec::new() }
         };
         Self {
-            surface,
+            surface: surface.features,
+            skip: surface.skip,
             points: batch.points,
             parts: batch.parts,
             part_of_chunk: batch.part_of_chunk,
@@ -114,6 +119,7 @@ impl NoisedBatch {
             local: &self.local,
             surface: &self.surface,
             noisy: &self.noisy,
+            skip: &self.skip,
             steps: &self.steps,
             target: match prediction {
                 Prediction::Epsilon => &self.noise,

@@ -23,6 +23,11 @@ pub(crate) fn tiny_config() -> PolicyConfig {
 
 /// A part whose path is a zig-zag of `tokens` tokens over a flat cloud.
 pub(crate) fn zigzag_part(tokens: usize) -> PolicyPart {
+    zigzag_part_at(tokens, 0.3)
+}
+
+/// [`zigzag_part`] with its path at height `z` over the plane z = 0 of its cloud and mesh.
+fn zigzag_part_at(tokens: usize, z: f32) -> PolicyPart {
     let n = tokens * POSES_PER_TOKEN;
     let mut out = Vec::new();
     for t in 0..tokens {
@@ -30,7 +35,7 @@ pub(crate) fn zigzag_part(tokens: usize) -> PolicyPart {
         for k in 0..POSES_PER_TOKEN {
             let i = t * POSES_PER_TOKEN + k;
             let s = i as f32 / (n - 1) as f32;
-            let pose = [s * 2.0 - 1.0, (s * 12.0).sin() * 0.5, 0.3, 0.0, 0.0, -1.0, s];
+            let pose = [s * 2.0 - 1.0, (s * 12.0).sin() * 0.5, z, 0.0, 0.0, -1.0, s];
             token[k * POSE_DIM..(k + 1) * POSE_DIM].copy_from_slice(&pose);
         }
         out.push(token);
@@ -91,11 +96,63 @@ fn overfitting_with_surface_features_still_plans_the_demonstration() {
     assert!(matches!(refused, Err(PolicyError::NeedsMesh { .. })), "{:?}", refused.err());
 }
 
+/// With the surface anchor the network learns its correction to each pose's anchor across the
+/// plane, and the poses along it outright: a path on the plane (a painting path's deposit points
+/// lie on the part) is learnt and planned to the bounds of [`overfit_one_part`].
+#[test]
+fn overfitting_with_the_surface_anchor_still_plans_the_demonstration() {
+    let config = PolicyConfig {
+        prediction: Prediction::Sample,
+        surface_features: true,
+        surface_anchor: true,
+        ..tiny_config()
+    };
+    let (planned, demo, (first, last)) = overfit_part(&config, zigzag_part_at(24, 0.0), 0.0, 2400);
+    // Measured: 0.29 → 3.9e-4, 24 tokens, 0.06 (without the anchor, 3000 steps: 0.28 → 6e-5, 24, 0.03).
+    assert!(last < 0.05 * first, "loss {first} → {last}");
+    assert!(planned.len().abs_diff(demo.len()) <= 2, "{} tokens planned for a {}-token demonstration", planned.len(), demo.len());
+    let worst = largest_position_deviation(&planned, &demo);
+    eprintln!("loss {first} → {last}, {} tokens, position deviation {worst}", planned.len());
+    assert!(worst < 0.1, "largest deviation from the demonstration {worst}");
+}
+
 /// Trains `steps` steps on one zig-zag part; the loss falls 20-fold and the plan (own
 /// stopping rule) is the demonstration to 0.1 and ±2 tokens.
 fn overfit_one_part(config: &PolicyConfig, history_noise: f64, steps: usize) -> crate::policy::Policy {
     let dir = tempfile::tempdir().unwrap();
-    let parts = vec![zigzag_part(24)];
+    let (planned, demo, (first, last)) = overfit_part_into(dir.path(), config, zigzag_part(24), history_noise, steps);
+    // Measured: 0.2 → 5e-4 over 600 steps (sample prediction learns a single part fast).
+    assert!(last < 0.05 * first, "loss {first} → {last}");
+    // The sampled path, with the model's own stopping rule, lies close to the demonstration.
+    assert!(planned.len().abs_diff(demo.len()) <= 2, "{} tokens planned for a {}-token demonstration", planned.len(), demo.len());
+    let worst = planned
+        .iter()
+        .zip(&demo)
+        .flat_map(|(a, b)| a.iter().zip(b).map(|(x, y)| (x - y).abs()))
+        .fold(0.0f32, f32::max);
+    assert!(worst < 0.1, "largest deviation from the demonstration {worst}");
+    crate::policy::Policy::load(dir.path()).unwrap()
+}
+
+/// The largest difference of a planned position from the demonstration's, token by token.
+fn largest_position_deviation(planned: &[Token], demo: &[Token]) -> f32 {
+    planned
+        .iter()
+        .zip(demo)
+        .flat_map(|(a, b)| (0..POSES_PER_TOKEN).flat_map(move |k| (0..3).map(move |c| (a[k * POSE_DIM + c] - b[k * POSE_DIM + c]).abs())))
+        .fold(0.0f32, f32::max)
+}
+
+/// [`overfit_part_into`] in a temporary folder.
+fn overfit_part(config: &PolicyConfig, part: PolicyPart, history_noise: f64, steps: usize) -> (Vec<Token>, Vec<Token>, (f64, f64)) {
+    let dir = tempfile::tempdir().unwrap();
+    overfit_part_into(dir.path(), config, part, history_noise, steps)
+}
+
+/// Trains `steps` steps on `part` into `dir` and plans it with the model's own stopping rule;
+/// returns the planned tokens, the demonstration's, and the first and last loss.
+fn overfit_part_into(dir: &std::path::Path, config: &PolicyConfig, part: PolicyPart, history_noise: f64, steps: usize) -> (Vec<Token>, Vec<Token>, (f64, f64)) {
+    let parts = vec![part];
     let options = TrainOptions {
         steps,
         parts_per_batch: 2,
@@ -105,17 +162,8 @@ fn overfit_one_part(config: &PolicyConfig, history_noise: f64, steps: usize) -> 
         history_noise,
         ..Default::default()
     };
-    let report = train(&parts, config, &options, dir.path(), |_, _| {}).unwrap();
-    eprintln!("loss {} → {}", report.first_loss, report.last_loss);
-    // Measured: 0.2 → 5e-4 over 600 steps (sample prediction learns a single part fast).
-    assert!(
-        report.last_loss < 0.05 * report.first_loss,
-        "loss {} → {}",
-        report.first_loss,
-        report.last_loss
-    );
-    // The sampled path, with the model's own stopping rule, lies close to the demonstration.
-    let policy = crate::policy::Policy::load(dir.path()).unwrap();
+    let report = train(&parts, config, &options, dir, |_, _| {}).unwrap();
+    let policy = crate::policy::Policy::load(dir).unwrap();
     let surfaces: Vec<_> = if config.surface_features {
         vec![crate::policy::surface_features::PartSurface::new(parts[0].mesh.as_ref().unwrap())]
     } else {
@@ -134,20 +182,7 @@ fn overfit_one_part(config: &PolicyConfig, history_noise: f64, steps: usize) -> 
     .unwrap()
     .pop()
     .unwrap();
-    let demo = &parts[0].tokens;
-    assert!(
-        planned.len().abs_diff(demo.len()) <= 2,
-        "{} tokens planned for a {}-token demonstration",
-        planned.len(),
-        demo.len()
-    );
-    let worst = planned
-        .iter()
-        .zip(demo)
-        .flat_map(|(a, b)| a.iter().zip(b).map(|(x, y)| (x - y).abs()))
-        .fold(0.0f32, f32::max);
-    assert!(worst < 0.1, "largest deviation from the demonstration {worst}");
-    policy
+    (planned, parts[0].tokens.clone(), (report.first_loss, report.last_loss))
 }
 
 #[test]
