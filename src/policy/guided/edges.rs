@@ -56,6 +56,15 @@ pub struct EdgeLeadReport {
 /// One stroke being rebuilt: positions and spray axes.
 type Stroke = Vec<(Point3<f64>, Unit<Vector3<f64>>)>;
 
+/// A stroke after the cuts, with the spacing of the stroke it was cut from (the one its leads
+/// are tested with) and, at a cut, the lead that accepted it.
+struct Piece {
+    poses: Stroke,
+    spacing: f64,
+    start_lead: Option<Vec<Point3<f64>>>,
+    end_lead: Option<Vec<Point3<f64>>>,
+}
+
 /// The part and the settings the leads are tested with.
 struct EdgeTest<'a> {
     part: &'a MeshBvh,
@@ -180,14 +189,13 @@ pub fn lead_past_edges(path: &Trajectory, part: &MeshBvh, guided: &GuidedOptions
         overshoot_m: ExpertOptions::default().overshoot_m,
     };
     let mut report = EdgeLeadReport::default();
-    // The strokes after the cuts, each with the spacing of the stroke it was cut from (the
-    // one its leads were tested with).
-    let mut strokes: Vec<(Stroke, f64)> = Vec::new();
+    let mut pieces: Vec<Piece> = Vec::new();
     for range in path.strokes() {
         let stroke: Stroke = range.map(|i| (path.points()[i], directions[i])).collect();
         let spacing = median_step(&stroke);
-        // Split at the turns whose two passes both reach past an edge.
-        let mut start = 0;
+        // Split at the turns whose two passes both reach past an edge; the leads that accepted
+        // a cut are the ones its passes get.
+        let (mut start, mut start_lead) = (0, None);
         for run in turns(&stroke) {
             let (before, after) = (&stroke[start..run.start], &stroke[run.end..]);
             if before.len() < 2 || after.len() < 2 {
@@ -195,30 +203,31 @@ pub fn lead_past_edges(path: &Trajectory, part: &MeshBvh, guided: &GuidedOptions
             }
             let (end, axis) = before[before.len() - 1];
             let (first, first_axis) = after[0];
-            if test.lead(&end, &axis, &travel_at_end(before), spacing).is_some()
-                && test.lead(&first, &first_axis, &travel_at_start(after), spacing).is_some()
-            {
-                strokes.push((before.to_vec(), spacing));
+            let leads = test.lead(&end, &axis, &travel_at_end(before), spacing).zip(test.lead(&first, &first_axis, &travel_at_start(after), spacing));
+            if let Some((end_lead, after_lead)) = leads {
+                pieces.push(Piece { poses: before.to_vec(), spacing, start_lead: start_lead.take(), end_lead: Some(end_lead) });
+                start_lead = Some(after_lead);
                 report.turns_cut += 1;
                 report.turn_poses_cut += run.len();
                 start = run.end;
             }
         }
-        strokes.push((stroke[start..].to_vec(), spacing));
+        pieces.push(Piece { poses: stroke[start..].to_vec(), spacing, start_lead, end_lead: None });
     }
     let mut points = Vec::with_capacity(path.len());
     let mut axes = Vec::with_capacity(path.len());
     let mut ids = Vec::with_capacity(path.len());
-    for (k, (stroke, spacing)) in strokes.iter().enumerate() {
-        let spacing = *spacing;
+    for (k, piece) in pieces.into_iter().enumerate() {
+        let Piece { poses: stroke, spacing, start_lead, end_lead } = piece;
         let mut poses = stroke.clone();
         if stroke.len() >= 2 {
-            if let Some(lead) = test.lead(&stroke[0].0, &stroke[0].1, &travel_at_start(stroke), spacing) {
+            let start_lead = start_lead.or_else(|| test.lead(&stroke[0].0, &stroke[0].1, &travel_at_start(&stroke), spacing));
+            if let Some(lead) = start_lead {
                 report.edge_lead_poses += lead.len();
                 poses.splice(0..0, lead.into_iter().rev().map(|p| (p, stroke[0].1)));
             }
             let (end, axis) = stroke[stroke.len() - 1];
-            if let Some(lead) = test.lead(&end, &axis, &travel_at_end(stroke), spacing) {
+            if let Some(lead) = end_lead.or_else(|| test.lead(&end, &axis, &travel_at_end(&stroke), spacing)) {
                 report.edge_lead_poses += lead.len();
                 poses.extend(lead.into_iter().map(|p| (p, axis)));
             }
