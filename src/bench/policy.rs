@@ -316,6 +316,12 @@ pub fn run(options: &PolicyBenchOptions, progress: impl Fn(&str) + Sync) -> Resu
             message: "the PyTorch replica (tools/torch-reference/) has no local geometry encoder: bench this model without --torch".into(),
         });
     }
+    if options.torch_python.is_some() && policy.config.surface_anchor {
+        return Err(PolicyError::File {
+            path: options.model.join("config.json"),
+            message: "the PyTorch replica (tools/torch-reference/) has no surface anchor (its loss would miss the skip term): bench this model without --torch".into(),
+        });
+    }
     let generated = bench_parts(&policy);
     let parts: Vec<PolicyPart> = generated.iter().map(|(_, _, p)| p.clone()).collect();
     let train_options = TrainOptions {

@@ -84,10 +84,10 @@ pub struct TrainArgs {
     /// at full resolution). May be added to an --init model that lacks it.
     #[arg(long)]
     direct_path: bool,
-    /// The network corrects each pose's anchor on the surface (its noisy pose moved onto the
-    /// nearest surface point, weighted by a noise-dependent skip) instead of predicting the
-    /// clean pose outright. Needs --surface-features and --prediction sample; a model is trained
-    /// with it from the start (an --init model without it cannot take it on).
+    /// Across the surface the network outputs a correction to the nearest surface point's
+    /// position (held by a noise-dependent skip where the noisy pose is near the surface)
+    /// instead of the clean pose outright. Needs --surface-features and --prediction sample; a
+    /// model is trained with it from the start (an --init model without it cannot take it on).
     #[arg(long)]
     surface_anchor: bool,
     /// Learning-rate multiplier of the direct path, so that one added to an --init model at zero

@@ -3,28 +3,30 @@
 //!
 //! Why: with sample prediction the network must reproduce a pose's position from its noisy input
 //! through the U-Net's normalised, downsampled layers, and its last DDIM step leaves the poses
-//! 4–21 mm off the surface (models/README.md) although its input is within millimetres there.
-//! Here each position axis c of the clean estimate is
+//! 4–21 mm off the surface at the median (the shipped model's validation, models/README.md)
+//! although its input is within millimetres of it there. Here the clean estimate's position is
 //!
-//!   x̂₀_c = c_skip(ᾱ) · n_c² · a_c(x̂) + F_c(x_t),   x̂ = x_t / √ᾱ,
+//!   x̂₀ = c_skip(ᾱ) · w · (q·ñ) ñ + F(x_t),   x̂ = x_t / √ᾱ,
 //!
-//! where F is the network's output, a(x̂) is the noisy pose x̂ moved towards its nearest surface
-//! point q by OFFSET_SCALE · tanh((x̂ − q) / OFFSET_SCALE) per axis (onto q when it is within a
-//! few millimetres; a bounded step when it is far, so that a noisy pose does not drag its
-//! estimate across the part), and n is q's face normal. The weights n_c² (which sum to 1) anchor
-//! the axis across the surface and leave the axes along it, where the network chooses the
-//! stroke, to the network outright; directions and progress are not anchored. That split was
-//! measured on one demonstration over a plane (`train::tests`, 3000 steps): anchoring all three
-//! axes (EDM's skip on the positions) left the loss at 60 times the plain model's and planned
-//! the path 0.67 off (every channel: 160 times, 0.71), because the network then has to
-//! reproduce the noisy input along the surface too; the normal's axis alone learns it as the
-//! plain model does (0.06 off).
+//! in the network's min-max mapped space, where F is the network's output, q (mapped, clamped to
+//! [−1, 1]) is the surface point nearest the noisy pose x̂, ñ the normal of q's face carried
+//! into the mapped space (unit), and w = exp(−|x̂ − q|² / OFFSET_SCALE²) (normalised units) holds
+//! the anchor only where the noisy pose is near the surface. So across the surface the network
+//! outputs a correction to the surface's own position; along it, and for directions and
+//! progress, it predicts the pose outright as before. The model also reads its surface features
+//! at x̂ rather than x_t, the pose the anchor is taken from.
 //!
 //! The skip weight is EDM's (Karras et al. 2022), c_skip = σ_d² / (σ² + σ_d²) with
-//! σ² = (1 − ᾱ) / ᾱ: near 1 at the last steps, where the input is nearly clean and the network's
-//! output across the surface is the small correction (a stroke's overshoot past an edge is such
-//! a correction, read from the features), and near 0 at the noisiest, where the network
-//! predicts the pose outright as before.
+//! σ² = (1 − ᾱ) / ᾱ: near 1 at the last steps, where the input is nearly clean, and near 0 at
+//! the noisiest, where the network predicts the pose outright.
+//!
+//! Two versions were dropped on one demonstration over a plane or a sheet (`train::tests`):
+//! anchoring all three axes (EDM's skip on the positions) left the loss at 60 times the plain
+//! model's and the path 0.67 off, and an ungated anchor (x̂ moved a bounded step towards q)
+//! 14 times and 0.12 off. The gated one, on a curved sheet where it carries signal, learns worse
+//! than the plain model too (0.49 off against 0.015): one demonstration is what sample prediction
+//! learns best, its clean pose hardly depending on the noisy one.
+//! Whether the anchor helps on the real data is measured in models/README.md.
 //!
 //! The network's output is added to the anchor, never replaced by it: the poses stay the
 //! network's, and its surface distance before any repair still measures the model.
@@ -32,7 +34,7 @@
 /// σ_d, the spread of the clean tokens in their min-max mapped space ([−1, 1]).
 pub const DATA_STD: f64 = 0.5;
 
-/// Smallest ᾱ the anchor divides by (the cosine schedule's last step is ~1e-5).
+/// Smallest ᾱ the anchor divides by (the cosine schedule's last, with β clipped at 0.999, is ~2e-7).
 const MIN_ALPHA_BAR: f64 = 1e-12;
 
 /// c_skip at a step whose cumulative ᾱ is `alpha_bar`.

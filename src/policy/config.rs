@@ -61,9 +61,10 @@ pub struct PolicyConfig {
     /// skip is not used, as in Diffusion Policy).
     #[serde(default)]
     pub direct_path: bool,
-    /// The network's output is a correction to each pose's surface anchor, not the clean pose
-    /// itself (`policy::anchor`): the clean estimate is a noise-dependent share of the noisy
-    /// pose moved onto its nearest surface point, plus the network's output. Needs the surface
+    /// Across the surface, the network's output is a correction to the surface's own position
+    /// (`policy::anchor`): the clean estimate's position adds a noise-dependent share of the
+    /// nearest surface point's height along its normal, held where the noisy pose is near the
+    /// surface; the surface features are read at the noisy pose x_t / √ᾱ. Needs the surface
     /// features and sample prediction.
     #[serde(default)]
     pub surface_anchor: bool,
@@ -218,7 +219,7 @@ mod tests {
     #[test]
     fn the_default_is_valid_and_each_bad_setting_is_named() {
         assert_eq!(PolicyConfig::default().validate(), Ok(()));
-        let bad: [(&str, fn(&mut PolicyConfig)); 14] = [
+        let bad: [(&str, fn(&mut PolicyConfig)); 15] = [
             ("pointnet_widths", |c| c.pointnet_widths = vec![64, 1 << 40]),
             ("unet_widths", |c| c.unet_widths.clear()),
             ("divisible by groups", |c| c.unet_widths = vec![30, 64]),
@@ -244,6 +245,10 @@ mod tests {
             ("surface_anchor needs surface_features", |c| {
                 c.surface_anchor = true;
                 c.prediction = Prediction::Sample
+            }),
+            ("and sample prediction", |c| {
+                c.surface_anchor = true;
+                c.surface_features = true
             }),
         ];
         for (key, spoil) in bad {

@@ -212,6 +212,7 @@ mod tests {
     /// The chunks of one part planned as before this engine: the same DDIM loop with candle's
     /// forward pass of the network (`policy::network`) on the same weights.
     fn candle_rollout(policy: &Policy, dir: &std::path::Path, cloud: &[[f32; 3]], surface: &PartSurface, chunks: usize, k: usize) -> Vec<f32> {
+        assert!(!policy.config.surface_anchor, "this rollout adds no anchor's skip term");
         let dev = Device::Cpu;
         // SAFETY: the shipped weights are read-only for the test's duration.
         let vb = unsafe { VarBuilder::from_mmaped_safetensors(&[dir.join("model.safetensors")], DType::F32, &dev) }.unwrap();

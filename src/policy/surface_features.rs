@@ -60,19 +60,21 @@ impl PartSurface {
         let squash = |v: f64| libm::tanh(v / OFFSET_SCALE);
         let s = d.map(squash);
         let features = [s.x as f32, s.y as f32, s.z as f32, n.x as f32, n.y as f32, n.z as f32, squash(d.dot(&n)) as f32];
-        (features, SurfaceAnchor { point: p - s * OFFSET_SCALE, axis_weights: n.component_mul(&n) })
+        let d2 = d.norm_squared() / (OFFSET_SCALE * OFFSET_SCALE);
+        (features, SurfaceAnchor { point: near.point, normal: n, weight: libm::exp(-d2) })
     }
 }
 
 /// A pose's surface anchor (`policy::anchor`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SurfaceAnchor {
-    /// The pose moved towards its nearest surface point q by [`OFFSET_SCALE`] ·
-    /// tanh((p − q) / [`OFFSET_SCALE`]) per axis.
+    /// The pose's nearest surface point q.
     pub point: Point3<f64>,
-    /// How much of each axis is anchored: the squared components of q's normal (they sum to 1),
-    /// so that the axis across the surface is anchored and the axes along it are not.
-    pub axis_weights: Vector3<f64>,
+    /// The outward normal of q's face (unit): the direction the anchor holds.
+    pub normal: Vector3<f64>,
+    /// How much the anchor holds: exp(−|p − q|² / [`OFFSET_SCALE`]²), 1 on the surface and
+    /// vanishing for a pose far from it, whose nearest point says little about its clean pose.
+    pub weight: f64,
 }
 
 /// The surface's inputs for a batch of chunks.
@@ -118,10 +120,15 @@ pub fn chunk_surface(x: &[f32], h: usize, normalizer: &TokenNormalizer, surfaces
                         row_out[(k * CHANNELS_PER_POSE + c) * h + t] = f;
                     }
                     if !row_skip.is_empty() {
+                        // The clean tokens lie in [−1, 1], and so does the estimate after DDIM's clamp.
+                        let mapped = Vector3::from_fn(|c, _| normalizer.channel_mapped(anchor.point[c], k * POSE_DIM + c).clamp(-1.0, 1.0));
+                        // The normal in the mapped space (axis c scaled by 2 / span: a normal by
+                        // span / 2); the skip is the anchor's component along it.
+                        let normal = Vector3::from_fn(|c, _| anchor.normal[c] * f64::from(normalizer.span(k * POSE_DIM + c)));
+                        let normal = normal.try_normalize(1e-12).unwrap_or_else(Vector3::zeros);
+                        let held = normal * (c_skip * anchor.weight * mapped.dot(&normal));
                         for c in 0..3 {
-                            let mapped = normalizer.channel_mapped(anchor.point[c], k * POSE_DIM + c);
-                            // The clean tokens lie in [−1, 1], and so does the estimate after DDIM's clamp.
-                            row_skip[at(c)] = (c_skip * anchor.axis_weights[c] * mapped.clamp(-1.0, 1.0)) as f32;
+                            row_skip[at(c)] = held[c] as f32;
                         }
                     }
                 }
@@ -167,45 +174,41 @@ mod tests {
         }
     }
 
-    /// The anchor over the plane z = 0 (normal +z, mapped = value): at ᾱ = 1 the skip term of a
-    /// pose's height is the height moved down by OFFSET_SCALE · tanh(z / OFFSET_SCALE), onto the
-    /// plane within a micrometre-scale remainder when it is near, by a bounded step when it is
-    /// far; the axes along the plane, the direction and the progress have none. At ᾱ = ¼ the pose
-    /// is read at twice its value and weighted by c_skip(¼). The features are those of the pose
-    /// read.
+    /// The anchor over the plane z = 0.2 (normal ±z, mapped = value): a pose's skip term holds
+    /// the plane's height, weighted by exp(−(height above it / OFFSET_SCALE)²), along z only;
+    /// the axes along the plane, the direction and the progress have none. At ᾱ = 1 the pose is
+    /// read as it is; at ᾱ = ¼ at twice its value, and weighted by c_skip(¼). The features are
+    /// those of the pose read.
     #[test]
-    fn the_anchor_moves_a_pose_onto_the_plane_by_a_bounded_step() {
-        let plane = grid_plane(2.0, 2.0, 4, 4);
+    fn the_anchor_holds_the_surface_across_it_near_it() {
+        let plane = grid_plane(2.0, 2.0, 4, 4).map_vertices(|v| Point3::new(v.x, v.y, 0.2));
         let surface = PartSurface::new(&plane);
         let normalizer = TokenNormalizer { min: vec![-1.0; TOKEN_DIM], max: vec![1.0; TOKEN_DIM] };
-        let heights = [0.002f32, -0.001, 0.3, 0.0];
+        let heights = [0.202f32, 0.199, 0.5, 0.2];
         let mut x = vec![0.0f32; TOKEN_DIM];
         for (k, z) in heights.iter().enumerate() {
             x[k * POSE_DIM] = 0.1 * k as f32;
             x[k * POSE_DIM + 2] = *z;
             x[k * POSE_DIM + 5] = -1.0;
-            x[k * POSE_DIM + 6] = 0.25 * k as f32;
+            x[k * POSE_DIM + 6] = 0.2 * k as f32;
         }
         let close = |a: &[f32], b: &[f32]| a.iter().zip(b).all(|(a, b)| (a - b).abs() < 1e-5);
-        let clean = chunk_surface(&x, 1, &normalizer, &[&surface], Some(&[1.0]));
-        for (k, &z) in heights.iter().enumerate() {
-            let pose = &clean.skip[k * POSE_DIM..(k + 1) * POSE_DIM];
-            let want_z = f64::from(z) - OFFSET_SCALE * libm::tanh(f64::from(z) / OFFSET_SCALE);
-            assert!((f64::from(pose[2]) - want_z).abs() < 1e-6, "pose {k}: {pose:?}");
-            assert!(pose[0] == 0.0 && pose[1] == 0.0 && pose[3..].iter().all(|&v| v == 0.0), "pose {k}: {pose:?}");
-            let features = surface.pose_features(&Point3::new(f64::from(x[k * POSE_DIM]), 0.0, f64::from(z)));
-            assert!(close(&clean.features[k * CHANNELS_PER_POSE..(k + 1) * CHANNELS_PER_POSE], &features));
-        }
-        assert!(clean.skip[2].abs() < 1e-5, "2 mm-scale heights land on the plane");
-        assert!(clean.skip[2 * POSE_DIM + 2] > 0.25, "a far pose moves at most OFFSET_SCALE");
-        let noisy = chunk_surface(&x, 1, &normalizer, &[&surface], Some(&[0.25]));
-        let c_skip = anchor::skip_weight(0.25) as f32;
-        for k in 0..POSES_PER_TOKEN {
-            let doubled = Point3::new(2.0 * f64::from(x[k * POSE_DIM]), 0.0, 2.0 * f64::from(heights[k]));
-            let (features, at) = surface.features_and_anchor(&doubled);
-            assert!((at.axis_weights - Vector3::z()).norm() < 1e-12);
-            assert!((noisy.skip[k * POSE_DIM + 2] - c_skip * at.point.z as f32).abs() < 1e-6);
-            assert!(close(&noisy.features[k * CHANNELS_PER_POSE..(k + 1) * CHANNELS_PER_POSE], &features));
+        for (alpha_bar, read) in [(1.0, 1.0f32), (0.25, 2.0)] {
+            let c_skip = anchor::skip_weight(alpha_bar);
+            let got = chunk_surface(&x, 1, &normalizer, &[&surface], Some(&[alpha_bar]));
+            for k in 0..POSES_PER_TOKEN {
+                let p = Point3::new(f64::from(read * x[k * POSE_DIM]), 0.0, f64::from(read * heights[k]));
+                let above = (p.z - 0.2) / OFFSET_SCALE;
+                let want = c_skip * libm::exp(-above * above) * 0.2;
+                let pose = &got.skip[k * POSE_DIM..(k + 1) * POSE_DIM];
+                assert!((f64::from(pose[2]) - want).abs() < 1e-6, "ᾱ {alpha_bar}, pose {k}: {pose:?}, want {want}");
+                assert!(pose[0] == 0.0 && pose[1] == 0.0 && pose[3..].iter().all(|&v| v == 0.0), "pose {k}: {pose:?}");
+                assert!(close(&got.features[k * CHANNELS_PER_POSE..(k + 1) * CHANNELS_PER_POSE], &surface.pose_features(&p)));
+            }
+            if alpha_bar == 1.0 {
+                assert!((got.skip[2] - 0.2).abs() < 1e-3, "a pose 2 mm-scale above the plane holds nearly all of it");
+                assert!(got.skip[2 * POSE_DIM + 2] < 1e-6, "a far pose holds nothing");
+            }
         }
     }
 }

@@ -203,7 +203,11 @@ pub fn lead_past_edges(path: &Trajectory, part: &MeshBvh, guided: &GuidedOptions
             }
             let (end, axis) = before[before.len() - 1];
             let (first, first_axis) = after[0];
-            let leads = test.lead(&end, &axis, &travel_at_end(before), spacing).zip(test.lead(&first, &first_axis, &travel_at_start(after), spacing));
+            // The start's direction is read over the rest of the stroke (a piece cut again
+            // later may be shorter), and that lead is the one the piece gets.
+            let leads = test
+                .lead(&end, &axis, &travel_at_end(before), spacing)
+                .and_then(|e| test.lead(&first, &first_axis, &travel_at_start(after), spacing).map(|a| (e, a)));
             if let Some((end_lead, after_lead)) = leads {
                 pieces.push(Piece { poses: before.to_vec(), spacing, start_lead: start_lead.take(), end_lead: Some(end_lead) });
                 start_lead = Some(after_lead);
@@ -218,16 +222,16 @@ pub fn lead_past_edges(path: &Trajectory, part: &MeshBvh, guided: &GuidedOptions
     let mut axes = Vec::with_capacity(path.len());
     let mut ids = Vec::with_capacity(path.len());
     for (k, piece) in pieces.into_iter().enumerate() {
-        let Piece { poses: stroke, spacing, start_lead, end_lead } = piece;
-        let mut poses = stroke.clone();
-        if stroke.len() >= 2 {
-            let start_lead = start_lead.or_else(|| test.lead(&stroke[0].0, &stroke[0].1, &travel_at_start(&stroke), spacing));
+        let Piece { mut poses, spacing, start_lead, end_lead } = piece;
+        if poses.len() >= 2 {
+            let ((first, first_axis), (end, axis)) = (poses[0], poses[poses.len() - 1]);
+            let start_lead = start_lead.or_else(|| test.lead(&first, &first_axis, &travel_at_start(&poses), spacing));
+            let end_lead = end_lead.or_else(|| test.lead(&end, &axis, &travel_at_end(&poses), spacing));
             if let Some(lead) = start_lead {
                 report.edge_lead_poses += lead.len();
-                poses.splice(0..0, lead.into_iter().rev().map(|p| (p, stroke[0].1)));
+                poses.splice(0..0, lead.into_iter().rev().map(|p| (p, first_axis)));
             }
-            let (end, axis) = stroke[stroke.len() - 1];
-            if let Some(lead) = end_lead.or_else(|| test.lead(&end, &axis, &travel_at_end(&stroke), spacing)) {
+            if let Some(lead) = end_lead {
                 report.edge_lead_poses += lead.len();
                 poses.extend(lead.into_iter().map(|p| (p, axis)));
             }

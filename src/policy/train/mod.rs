@@ -362,7 +362,7 @@ pub fn train_with_checkpoints(
         if comparable != *c || drops {
             return Err(PolicyError::File {
                 path: init.join("config.json"),
-                message: "--init: the model's network config differs from the run's (give the same --unet-widths, --points, --prediction and conditioning flags; only --surface-features and --direct-path may be added)".into(),
+                message: "--init: the model's network config differs from the run's (give the same --unet-widths, --points, --prediction, --surface-anchor and conditioning flags; only --surface-features and --direct-path may be added)".into(),
             });
         }
         // Neither is dropped, so the configs differ exactly where the run adds one.

@@ -24,7 +24,8 @@ pub struct NoisedBatch {
     pub history: Vec<f32>,
     /// Local patches (chunks, local points, 3); empty without local geometry.
     pub local: Vec<f32>,
-    /// Surface features of the noisy chunks (chunks, 28, H); empty without them.
+    /// Surface features of the noisy chunks (chunks, 28, H; read at x_t / √ᾱ with the surface
+    /// anchor); empty without them.
     pub surface: Vec<f32>,
     /// With the surface anchor, the skip term added to the network's output (chunks, 28, H;
     /// `policy::anchor`); empty without it.

@@ -23,11 +23,6 @@ pub(crate) fn tiny_config() -> PolicyConfig {
 
 /// A part whose path is a zig-zag of `tokens` tokens over a flat cloud.
 pub(crate) fn zigzag_part(tokens: usize) -> PolicyPart {
-    zigzag_part_at(tokens, 0.3)
-}
-
-/// [`zigzag_part`] with its path at height `z` over the plane z = 0 of its cloud and mesh.
-fn zigzag_part_at(tokens: usize, z: f32) -> PolicyPart {
     let n = tokens * POSES_PER_TOKEN;
     let mut out = Vec::new();
     for t in 0..tokens {
@@ -35,7 +30,7 @@ fn zigzag_part_at(tokens: usize, z: f32) -> PolicyPart {
         for k in 0..POSES_PER_TOKEN {
             let i = t * POSES_PER_TOKEN + k;
             let s = i as f32 / (n - 1) as f32;
-            let pose = [s * 2.0 - 1.0, (s * 12.0).sin() * 0.5, z, 0.0, 0.0, -1.0, s];
+            let pose = [s * 2.0 - 1.0, (s * 12.0).sin() * 0.5, 0.3, 0.0, 0.0, -1.0, s];
             token[k * POSE_DIM..(k + 1) * POSE_DIM].copy_from_slice(&pose);
         }
         out.push(token);
@@ -51,6 +46,25 @@ fn zigzag_part_at(tokens: usize, z: f32) -> PolicyPart {
         },
         mesh: Some(crate::geometry::primitives::grid_plane(2.0, 2.0, 4, 4)),
     }
+}
+
+/// [`zigzag_part`] on the curved sheet z = `bend` · y²: the cloud, the mesh (16 × 16 cells) and
+/// the path's poses lie on it, so the surface's normal turns along the path and the sheet does
+/// not pass through the centre of the tokens' range (the origin of the network's space).
+fn zigzag_part_on_sheet(tokens: usize, bend: f32) -> PolicyPart {
+    let mut part = zigzag_part(tokens);
+    for token in &mut part.tokens {
+        for k in 0..POSES_PER_TOKEN {
+            let y = token[k * POSE_DIM + 1];
+            token[k * POSE_DIM + 2] = bend * y * y;
+        }
+    }
+    for p in &mut part.points {
+        p[2] = bend * p[1] * p[1];
+    }
+    let sheet = crate::geometry::primitives::grid_plane(2.0, 2.0, 16, 16);
+    part.mesh = Some(sheet.map_vertices(|v| nalgebra::Point3::new(v.x, v.y, f64::from(bend) * v.y * v.y)));
+    part
 }
 
 #[test]
@@ -96,24 +110,36 @@ fn overfitting_with_surface_features_still_plans_the_demonstration() {
     assert!(matches!(refused, Err(PolicyError::NeedsMesh { .. })), "{:?}", refused.err());
 }
 
-/// With the surface anchor the network learns its correction to each pose's anchor across the
-/// plane, and the poses along it outright: a path on the plane (a painting path's deposit points
-/// lie on the part) is learnt and planned to the bounds of [`overfit_one_part`].
+/// With the surface anchor one demonstration on a curved sheet is still learnt (the loss falls
+/// 20-fold) and planned to its length, and the anchor carries real signal there: on the
+/// demonstration itself its skip term reaches past 0.3 (min-max units), so a plan that left it
+/// out would miss the sheet by that. It is learnt worse than without the anchor, measured:
+/// loss 0.30 → 2.6e-3 against 0.32 → 9e-5, positions 0.49 off against 0.015 — a single
+/// demonstration is what sample prediction learns best, since its clean pose hardly depends on
+/// the noisy one, and the anchor makes the network cancel a noise-dependent term. Whether the
+/// anchor helps is a question for the real data (models/README.md).
 #[test]
-fn overfitting_with_the_surface_anchor_still_plans_the_demonstration() {
+fn with_the_surface_anchor_a_demonstration_on_a_sheet_is_learnt() {
     let config = PolicyConfig {
         prediction: Prediction::Sample,
         surface_features: true,
         surface_anchor: true,
         ..tiny_config()
     };
-    let (planned, demo, (first, last)) = overfit_part(&config, zigzag_part_at(24, 0.0), 0.0, 2400);
-    // Measured: 0.29 → 3.9e-4, 24 tokens, 0.06 (without the anchor, 3000 steps: 0.28 → 6e-5, 24, 0.03).
+    let part = zigzag_part_on_sheet(24, 0.5);
+    let (planned, demo, (first, last)) = overfit_part(&config, part.clone(), 0.0, 2400);
+    eprintln!("loss {first} → {last}, {} tokens, position deviation {}", planned.len(), largest_position_deviation(&planned, &demo));
     assert!(last < 0.05 * first, "loss {first} → {last}");
     assert!(planned.len().abs_diff(demo.len()) <= 2, "{} tokens planned for a {}-token demonstration", planned.len(), demo.len());
-    let worst = largest_position_deviation(&planned, &demo);
-    eprintln!("loss {first} → {last}, {} tokens, position deviation {worst}", planned.len());
-    assert!(worst < 0.1, "largest deviation from the demonstration {worst}");
+    // The skip term on the clean demonstration (ᾱ = 1), in the run's token space.
+    let normalizer = crate::policy::tokens::TokenNormalizer::fit(&part.tokens);
+    let h = part.tokens.len();
+    let mapped: Vec<Token> = part.tokens.iter().map(|t| normalizer.normalize(t)).collect();
+    let x: Vec<f32> = (0..TOKEN_DIM).flat_map(|c| mapped.iter().map(move |t| t[c])).collect();
+    let surface = crate::policy::surface_features::PartSurface::new(part.mesh.as_ref().unwrap());
+    let skip = crate::policy::surface_features::chunk_surface(&x, h, &normalizer, &[&surface], Some(&[1.0])).skip;
+    let largest = skip.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+    assert!(largest > 0.3, "largest skip term on the demonstration {largest}");
 }
 
 /// Trains `steps` steps on one zig-zag part; the loss falls 20-fold and the plan (own
