@@ -6,7 +6,7 @@ use serde::Serialize;
 use super::PathEvaluation;
 use crate::geometry::{Normalization, ScaleSource};
 use crate::metrics::execution::{
-    FilmSpec, ThicknessCoverage, ThicknessStats, thickness_coverage, thickness_stats,
+    FLOW_SCALE_RANGE, FilmSpec, FlowFit, ThicknessCoverage, ThicknessStats, fit_flow, thickness_coverage, thickness_stats,
 };
 use crate::metrics::geometric::{GeometricMetrics, GeometricOptions, geometric_metrics};
 use crate::metrics::spray_pose::SprayPoseMetrics;
@@ -29,6 +29,9 @@ pub struct PaintMetrics {
     pub thickness: ThicknessStats,
     /// Thickness-based coverage.
     pub coverage: ThicknessCoverage,
+    /// The gun flow that would put the most area in spec on this execution (a what-if, exact
+    /// since deposition is linear in the flow; `metrics::execution::fit_flow`).
+    pub flow_fit: FlowFit,
     /// Dry-film volume sprayed, cm³.
     pub sprayed_cc: f64,
     /// Landed on the part, cm³.
@@ -86,10 +89,12 @@ pub struct EvalMetrics {
     pub planned_robot_check: Option<RobotCheck>,
 }
 
-/// Film metrics of `eval` against `spec`, with the reference's film for MaskPlanner's rule.
+/// Film metrics of `eval` (sprayed at `flow_cc_min`) against `spec`, with the reference's film
+/// for MaskPlanner's rule.
 pub fn paint_metrics(
     eval: &PathEvaluation,
     spec: &FilmSpec,
+    flow_cc_min: f64,
     max_edge_mm: f64,
     reference_um: Option<&[f64]>,
 ) -> PaintMetrics {
@@ -103,6 +108,7 @@ pub fn paint_metrics(
         samples: eval.samples.len(),
         thickness: thickness_stats(&um, areas),
         coverage: thickness_coverage(&um, areas, spec, reference_um),
+        flow_fit: fit_flow(&um, areas, spec, flow_cc_min, FLOW_SCALE_RANGE),
         sprayed_cc: d.sprayed_m3 * 1e6,
         landed_cc: d.landed_m3 * 1e6,
         missed_cc: d.missed_m3 * 1e6,
@@ -138,7 +144,7 @@ pub fn eval_metrics(
     let (planned, executed) = (planned?, executed?);
     let reference_um: Option<Vec<f64>> =
         reference.map(|(_, r)| r.deposition.thickness_m.iter().map(|t| t * 1e6).collect());
-    let paint = paint_metrics(eval, &spec, max_edge_mm, reference_um.as_deref());
+    let paint = paint_metrics(eval, &spec, scene.gun.flow_cc_min, max_edge_mm, reference_um.as_deref());
     let mut report = eval.run.report.clone();
     report.verdict = report.verdict.with_film(
         paint.coverage.absolute,
@@ -154,7 +160,7 @@ pub fn eval_metrics(
         executed,
         paint,
         execution: ExecutionMetrics { report },
-        reference_paint: reference.map(|(_, r)| paint_metrics(r, &spec, max_edge_mm, None)),
+        reference_paint: reference.map(|(_, r)| paint_metrics(r, &spec, scene.gun.flow_cc_min, max_edge_mm, None)),
         expert_robot_check: part.expert_robot_check,
         planned_spray_poses: eval.planned_spray_poses,
         repair: None,

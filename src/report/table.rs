@@ -94,6 +94,11 @@ pub fn comparison_rows(m: &EvalMetrics) -> Vec<TableRow> {
             percent(film.coverage.in_spec),
         ),
         row(
+            "area in spec at the best flow (what-if)",
+            ONLY_EXECUTED,
+            format!("{} at {:.2} × the flow ({:.0} cm³/min; film ≥ threshold {})", percent(film.flow_fit.in_spec), film.flow_fit.scale, film.flow_fit.flow_cc_min, percent(film.flow_fit.thickness_coverage)),
+        ),
+        row(
             "film mean ± std (µm)",
             ONLY_EXECUTED,
             format!("{:.1} ± {:.1} (CoV {:.2})", t.mean_um, t.std_um, t.cov),
