@@ -96,7 +96,7 @@ pub fn comparison_rows(m: &EvalMetrics) -> Vec<TableRow> {
         row(
             "area in spec at the best flow (what-if)",
             ONLY_EXECUTED,
-            format!("{} at {:.2} × the flow ({:.0} cm³/min; film ≥ threshold {})", percent(film.flow_fit.in_spec), film.flow_fit.scale, film.flow_fit.flow_cc_min, percent(film.flow_fit.thickness_coverage)),
+            format!("{} at {:.2} × the flow ({:.0} cm³/min; film ≥ {:.0} µm on {})", percent(film.flow_fit.in_spec), film.flow_fit.scale, film.flow_fit.flow_cc_min, film.coverage.absolute_threshold_um, percent(film.flow_fit.thickness_coverage)),
         ),
         row(
             "film mean ± std (µm)",

@@ -31,41 +31,54 @@ pub struct FlowFit {
 
 /// The flow scale k in `range` at which the most area of the film `thickness_um` (at flow
 /// `flow_cc_min`, faces weighted by `areas`) lies within `spec`'s target ± tolerance. A face of
-/// film t is in spec for k in [(target − tol) / t, (target + tol) / t]; the best k is found by a
-/// sweep over those intervals' ends, and is the middle of the best stretch (the nominal flow
-/// when no face can be brought into spec).
+/// film t is in spec for k in [(target − tol) / t, (target + tol) / t]; a sweep over those
+/// intervals' ends finds the stretches of k that hold the most area; the fit keeps the nominal
+/// flow (k = 1) where it lies in one, else takes the middle of the one nearest it (and the
+/// nominal flow when no face can be brought into spec).
 pub fn fit_flow(thickness_um: &[f64], areas: &[f64], spec: &FilmSpec, flow_cc_min: f64, range: (f64, f64)) -> FlowFit {
     let (lo_um, hi_um) = (spec.target_um - spec.tolerance_um, spec.target_um + spec.tolerance_um);
+    // Each face's stretch of k, clipped to the range (none where it lies outside).
+    let stretch = |t: f64| (t > 0.0).then(|| ((lo_um / t).max(range.0), (hi_um / t).min(range.1))).filter(|(open, close)| open <= close);
     // (k, area change): an interval opens before one closes at the same k (both ends count).
     let mut events: Vec<(f64, f64)> = Vec::new();
     for (&t, &a) in thickness_um.iter().zip(areas) {
-        if t > 0.0 && a > 0.0 {
-            let (open, close) = ((lo_um / t).max(range.0), (hi_um / t).min(range.1));
-            if open <= close {
-                events.push((open, a));
-                events.push((close, -a));
-            }
+        if let Some((open, close)) = stretch(t).filter(|_| a > 0.0) {
+            events.push((open, a));
+            events.push((close, -a));
         }
     }
     events.sort_by(|x, y| x.0.total_cmp(&y.0).then(y.1.total_cmp(&x.1)));
-    let (mut area, mut best, mut best_at) = (0.0, 0.0, None);
+    // After event i the area held until event i + 1 is `held[i]`.
+    let held: Vec<f64> = events.iter().scan(0.0, |area, e| {
+        *area += e.1;
+        Some(*area)
+    }).collect();
+    let best = held.iter().copied().fold(0.0, f64::max);
+    // The best stretches run from an opening to the next event: the nominal flow where it lies
+    // in one, else the middle of the one nearest it (the film centred in the spec, not at its
+    // edge).
+    let mut scale: Option<(f64, f64)> = None;
     for (i, &(k, change)) in events.iter().enumerate() {
-        area += change;
-        // The stretch from this event to the next holds `area`.
-        if change > 0.0 && area > best {
-            let until = events[i + 1..].iter().find(|e| e.1 < 0.0).map_or(k, |e| e.0);
-            best = area;
-            best_at = Some(0.5 * (k + until));
+        if change > 0.0 && best > 0.0 && held[i] >= best * (1.0 - 1e-12) {
+            let until = events.get(i + 1).map_or(k, |e| e.0);
+            let (pick, off) = if (k..=until).contains(&1.0) { (1.0, 0.0) } else { (0.5 * (k + until), (1.0f64.clamp(k, until) - 1.0).abs()) };
+            if scale.is_none_or(|(_, best_off)| off < best_off) {
+                scale = Some((pick, off));
+            }
         }
     }
-    let scale = best_at.unwrap_or(1.0).clamp(range.0, range.1);
+    let scale = scale.map(|(k, _)| k);
+    let scale = scale.unwrap_or(1.0).clamp(range.0, range.1);
     let total: f64 = areas.iter().sum();
-    let share = |keep: &dyn Fn(f64) -> bool| thickness_um.iter().zip(areas).filter(|(t, _)| keep(scale * **t)).map(|(_, a)| a).sum::<f64>() / total;
+    // In spec by the same intervals the sweep used, so that rounding cannot drop a face at a
+    // stretch's end.
+    let in_spec = thickness_um.iter().zip(areas).filter(|(t, _)| stretch(**t).is_some_and(|(open, close)| open <= scale && scale <= close)).map(|(_, a)| a).sum::<f64>();
+    let painted = thickness_um.iter().zip(areas).filter(|(t, _)| scale * **t >= spec.threshold_um).map(|(_, a)| a).sum::<f64>();
     FlowFit {
         scale,
         flow_cc_min: scale * flow_cc_min,
-        in_spec: share(&|t| (t - spec.target_um).abs() <= spec.tolerance_um),
-        thickness_coverage: share(&|t| t >= spec.threshold_um),
+        in_spec: in_spec / total,
+        thickness_coverage: painted / total,
     }
 }
 
@@ -73,8 +86,8 @@ pub fn fit_flow(thickness_um: &[f64], areas: &[f64], spec: &FilmSpec, flow_cc_mi
 mod tests {
     use super::*;
 
-    /// A film twice the target everywhere is in spec at half the flow, wholly; one at the
-    /// target already stays at the nominal flow's stretch (k from 35/50 to 65/50, its middle 1).
+    /// A film twice the target everywhere is in spec at half the flow (the middle of k from
+    /// 0.35 to 0.65), wholly; one at the target already keeps the nominal flow.
     #[test]
     fn a_uniform_film_is_brought_to_the_target() {
         let spec = FilmSpec::default();
@@ -95,18 +108,25 @@ mod tests {
         let fit = fit_flow(&[100.0, 100.0, 100.0, 40.0], &[1.0; 4], &FilmSpec::default(), 300.0, FLOW_SCALE_RANGE);
         assert!((fit.scale - 0.5).abs() < 1e-12, "{fit:?}");
         assert_eq!((fit.in_spec, fit.thickness_coverage), (0.75, 0.75));
-        // By area, not by face count: the thin face now weighs 4.
+        // By area, not by face count: the thin face now weighs 4, and its stretch holds the
+        // nominal flow, which is kept.
         let fit = fit_flow(&[100.0, 100.0, 100.0, 40.0], &[1.0, 1.0, 1.0, 4.0], &FilmSpec::default(), 300.0, FLOW_SCALE_RANGE);
-        assert!((fit.scale - 1.25).abs() < 1e-12 && (fit.in_spec - 4.0 / 7.0).abs() < 1e-12, "{fit:?}");
+        assert!(fit.scale == 1.0 && (fit.in_spec - 4.0 / 7.0).abs() < 1e-12, "{fit:?}");
     }
 
-    /// Overlapping stretches add up; an unpainted part, or one beyond the range, keeps the
-    /// nominal flow (k = 1, or the range's end).
+    /// Overlapping stretches add up; intervals that only touch count both faces; an unpainted
+    /// part, or one too thin for any flow in the range, keeps the nominal flow.
     #[test]
     fn overlaps_add_and_hopeless_films_keep_a_flow_in_range() {
         // 60 µm fits k in [0.583, 1.083], 45 in [0.778, 1.444]: both in [0.778, 1.083].
         let fit = fit_flow(&[60.0, 45.0], &[1.0, 1.0], &FilmSpec::default(), 300.0, FLOW_SCALE_RANGE);
         assert!(fit.in_spec == 1.0 && fit.scale > 0.778 && fit.scale < 1.083, "{fit:?}");
+        // 65 µm fits k in [0.538, 1], 35 in [1, 1.857]: only k = 1 holds both.
+        let touching = fit_flow(&[65.0, 35.0], &[1.0, 1.0], &FilmSpec::default(), 300.0, FLOW_SCALE_RANGE);
+        assert_eq!((touching.scale, touching.in_spec), (1.0, 1.0), "{touching:?}");
+        // A film of 5 µm needs k ≥ 7, past the range: clipped away, nothing fits.
+        let clipped = fit_flow(&[5.0, 100.0], &[1.0, 1.0], &FilmSpec::default(), 300.0, FLOW_SCALE_RANGE);
+        assert!((clipped.scale - 0.5).abs() < 1e-12 && clipped.in_spec == 0.5, "{clipped:?}");
         let bare = fit_flow(&[0.0; 3], &[1.0; 3], &FilmSpec::default(), 300.0, FLOW_SCALE_RANGE);
         assert_eq!((bare.scale, bare.in_spec), (1.0, 0.0));
         let thin = fit_flow(&[1.0; 2], &[1.0; 2], &FilmSpec::default(), 300.0, FLOW_SCALE_RANGE);
