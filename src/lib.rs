@@ -18,6 +18,7 @@ pub mod report;
 pub mod robot;
 pub mod scene;
 pub mod sim;
+pub mod speed_plan;
 pub mod spray;
 pub mod suite;
 pub mod trajectory;

@@ -15,8 +15,9 @@ use covsim::report::{comparison_rows, markdown_table, write_rrd, write_thickness
 use covsim::scene::Scene;
 use covsim::sim::program::{ScenePart, load_part};
 use covsim::sim::robot_check::UnreachablePoses;
+use covsim::speed_plan::{SpeedPlanOptions, plan_speeds_in_scene};
 use covsim::spray::face_to_vertex;
-use covsim::trajectory::{PathFormat, Trajectory, read_path};
+use covsim::trajectory::{PathFormat, PathWriteOptions, Trajectory, read_path, write_path};
 
 /// Where the path comes from when no file is given.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -87,7 +88,17 @@ pub struct EvalArgs {
     /// back there, the gun off (by default they stay as planned).
     #[arg(long)]
     edge_leads: bool,
-    /// Output folder (created): metrics.json, report.md, eval.rrd, thickness.png, program.csv.
+    /// Re-time the path's strokes so that their predicted film stays in spec: each stroke
+    /// segment runs at its own share of the scene's stroke speed, within --speed-scale-range
+    /// (docs/speed-plan.md). Works on any path; replaces a speed plan the path file carries.
+    #[arg(long)]
+    speed_plan: bool,
+    /// Slowest and fastest share of the scene's stroke speed a --speed-plan may give a segment.
+    #[arg(long, value_delimiter = ',', num_args = 2, value_names = ["MIN", "MAX"],
+          default_values_t = [covsim::speed_plan::SpeedPlanOptions::default().min_scale, covsim::speed_plan::SpeedPlanOptions::default().max_scale])]
+    speed_scale_range: Vec<f64>,
+    /// Output folder (created): metrics.json, report.md, eval.rrd, thickness.png, program.csv,
+    /// and path.csv when the path was planned or speed-planned here.
     #[arg(long)]
     out: PathBuf,
     /// Exit with code 3 when the path's verdict is FAIL (see `covsim execute --strict`); the
@@ -137,7 +148,7 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
     let part = load_part(&scene)?;
     let mut repair_report = None;
     let mut robot_check = None;
-    let (path, source) = match (&a.path, a.planner.unwrap_or(Planner::Expert)) {
+    let (mut path, mut source) = match (&a.path, a.planner.unwrap_or(Planner::Expert)) {
         (Some(p), _) => (read_path(p, a.path_format)?, p.display().to_string()),
         (None, Planner::Expert) => (super::execute::scene_expert(&part, &a.scene, EXPERT_HINT)?, "expert".to_string()),
         (None, planner @ (Planner::Policy | Planner::Guided)) => {
@@ -186,6 +197,20 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
             (path, source)
         }
     };
+    let speed_plan = if a.speed_plan {
+        let options = SpeedPlanOptions {
+            min_scale: a.speed_scale_range[0],
+            max_scale: a.speed_scale_range[1],
+            ..Default::default()
+        };
+        let (timed, report) = plan_speeds_in_scene(&scene, &part, &path, &options).context("--speed-plan")?;
+        eprintln!("{}", report.summary());
+        path = timed;
+        source.push_str(", speed-planned");
+        Some(report)
+    } else {
+        None
+    };
     let reference = match a.reference.as_deref() {
         None => None,
         Some("expert") => Some(super::execute::scene_expert(&part, &a.scene, EXPERT_HINT)?),
@@ -211,6 +236,8 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
     .with_context(|| source.clone())?;
     metrics.repair = repair_report;
     metrics.planned_robot_check = robot_check;
+    let speed_plan_written = speed_plan.is_some();
+    metrics.speed_plan = speed_plan;
     let json = staged.path("metrics.json");
     write_json_atomically(&json, &metrics).with_context(|| json.display().to_string())?;
     let png = staged.path("thickness.png");
@@ -236,12 +263,18 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
         )
     })
     .with_context(|| md.display().to_string())?;
+    // A path planned or re-timed here is what a user deploys: it is written beside its metrics.
+    if a.path.is_none() || speed_plan_written {
+        let file = staged.path("path.csv");
+        write_path(&path, &file, &PathWriteOptions::default()).with_context(|| file.display().to_string())?;
+    }
     let program = staged.path("program.csv");
     write_program_csv(&program, &eval.run).with_context(|| program.display().to_string())?;
     staged.commit().with_context(|| a.out.display().to_string())?;
     println!("{table}");
     println!(
-        "wrote metrics.json, report.md, eval.rrd, thickness.png and program.csv in {}",
+        "wrote metrics.json, report.md, eval.rrd, thickness.png, program.csv{} in {}",
+        if a.path.is_none() || speed_plan_written { " and path.csv" } else { "" },
         a.out.display()
     );
     super::conclude(&metrics.execution.report.verdict, a.strict)
@@ -253,7 +286,7 @@ fn report_markdown(scene: &Path, m: &EvalMetrics, table: &str, scale_max_um: f64
         "# covsim eval\n\n\
          - scene: `{scene}`\n\
          - part: {category}, path: {source} ({poses} poses, {strokes} strokes)\n\
-         - film: {faces} faces (edges ≤ {edge} mm), {samples} spray samples\n\n\
+         - film: {faces} faces (edges ≤ {edge} mm), {samples} spray samples\n{speed_plan}\n\
          {table}\n\
          Planned = the paper's geometric metrics of the path as given; executed = the same metrics of the\n\
          executed deposit points (nozzle + standoff along the executed spray axis) at the planned times,\n\
@@ -279,5 +312,6 @@ fn report_markdown(scene: &Path, m: &EvalMetrics, table: &str, scale_max_um: f64
         balance = p.balance_error,
         in_collision = 100.0 * p.landed_in_collision_share,
         max = scale_max_um,
+        speed_plan = m.speed_plan.as_ref().map_or(String::new(), |r| format!("- {}\n", r.summary())),
     )
 }

@@ -13,6 +13,7 @@ use crate::metrics::spray_pose::SprayPoseMetrics;
 use crate::policy::RepairReport;
 use crate::scene::Scene;
 use crate::sim::robot_check::RobotCheck;
+use crate::speed_plan::SpeedPlanReport;
 use crate::sim::program::{ExecutionReport, ScenePart};
 use crate::trajectory::{Trajectory, TrajectoryError};
 
@@ -87,6 +88,9 @@ pub struct EvalMetrics {
     pub repair: Option<RepairReport>,
     /// What the check of the guided path on the scene's robot left out (guided paths only).
     pub planned_robot_check: Option<RobotCheck>,
+    /// The speed plan that re-timed the path's strokes (`--speed-plan` only), with the film it
+    /// predicted: set it beside the executed film.
+    pub speed_plan: Option<SpeedPlanReport>,
 }
 
 /// Film metrics of `eval` (sprayed at `flow_cc_min`) against `spec`, with the reference's film
@@ -165,5 +169,6 @@ pub fn eval_metrics(
         planned_spray_poses: eval.planned_spray_poses,
         repair: None,
         planned_robot_check: None,
+        speed_plan: None,
     })
 }

@@ -203,7 +203,8 @@ pub fn run_program(
     let speeds: Vec<f64> = points[1..]
         .iter()
         .map(|p| match p.kind {
-            SegmentKind::Stroke => timing.tcp_speed_m_s,
+            // A speed plan sets each stroke segment's share of the scene's stroke speed.
+            SegmentKind::Stroke => timing.tcp_speed_m_s * p.pose.map_or(1.0, |i| path.speed_scale(i)),
             // A hop moves near the part, as an approach does.
             SegmentKind::Approach | SegmentKind::Retreat | SegmentKind::Hop => m.approach_speed_mm_s * 1e-3,
             SegmentKind::Home | SegmentKind::Transition | SegmentKind::TurntableWait => {

@@ -398,6 +398,30 @@ pub fn deposit(
     }
 }
 
+/// The film each sample lays on its own, in the samples' order: the faces it paints and their
+/// film, m. Deposition is linear in the samples' durations, so these are the columns of the map
+/// from durations to the film; their sum is [`deposit`]'s film with
+/// [`SweepOptions::per_sample`] (a speed plan predicts the film of re-timed strokes from them).
+pub fn deposit_each(
+    surface: &PaintSurface,
+    gun: &SprayGun,
+    samples: &[SpraySample],
+    quadrature: &ConeQuadrature,
+) -> Vec<Vec<(u32, f64)>> {
+    let faces = surface.areas.len();
+    let sweep = SweepOptions::per_sample();
+    samples
+        .par_iter()
+        .map_init(
+            || (ChunkFilm::new(faces), Sweeper::new(surface, gun, quadrature)),
+            |(film, sweeper), sample| {
+                sweeper.paint(surface, gun, std::slice::from_ref(sample), &sweep, film);
+                film.take()
+            },
+        )
+        .collect()
+}
+
 /// Per-vertex values from per-face ones: the area-weighted mean over the faces around each
 /// vertex (for display).
 pub fn face_to_vertex(mesh: &TriMesh, areas: &[f64], face_values: &[f64]) -> Vec<f64> {

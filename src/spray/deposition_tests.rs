@@ -227,3 +227,26 @@ fn the_cone_view_matches_the_whole_mesh_definitions() {
     }
     assert!(compared > 10_000 && shadowed > 1_000, "the nozzles paint and shadow: {compared} painted, {shadowed} shadowed");
 }
+
+#[test]
+fn the_films_of_each_sample_sum_to_the_film_of_all() {
+    let gun = gun();
+    let surface = plate();
+    let samples = pass(&gun, 0.3, 0.4, 0.01);
+    let quadrature = ConeQuadrature::new(&gun, 8, 16);
+    let all = deposit(&surface, &gun, &samples, 1, &quadrature, &SweepOptions::per_sample());
+    let each = deposit_each(&surface, &gun, &samples, &quadrature);
+    assert_eq!(each.len(), samples.len());
+    let mut sum = vec![0.0; surface.areas().len()];
+    for film in &each {
+        assert!(!film.is_empty(), "every sample over the plate paints it");
+        for &(f, t) in film {
+            sum[f as usize] += t;
+        }
+    }
+    let peak = all.thickness_m.iter().copied().fold(0.0, f64::max);
+    assert!(peak > 0.0);
+    for (a, b) in all.thickness_m.iter().zip(&sum) {
+        assert!((a - b).abs() <= 1e-12 * peak, "{a} vs {b}");
+    }
+}

@@ -16,6 +16,7 @@ use crate::geometry::{Normalization, ScaleSource};
 use crate::metrics::geometric::{GeometricMetrics, GeometricOptions, geometric_metrics};
 use crate::metrics::spray_pose::{SprayPoseMetrics, spray_pose_metrics};
 use crate::policy::{GuidedOptions, PlanOptions, Policy, RepairReport, plan_meshes, plan_meshes_guided};
+use crate::speed_plan::{SpeedPlanOptions, plan_speeds_in_scene};
 use crate::spray::GunBody;
 use crate::scene::{PartSource, Scene};
 use crate::sim::program::{ScenePart, load_part};
@@ -302,6 +303,19 @@ impl SuiteContext {
             m.insert("robot_check_left_out_share".into(), check.poses_left_out as f64 / planned);
             m.insert("robot_check_unreachable_share".into(), check.unreachable_left_out as f64 / planned);
             path = kept;
+        }
+        if self.config.sources[case.source].speed_plan {
+            let (timed, report) = plan_speeds_in_scene(&scene, &part, &path, &SpeedPlanOptions::default()).map_err(|e| e.to_string())?;
+            for (name, v) in [
+                ("speed_plan_predicted_in_spec_before", report.predicted_in_spec_before),
+                ("speed_plan_predicted_in_spec", report.predicted_in_spec_after),
+                ("speed_plan_predicted_coverage", report.predicted_coverage_after),
+                ("speed_plan_scale_median", report.scale_median),
+                ("speed_plan_s", report.plan_s),
+            ] {
+                m.insert(name.into(), v);
+            }
+            path = timed;
         }
         if let Some(dir) = &self.paths_dir {
             self.write_case_file(case, dir, &path_file_name(&case.key(&self.config)), "path file", |file| {

@@ -157,6 +157,10 @@ pub struct SourceConfig {
     /// Only parts of these categories [default: every part] (a model trained on one category).
     #[serde(default)]
     pub categories: Vec<Category>,
+    /// Re-time every path's strokes with a speed plan before it is measured
+    /// ([`crate::speed_plan`], as `covsim eval --speed-plan`), any kind of source.
+    #[serde(default)]
+    pub speed_plan: bool,
     /// Where its paths come from.
     #[serde(flatten)]
     pub kind: SourceKind,

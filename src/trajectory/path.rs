@@ -34,6 +34,14 @@ pub enum TrajectoryError {
         /// The number of points.
         poses: usize,
     },
+    /// A speed scale is not a positive finite number.
+    #[error("pose {pose} has speed scale {scale}, expected a positive finite share of the scene's stroke speed")]
+    InvalidSpeedScale {
+        /// Zero-based pose index.
+        pose: usize,
+        /// The value given.
+        scale: f64,
+    },
     /// A metric needs more poses than the path has.
     #[error("{what} needs at least {needed} poses, the path has {got}")]
     TooFewPoses {
@@ -74,12 +82,14 @@ pub struct Pose {
 /// optional unit spray directions, and a stroke id per pose.
 ///
 /// Never empty; all coordinates finite. A stroke is a maximal run of consecutive poses with the
-/// same id.
+/// same id. A path may carry a speed scale per pose (a speed plan): the stroke segment that ends
+/// at a pose runs at that share of the scene's stroke speed.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Trajectory {
     points: Vec<Point3<f64>>,
     directions: Option<Vec<Unit<Vector3<f64>>>>,
     stroke_ids: Vec<u32>,
+    speed_scales: Option<Vec<f64>>,
 }
 
 impl Trajectory {
@@ -132,7 +142,37 @@ impl Trajectory {
             points,
             directions,
             stroke_ids,
+            speed_scales: None,
         })
+    }
+
+    /// The same path with a speed scale per pose (see the type's docs); `None` removes them.
+    pub fn with_speed_scales(mut self, scales: Option<Vec<f64>>) -> Result<Self, TrajectoryError> {
+        if let Some(s) = &scales {
+            if s.len() != self.len() {
+                return Err(TrajectoryError::LengthMismatch {
+                    what: "speed scales",
+                    got: s.len(),
+                    poses: self.len(),
+                });
+            }
+            if let Some(pose) = s.iter().position(|v| !(v.is_finite() && *v > 0.0)) {
+                return Err(TrajectoryError::InvalidSpeedScale { pose, scale: s[pose] });
+            }
+        }
+        self.speed_scales = scales;
+        Ok(self)
+    }
+
+    /// The speed scale of every pose, if the path carries a speed plan.
+    pub fn speed_scales(&self) -> Option<&[f64]> {
+        self.speed_scales.as_deref()
+    }
+
+    /// The share of the scene's stroke speed of the segment that ends at pose `i` (1 without a
+    /// speed plan).
+    pub fn speed_scale(&self, i: usize) -> f64 {
+        self.speed_scales.as_ref().map_or(1.0, |s| s[i])
     }
 
     /// Number of poses (at least one).
@@ -201,7 +241,7 @@ impl Trajectory {
     /// The poses where `keep` is true, a new stroke starting wherever poses were left out
     /// within one (strokes renumbered from 0); `None` when none is kept.
     pub fn keeping(&self, keep: impl Fn(usize) -> bool) -> Option<Self> {
-        let (mut points, mut directions, mut stroke_ids) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut points, mut directions, mut stroke_ids, mut scales) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         let (mut stroke, mut previous): (u32, Option<(u32, usize)>) = (0, None);
         for i in (0..self.len()).filter(|&i| keep(i)) {
             let id = self.stroke_ids[i];
@@ -215,12 +255,16 @@ impl Trajectory {
             if let Some(d) = &self.directions {
                 directions.push(d[i]);
             }
+            if let Some(s) = &self.speed_scales {
+                scales.push(s[i]);
+            }
             stroke_ids.push(stroke);
         }
         (!points.is_empty()).then(|| Self {
             points,
             directions: self.directions.as_ref().map(|_| directions),
             stroke_ids,
+            speed_scales: self.speed_scales.as_ref().map(|_| scales),
         })
     }
 
@@ -231,6 +275,7 @@ impl Trajectory {
             points: self.points.iter().map(f).collect(),
             directions: self.directions.clone(),
             stroke_ids: self.stroke_ids.clone(),
+            speed_scales: self.speed_scales.clone(),
         }
     }
 }
@@ -289,5 +334,13 @@ mod tests {
             1.0,
             "directions are normalised"
         );
+        assert_eq!(
+            t.clone().with_speed_scales(Some(vec![1.0, 0.0])),
+            Err(TrajectoryError::InvalidSpeedScale { pose: 1, scale: 0.0 })
+        );
+        assert!(matches!(t.clone().with_speed_scales(Some(vec![1.0])), Err(TrajectoryError::LengthMismatch { .. })));
+        let planned = t.with_speed_scales(Some(vec![1.0, 1.5])).unwrap();
+        assert_eq!(planned.speed_scale(1), 1.5);
+        assert_eq!(planned.keeping(|i| i == 1).unwrap().speed_scales(), Some(&[1.5][..]));
     }
 }

@@ -1,5 +1,7 @@
 //! CSV with a header naming its columns: `x,y,z` (metres) required, `dx,dy,dz` (spray direction)
-//! together or not at all, `stroke` optional (0 when absent); any order.
+//! together or not at all, `stroke` optional (0 when absent), `speed_scale` optional (a speed
+//! plan: the stroke segment ending at the pose runs at that share of the scene's stroke speed);
+//! any order.
 
 use std::io::{self, Write};
 
@@ -8,7 +10,7 @@ use nalgebra::{Point3, Vector3};
 use super::{ParseError, RawPath, parse_stroke};
 use crate::trajectory::Trajectory;
 
-const KNOWN: [&str; 7] = ["x", "y", "z", "dx", "dy", "dz", "stroke"];
+const KNOWN: [&str; 8] = ["x", "y", "z", "dx", "dy", "dz", "stroke", "speed_scale"];
 
 pub(super) fn parse(text: &str) -> Result<RawPath, ParseError> {
     let mut lines = text.lines().enumerate().map(|(i, l)| (i + 1, l.trim()));
@@ -21,7 +23,7 @@ pub(super) fn parse(text: &str) -> Result<RawPath, ParseError> {
         .split(',')
         .map(|s| s.trim().to_ascii_lowercase())
         .collect();
-    let mut column = [None; 7];
+    let mut column = [None; 8];
     for (i, name) in names.iter().enumerate() {
         let k = KNOWN.iter().position(|k| k == name).ok_or_else(|| {
             ParseError::at(
@@ -36,7 +38,7 @@ pub(super) fn parse(text: &str) -> Result<RawPath, ParseError> {
             ));
         }
     }
-    let [Some(x), Some(y), Some(z), dx, dy, dz, stroke] = column else {
+    let [Some(x), Some(y), Some(z), dx, dy, dz, stroke, speed] = column else {
         return Err(ParseError::at(
             header_line,
             "the header needs columns x, y and z",
@@ -56,6 +58,7 @@ pub(super) fn parse(text: &str) -> Result<RawPath, ParseError> {
         points: Vec::new(),
         directions: direction.map(|_| Vec::new()),
         strokes: Vec::new(),
+        speed_scales: speed.map(|_| Vec::new()),
     };
     for (n, line) in lines.filter(|(_, l)| !l.is_empty()) {
         let fields: Vec<&str> = line.split(',').map(str::trim).collect();
@@ -93,6 +96,9 @@ pub(super) fn parse(text: &str) -> Result<RawPath, ParseError> {
             Some(s) => parse_stroke(fields[s]).map_err(|m| ParseError::at(n, m))?,
             None => 0,
         });
+        if let (Some(i), Some(out)) = (speed, raw.speed_scales.as_mut()) {
+            out.push(num(i)?);
+        }
     }
     if raw.points.is_empty() {
         return Err(ParseError::whole("the file has a header but no poses"));
@@ -101,19 +107,19 @@ pub(super) fn parse(text: &str) -> Result<RawPath, ParseError> {
 }
 
 pub(super) fn write(t: &Trajectory, w: &mut dyn Write) -> io::Result<()> {
-    match t.directions() {
-        Some(dirs) => {
-            writeln!(w, "x,y,z,dx,dy,dz,stroke")?;
-            for ((p, d), s) in t.points().iter().zip(dirs).zip(t.stroke_ids()) {
-                writeln!(w, "{},{},{},{},{},{},{}", p.x, p.y, p.z, d.x, d.y, d.z, s)?;
-            }
+    let speed = if t.speed_scales().is_some() { ",speed_scale" } else { "" };
+    let dirs = t.directions();
+    writeln!(w, "{}{speed}", if dirs.is_some() { "x,y,z,dx,dy,dz,stroke" } else { "x,y,z,stroke" })?;
+    for (i, (p, s)) in t.points().iter().zip(t.stroke_ids()).enumerate() {
+        write!(w, "{},{},{}", p.x, p.y, p.z)?;
+        if let Some(d) = dirs {
+            write!(w, ",{},{},{}", d[i].x, d[i].y, d[i].z)?;
         }
-        None => {
-            writeln!(w, "x,y,z,stroke")?;
-            for (p, s) in t.points().iter().zip(t.stroke_ids()) {
-                writeln!(w, "{},{},{},{}", p.x, p.y, p.z, s)?;
-            }
+        write!(w, ",{s}")?;
+        if let Some(k) = t.speed_scales() {
+            write!(w, ",{}", k[i])?;
         }
+        writeln!(w)?;
     }
     Ok(())
 }

@@ -17,7 +17,7 @@ pub enum PathFormat {
     /// PaintNet `trajectory.txt`: `;`-separated, one header row, millimetres.
     #[value(name = "paintnet")]
     PaintNet,
-    /// CSV with a header naming the columns `x,y,z[,dx,dy,dz][,stroke]`, metres.
+    /// CSV with a header naming the columns `x,y,z[,dx,dy,dz][,stroke][,speed_scale]`, metres.
     Csv,
     /// NumPy `.npy`, a 2-D float array with 3, 4, 6 or 7 columns (as CSV's, metres).
     Npy,
@@ -98,6 +98,13 @@ pub enum PathFileError {
         /// The file.
         path: PathBuf,
     },
+    /// The path carries a speed plan that the format has no column for.
+    #[error("{path}: the path carries a speed scale per pose, which only CSV can hold (its `speed_scale` column); write a .csv file",
+            path = path.display())]
+    SpeedScalesNeedCsv {
+        /// The file.
+        path: PathBuf,
+    },
 }
 
 /// A parse error from a format module, before the file is attached.
@@ -127,6 +134,8 @@ struct RawPath {
     points: Vec<nalgebra::Point3<f64>>,
     directions: Option<Vec<nalgebra::Vector3<f64>>>,
     strokes: Vec<u32>,
+    /// CSV's optional `speed_scale` column.
+    speed_scales: Option<Vec<f64>>,
 }
 
 /// Parses a stroke id that may be written as a float (`3` or `3.0`).
@@ -168,12 +177,12 @@ pub fn read_path(path: &Path, format: Option<PathFormat>) -> Result<Trajectory, 
         PathFormat::Npy => npy::parse(&bytes),
     }
     .map_err(parse_error)?;
-    Trajectory::new(raw.points, raw.directions, raw.strokes).map_err(|source| {
-        PathFileError::Invalid {
+    Trajectory::new(raw.points, raw.directions, raw.strokes)
+        .and_then(|t| t.with_speed_scales(raw.speed_scales))
+        .map_err(|source| PathFileError::Invalid {
             path: path.into(),
             source,
-        }
-    })
+        })
 }
 
 /// Writes a trajectory atomically.
@@ -188,6 +197,9 @@ pub fn write_path(
         .ok_or_else(|| PathFileError::UnknownFormat { path: path.into() })?;
     if format == PathFormat::PaintNet && trajectory.directions().is_none() {
         return Err(PathFileError::MissingDirections { path: path.into() });
+    }
+    if format != PathFormat::Csv && trajectory.speed_scales().is_some() {
+        return Err(PathFileError::SpeedScalesNeedCsv { path: path.into() });
     }
     write_atomically(path, |w| match format {
         PathFormat::PaintNet => paintnet::write(trajectory, options.paintnet_variant, w),

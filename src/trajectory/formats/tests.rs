@@ -79,6 +79,23 @@ fn round_trips_in_every_format() {
 }
 
 #[test]
+fn a_speed_plan_round_trips_in_csv_only() {
+    let dir = tempfile::tempdir().unwrap();
+    let t = sample().with_speed_scales(Some(vec![1.0, 0.625, 1.25])).unwrap();
+    let p = dir.path().join("planned.csv");
+    write_path(&t, &p, &PathWriteOptions::default()).unwrap();
+    let back = read_path(&p, None).unwrap();
+    assert_close(&back, &t);
+    assert_eq!(back.speed_scales(), t.speed_scales());
+    for name in ["planned.txt", "planned.npy"] {
+        let e = write_path(&t, &dir.path().join(name), &PathWriteOptions::default()).unwrap_err();
+        assert!(e.to_string().contains("only CSV"), "{e}");
+    }
+    let e = error("slow.csv", b"x,y,z,speed_scale\n1,2,3,1\n1,2,4,-0.5\n");
+    assert!(e.contains("pose 1") && e.contains("speed scale -0.5"), "{e}");
+}
+
+#[test]
 fn paintnet_euler_file_in_millimetres() {
     let dir = tempfile::tempdir().unwrap();
     let p = file(

@@ -1,0 +1,120 @@
+//! Speed plans on a plate, where the film of a pass is known.
+
+use nalgebra::{Point3, Vector3};
+
+use super::*;
+use crate::geometry::primitives::grid_plane;
+
+/// Poses every 20 mm along x from `x0` to `x1` at `y`, deposit points on the z = 0 plate,
+/// spraying straight down.
+fn pass(x0: f64, x1: f64, y: f64, stroke: u32) -> Vec<(Point3<f64>, u32)> {
+    let n = ((x1 - x0) / 0.02).round() as usize;
+    (0..=n).map(|i| (Point3::new(x0 + (x1 - x0) * i as f64 / n as f64, y, 0.0), stroke)).collect()
+}
+
+fn path(passes: &[Vec<(Point3<f64>, u32)>]) -> Trajectory {
+    let poses: Vec<_> = passes.concat();
+    Trajectory::new(
+        poses.iter().map(|p| p.0).collect(),
+        Some(vec![-Vector3::z(); poses.len()]),
+        poses.iter().map(|p| p.1).collect(),
+    )
+    .unwrap()
+}
+
+/// A plate, the default gun, and the stroke speed at which one pass lays the target at its
+/// centre line.
+struct Plate {
+    surface: PaintSurface,
+    gun: SprayGun,
+    quadrature: ConeQuadrature,
+    speed_m_s: f64,
+}
+
+impl Plate {
+    fn new() -> Self {
+        let surface = PaintSurface::new(grid_plane(0.8, 0.4, 160, 80));
+        let gun = SprayGun::default();
+        let quadrature = plan_quadrature(&gun);
+        let one = path(&[pass(-0.3, 0.3, 0.0, 0)]);
+        let segments = stroke_segments(&one, one.directions().unwrap(), &surface, &gun, &quadrature, 1.0, 0.015);
+        let peak = film_um(&segments, &vec![1.0; segments.len()], surface.areas().len()).into_iter().fold(0.0, f64::max);
+        // Film is inversely proportional to speed.
+        let speed_m_s = peak / FilmSpec::default().target_um;
+        Self { surface, gun, quadrature, speed_m_s }
+    }
+
+    fn process(&self) -> SprayProcess<'_> {
+        SprayProcess {
+            surface: &self.surface,
+            gun: &self.gun,
+            quadrature: &self.quadrature,
+            stroke_speed_m_s: self.speed_m_s,
+            spec: FilmSpec::default(),
+        }
+    }
+}
+
+#[test]
+fn a_doubled_stretch_is_run_faster_than_a_single_one() {
+    let plate = Plate::new();
+    // The second pass repeats the first one's left half: twice the target there.
+    let doubled = path(&[pass(-0.3, 0.3, 0.0, 0), pass(-0.3, 0.0, 0.0, 1)]);
+    let options = SpeedPlanOptions { max_scale: 2.5, ..Default::default() };
+    let (planned, report) = plan_speeds(&plate.process(), &doubled, &options).unwrap();
+    let scales = planned.speed_scales().unwrap();
+    // The mean inverse speed (dwell per length) of stroke `k`'s poses over x in `range`.
+    let dwell = |k: usize, range: std::ops::Range<f64>| {
+        let poses = doubled.strokes()[k].clone();
+        let picked: Vec<f64> = poses.filter(|&i| range.contains(&doubled.points()[i].x)).map(|i| 1.0 / scales[i]).collect();
+        picked.iter().sum::<f64>() / picked.len() as f64
+    };
+    // Away from the ends and from the step at x = 0, where the plan is a compromise: the two
+    // passes over the left half together dwell as long as the single one on the right (the
+    // films' profiles across the passes are the same, so is the best dwell).
+    let (left, right) = (-0.22..-0.12, 0.12..0.22);
+    let doubled_dwell = dwell(0, left.clone()) + dwell(1, left.clone());
+    let single_dwell = dwell(0, right);
+    assert!(
+        (doubled_dwell / single_dwell - 1.0).abs() < 0.15,
+        "dwell {doubled_dwell:.2} over the doubled stretch, {single_dwell:.2} over the single one"
+    );
+    assert!(1.0 / dwell(0, left) > 1.0 / single_dwell, "the first pass runs faster where the second repeats it");
+    assert!(
+        report.predicted_in_spec_after > report.predicted_in_spec_before + 0.02,
+        "{}",
+        report.summary()
+    );
+    assert!(report.loss_after < report.loss_before);
+    assert!(scales.iter().all(|s| (options.min_scale - 1e-12..=options.max_scale + 1e-12).contains(s)));
+    assert!(report.stroke_time_after_s < report.stroke_time_before_s, "the doubled stretch is run faster");
+}
+
+#[test]
+fn a_thin_film_is_laid_slower_within_the_bound() {
+    let plate = Plate::new();
+    // At twice the calibrated speed one pass lays half the target: the plan slows it down, no
+    // slower than min_scale.
+    let mut fast = plate.process();
+    fast.stroke_speed_m_s *= 2.0;
+    let one = path(&[pass(-0.3, 0.3, 0.0, 0)]);
+    let options = SpeedPlanOptions::default();
+    let (planned, report) = plan_speeds(&fast, &one, &options).unwrap();
+    assert!(report.scale_median < 0.7 && report.scale_min >= options.min_scale - 1e-12, "{}", report.summary());
+    assert!(planned.speed_scales().unwrap().iter().all(|&s| s >= options.min_scale - 1e-12));
+    assert!(report.predicted_in_spec_after > report.predicted_in_spec_before);
+}
+
+#[test]
+fn bad_input_is_refused() {
+    let plate = Plate::new();
+    let one = path(&[pass(-0.3, 0.3, 0.0, 0)]);
+    let no_directions = Trajectory::new(one.points().to_vec(), None, one.stroke_ids().to_vec()).unwrap();
+    assert!(matches!(plan_speeds(&plate.process(), &no_directions, &Default::default()), Err(SpeedPlanError::NoDirections)));
+    let inverted = SpeedPlanOptions { min_scale: 2.0, max_scale: 1.0, ..Default::default() };
+    let e = plan_speeds(&plate.process(), &one, &inverted).unwrap_err().to_string();
+    assert!(e.contains("max_scale"), "{e}");
+    let mut stopped = plate.process();
+    stopped.stroke_speed_m_s = 0.0;
+    assert!(matches!(plan_speeds(&stopped, &one, &Default::default()), Err(SpeedPlanError::StrokeSpeed { .. })));
+}
