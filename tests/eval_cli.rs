@@ -218,3 +218,37 @@ fn strict_passes_the_demo_raster_and_fails_it_driven_through_the_panel() {
     assert_eq!(verdict["pass"], false);
     assert!(verdict["reasons"].to_string().contains("collision"), "{verdict}");
 }
+
+#[test]
+fn a_speed_plan_keeps_its_best_measured_timing_and_its_path_file_replays_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let (planned, replayed) = (dir.path().join("planned"), dir.path().join("replayed"));
+    let o = covsim(&["eval", "--scene", &demo("panel.toml"), "--path", &demo("panel_raster.txt"), "--speed-plan", "--out", planned.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let read = |dir: &Path| -> serde_json::Value { serde_json::from_str(&std::fs::read_to_string(dir.join("metrics.json")).unwrap()).unwrap() };
+    let m = read(&planned);
+    let plan = &m["speed_plan"];
+    let f = |v: &serde_json::Value| v.as_f64().unwrap();
+    assert_eq!(plan["film_model"], "executed_program");
+    // The nominal timing and one run per plan, the kept one the most area in spec plus area
+    // painted of them.
+    let passes = plan["passes"].as_array().unwrap();
+    assert_eq!(passes.len(), 1 + plan["options"]["executed_passes"].as_u64().unwrap() as usize);
+    let merit = |p: &serde_json::Value| f(&p["in_spec"]) + f(&p["coverage"]);
+    let best = passes.iter().map(merit).fold(f64::NEG_INFINITY, f64::max);
+    let chosen = &passes[plan["chosen_pass"].as_u64().unwrap() as usize];
+    assert_eq!(merit(chosen), best);
+    assert!(merit(chosen) >= merit(&passes[0]));
+    assert_eq!(f(&plan["in_spec_after"]), f(&chosen["in_spec"]));
+    assert!(f(&plan["scale_min"]) >= 0.5 - 1e-9 && f(&plan["scale_max"]) <= 1.5 + 1e-9, "{plan}");
+    // path.csv carries the timing: evaluating it runs the same program.
+    let path = planned.join("path.csv");
+    assert!(std::fs::read_to_string(&path).unwrap().lines().next().unwrap().contains("speed_scale"));
+    let o = covsim(&["eval", "--scene", &demo("panel.toml"), "--path", path.to_str().unwrap(), "--out", replayed.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r = read(&replayed);
+    let cycle = |m: &serde_json::Value| f(&m["execution"]["report"]["cycle_time_s"]);
+    assert!((cycle(&m) - cycle(&r)).abs() < 1e-9, "{} vs {}", cycle(&m), cycle(&r));
+    assert_eq!(m["paint"]["coverage"]["in_spec"], r["paint"]["coverage"]["in_spec"]);
+    assert!(r["speed_plan"].is_null(), "the replay plans nothing");
+}

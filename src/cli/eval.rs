@@ -93,10 +93,10 @@ pub struct EvalArgs {
     /// (docs/speed-plan.md). Works on any path; replaces a speed plan the path file carries.
     #[arg(long)]
     speed_plan: bool,
-    /// Slowest and fastest share of the scene's stroke speed a --speed-plan may give a segment.
-    #[arg(long, value_delimiter = ',', num_args = 2, value_names = ["MIN", "MAX"],
-          default_values_t = [covsim::speed_plan::SpeedPlanOptions::default().min_scale, covsim::speed_plan::SpeedPlanOptions::default().max_scale])]
-    speed_scale_range: Vec<f64>,
+    /// Slowest and fastest share of the scene's stroke speed a --speed-plan may give a segment,
+    /// as MIN,MAX.
+    #[arg(long, value_parser = parse_scale_range, default_value = "0.5,1.5")]
+    speed_scale_range: (f64, f64),
     /// Output folder (created): metrics.json, report.md, eval.rrd, thickness.png, program.csv,
     /// and path.csv when the path was planned or speed-planned here.
     #[arg(long)]
@@ -109,6 +109,18 @@ pub struct EvalArgs {
     /// (`covsim execute --engine both` compares the two).
     #[arg(long, value_enum)]
     engine: Option<covsim::sim::EngineKind>,
+}
+
+/// `MIN,MAX`, two numbers (their ranges are the speed plan's to check).
+fn parse_scale_range(text: &str) -> Result<(f64, f64), String> {
+    let numbers: Vec<f64> = text
+        .split(',')
+        .map(|v| v.trim().parse::<f64>().map_err(|e| format!("{v:?}: {e}")))
+        .collect::<Result<_, _>>()?;
+    match numbers[..] {
+        [min, max] => Ok((min, max)),
+        _ => Err(format!("expected MIN,MAX (two numbers), got {text:?}")),
+    }
 }
 
 /// What to give instead of a mesh part's missing expert path.
@@ -199,8 +211,8 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
     };
     let speed_plan = if a.speed_plan {
         let options = SpeedPlanOptions {
-            min_scale: a.speed_scale_range[0],
-            max_scale: a.speed_scale_range[1],
+            min_scale: a.speed_scale_range.0,
+            max_scale: a.speed_scale_range.1,
             ..Default::default()
         };
         let (timed, report) = plan_speeds_in_scene(&scene, &part, &path, &options).context("--speed-plan")?;

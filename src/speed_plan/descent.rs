@@ -3,8 +3,9 @@
 
 use super::segment_film::{StrokeSegment, film_um};
 
+
 /// What the descent minimises: the area-weighted robust squared distance of each face's film
-/// outside `low..=high` (in tolerances), over the faces the path paints, plus `smoothing` times
+/// outside `low..=high` (in tolerances), over the part, plus `smoothing` times
 /// the mean squared change of the inverse speed between neighbouring segments of a stroke.
 #[derive(Debug, Clone, Copy)]
 pub struct FilmLoss<'a> {
@@ -25,9 +26,10 @@ pub struct FilmLoss<'a> {
 }
 
 impl FilmLoss<'_> {
-    /// Area of the faces the path paints at all (the film loss is a mean over them), m².
-    fn painted_area(&self, nominal: &[f64]) -> f64 {
-        nominal.iter().zip(self.areas).filter(|(t, _)| **t > 0.0).map(|(_, a)| a).sum::<f64>().max(f64::MIN_POSITIVE)
+    /// The part's area, m² (the film loss is a mean over it; faces no segment paints add a
+    /// constant).
+    pub fn area(&self) -> f64 {
+        self.areas.iter().sum::<f64>().max(f64::MIN_POSITIVE)
     }
 
     /// The signed distance of a film outside the band, in tolerances (0 inside).
@@ -48,7 +50,7 @@ impl FilmLoss<'_> {
     }
 
     /// The loss at `inverse` and its gradient.
-    pub fn value_and_gradient(&self, inverse: &[f64], painted_area: f64) -> (f64, Vec<f64>) {
+    pub fn value_and_gradient(&self, inverse: &[f64], area: f64) -> (f64, Vec<f64>) {
         let film = film_um(self.segments, inverse, self.areas.len());
         let mut value = 0.0;
         // d loss / d film of each face.
@@ -57,7 +59,7 @@ impl FilmLoss<'_> {
             let h = self.outside(t);
             if h != 0.0 {
                 let (p, dp) = self.robust_penalty(h);
-                let w = self.areas[f] / painted_area;
+                let w = self.areas[f] / area;
                 value += w * p;
                 slope[f] = w * dp / self.tolerance_um;
             }
@@ -81,13 +83,13 @@ impl FilmLoss<'_> {
 
     /// The Gauss–Newton diagonal: each segment's own curvature of the loss, the scale of its
     /// steps.
-    fn curvature(&self, painted_area: f64) -> Vec<f64> {
+    fn curvature(&self, area: f64) -> Vec<f64> {
         let weight = self.smoothing / self.segments.len().max(1) as f64;
         self.segments
             .iter()
             .map(|s| {
                 let film: f64 = s.film_um.iter().map(|&(f, t)| self.areas[f as usize] * (t / self.tolerance_um).powi(2)).sum();
-                2.0 * film / painted_area + 4.0 * weight + 1e-12
+                2.0 * film / area + 4.0 * weight + 1e-12
             })
             .collect()
     }
@@ -104,16 +106,15 @@ pub struct Descent {
     pub iterations: usize,
 }
 
-/// Minimises `loss` over inverse speeds within `bounds`, from 1 (clamped into them), for at
-/// most `iterations` accepted or rejected steps. A step that would raise the loss is halved,
-/// so the loss never rises.
-pub fn descend(loss: &FilmLoss, bounds: (f64, f64), iterations: usize) -> Descent {
-    let nominal = film_um(loss.segments, &vec![1.0; loss.segments.len()], loss.areas.len());
-    let area = loss.painted_area(&nominal);
+/// Minimises `loss` over inverse speeds, each within its segment's `bounds` (low, high), from
+/// `start` (clamped into them), for at most `iterations` accepted or rejected steps. A step
+/// that would raise the loss is halved, so the loss never rises.
+pub fn descend(loss: &FilmLoss, bounds: &[(f64, f64)], start: &[f64], iterations: usize) -> Descent {
+    let area = loss.area();
     let curvature = loss.curvature(area);
-    let mut inverse = vec![1.0f64.clamp(bounds.0, bounds.1); loss.segments.len()];
-    let (start, mut gradient) = loss.value_and_gradient(&inverse, area);
-    let mut value = start;
+    let mut inverse: Vec<f64> = start.iter().zip(bounds).map(|(u, b)| u.clamp(b.0, b.1)).collect();
+    let (initial, mut gradient) = loss.value_and_gradient(&inverse, area);
+    let mut value = initial;
     let mut rate = 1.0;
     let mut taken = 0;
     while taken < iterations && rate > 1e-6 {
@@ -122,7 +123,8 @@ pub fn descend(loss: &FilmLoss, bounds: (f64, f64), iterations: usize) -> Descen
             .iter()
             .zip(&gradient)
             .zip(&curvature)
-            .map(|((u, g), c)| (u - rate * g / c).clamp(bounds.0, bounds.1))
+            .zip(bounds)
+            .map(|(((u, g), c), b)| (u - rate * g / c).clamp(b.0, b.1))
             .collect();
         let (trial_value, trial_gradient) = loss.value_and_gradient(&trial, area);
         if trial_value < value {
@@ -136,5 +138,5 @@ pub fn descend(loss: &FilmLoss, bounds: (f64, f64), iterations: usize) -> Descen
             rate *= 0.5;
         }
     }
-    Descent { inverse, loss: (start, value), iterations: taken }
+    Descent { inverse, loss: (initial, value), iterations: taken }
 }

@@ -5,28 +5,36 @@
 //! stroke, to bring as much area as it can into the band ([`descent`]); the robot program then
 //! runs each stroke segment at its share ([`Trajectory::speed_scale`]).
 //!
-//! The prediction sprays from the planned poses, not the executed ones: it does not see the
-//! robot's blends, accelerations or joint-speed caps, which is why the plan aims inside the
-//! tolerance by a margin. Evaluation measures the executed film as for any other path.
+//! The film of each segment comes from one of two models ([`FilmModel`]): spray from the planned
+//! poses ([`plan_speeds`]: no robot, a fraction of a second), or spray from the program the
+//! scene's robot executes ([`plan_speeds_in_scene`]: the robot's blends, accelerations and
+//! joint-speed caps included). The executed model re-runs the program after each plan and
+//! plans again from what it measured (each segment's film at the speed it ran, and the
+//! robot's own limit where it ran slower than asked), keeping the timing with the most area in
+//! spec plus area painted, the path as given included. Either way the plan aims inside the tolerance by a margin, and
+//! evaluation measures the executed film as for any other path.
 
 pub mod descent;
 mod options;
+mod report;
 pub mod segment_film;
 
 use std::time::Instant;
 
-use serde::Serialize;
 
 pub use options::{InvalidSpeedPlanOption, SpeedPlanOptions};
+pub use report::{FilmModel, SpeedPlanPass, SpeedPlanReport};
 
 use crate::geometry::refine::refine_to_max_edge;
-use crate::metrics::execution::{FilmSpec, thickness_coverage, weighted_quantile};
+use crate::eval::spray_samples;
+use crate::metrics::execution::{FilmSpec, ThicknessCoverage, thickness_coverage, weighted_quantile};
 use crate::scene::Scene;
-use crate::sim::program::ScenePart;
+use crate::sim::SimError;
+use crate::sim::program::{ScenePart, run_program};
 use crate::spray::{ConeQuadrature, PaintSurface, SprayGun};
 use crate::trajectory::{Trajectory, TrajectoryError};
 use descent::{FilmLoss, descend};
-use segment_film::{film_um, stroke_segments};
+use segment_film::{StrokeSegment, executed_groups, film_um, planned_samples, set_films, stroke_segments};
 
 /// Why a path could not be speed-planned.
 #[derive(Debug, thiserror::Error)]
@@ -43,6 +51,9 @@ pub enum SpeedPlanError {
         /// The value given.
         speed_m_s: f64,
     },
+    /// The program of a timing could not be run.
+    #[error("running the program of a speed plan's pass: {0}")]
+    Program(#[from] Box<SimError>),
     /// The planned scales did not make a valid path (not expected: they lie within the
     /// checked bounds).
     #[error(transparent)]
@@ -64,139 +75,137 @@ pub struct SprayProcess<'a> {
     pub spec: FilmSpec,
 }
 
-/// What a speed plan did, for metrics.json.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct SpeedPlanReport {
-    /// The options it ran with.
-    pub options: SpeedPlanOptions,
-    /// Stroke segments planned.
-    pub segments: usize,
-    /// Predicted area share within target ± tolerance at the scene's stroke speed.
-    pub predicted_in_spec_before: f64,
-    /// The same with the plan's speeds.
-    pub predicted_in_spec_after: f64,
-    /// Predicted area share with at least the coverage threshold, at the scene's speed.
-    pub predicted_coverage_before: f64,
-    /// The same with the plan's speeds.
-    pub predicted_coverage_after: f64,
-    /// Slowest segment's share of the scene's stroke speed.
-    pub scale_min: f64,
-    /// Median share, weighted by the segments' nominal time.
-    pub scale_median: f64,
-    /// Fastest segment's share.
-    pub scale_max: f64,
-    /// Time spent on strokes at the scene's speed, s.
-    pub stroke_time_before_s: f64,
-    /// The same with the plan's speeds, s.
-    pub stroke_time_after_s: f64,
-    /// The loss at the start and at the end of the descent.
-    pub loss_before: f64,
-    /// See `loss_before`.
-    pub loss_after: f64,
-    /// Descent steps taken.
-    pub iterations: usize,
-    /// Wall time of the plan, s.
-    pub plan_s: f64,
+/// A plan in progress: the path, its segments and their film at the scene's speed.
+struct Planning<'a> {
+    process: SprayProcess<'a>,
+    options: &'a SpeedPlanOptions,
+    path: &'a Trajectory,
+    segments: Vec<StrokeSegment>,
 }
 
-impl SpeedPlanReport {
-    /// One line for the terminal.
-    pub fn summary(&self) -> String {
-        format!(
-            "speed plan: {} segments at {:.2}–{:.2} × the stroke speed (median {:.2}); predicted in spec {:.1} → {:.1} %, film ≥ threshold {:.1} → {:.1} %; strokes {:.0} → {:.0} s ({:.1} s)",
-            self.segments,
-            self.scale_min,
-            self.scale_max,
-            self.scale_median,
-            100.0 * self.predicted_in_spec_before,
-            100.0 * self.predicted_in_spec_after,
-            100.0 * self.predicted_coverage_before,
-            100.0 * self.predicted_coverage_after,
-            self.stroke_time_before_s,
-            self.stroke_time_after_s,
-            self.plan_s
-        )
+impl Planning<'_> {
+    fn loss(&self) -> FilmLoss<'_> {
+        let (spec, half_band) = (self.process.spec, (1.0 - self.options.margin_share) * self.process.spec.tolerance_um);
+        FilmLoss {
+            segments: &self.segments,
+            areas: self.process.surface.areas(),
+            low_um: spec.target_um - half_band,
+            high_um: spec.target_um + half_band,
+            tolerance_um: spec.tolerance_um,
+            robust: self.options.robust_tolerances,
+            smoothing: self.options.smoothing,
+        }
+    }
+
+    /// A plan from `start`, every segment's inverse speed at least `floor` (the robot's own
+    /// limit where it ran a segment slower than asked) and within the options' bounds.
+    fn descend_from(&self, start: &[f64], floor: &[f64]) -> descent::Descent {
+        let (low, high) = (1.0 / self.options.max_scale, 1.0 / self.options.min_scale);
+        let bounds: Vec<(f64, f64)> = floor.iter().map(|f| (f.clamp(low, high), high)).collect();
+        descend(&self.loss(), &bounds, start, self.options.iterations)
+    }
+
+    /// The film model's coverage at `inverse`.
+    fn coverage(&self, inverse: &[f64]) -> ThicknessCoverage {
+        let areas = self.process.surface.areas();
+        thickness_coverage(&film_um(&self.segments, inverse, areas.len()), areas, &self.process.spec, None)
+    }
+
+    /// The path with every pose's speed scale from its segment's inverse speed.
+    fn timed(&self, inverse: &[f64]) -> Result<Trajectory, TrajectoryError> {
+        let mut scales = vec![1.0; self.path.len()];
+        for (segment, u) in self.segments.iter().zip(inverse) {
+            scales[segment.pose] = 1.0 / u;
+            // A stroke's first pose ends its approach, not a stroke segment: it takes its
+            // first segment's scale so that the plan reads as one speed per stretch.
+            if segment.previous.is_none() {
+                scales[segment.pose - 1] = 1.0 / u;
+            }
+        }
+        self.path.clone().with_speed_scales(Some(scales))
+    }
+
+    /// What the plan did: `before` and `after` the film model's coverage at the nominal and
+    /// the chosen timing.
+    fn report(&self, film_model: FilmModel, after: &[f64], coverage: (ThicknessCoverage, ThicknessCoverage), search: Search) -> SpeedPlanReport {
+        let scales: Vec<f64> = after.iter().map(|u| 1.0 / u).collect();
+        let nominal: Vec<f64> = self.segments.iter().map(|s| s.nominal_s).collect();
+        let (b, a) = coverage;
+        SpeedPlanReport {
+            options: *self.options,
+            film_model,
+            segments: self.segments.len(),
+            in_spec_before: b.in_spec,
+            in_spec_after: a.in_spec,
+            coverage_before: b.absolute,
+            coverage_after: a.absolute,
+            scale_min: scales.iter().copied().reduce(f64::min).unwrap_or(1.0),
+            scale_median: weighted_quantile(&scales, &nominal, 0.5).unwrap_or(1.0),
+            scale_max: scales.iter().copied().reduce(f64::max).unwrap_or(1.0),
+            stroke_time_before_s: nominal.iter().sum(),
+            stroke_time_after_s: nominal.iter().zip(after).map(|(t, u)| t * u).sum(),
+            loss_before: search.loss.0,
+            loss_after: search.loss.1,
+            iterations: search.iterations,
+            passes: search.passes,
+            chosen_pass: search.chosen_pass,
+            plan_s: search.started.elapsed().as_secs_f64(),
+        }
     }
 }
 
-/// `path` with a speed scale on every pose chosen to bring its predicted film into spec, and
-/// what the plan did. A speed plan the path already carries is replaced.
-pub fn plan_speeds(
-    process: &SprayProcess,
-    path: &Trajectory,
-    options: &SpeedPlanOptions,
-) -> Result<(Trajectory, SpeedPlanReport), SpeedPlanError> {
+/// How a plan was searched for.
+struct Search {
+    loss: (f64, f64),
+    iterations: usize,
+    passes: Vec<SpeedPlanPass>,
+    chosen_pass: Option<usize>,
+    started: Instant,
+}
+
+fn check(process: &SprayProcess, path: &Trajectory, options: &SpeedPlanOptions) -> Result<(), SpeedPlanError> {
     options.check()?;
     let speed = process.stroke_speed_m_s;
     if !(speed.is_finite() && speed > 0.0) {
         return Err(SpeedPlanError::StrokeSpeed { speed_m_s: speed });
     }
-    let directions = path.directions().ok_or(SpeedPlanError::NoDirections)?;
-    let clock = Instant::now();
-    let segments = stroke_segments(
-        path,
-        directions,
-        process.surface,
-        process.gun,
-        process.quadrature,
-        speed,
-        options.sample_spacing_m,
-    );
-    let spec = process.spec;
-    let half_band = (1.0 - options.margin_share) * spec.tolerance_um;
-    let loss = FilmLoss {
-        segments: &segments,
-        areas: process.surface.areas(),
-        low_um: spec.target_um - half_band,
-        high_um: spec.target_um + half_band,
-        tolerance_um: spec.tolerance_um,
-        robust: options.robust_tolerances,
-        smoothing: options.smoothing,
-    };
-    let bounds = (1.0 / options.max_scale, 1.0 / options.min_scale);
-    let descent = descend(&loss, bounds, options.iterations);
-    let scales: Vec<f64> = descent.inverse.iter().map(|u| 1.0 / u).collect();
-    let mut pose_scales = vec![1.0; path.len()];
-    for (segment, &s) in segments.iter().zip(&scales) {
-        pose_scales[segment.pose] = s;
-        // A stroke's first pose ends its approach, not a stroke segment: it takes its first
-        // segment's scale so that the plan reads as one speed per stretch.
-        if segment.previous.is_none() {
-            pose_scales[segment.pose - 1] = s;
-        }
-    }
-    let areas = process.surface.areas();
-    let coverage = |inverse: &[f64]| thickness_coverage(&film_um(&segments, inverse, areas.len()), areas, &spec, None);
-    let (before, after) = (coverage(&vec![1.0; segments.len()]), coverage(&descent.inverse));
-    let nominal: Vec<f64> = segments.iter().map(|s| s.nominal_s).collect();
-    let (scale_min, scale_max) = scales.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &s| (lo.min(s), hi.max(s)));
-    let report = SpeedPlanReport {
-        options: *options,
-        segments: segments.len(),
-        predicted_in_spec_before: before.in_spec,
-        predicted_in_spec_after: after.in_spec,
-        predicted_coverage_before: before.absolute,
-        predicted_coverage_after: after.absolute,
-        scale_min: if segments.is_empty() { 1.0 } else { scale_min },
-        scale_median: weighted_quantile(&scales, &nominal, 0.5).unwrap_or(1.0),
-        scale_max: if segments.is_empty() { 1.0 } else { scale_max },
-        stroke_time_before_s: nominal.iter().sum(),
-        stroke_time_after_s: nominal.iter().zip(&descent.inverse).map(|(t, u)| t * u).sum(),
-        loss_before: descent.loss.0,
-        loss_after: descent.loss.1,
-        iterations: descent.iterations,
-        plan_s: clock.elapsed().as_secs_f64(),
-    };
-    Ok((path.clone().with_speed_scales(Some(pose_scales))?, report))
+    path.directions().map(|_| ()).ok_or(SpeedPlanError::NoDirections)
 }
 
-/// Rays of the cone for a speed plan's prediction: fewer than evaluation's, the plan needs
-/// each segment's film, not the film's last per cent.
+/// `path` with a speed scale on every pose chosen to bring the film predicted from its planned
+/// poses into spec, and what the plan did. A speed plan the path already carries is replaced.
+pub fn plan_speeds(
+    process: &SprayProcess,
+    path: &Trajectory,
+    options: &SpeedPlanOptions,
+) -> Result<(Trajectory, SpeedPlanReport), SpeedPlanError> {
+    check(process, path, options)?;
+    let clock = Instant::now();
+    let mut planning = Planning { process: *process, options, path, segments: stroke_segments(path, process.stroke_speed_m_s) };
+    let directions = path.directions().ok_or(SpeedPlanError::NoDirections)?;
+    let (samples, groups) = planned_samples(path, directions, &planning.segments, process.gun, options.sample_spacing_m);
+    let nominal = vec![1.0; planning.segments.len()];
+    set_films(&mut planning.segments, &samples, &groups, &nominal, (process.surface, process.gun, process.quadrature));
+    let descent = planning.descend_from(&nominal, &vec![0.0; nominal.len()]);
+    let coverage = (planning.coverage(&nominal), planning.coverage(&descent.inverse));
+    let search = Search { loss: descent.loss, iterations: descent.iterations, passes: Vec::new(), chosen_pass: None, started: clock };
+    let report = planning.report(FilmModel::PlannedPoses, &descent.inverse, coverage, search);
+    Ok((planning.timed(&descent.inverse)?, report))
+}
+
+/// Rays of the cone for a speed plan's film: fewer than evaluation's, the plan needs each
+/// segment's film, not the film's last per cent.
 pub fn plan_quadrature(gun: &SprayGun) -> ConeQuadrature {
     ConeQuadrature::new(gun, 8, 16)
 }
 
-/// [`plan_speeds`] for `path` on `scene`'s part: its film surface, gun, stroke speed and spec.
+/// `path` on `scene`'s part (its film surface, gun, stroke speed and spec) with a speed scale
+/// on every pose chosen from the film of the program the scene's robot executes: the program
+/// at the path's nominal speeds is run and its film measured per segment, a plan is made from
+/// it, and that is repeated for [`SpeedPlanOptions::executed_passes`] plans, each run once
+/// more. The timing with the most measured area in spec plus area with film at the coverage
+/// threshold is kept (the nominal one included), so the plan never makes that worse on its
+/// film model. With no passes, the plan is [`plan_speeds`]'s.
 pub fn plan_speeds_in_scene(
     scene: &Scene,
     part: &ScenePart,
@@ -213,7 +222,77 @@ pub fn plan_speeds_in_scene(
         stroke_speed_m_s: scene.motion.tcp_speed_mm_s * 1e-3,
         spec: scene.film.spec(),
     };
-    plan_speeds(&process, path, options)
+    if options.executed_passes == 0 {
+        return plan_speeds(&process, path, options);
+    }
+    check(&process, path, options)?;
+    let clock = Instant::now();
+    let mut planning = Planning { process, options, path, segments: stroke_segments(path, process.stroke_speed_m_s) };
+    let segments = planning.segments.len();
+    let mut asked = vec![1.0; segments];
+    // The least inverse speed the robot has run each segment at when asked for faster.
+    let mut floor = vec![0.0; segments];
+    let mut passes: Vec<SpeedPlanPass> = Vec::new();
+    let mut coverages = Vec::new();
+    // (effective inverse speeds, pass) of the best timing measured so far.
+    let mut best: Option<(Vec<f64>, usize)> = None;
+    let mut iterations = 0;
+    for pass in 0..=options.executed_passes {
+        let timed = planning.timed(&asked)?;
+        let run = run_program(scene, part, &timed).map_err(Box::new)?;
+        // The inverse speed each segment ran at: its executed time over its nominal one. The
+        // time parameterisation only slows down (joint speeds, accelerations at the ends), so
+        // a segment that took longer than asked is held there by the robot.
+        let ran: Vec<f64> = planning
+            .segments
+            .iter()
+            .zip(&asked)
+            .map(|(s, &u)| {
+                let executed_s = run.pose_times_s[s.pose] - run.pose_times_s[s.pose - 1];
+                if s.nominal_s > 0.0 { executed_s / s.nominal_s } else { u }
+            })
+            .collect();
+        for ((f, &r), &u) in floor.iter_mut().zip(&ran).zip(&asked) {
+            if r > 1.02 * u {
+                *f = f64::max(*f, r);
+            }
+        }
+        let samples = spray_samples(scene, &timed, &run);
+        let groups = executed_groups(&planning.segments, &run.pose_times_s, &samples);
+        set_films(&mut planning.segments, &samples, &groups, &ran, (&surface, &gun, &quadrature));
+        let loss = planning.loss();
+        let measured = loss.value_and_gradient(&ran, loss.area()).0;
+        let coverage = planning.coverage(&ran);
+        passes.push(SpeedPlanPass {
+            loss: measured,
+            in_spec: coverage.in_spec,
+            coverage: coverage.absolute,
+            cycle_time_s: run.report.cycle_time_s,
+            slowed_segments: run.report.slowed_segments,
+        });
+        coverages.push(coverage);
+        // The timing kept is the one with the most area in spec plus area painted to the
+        // threshold: a plan may not buy spec with bare film.
+        let merit = |p: &SpeedPlanPass| p.in_spec + p.coverage;
+        if best.as_ref().is_none_or(|&(_, b)| merit(&passes[pass]) > merit(&passes[b])) {
+            best = Some((asked.clone(), pass));
+        }
+        if pass < options.executed_passes {
+            let descent = planning.descend_from(&ran, &floor);
+            iterations += descent.iterations;
+            asked = descent.inverse;
+        }
+    }
+    let (chosen, chosen_pass) = best.expect("at least one pass ran");
+    let search = Search {
+        loss: (passes[0].loss, passes[chosen_pass].loss),
+        iterations,
+        chosen_pass: Some(chosen_pass),
+        passes,
+        started: clock,
+    };
+    let report = planning.report(FilmModel::ExecutedProgram, &chosen, (coverages[0], coverages[chosen_pass]), search);
+    Ok((planning.timed(&chosen)?, report))
 }
 
 #[cfg(test)]

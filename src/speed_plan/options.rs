@@ -21,8 +21,11 @@ pub struct SpeedPlanOptions {
     /// Weight of the squared change of the inverse speed from one segment to the next within a
     /// stroke, against the film's loss (smooth speed profiles).
     pub smoothing: f64,
-    /// Most descent steps.
+    /// Most descent steps of each plan.
     pub iterations: usize,
+    /// Plans made from the film of the executed program, each run and measured
+    /// ([`super::plan_speeds_in_scene`]); 0: one plan from the planned poses.
+    pub executed_passes: usize,
 }
 
 impl Default for SpeedPlanOptions {
@@ -35,6 +38,7 @@ impl Default for SpeedPlanOptions {
             robust_tolerances: 2.0,
             smoothing: 1.0,
             iterations: 300,
+            executed_passes: 2,
         }
     }
 }

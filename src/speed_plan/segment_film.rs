@@ -1,9 +1,12 @@
 //! The film each stroke segment of a path lays at the scene's stroke speed: the columns of the
-//! linear map from the segments' inverse speeds to the film.
+//! linear map from the segments' inverse speeds to the film, predicted from the planned poses
+//! or measured from an executed program.
+
+use std::ops::Range;
 
 use nalgebra::{Point3, Unit, Vector3};
 
-use crate::spray::{ConeQuadrature, PaintSurface, SprayGun, SpraySample, deposit_each};
+use crate::spray::{ConeQuadrature, PaintSurface, SprayGun, SpraySample, deposit_groups};
 use crate::trajectory::Trajectory;
 
 /// One stroke segment: the move from pose `pose − 1` to `pose` within a stroke.
@@ -19,60 +22,91 @@ pub struct StrokeSegment {
     pub film_um: Vec<(u32, f64)>,
 }
 
-/// The stroke segments of `path` and their film at `stroke_speed_m_s`, from spray samples at
-/// most `spacing_m` apart along each segment (the nozzle `gun.standoff_m` back from the deposit
-/// point along the spray axis, both interpolated linearly). `path` must have directions.
-pub fn stroke_segments(
-    path: &Trajectory,
-    directions: &[Unit<Vector3<f64>>],
-    surface: &PaintSurface,
-    gun: &SprayGun,
-    quadrature: &ConeQuadrature,
-    stroke_speed_m_s: f64,
-    spacing_m: f64,
-) -> Vec<StrokeSegment> {
+/// The stroke segments of `path` in path order, their time at `stroke_speed_m_s`, no film yet.
+pub fn stroke_segments(path: &Trajectory, stroke_speed_m_s: f64) -> Vec<StrokeSegment> {
     let points = path.points();
-    let nozzle = |i: usize| points[i] - directions[i].into_inner() * gun.standoff_m;
-    let mut segments = Vec::new();
-    let mut samples = Vec::new();
-    // Which segment each sample belongs to.
-    let mut owner = Vec::new();
+    let mut segments: Vec<StrokeSegment> = Vec::new();
     for stroke in path.strokes() {
         for pose in stroke.start + 1..stroke.end {
-            let previous = (pose > stroke.start + 1).then(|| segments.len() - 1);
-            let (a, b) = (nozzle(pose - 1), nozzle(pose));
-            let length_m = (points[pose] - points[pose - 1]).norm();
-            let nominal_s = length_m / stroke_speed_m_s;
-            let pieces = (length_m / spacing_m).ceil() as usize;
-            for piece in 0..pieces {
-                let t = (piece as f64 + 0.5) / pieces as f64;
-                let axis = directions[pose - 1].into_inner() * (1.0 - t) + directions[pose].into_inner() * t;
-                samples.push(SpraySample {
-                    time_s: 0.0,
-                    nozzle: Point3::from(a.coords * (1.0 - t) + b.coords * t),
-                    // Opposite axes (a reversal within one segment) have no mean: keep the first.
-                    axis: Unit::try_new(axis, 1e-9).unwrap_or(directions[pose - 1]),
-                    duration_s: nominal_s / pieces as f64,
-                });
-                owner.push(segments.len());
-            }
-            segments.push(StrokeSegment { pose, previous, nominal_s, film_um: Vec::new() });
+            segments.push(StrokeSegment {
+                pose,
+                previous: (pose > stroke.start + 1).then(|| segments.len() - 1),
+                nominal_s: (points[pose] - points[pose - 1]).norm() / stroke_speed_m_s,
+                film_um: Vec::new(),
+            });
         }
     }
-    for (film, k) in deposit_each(surface, gun, &samples, quadrature).into_iter().zip(owner) {
-        segments[k].film_um.extend(film.into_iter().map(|(f, m)| (f, m * 1e6)));
-    }
-    for segment in &mut segments {
-        segment.film_um.sort_unstable_by_key(|e| e.0);
-        segment.film_um.dedup_by(|next, kept| {
-            let same = next.0 == kept.0;
-            if same {
-                kept.1 += next.1;
-            }
-            same
-        });
-    }
     segments
+}
+
+/// Spray samples along every segment as planned, at most `spacing_m` apart (the nozzle
+/// `gun.standoff_m` back from the deposit point along the spray axis, both interpolated
+/// linearly), at the segment's nominal time, and each segment's range of them.
+pub fn planned_samples(
+    path: &Trajectory,
+    directions: &[Unit<Vector3<f64>>],
+    segments: &[StrokeSegment],
+    gun: &SprayGun,
+    spacing_m: f64,
+) -> (Vec<SpraySample>, Vec<Range<usize>>) {
+    let points = path.points();
+    let nozzle = |i: usize| points[i] - directions[i].into_inner() * gun.standoff_m;
+    let mut samples = Vec::new();
+    let mut groups = Vec::with_capacity(segments.len());
+    for segment in segments {
+        let (from, to) = (segment.pose - 1, segment.pose);
+        let (a, b) = (nozzle(from), nozzle(to));
+        let pieces = ((points[to] - points[from]).norm() / spacing_m).ceil() as usize;
+        let start = samples.len();
+        for piece in 0..pieces {
+            let t = (piece as f64 + 0.5) / pieces as f64;
+            let axis = directions[from].into_inner() * (1.0 - t) + directions[to].into_inner() * t;
+            samples.push(SpraySample {
+                time_s: 0.0,
+                nozzle: Point3::from(a.coords * (1.0 - t) + b.coords * t),
+                // Opposite axes (a reversal within one segment) have no mean: keep the first.
+                axis: Unit::try_new(axis, 1e-9).unwrap_or(directions[from]),
+                duration_s: segment.nominal_s / pieces as f64,
+            });
+        }
+        groups.push(start..samples.len());
+    }
+    (samples, groups)
+}
+
+/// Each segment's range of `samples` (in time order) given the time the program reached every
+/// pose: those after the segment's first pose up to its last (a stroke's first sample goes to
+/// its first segment).
+pub fn executed_groups(segments: &[StrokeSegment], pose_times_s: &[f64], samples: &[SpraySample]) -> Vec<Range<usize>> {
+    segments
+        .iter()
+        .map(|s| {
+            let (from, to) = (pose_times_s[s.pose - 1], pose_times_s[s.pose]);
+            let start = if s.previous.is_none() {
+                samples.partition_point(|x| x.time_s < from)
+            } else {
+                samples.partition_point(|x| x.time_s <= from)
+            };
+            start..samples.partition_point(|x| x.time_s <= to).max(start)
+        })
+        .collect()
+}
+
+/// Sets every segment's film at the scene's speed from the film its `groups` of `samples` lay
+/// when it runs at inverse speed share `inverse` (film is proportional to it).
+pub fn set_films(
+    segments: &mut [StrokeSegment],
+    samples: &[SpraySample],
+    groups: &[Range<usize>],
+    inverse: &[f64],
+    process: (&PaintSurface, &SprayGun, &ConeQuadrature),
+) {
+    let (surface, gun, quadrature) = process;
+    let films = deposit_groups(surface, gun, samples, groups, quadrature);
+    for ((segment, film), u) in segments.iter_mut().zip(films).zip(inverse) {
+        segment.film_um = film.into_iter().map(|(f, m)| (f, m * 1e6 / u)).collect();
+        segment.film_um.sort_unstable_by_key(|e| e.0);
+    }
 }
 
 /// The film of `segments` run at inverse speed shares `inverse` (1: the scene's stroke speed),

@@ -37,7 +37,9 @@ impl Plate {
         let gun = SprayGun::default();
         let quadrature = plan_quadrature(&gun);
         let one = path(&[pass(-0.3, 0.3, 0.0, 0)]);
-        let segments = stroke_segments(&one, one.directions().unwrap(), &surface, &gun, &quadrature, 1.0, 0.015);
+        let mut segments = stroke_segments(&one, 1.0);
+        let (samples, groups) = planned_samples(&one, one.directions().unwrap(), &segments, &gun, 0.015);
+        set_films(&mut segments, &samples, &groups, &vec![1.0; groups.len()], (&surface, &gun, &quadrature));
         let peak = film_um(&segments, &vec![1.0; segments.len()], surface.areas().len()).into_iter().fold(0.0, f64::max);
         // Film is inversely proportional to speed.
         let speed_m_s = peak / FilmSpec::default().target_um;
@@ -81,7 +83,7 @@ fn a_doubled_stretch_is_run_faster_than_a_single_one() {
     );
     assert!(1.0 / dwell(0, left) > 1.0 / single_dwell, "the first pass runs faster where the second repeats it");
     assert!(
-        report.predicted_in_spec_after > report.predicted_in_spec_before + 0.02,
+        report.in_spec_after > report.in_spec_before + 0.02,
         "{}",
         report.summary()
     );
@@ -102,7 +104,7 @@ fn a_thin_film_is_laid_slower_within_the_bound() {
     let (planned, report) = plan_speeds(&fast, &one, &options).unwrap();
     assert!(report.scale_median < 0.7 && report.scale_min >= options.min_scale - 1e-12, "{}", report.summary());
     assert!(planned.speed_scales().unwrap().iter().all(|&s| s >= options.min_scale - 1e-12));
-    assert!(report.predicted_in_spec_after > report.predicted_in_spec_before);
+    assert!(report.in_spec_after > report.in_spec_before);
 }
 
 #[test]
@@ -117,4 +119,27 @@ fn bad_input_is_refused() {
     let mut stopped = plate.process();
     stopped.stroke_speed_m_s = 0.0;
     assert!(matches!(plan_speeds(&stopped, &one, &Default::default()), Err(SpeedPlanError::StrokeSpeed { .. })));
+}
+
+#[test]
+fn a_segment_the_robot_holds_back_is_not_asked_to_go_faster() {
+    let plate = Plate::new();
+    let doubled = path(&[pass(-0.3, 0.3, 0.0, 0), pass(-0.3, 0.0, 0.0, 1)]);
+    let options = SpeedPlanOptions::default();
+    let mut planning = Planning { process: plate.process(), options: &options, path: &doubled, segments: stroke_segments(&doubled, plate.speed_m_s) };
+    let (samples, groups) = planned_samples(&doubled, doubled.directions().unwrap(), &planning.segments, &plate.gun, 0.015);
+    let nominal = vec![1.0; groups.len()];
+    set_films(&mut planning.segments, &samples, &groups, &nominal, (&plate.surface, &plate.gun, &plate.quadrature));
+    let free = planning.descend_from(&nominal, &vec![0.0; nominal.len()]);
+    // Hold the first stroke at its nominal speed or slower: the second takes up the speed-up.
+    let floor: Vec<f64> = planning.segments.iter().map(|s| if doubled.stroke_ids()[s.pose] == 0 { 1.0 } else { 0.0 }).collect();
+    let held = planning.descend_from(&nominal, &floor);
+    for ((u, f), s) in held.inverse.iter().zip(&floor).zip(&planning.segments) {
+        assert!(u >= f, "segment ending at pose {} at inverse speed {u} under its floor {f}", s.pose);
+    }
+    let second = |d: &descent::Descent| {
+        let k: Vec<f64> = d.inverse.iter().zip(&floor).filter(|(_, f)| **f == 0.0).map(|(u, _)| *u).collect();
+        k.iter().sum::<f64>() / k.len() as f64
+    };
+    assert!(second(&held) < second(&free), "the second pass dwells less when the first cannot speed up");
 }

@@ -398,24 +398,28 @@ pub fn deposit(
     }
 }
 
-/// The film each sample lays on its own, in the samples' order: the faces it paints and their
-/// film, m. Deposition is linear in the samples' durations, so these are the columns of the map
-/// from durations to the film; their sum is [`deposit`]'s film with
-/// [`SweepOptions::per_sample`] (a speed plan predicts the film of re-timed strokes from them).
-pub fn deposit_each(
+/// The film each group of samples lays (`groups`: ranges of `samples`), each sample on its own
+/// ([`SweepOptions::per_sample`]): the faces a group paints and their film, m, in the groups'
+/// order. Deposition is linear in the samples' durations, so these are the columns of the map
+/// from the groups' durations to the film, and their sum is [`deposit`]'s film with
+/// `per_sample` (a speed plan predicts the film of re-timed strokes from them).
+pub fn deposit_groups(
     surface: &PaintSurface,
     gun: &SprayGun,
     samples: &[SpraySample],
+    groups: &[std::ops::Range<usize>],
     quadrature: &ConeQuadrature,
 ) -> Vec<Vec<(u32, f64)>> {
     let faces = surface.areas.len();
     let sweep = SweepOptions::per_sample();
-    samples
+    groups
         .par_iter()
         .map_init(
             || (ChunkFilm::new(faces), Sweeper::new(surface, gun, quadrature)),
-            |(film, sweeper), sample| {
-                sweeper.paint(surface, gun, std::slice::from_ref(sample), &sweep, film);
+            |(film, sweeper), group| {
+                for sample in &samples[group.clone()] {
+                    sweeper.paint(surface, gun, std::slice::from_ref(sample), &sweep, film);
+                }
                 film.take()
             },
         )

@@ -229,17 +229,23 @@ fn the_cone_view_matches_the_whole_mesh_definitions() {
 }
 
 #[test]
-fn the_films_of_each_sample_sum_to_the_film_of_all() {
+fn the_films_of_groups_of_samples_sum_to_the_film_of_all() {
     let gun = gun();
     let surface = plate();
     let samples = pass(&gun, 0.3, 0.4, 0.01);
     let quadrature = ConeQuadrature::new(&gun, 8, 16);
     let all = deposit(&surface, &gun, &samples, 1, &quadrature, &SweepOptions::per_sample());
-    let each = deposit_each(&surface, &gun, &samples, &quadrature);
-    assert_eq!(each.len(), samples.len());
+    // Groups of 1 to 4 samples, in order.
+    let mut groups = Vec::new();
+    while groups.last().map_or(0, |g: &std::ops::Range<usize>| g.end) < samples.len() {
+        let start = groups.last().map_or(0, |g: &std::ops::Range<usize>| g.end);
+        groups.push(start..(start + 1 + groups.len() % 4).min(samples.len()));
+    }
+    let each = deposit_groups(&surface, &gun, &samples, &groups, &quadrature);
+    assert_eq!(each.len(), groups.len());
     let mut sum = vec![0.0; surface.areas().len()];
     for film in &each {
-        assert!(!film.is_empty(), "every sample over the plate paints it");
+        assert!(!film.is_empty(), "every group over the plate paints it");
         for &(f, t) in film {
             sum[f as usize] += t;
         }

@@ -8,7 +8,7 @@ mod gun_body;
 mod sweep;
 
 pub use deposition::{
-    ConeQuadrature, Deposition, PaintSurface, SpraySample, deposit, deposit_each, face_to_vertex,
+    ConeQuadrature, Deposition, PaintSurface, SpraySample, deposit, deposit_groups, face_to_vertex,
 };
 pub use cone_view::ConeView;
 pub use gun::{ConeFlux, FluxProfile, SprayGun};

@@ -307,9 +307,9 @@ impl SuiteContext {
         if self.config.sources[case.source].speed_plan {
             let (timed, report) = plan_speeds_in_scene(&scene, &part, &path, &SpeedPlanOptions::default()).map_err(|e| e.to_string())?;
             for (name, v) in [
-                ("speed_plan_predicted_in_spec_before", report.predicted_in_spec_before),
-                ("speed_plan_predicted_in_spec", report.predicted_in_spec_after),
-                ("speed_plan_predicted_coverage", report.predicted_coverage_after),
+                ("speed_plan_in_spec_before", report.in_spec_before),
+                ("speed_plan_in_spec", report.in_spec_after),
+                ("speed_plan_coverage", report.coverage_after),
                 ("speed_plan_scale_median", report.scale_median),
                 ("speed_plan_s", report.plan_s),
             ] {
