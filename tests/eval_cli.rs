@@ -240,7 +240,8 @@ fn a_speed_plan_keeps_its_best_measured_timing_and_its_path_file_replays_it() {
     assert_eq!(merit(chosen), best);
     assert!(merit(chosen) >= merit(&passes[0]));
     assert_eq!(f(&plan["in_spec_after"]), f(&chosen["in_spec"]));
-    assert!(f(&plan["scale_min"]) >= 0.5 - 1e-9 && f(&plan["scale_max"]) <= 1.5 + 1e-9, "{plan}");
+    let options = &plan["options"];
+    assert!(f(&plan["scale_min"]) >= f(&options["min_scale"]) - 1e-9 && f(&plan["scale_max"]) <= f(&options["max_scale"]) + 1e-9, "{plan}");
     // path.csv carries the timing: evaluating it runs the same program.
     let path = planned.join("path.csv");
     assert!(std::fs::read_to_string(&path).unwrap().lines().next().unwrap().contains("speed_scale"));

@@ -95,7 +95,7 @@ pub struct EvalArgs {
     speed_plan: bool,
     /// Slowest and fastest share of the scene's stroke speed a --speed-plan may give a segment,
     /// as MIN,MAX.
-    #[arg(long, value_parser = parse_scale_range, default_value = "0.5,1.5")]
+    #[arg(long, value_parser = parse_scale_range, default_value = "0.5,2.5")]
     speed_scale_range: (f64, f64),
     /// Output folder (created): metrics.json, report.md, eval.rrd, thickness.png, program.csv,
     /// and path.csv when the path was planned or speed-planned here.

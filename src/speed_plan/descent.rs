@@ -106,13 +106,13 @@ pub struct Descent {
     pub iterations: usize,
 }
 
-/// Minimises `loss` over inverse speeds, each within its segment's `bounds` (low, high), from
-/// `start` (clamped into them), for at most `iterations` accepted or rejected steps. A step
-/// that would raise the loss is halved, so the loss never rises.
-pub fn descend(loss: &FilmLoss, bounds: &[(f64, f64)], start: &[f64], iterations: usize) -> Descent {
+/// Minimises `loss` over inverse speeds within `bounds` (low, high), from `start` (clamped into
+/// them), for at most `iterations` accepted or rejected steps. A step that would raise the
+/// loss is halved, so the loss never rises.
+pub fn descend(loss: &FilmLoss, bounds: (f64, f64), start: &[f64], iterations: usize) -> Descent {
     let area = loss.area();
     let curvature = loss.curvature(area);
-    let mut inverse: Vec<f64> = start.iter().zip(bounds).map(|(u, b)| u.clamp(b.0, b.1)).collect();
+    let mut inverse: Vec<f64> = start.iter().map(|u| u.clamp(bounds.0, bounds.1)).collect();
     let (initial, mut gradient) = loss.value_and_gradient(&inverse, area);
     let mut value = initial;
     let mut rate = 1.0;
@@ -123,8 +123,7 @@ pub fn descend(loss: &FilmLoss, bounds: &[(f64, f64)], start: &[f64], iterations
             .iter()
             .zip(&gradient)
             .zip(&curvature)
-            .zip(bounds)
-            .map(|(((u, g), c), b)| (u - rate * g / c).clamp(b.0, b.1))
+            .map(|((u, g), c)| (u - rate * g / c).clamp(bounds.0, bounds.1))
             .collect();
         let (trial_value, trial_gradient) = loss.value_and_gradient(&trial, area);
         if trial_value < value {

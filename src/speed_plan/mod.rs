@@ -9,9 +9,8 @@
 //! poses ([`plan_speeds`]: no robot, a fraction of a second), or spray from the program the
 //! scene's robot executes ([`plan_speeds_in_scene`]: the robot's blends, accelerations and
 //! joint-speed caps included). The executed model re-runs the program after each plan and
-//! plans again from what it measured (each segment's film at the speed it ran, and the
-//! robot's own limit where it ran slower than asked), keeping the timing with the most area in
-//! spec plus area painted, the path as given included. Either way the plan aims inside the tolerance by a margin, and
+//! plans again from what it measured, keeping the timing with the most area in spec plus area
+//! painted, the path as given included. Either way the plan aims inside the tolerance by a margin, and
 //! evaluation measures the executed film as for any other path.
 
 pub mod descent;
@@ -97,12 +96,10 @@ impl Planning<'_> {
         }
     }
 
-    /// A plan from `start`, every segment's inverse speed at least `floor` (the robot's own
-    /// limit where it ran a segment slower than asked) and within the options' bounds.
-    fn descend_from(&self, start: &[f64], floor: &[f64]) -> descent::Descent {
-        let (low, high) = (1.0 / self.options.max_scale, 1.0 / self.options.min_scale);
-        let bounds: Vec<(f64, f64)> = floor.iter().map(|f| (f.clamp(low, high), high)).collect();
-        descend(&self.loss(), &bounds, start, self.options.iterations)
+    /// A plan from `start` within the options' bounds.
+    fn descend_from(&self, start: &[f64]) -> descent::Descent {
+        let bounds = (1.0 / self.options.max_scale, 1.0 / self.options.min_scale);
+        descend(&self.loss(), bounds, start, self.options.iterations)
     }
 
     /// The film model's coverage at `inverse`.
@@ -186,7 +183,7 @@ pub fn plan_speeds(
     let (samples, groups) = planned_samples(path, directions, &planning.segments, process.gun, options.sample_spacing_m);
     let nominal = vec![1.0; planning.segments.len()];
     set_films(&mut planning.segments, &samples, &groups, &nominal, (process.surface, process.gun, process.quadrature));
-    let descent = planning.descend_from(&nominal, &vec![0.0; nominal.len()]);
+    let descent = planning.descend_from(&nominal);
     let coverage = (planning.coverage(&nominal), planning.coverage(&descent.inverse));
     let search = Search { loss: descent.loss, iterations: descent.iterations, passes: Vec::new(), chosen_pass: None, started: clock };
     let report = planning.report(FilmModel::PlannedPoses, &descent.inverse, coverage, search);
@@ -228,41 +225,25 @@ pub fn plan_speeds_in_scene(
     check(&process, path, options)?;
     let clock = Instant::now();
     let mut planning = Planning { process, options, path, segments: stroke_segments(path, process.stroke_speed_m_s) };
-    let segments = planning.segments.len();
-    let mut asked = vec![1.0; segments];
-    // The least inverse speed the robot has run each segment at when asked for faster.
-    let mut floor = vec![0.0; segments];
+    let mut asked = vec![1.0; planning.segments.len()];
     let mut passes: Vec<SpeedPlanPass> = Vec::new();
     let mut coverages = Vec::new();
-    // (effective inverse speeds, pass) of the best timing measured so far.
+    // (inverse speeds, pass) of the best timing measured so far.
     let mut best: Option<(Vec<f64>, usize)> = None;
     let mut iterations = 0;
     for pass in 0..=options.executed_passes {
         let timed = planning.timed(&asked)?;
         let run = run_program(scene, part, &timed).map_err(Box::new)?;
-        // The inverse speed each segment ran at: its executed time over its nominal one. The
-        // time parameterisation only slows down (joint speeds, accelerations at the ends), so
-        // a segment that took longer than asked is held there by the robot.
-        let ran: Vec<f64> = planning
-            .segments
-            .iter()
-            .zip(&asked)
-            .map(|(s, &u)| {
-                let executed_s = run.pose_times_s[s.pose] - run.pose_times_s[s.pose - 1];
-                if s.nominal_s > 0.0 { executed_s / s.nominal_s } else { u }
-            })
-            .collect();
-        for ((f, &r), &u) in floor.iter_mut().zip(&ran).zip(&asked) {
-            if r > 1.02 * u {
-                *f = f64::max(*f, r);
-            }
-        }
         let samples = spray_samples(scene, &timed, &run);
         let groups = executed_groups(&planning.segments, &run.pose_times_s, &samples);
-        set_films(&mut planning.segments, &samples, &groups, &ran, (&surface, &gun, &quadrature));
+        // Each segment's film is taken as proportional to the inverse speed asked of it. Where the
+        // robot ran it slower (joint speeds, the accelerations at a stroke's ends) that
+        // overstates its response; measured on the shipped scenes, it still plans better than
+        // the speed the segment ran at, or that speed as a floor (docs/speed-plan.md).
+        set_films(&mut planning.segments, &samples, &groups, &asked, (&surface, &gun, &quadrature));
         let loss = planning.loss();
-        let measured = loss.value_and_gradient(&ran, loss.area()).0;
-        let coverage = planning.coverage(&ran);
+        let measured = loss.value_and_gradient(&asked, loss.area()).0;
+        let coverage = planning.coverage(&asked);
         passes.push(SpeedPlanPass {
             loss: measured,
             in_spec: coverage.in_spec,
@@ -278,7 +259,7 @@ pub fn plan_speeds_in_scene(
             best = Some((asked.clone(), pass));
         }
         if pass < options.executed_passes {
-            let descent = planning.descend_from(&ran, &floor);
+            let descent = planning.descend_from(&asked);
             iterations += descent.iterations;
             asked = descent.inverse;
         }

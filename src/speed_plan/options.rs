@@ -32,7 +32,7 @@ impl Default for SpeedPlanOptions {
     fn default() -> Self {
         Self {
             min_scale: 0.5,
-            max_scale: 1.5,
+            max_scale: 2.5,
             sample_spacing_m: 0.015,
             margin_share: 0.3,
             robust_tolerances: 2.0,

@@ -121,25 +121,3 @@ fn bad_input_is_refused() {
     assert!(matches!(plan_speeds(&stopped, &one, &Default::default()), Err(SpeedPlanError::StrokeSpeed { .. })));
 }
 
-#[test]
-fn a_segment_the_robot_holds_back_is_not_asked_to_go_faster() {
-    let plate = Plate::new();
-    let doubled = path(&[pass(-0.3, 0.3, 0.0, 0), pass(-0.3, 0.0, 0.0, 1)]);
-    let options = SpeedPlanOptions::default();
-    let mut planning = Planning { process: plate.process(), options: &options, path: &doubled, segments: stroke_segments(&doubled, plate.speed_m_s) };
-    let (samples, groups) = planned_samples(&doubled, doubled.directions().unwrap(), &planning.segments, &plate.gun, 0.015);
-    let nominal = vec![1.0; groups.len()];
-    set_films(&mut planning.segments, &samples, &groups, &nominal, (&plate.surface, &plate.gun, &plate.quadrature));
-    let free = planning.descend_from(&nominal, &vec![0.0; nominal.len()]);
-    // Hold the first stroke at its nominal speed or slower: the second takes up the speed-up.
-    let floor: Vec<f64> = planning.segments.iter().map(|s| if doubled.stroke_ids()[s.pose] == 0 { 1.0 } else { 0.0 }).collect();
-    let held = planning.descend_from(&nominal, &floor);
-    for ((u, f), s) in held.inverse.iter().zip(&floor).zip(&planning.segments) {
-        assert!(u >= f, "segment ending at pose {} at inverse speed {u} under its floor {f}", s.pose);
-    }
-    let second = |d: &descent::Descent| {
-        let k: Vec<f64> = d.inverse.iter().zip(&floor).filter(|(_, f)| **f == 0.0).map(|(u, _)| *u).collect();
-        k.iter().sum::<f64>() / k.len() as f64
-    };
-    assert!(second(&held) < second(&free), "the second pass dwells less when the first cannot speed up");
-}
