@@ -182,6 +182,9 @@ fn the_guided_planner_plans_a_mesh_part_and_reports_its_repair() {
     let rejected = repair["rejected_off_surface"].as_u64().unwrap() + repair["rejected_gun"].as_u64().unwrap();
     assert!(planned > rejected, "{repair}");
     assert!(m["path_source"].as_str().unwrap().starts_with("guided"), "{}", m["path_source"]);
+    // The guided planner re-times its strokes by default (--no-speed-plan leaves them).
+    assert_eq!(m["speed_plan"]["film_model"], "executed_program", "{}", m["speed_plan"]);
+    assert!(out.join("path.csv").is_file());
     let poses = &m["planned_spray_poses"];
     assert!(poses["gun_within_10mm_share"].as_f64().is_some_and(|s| (0.0..=1.0).contains(&s)), "{poses}");
 }

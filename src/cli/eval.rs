@@ -88,11 +88,15 @@ pub struct EvalArgs {
     /// back there, the gun off (by default they stay as planned).
     #[arg(long)]
     edge_leads: bool,
-    /// Re-time the path's strokes so that their predicted film stays in spec: each stroke
-    /// segment runs at its own share of the scene's stroke speed, within --speed-scale-range
-    /// (docs/speed-plan.md). Works on any path; replaces a speed plan the path file carries.
-    #[arg(long)]
+    /// Re-time the path's strokes so that their film stays in spec: each stroke segment runs at
+    /// its own share of the scene's stroke speed, within --speed-scale-range, planned on the
+    /// scene's executed program (docs/speed-plan.md). Any path; --planner guided does it unless
+    /// --no-speed-plan. Replaces a speed plan the path file carries.
+    #[arg(long, conflicts_with = "no_speed_plan")]
     speed_plan: bool,
+    /// --planner guided runs its strokes at the scene's stroke speed, without a speed plan.
+    #[arg(long)]
+    no_speed_plan: bool,
     /// Slowest and fastest share of the scene's stroke speed a --speed-plan may give a segment,
     /// as MIN,MAX.
     #[arg(long, value_parser = parse_scale_range, default_value = "0.5,2.5")]
@@ -209,7 +213,8 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
             (path, source)
         }
     };
-    let speed_plan = if a.speed_plan {
+    let planner = a.planner.unwrap_or(Planner::Expert);
+    let speed_plan = if a.speed_plan || (a.path.is_none() && planner == Planner::Guided && !a.no_speed_plan) {
         let options = SpeedPlanOptions {
             min_scale: a.speed_scale_range.0,
             max_scale: a.speed_scale_range.1,

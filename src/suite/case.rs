@@ -304,7 +304,7 @@ impl SuiteContext {
             m.insert("robot_check_unreachable_share".into(), check.unreachable_left_out as f64 / planned);
             path = kept;
         }
-        if self.config.sources[case.source].speed_plan {
+        if self.config.execution && self.config.sources[case.source].speed_plans() {
             let (timed, report) = plan_speeds_in_scene(&scene, &part, &path, &SpeedPlanOptions::default()).map_err(|e| e.to_string())?;
             for (name, v) in [
                 ("speed_plan_in_spec_before", report.in_spec_before),

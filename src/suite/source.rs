@@ -157,16 +157,23 @@ pub struct SourceConfig {
     /// Only parts of these categories [default: every part] (a model trained on one category).
     #[serde(default)]
     pub categories: Vec<Category>,
-    /// Re-time every path's strokes with a speed plan before it is measured
-    /// ([`crate::speed_plan`], as `covsim eval --speed-plan`), any kind of source.
+    /// Re-time every path's strokes with a speed plan before it is executed
+    /// ([`crate::speed_plan`], as `covsim eval --speed-plan`), any kind of source [default: a
+    /// guided source's yes, as `covsim eval --planner guided`, others' no]. Only executed suites
+    /// plan speeds: the geometric metrics do not depend on them.
     #[serde(default)]
-    pub speed_plan: bool,
+    pub speed_plan: Option<bool>,
     /// Where its paths come from.
     #[serde(flatten)]
     pub kind: SourceKind,
 }
 
 impl SourceConfig {
+    /// Whether an executed suite speed-plans this source's paths.
+    pub fn speed_plans(&self) -> bool {
+        self.speed_plan.unwrap_or(matches!(self.kind, SourceKind::Guided { .. }))
+    }
+
     /// Whether every seed gives the same path (only the first seed is run).
     pub fn deterministic(&self) -> bool {
         matches!(self.kind, SourceKind::Expert {} | SourceKind::Files { .. })
