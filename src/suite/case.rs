@@ -49,6 +49,7 @@ pub const METRICS: &[(&str, Option<Better>, &str)] = &[
     ("repair_repaint_share", None, "share of the planned poses left out as repaints of film at the target (guided, repaint_min_useful)"),
     ("repair_moved_max_mm", None, "largest move of a kept pose onto the surface (guided), mm"),
     ("robot_check_left_out_share", Some(Better::Lower), "share of the guided path's poses the check on the scene's robot left out (arm within 10 mm of the part)"),
+    ("robot_check_unreachable_share", Some(Better::Lower), "share of the guided path's poses the robot check left out for want of an IK solution (the pose's, its approach's or its retreat's)"),
     ("spray_angle_median_deg", None, "median angle of the spray axis to the inward surface normal, degrees"),
     ("spray_angle_p95_deg", Some(Better::Lower), "its 95th percentile, degrees"),
     ("gun_clearance_min_mm", None, "smallest distance of the gun body from the part over the poses, mm"),
@@ -56,6 +57,11 @@ pub const METRICS: &[(&str, Option<Better>, &str)] = &[
     ("poses", None, "poses in the path"),
     ("strokes", None, "strokes in the path"),
     ("plan_s", None, "wall time to plan the path, s"),
+    ("speed_plan_in_spec_before", None, "the speed plan's film model: area share in spec at the path's nominal speeds"),
+    ("speed_plan_in_spec", Some(Better::Higher), "the same at the speeds the plan kept"),
+    ("speed_plan_coverage", Some(Better::Higher), "the plan's film model: area share ≥ the coverage threshold at the speeds kept"),
+    ("speed_plan_scale_median", None, "median share of the scene's stroke speed the plan gave a segment (weighted by nominal time)"),
+    ("speed_plan_s", None, "wall time of the speed plan, s"),
     ("ik_success", Some(Better::Higher), "share of poses the IK reached"),
     ("collision_steps", Some(Better::Lower), "checked steps with the robot touching the part"),
     ("collision_steps_painting", Some(Better::Lower), "the same while painting"),
@@ -438,5 +444,9 @@ mod tests {
         assert_eq!(metric_direction("pcd"), Some(Better::Lower));
         assert_eq!(metric_direction("poses"), None);
         assert_eq!(metric_direction("no such metric"), None);
+        // Every metric a row can hold is listed, with its meaning for summary.md.
+        for name in ["speed_plan_in_spec", "robot_check_unreachable_share", "best_flow_scale"] {
+            assert!(names.contains(&name), "{name}");
+        }
     }
 }
