@@ -220,6 +220,10 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
             max_scale: a.speed_scale_range.1,
             ..Default::default()
         };
+        eprintln!(
+            "speed plan: the film of each stroke segment measured on the executed program, {} runs ...",
+            options.executed_passes + 1
+        );
         let (timed, report) = plan_speeds_in_scene(&scene, &part, &path, &options).context("--speed-plan")?;
         eprintln!("{}", report.summary());
         path = timed;
