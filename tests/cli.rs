@@ -165,6 +165,16 @@ fn path_convert_resamples() {
 }
 
 #[test]
+fn resampling_a_speed_planned_path_is_refused_rather_than_dropping_its_plan() {
+    let dir = tempfile::tempdir().unwrap();
+    let planned = write(&dir, "planned.csv", "x,y,z,dx,dy,dz,stroke,speed_scale\n0,0,0,0,0,-1,0,1.0\n0.1,0,0,0,0,-1,0,1.4\n0.2,0,0,0,0,-1,0,0.8\n");
+    let out = dir.path().join("r.csv").display().to_string();
+    let r = covsim(&["path", "convert", "--in", &planned, "--out", &out, "--resample-mm", "20"]);
+    fails_naming(&r, &["planned.csv", "speed plan"]);
+    assert!(!std::path::Path::new(&out).exists(), "nothing is written");
+}
+
+#[test]
 fn missing_mesh_is_named() {
     let o = covsim(&[
         "metrics",

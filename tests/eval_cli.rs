@@ -243,6 +243,11 @@ fn a_speed_plan_keeps_its_best_measured_timing_and_its_path_file_replays_it() {
     assert_eq!(merit(chosen), best);
     assert!(merit(chosen) >= merit(&passes[0]));
     assert_eq!(f(&plan["in_spec_after"]), f(&chosen["in_spec"]));
+    // The raster lays 98.4 % of the panel in spec at the scene's speed; re-timed it lays more,
+    // by the plan's own measure and by evaluation's, which agree within a point (8 × 16 rays
+    // against 16 × 32).
+    assert!(f(&plan["in_spec_after"]) > f(&plan["in_spec_before"]), "{plan}");
+    assert!((f(&m["paint"]["coverage"]["in_spec"]) - f(&plan["in_spec_after"])).abs() < 0.01, "{}", m["paint"]["coverage"]);
     let options = &plan["options"];
     assert!(f(&plan["scale_min"]) >= f(&options["min_scale"]) - 1e-9 && f(&plan["scale_max"]) <= f(&options["max_scale"]) + 1e-9, "{plan}");
     // path.csv carries the timing: evaluating it runs the same program.

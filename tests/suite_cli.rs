@@ -66,12 +66,12 @@ fn rows(dir: &Path) -> BTreeMap<String, serde_json::Value> {
 }
 
 /// summary.png of the CI suite (two categories; geometric coverage, film coverage, in spec and
-/// jerk): a PNG two panels wide and four high, with both sources' colours and real content.
+/// jerk): a PNG two panels wide and four high, with its three sources' colours and real content.
 fn check_summary_png(file: &Path) {
     let (w, h, rgb) = covsim::report::figure::read_png(file).unwrap();
     assert_eq!(w, 2 * 300, "two category columns of 300 px");
     assert!(h > 4 * 230 && h < 4 * 230 + 150, "four metric rows: height {h}");
-    for series in 0..2 {
+    for series in 0..3 {
         let c = covsim::report::bar_chart::series_colour(series);
         let n = rgb.chunks_exact(3).filter(|p| p == &[c.0, c.1, c.2]).count();
         assert!(n > 2000, "source {series} has {n} pixels of its colour");
@@ -79,19 +79,20 @@ fn check_summary_png(file: &Path) {
     assert!(covsim::report::figure::distinct_colours(&rgb) > 50, "antialiased text and bars");
 }
 
-/// The CI suite writes a log per case, which `covsim view` lists and picks by key.
+/// The CI suite writes a log per case (2 parts × 3 sources), which `covsim view` lists and picks
+/// by key.
 fn check_case_logs(out: &Path) {
     let logs: Vec<PathBuf> = std::fs::read_dir(out.join("logs")).unwrap().map(|e| e.unwrap().path()).collect();
-    assert_eq!(logs.len(), 4, "{logs:?}");
+    assert_eq!(logs.len(), 6, "{logs:?}");
     for log in &logs {
         assert!(std::fs::metadata(log).unwrap().len() > 10_000, "{}", log.display());
     }
     let listed = covsim(&["view", out.to_str().unwrap(), "--list"]);
     assert!(listed.status.success(), "{}", text(&listed));
-    assert_eq!(String::from_utf8_lossy(&listed.stdout).lines().count(), 4, "{}", text(&listed));
+    assert_eq!(String::from_utf8_lossy(&listed.stdout).lines().count(), 6, "{}", text(&listed));
     let shelves = covsim(&["view", out.to_str().unwrap(), "--case", "shelves/", "--list"]);
     let keys: Vec<String> = String::from_utf8_lossy(&shelves.stdout).lines().map(|l| l.split('\t').next().unwrap().to_string()).collect();
-    assert_eq!(keys.len(), 2, "{}", text(&shelves));
+    assert_eq!(keys.len(), 3, "{}", text(&shelves));
     assert!(keys.iter().all(|k| k.starts_with("shelves/")), "{keys:?}");
     let none = covsim(&["view", out.to_str().unwrap(), "--case", "no-such-case"]);
     assert!(!none.status.success());

@@ -162,6 +162,13 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
         scene.sim.engine = engine;
     }
     let part = load_part(&scene)?;
+    // The speed plan's options are checked before anything is planned.
+    let speed_plan_options = SpeedPlanOptions {
+        min_scale: a.speed_scale_range.0,
+        max_scale: a.speed_scale_range.1,
+        ..Default::default()
+    };
+    speed_plan_options.check().context("--speed-scale-range")?;
     let mut repair_report = None;
     let mut robot_check = None;
     let (mut path, mut source) = match (&a.path, a.planner.unwrap_or(Planner::Expert)) {
@@ -215,11 +222,7 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
     };
     let planner = a.planner.unwrap_or(Planner::Expert);
     let speed_plan = if a.speed_plan || (a.path.is_none() && planner == Planner::Guided && !a.no_speed_plan) {
-        let options = SpeedPlanOptions {
-            min_scale: a.speed_scale_range.0,
-            max_scale: a.speed_scale_range.1,
-            ..Default::default()
-        };
+        let options = speed_plan_options;
         eprintln!(
             "speed plan: the film of each stroke segment measured on the executed program, {} runs ...",
             options.executed_passes + 1
@@ -335,4 +338,18 @@ fn report_markdown(scene: &Path, m: &EvalMetrics, table: &str, scale_max_um: f64
         max = scale_max_um,
         speed_plan = m.speed_plan.as_ref().map_or(String::new(), |r| format!("- {}\n", r.summary())),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::parse_scale_range;
+
+    #[test]
+    fn a_scale_range_is_two_numbers() {
+        assert_eq!(parse_scale_range("0.5,2.5"), Ok((0.5, 2.5)));
+        assert_eq!(parse_scale_range(" 0.8 , 1.2"), Ok((0.8, 1.2)));
+        for bad in ["1", "1,2,3", "a,b", ""] {
+            assert!(parse_scale_range(bad).is_err(), "{bad}");
+        }
+    }
 }

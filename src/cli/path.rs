@@ -43,6 +43,12 @@ pub fn run(cmd: &PathCommand) -> anyhow::Result<()> {
         PathCommand::Convert(args) => {
             let mut path = read_path(&args.input, args.from)?;
             if let Some(mm) = args.resample_mm {
+                // New poses have no planned speed: resampling would drop the plan without a word.
+                anyhow::ensure!(
+                    path.speed_scales().is_none(),
+                    "{}: the path carries a speed plan (speed_scale column), which resampling would lose; resample the path before planning its speeds (covsim eval --speed-plan)",
+                    args.input.display()
+                );
                 path = try_resample_equal_arc_length(&path, mm * 1e-3, &format!("--resample-mm {mm}"))
                     .with_context(|| args.input.display().to_string())?;
             }

@@ -88,8 +88,8 @@ pub struct EvalMetrics {
     pub repair: Option<RepairReport>,
     /// What the check of the guided path on the scene's robot left out (guided paths only).
     pub planned_robot_check: Option<RobotCheck>,
-    /// The speed plan that re-timed the path's strokes (`--speed-plan` only), with the film it
-    /// predicted: set it beside the executed film.
+    /// The speed plan that re-timed the path's strokes (`--speed-plan`, and `--planner guided`
+    /// by default), with its film model's figures: set them beside the executed film.
     pub speed_plan: Option<SpeedPlanReport>,
 }
 

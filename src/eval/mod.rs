@@ -117,20 +117,27 @@ pub fn eval_quadrature(gun: &SprayGun) -> ConeQuadrature {
     ConeQuadrature::new(gun, 16, 32)
 }
 
+/// Refuses a film surface finer than [`MAX_FILM_FACES`] before it is built: the part refined to
+/// the scene's `film.max_edge_mm`.
+pub fn check_film_faces(scene: &Scene, part: &ScenePart) -> Result<(), SimError> {
+    ResourceLimit::check(
+        &format!("film.max_edge_mm = {}", scene.film.max_edge_mm),
+        "faces",
+        refined_faces_bound(&part.mesh, scene.film.max_edge_mm * 1e-3),
+        MAX_FILM_FACES,
+        "the part refined to that edge length for the film",
+    )?;
+    Ok(())
+}
+
 /// Executes `path` on `part` in `scene` and deposits its paint.
 pub fn evaluate_path(
     scene: &Scene,
     part: &ScenePart,
     path: &Trajectory,
 ) -> Result<PathEvaluation, SimError> {
+    check_film_faces(scene, part)?;
     let max_edge_m = scene.film.max_edge_mm * 1e-3;
-    ResourceLimit::check(
-        &format!("film.max_edge_mm = {}", scene.film.max_edge_mm),
-        "faces",
-        refined_faces_bound(&part.mesh, max_edge_m),
-        MAX_FILM_FACES,
-        "the part refined to that edge length for the film",
-    )?;
     // The film's surface and the planned poses' metrics do not depend on the run: they are
     // computed beside the program's mostly serial stepping, on the other core.
     let (run, (surface, planned_spray_poses, surface_s)) = rayon::join(

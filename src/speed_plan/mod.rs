@@ -10,7 +10,7 @@
 //! scene's robot executes ([`plan_speeds_in_scene`]: the robot's blends, accelerations and
 //! joint-speed caps included). The executed model re-runs the program after each plan and
 //! plans again from what it measured, keeping the timing with the most area in spec plus area
-//! painted, the path as given included. Either way the plan aims inside the tolerance by a margin, and
+//! painted, the nominal timing (every scale 1) included. Either way the plan aims inside the tolerance by a margin, and
 //! evaluation measures the executed film as for any other path.
 
 pub mod descent;
@@ -20,12 +20,11 @@ pub mod segment_film;
 
 use std::time::Instant;
 
-
 pub use options::{InvalidSpeedPlanOption, SpeedPlanOptions};
 pub use report::{FilmModel, SpeedPlanPass, SpeedPlanReport};
 
 use crate::geometry::refine::refine_to_max_edge;
-use crate::eval::spray_samples;
+use crate::eval::{check_film_faces, spray_samples};
 use crate::metrics::execution::{FilmSpec, ThicknessCoverage, thickness_coverage, weighted_quantile};
 use crate::scene::Scene;
 use crate::sim::SimError;
@@ -202,13 +201,17 @@ pub fn plan_quadrature(gun: &SprayGun) -> ConeQuadrature {
 /// it, and that is repeated for [`SpeedPlanOptions::executed_passes`] plans, each run once
 /// more. The timing with the most measured area in spec plus area with film at the coverage
 /// threshold is kept (the nominal one included), so the plan never makes that worse on its
-/// film model. With no passes, the plan is [`plan_speeds`]'s.
+/// film model; a plan whose program cannot run ends the search there. With no passes, the plan
+/// is [`plan_speeds`]'s.
 pub fn plan_speeds_in_scene(
     scene: &Scene,
     part: &ScenePart,
     path: &Trajectory,
     options: &SpeedPlanOptions,
 ) -> Result<(Trajectory, SpeedPlanReport), SpeedPlanError> {
+    options.check()?;
+    path.directions().ok_or(SpeedPlanError::NoDirections)?;
+    check_film_faces(scene, part).map_err(Box::new)?;
     let surface = PaintSurface::new(refine_to_max_edge(&part.mesh, scene.film.max_edge_mm * 1e-3));
     let gun = scene.gun.spray_gun();
     let quadrature = plan_quadrature(&gun);
@@ -233,7 +236,13 @@ pub fn plan_speeds_in_scene(
     let mut iterations = 0;
     for pass in 0..=options.executed_passes {
         let timed = planning.timed(&asked)?;
-        let run = run_program(scene, part, &timed).map_err(Box::new)?;
+        let run = match run_program(scene, part, &timed) {
+            Ok(run) => run,
+            // A plan's timing the program cannot run (a resource limit at slower speeds) ends
+            // the search with the best timing measured; the nominal one must run.
+            Err(_) if pass > 0 => break,
+            Err(e) => return Err(Box::new(e).into()),
+        };
         let samples = spray_samples(scene, &timed, &run);
         let groups = executed_groups(&planning.segments, &run.pose_times_s, &samples);
         // Each segment's film is taken as proportional to the inverse speed asked of it. Where the

@@ -76,8 +76,8 @@ impl SpeedPlanReport {
         let model = match self.film_model {
             FilmModel::PlannedPoses => "predicted from the planned poses".to_string(),
             FilmModel::ExecutedProgram => format!(
-                "measured on the executed program, pass {} of {} kept",
-                self.chosen_pass.unwrap_or(0),
+                "measured on the executed program; run {} of {} kept, run 1 the nominal timing",
+                self.chosen_pass.unwrap_or(0) + 1,
                 self.passes.len()
             ),
         };

@@ -121,3 +121,19 @@ fn bad_input_is_refused() {
     assert!(matches!(plan_speeds(&stopped, &one, &Default::default()), Err(SpeedPlanError::StrokeSpeed { .. })));
 }
 
+
+#[test]
+fn executed_samples_go_to_the_segment_whose_poses_they_lie_between() {
+    // Two strokes: poses 0–2 reached at 0, 1, 2 s, poses 3–4 at 5, 6 s.
+    let two = path(&[pass(-0.02, 0.02, 0.0, 0), pass(0.0, 0.02, 0.1, 1)]);
+    assert_eq!(two.len(), 5);
+    let segments = stroke_segments(&two, 0.4);
+    let pose_times_s = [0.0, 1.0, 2.0, 5.0, 6.0];
+    let sample = |time_s: f64| crate::spray::SpraySample { time_s, nozzle: Point3::origin(), axis: -Vector3::z_axis(), duration_s: 0.5 };
+    let samples: Vec<_> = [0.0, 0.5, 1.0, 1.5, 2.0, 5.0, 5.5, 6.0].into_iter().map(sample).collect();
+    // A sample at a pose's time belongs to the segment ending there, a stroke's first sample to
+    // its first segment.
+    let groups = executed_groups(&segments, &pose_times_s, &samples);
+    assert_eq!(segments.iter().map(|s| s.pose).collect::<Vec<_>>(), [1, 2, 4]);
+    assert_eq!(groups, [0..3, 3..5, 5..8]);
+}
