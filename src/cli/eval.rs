@@ -171,7 +171,8 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
     speed_plan_options.check().context("--speed-scale-range")?;
     let mut repair_report = None;
     let mut robot_check = None;
-    let (mut path, mut source) = match (&a.path, a.planner.unwrap_or(Planner::Expert)) {
+    let planner = a.planner.unwrap_or(Planner::Expert);
+    let (mut path, mut source) = match (&a.path, planner) {
         (Some(p), _) => (read_path(p, a.path_format)?, p.display().to_string()),
         (None, Planner::Expert) => (super::execute::scene_expert(&part, &a.scene, EXPERT_HINT)?, "expert".to_string()),
         (None, planner @ (Planner::Policy | Planner::Guided)) => {
@@ -220,7 +221,6 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
             (path, source)
         }
     };
-    let planner = a.planner.unwrap_or(Planner::Expert);
     let speed_plan = if a.speed_plan || (a.path.is_none() && planner == Planner::Guided && !a.no_speed_plan) {
         let options = speed_plan_options;
         eprintln!(
@@ -260,7 +260,8 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
     .with_context(|| source.clone())?;
     metrics.repair = repair_report;
     metrics.planned_robot_check = robot_check;
-    let speed_plan_written = speed_plan.is_some();
+    // A path planned or re-timed here is what a user deploys: it is written beside its metrics.
+    let writes_path = a.path.is_none() || speed_plan.is_some();
     metrics.speed_plan = speed_plan;
     let json = staged.path("metrics.json");
     write_json_atomically(&json, &metrics).with_context(|| json.display().to_string())?;
@@ -287,8 +288,7 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
         )
     })
     .with_context(|| md.display().to_string())?;
-    // A path planned or re-timed here is what a user deploys: it is written beside its metrics.
-    if a.path.is_none() || speed_plan_written {
+    if writes_path {
         let file = staged.path("path.csv");
         write_path(&path, &file, &PathWriteOptions::default()).with_context(|| file.display().to_string())?;
     }
@@ -298,7 +298,7 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
     println!("{table}");
     println!(
         "wrote metrics.json, report.md, eval.rrd, thickness.png, program.csv{} in {}",
-        if a.path.is_none() || speed_plan_written { " and path.csv" } else { "" },
+        if writes_path { " and path.csv" } else { "" },
         a.out.display()
     );
     super::conclude(&metrics.execution.report.verdict, a.strict)

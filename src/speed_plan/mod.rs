@@ -20,6 +20,8 @@ pub mod segment_film;
 
 use std::time::Instant;
 
+use nalgebra::{Unit, Vector3};
+
 pub use options::{InvalidSpeedPlanOption, SpeedPlanOptions};
 pub use report::{FilmModel, SpeedPlanPass, SpeedPlanReport};
 
@@ -159,13 +161,13 @@ struct Search {
     started: Instant,
 }
 
-fn check(process: &SprayProcess, path: &Trajectory, options: &SpeedPlanOptions) -> Result<(), SpeedPlanError> {
+/// Checks the options, the stroke speed and the path; the path's spray directions.
+fn check<'p>(stroke_speed_m_s: f64, path: &'p Trajectory, options: &SpeedPlanOptions) -> Result<&'p [Unit<Vector3<f64>>], SpeedPlanError> {
     options.check()?;
-    let speed = process.stroke_speed_m_s;
-    if !(speed.is_finite() && speed > 0.0) {
-        return Err(SpeedPlanError::StrokeSpeed { speed_m_s: speed });
+    if !(stroke_speed_m_s.is_finite() && stroke_speed_m_s > 0.0) {
+        return Err(SpeedPlanError::StrokeSpeed { speed_m_s: stroke_speed_m_s });
     }
-    path.directions().map(|_| ()).ok_or(SpeedPlanError::NoDirections)
+    path.directions().ok_or(SpeedPlanError::NoDirections)
 }
 
 /// `path` with a speed scale on every pose chosen to bring the film predicted from its planned
@@ -175,10 +177,19 @@ pub fn plan_speeds(
     path: &Trajectory,
     options: &SpeedPlanOptions,
 ) -> Result<(Trajectory, SpeedPlanReport), SpeedPlanError> {
-    check(process, path, options)?;
+    let directions = check(process.stroke_speed_m_s, path, options)?;
+    plan_from_planned_poses(process, path, directions, options)
+}
+
+/// [`plan_speeds`] on checked input.
+fn plan_from_planned_poses(
+    process: &SprayProcess,
+    path: &Trajectory,
+    directions: &[Unit<Vector3<f64>>],
+    options: &SpeedPlanOptions,
+) -> Result<(Trajectory, SpeedPlanReport), SpeedPlanError> {
     let clock = Instant::now();
     let mut planning = Planning { process: *process, options, path, segments: stroke_segments(path, process.stroke_speed_m_s) };
-    let directions = path.directions().ok_or(SpeedPlanError::NoDirections)?;
     let (samples, groups) = planned_samples(path, directions, &planning.segments, process.gun, options.sample_spacing_m);
     let nominal = vec![1.0; planning.segments.len()];
     set_films(&mut planning.segments, &samples, &groups, &nominal, (process.surface, process.gun, process.quadrature));
@@ -209,8 +220,8 @@ pub fn plan_speeds_in_scene(
     path: &Trajectory,
     options: &SpeedPlanOptions,
 ) -> Result<(Trajectory, SpeedPlanReport), SpeedPlanError> {
-    options.check()?;
-    path.directions().ok_or(SpeedPlanError::NoDirections)?;
+    let stroke_speed_m_s = scene.motion.tcp_speed_mm_s * 1e-3;
+    let directions = check(stroke_speed_m_s, path, options)?;
     check_film_faces(scene, part).map_err(Box::new)?;
     let surface = PaintSurface::new(refine_to_max_edge(&part.mesh, scene.film.max_edge_mm * 1e-3));
     let gun = scene.gun.spray_gun();
@@ -219,13 +230,12 @@ pub fn plan_speeds_in_scene(
         surface: &surface,
         gun: &gun,
         quadrature: &quadrature,
-        stroke_speed_m_s: scene.motion.tcp_speed_mm_s * 1e-3,
+        stroke_speed_m_s,
         spec: scene.film.spec(),
     };
     if options.executed_passes == 0 {
-        return plan_speeds(&process, path, options);
+        return plan_from_planned_poses(&process, path, directions, options);
     }
-    check(&process, path, options)?;
     let clock = Instant::now();
     let mut planning = Planning { process, options, path, segments: stroke_segments(path, process.stroke_speed_m_s) };
     let mut asked = vec![1.0; planning.segments.len()];

@@ -417,9 +417,7 @@ pub fn deposit_groups(
         .map_init(
             || (ChunkFilm::new(faces), Sweeper::new(surface, gun, quadrature)),
             |(film, sweeper), group| {
-                for sample in &samples[group.clone()] {
-                    sweeper.paint(surface, gun, std::slice::from_ref(sample), &sweep, film);
-                }
+                sweeper.paint(surface, gun, &samples[group.clone()], &sweep, film);
                 film.take()
             },
         )
