@@ -250,6 +250,7 @@ fn a_speed_plan_keeps_its_best_measured_timing_and_its_path_file_replays_it() {
     assert!((f(&m["paint"]["coverage"]["in_spec"]) - f(&plan["in_spec_after"])).abs() < 0.01, "{}", m["paint"]["coverage"]);
     let options = &plan["options"];
     assert!(f(&plan["scale_min"]) >= f(&options["min_scale"]) - 1e-9 && f(&plan["scale_max"]) <= f(&options["max_scale"]) + 1e-9, "{plan}");
+    assert!(f(&plan["flow_min"]) >= f(&options["min_flow_scale"]) - 1e-9 && f(&plan["flow_max"]) <= f(&options["max_flow_scale"]) + 1e-9, "{plan}");
     // path.csv carries the timing: evaluating it runs the same program.
     let path = planned.join("path.csv");
     assert!(std::fs::read_to_string(&path).unwrap().lines().next().unwrap().contains("speed_scale"));
@@ -260,4 +261,45 @@ fn a_speed_plan_keeps_its_best_measured_timing_and_its_path_file_replays_it() {
     assert!((cycle(&m) - cycle(&r)).abs() < 1e-9, "{} vs {}", cycle(&m), cycle(&r));
     assert_eq!(m["paint"]["coverage"]["in_spec"], r["paint"]["coverage"]["in_spec"]);
     assert!(r["speed_plan"].is_null(), "the replay plans nothing");
+}
+
+/// A path file's `flow_scale` column sprays its strokes at that share of the gun's flow: the
+/// same program, the film and the paint sprayed and landed scaled by it (deposition is linear in
+/// the flow), the transfer efficiency unchanged.
+#[test]
+fn a_flow_scale_column_scales_the_film_of_the_same_program() {
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("raster.csv");
+    let o = covsim(&["path", "convert", "--in", &demo("panel_raster.txt"), "--out", csv.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    let header = lines.next().unwrap();
+    let thinned: String = std::iter::once(format!("{header},flow_scale")).chain(lines.map(|l| format!("{l},0.6"))).map(|l| l + "\n").collect();
+    let thinned_csv = dir.path().join("thinned.csv");
+    std::fs::write(&thinned_csv, thinned).unwrap();
+    let eval = |path: &Path, out: &str| -> serde_json::Value {
+        let out = dir.path().join(out);
+        let o = covsim(&["eval", "--scene", &demo("panel.toml"), "--path", path.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap()
+    };
+    let (full, thin) = (eval(&csv, "full"), eval(&thinned_csv, "thin"));
+    let f = |v: &serde_json::Value| v.as_f64().unwrap();
+    let cycle = |m: &serde_json::Value| f(&m["execution"]["report"]["cycle_time_s"]);
+    assert_eq!(cycle(&full), cycle(&thin), "the flow does not change the program");
+    for key in ["sprayed_cc", "landed_cc"] {
+        let ratio = f(&thin["paint"][key]) / f(&full["paint"][key]);
+        assert!((ratio - 0.6).abs() < 1e-9, "{key}: {ratio}");
+    }
+    assert!((f(&thin["paint"]["transfer_efficiency"]) - f(&full["paint"]["transfer_efficiency"])).abs() < 1e-12);
+    // A flow that changes within a stroke is refused, naming the file.
+    let bad = dir.path().join("bad.csv");
+    let text = std::fs::read_to_string(&thinned_csv).unwrap();
+    let mut rows: Vec<String> = text.lines().map(str::to_string).collect();
+    rows[3] = rows[3].replace(",0.6", ",0.7");
+    std::fs::write(&bad, rows.join("\n") + "\n").unwrap();
+    let o = covsim(&["eval", "--scene", &demo("panel.toml"), "--path", bad.to_str().unwrap(), "--out", dir.path().join("bad").to_str().unwrap()]);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && e.contains("bad.csv") && e.contains("set per stroke"), "{e}");
 }

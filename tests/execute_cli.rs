@@ -120,8 +120,10 @@ fn the_program_starts_and_ends_at_home_in_program_csv() {
     let home: Vec<f64> = rows[0][5..12].iter().map(|v| v.parse().unwrap()).collect();
     let want = [0.0, 0.0, 0.0, 0.0, 0.0, (-30f64).to_radians(), 0.0];
     assert!(home.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-6), "{home:?}");
-    // Every path pose is commanded once.
+    // Every path pose is commanded once, with the gun's flow (the last column; empty where the
+    // gun is off).
     assert_eq!(rows.iter().filter(|r| !r[3].is_empty()).count(), 41);
+    assert!(rows.iter().all(|r| r.last() == Some(&if r[3].is_empty() { "" } else { "1.0000" })));
 }
 
 #[test]

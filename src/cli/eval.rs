@@ -89,18 +89,24 @@ pub struct EvalArgs {
     #[arg(long)]
     edge_leads: bool,
     /// Re-time the path's strokes so that their film stays in spec: each stroke segment runs at
-    /// its own share of the scene's stroke speed, within --speed-scale-range, planned on the
+    /// its own share of the scene's stroke speed, within --speed-scale-range, and each stroke
+    /// is sprayed at its own share of the gun's flow, within --flow-scale-range, planned on the
     /// scene's executed program (docs/speed-plan.md). Any path; --planner guided does it unless
     /// --no-speed-plan. Replaces a speed plan the path file carries.
     #[arg(long, conflicts_with = "no_speed_plan")]
     speed_plan: bool,
-    /// --planner guided runs its strokes at the scene's stroke speed, without a speed plan.
+    /// --planner guided runs its strokes at the scene's stroke speed and the gun's flow, without
+    /// a speed plan.
     #[arg(long)]
     no_speed_plan: bool,
     /// Slowest and fastest share of the scene's stroke speed a --speed-plan may give a segment,
     /// as MIN,MAX.
     #[arg(long, value_parser = parse_scale_range, default_value = "0.5,2.5")]
     speed_scale_range: (f64, f64),
+    /// Least and largest share of the gun's flow a --speed-plan may spray a stroke at, as
+    /// MIN,MAX (one flow per stroke, set while the gun is off; 1,1: the gun's flow throughout).
+    #[arg(long, value_parser = parse_scale_range, default_value = "0.5,1")]
+    flow_scale_range: (f64, f64),
     /// Output folder (created): metrics.json, report.md, eval.rrd, thickness.png, program.csv,
     /// and path.csv when the path was planned or speed-planned here.
     #[arg(long)]
@@ -166,9 +172,11 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
     let speed_plan_options = SpeedPlanOptions {
         min_scale: a.speed_scale_range.0,
         max_scale: a.speed_scale_range.1,
+        min_flow_scale: a.flow_scale_range.0,
+        max_flow_scale: a.flow_scale_range.1,
         ..Default::default()
     };
-    speed_plan_options.check().context("--speed-scale-range")?;
+    speed_plan_options.check().context("--speed-scale-range or --flow-scale-range")?;
     let mut repair_report = None;
     let mut robot_check = None;
     let planner = a.planner.unwrap_or(Planner::Expert);

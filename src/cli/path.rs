@@ -45,8 +45,8 @@ pub fn run(cmd: &PathCommand) -> anyhow::Result<()> {
             if let Some(mm) = args.resample_mm {
                 // New poses have no planned speed: resampling would drop the plan without a word.
                 anyhow::ensure!(
-                    path.speed_scales().is_none(),
-                    "{}: the path carries a speed plan (speed_scale column), which resampling would lose; resample the path before planning its speeds (covsim eval --speed-plan)",
+                    path.speed_scales().is_none() && path.flow_scales().is_none(),
+                    "{}: the path carries a speed plan (speed_scale or flow_scale column), which resampling would lose; resample the path before planning its speeds (covsim eval --speed-plan)",
                     args.input.display()
                 );
                 path = try_resample_equal_arc_length(&path, mm * 1e-3, &format!("--resample-mm {mm}"))

@@ -85,6 +85,7 @@ pub fn spray_samples(scene: &Scene, path: &Trajectory, run: &ProgramRun) -> Vec<
                 nozzle: Point3::from(nozzle.translation.vector),
                 axis: Unit::new_normalize(nozzle.rotation * Vector3::x()),
                 duration_s,
+                flow_scale: run.stroke_flow_scales[k],
             })
         })
         .collect()

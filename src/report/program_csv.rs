@@ -1,6 +1,7 @@
 //! `program.csv`: every commanded point of the robot program, as a controller would be given
 //! it: segment kind, stroke, path pose, planned time, commanded joints (units in the column
-//! names: rad, or m for prismatic joints) and the nozzle target (robot root frame).
+//! names: rad, or m for prismatic joints), the nozzle target (robot root frame) and, at path
+//! poses, the share of the gun's flow the stroke is sprayed at.
 
 use std::io;
 use std::path::Path;
@@ -26,7 +27,7 @@ pub fn write_program_csv(path: &Path, run: &ProgramRun) -> io::Result<()> {
     write_atomically(path, |w| {
         writeln!(
             w,
-            "index,segment,stroke,pose,time_s,{},nozzle_x_m,nozzle_y_m,nozzle_z_m,axis_x,axis_y,axis_z,turntable_deg",
+            "index,segment,stroke,pose,time_s,{},nozzle_x_m,nozzle_y_m,nozzle_z_m,axis_x,axis_y,axis_z,turntable_deg,flow_scale",
             joint_columns(&run.robot).join(",")
         )?;
         for (i, (p, t)) in run.program.points.iter().zip(&run.program_times_s).enumerate() {
@@ -34,7 +35,7 @@ pub fn write_program_csv(path: &Path, run: &ProgramRun) -> io::Result<()> {
             let (n, a) = (p.nozzle.0, p.nozzle.1);
             writeln!(
                 w,
-                "{i},{},{},{},{t:.4},{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.3}",
+                "{i},{},{},{},{t:.4},{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.3},{}",
                 p.kind.name(),
                 p.stroke,
                 p.pose.map_or(String::new(), |k| k.to_string()),
@@ -45,7 +46,9 @@ pub fn write_program_csv(path: &Path, run: &ProgramRun) -> io::Result<()> {
                 a.x,
                 a.y,
                 a.z,
-                p.turntable_rad.to_degrees()
+                p.turntable_rad.to_degrees(),
+                // The gun sprays only at the poses of strokes.
+                p.pose.map_or(String::new(), |_| format!("{:.4}", run.stroke_flow_scales[p.stroke]))
             )?;
         }
         Ok(())

@@ -42,6 +42,8 @@ pub struct ProgramRun {
     pub nozzle: NozzleTargets,
     /// Planned time of every pose, s.
     pub pose_times_s: Vec<f64>,
+    /// The share of the gun's flow each stroke is sprayed at (the path's flow scales; 1 without).
+    pub stroke_flow_scales: Vec<f64>,
     /// Planned joint positions of every pose.
     pub joint_path: Vec<Vec<f64>>,
     /// The whole program: every commanded point from home to home.
@@ -405,6 +407,7 @@ pub fn run_program(
         robot,
         robot_source: scene.robot.source(),
         pose_times_s,
+        stroke_flow_scales: path.strokes().iter().map(|r| path.flow_scale(r.start)).collect(),
         joint_path,
         nozzle,
         program_times_s: timed.times_s,

@@ -1,12 +1,13 @@
-//! The inverse speeds that bring the predicted film into its band: projected, preconditioned
-//! gradient descent on a robust loss that never increases.
+//! The inverse speeds and stroke flows that bring the predicted film into its band: projected,
+//! preconditioned gradient descent on a robust loss that never increases.
 
-use super::segment_film::{StrokeSegment, film_um};
-
+use super::segment_film::{StrokeSegment, Timing, film_um};
 
 /// What the descent minimises: the area-weighted robust squared distance of each face's film
 /// outside `low..=high` (in tolerances), over the part, plus `smoothing` times
-/// the mean squared change of the inverse speed between neighbouring segments of a stroke.
+/// the mean squared change of the inverse speed between neighbouring segments of a stroke, plus
+/// `bare_weight` times the area-weighted squared distance of film under `bare_um`, plus
+/// `flow_weight` times the mean squared change of the strokes' flow from the gun's.
 #[derive(Debug, Clone, Copy)]
 pub struct FilmLoss<'a> {
     /// The segments and their nominal film.
@@ -23,6 +24,15 @@ pub struct FilmLoss<'a> {
     pub robust: f64,
     /// Weight of the speed profile's roughness.
     pub smoothing: f64,
+    /// Film under this is bare by the coverage threshold, µm (with the plan's margin).
+    pub bare_um: f64,
+    /// Weight of the squared distance, in tolerances, of film under `bare_um` (not capped: a
+    /// plan may not thin painted film below the threshold to bring other film into spec).
+    pub bare_weight: f64,
+    /// Strokes (the flow variables).
+    pub strokes: usize,
+    /// Weight of the flow's change from the gun's.
+    pub flow_weight: f64,
 }
 
 impl FilmLoss<'_> {
@@ -49,86 +59,142 @@ impl FilmLoss<'_> {
         (h * h / s, 2.0 * h / (s * s))
     }
 
-    /// The loss at `inverse` and its gradient.
-    pub fn value_and_gradient(&self, inverse: &[f64], area: f64) -> (f64, Vec<f64>) {
-        let film = film_um(self.segments, inverse, self.areas.len());
+    /// The loss at `timing` and its gradient (per segment's inverse speed, per stroke's flow).
+    pub fn value_and_gradient(&self, timing: &Timing, area: f64) -> (f64, Timing) {
+        let film = film_um(self.segments, timing, self.areas.len());
         let mut value = 0.0;
         // d loss / d film of each face.
         let mut slope = vec![0.0; film.len()];
         for (f, &t) in film.iter().enumerate() {
+            let w = self.areas[f] / area;
             let h = self.outside(t);
             if h != 0.0 {
                 let (p, dp) = self.robust_penalty(h);
-                let w = self.areas[f] / area;
                 value += w * p;
                 slope[f] = w * dp / self.tolerance_um;
             }
+            if t < self.bare_um {
+                let b = (t - self.bare_um) / self.tolerance_um;
+                value += w * self.bare_weight * b * b;
+                slope[f] += w * self.bare_weight * 2.0 * b / self.tolerance_um;
+            }
         }
-        let mut gradient: Vec<f64> = self
+        // d loss / d dose of each segment.
+        let by_dose: Vec<f64> = self
             .segments
             .iter()
             .map(|s| s.film_um.iter().map(|&(f, t)| slope[f as usize] * t).sum())
             .collect();
+        let mut gradient = Timing { inverse: Vec::with_capacity(by_dose.len()), flow: vec![0.0; self.strokes] };
+        for ((s, g), u) in self.segments.iter().zip(&by_dose).zip(&timing.inverse) {
+            gradient.inverse.push(g * timing.flow[s.stroke]);
+            gradient.flow[s.stroke] += g * u;
+        }
         let weight = self.smoothing / self.segments.len().max(1) as f64;
         for (k, s) in self.segments.iter().enumerate() {
             if let Some(j) = s.previous {
-                let d = inverse[k] - inverse[j];
+                let d = timing.inverse[k] - timing.inverse[j];
                 value += weight * d * d;
-                gradient[k] += 2.0 * weight * d;
-                gradient[j] -= 2.0 * weight * d;
+                gradient.inverse[k] += 2.0 * weight * d;
+                gradient.inverse[j] -= 2.0 * weight * d;
             }
+        }
+        let flow_weight = self.flow_weight / self.strokes.max(1) as f64;
+        for (g, flow) in gradient.flow.iter_mut().zip(&timing.flow) {
+            value += flow_weight * (flow - 1.0).powi(2);
+            *g += 2.0 * flow_weight * (flow - 1.0);
         }
         (value, gradient)
     }
 
-    /// The Gauss–Newton diagonal: each segment's own curvature of the loss, the scale of its
-    /// steps.
-    fn curvature(&self, area: f64) -> Vec<f64> {
+    /// The Gauss–Newton diagonal at `timing`: each variable's own curvature of the loss, the
+    /// scale of its steps.
+    fn curvature(&self, timing: &Timing, area: f64) -> Timing {
         let weight = self.smoothing / self.segments.len().max(1) as f64;
-        self.segments
+        // The band's and the bare film's terms each curve by at most this much.
+        let terms = 1.0 + self.bare_weight;
+        let squared = |film: &mut dyn Iterator<Item = (u32, f64)>| -> f64 {
+            terms * film.map(|(f, t)| self.areas[f as usize] * (t / self.tolerance_um).powi(2)).sum::<f64>()
+        };
+        let inverse = self
+            .segments
             .iter()
             .map(|s| {
-                let film: f64 = s.film_um.iter().map(|&(f, t)| self.areas[f as usize] * (t / self.tolerance_um).powi(2)).sum();
-                2.0 * film / area + 4.0 * weight + 1e-12
+                let g = timing.flow[s.stroke];
+                2.0 * squared(&mut s.film_um.iter().map(|&(f, t)| (f, g * t))) / area + 4.0 * weight + 1e-12
             })
-            .collect()
+            .collect();
+        // A stroke's flow moves the film of all its segments at once: its column is their
+        // films at their inverse speeds, summed per face.
+        let mut columns: Vec<Vec<(u32, f64)>> = vec![Vec::new(); self.strokes];
+        for (s, u) in self.segments.iter().zip(&timing.inverse) {
+            columns[s.stroke].extend(s.film_um.iter().map(|&(f, t)| (f, u * t)));
+        }
+        let flow_weight = self.flow_weight / self.strokes.max(1) as f64;
+        let flow = columns
+            .into_iter()
+            .map(|mut column| {
+                column.sort_unstable_by_key(|e| e.0);
+                let mut merged = column.chunk_by(|a, b| a.0 == b.0).map(|run| (run[0].0, run.iter().map(|e| e.1).sum::<f64>()));
+                2.0 * squared(&mut merged) / area + 2.0 * flow_weight + 1e-12
+            })
+            .collect();
+        Timing { inverse, flow }
     }
 }
 
 /// The descent's result.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Descent {
-    /// The inverse speed share of every segment.
-    pub inverse: Vec<f64>,
+    /// The inverse speed share of every segment and the flow share of every stroke.
+    pub timing: Timing,
     /// The loss at the start and at the end.
     pub loss: (f64, f64),
     /// Steps taken.
     pub iterations: usize,
 }
 
-/// Minimises `loss` over inverse speeds within `bounds` (low, high), from `start` (clamped into
-/// them), for at most `iterations` accepted or rejected steps. A step that would raise the
-/// loss is halved, so the loss never rises.
-pub fn descend(loss: &FilmLoss, bounds: (f64, f64), start: &[f64], iterations: usize) -> Descent {
+/// The bounds of a descent's variables: (low, high) of the inverse speeds and of the flows.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TimingBounds {
+    /// Inverse speed shares.
+    pub inverse: (f64, f64),
+    /// Flow shares.
+    pub flow: (f64, f64),
+}
+
+impl TimingBounds {
+    /// `timing` clamped into the bounds.
+    fn clamp(&self, timing: &Timing) -> Timing {
+        Timing {
+            inverse: timing.inverse.iter().map(|u| u.clamp(self.inverse.0, self.inverse.1)).collect(),
+            flow: timing.flow.iter().map(|g| g.clamp(self.flow.0, self.flow.1)).collect(),
+        }
+    }
+}
+
+/// Minimises `loss` over timings within `bounds`, from `start` (clamped into them), for at
+/// most `iterations` accepted or rejected steps. A step that would raise the loss is halved,
+/// so the loss never rises.
+pub fn descend(loss: &FilmLoss, bounds: TimingBounds, start: &Timing, iterations: usize) -> Descent {
     let area = loss.area();
-    let curvature = loss.curvature(area);
-    let mut inverse: Vec<f64> = start.iter().map(|u| u.clamp(bounds.0, bounds.1)).collect();
-    let (initial, mut gradient) = loss.value_and_gradient(&inverse, area);
+    let mut timing = bounds.clamp(start);
+    let curvature = loss.curvature(&timing, area);
+    let (initial, mut gradient) = loss.value_and_gradient(&timing, area);
     let mut value = initial;
     let mut rate = 1.0;
     let mut taken = 0;
+    let step = |x: &[f64], g: &[f64], c: &[f64], rate: f64| -> Vec<f64> { x.iter().zip(g).zip(c).map(|((x, g), c)| x - rate * g / c).collect() };
     while taken < iterations && rate > 1e-6 {
         taken += 1;
-        let trial: Vec<f64> = inverse
-            .iter()
-            .zip(&gradient)
-            .zip(&curvature)
-            .map(|((u, g), c)| (u - rate * g / c).clamp(bounds.0, bounds.1))
-            .collect();
+        let trial = bounds.clamp(&Timing {
+            inverse: step(&timing.inverse, &gradient.inverse, &curvature.inverse, rate),
+            flow: step(&timing.flow, &gradient.flow, &curvature.flow, rate),
+        });
         let (trial_value, trial_gradient) = loss.value_and_gradient(&trial, area);
         if trial_value < value {
             let converged = value - trial_value <= 1e-9 * value.max(1e-12);
-            (inverse, value, gradient) = (trial, trial_value, trial_gradient);
+            (timing, value, gradient) = (trial, trial_value, trial_gradient);
             rate = (rate * 1.5).min(4.0);
             if converged {
                 break;
@@ -137,5 +203,5 @@ pub fn descend(loss: &FilmLoss, bounds: (f64, f64), start: &[f64], iterations: u
             rate *= 0.5;
         }
     }
-    Descent { inverse, loss: (initial, value), iterations: taken }
+    Descent { timing, loss: (initial, value), iterations: taken }
 }

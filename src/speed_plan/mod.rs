@@ -33,8 +33,8 @@ use crate::sim::SimError;
 use crate::sim::program::{ScenePart, run_program};
 use crate::spray::{ConeQuadrature, PaintSurface, SprayGun};
 use crate::trajectory::{Trajectory, TrajectoryError};
-use descent::{FilmLoss, descend};
-use segment_film::{StrokeSegment, executed_groups, film_um, planned_samples, set_films, stroke_segments};
+use descent::{FilmLoss, TimingBounds, descend};
+use segment_film::{StrokeSegment, Timing, executed_groups, film_um, planned_samples, set_films, stroke_segments};
 
 /// Why a path could not be speed-planned.
 #[derive(Debug, thiserror::Error)]
@@ -75,15 +75,27 @@ pub struct SprayProcess<'a> {
     pub spec: FilmSpec,
 }
 
-/// A plan in progress: the path, its segments and their film at the scene's speed.
+/// A plan in progress: the path, its segments and their film at the scene's speed, the pose
+/// ranges of their strokes.
 struct Planning<'a> {
     process: SprayProcess<'a>,
     options: &'a SpeedPlanOptions,
     path: &'a Trajectory,
     segments: Vec<StrokeSegment>,
+    strokes: Vec<std::ops::Range<usize>>,
 }
 
-impl Planning<'_> {
+impl<'a> Planning<'a> {
+    fn new(process: SprayProcess<'a>, options: &'a SpeedPlanOptions, path: &'a Trajectory) -> Self {
+        let (segments, strokes) = stroke_segments(path, process.stroke_speed_m_s);
+        Self { process, options, path, segments, strokes }
+    }
+
+    /// The scene's speed and the gun's flow on every segment.
+    fn nominal(&self) -> Timing {
+        Timing::nominal(self.segments.len(), self.strokes.len())
+    }
+
     fn loss(&self) -> FilmLoss<'_> {
         let (spec, half_band) = (self.process.spec, (1.0 - self.options.margin_share) * self.process.spec.tolerance_um);
         FilmLoss {
@@ -94,25 +106,33 @@ impl Planning<'_> {
             tolerance_um: spec.tolerance_um,
             robust: self.options.robust_tolerances,
             smoothing: self.options.smoothing,
+            bare_um: spec.threshold_um + self.options.margin_share * spec.tolerance_um,
+            bare_weight: self.options.bare_weight,
+            strokes: self.strokes.len(),
+            flow_weight: self.options.flow_weight,
         }
     }
 
     /// A plan from `start` within the options' bounds.
-    fn descend_from(&self, start: &[f64]) -> descent::Descent {
-        let bounds = (1.0 / self.options.max_scale, 1.0 / self.options.min_scale);
+    fn descend_from(&self, start: &Timing) -> descent::Descent {
+        let bounds = TimingBounds {
+            inverse: (1.0 / self.options.max_scale, 1.0 / self.options.min_scale),
+            flow: (self.options.min_flow_scale, self.options.max_flow_scale),
+        };
         descend(&self.loss(), bounds, start, self.options.iterations)
     }
 
-    /// The film model's coverage at `inverse`.
-    fn coverage(&self, inverse: &[f64]) -> ThicknessCoverage {
+    /// The film model's coverage at `timing`.
+    fn coverage(&self, timing: &Timing) -> ThicknessCoverage {
         let areas = self.process.surface.areas();
-        thickness_coverage(&film_um(&self.segments, inverse, areas.len()), areas, &self.process.spec, None)
+        thickness_coverage(&film_um(&self.segments, timing, areas.len()), areas, &self.process.spec, None)
     }
 
-    /// The path with every pose's speed scale from its segment's inverse speed.
-    fn timed(&self, inverse: &[f64]) -> Result<Trajectory, TrajectoryError> {
+    /// The path with every pose's speed scale from its segment's inverse speed, and its flow
+    /// scale from its stroke's flow (none where every stroke runs at the gun's flow).
+    fn timed(&self, timing: &Timing) -> Result<Trajectory, TrajectoryError> {
         let mut scales = vec![1.0; self.path.len()];
-        for (segment, u) in self.segments.iter().zip(inverse) {
+        for (segment, u) in self.segments.iter().zip(&timing.inverse) {
             scales[segment.pose] = 1.0 / u;
             // A stroke's first pose ends its approach, not a stroke segment: it takes its
             // first segment's scale so that the plan reads as one speed per stretch.
@@ -120,14 +140,22 @@ impl Planning<'_> {
                 scales[segment.pose - 1] = 1.0 / u;
             }
         }
-        self.path.clone().with_speed_scales(Some(scales))
+        let flows = timing.flow.iter().any(|&g| g != 1.0).then(|| {
+            let mut flows = vec![1.0; self.path.len()];
+            for (stroke, &g) in self.strokes.iter().zip(&timing.flow) {
+                flows[stroke.clone()].fill(g);
+            }
+            flows
+        });
+        self.path.clone().with_speed_scales(Some(scales))?.with_flow_scales(flows)
     }
 
     /// What the plan did: `before` and `after` the film model's coverage at the nominal and
     /// the chosen timing.
-    fn report(&self, film_model: FilmModel, after: &[f64], coverage: (ThicknessCoverage, ThicknessCoverage), search: Search) -> SpeedPlanReport {
-        let scales: Vec<f64> = after.iter().map(|u| 1.0 / u).collect();
+    fn report(&self, film_model: FilmModel, after: &Timing, coverage: (ThicknessCoverage, ThicknessCoverage), search: Search) -> SpeedPlanReport {
+        let scales: Vec<f64> = after.inverse.iter().map(|u| 1.0 / u).collect();
         let nominal: Vec<f64> = self.segments.iter().map(|s| s.nominal_s).collect();
+        let flows: Vec<f64> = self.segments.iter().map(|s| after.flow[s.stroke]).collect();
         let (b, a) = coverage;
         SpeedPlanReport {
             options: *self.options,
@@ -141,7 +169,11 @@ impl Planning<'_> {
             scale_median: weighted_quantile(&scales, &nominal, 0.5).unwrap_or(1.0),
             scale_max: scales.iter().copied().reduce(f64::max).unwrap_or(1.0),
             stroke_time_before_s: nominal.iter().sum(),
-            stroke_time_after_s: nominal.iter().zip(after).map(|(t, u)| t * u).sum(),
+            stroke_time_after_s: nominal.iter().zip(&after.inverse).map(|(t, u)| t * u).sum(),
+            flow_min: flows.iter().copied().reduce(f64::min).unwrap_or(1.0),
+            flow_median: weighted_quantile(&flows, &nominal, 0.5).unwrap_or(1.0),
+            flow_max: flows.iter().copied().reduce(f64::max).unwrap_or(1.0),
+            strokes_thinned: after.flow.iter().filter(|&&g| g < 1.0).count(),
             loss_before: search.loss.0,
             loss_after: search.loss.1,
             iterations: search.iterations,
@@ -189,15 +221,15 @@ fn plan_from_planned_poses(
     options: &SpeedPlanOptions,
 ) -> Result<(Trajectory, SpeedPlanReport), SpeedPlanError> {
     let clock = Instant::now();
-    let mut planning = Planning { process: *process, options, path, segments: stroke_segments(path, process.stroke_speed_m_s) };
+    let mut planning = Planning::new(*process, options, path);
     let (samples, groups) = planned_samples(path, directions, &planning.segments, process.gun, options.sample_spacing_m);
-    let nominal = vec![1.0; planning.segments.len()];
+    let nominal = planning.nominal();
     set_films(&mut planning.segments, &samples, &groups, &nominal, (process.surface, process.gun, process.quadrature));
     let descent = planning.descend_from(&nominal);
-    let coverage = (planning.coverage(&nominal), planning.coverage(&descent.inverse));
+    let coverage = (planning.coverage(&nominal), planning.coverage(&descent.timing));
     let search = Search { loss: descent.loss, iterations: descent.iterations, passes: Vec::new(), chosen_pass: None, started: clock };
-    let report = planning.report(FilmModel::PlannedPoses, &descent.inverse, coverage, search);
-    Ok((planning.timed(&descent.inverse)?, report))
+    let report = planning.report(FilmModel::PlannedPoses, &descent.timing, coverage, search);
+    Ok((planning.timed(&descent.timing)?, report))
 }
 
 /// Rays of the cone for a speed plan's film: fewer than evaluation's, the plan needs each
@@ -237,12 +269,12 @@ pub fn plan_speeds_in_scene(
         return plan_from_planned_poses(&process, path, directions, options);
     }
     let clock = Instant::now();
-    let mut planning = Planning { process, options, path, segments: stroke_segments(path, process.stroke_speed_m_s) };
-    let mut asked = vec![1.0; planning.segments.len()];
+    let mut planning = Planning::new(process, options, path);
+    let mut asked = planning.nominal();
     let mut passes: Vec<SpeedPlanPass> = Vec::new();
     let mut coverages = Vec::new();
-    // (inverse speeds, pass) of the best timing measured so far.
-    let mut best: Option<(Vec<f64>, usize)> = None;
+    // (timing, pass) of the best timing measured so far.
+    let mut best: Option<(Timing, usize)> = None;
     let mut iterations = 0;
     for pass in 0..=options.executed_passes {
         let timed = planning.timed(&asked)?;
@@ -280,7 +312,7 @@ pub fn plan_speeds_in_scene(
         if pass < options.executed_passes {
             let descent = planning.descend_from(&asked);
             iterations += descent.iterations;
-            asked = descent.inverse;
+            asked = descent.timing;
         }
     }
     let (chosen, chosen_pass) = best.expect("at least one pass ran");

@@ -10,6 +10,17 @@ pub struct SpeedPlanOptions {
     /// Fastest stroke segment, as a share of the scene's stroke speed (the robot's joint
     /// limits may slow it further; the program reports that).
     pub max_scale: f64,
+    /// Least share of the gun's flow a stroke may be sprayed at (the flow is set per stroke,
+    /// while the gun is off): where the robot cannot run a stroke fast enough to thin its film.
+    pub min_flow_scale: f64,
+    /// Largest share of the gun's flow a stroke may be sprayed at.
+    pub max_flow_scale: f64,
+    /// Weight of the squared distance, in tolerances, of film under the coverage threshold
+    /// (plus the margin), against the film's loss (0: none; the band's loss alone).
+    pub bare_weight: f64,
+    /// Weight of the mean squared change of the strokes' flow from the gun's, against the film's
+    /// loss: the plan changes the speed before the flow.
+    pub flow_weight: f64,
     /// The film of a segment is predicted from spray samples this far apart along it, m.
     pub sample_spacing_m: f64,
     /// The plan aims at target ± (1 − this) × tolerance, leaving this share of the tolerance
@@ -33,6 +44,10 @@ impl Default for SpeedPlanOptions {
         Self {
             min_scale: 0.5,
             max_scale: 2.5,
+            min_flow_scale: 0.5,
+            max_flow_scale: 1.0,
+            flow_weight: 0.1,
+            bare_weight: 0.0,
             sample_spacing_m: 0.015,
             margin_share: 0.3,
             robust_tolerances: 2.0,
@@ -64,6 +79,18 @@ impl SpeedPlanOptions {
         }
         if !(self.max_scale.is_finite() && self.max_scale >= self.min_scale) {
             return fail("max_scale", self.max_scale, "a finite number at least min_scale");
+        }
+        if !(self.min_flow_scale.is_finite() && self.min_flow_scale > 0.0) {
+            return fail("min_flow_scale", self.min_flow_scale, "a positive number");
+        }
+        if !(self.max_flow_scale.is_finite() && self.max_flow_scale >= self.min_flow_scale) {
+            return fail("max_flow_scale", self.max_flow_scale, "a finite number at least min_flow_scale");
+        }
+        if !(self.bare_weight.is_finite() && self.bare_weight >= 0.0) {
+            return fail("bare_weight", self.bare_weight, "a non-negative number");
+        }
+        if !(self.flow_weight.is_finite() && self.flow_weight >= 0.0) {
+            return fail("flow_weight", self.flow_weight, "a non-negative number");
         }
         if !(self.sample_spacing_m.is_finite() && self.sample_spacing_m > 0.0) {
             return fail("sample_spacing_m", self.sample_spacing_m, "a positive length");

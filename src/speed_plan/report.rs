@@ -56,6 +56,14 @@ pub struct SpeedPlanReport {
     pub stroke_time_before_s: f64,
     /// The same at the plan's speeds, s.
     pub stroke_time_after_s: f64,
+    /// Least flow share of a segment's stroke (1: the gun's flow).
+    pub flow_min: f64,
+    /// Median flow share, weighted by the segments' nominal time.
+    pub flow_median: f64,
+    /// Largest flow share of a segment's stroke.
+    pub flow_max: f64,
+    /// Strokes sprayed at less than the gun's flow.
+    pub strokes_thinned: usize,
     /// The loss at the nominal speeds.
     pub loss_before: f64,
     /// The loss of the chosen timing.
@@ -81,8 +89,13 @@ impl SpeedPlanReport {
                 self.passes.len()
             ),
         };
+        let flow = if self.flow_min != 1.0 || self.flow_max != 1.0 {
+            format!(", flow {:.2}–{:.2} × the gun's (median {:.2}; {} strokes thinned)", self.flow_min, self.flow_max, self.flow_median, self.strokes_thinned)
+        } else {
+            String::new()
+        };
         format!(
-            "speed plan: {} segments at {:.2}–{:.2} × the stroke speed (median {:.2}); in spec {:.1} → {:.1} %, film ≥ threshold {:.1} → {:.1} % ({model}); strokes {:.0} → {:.0} s; {:.1} s",
+            "speed plan: {} segments at {:.2}–{:.2} × the stroke speed (median {:.2}){flow}; in spec {:.1} → {:.1} %, film ≥ threshold {:.1} → {:.1} % ({model}); strokes {:.0} → {:.0} s; {:.1} s",
             self.segments,
             self.scale_min,
             self.scale_max,

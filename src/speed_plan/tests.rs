@@ -37,10 +37,11 @@ impl Plate {
         let gun = SprayGun::default();
         let quadrature = plan_quadrature(&gun);
         let one = path(&[pass(-0.3, 0.3, 0.0, 0)]);
-        let mut segments = stroke_segments(&one, 1.0);
+        let (mut segments, strokes) = stroke_segments(&one, 1.0);
         let (samples, groups) = planned_samples(&one, one.directions().unwrap(), &segments, &gun, 0.015);
-        set_films(&mut segments, &samples, &groups, &vec![1.0; groups.len()], (&surface, &gun, &quadrature));
-        let peak = film_um(&segments, &vec![1.0; segments.len()], surface.areas().len()).into_iter().fold(0.0, f64::max);
+        let nominal = Timing::nominal(segments.len(), strokes.len());
+        set_films(&mut segments, &samples, &groups, &nominal, (&surface, &gun, &quadrature));
+        let peak = film_um(&segments, &nominal, surface.areas().len()).into_iter().fold(0.0, f64::max);
         // Film is inversely proportional to speed.
         let speed_m_s = peak / FilmSpec::default().target_um;
         Self { surface, gun, quadrature, speed_m_s }
@@ -62,8 +63,10 @@ fn a_doubled_stretch_is_run_faster_than_a_single_one() {
     let plate = Plate::new();
     // The second pass repeats the first one's left half: twice the target there.
     let doubled = path(&[pass(-0.3, 0.3, 0.0, 0), pass(-0.3, 0.0, 0.0, 1)]);
-    let options = SpeedPlanOptions { max_scale: 2.5, ..Default::default() };
+    // The gun's flow throughout: the speeds alone thin the film.
+    let options = SpeedPlanOptions { max_scale: 2.5, min_flow_scale: 1.0, ..Default::default() };
     let (planned, report) = plan_speeds(&plate.process(), &doubled, &options).unwrap();
+    assert_eq!(planned.flow_scales(), None, "no stroke below the gun's flow");
     let scales = planned.speed_scales().unwrap();
     // The mean inverse speed (dwell per length) of stroke `k`'s poses over x in `range`.
     let dwell = |k: usize, range: std::ops::Range<f64>| {
@@ -108,6 +111,31 @@ fn a_thin_film_is_laid_slower_within_the_bound() {
 }
 
 #[test]
+fn where_the_speed_cannot_thin_a_repeated_pass_its_stroke_is_sprayed_at_less_flow() {
+    let plate = Plate::new();
+    // The second pass repeats the first over its whole length, and no segment may run faster
+    // than the stroke speed: only the flow can bring the doubled film back towards the target.
+    let doubled = path(&[pass(-0.3, 0.3, 0.0, 0), pass(-0.3, 0.3, 0.0, 1)]);
+    let options = SpeedPlanOptions { max_scale: 1.0, ..Default::default() };
+    let (planned, report) = plan_speeds(&plate.process(), &doubled, &options).unwrap();
+    let flows = planned.flow_scales().expect("strokes thinned");
+    let strokes = doubled.strokes();
+    let flow: Vec<f64> = strokes.iter().map(|r| flows[r.start]).collect();
+    assert!(strokes.iter().zip(&flow).all(|(r, &g)| flows[r.clone()].iter().all(|&x| x == g)), "one flow per stroke");
+    assert!(flow.iter().all(|&g| g < 0.8 && g >= options.min_flow_scale - 1e-12), "flows {flow:?}");
+    // Thinned, the two passes bring as much of the plate into spec as one pass planned alone.
+    let single = path(&[pass(-0.3, 0.3, 0.0, 0)]);
+    let (_, alone) = plan_speeds(&plate.process(), &single, &options).unwrap();
+    assert!(report.in_spec_after > alone.in_spec_after - 0.03, "{}\none pass: {}", report.summary(), alone.summary());
+    assert!(report.strokes_thinned == 2 && report.flow_max < 1.0, "{}", report.summary());
+    assert!(report.in_spec_after > report.in_spec_before + 0.03, "{}", report.summary());
+    // The flow bounds are the plan's: at the gun's flow only, nothing is thinned.
+    let fixed = SpeedPlanOptions { min_flow_scale: 1.0, ..options };
+    let (unthinned, report) = plan_speeds(&plate.process(), &doubled, &fixed).unwrap();
+    assert_eq!((unthinned.flow_scales(), report.strokes_thinned), (None, 0));
+}
+
+#[test]
 fn bad_input_is_refused() {
     let plate = Plate::new();
     let one = path(&[pass(-0.3, 0.3, 0.0, 0)]);
@@ -116,6 +144,9 @@ fn bad_input_is_refused() {
     let inverted = SpeedPlanOptions { min_scale: 2.0, max_scale: 1.0, ..Default::default() };
     let e = plan_speeds(&plate.process(), &one, &inverted).unwrap_err().to_string();
     assert!(e.contains("max_scale"), "{e}");
+    let inverted = SpeedPlanOptions { min_flow_scale: 1.2, max_flow_scale: 1.0, ..Default::default() };
+    let e = plan_speeds(&plate.process(), &one, &inverted).unwrap_err().to_string();
+    assert!(e.contains("max_flow_scale"), "{e}");
     let mut stopped = plate.process();
     stopped.stroke_speed_m_s = 0.0;
     assert!(matches!(plan_speeds(&stopped, &one, &Default::default()), Err(SpeedPlanError::StrokeSpeed { .. })));
@@ -127,9 +158,11 @@ fn executed_samples_go_to_the_segment_whose_poses_they_lie_between() {
     // Two strokes: poses 0–2 reached at 0, 1, 2 s, poses 3–4 at 5, 6 s.
     let two = path(&[pass(-0.02, 0.02, 0.0, 0), pass(0.0, 0.02, 0.1, 1)]);
     assert_eq!(two.len(), 5);
-    let segments = stroke_segments(&two, 0.4);
+    let (segments, strokes) = stroke_segments(&two, 0.4);
+    assert_eq!(strokes, [0..3, 3..5]);
+    assert_eq!(segments.iter().map(|s| s.stroke).collect::<Vec<_>>(), [0, 0, 1]);
     let pose_times_s = [0.0, 1.0, 2.0, 5.0, 6.0];
-    let sample = |time_s: f64| crate::spray::SpraySample { time_s, nozzle: Point3::origin(), axis: -Vector3::z_axis(), duration_s: 0.5 };
+    let sample = |time_s: f64| crate::spray::SpraySample { time_s, nozzle: Point3::origin(), axis: -Vector3::z_axis(), duration_s: 0.5, flow_scale: 1.0 };
     let samples: Vec<_> = [0.0, 0.5, 1.0, 1.5, 2.0, 5.0, 5.5, 6.0].into_iter().map(sample).collect();
     // A sample at a pose's time belongs to the segment ending there, a stroke's first sample to
     // its first segment.

@@ -267,6 +267,16 @@ pub struct SpraySample {
     pub axis: Unit<Vector3<f64>>,
     /// Duration the sample represents, s.
     pub duration_s: f64,
+    /// Share of the gun's flow sprayed (the path's flow scale of the stroke; 1: the gun's).
+    pub flow_scale: f64,
+}
+
+impl SpraySample {
+    /// The paint the sample sprays, in seconds at the gun's flow: its duration × its flow scale
+    /// (film is linear in both).
+    pub fn dose_s(&self) -> f64 {
+        self.duration_s * self.flow_scale
+    }
 }
 
 /// The film on the part after a program, with the paint's balance sheet.
@@ -384,7 +394,7 @@ pub fn deposit(
     }
     let sprayed_m3: f64 = samples
         .iter()
-        .map(|s| s.duration_s * gun.sprayed_solids_m3_s())
+        .map(|s| s.dose_s() * gun.sprayed_solids_m3_s())
         .sum();
     let landed_m3: f64 = thickness_m.iter().zip(&surface.areas).map(|(t, a)| t * a).sum();
     debug_assert!((landed_m3 - landed_sum).abs() <= 1e-9 * landed_m3.max(1e-30) + 1e-18);

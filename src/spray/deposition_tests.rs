@@ -27,6 +27,7 @@ fn pass(gun: &SprayGun, length_m: f64, speed_m_s: f64, step_m: f64) -> Vec<Spray
                 nozzle: Point3::new(x, 0.0, gun.standoff_m),
                 axis: down,
                 duration_s: step_m / speed_m_s,
+                flow_scale: 1.0,
             }
         })
         .collect()
@@ -101,6 +102,26 @@ fn thickness_is_linear_in_flow_and_inverse_in_speed() {
 }
 
 #[test]
+fn a_sample_flow_scale_scales_its_film_and_the_paint_sprayed() {
+    let gun = gun();
+    let surface = plate();
+    let quadrature = ConeQuadrature::new(&gun, 8, 16);
+    let full = pass(&gun, 0.5, 0.4, 0.002);
+    // The sample's flow scale stands for the gun's flow: at 0.6 of it, in sweeps or each sample
+    // on its own, the film and every volume of the balance are 0.6 of the full flow's.
+    for sweep in [SweepOptions::default(), SweepOptions::per_sample()] {
+        let thinned: Vec<SpraySample> = full.iter().map(|s| SpraySample { flow_scale: 0.6, ..*s }).collect();
+        let (a, b) = (deposit(&surface, &gun, &full, 1, &quadrature, &sweep), deposit(&surface, &gun, &thinned, 1, &quadrature, &sweep));
+        for (x, y) in a.thickness_m.iter().zip(&b.thickness_m) {
+            assert!((y - 0.6 * x).abs() <= 1e-12 * x.max(1e-9), "{y} against 0.6 × {x}");
+        }
+        for (x, y) in [(a.sprayed_m3, b.sprayed_m3), (a.landed_m3, b.landed_m3), (a.missed_m3, b.missed_m3)] {
+            assert!((y - 0.6 * x).abs() <= 1e-9 * x.max(1e-18), "{y} against 0.6 × {x}");
+        }
+    }
+}
+
+#[test]
 fn an_occluded_face_gets_nothing() {
     // A 30 mm blocker between the nozzle and a plate, both facing the nozzle.
     let target = grid_plane(0.4, 0.4, 80, 80);
@@ -117,6 +138,7 @@ fn an_occluded_face_gets_nothing() {
         nozzle: Point3::new(0.0, 0.0, gun.standoff_m),
         axis: Unit::new_normalize(Vector3::new(0.0, 0.0, -1.0)),
         duration_s: 1.0,
+        flow_scale: 1.0,
     };
     let film = deposit(&surface, &gun, &[sample], 1, &ConeQuadrature::new(&gun, 8, 16), &SweepOptions::per_sample());
     let centroids = surface.mesh().face_centroids();
@@ -152,6 +174,7 @@ fn paint_on_the_part_plus_paint_that_missed_is_paint_sprayed() {
             nozzle: Point3::new(0.0, 0.0, gun.standoff_m),
             axis: Unit::new_normalize(Vector3::new(0.0, 0.0, -1.0)),
             duration_s: 2.0,
+            flow_scale: 1.0,
         };
         let film = deposit(&surface, &gun, &[sample], 1, &quadrature, &SweepOptions::per_sample());
         let in_cone = film.sprayed_m3 * gun.transfer_efficiency;

@@ -201,10 +201,10 @@ impl Sweeper {
             } else {
                 for s in sweep {
                     let (rate, share) = self.view.spray(surface, gun, &s.nozzle, &s.axis, |f, rate| {
-                        film.add(f, rate * s.duration_s);
+                        film.add(f, rate * s.dose_s());
                     });
-                    landed += s.duration_s * rate;
-                    missed += s.duration_s * gun.solids_rate_m3_s() * share;
+                    landed += s.dose_s() * rate;
+                    missed += s.dose_s() * gun.solids_rate_m3_s() * share;
                 }
             }
             start = end + 1;
@@ -238,10 +238,10 @@ impl Sweeper {
         let (mut landed, mut missed) = (0.0, 0.0);
         let n = sweep.len();
         for (j, (s, landed_rate)) in sweep.iter().zip(&self.landed_rates).enumerate() {
-            landed += s.duration_s * landed_rate;
+            landed += s.dose_s() * landed_rate;
             let t = j as f64 / (n - 1) as f64;
             let share = missed_share[0] + (missed_share[1] - missed_share[0]) * t;
-            missed += s.duration_s * gun.solids_rate_m3_s() * share;
+            missed += s.dose_s() * gun.solids_rate_m3_s() * share;
         }
         (landed, missed)
     }
@@ -361,7 +361,7 @@ impl Sweeper {
                     };
                     if seen {
                         landed_rates[j] += rate * areas[face];
-                        *thickness += rate * s.duration_s;
+                        *thickness += rate * s.dose_s();
                     }
                 }
             });

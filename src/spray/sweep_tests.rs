@@ -19,6 +19,7 @@ fn pass(from: Point3<f64>, to: Point3<f64>, axis: Vector3<f64>, speed_m_s: f64, 
             nozzle: from + (to - from) * (i as f64 / n as f64),
             axis,
             duration_s: step_m / speed_m_s,
+            flow_scale: 1.0,
         })
         .collect()
 }

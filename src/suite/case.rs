@@ -61,6 +61,7 @@ pub const METRICS: &[(&str, Option<Better>, &str)] = &[
     ("speed_plan_in_spec", Some(Better::Higher), "the same at the speeds the plan kept"),
     ("speed_plan_coverage", Some(Better::Higher), "the plan's film model: area share ≥ the coverage threshold at the speeds kept"),
     ("speed_plan_scale_median", None, "median share of the scene's stroke speed the plan gave a segment (weighted by nominal time)"),
+    ("speed_plan_flow_median", None, "median share of the gun's flow the plan gave a segment's stroke (weighted by nominal time)"),
     ("speed_plan_s", None, "wall time of the speed plan, s"),
     ("ik_success", Some(Better::Higher), "share of poses the IK reached"),
     ("collision_steps", Some(Better::Lower), "checked steps with the robot touching the part"),
@@ -317,6 +318,7 @@ impl SuiteContext {
                 ("speed_plan_in_spec", report.in_spec_after),
                 ("speed_plan_coverage", report.coverage_after),
                 ("speed_plan_scale_median", report.scale_median),
+                ("speed_plan_flow_median", report.flow_median),
                 ("speed_plan_s", report.plan_s),
             ] {
                 m.insert(name.into(), v);

@@ -42,6 +42,27 @@ pub enum TrajectoryError {
         /// The value given.
         scale: f64,
     },
+    /// A flow scale is not a positive finite number.
+    #[error("pose {pose} has flow scale {scale}, expected a positive finite share of the gun's flow")]
+    InvalidFlowScale {
+        /// Zero-based pose index.
+        pose: usize,
+        /// The value given.
+        scale: f64,
+    },
+    /// The flow scale changes within a stroke: a gun's flow is set while it is off, between
+    /// strokes (a brush table per stroke).
+    #[error("pose {pose} has flow scale {scale}, but its stroke (from pose {stroke_start}) started at {first}: the flow is set per stroke")]
+    FlowChangesWithinStroke {
+        /// Zero-based pose index.
+        pose: usize,
+        /// Its flow scale.
+        scale: f64,
+        /// The stroke's first pose.
+        stroke_start: usize,
+        /// The flow scale of the stroke's first pose.
+        first: f64,
+    },
     /// A metric needs more poses than the path has.
     #[error("{what} needs at least {needed} poses, the path has {got}")]
     TooFewPoses {
@@ -83,13 +104,15 @@ pub struct Pose {
 ///
 /// Never empty; all coordinates finite. A stroke is a maximal run of consecutive poses with the
 /// same id. A path may carry a speed scale per pose (a speed plan): the stroke segment that ends
-/// at a pose runs at that share of the scene's stroke speed.
+/// at a pose runs at that share of the scene's stroke speed. It may carry a flow scale per pose,
+/// the same for every pose of a stroke: the stroke is sprayed at that share of the gun's flow.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Trajectory {
     points: Vec<Point3<f64>>,
     directions: Option<Vec<Unit<Vector3<f64>>>>,
     stroke_ids: Vec<u32>,
     speed_scales: Option<Vec<f64>>,
+    flow_scales: Option<Vec<f64>>,
 }
 
 impl Trajectory {
@@ -143,22 +166,25 @@ impl Trajectory {
             directions,
             stroke_ids,
             speed_scales: None,
+            flow_scales: None,
         })
+    }
+
+    /// Checks that `scales` has one entry per pose (`what` names them); the first pose whose
+    /// scale is not a positive finite number, if any.
+    fn first_invalid_scale(&self, scales: &[f64], what: &'static str) -> Result<Option<usize>, TrajectoryError> {
+        if scales.len() != self.len() {
+            return Err(TrajectoryError::LengthMismatch { what, got: scales.len(), poses: self.len() });
+        }
+        Ok(scales.iter().position(|v| !(v.is_finite() && *v > 0.0)))
     }
 
     /// The same path with a speed scale per pose (see the type's docs); `None` removes them.
     pub fn with_speed_scales(mut self, scales: Option<Vec<f64>>) -> Result<Self, TrajectoryError> {
-        if let Some(s) = &scales {
-            if s.len() != self.len() {
-                return Err(TrajectoryError::LengthMismatch {
-                    what: "speed scales",
-                    got: s.len(),
-                    poses: self.len(),
-                });
-            }
-            if let Some(pose) = s.iter().position(|v| !(v.is_finite() && *v > 0.0)) {
-                return Err(TrajectoryError::InvalidSpeedScale { pose, scale: s[pose] });
-            }
+        if let Some(s) = &scales
+            && let Some(pose) = self.first_invalid_scale(s, "speed scales")?
+        {
+            return Err(TrajectoryError::InvalidSpeedScale { pose, scale: s[pose] });
         }
         self.speed_scales = scales;
         Ok(self)
@@ -173,6 +199,34 @@ impl Trajectory {
     /// speed plan).
     pub fn speed_scale(&self, i: usize) -> f64 {
         self.speed_scales.as_ref().map_or(1.0, |s| s[i])
+    }
+
+    /// The same path with a flow scale per pose, one value per stroke (see the type's docs);
+    /// `None` removes them.
+    pub fn with_flow_scales(mut self, scales: Option<Vec<f64>>) -> Result<Self, TrajectoryError> {
+        if let Some(s) = &scales {
+            if let Some(pose) = self.first_invalid_scale(s, "flow scales")? {
+                return Err(TrajectoryError::InvalidFlowScale { pose, scale: s[pose] });
+            }
+            for stroke in self.strokes() {
+                let first = s[stroke.start];
+                if let Some(pose) = stroke.clone().find(|&i| s[i] != first) {
+                    return Err(TrajectoryError::FlowChangesWithinStroke { pose, scale: s[pose], stroke_start: stroke.start, first });
+                }
+            }
+        }
+        self.flow_scales = scales;
+        Ok(self)
+    }
+
+    /// The flow scale of every pose, if the path carries one.
+    pub fn flow_scales(&self) -> Option<&[f64]> {
+        self.flow_scales.as_deref()
+    }
+
+    /// The share of the gun's flow that pose `i`'s stroke is sprayed at (1 without flow scales).
+    pub fn flow_scale(&self, i: usize) -> f64 {
+        self.flow_scales.as_ref().map_or(1.0, |s| s[i])
     }
 
     /// Number of poses (at least one).
@@ -241,7 +295,7 @@ impl Trajectory {
     /// The poses where `keep` is true, a new stroke starting wherever poses were left out
     /// within one (strokes renumbered from 0); `None` when none is kept.
     pub fn keeping(&self, keep: impl Fn(usize) -> bool) -> Option<Self> {
-        let (mut points, mut directions, mut stroke_ids, mut scales) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let (mut points, mut directions, mut stroke_ids, mut scales, mut flows) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
         let (mut stroke, mut previous): (u32, Option<(u32, usize)>) = (0, None);
         for i in (0..self.len()).filter(|&i| keep(i)) {
             let id = self.stroke_ids[i];
@@ -258,6 +312,9 @@ impl Trajectory {
             if let Some(s) = &self.speed_scales {
                 scales.push(s[i]);
             }
+            if let Some(f) = &self.flow_scales {
+                flows.push(f[i]);
+            }
             stroke_ids.push(stroke);
         }
         (!points.is_empty()).then(|| Self {
@@ -265,6 +322,7 @@ impl Trajectory {
             directions: self.directions.as_ref().map(|_| directions),
             stroke_ids,
             speed_scales: self.speed_scales.as_ref().map(|_| scales),
+            flow_scales: self.flow_scales.as_ref().map(|_| flows),
         })
     }
 
@@ -276,6 +334,7 @@ impl Trajectory {
             directions: self.directions.clone(),
             stroke_ids: self.stroke_ids.clone(),
             speed_scales: self.speed_scales.clone(),
+            flow_scales: self.flow_scales.clone(),
         }
     }
 }
@@ -342,5 +401,23 @@ mod tests {
         let planned = t.with_speed_scales(Some(vec![1.0, 1.5])).unwrap();
         assert_eq!(planned.speed_scale(1), 1.5);
         assert_eq!(planned.keeping(|i| i == 1).unwrap().speed_scales(), Some(&[1.5][..]));
+    }
+
+    #[test]
+    fn flow_scales_are_positive_and_one_per_stroke() {
+        let t = line(4, &[0, 0, 1, 1]);
+        assert_eq!(t.flow_scale(2), 1.0, "no flow scales: the gun's flow");
+        assert!(matches!(
+            t.clone().with_flow_scales(Some(vec![0.5, 0.5, f64::NAN, 0.7])),
+            Err(TrajectoryError::InvalidFlowScale { pose: 2, .. })
+        ));
+        assert_eq!(
+            t.clone().with_flow_scales(Some(vec![0.5, 0.6, 0.7, 0.7])),
+            Err(TrajectoryError::FlowChangesWithinStroke { pose: 1, scale: 0.6, stroke_start: 0, first: 0.5 })
+        );
+        let set = t.with_flow_scales(Some(vec![0.5, 0.5, 0.8, 0.8])).unwrap();
+        assert_eq!(set.flow_scale(3), 0.8);
+        let kept = set.keeping(|i| i != 1).unwrap();
+        assert_eq!(kept.flow_scales(), Some(&[0.5, 0.8, 0.8][..]), "a split stroke keeps its flow");
     }
 }

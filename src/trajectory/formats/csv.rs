@@ -1,7 +1,8 @@
 //! CSV with a header naming its columns: `x,y,z` (metres) required, `dx,dy,dz` (spray direction)
 //! together or not at all, `stroke` optional (0 when absent), `speed_scale` optional (a speed
-//! plan: the stroke segment ending at the pose runs at that share of the scene's stroke speed);
-//! any order.
+//! plan: the stroke segment ending at the pose runs at that share of the scene's stroke speed),
+//! `flow_scale` optional (the pose's stroke is sprayed at that share of the gun's flow, one
+//! value per stroke); any order.
 
 use std::io::{self, Write};
 
@@ -10,7 +11,7 @@ use nalgebra::{Point3, Vector3};
 use super::{ParseError, RawPath, parse_stroke};
 use crate::trajectory::Trajectory;
 
-const KNOWN: [&str; 8] = ["x", "y", "z", "dx", "dy", "dz", "stroke", "speed_scale"];
+const KNOWN: [&str; 9] = ["x", "y", "z", "dx", "dy", "dz", "stroke", "speed_scale", "flow_scale"];
 
 pub(super) fn parse(text: &str) -> Result<RawPath, ParseError> {
     let mut lines = text.lines().enumerate().map(|(i, l)| (i + 1, l.trim()));
@@ -23,7 +24,7 @@ pub(super) fn parse(text: &str) -> Result<RawPath, ParseError> {
         .split(',')
         .map(|s| s.trim().to_ascii_lowercase())
         .collect();
-    let mut column = [None; 8];
+    let mut column = [None; 9];
     for (i, name) in names.iter().enumerate() {
         let k = KNOWN.iter().position(|k| k == name).ok_or_else(|| {
             ParseError::at(
@@ -38,7 +39,7 @@ pub(super) fn parse(text: &str) -> Result<RawPath, ParseError> {
             ));
         }
     }
-    let [Some(x), Some(y), Some(z), dx, dy, dz, stroke, speed] = column else {
+    let [Some(x), Some(y), Some(z), dx, dy, dz, stroke, speed, flow] = column else {
         return Err(ParseError::at(
             header_line,
             "the header needs columns x, y and z",
@@ -59,6 +60,7 @@ pub(super) fn parse(text: &str) -> Result<RawPath, ParseError> {
         directions: direction.map(|_| Vec::new()),
         strokes: Vec::new(),
         speed_scales: speed.map(|_| Vec::new()),
+        flow_scales: flow.map(|_| Vec::new()),
     };
     for (n, line) in lines.filter(|(_, l)| !l.is_empty()) {
         let fields: Vec<&str> = line.split(',').map(str::trim).collect();
@@ -99,6 +101,9 @@ pub(super) fn parse(text: &str) -> Result<RawPath, ParseError> {
         if let (Some(i), Some(out)) = (speed, raw.speed_scales.as_mut()) {
             out.push(num(i)?);
         }
+        if let (Some(i), Some(out)) = (flow, raw.flow_scales.as_mut()) {
+            out.push(num(i)?);
+        }
     }
     if raw.points.is_empty() {
         return Err(ParseError::whole("the file has a header but no poses"));
@@ -108,8 +113,9 @@ pub(super) fn parse(text: &str) -> Result<RawPath, ParseError> {
 
 pub(super) fn write(t: &Trajectory, w: &mut dyn Write) -> io::Result<()> {
     let speed = if t.speed_scales().is_some() { ",speed_scale" } else { "" };
+    let flow = if t.flow_scales().is_some() { ",flow_scale" } else { "" };
     let dirs = t.directions();
-    writeln!(w, "{}{speed}", if dirs.is_some() { "x,y,z,dx,dy,dz,stroke" } else { "x,y,z,stroke" })?;
+    writeln!(w, "{}{speed}{flow}", if dirs.is_some() { "x,y,z,dx,dy,dz,stroke" } else { "x,y,z,stroke" })?;
     for (i, (p, s)) in t.points().iter().zip(t.stroke_ids()).enumerate() {
         write!(w, "{},{},{}", p.x, p.y, p.z)?;
         if let Some(d) = dirs {
@@ -117,6 +123,9 @@ pub(super) fn write(t: &Trajectory, w: &mut dyn Write) -> io::Result<()> {
         }
         write!(w, ",{s}")?;
         if let Some(k) = t.speed_scales() {
+            write!(w, ",{}", k[i])?;
+        }
+        if let Some(k) = t.flow_scales() {
             write!(w, ",{}", k[i])?;
         }
         writeln!(w)?;

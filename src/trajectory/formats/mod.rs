@@ -17,7 +17,7 @@ pub enum PathFormat {
     /// PaintNet `trajectory.txt`: `;`-separated, one header row, millimetres.
     #[value(name = "paintnet")]
     PaintNet,
-    /// CSV with a header naming the columns `x,y,z[,dx,dy,dz][,stroke][,speed_scale]`, metres.
+    /// CSV with a header naming the columns `x,y,z[,dx,dy,dz][,stroke][,speed_scale][,flow_scale]`, metres.
     Csv,
     /// NumPy `.npy`, a 2-D float array with 3, 4, 6 or 7 columns (as CSV's, metres).
     Npy,
@@ -98,10 +98,10 @@ pub enum PathFileError {
         /// The file.
         path: PathBuf,
     },
-    /// The path carries a speed plan that the format has no column for.
-    #[error("{path}: the path carries a speed scale per pose, which only CSV can hold (its `speed_scale` column); write a .csv file",
+    /// The path carries a speed plan (speed or flow scales) that the format has no column for.
+    #[error("{path}: the path carries a speed or flow scale per pose, which only CSV can hold (its `speed_scale` and `flow_scale` columns); write a .csv file",
             path = path.display())]
-    SpeedScalesNeedCsv {
+    ScalesNeedCsv {
         /// The file.
         path: PathBuf,
     },
@@ -136,6 +136,8 @@ struct RawPath {
     strokes: Vec<u32>,
     /// CSV's optional `speed_scale` column.
     speed_scales: Option<Vec<f64>>,
+    /// CSV's optional `flow_scale` column.
+    flow_scales: Option<Vec<f64>>,
 }
 
 /// Parses a stroke id that may be written as a float (`3` or `3.0`).
@@ -179,6 +181,7 @@ pub fn read_path(path: &Path, format: Option<PathFormat>) -> Result<Trajectory, 
     .map_err(parse_error)?;
     Trajectory::new(raw.points, raw.directions, raw.strokes)
         .and_then(|t| t.with_speed_scales(raw.speed_scales))
+        .and_then(|t| t.with_flow_scales(raw.flow_scales))
         .map_err(|source| PathFileError::Invalid {
             path: path.into(),
             source,
@@ -198,8 +201,8 @@ pub fn write_path(
     if format == PathFormat::PaintNet && trajectory.directions().is_none() {
         return Err(PathFileError::MissingDirections { path: path.into() });
     }
-    if format != PathFormat::Csv && trajectory.speed_scales().is_some() {
-        return Err(PathFileError::SpeedScalesNeedCsv { path: path.into() });
+    if format != PathFormat::Csv && (trajectory.speed_scales().is_some() || trajectory.flow_scales().is_some()) {
+        return Err(PathFileError::ScalesNeedCsv { path: path.into() });
     }
     write_atomically(path, |w| match format {
         PathFormat::PaintNet => paintnet::write(trajectory, options.paintnet_variant, w),

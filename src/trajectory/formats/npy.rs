@@ -86,6 +86,7 @@ pub(super) fn parse(bytes: &[u8]) -> Result<RawPath, ParseError> {
         directions: has_dir.then(|| Vec::with_capacity(rows)),
         strokes: Vec::with_capacity(rows),
         speed_scales: None,
+        flow_scales: None,
     };
     for (r, row) in data.chunks_exact(cols).enumerate() {
         if let Some(c) = row.iter().position(|v| !v.is_finite()) {

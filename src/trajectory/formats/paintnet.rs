@@ -41,6 +41,7 @@ pub(super) fn parse(text: &str) -> Result<RawPath, ParseError> {
         directions: Some(Vec::new()),
         strokes: Vec::new(),
         speed_scales: None,
+        flow_scales: None,
     };
     for (n, line) in lines.filter(|(_, l)| !l.is_empty()) {
         let fields: Vec<&str> = line.split(';').collect();

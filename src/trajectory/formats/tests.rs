@@ -96,6 +96,23 @@ fn a_speed_plan_round_trips_in_csv_only() {
 }
 
 #[test]
+fn flow_scales_round_trip_in_csv_one_per_stroke() {
+    let dir = tempfile::tempdir().unwrap();
+    let t = sample();
+    let flows = t.strokes().iter().flat_map(|r| std::iter::repeat_n(0.5 + 0.1 * r.start as f64, r.len())).collect();
+    let t = t.with_flow_scales(Some(flows)).unwrap();
+    let p = dir.path().join("thinned.csv");
+    write_path(&t, &p, &PathWriteOptions::default()).unwrap();
+    let back = read_path(&p, None).unwrap();
+    assert_eq!(back.flow_scales(), t.flow_scales());
+    assert_eq!(back.speed_scales(), None);
+    let e = write_path(&t, &dir.path().join("thinned.npy"), &PathWriteOptions::default()).unwrap_err();
+    assert!(e.to_string().contains("only CSV"), "{e}");
+    let e = error("flow.csv", b"x,y,z,stroke,flow_scale\n1,2,3,0,1\n1,2,4,0,0.5\n");
+    assert!(e.contains("flow.csv") && e.contains("pose 1") && e.contains("set per stroke"), "{e}");
+}
+
+#[test]
 fn paintnet_euler_file_in_millimetres() {
     let dir = tempfile::tempdir().unwrap();
     let p = file(
