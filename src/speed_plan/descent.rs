@@ -6,7 +6,6 @@ use super::segment_film::{StrokeSegment, Timing, film_um};
 /// What the descent minimises: the area-weighted robust squared distance of each face's film
 /// outside `low..=high` (in tolerances), over the part, plus `smoothing` times
 /// the mean squared change of the inverse speed between neighbouring segments of a stroke, plus
-/// `bare_weight` times the area-weighted squared distance of film under `bare_um`, plus
 /// `flow_weight` times the mean squared change of the strokes' flow from the gun's.
 #[derive(Debug, Clone, Copy)]
 pub struct FilmLoss<'a> {
@@ -24,11 +23,6 @@ pub struct FilmLoss<'a> {
     pub robust: f64,
     /// Weight of the speed profile's roughness.
     pub smoothing: f64,
-    /// Film under this is bare by the coverage threshold, µm (with the plan's margin).
-    pub bare_um: f64,
-    /// Weight of the squared distance, in tolerances, of film under `bare_um` (not capped: a
-    /// plan may not thin painted film below the threshold to bring other film into spec).
-    pub bare_weight: f64,
     /// Strokes (the flow variables).
     pub strokes: usize,
     /// Weight of the flow's change from the gun's.
@@ -66,17 +60,12 @@ impl FilmLoss<'_> {
         // d loss / d film of each face.
         let mut slope = vec![0.0; film.len()];
         for (f, &t) in film.iter().enumerate() {
-            let w = self.areas[f] / area;
             let h = self.outside(t);
             if h != 0.0 {
                 let (p, dp) = self.robust_penalty(h);
+                let w = self.areas[f] / area;
                 value += w * p;
                 slope[f] = w * dp / self.tolerance_um;
-            }
-            if t < self.bare_um {
-                let b = (t - self.bare_um) / self.tolerance_um;
-                value += w * self.bare_weight * b * b;
-                slope[f] += w * self.bare_weight * 2.0 * b / self.tolerance_um;
             }
         }
         // d loss / d dose of each segment.
@@ -111,10 +100,8 @@ impl FilmLoss<'_> {
     /// scale of its steps.
     fn curvature(&self, timing: &Timing, area: f64) -> Timing {
         let weight = self.smoothing / self.segments.len().max(1) as f64;
-        // The band's and the bare film's terms each curve by at most this much.
-        let terms = 1.0 + self.bare_weight;
         let squared = |film: &mut dyn Iterator<Item = (u32, f64)>| -> f64 {
-            terms * film.map(|(f, t)| self.areas[f as usize] * (t / self.tolerance_um).powi(2)).sum::<f64>()
+            film.map(|(f, t)| self.areas[f as usize] * (t / self.tolerance_um).powi(2)).sum::<f64>()
         };
         let inverse = self
             .segments

@@ -106,8 +106,6 @@ impl<'a> Planning<'a> {
             tolerance_um: spec.tolerance_um,
             robust: self.options.robust_tolerances,
             smoothing: self.options.smoothing,
-            bare_um: spec.threshold_um + self.options.margin_share * spec.tolerance_um,
-            bare_weight: self.options.bare_weight,
             strokes: self.strokes.len(),
             flow_weight: self.options.flow_weight,
         }

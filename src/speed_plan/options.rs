@@ -15,9 +15,6 @@ pub struct SpeedPlanOptions {
     pub min_flow_scale: f64,
     /// Largest share of the gun's flow a stroke may be sprayed at.
     pub max_flow_scale: f64,
-    /// Weight of the squared distance, in tolerances, of film under the coverage threshold
-    /// (plus the margin), against the film's loss (0: none; the band's loss alone).
-    pub bare_weight: f64,
     /// Weight of the mean squared change of the strokes' flow from the gun's, against the film's
     /// loss: the plan changes the speed before the flow.
     pub flow_weight: f64,
@@ -47,7 +44,6 @@ impl Default for SpeedPlanOptions {
             min_flow_scale: 0.5,
             max_flow_scale: 1.0,
             flow_weight: 0.1,
-            bare_weight: 0.0,
             sample_spacing_m: 0.015,
             margin_share: 0.3,
             robust_tolerances: 2.0,
@@ -85,9 +81,6 @@ impl SpeedPlanOptions {
         }
         if !(self.max_flow_scale.is_finite() && self.max_flow_scale >= self.min_flow_scale) {
             return fail("max_flow_scale", self.max_flow_scale, "a finite number at least min_flow_scale");
-        }
-        if !(self.bare_weight.is_finite() && self.bare_weight >= 0.0) {
-            return fail("bare_weight", self.bare_weight, "a non-negative number");
         }
         if !(self.flow_weight.is_finite() && self.flow_weight >= 0.0) {
             return fail("flow_weight", self.flow_weight, "a non-negative number");
