@@ -303,3 +303,16 @@ fn a_flow_scale_column_scales_the_film_of_the_same_program() {
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success() && e.contains("bad.csv") && e.contains("set per stroke"), "{e}");
 }
+
+/// A speed plan's range out of order is refused before anything runs, naming the flag.
+#[test]
+fn a_bad_speed_or_flow_range_names_its_flag() {
+    let dir = tempfile::tempdir().unwrap();
+    for (flag, value, field) in [("--speed-scale-range", "2,1", "max_scale"), ("--flow-scale-range", "0.8,0.5", "max_flow_scale")] {
+        let out = dir.path().join(field);
+        let o = covsim(&["eval", "--scene", &demo("panel.toml"), "--path", &demo("panel_raster.txt"), "--speed-plan", flag, value, "--out", out.to_str().unwrap()]);
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && e.contains(flag) && e.contains(field), "{e}");
+        assert!(!out.join("metrics.json").exists());
+    }
+}

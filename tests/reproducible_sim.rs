@@ -83,6 +83,7 @@ fn film(run: &Execution, threads: usize) -> Vec<f64> {
             nozzle: Point3::from(w[0].nozzle.translation.vector),
             axis: Unit::new_normalize(w[0].nozzle.rotation * Vector3::x()),
             duration_s: w[9].time_s - w[0].time_s,
+            flow_scale: 1.0,
         })
         .collect();
     let quadrature = ConeQuadrature::new(&gun, 4, 12);

@@ -178,7 +178,7 @@ pub fn run_scene(
     let mut view = ConeView::new(surface, &gun, &quadrature);
     for s in &sampled {
         view.spray(surface, &gun, &s.nozzle, &s.axis, |f, rate| {
-            cone_film[f] += rate * s.duration_s;
+            cone_film[f] += rate * s.dose_s();
         });
     }
     let brute_film = every_face_film(surface, &gun, &sampled);
@@ -222,7 +222,7 @@ fn every_face_film(surface: &PaintSurface, gun: &SprayGun, samples: &[SpraySampl
         .map(|f| {
             samples
                 .iter()
-                .filter_map(|s| surface.face_growth(&flux, &s.nozzle, &s.axis, f).map(|r| r * s.duration_s))
+                .filter_map(|s| surface.face_growth(&flux, &s.nozzle, &s.axis, f).map(|r| r * s.dose_s()))
                 .sum()
         })
         .collect()

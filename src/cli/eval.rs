@@ -104,7 +104,9 @@ pub struct EvalArgs {
     #[arg(long, value_parser = parse_scale_range, default_value = "0.5,2.5")]
     speed_scale_range: (f64, f64),
     /// Least and largest share of the gun's flow a --speed-plan may spray a stroke at, as
-    /// MIN,MAX (one flow per stroke, set while the gun is off; 1,1: the gun's flow throughout).
+    /// MIN,MAX (one flow per stroke, set while the gun is off; 1,1: the gun's flow throughout;
+    /// a MAX above 1 lets it spray more than the gun's flow). The nominal timing (the scene's
+    /// speed, the gun's flow) is always among the timings measured and may be kept.
     #[arg(long, value_parser = parse_scale_range, default_value = "0.5,1")]
     flow_scale_range: (f64, f64),
     /// Output folder (created): metrics.json, report.md, eval.rrd, thickness.png, program.csv,
@@ -176,7 +178,10 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
         max_flow_scale: a.flow_scale_range.1,
         ..Default::default()
     };
-    speed_plan_options.check().context("--speed-scale-range or --flow-scale-range")?;
+    if let Err(e) = speed_plan_options.check() {
+        let flag = if e.name.contains("flow") { "--flow-scale-range" } else { "--speed-scale-range" };
+        return Err(anyhow::Error::new(e).context(flag));
+    }
     let mut repair_report = None;
     let mut robot_check = None;
     let planner = a.planner.unwrap_or(Planner::Expert);

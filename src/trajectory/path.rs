@@ -52,7 +52,7 @@ pub enum TrajectoryError {
     },
     /// The flow scale changes within a stroke: a gun's flow is set while it is off, between
     /// strokes (a brush table per stroke).
-    #[error("pose {pose} has flow scale {scale}, but its stroke (from pose {stroke_start}) started at {first}: the flow is set per stroke")]
+    #[error("pose {pose} (counted from 0) has flow scale {scale}, but the first pose of its stroke, pose {stroke_start}, has flow scale {first}: a stroke is sprayed at one flow, set per stroke")]
     FlowChangesWithinStroke {
         /// Zero-based pose index.
         pose: usize,
