@@ -16,7 +16,7 @@ use crate::geometry::{Normalization, ScaleSource};
 use crate::metrics::geometric::{GeometricMetrics, GeometricOptions, geometric_metrics};
 use crate::metrics::spray_pose::{SprayPoseMetrics, spray_pose_metrics};
 use crate::policy::{GuidedOptions, PlanOptions, Policy, RepairReport, plan_meshes, plan_meshes_guided};
-use crate::speed_plan::{SpeedPlanOptions, plan_speeds_in_scene};
+use crate::speed_plan::plan_speeds_in_scene;
 use crate::spray::GunBody;
 use crate::scene::{PartSource, Scene};
 use crate::sim::program::{ScenePart, load_part};
@@ -312,7 +312,7 @@ impl SuiteContext {
             path = kept;
         }
         if self.config.execution && self.config.sources[case.source].speed_plans() {
-            let (timed, report) = plan_speeds_in_scene(&scene, &part, &path, &SpeedPlanOptions::default()).map_err(|e| e.to_string())?;
+            let (timed, report) = plan_speeds_in_scene(&scene, &part, &path, &self.config.sources[case.source].speed_plan_options()).map_err(|e| e.to_string())?;
             for (name, v) in [
                 ("speed_plan_in_spec_before", report.in_spec_before),
                 ("speed_plan_in_spec", report.in_spec_after),

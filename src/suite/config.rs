@@ -284,6 +284,9 @@ impl SuiteConfig {
                     format!("source '{}': {} must be {}, got {given}", s.name, e.key, e.range)
                 })?;
             }
+            if s.flow_scale_range.is_some() {
+                s.speed_plan_options().check().map_err(|e| format!("source '{}': flow_scale_range: {e}", s.name))?;
+            }
             if let SourceKind::Policy { ddim_steps: 0, .. }
             | SourceKind::Multipath { ddim_steps: 0, .. }
             | SourceKind::Guided { ddim_steps: 0, .. } = s.kind
@@ -483,6 +486,15 @@ mod tests {
         let config: SuiteConfig = toml::from_str(&guided).unwrap();
         let e = config.validate().unwrap_err();
         assert!(e.contains("'policy'") && e.contains("max_repair_mm") && e.contains("-5"), "{e}");
+        let flow = SUITE.replace("kind = \"policy\"", "kind = \"policy\"\nflow_scale_range = [0.8, 0.5]");
+        let config: SuiteConfig = toml::from_str(&flow).unwrap();
+        let e = config.validate().unwrap_err();
+        assert!(e.contains("'policy'") && e.contains("flow_scale_range") && e.contains("max_flow_scale"), "{e}");
+        let speed_only = SUITE.replace("kind = \"policy\"", "kind = \"policy\"\nflow_scale_range = [1.0, 1.0]");
+        let config: SuiteConfig = toml::from_str(&speed_only).unwrap();
+        config.validate().unwrap();
+        let options = config.sources.iter().find(|s| s.name == "policy").unwrap().speed_plan_options();
+        assert_eq!((options.min_flow_scale, options.max_flow_scale), (1.0, 1.0));
         assert!("3/3".parse::<Shard>().is_err());
         assert!("x".parse::<Shard>().is_err());
         assert_eq!("1/4".parse::<Shard>().unwrap(), Shard { index: 1, count: 4 });

@@ -5,6 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::dataset::Category;
 use crate::policy::GuidedOptions;
+use crate::speed_plan::SpeedPlanOptions;
 
 /// Where a source's paths come from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -163,6 +164,11 @@ pub struct SourceConfig {
     /// plan speeds: the geometric metrics do not depend on them.
     #[serde(default)]
     pub speed_plan: Option<bool>,
+    /// The least and largest share of the gun's flow the speed plan may spray a stroke at, as
+    /// `[min, max]` (`covsim eval --flow-scale-range`) [default: `[0.5, 1]`; `[1, 1]`: the
+    /// speed alone, as the plan was before the flow per stroke].
+    #[serde(default)]
+    pub flow_scale_range: Option<[f64; 2]>,
     /// Where its paths come from.
     #[serde(flatten)]
     pub kind: SourceKind,
@@ -172,6 +178,13 @@ impl SourceConfig {
     /// Whether an executed suite speed-plans this source's paths.
     pub fn speed_plans(&self) -> bool {
         self.speed_plan.unwrap_or(matches!(self.kind, SourceKind::Guided { .. }))
+    }
+
+    /// The options of this source's speed plan.
+    pub fn speed_plan_options(&self) -> SpeedPlanOptions {
+        let defaults = SpeedPlanOptions::default();
+        let [min_flow_scale, max_flow_scale] = self.flow_scale_range.unwrap_or([defaults.min_flow_scale, defaults.max_flow_scale]);
+        SpeedPlanOptions { min_flow_scale, max_flow_scale, ..defaults }
     }
 
     /// Whether every seed gives the same path (only the first seed is run).
