@@ -47,6 +47,22 @@ impl FilmLoss<'_> {
         }
     }
 
+    /// The smoothing's weight of each neighbouring pair of segments (the mean over segments).
+    fn smoothing_per_segment(&self) -> f64 {
+        self.smoothing / self.segments.len().max(1) as f64
+    }
+
+    /// The flows' pull of each stroke (the mean over strokes).
+    fn flow_weight_per_stroke(&self) -> f64 {
+        self.flow_weight / self.strokes.max(1) as f64
+    }
+
+    /// Σ area × (film / tolerance)² over a film's faces: a film column's Gauss–Newton curvature,
+    /// times the part's area / 2.
+    fn squared_tolerances(&self, film: impl Iterator<Item = (u32, f64)>) -> f64 {
+        film.map(|(f, t)| self.areas[f as usize] * (t / self.tolerance_um).powi(2)).sum::<f64>()
+    }
+
     /// ρ(h) = h² / (1 + (h/c)²) and its derivative.
     fn robust_penalty(&self, h: f64) -> (f64, f64) {
         let s = 1.0 + (h / self.robust).powi(2);
@@ -79,7 +95,7 @@ impl FilmLoss<'_> {
             gradient.inverse.push(g * timing.flow[s.stroke]);
             gradient.flow[s.stroke] += g * u;
         }
-        let weight = self.smoothing / self.segments.len().max(1) as f64;
+        let weight = self.smoothing_per_segment();
         for (k, s) in self.segments.iter().enumerate() {
             if let Some(j) = s.previous {
                 let d = timing.inverse[k] - timing.inverse[j];
@@ -88,7 +104,7 @@ impl FilmLoss<'_> {
                 gradient.inverse[j] -= 2.0 * weight * d;
             }
         }
-        let flow_weight = self.flow_weight / self.strokes.max(1) as f64;
+        let flow_weight = self.flow_weight_per_stroke();
         for (g, flow) in gradient.flow.iter_mut().zip(&timing.flow) {
             value += flow_weight * (flow - 1.0).powi(2);
             *g += 2.0 * flow_weight * (flow - 1.0);
@@ -99,16 +115,13 @@ impl FilmLoss<'_> {
     /// The Gauss–Newton diagonal at `timing`: each variable's own curvature of the loss, the
     /// scale of its steps.
     fn curvature(&self, timing: &Timing, area: f64) -> Timing {
-        let weight = self.smoothing / self.segments.len().max(1) as f64;
-        let squared = |film: &mut dyn Iterator<Item = (u32, f64)>| -> f64 {
-            film.map(|(f, t)| self.areas[f as usize] * (t / self.tolerance_um).powi(2)).sum::<f64>()
-        };
+        let weight = self.smoothing_per_segment();
         let inverse = self
             .segments
             .iter()
             .map(|s| {
                 let g = timing.flow[s.stroke];
-                2.0 * squared(&mut s.film_um.iter().map(|&(f, t)| (f, g * t))) / area + 4.0 * weight + 1e-12
+                2.0 * self.squared_tolerances(s.film_um.iter().map(|&(f, t)| (f, g * t))) / area + 4.0 * weight + 1e-12
             })
             .collect();
         // A stroke's flow moves the film of all its segments at once: its column is their
@@ -117,13 +130,13 @@ impl FilmLoss<'_> {
         for (s, u) in self.segments.iter().zip(&timing.inverse) {
             columns[s.stroke].extend(s.film_um.iter().map(|&(f, t)| (f, u * t)));
         }
-        let flow_weight = self.flow_weight / self.strokes.max(1) as f64;
+        let flow_weight = self.flow_weight_per_stroke();
         let flow = columns
             .into_iter()
             .map(|mut column| {
                 column.sort_unstable_by_key(|e| e.0);
-                let mut merged = column.chunk_by(|a, b| a.0 == b.0).map(|run| (run[0].0, run.iter().map(|e| e.1).sum::<f64>()));
-                2.0 * squared(&mut merged) / area + 2.0 * flow_weight + 1e-12
+                let merged = column.chunk_by(|a, b| a.0 == b.0).map(|run| (run[0].0, run.iter().map(|e| e.1).sum::<f64>()));
+                2.0 * self.squared_tolerances(merged) / area + 2.0 * flow_weight + 1e-12
             })
             .collect();
         Timing { inverse, flow }
