@@ -486,6 +486,14 @@ mod tests {
         let config: SuiteConfig = toml::from_str(&guided).unwrap();
         let e = config.validate().unwrap_err();
         assert!(e.contains("'policy'") && e.contains("max_repair_mm") && e.contains("-5"), "{e}");
+        let reaim = SUITE.replace("kind = \"policy\"", "kind = \"guided\"\nmax_reaim_deg = 95.0");
+        let e = toml::from_str::<SuiteConfig>(&reaim).unwrap().validate().unwrap_err();
+        assert!(e.contains("'policy'") && e.contains("max_reaim_deg") && e.contains("95"), "{e}");
+        let reaim_off = SUITE.replace("kind = \"policy\"", "kind = \"guided\"\nmax_reaim_deg = 0.0");
+        let config: SuiteConfig = toml::from_str(&reaim_off).unwrap();
+        config.validate().unwrap();
+        let guided = config.sources.iter().find(|s| s.name == "policy").unwrap().kind.guided_options().unwrap();
+        assert_eq!(guided.max_reaim_deg, 0.0);
         let flow = SUITE.replace("kind = \"policy\"", "kind = \"policy\"\nflow_scale_range = [0.8, 0.5]");
         let config: SuiteConfig = toml::from_str(&flow).unwrap();
         let e = config.validate().unwrap_err();

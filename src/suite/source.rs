@@ -65,6 +65,11 @@ pub enum SourceKind {
         /// guided planner's, false; as `covsim eval --edge-leads` when true].
         #[serde(default = "edge_leads_default")]
         edge_leads: bool,
+        /// Largest turn of a pose's spray axis about its deposit point that clears the gun
+        /// body, degrees [default: the guided planner's; 0: none; as `covsim eval
+        /// --max-reaim-deg`].
+        #[serde(default = "max_reaim_deg_default")]
+        max_reaim_deg: f64,
     },
     /// A trained pose or segment regressor (Point-Wise, PaintNet-style).
     Regressor {
@@ -99,7 +104,7 @@ impl SourceKind {
     /// The guided planner's settings of a `kind = "guided"` source, its keys over the
     /// planner's defaults (the gun is the scene's, set per case); none for other kinds.
     pub fn guided_options(&self) -> Option<GuidedOptions> {
-        let Self::Guided { candidates, max_repair_mm, fill_restarts, repaint_min_useful, edge_leads, .. } = *self else {
+        let Self::Guided { candidates, max_repair_mm, fill_restarts, repaint_min_useful, edge_leads, max_reaim_deg, .. } = *self else {
             return None;
         };
         let defaults = GuidedOptions::default();
@@ -109,6 +114,7 @@ impl SourceKind {
             fill_restarts,
             repaint_min_useful,
             edge_leads,
+            max_reaim_deg,
             ..defaults
         })
     }
@@ -124,6 +130,10 @@ fn candidates_default() -> usize {
 
 fn edge_leads_default() -> bool {
     GuidedOptions::default().edge_leads
+}
+
+fn max_reaim_deg_default() -> f64 {
+    GuidedOptions::default().max_reaim_deg
 }
 
 fn fill_restarts_default() -> usize {

@@ -9,9 +9,9 @@
 //!   surface is moved onto it; one farther off (unless in free space past an edge, as the
 //!   expert's turnarounds are) is rejected: left out of the path, which goes on from the pose
 //!   before to the pose after, or splits where the gap is long. A pose whose gun body (nozzle
-//!   at the standoff behind it) would touch the part is rejected and the stroke split there
-//!   (or, with `max_reaim_deg` set, turned about its deposit point within that bound where a
-//!   turn clears it).
+//!   at the standoff behind it) would touch the part is turned about its deposit point by
+//!   the least turn within `max_reaim_deg` (5° by default) that clears it, or, where none
+//!   does, rejected and the stroke split there.
 //!   How far poses were moved and how many were rejected is reported ([`RepairReport`]).
 //! - **Choice among candidates.** Several candidates per chunk are denoised in one batch and
 //!   scored on what execution will meet: the area newly within the spray radius of the kept

@@ -53,10 +53,10 @@ pub struct GuidedOptions {
     /// of expert paths keeps).
     pub gun_margin_m: f64,
     /// Largest turn of a pose's spray axis about its deposit point that the repair may make to
-    /// clear the gun body, degrees (0, the default: none; a pose it does not clear is
-    /// rejected). The nozzle moves by the standoff × the turn: 22 mm per 5° at 0.25 m. At 5° it
-    /// keeps a tenth of the gun's rejections and moves the film by no more than the parts'
-    /// spread (docs/guided.md, "Re-aiming").
+    /// clear the gun body, degrees (5 by default since stop 51; 0: none; a pose it does not
+    /// clear is rejected). The nozzle moves by the standoff × the turn: 22 mm per 5° at 0.25 m.
+    /// With the speed plan and flow, 5° paints a container's inner ceiling, whose grazing
+    /// strokes the margin had rejected (docs/guided.md, "Re-aiming by default").
     pub max_reaim_deg: f64,
     /// Restarts of the policy on thin film after the path ends (24 by default; 0: none, the
     /// path as the policy ends it; docs/guided.md gives what restarts gain and cost).
@@ -153,7 +153,7 @@ impl Default for GuidedOptions {
             standoff_m: 0.25,
             gun_body: Some(GunBody::default()),
             gun_margin_m: 0.010,
-            max_reaim_deg: 0.0,
+            max_reaim_deg: 5.0,
             fill_restarts: 24,
             fill_chunks: 2,
             fill_below: 0.5,
