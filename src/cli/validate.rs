@@ -35,6 +35,10 @@ pub struct ValidateArgs {
     /// With --guided: restarts of the policy where the path has left the film thin (0: none).
     #[arg(long, default_value_t = GuidedOptions::default().fill_restarts, requires = "guided")]
     fill_restarts: usize,
+    /// With --guided: the largest turn of a pose's spray axis about its deposit point to clear
+    /// the gun body, degrees (0: none); poses it does not clear are rejected.
+    #[arg(long, default_value_t = GuidedOptions::default().max_reaim_deg, requires = "guided")]
+    max_reaim_deg: f64,
     /// Also write the figures as JSON here.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -55,6 +59,7 @@ pub fn run(a: &ValidateArgs) -> anyhow::Result<()> {
         min_gain: a.min_gain,
         surface_weight: a.surface_weight,
         fill_restarts: a.fill_restarts,
+        max_reaim_deg: a.max_reaim_deg,
         ..Default::default()
     });
     let started = Instant::now();

@@ -66,7 +66,7 @@ pub enum SourceKind {
         #[serde(default = "edge_leads_default")]
         edge_leads: bool,
         /// Largest turn of a pose's spray axis about its deposit point that clears the gun
-        /// body, degrees [default: the guided planner's; 0: none; as `covsim eval
+        /// body, degrees [default: the guided planner's, 5; 0: none; as `covsim eval
         /// --max-reaim-deg`].
         #[serde(default = "max_reaim_deg_default")]
         max_reaim_deg: f64,

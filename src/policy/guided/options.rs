@@ -126,7 +126,8 @@ impl Default for GuidedOptions {
     /// normalised (the spray radius); repair up to 15 mm (6 % of the standoff: the film changes
     /// by about 12 %, within a ±30 % spec; on 20 test parts it paints more than 10 mm,
     /// docs/guided.md "Why 15 mm"); the gun body of the shipped robots at the expert's 0.25 m
-    /// standoff, a pose it touches rejected, not re-aimed; up to 24 restarts on thin film of up
+    /// standoff, a pose it touches (or comes within 10 mm of) turned by up to 5° to clear it,
+    /// rejected where no turn does; up to 24 restarts on thin film of up
     /// to 2 chunks each, on film under half the target dose where the thin area is ≥ 0.2 % of
     /// the part's (about a third of a footprint on a shipped part), kept if at most half of a
     /// chunk's poses are rejected, each ending where its poses lay under 30 % of their dose on
