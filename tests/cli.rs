@@ -291,6 +291,16 @@ fn bad_flags_are_rejected_by_the_parser() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
 }
 
+/// `validate --guided`'s settings are checked as `plan`'s and `eval`'s are, naming the flag,
+/// before the model or the dataset is read (the folder given does not exist).
+#[test]
+fn validate_names_a_guided_flag_out_of_range() {
+    let o = covsim(&["validate", "--data", "no-such-validation-set", "--guided", "4", "--max-reaim-deg", "95"]);
+    fails_naming(&o, &["--max-reaim-deg 95", "0 to 90"]);
+    let o = covsim(&["validate", "--data", "no-such-validation-set", "--guided", "0"]);
+    fails_naming(&o, &["at least one candidate"]);
+}
+
 #[test]
 fn failed_conversion_keeps_the_earlier_output() {
     let dir = tempfile::tempdir().unwrap();

@@ -137,20 +137,25 @@ impl GuidedFlags {
             edge_leads: self.edge_leads,
             ..Default::default()
         };
-        options.check().map_err(|e| {
-            // The value as given (the repair's bound is checked in metres).
-            let given = match e.key {
-                "max_repair_mm" => self.max_repair_mm,
-                _ => e.value,
-            };
-            match e.key {
-                // `plan` takes the candidates as `--guided N`, `eval` as `--candidates N`.
-                "candidates" => anyhow::anyhow!("the guided planner needs at least one candidate per chunk (--guided / --candidates), got 0"),
-                key => anyhow::anyhow!("--{} {given}: must be {}", key.replace('_', "-"), e.range),
-            }
-        })?;
-        Ok(options)
+        checked_guided_options(options, self.max_repair_mm)
     }
+}
+
+/// `options` of the guided planner, checked, with an error naming the flag of a value out of
+/// range; `max_repair_mm` is the repair's bound as given (it is checked in metres).
+pub fn checked_guided_options(options: GuidedOptions, max_repair_mm: f64) -> anyhow::Result<GuidedOptions> {
+    options.check().map_err(|e| {
+        let given = match e.key {
+            "max_repair_mm" => max_repair_mm,
+            _ => e.value,
+        };
+        match e.key {
+            // `plan` and `validate` take the candidates as `--guided N`, `eval` as `--candidates N`.
+            "candidates" => anyhow::anyhow!("the guided planner needs at least one candidate per chunk (--guided / --candidates), got 0"),
+            key => anyhow::anyhow!("--{} {given}: must be {}", key.replace('_', "-"), e.range),
+        }
+    })?;
+    Ok(options)
 }
 
 /// Plans `mesh` with the plain policy, or the guided planner when `guided` is given; prints

@@ -45,6 +45,22 @@ pub struct ValidateArgs {
 }
 
 pub fn run(a: &ValidateArgs) -> anyhow::Result<()> {
+    // The flags are checked before the model and the dataset are read.
+    let guided = a
+        .guided
+        .map(|candidates| {
+            let options = GuidedOptions {
+                candidates,
+                stall_chunks: a.stall_chunks,
+                min_gain: a.min_gain,
+                surface_weight: a.surface_weight,
+                fill_restarts: a.fill_restarts,
+                max_reaim_deg: a.max_reaim_deg,
+                ..Default::default()
+            };
+            super::plan::checked_guided_options(options, options.max_repair_m * 1e3)
+        })
+        .transpose()?;
     let policy = Policy::load(&a.model)?;
     // A model of some categories is validated on those, as its training curve was.
     let categories: Vec<covsim::dataset::Category> =
@@ -53,15 +69,6 @@ pub fn run(a: &ValidateArgs) -> anyhow::Result<()> {
     if set.parts.is_empty() {
         anyhow::bail!("covsim validate: {} has no parts of the model's categories ({})", a.data.display(), policy.meta.categories.join(", "));
     }
-    let guided = a.guided.map(|candidates| GuidedOptions {
-        candidates,
-        stall_chunks: a.stall_chunks,
-        min_gain: a.min_gain,
-        surface_weight: a.surface_weight,
-        fill_restarts: a.fill_restarts,
-        max_reaim_deg: a.max_reaim_deg,
-        ..Default::default()
-    });
     let started = Instant::now();
     let rows = validate(&policy, &set, a.ddim_steps, guided.as_ref())?;
     println!("| category | parts | no path | overlap coverage | PCD | jerk | surface median, mm | points inside |");
