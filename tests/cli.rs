@@ -301,6 +301,26 @@ fn validate_names_a_guided_flag_out_of_range() {
     fails_naming(&o, &["at least one candidate"]);
 }
 
+/// The guided planner's flags are one definition in `plan`, `eval` and `validate`: each takes
+/// every one of them, and `plan` and `validate` refuse them without `--guided` (a setting
+/// silently ignored would hide that the plain policy planned).
+#[test]
+fn guided_flags_are_the_same_in_plan_eval_and_validate_and_need_guided() {
+    for command in ["plan", "eval", "validate"] {
+        let o = covsim(&[command, "--help"]);
+        let help = String::from_utf8_lossy(&o.stdout);
+        for flag in ["--max-repair-mm", "--max-reaim-deg", "--fill-restarts", "--repaint-min-useful", "--smooth-passes", "--no-stroke-spacing", "--keep-stroke-order", "--edge-leads"] {
+            assert!(help.contains(flag), "covsim {command} --help lacks {flag}");
+        }
+    }
+    let o = covsim(&["plan", "--mesh", "no-such.obj", "--category", "windows", "--out", "p.csv", "--fill-restarts", "3"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--guided"), "{}", stderr(&o));
+    let o = covsim(&["validate", "--data", "no-such-validation-set", "--edge-leads"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--guided"), "{}", stderr(&o));
+}
+
 #[test]
 fn failed_conversion_keeps_the_earlier_output() {
     let dir = tempfile::tempdir().unwrap();

@@ -58,36 +58,6 @@ pub struct EvalArgs {
     /// Candidates per chunk of --planner guided.
     #[arg(long, default_value_t = covsim::policy::GuidedOptions::default().candidates)]
     candidates: usize,
-    /// Largest move of a planned pose onto the surface in --planner guided's repair, mm.
-    #[arg(long, default_value_t = covsim::policy::GuidedOptions::default().max_repair_m * 1e3)]
-    max_repair_mm: f64,
-    /// Largest turn of a planned pose's spray axis about its deposit point in --planner
-    /// guided's repair, to clear the gun body, degrees (0: none).
-    #[arg(long, default_value_t = covsim::policy::GuidedOptions::default().max_reaim_deg)]
-    max_reaim_deg: f64,
-    /// Restarts of --planner guided's policy where the path has left the film thin (0: none).
-    #[arg(long, default_value_t = covsim::policy::GuidedOptions::default().fill_restarts)]
-    fill_restarts: usize,
-    /// --planner guided leaves out a pose that would lay less than this share of its paint on
-    /// film under the target, the gun off there (0: none; docs/guided.md).
-    #[arg(long, default_value_t = covsim::policy::GuidedOptions::default().repaint_min_useful)]
-    repaint_min_useful: f64,
-    /// Passes of --planner guided's stroke smoothing after planning (0: none).
-    #[arg(long, default_value_t = covsim::policy::GuidedOptions::default().smooth_passes)]
-    smooth_passes: usize,
-    /// --planner guided's smoothing leaves the spacing between neighbouring passes as the
-    /// network planned it (by default it moves a pass across towards the raster's spacing,
-    /// within --max-repair-mm).
-    #[arg(long)]
-    no_stroke_spacing: bool,
-    /// --planner guided paints the strokes in the order planned (by default they are reordered to shorten
-    /// the moves between them: restarts on thin film beside the strokes they lie near).
-    #[arg(long)]
-    keep_stroke_order: bool,
-    /// --planner guided carries strokes' ends near the part's edges past them and cuts turns
-    /// back there, the gun off (by default they stay as planned).
-    #[arg(long)]
-    edge_leads: bool,
     /// Re-time the path's strokes so that their film stays in spec: each stroke segment runs at
     /// its own share of the scene's stroke speed, within --speed-scale-range, and each stroke
     /// is sprayed at its own share of the gun's flow, within --flow-scale-range, planned on the
@@ -121,6 +91,9 @@ pub struct EvalArgs {
     /// (`covsim execute --engine both` compares the two).
     #[arg(long, value_enum)]
     engine: Option<covsim::sim::EngineKind>,
+    // Last: the flags' help heading holds for the arguments after them.
+    #[command(flatten)]
+    guided_flags: super::guided_flags::GuidedFlags,
 }
 
 /// `MIN,MAX`, two numbers (their ranges are the speed plan's to check).
@@ -192,20 +165,7 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
             let policy = covsim::policy::Policy::load(&a.model).with_context(|| format!("--model {}", a.model.display()))?;
             // The scene's gun sets the guided planner's nozzle, footprint and film weights.
             let guided = (planner == Planner::Guided)
-                .then(|| {
-                    super::plan::GuidedFlags {
-                        candidates: a.candidates,
-                        max_repair_mm: a.max_repair_mm,
-                        max_reaim_deg: a.max_reaim_deg,
-                        fill_restarts: a.fill_restarts,
-                        repaint_min_useful: a.repaint_min_useful,
-                        smooth_passes: a.smooth_passes,
-                        stroke_spacing: !a.no_stroke_spacing,
-                        sequence_strokes: !a.keep_stroke_order,
-                        edge_leads: a.edge_leads,
-                    }
-                    .options()
-                })
+                .then(|| a.guided_flags.options(a.candidates, covsim::policy::GuidedOptions::default()))
                 .transpose()?
                 .map(|g| g.with_gun(&scene.gun.spray_gun()));
             let options = covsim::policy::PlanOptions {

@@ -5,6 +5,7 @@ mod compare_runs;
 mod dataset;
 mod eval;
 mod execute;
+mod guided_flags;
 mod metrics;
 mod paper_tables;
 mod path;

@@ -18,12 +18,15 @@ use covsim::scene::Scene;
 use covsim::sim::program::load_part;
 use covsim::trajectory::{PathWriteOptions, Trajectory, write_path};
 use covsim::units::LengthUnit;
+
+use super::guided_flags::{GROUP, GuidedFlags};
 use serde::Serialize;
 
 /// The shipped model.
 pub const DEFAULT_MODEL: &str = "models/covdiff";
 
 #[derive(Debug, Args)]
+#[command(mut_group(GROUP, |g| g.requires("guided")))]
 pub struct PlanArgs {
     /// A mesh to plan for (needs --category).
     #[arg(long, conflicts_with_all = ["scene", "data"])]
@@ -62,100 +65,12 @@ pub struct PlanArgs {
     /// (docs/guided.md). Without it, the paper's plain policy.
     #[arg(long, value_name = "N")]
     guided: Option<usize>,
-    /// With --guided: the largest move of a planned pose onto the surface, mm; poses farther
-    /// off are rejected.
-    #[arg(long, default_value_t = GuidedOptions::default().max_repair_m * 1e3, requires = "guided")]
-    max_repair_mm: f64,
-    /// With --guided: the largest turn of a pose's spray axis about its deposit point to clear
-    /// the gun body, degrees (0: none); poses it does not clear are rejected.
-    #[arg(long, default_value_t = GuidedOptions::default().max_reaim_deg, requires = "guided")]
-    max_reaim_deg: f64,
-    /// With --guided: restarts of the policy where the path has left the film thin (0: the
-    /// path as the policy ends it).
-    #[arg(long, default_value_t = GuidedOptions::default().fill_restarts, requires = "guided")]
-    fill_restarts: usize,
-    /// With --guided: leave out a pose that would lay less than this share of its paint on film
-    /// under the target, the gun off there (0: none; docs/guided.md).
-    #[arg(long, default_value_t = GuidedOptions::default().repaint_min_useful, requires = "guided")]
-    repaint_min_useful: f64,
-    /// With --guided: passes of the stroke smoothing after planning (0: none; each pose moves
-    /// at most --max-repair-mm, docs/guided.md).
-    #[arg(long, default_value_t = GuidedOptions::default().smooth_passes, requires = "guided")]
-    smooth_passes: usize,
-    /// With --guided: the smoothing leaves the spacing between neighbouring passes as the
-    /// network planned it (by default it moves a pass across towards the raster's spacing,
-    /// within --max-repair-mm; docs/guided.md).
-    #[arg(long, requires = "guided")]
-    no_stroke_spacing: bool,
-    /// With --guided: paints the strokes in the order planned (by default they are reordered to shorten
-    /// the moves between them: restarts on thin film beside the strokes they lie near).
-    #[arg(long, requires = "guided")]
-    keep_stroke_order: bool,
-    /// With --guided: carries strokes' ends near the part's edges past them and cuts turns back
-    /// there, the gun off (by default they stay as planned; docs/guided.md).
-    #[arg(long, requires = "guided")]
-    edge_leads: bool,
     /// Output: a path file (--mesh, --scene; format from the extension) or a folder (--data).
     #[arg(long)]
     out: PathBuf,
-}
-
-/// The guided planner's flags as `plan` and `eval` take them.
-pub struct GuidedFlags {
-    /// Candidates per chunk.
-    pub candidates: usize,
-    /// The repair's bound, mm.
-    pub max_repair_mm: f64,
-    /// The re-aim's bound, degrees.
-    pub max_reaim_deg: f64,
-    /// Restarts on thin film.
-    pub fill_restarts: usize,
-    /// The least useful share of a pose's paint (0: no pose left out as a repaint).
-    pub repaint_min_useful: f64,
-    /// Passes of the stroke smoothing.
-    pub smooth_passes: usize,
-    /// Whether the smoothing spaces the passes.
-    pub stroke_spacing: bool,
-    /// Whether the strokes are reordered to shorten the moves between them.
-    pub sequence_strokes: bool,
-    /// Whether strokes' ends and turns at the part's edges are carried past them.
-    pub edge_leads: bool,
-}
-
-impl GuidedFlags {
-    /// The guided planner's options for these flags, checked.
-    pub fn options(&self) -> anyhow::Result<GuidedOptions> {
-        let options = GuidedOptions {
-            candidates: self.candidates,
-            max_repair_m: self.max_repair_mm * 1e-3,
-            max_reaim_deg: self.max_reaim_deg,
-            fill_restarts: self.fill_restarts,
-            repaint_min_useful: self.repaint_min_useful,
-            smooth_passes: self.smooth_passes,
-            stroke_spacing: self.stroke_spacing,
-            sequence_strokes: self.sequence_strokes,
-            edge_leads: self.edge_leads,
-            ..Default::default()
-        };
-        checked_guided_options(options, self.max_repair_mm)
-    }
-}
-
-/// `options` of the guided planner, checked, with an error naming the flag of a value out of
-/// range; `max_repair_mm` is the repair's bound as given (it is checked in metres).
-pub fn checked_guided_options(options: GuidedOptions, max_repair_mm: f64) -> anyhow::Result<GuidedOptions> {
-    options.check().map_err(|e| {
-        let given = match e.key {
-            "max_repair_mm" => max_repair_mm,
-            _ => e.value,
-        };
-        match e.key {
-            // `plan` and `validate` take the candidates as `--guided N`, `eval` as `--candidates N`.
-            "candidates" => anyhow::anyhow!("the guided planner needs at least one candidate per chunk (--guided / --candidates), got 0"),
-            key => anyhow::anyhow!("--{} {given}: must be {}", key.replace('_', "-"), e.range),
-        }
-    })?;
-    Ok(options)
+    // Last: the flags' help heading holds for the arguments after them.
+    #[command(flatten)]
+    guided_flags: GuidedFlags,
 }
 
 /// Plans `mesh` with the plain policy, or the guided planner when `guided` is given; prints
@@ -254,20 +169,7 @@ pub fn run(a: &PlanArgs) -> anyhow::Result<()> {
     };
     let guided = a
         .guided
-        .map(|candidates| {
-            GuidedFlags {
-                candidates,
-                max_repair_mm: a.max_repair_mm,
-                max_reaim_deg: a.max_reaim_deg,
-                fill_restarts: a.fill_restarts,
-                repaint_min_useful: a.repaint_min_useful,
-                smooth_passes: a.smooth_passes,
-                stroke_spacing: !a.no_stroke_spacing,
-                sequence_strokes: !a.keep_stroke_order,
-                edge_leads: a.edge_leads,
-            }
-            .options()
-        })
+        .map(|candidates| a.guided_flags.options(candidates, GuidedOptions::default()))
         .transpose()?
         .map(|g| match &gun {
             Some(gun) => g.with_gun(gun),

@@ -8,7 +8,10 @@ use clap::Args;
 use covsim::policy::validation::{ValidationSet, validate};
 use covsim::policy::{GuidedOptions, Policy};
 
+use super::guided_flags::{GROUP, GuidedFlags};
+
 #[derive(Debug, Args)]
+#[command(mut_group(GROUP, |g| g.requires("guided")))]
 pub struct ValidateArgs {
     /// Model folder.
     #[arg(long, default_value = super::plan::DEFAULT_MODEL)]
@@ -32,16 +35,12 @@ pub struct ValidateArgs {
     /// the share of area newly covered.
     #[arg(long, default_value_t = GuidedOptions::default().surface_weight, requires = "guided")]
     surface_weight: f64,
-    /// With --guided: restarts of the policy where the path has left the film thin (0: none).
-    #[arg(long, default_value_t = GuidedOptions::default().fill_restarts, requires = "guided")]
-    fill_restarts: usize,
-    /// With --guided: the largest turn of a pose's spray axis about its deposit point to clear
-    /// the gun body, degrees (0: none); poses it does not clear are rejected.
-    #[arg(long, default_value_t = GuidedOptions::default().max_reaim_deg, requires = "guided")]
-    max_reaim_deg: f64,
     /// Also write the figures as JSON here.
     #[arg(long)]
     out: Option<PathBuf>,
+    // Last: the flags' help heading holds for the arguments after them.
+    #[command(flatten)]
+    guided_flags: GuidedFlags,
 }
 
 pub fn run(a: &ValidateArgs) -> anyhow::Result<()> {
@@ -49,16 +48,8 @@ pub fn run(a: &ValidateArgs) -> anyhow::Result<()> {
     let guided = a
         .guided
         .map(|candidates| {
-            let options = GuidedOptions {
-                candidates,
-                stall_chunks: a.stall_chunks,
-                min_gain: a.min_gain,
-                surface_weight: a.surface_weight,
-                fill_restarts: a.fill_restarts,
-                max_reaim_deg: a.max_reaim_deg,
-                ..Default::default()
-            };
-            super::plan::checked_guided_options(options, options.max_repair_m * 1e3)
+            let base = GuidedOptions { stall_chunks: a.stall_chunks, min_gain: a.min_gain, surface_weight: a.surface_weight, ..Default::default() };
+            a.guided_flags.options(candidates, base)
         })
         .transpose()?;
     let policy = Policy::load(&a.model)?;

@@ -1,0 +1,76 @@
+//! The guided planner's flags, one definition flattened into `plan`, `eval` and `validate`
+//! (each takes the candidates per chunk its own way: `--guided N` or `--candidates N`).
+
+use clap::Args;
+use covsim::policy::GuidedOptions;
+
+/// The id of the flags' group: `plan` and `validate` make it require `--guided`.
+pub const GROUP: &str = "guided_flags";
+
+/// The guided planner's settings a user may change (docs/guided.md); every default is
+/// `GuidedOptions::default()`'s.
+#[derive(Debug, Clone, Args)]
+#[group(id = GROUP, multiple = true)]
+#[command(next_help_heading = "Guided planner")]
+pub struct GuidedFlags {
+    /// The largest move of a planned pose onto the surface, mm; poses farther off are rejected.
+    #[arg(long, default_value_t = GuidedOptions::default().max_repair_m * 1e3)]
+    pub max_repair_mm: f64,
+    /// The largest turn of a pose's spray axis about its deposit point to clear the gun body,
+    /// degrees (0: none); poses it does not clear are rejected.
+    #[arg(long, default_value_t = GuidedOptions::default().max_reaim_deg)]
+    pub max_reaim_deg: f64,
+    /// Restarts of the policy where the path has left the film thin (0: the path as the policy
+    /// ends it).
+    #[arg(long, default_value_t = GuidedOptions::default().fill_restarts)]
+    pub fill_restarts: usize,
+    /// Leave out a pose that would lay less than this share of its paint on film under the
+    /// target, the gun off there (0: none).
+    #[arg(long, default_value_t = GuidedOptions::default().repaint_min_useful)]
+    pub repaint_min_useful: f64,
+    /// Passes of the stroke smoothing after planning (0: none; each pose moves at most
+    /// --max-repair-mm).
+    #[arg(long, default_value_t = GuidedOptions::default().smooth_passes)]
+    pub smooth_passes: usize,
+    /// The smoothing leaves the spacing between neighbouring passes as the network planned it
+    /// (by default it moves a pass across towards the raster's spacing, within --max-repair-mm).
+    #[arg(long)]
+    pub no_stroke_spacing: bool,
+    /// Paint the strokes in the order planned (by default they are reordered to shorten the
+    /// moves between them: restarts on thin film beside the strokes they lie near).
+    #[arg(long)]
+    pub keep_stroke_order: bool,
+    /// Carry strokes' ends near the part's edges past them and cut turns back there, the gun
+    /// off (by default they stay as planned).
+    #[arg(long)]
+    pub edge_leads: bool,
+}
+
+impl GuidedFlags {
+    /// The guided planner's options for these flags and `candidates` per chunk on top of
+    /// `base` (the settings a command sets itself), checked.
+    pub fn options(&self, candidates: usize, base: GuidedOptions) -> anyhow::Result<GuidedOptions> {
+        let options = GuidedOptions {
+            candidates,
+            max_repair_m: self.max_repair_mm * 1e-3,
+            max_reaim_deg: self.max_reaim_deg,
+            fill_restarts: self.fill_restarts,
+            repaint_min_useful: self.repaint_min_useful,
+            smooth_passes: self.smooth_passes,
+            stroke_spacing: !self.no_stroke_spacing,
+            sequence_strokes: !self.keep_stroke_order,
+            edge_leads: self.edge_leads,
+            ..base
+        };
+        options.check().map_err(|e| {
+            // The repair's bound is checked in metres; name it as given.
+            let given = if e.key == "max_repair_mm" { self.max_repair_mm } else { e.value };
+            match e.key {
+                // `plan` and `validate` take the candidates as `--guided N`, `eval` as `--candidates N`.
+                "candidates" => anyhow::anyhow!("the guided planner needs at least one candidate per chunk (--guided / --candidates), got 0"),
+                key => anyhow::anyhow!("--{} {given}: must be {}", key.replace('_', "-"), e.range),
+            }
+        })?;
+        Ok(options)
+    }
+}
