@@ -309,7 +309,7 @@ fn guided_flags_are_the_same_in_plan_eval_and_validate_and_need_guided() {
     for command in ["plan", "eval", "validate"] {
         let o = covsim(&[command, "--help"]);
         let help = String::from_utf8_lossy(&o.stdout);
-        for flag in ["--max-repair-mm", "--max-reaim-deg", "--fill-restarts", "--repaint-min-useful", "--smooth-passes", "--no-stroke-spacing", "--keep-stroke-order", "--edge-leads"] {
+        for flag in ["--max-repair-mm", "--max-reaim-deg", "--fill-restarts", "--fill-max-rejected", "--repaint-min-useful", "--smooth-passes", "--no-stroke-spacing", "--keep-stroke-order", "--edge-leads"] {
             assert!(help.contains(flag), "covsim {command} --help lacks {flag}");
         }
     }

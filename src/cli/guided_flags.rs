@@ -24,6 +24,9 @@ pub struct GuidedFlags {
     /// ends it).
     #[arg(long, default_value_t = GuidedOptions::default().fill_restarts)]
     pub fill_restarts: usize,
+    /// A restart's chunk is kept only if the repair rejects at most this share of its poses.
+    #[arg(long, default_value_t = GuidedOptions::default().fill_max_rejected)]
+    pub fill_max_rejected: f64,
     /// Leave out a pose that would lay less than this share of its paint on film under the
     /// target, the gun off there (0: none).
     #[arg(long, default_value_t = GuidedOptions::default().repaint_min_useful)]
@@ -55,6 +58,7 @@ impl GuidedFlags {
             max_repair_m: self.max_repair_mm * 1e-3,
             max_reaim_deg: self.max_reaim_deg,
             fill_restarts: self.fill_restarts,
+            fill_max_rejected: self.fill_max_rejected,
             repaint_min_useful: self.repaint_min_useful,
             smooth_passes: self.smooth_passes,
             stroke_spacing: !self.no_stroke_spacing,

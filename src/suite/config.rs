@@ -489,6 +489,9 @@ mod tests {
         let reaim = SUITE.replace("kind = \"policy\"", "kind = \"guided\"\nmax_reaim_deg = 95.0");
         let e = toml::from_str::<SuiteConfig>(&reaim).unwrap().validate().unwrap_err();
         assert!(e.contains("'policy'") && e.contains("max_reaim_deg") && e.contains("95"), "{e}");
+        let rejected = SUITE.replace("kind = \"policy\"", "kind = \"guided\"\nfill_max_rejected = 1.5");
+        let e = toml::from_str::<SuiteConfig>(&rejected).unwrap().validate().unwrap_err();
+        assert!(e.contains("'policy'") && e.contains("fill_max_rejected") && e.contains("1.5"), "{e}");
         let reaim_off = SUITE.replace("kind = \"policy\"", "kind = \"guided\"\nmax_reaim_deg = 0.0");
         let config: SuiteConfig = toml::from_str(&reaim_off).unwrap();
         config.validate().unwrap();

@@ -70,6 +70,10 @@ pub enum SourceKind {
         /// --max-reaim-deg`].
         #[serde(default = "max_reaim_deg_default")]
         max_reaim_deg: f64,
+        /// Keep a restart's chunk only if the repair rejects at most this share of its poses
+        /// [default: the guided planner's; as `covsim eval --fill-max-rejected`].
+        #[serde(default = "fill_max_rejected_default")]
+        fill_max_rejected: f64,
     },
     /// A trained pose or segment regressor (Point-Wise, PaintNet-style).
     Regressor {
@@ -104,7 +108,7 @@ impl SourceKind {
     /// The guided planner's settings of a `kind = "guided"` source, its keys over the
     /// planner's defaults (the gun is the scene's, set per case); none for other kinds.
     pub fn guided_options(&self) -> Option<GuidedOptions> {
-        let Self::Guided { candidates, max_repair_mm, fill_restarts, repaint_min_useful, edge_leads, max_reaim_deg, .. } = *self else {
+        let Self::Guided { candidates, max_repair_mm, fill_restarts, repaint_min_useful, edge_leads, max_reaim_deg, fill_max_rejected, .. } = *self else {
             return None;
         };
         let defaults = GuidedOptions::default();
@@ -115,6 +119,7 @@ impl SourceKind {
             repaint_min_useful,
             edge_leads,
             max_reaim_deg,
+            fill_max_rejected,
             ..defaults
         })
     }
@@ -134,6 +139,10 @@ fn edge_leads_default() -> bool {
 
 fn max_reaim_deg_default() -> f64 {
     GuidedOptions::default().max_reaim_deg
+}
+
+fn fill_max_rejected_default() -> f64 {
+    GuidedOptions::default().fill_max_rejected
 }
 
 fn fill_restarts_default() -> usize {

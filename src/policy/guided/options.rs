@@ -192,6 +192,7 @@ impl GuidedOptions {
             ("max_repair_mm", self.max_repair_m * 1e3, self.max_repair_m.is_finite() && self.max_repair_m >= 0.0, "a distance ≥ 0"),
             ("max_reaim_deg", self.max_reaim_deg, (0.0..=90.0).contains(&self.max_reaim_deg), "an angle from 0 to 90"),
             ("repaint_min_useful", self.repaint_min_useful, (0.0..=1.0).contains(&self.repaint_min_useful), "a share from 0 to 1"),
+            ("fill_max_rejected", self.fill_max_rejected, (0.0..=1.0).contains(&self.fill_max_rejected), "a share from 0 to 1"),
         ];
         match checks.into_iter().find(|c| !c.2) {
             Some((key, value, _, range)) => Err(InvalidGuidedOption { key, value, range }),
@@ -213,6 +214,7 @@ mod tests {
             (GuidedOptions { max_repair_m: f64::NAN, ..Default::default() }, "max_repair_mm"),
             (GuidedOptions { max_reaim_deg: 91.0, ..Default::default() }, "max_reaim_deg"),
             (GuidedOptions { repaint_min_useful: 1.5, ..Default::default() }, "repaint_min_useful"),
+            (GuidedOptions { fill_max_rejected: -0.1, ..Default::default() }, "fill_max_rejected"),
         ];
         for (options, key) in bad {
             assert_eq!(options.check().unwrap_err().key, key);
