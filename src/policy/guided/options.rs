@@ -68,9 +68,10 @@ pub struct GuidedOptions {
     /// A restart is tried only where the thin area within the spray radius is at least this
     /// share of the part's, and its chunk is kept only if it adds as much (coverage or film).
     pub fill_min_gain: f64,
-    /// A restart's chunk is kept only if the repair rejects at most this share of its poses:
-    /// rejections split its strokes, and every stroke that starts or ends on the part leaves a
-    /// thick spot where the gun slows down.
+    /// A restart's chunk is kept only if the repair rejects at most this share of its poses
+    /// (0.8 by default since stop 52, 0.5 before): rejections split its strokes, and every
+    /// stroke that starts or ends on the part leaves a thick spot where the gun slows down,
+    /// which the speed plan and flow now thin (docs/guided.md, "Restarts that keep more").
     pub fill_max_rejected: f64,
     /// A restart ends at its last pose that lays at least this share of its dose on thin film
     /// (brought towards the target), where a pose after it lays paint and does not; the
@@ -159,7 +160,7 @@ impl Default for GuidedOptions {
             fill_chunks: 2,
             fill_below: 0.5,
             fill_min_gain: 2e-3,
-            fill_max_rejected: 0.5,
+            fill_max_rejected: 0.8,
             fill_min_useful: 0.3,
             repaint_min_useful: 0.3,
             smooth_passes: 4,
