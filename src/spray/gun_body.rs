@@ -9,7 +9,7 @@ use crate::geometry::MeshBvh;
 
 /// The gun and the wrist behind the nozzle along the spray axis, as cylinders of a radius
 /// between two distances behind the nozzle (m).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct GunBody {
     /// (from, to, radius) behind the nozzle, m.
     pub sections: [(f64, f64, f64); 3],

@@ -239,6 +239,7 @@ pub fn merge_shards(config: &SuiteConfig, base: &Path, shards: &[PathBuf], out: 
             });
         }
         stamp.check_models(&merged, dir)?;
+        merged.check_guided_settings(&stamp, dir)?;
         let (_, shard_rows) = RecordLog::open(dir)?;
         for r in shard_rows {
             if !rows.iter().any(|x| x.key == r.key) {

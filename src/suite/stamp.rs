@@ -1,6 +1,7 @@
-//! What a suite output folder was made by (`suite.json`): the suite file, the shard and the
-//! weights of every model source. Resuming with anything else is refused, so rows from
-//! different settings or different weights never mix.
+//! What a suite output folder was made by (`suite.json`): the suite file, the shard, the
+//! weights of every model source and the guided planner's settings of every guided source.
+//! Resuming with anything else is refused, so rows from different settings or different
+//! weights never mix.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -26,6 +27,12 @@ pub struct SuiteStamp {
     /// same suite file. Empty in folders made before covsim recorded it.
     #[serde(default)]
     pub model_sha256: BTreeMap<String, String>,
+    /// The guided planner's settings of each guided source, by source name, as the suite file's
+    /// keys and the planner's defaults resolve them (before the scene's gun): a default changed
+    /// in covsim changes them under the same suite file. Empty in folders made before covsim
+    /// recorded them.
+    #[serde(default)]
+    pub guided_settings: BTreeMap<String, serde_json::Value>,
 }
 
 impl SuiteStamp {
@@ -46,7 +53,50 @@ impl SuiteStamp {
                 model_sha256.insert(source.name.clone(), by_folder[model].clone());
             }
         }
-        Ok(Self { config: config.clone(), shard, model_sha256 })
+        let guided_settings = config
+            .sources
+            .iter()
+            .filter_map(|source| {
+                let options = source.kind.guided_options()?;
+                Some((source.name.clone(), serde_json::to_value(options).expect("the guided settings serialise")))
+            })
+            .collect();
+        Ok(Self { config: config.clone(), shard, model_sha256, guided_settings })
+    }
+
+    /// An error unless `other` (the stamp of the rows in `dir`) planned every guided source
+    /// with the same settings, naming the source and the settings that changed; a stamp from
+    /// before they were recorded passes with a warning (its rows may be of other defaults).
+    pub(super) fn check_guided_settings(&self, other: &SuiteStamp, dir: &Path) -> Result<(), SuiteError> {
+        if self.guided_settings == other.guided_settings {
+            return Ok(());
+        }
+        if other.guided_settings.is_empty() {
+            eprintln!(
+                "warning: {}: suite.json predates recorded guided settings; its guided sources' rows may have been planned with other defaults (sources {})",
+                dir.display(),
+                self.guided_settings.keys().cloned().collect::<Vec<_>>().join(", ")
+            );
+            return Ok(());
+        }
+        let changes: Vec<String> = self
+            .guided_settings
+            .iter()
+            .filter(|(name, now)| other.guided_settings.get(*name) != Some(now))
+            .map(|(name, now)| {
+                let keys = match (other.guided_settings.get(name), now) {
+                    (Some(serde_json::Value::Object(then)), serde_json::Value::Object(now)) => now
+                        .iter()
+                        .filter(|(key, value)| then.get(*key) != Some(value))
+                        .map(|(key, value)| format!("{key} {} there, {value} now", then.get(key).map_or("unset".to_string(), |v| v.to_string())))
+                        .collect::<Vec<_>>()
+                        .join(", "),
+                    _ => "not a guided source there".to_string(),
+                };
+                format!("source '{name}': {keys}")
+            })
+            .collect();
+        Err(SuiteError::OtherSuite { dir: dir.into(), what: format!("the guided planner's settings changed since its rows were made ({})", changes.join("; ")) })
     }
 
     /// An error unless `other` (the stamp of the rows in `dir`) was made with the same weights
@@ -110,6 +160,7 @@ pub(super) fn check_stamp(out: &Path, stamp: &SuiteStamp) -> Result<bool, SuiteE
         });
     }
     stamp.check_models(&old, out)?;
+    stamp.check_guided_settings(&old, out)?;
     Ok(true)
 }
 
@@ -143,5 +194,32 @@ mod tests {
         write_stamp(&out, &SuiteStamp { model_sha256: BTreeMap::new(), ..first.clone() }).unwrap();
         let err = check_stamp(&out, &first).unwrap_err().to_string();
         assert!(err.contains("before covsim recorded"), "{err}");
+    }
+
+    /// A guided source's settings are in the stamp as the planner's defaults resolve them: a
+    /// folder whose rows were planned with another default (here the restarts' rejection limit
+    /// of before stop 52) is refused, naming the source and the setting; a folder from before
+    /// the settings were recorded resumes (with a warning).
+    #[test]
+    fn rows_of_other_guided_defaults_are_not_resumed() {
+        let dir = tempfile::tempdir().unwrap();
+        let config: SuiteConfig =
+            toml::from_str("scene = \"s.toml\"\n[parts]\nmeshes = \"meshes\"\n[[sources]]\nname = \"g\"\nkind = \"guided\"\nmodel = \"m\"\n").unwrap();
+        let weights = dir.path().join("m").join(WEIGHTS_FILE);
+        std::fs::create_dir_all(weights.parent().unwrap()).unwrap();
+        std::fs::write(&weights, b"weights").unwrap();
+        let out = dir.path().join("out");
+        let now = SuiteStamp::new(&config, dir.path(), None).unwrap();
+        let limit = &now.guided_settings["g"]["fill_max_rejected"];
+        assert_eq!(limit.as_f64(), Some(crate::policy::GuidedOptions::default().fill_max_rejected));
+        let mut then = now.clone();
+        then.guided_settings.get_mut("g").unwrap()["fill_max_rejected"] = serde_json::json!(0.5);
+        write_stamp(&out, &then).unwrap();
+        let err = check_stamp(&out, &now).unwrap_err().to_string();
+        assert!(err.contains("source 'g'") && err.contains(&format!("fill_max_rejected 0.5 there, {limit} now")), "{err}");
+        write_stamp(&out, &SuiteStamp { guided_settings: BTreeMap::new(), ..now.clone() }).unwrap();
+        assert!(check_stamp(&out, &now).unwrap());
+        write_stamp(&out, &now).unwrap();
+        assert!(check_stamp(&out, &now).unwrap());
     }
 }

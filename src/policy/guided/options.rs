@@ -3,8 +3,9 @@
 
 use crate::spray::{FluxProfile, GunBody, SprayGun};
 
-/// Settings of the guided planner.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Settings of the guided planner (serialised into a suite folder's stamp, so that rows planned
+/// with other settings, a changed default included, are not resumed).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct GuidedOptions {
     /// Candidates denoised per chunk (1: the plain policy's noise, scored for nothing).
     pub candidates: usize,
