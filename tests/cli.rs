@@ -302,15 +302,15 @@ fn validate_names_a_guided_flag_out_of_range() {
 }
 
 /// The guided planner's flags are one definition in `plan`, `eval` and `validate`: each takes
-/// every one of them, and `plan` and `validate` refuse them without `--guided` (a setting
-/// silently ignored would hide that the plain policy planned).
+/// every one of them; `plan` and `validate` refuse them without `--guided`, and `eval` without
+/// `--planner guided` (a setting silently ignored would hide that the plain policy planned).
 #[test]
 fn guided_flags_are_the_same_in_plan_eval_and_validate_and_need_guided() {
     for command in ["plan", "eval", "validate"] {
         let o = covsim(&[command, "--help"]);
         let help = String::from_utf8_lossy(&o.stdout);
         for flag in ["--max-repair-mm", "--max-reaim-deg", "--fill-restarts", "--fill-max-rejected", "--repaint-min-useful", "--smooth-passes", "--no-stroke-spacing", "--keep-stroke-order", "--edge-leads"] {
-            assert!(help.contains(flag), "covsim {command} --help lacks {flag}");
+            assert!(help.lines().any(|l| l.trim_start().starts_with(flag)), "covsim {command} --help lacks {flag}");
         }
     }
     let o = covsim(&["plan", "--mesh", "no-such.obj", "--category", "windows", "--out", "p.csv", "--fill-restarts", "3"]);
@@ -319,6 +319,12 @@ fn guided_flags_are_the_same_in_plan_eval_and_validate_and_need_guided() {
     let o = covsim(&["validate", "--data", "no-such-validation-set", "--edge-leads"]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("--guided"), "{}", stderr(&o));
+    // eval refuses a guided setting for another planner (checked before the scene is read).
+    let o = covsim(&["eval", "--scene", "no-such-scene.toml", "--planner", "policy", "--fill-restarts", "3", "--out", "no-such-out"]);
+    fails_naming(&o, &["--fill-restarts", "--planner guided"]);
+    // Out of its range, the new setting is named as the others are.
+    let o = covsim(&["validate", "--data", "no-such-validation-set", "--guided", "4", "--fill-max-rejected", "1.5"]);
+    fails_naming(&o, &["--fill-max-rejected 1.5", "a share from 0 to 1"]);
 }
 
 #[test]

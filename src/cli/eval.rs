@@ -138,6 +138,13 @@ fn evaluate(
 }
 
 pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
+    // A guided planner's setting changes nothing for another path: refused, not ignored.
+    if a.planner != Some(Planner::Guided) {
+        let candidates = (a.candidates != covsim::policy::GuidedOptions::default().candidates).then_some("--candidates");
+        if let Some(flag) = candidates.or_else(|| a.guided_flags.changed_flag()) {
+            anyhow::bail!("{flag} is a setting of the guided planner: it needs --planner guided");
+        }
+    }
     let mut scene = Scene::load(&a.scene)?;
     if let Some(engine) = a.engine {
         scene.sim.engine = engine;

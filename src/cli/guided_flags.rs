@@ -11,7 +11,7 @@ pub const GROUP: &str = "guided_flags";
 /// `GuidedOptions::default()`'s.
 #[derive(Debug, Clone, Args)]
 #[group(id = GROUP, multiple = true)]
-#[command(next_help_heading = "Guided planner")]
+#[command(next_help_heading = "Guided planner (plan and validate: with --guided N; eval: with --planner guided)")]
 pub struct GuidedFlags {
     /// The largest move of a planned pose onto the surface, mm; poses farther off are rejected.
     #[arg(long, default_value_t = GuidedOptions::default().max_repair_m * 1e3)]
@@ -50,6 +50,24 @@ pub struct GuidedFlags {
 }
 
 impl GuidedFlags {
+    /// The first flag set to other than its default (`--max-repair-mm`), if any: `eval` refuses
+    /// one without `--planner guided`, where it would change nothing.
+    pub fn changed_flag(&self) -> Option<&'static str> {
+        let d = GuidedOptions::default();
+        let changed = [
+            ("--max-repair-mm", self.max_repair_mm != d.max_repair_m * 1e3),
+            ("--max-reaim-deg", self.max_reaim_deg != d.max_reaim_deg),
+            ("--fill-restarts", self.fill_restarts != d.fill_restarts),
+            ("--fill-max-rejected", self.fill_max_rejected != d.fill_max_rejected),
+            ("--repaint-min-useful", self.repaint_min_useful != d.repaint_min_useful),
+            ("--smooth-passes", self.smooth_passes != d.smooth_passes),
+            ("--no-stroke-spacing", self.no_stroke_spacing),
+            ("--keep-stroke-order", self.keep_stroke_order),
+            ("--edge-leads", self.edge_leads),
+        ];
+        changed.into_iter().find(|c| c.1).map(|c| c.0)
+    }
+
     /// The guided planner's options for these flags and `candidates` per chunk on top of
     /// `base` (the settings a command sets itself), checked.
     pub fn options(&self, candidates: usize, base: GuidedOptions) -> anyhow::Result<GuidedOptions> {

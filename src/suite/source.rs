@@ -71,7 +71,8 @@ pub enum SourceKind {
         #[serde(default = "max_reaim_deg_default")]
         max_reaim_deg: f64,
         /// Keep a restart's chunk only if the repair rejects at most this share of its poses
-        /// [default: the guided planner's; as `covsim eval --fill-max-rejected`].
+        /// [default: the guided planner's, 0.8 (0.5 until stop 52); as `covsim eval
+        /// --fill-max-rejected`].
         #[serde(default = "fill_max_rejected_default")]
         fill_max_rejected: f64,
     },
