@@ -96,3 +96,25 @@ impl GuidedFlags {
         Ok(options)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use clap::{Args, Command, FromArgMatches};
+
+    use super::GuidedFlags;
+
+    /// `changed_flag` names every flag of the struct set off its default (a flag added without
+    /// its line there would pass `eval` unrefused), and none at the defaults.
+    #[test]
+    fn every_flag_off_its_default_is_named() {
+        let command = GuidedFlags::augment_args(Command::new("t"));
+        let parse = |args: &[&str]| GuidedFlags::from_arg_matches(&command.clone().try_get_matches_from(args).unwrap()).unwrap();
+        assert_eq!(parse(&["t"]).changed_flag(), None);
+        for arg in command.get_arguments() {
+            let flag = format!("--{}", arg.get_long().unwrap());
+            // 7 is off every numeric default and parses as a count or a number.
+            let args: Vec<&str> = if arg.get_action().takes_values() { vec!["t", &flag, "7"] } else { vec!["t", &flag] };
+            assert_eq!(parse(&args).changed_flag(), Some(flag.as_str()), "{args:?}");
+        }
+    }
+}

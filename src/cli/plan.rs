@@ -18,9 +18,9 @@ use covsim::scene::Scene;
 use covsim::sim::program::load_part;
 use covsim::trajectory::{PathWriteOptions, Trajectory, write_path};
 use covsim::units::LengthUnit;
+use serde::Serialize;
 
 use super::guided_flags::{GROUP, GuidedFlags};
-use serde::Serialize;
 
 /// The shipped model.
 pub const DEFAULT_MODEL: &str = "models/covdiff";

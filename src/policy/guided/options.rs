@@ -131,7 +131,7 @@ impl Default for GuidedOptions {
     /// standoff, a pose it touches (or comes within 10 mm of) turned by up to 5° to clear it,
     /// rejected where no turn does; up to 24 restarts on thin film of up
     /// to 2 chunks each, on film under half the target dose where the thin area is ≥ 0.2 % of
-    /// the part's (about a third of a footprint on a shipped part), kept if at most half of a
+    /// the part's (about a third of a footprint on a shipped part), kept if at most 80 % of a
     /// chunk's poses are rejected, each ending where its poses lay under 30 % of their dose on
     /// thin film; runs of 3 or more poses laying under 30 % of their paint on film below the
     /// target left out (with the restarts: 4 points more film on the validation parts at the
